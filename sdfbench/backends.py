@@ -1,0 +1,218 @@
+"""The two backends that every node's math is written against.
+
+A node writes its function once, in terms of a small math namespace `m` (``m.sqrt``, ``m.min``,
+``m.max``, ``m.abs``, ``m.clamp``, ``m.sin``) and of the coordinates ``x, y, z``.  With
+`NumpyMath` the coordinates are float64 arrays and the result is the numpy evaluator; with
+`CLWriter` they are symbols and the result is OpenCL C source.  One definition, two backends, so
+the evaluator the tests trust and the kernel the tracers run cannot drift apart in their formulas
+(the tests still compare them numerically, float32 against float64).
+
+The OpenCL side is written in one lane type (``T`` in the source): ``real`` for the scalar
+kernels, or a vector type such as ``float8`` for a packet of rays per work-item.  The emitted code
+therefore avoids ``if`` on values: comparisons go through the ``SEL`` macro and loops through the
+backend, so the same tree can be emitted for either form.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import tolerances
+
+# Wyvill soft-object kernel C(r) = 1 - 4/9 r^6 + 17/9 r^4 - 22/9 r^2 for r < 1, else 0.
+WYVILL = (-22.0 / 9.0, 17.0 / 9.0, -4.0 / 9.0)
+
+
+def wyvill_max_slope() -> float:
+    """max |C'(r)| on [0, 1]: the Lipschitz constant of C(|p - c| / R) times R (about 1.5836)."""
+    # C'(r) = 2 a r + 4 b r^3 + 6 c r^5; its extremum solves 2a + 12 b r^2 + 30 c r^4 = 0.
+    a, b, c = WYVILL
+    roots = np.roots([30 * c, 12 * b, 2 * a])
+    rs = [math.sqrt(x.real) for x in roots if abs(x.imag) < 1e-12 and 0 <= x.real <= 1]
+    return max(abs(2 * a * r + 4 * b * r**3 + 6 * c * r**5) for r in rs + [1.0])
+
+
+WYVILL_SLOPE = wyvill_max_slope()
+
+
+class NumpyMath:
+    """float64 numpy backend: coordinates are arrays of one shape."""
+
+    sqrt = staticmethod(np.sqrt)
+    abs = staticmethod(np.abs)
+    sin = staticmethod(np.sin)
+    clamp = staticmethod(np.clip)
+
+    @staticmethod
+    def min(*args):
+        out = args[0]
+        for a in args[1:]:
+            out = np.minimum(out, a)
+        return out
+
+    @staticmethod
+    def max(*args):
+        out = args[0]
+        for a in args[1:]:
+            out = np.maximum(out, a)
+        return out
+
+    @staticmethod
+    def blobs(centers, radii, threshold, x, y, z):
+        """Wyvill soft objects: (f, d) with d the local Lipschitz bound (see `Blobs`)."""
+        p = np.stack(np.broadcast_arrays(x, y, z), axis=-1).reshape(-1, 3)
+        rcap = float(radii.max())
+        f = np.full(p.shape[0], float(threshold))
+        lip = np.zeros(p.shape[0])
+        dnear = np.full(p.shape[0], np.inf)
+        a, b, c = WYVILL
+        chunk = max(1, 4_000_000 // max(1, len(centers)))
+        for s in range(0, p.shape[0], chunk):
+            q = p[s : s + chunk]
+            r = np.sqrt(((q[:, None, :] - centers[None, :, :]) ** 2).sum(-1))  # (n, blobs)
+            u2 = (r / radii) ** 2
+            cval = np.where(u2 < 1.0, 1.0 + u2 * (a + u2 * (b + u2 * c)), 0.0)
+            f[s : s + chunk] -= cval.sum(-1)
+            lip[s : s + chunk] = np.where(r < radii + rcap, WYVILL_SLOPE / radii, 0.0).sum(-1)
+            dnear[s : s + chunk] = (r - radii).min(-1)
+        d = _blob_bound(f, lip, dnear, rcap)
+        shape = np.broadcast(x, y, z).shape
+        return f.reshape(shape), d.reshape(shape)
+
+
+def _blob_bound(f, lip, dnear, rcap):
+    local = np.minimum(rcap, np.abs(f) / np.maximum(lip, tolerances.TINY_LIPSCHITZ))
+    return np.where(f > 0, np.maximum(dnear, local), -local)
+
+
+class Sym:
+    """A value in emitted OpenCL source: a temp variable name or a literal."""
+
+    __slots__ = ("code", "w")
+
+    def __init__(self, code: str, w: "CLWriter"):
+        self.code = code
+        self.w = w
+
+    def _bin(self, op, other, swap=False):
+        a, b = self.code, self.w.operand(other)
+        if swap:
+            a, b = b, a
+        return self.w.let(f"{a} {op} {b}")
+
+    __add__ = lambda s, o: s._bin("+", o)
+    __radd__ = lambda s, o: s._bin("+", o, True)
+    __sub__ = lambda s, o: s._bin("-", o)
+    __rsub__ = lambda s, o: s._bin("-", o, True)
+    __mul__ = lambda s, o: s._bin("*", o)
+    __rmul__ = lambda s, o: s._bin("*", o, True)
+    __truediv__ = lambda s, o: s._bin("/", o)
+    __rtruediv__ = lambda s, o: s._bin("/", o, True)
+
+    def __neg__(self):
+        return self.w.let(f"-{self.code}")
+
+    def __str__(self):
+        return self.code
+
+
+class CLWriter:
+    """OpenCL C backend: records one statement per operation into `lines`.
+
+    Parameters
+    ----------
+    double : bool
+        Literals without the ``f`` suffix (the program is built with ``-D SDF_DOUBLE``).
+    lane : str
+        The lane type name used for every temporary (``T``).
+    """
+
+    def __init__(self, *, double: bool = False, lane: str = "T"):
+        self.double = double
+        self.lane = lane
+        self.lines: list[str] = []
+        self.params: list[float] = []  # the parameter buffer (large node data: blobs)
+        self._n = 0
+
+    # -- plumbing ------------------------------------------------------------------------
+    def literal(self, v: float) -> str:
+        v = float(v)
+        if not math.isfinite(v):
+            raise ValueError(f"non-finite constant {v} in emitted code")
+        s = repr(v)
+        if "e" not in s and "." not in s:
+            s += ".0"
+        s = s if self.double else s + "f"
+        return f"({s})" if v < 0 else s
+
+    def operand(self, v) -> str:
+        return v.code if isinstance(v, Sym) else self.literal(v)
+
+    def let(self, expr: str) -> Sym:
+        name = f"t{self._n}"
+        self._n += 1
+        self.lines.append(f"const {self.lane} {name} = {expr};")
+        return Sym(name, self)
+
+    def var(self, name: str) -> Sym:
+        return Sym(name, self)
+
+    def call(self, fn, *args) -> Sym:
+        return self.let(f"{fn}({', '.join(self.operand(a) for a in args)})")
+
+    # -- the math namespace ----------------------------------------------------------------
+    def sqrt(self, a):
+        return self.call("sqrt", a)
+
+    def abs(self, a):
+        return self.call("fabs", a)
+
+    def sin(self, a):
+        return self.call("sin", a)
+
+    def clamp(self, a, lo, hi):
+        return self.call("clamp", a, lo, hi)
+
+    def min(self, *args):
+        out = args[0]
+        for a in args[1:]:
+            out = self.call("fmin", out, a)
+        return out
+
+    def max(self, *args):
+        out = args[0]
+        for a in args[1:]:
+            out = self.call("fmax", out, a)
+        return out
+
+    def blobs(self, centers, radii, threshold, x, y, z):
+        off = len(self.params)
+        for c, r in zip(centers, radii):
+            self.params.extend([float(c[0]), float(c[1]), float(c[2]), float(r)])
+        n = len(centers)
+        rcap = float(radii.max())
+        i = self._n
+        self._n += 1
+        s, lip, dn = f"bs{i}", f"bl{i}", f"bn{i}"
+        L = self.literal
+        a, b, c = (L(v) for v in WYVILL)
+        xo, yo, zo = (self.operand(v) for v in (x, y, z))
+        T = self.lane
+        self.lines += [
+            f"{T} {s} = 0, {lip} = 0, {dn} = INFINITY;",
+            f"for (int k = 0; k < {n}; ++k) {{",
+            f"    __global const real* q = P + {off} + 4 * k;",
+            f"    const {T} dx = {xo} - q[0], dy = {yo} - q[1], dz = {zo} - q[2];",
+            f"    const {T} r = sqrt(dx * dx + dy * dy + dz * dz);",
+            f"    const {T} u2 = (r / q[3]) * (r / q[3]);",
+            f"    {s} += SEL(u2 < 1, 1 + u2 * ({a} + u2 * ({b} + u2 * {c})), 0);",
+            f"    {lip} += SEL(r < q[3] + {L(rcap)}, {L(WYVILL_SLOPE)} / q[3], 0);",
+            f"    {dn} = fmin({dn}, r - q[3]);",
+            "}",
+        ]
+        f = self.let(f"{L(threshold)} - {s}")
+        local = self.let(f"fmin({L(rcap)}, fabs({f}) / fmax({lip}, {L(tolerances.TINY_LIPSCHITZ)}))")
+        d = self.let(f"SEL({f} > 0, fmax({dn}, {local}), -{local})")
+        return f, d

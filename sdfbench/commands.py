@@ -1,0 +1,1 @@
+"""Subcommands beyond render and rays, registered with `cli.command`."""

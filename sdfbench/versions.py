@@ -1,0 +1,33 @@
+"""Library versions recorded in every Frame's meta and every benchmark."""
+
+from __future__ import annotations
+
+import platform
+from functools import lru_cache
+from importlib import metadata
+
+__version__ = "0.1.0"
+
+_LIBS = ("numpy", "scipy", "pyopencl", "pocl-binary-distribution", "scikit-image", "trimesh",
+         "embreex", "pymeshlab", "libigl", "edt")
+
+
+@lru_cache(maxsize=1)
+def library_versions() -> dict[str, str]:
+    out = {"python": platform.python_version(), "sdfbench": __version__}
+    for name in _LIBS:
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            out[name] = "missing"
+    return out
+
+
+def cpu_name() -> str:
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
