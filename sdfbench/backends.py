@@ -61,25 +61,51 @@ class NumpyMath:
 
     @staticmethod
     def blobs(centers, radii, threshold, x, y, z):
-        """Wyvill soft objects: (f, d) with d the local Lipschitz bound (see `Blobs`)."""
+        """Wyvill soft objects: (f, d) with d the local Lipschitz bound (see `blob_table`)."""
         p = np.stack(np.broadcast_arrays(x, y, z), axis=-1).reshape(-1, 3)
+        tab = blob_table(centers, radii)
         rcap = float(radii.max())
         f = np.full(p.shape[0], float(threshold))
         lip = np.zeros(p.shape[0])
         dnear = np.full(p.shape[0], np.inf)
+        far2 = np.full(p.shape[0], np.inf)
         a, b, c = WYVILL
         chunk = max(1, 4_000_000 // max(1, len(centers)))
         for s in range(0, p.shape[0], chunk):
             q = p[s : s + chunk]
-            r = np.sqrt(((q[:, None, :] - centers[None, :, :]) ** 2).sum(-1))  # (n, blobs)
-            u2 = (r / radii) ** 2
-            cval = np.where(u2 < 1.0, 1.0 + u2 * (a + u2 * (b + u2 * c)), 0.0)
+            r2 = ((q[:, None, :] - tab[None, :, :3]) ** 2).sum(-1)  # (n, blobs)
+            near = r2 < tab[:, 4]
+            r = np.sqrt(np.where(near, r2, 0.0))
+            u2 = r2 * tab[:, 6]
+            cval = np.where(near & (u2 < 1.0), 1.0 + u2 * (a + u2 * (b + u2 * c)), 0.0)
             f[s : s + chunk] -= cval.sum(-1)
-            lip[s : s + chunk] = np.where(r < radii + rcap, WYVILL_SLOPE / radii, 0.0).sum(-1)
-            dnear[s : s + chunk] = (r - radii).min(-1)
+            lip[s : s + chunk] = np.where(near, tab[:, 5], 0.0).sum(-1)
+            dnear[s : s + chunk] = np.where(near, r - tab[:, 3], np.inf).min(-1)
+            far2[s : s + chunk] = np.where(near, np.inf, r2).min(-1)
+        dnear = np.minimum(dnear, np.sqrt(far2) - rcap)
         d = _blob_bound(f, lip, dnear, rcap)
         shape = np.broadcast(x, y, z).shape
         return f.reshape(shape), d.reshape(shape)
+
+
+def blob_table(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(n, 8) float64 per blob: cx, cy, cz, R, (R + rcap)^2, slope / R, 1 / R^2, 0.
+
+    The local bound at p (Hart 1996): a blob is *near* when |p - c| < R + rcap (rcap = the
+    largest radius, the largest step the local bound takes).  Only near blobs can affect f within
+    the step ball, so L = sum of slope / R over near blobs and the step is min(rcap, |f| / L); outside
+    every support the step may also be the distance to the nearest support sphere, which for far
+    blobs is bounded below by sqrt(min r^2) - rcap without a square root per blob.
+    """
+    rcap = float(radii.max())
+    n = len(centers)
+    tab = np.zeros((n, 8))
+    tab[:, :3] = centers
+    tab[:, 3] = radii
+    tab[:, 4] = (radii + rcap) ** 2
+    tab[:, 5] = WYVILL_SLOPE / radii
+    tab[:, 6] = 1.0 / radii**2
+    return tab
 
 
 def _blob_bound(f, lip, dnear, rcap):
@@ -188,31 +214,35 @@ class CLWriter:
         return out
 
     def blobs(self, centers, radii, threshold, x, y, z):
+        tab = blob_table(centers, radii)
         off = len(self.params)
-        for c, r in zip(centers, radii):
-            self.params.extend([float(c[0]), float(c[1]), float(c[2]), float(r)])
+        self.params.extend(tab.ravel().tolist())
         n = len(centers)
         rcap = float(radii.max())
         i = self._n
         self._n += 1
-        s, lip, dn = f"bs{i}", f"bl{i}", f"bn{i}"
+        s, lip, dn, far = f"bs{i}", f"bl{i}", f"bn{i}", f"bf{i}"
         L = self.literal
         a, b, c = (L(v) for v in WYVILL)
         xo, yo, zo = (self.operand(v) for v in (x, y, z))
         T = self.lane
         self.lines += [
-            f"{T} {s} = 0, {lip} = 0, {dn} = INFINITY;",
+            f"{T} {s} = 0, {lip} = 0, {dn} = INFINITY, {far} = INFINITY;",
             f"for (int k = 0; k < {n}; ++k) {{",
-            f"    __global const real* q = P + {off} + 4 * k;",
+            f"    __global const real* q = P + {off} + 8 * k;",
             f"    const {T} dx = {xo} - q[0], dy = {yo} - q[1], dz = {zo} - q[2];",
-            f"    const {T} r = sqrt(dx * dx + dy * dy + dz * dz);",
-            f"    const {T} u2 = (r / q[3]) * (r / q[3]);",
-            f"    {s} += SEL(u2 < 1, 1 + u2 * ({a} + u2 * ({b} + u2 * {c})), 0);",
-            f"    {lip} += SEL(r < q[3] + {L(rcap)}, {L(WYVILL_SLOPE)} / q[3], 0);",
-            f"    {dn} = fmin({dn}, r - q[3]);",
+            f"    const {T} r2 = dx * dx + dy * dy + dz * dz;",
+            f"    {far} = SEL(r2 < q[4], {far}, fmin({far}, r2));",
+            f"    if (ANY(r2 < q[4])) {{  // near: inside the support grown by rcap",
+            f"        const {T} u2 = r2 * q[6];",
+            f"        {s} += SEL(u2 < 1, 1 + u2 * ({a} + u2 * ({b} + u2 * {c})), 0);",
+            f"        {lip} += SEL(r2 < q[4], q[5], 0);",
+            f"        {dn} = SEL(r2 < q[4], fmin({dn}, sqrt(r2) - q[3]), {dn});",
+            "    }",
             "}",
         ]
+        dn2 = self.let(f"fmin({dn}, sqrt({far}) - {L(rcap)})")
         f = self.let(f"{L(threshold)} - {s}")
         local = self.let(f"fmin({L(rcap)}, fabs({f}) / fmax({lip}, {L(tolerances.TINY_LIPSCHITZ)}))")
-        d = self.let(f"SEL({f} > 0, fmax({dn}, {local}), -{local})")
+        d = self.let(f"SEL({f} > 0, fmax({dn2}, {local}), -{local})")
         return f, d

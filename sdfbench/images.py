@@ -21,8 +21,7 @@ def _figure_png(img, *, cmap, label, vmin=None, vmax=None, log=False, title="") 
     H, W = img.shape[:2]
     fig, ax = plt.subplots(figsize=(max(3.0, W / 100 + 1.2), max(2.4, H / 100 + 0.4)), dpi=100)
     norm = LogNorm(vmin=vmin, vmax=vmax) if log else None
-    cm = plt.get_cmap(cmap).copy()
-    cm.set_bad("#202020")
+    cm = plt.get_cmap(cmap).with_extremes(bad="#202020")
     im = ax.imshow(np.ma.masked_invalid(img), cmap=cm, norm=norm,
                    vmin=None if log else vmin, vmax=None if log else vmax, interpolation="nearest")
     ax.set_axis_off()

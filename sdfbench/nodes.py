@@ -130,6 +130,7 @@ class Node:
     FIELDS: ClassVar[dict[str, Field]] = {}
     ARITY: ClassVar[tuple[int, int]] = (0, 0)  # (min, max) children
     SUPPORTS: ClassVar[frozenset] = frozenset({"analytic", "numpy", "grid"})
+    children: ClassVar[tuple] = ()  # operators make this a field
 
     # -- what every type provides -------------------------------------------------------------
     def local_fd(self, m, x, y, z):
@@ -166,10 +167,6 @@ class Node:
     def lipschitz(self) -> float:
         """Lipschitz constant of f in world units (a transform keeps it: f is rescaled by min s)."""
         return self.local_lipschitz
-
-    @property
-    def children(self) -> tuple["Node", ...]:
-        return ()
 
     def walk(self):
         yield self
@@ -384,17 +381,44 @@ class Blobs(Node):
         c, r = self.centers_array, self.radii_array[:, None]
         return (c - r).min(0), (c + r).max(0)
 
-    @property
+    @cached_property
     def local_lipschitz(self) -> float:
-        """Global L of f: at any point only blobs whose supports all contain it contribute, and
-        those supports pairwise intersect, so L <= max_i sum_{j meets i} slope / R_j."""
-        c, r = self.centers_array, self.radii_array
-        best = 0.0
-        for s in range(0, len(c), 2048):
-            dist = np.sqrt(((c[s : s + 2048, None] - c[None]) ** 2).sum(-1))
-            meets = dist < r[s : s + 2048, None] + r[None]
-            best = max(best, float((meets * (WYVILL_SLOPE / r[None])).sum(-1).max()))
-        return best
+        """Global L of f, bounded per cell: |grad f| <= sum_i |C'(|p - c_i| / R_i)| / R_i, and over
+        a cell each term is at most max |C'| over the cell's range of distances to c_i.  The largest
+        cell sum bounds L; it is far tighter than summing slope / R over overlapping blobs (which
+        ignores where each |C'| peaks).  Only parents that normalise f by L use it (smooth_union,
+        displace, morph); the tracer steps by the local bound d."""
+        from .backends import WYVILL
+        a, b, c3 = WYVILL
+        lo, hi = self.local_bounds()
+        # cells x blobs bounded so a field of hundreds of blobs costs about a second
+        n = int(np.clip((BLOB_LIPSCHITZ_WORK / len(self.centers)) ** (1 / 3), 16, 48))
+        edges = [np.linspace(lo[i], hi[i], n + 1) for i in range(3)]
+        g = np.meshgrid(*[e[:-1] for e in edges], indexing="ij")
+        cell_lo = np.stack([x.ravel() for x in g], -1)
+        cell_hi = cell_lo + (hi - lo) / n
+        slope = lambda u: np.abs(2 * a * u + 4 * b * u**3 + 6 * c3 * u**5)
+        u_peak = _wyvill_peak()
+        total = np.zeros(len(cell_lo))
+        for ci, R in zip(self.centers_array, self.radii_array):
+            near = np.clip(ci, cell_lo, cell_hi)
+            far = np.where(np.abs(cell_lo - ci) > np.abs(cell_hi - ci), cell_lo, cell_hi)
+            u0 = np.linalg.norm(near - ci, axis=-1) / R
+            u1 = np.minimum(np.linalg.norm(far - ci, axis=-1) / R, 1.0)
+            m = np.where((u0 <= u_peak) & (u_peak <= u1), WYVILL_SLOPE, np.maximum(slope(u0), slope(u1)))
+            total += np.where(u0 < 1.0, m / R, 0.0)
+        return float(total.max())
+
+
+BLOB_LIPSCHITZ_WORK = 5_000_000  # cells x blobs for the blob Lipschitz bound
+
+
+def _wyvill_peak() -> float:
+    """The u in [0, 1] where |C'(u)| is largest."""
+    from .backends import WYVILL
+    a, b, c = WYVILL
+    roots = np.roots([30 * c, 12 * b, 2 * a])
+    return float(min(np.sqrt(r.real) for r in roots if abs(r.imag) < 1e-12 and 0 <= r.real <= 1))
 
 
 # ----------------------------------------------------------------------------------- operators

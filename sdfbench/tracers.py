@@ -133,7 +133,8 @@ def prepare(scene: Scene, method: str = "sphere", *, size=None, device: str | No
     out = output_buffers(rt, size)
     args = ([pbuf] + [rt.buffer(b) for b in bufs] + scalars
             + [out["depth"], out["status"], out["normal"], out["steps"]] + extra)
-    kernel = getattr(prg, KERNELS[method])
+    import pyopencl as cl
+    kernel = cl.Kernel(prg, KERNELS[method])  # a fresh kernel object: its arguments are ours
     return Trace(scene, method, p, rt, size, kernel, args, out, build_ms)
 
 
@@ -151,7 +152,7 @@ def eval_cl(scene: Scene, points: np.ndarray, *, precision: str = "float", devic
     pts = np.ascontiguousarray(points, dtype=rtype)
     n = len(pts)
     fb, db = rt.empty(n * pts.itemsize), rt.empty(n * pts.itemsize)
-    prg.eval_fd(rt.queue, (n,), None, pbuf, rt.buffer(pts), np.int32(n), fb, db).wait()
+    cl.Kernel(prg, "eval_fd")(rt.queue, (n,), None, pbuf, rt.buffer(pts), np.int32(n), fb, db).wait()
     f, d = np.empty(n, rtype), np.empty(n, rtype)
     cl.enqueue_copy(rt.queue, f, fb)
     cl.enqueue_copy(rt.queue, d, db)
@@ -166,7 +167,7 @@ def camera_dirs_cl(scene: Scene, *, precision: str = "float", device=None) -> np
     prg, _ = scene_program(rt, scene, precision)
     W, H = scene.camera.size
     out = rt.empty(W * H * 3 * np.dtype(rtype).itemsize)
-    prg.camera_rays(rt.queue, (W, H), None, rt.buffer(scene.camera.cl_args().astype(rtype)), out).wait()
+    cl.Kernel(prg, "camera_rays")(rt.queue, (W, H), None, rt.buffer(scene.camera.cl_args().astype(rtype)), out).wait()
     host = np.empty((H, W, 3), rtype)
     cl.enqueue_copy(rt.queue, host, out)
     return host

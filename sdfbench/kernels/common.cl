@@ -12,6 +12,7 @@ typedef float3 real3;
 // Value selection that the emitted code uses instead of `if`, so the same scene code can be
 // emitted for a packet of rays in vector lanes (where a comparison is a lane mask).
 #define SEL(c, a, b) ((c) ? (a) : (b))
+#define ANY(c) (c)
 
 #define ST_MISS 0
 #define ST_HIT 1

@@ -53,8 +53,9 @@ __kernel void trace_sphere(TRACE_ARGS) {
 }
 
 // Over-relaxed sphere tracing (Keinert et al. 2014): step omega * d; when the unbounding spheres
-// of two successive points stop overlapping, the space between them is not certified, so go
-// back to the plain step from the last point and continue with omega = 1.
+// of two successive points stop overlapping, or the step crossed the surface, the space between
+// them is not certified: go back to the plain step from the last point and continue with
+// omega = 1.
 __kernel void trace_relaxed(TRACE_ARGS, const real omega) {
     const int x = get_global_id(0), y = get_global_id(1), W = (int)cam[14];
     if (x >= W || y >= (int)cam[15]) return;
@@ -68,7 +69,9 @@ __kernel void trace_relaxed(TRACE_ARGS, const real omega) {
             const real dist = scene_d(o + t * d, P);
             n += 1;
             if (isnan(dist)) { st = ST_INVALID; break; }
-            if (w > 1 && fabs(dist) + r_prev < t - t_prev) {
+            // dist < 0: the relaxed step crossed the surface (the spheres may still overlap
+            // across it, so the overlap test alone would accept a point past the surface).
+            if (w > 1 && (dist < 0 || fabs(dist) + r_prev < t - t_prev)) {
                 t = t_prev + r_prev;
                 w = 1;
                 continue;

@@ -1,0 +1,45 @@
+"""Shared fixtures: the bundled scenes, and renders cached for the session (PoCL compiles a
+program in about half a second, so tests share built programs and frames)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import sdfbench
+from sdfbench import tracers
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENES = sorted((ROOT / "scenes").glob("*.toml"))
+SCENE_IDS = [p.stem for p in SCENES]
+
+
+@pytest.fixture(scope="session")
+def scenes() -> dict:
+    return {p.stem: sdfbench.load(p) for p in SCENES}
+
+
+@pytest.fixture(scope="session")
+def render_cache():
+    cache = {}
+
+    def get(scene, method, size=None, **params):
+        key = (scene.hash, method, size, tuple(sorted(params.items())))
+        if key not in cache:
+            cache[key] = tracers.render(scene, method, size=size, **params)
+        return cache[key]
+
+    return get
+
+
+def write_scene(tmp_path: Path, text: str, name="s.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.fixture
+def rng():
+    return np.random.default_rng(12345)

@@ -1,0 +1,142 @@
+"""The node registry: every type has what it declares; OpenCL evaluates what numpy evaluates;
+each Lipschitz constant is safe and not far too loose; each distance bound is safe."""
+
+import numpy as np
+import pytest
+
+from sdfbench import nodes, scene as S, tolerances, tracers
+from sdfbench.backends import CLWriter, NumpyMath
+from conftest import SCENE_IDS
+
+CAM = {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [8, 8]}
+
+# One sample per node type (the test below fails when a type is added without one).
+SAMPLES = {
+    "sphere": {"type": "sphere", "radius": 0.7, "center": [0.1, 0, 0]},
+    "box": {"type": "box", "half_size": [0.5, 0.3, 0.2], "rotate": {"axis": [1, 1, 0], "degrees": 30}},
+    "torus": {"type": "torus", "major": 0.6, "minor": 0.2},
+    "cylinder": {"type": "cylinder", "radius": 0.4, "half_height": 0.5},
+    "capsule": {"type": "capsule", "a": [-0.5, 0, 0], "b": [0.5, 0.2, 0], "radius": 0.2},
+    "plane": {"type": "plane", "normal": [0.2, 1, 0.1], "offset": 0.1},
+    "blobs": {"type": "blobs", "threshold": 0.4, "random": {"count": 30, "seed": 3, "extent": 0.6, "radius": 0.35}},
+    "union": {"type": "union", "children": [{"type": "sphere", "radius": 0.5, "center": [0.3, 0, 0]},
+                                            {"type": "box", "half_size": [0.3, 0.3, 0.3], "center": [-0.3, 0, 0]}]},
+    "intersection": {"type": "intersection", "children": [{"type": "sphere", "radius": 0.6},
+                                                          {"type": "box", "half_size": [0.5, 0.5, 0.5]}]},
+    "difference": {"type": "difference", "children": [{"type": "box", "half_size": [0.5, 0.5, 0.5]},
+                                                      {"type": "sphere", "radius": 0.6}]},
+    "smooth_union": {"type": "smooth_union", "k": 0.3, "children": [
+        {"type": "sphere", "radius": 0.4, "center": [0.3, 0, 0]}, {"type": "sphere", "radius": 0.4, "center": [-0.3, 0, 0]}]},
+    "morph": {"type": "morph", "weight": 0.3, "children": [
+        {"type": "torus", "major": 0.6, "minor": 0.2}, {"type": "sphere", "radius": 0.5, "scale": [1, 2, 1]}]},
+    "displace": {"type": "displace", "amplitude": 0.05, "frequency": 5.0, "children": [{"type": "sphere", "radius": 0.6}]},
+}
+GRID_ONLY = {"mesh"}
+
+
+def sample_scene(t):
+    raw = {"camera": CAM, "shape": SAMPLES[t]}
+    if t == "plane":
+        raw["bounds"] = {"min": [-1, -1, -1], "max": [1, 1, 1]}
+    return S.from_dict(raw, source=f"sample-{t}")
+
+
+def test_every_type_has_a_sample_and_declares_its_paths():
+    assert set(SAMPLES) | GRID_ONLY == set(nodes.NODE_TYPES)
+    for t, cls in nodes.NODE_TYPES.items():
+        assert cls.TYPE == t and isinstance(cls.FIELDS, dict)
+        if "analytic" in cls.SUPPORTS:
+            sc = sample_scene(t)
+            f, d = sc.shape.fd(NumpyMath, np.zeros(3), np.zeros(3), np.zeros(3))  # numpy evaluator
+            assert f.shape == (3,) and np.all(np.isfinite(f))
+            w = CLWriter()
+            sc.shape.fd(w, w.var("x"), w.var("y"), w.var("z"))  # OpenCL emitter
+            assert w.lines
+        else:
+            assert "grid" in cls.SUPPORTS
+
+
+def test_code_holds_only_the_scene_nodes(scenes):
+    from sdfbench.codegen import emit_scene
+    src = emit_scene(scenes["sphere"].shape).source
+    assert "sqrt" in src and "for (" not in src and "sin(" not in src  # no blob loop, no noise
+    src = emit_scene(scenes["blobs"].shape).source
+    assert "for (int k" in src and "sin(" not in src
+
+
+def _points(sc, rng, n=4000):
+    lo, hi = sc.bounds
+    ext = hi - lo
+    return rng.uniform(lo - 0.2 * ext, hi + 0.2 * ext, size=(n, 3))
+
+
+def _all_scenes(scenes):
+    out = dict(scenes)
+    out.update({f"sample-{t}": sample_scene(t) for t in SAMPLES})
+    return out
+
+
+@pytest.mark.parametrize("name", SCENE_IDS + [f"sample-{t}" for t in SAMPLES])
+def test_opencl_matches_numpy(scenes, name, rng):
+    sc = _all_scenes(scenes)[name]
+    p = _points(sc, rng, 2000 if "field" in name else 8000)
+    f_np, d_np = sc.fd(p)
+    scale = float(np.max(sc.bounds[1] - sc.bounds[0]))
+    f32, d32 = tracers.eval_cl(sc, p, precision="float")
+    tol = tolerances.EVAL_F32_RTOL * (1 + np.abs(f_np)) * max(1.0, scale)
+    assert np.all(np.abs(f32 - f_np) <= tol), np.abs(f32 - f_np).max()
+    assert np.all(np.abs(d32 - d_np) <= tolerances.EVAL_F32_RTOL * (1 + np.abs(d_np)) * max(1.0, scale))
+    f64, d64 = tracers.eval_cl(sc, p, precision="double")
+    assert np.allclose(f64, f_np, rtol=1e-10, atol=1e-12) and np.allclose(d64, d_np, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("t", sorted(SAMPLES))
+def test_lipschitz_constant_safe_and_tight(t, rng):
+    sc = sample_scene(t)
+    L = sc.shape.lipschitz
+    p = _points(sc, rng, 20000)
+    q = _points(sc, rng, 20000)
+    fa, fb = sc.f(p), sc.f(q)
+    slope = np.abs(fa - fb) / np.linalg.norm(p - q, axis=-1)
+    assert slope.max() <= L * (1 + tolerances.LIPSCHITZ_SAFETY_RTOL), f"slope {slope.max()} > L {L}"
+    # tight: the largest |grad f| (central differences at many points of the box) reaches L/2.
+    # Exact SDFs have |grad f| = 1 almost everywhere.  Blobs peak inside the cluster, where
+    # neighbouring blobs' slopes add up; at the surface they are lower (the local bound's job).
+    x = _points(sc, rng, 100_000)
+    h = 1e-6
+    g = np.stack([(sc.f(x + h * e) - sc.f(x - h * e)) / (2 * h) for e in np.eye(3)], -1)
+    top = np.linalg.norm(g, axis=-1).max()
+    assert top >= tolerances.LIPSCHITZ_TIGHT_FRACTION * L, f"max |grad f| {top:.3g} < L/2 = {L / 2:.3g}"
+
+
+def _bound_violations(sc, rng, n=3000, k=24):
+    """Points q within |d(p)| of p where f changes sign: a safe bound has none."""
+    p = _points(sc, rng, n)
+    f, d = sc.fd(p)
+    dirs = rng.normal(size=(n, k, 3))
+    dirs /= np.linalg.norm(dirs, axis=-1, keepdims=True)
+    radius = np.abs(d)[:, None, None] * rng.uniform(0, 1, size=(n, k, 1)) ** (1 / 3) * (1 - 1e-9)
+    fq = sc.f(p[:, None, :] + dirs * radius)
+    return int(np.sum(np.sign(fq) * np.sign(f)[:, None] < 0))
+
+
+@pytest.mark.parametrize("name", SCENE_IDS + [f"sample-{t}" for t in SAMPLES])
+def test_distance_bound_is_safe(scenes, name, rng):
+    sc = _all_scenes(scenes)[name]
+    assert _bound_violations(sc, rng, n=800 if "field" in name else 3000) == 0
+
+
+def test_unsafe_bound_scale_is_caught_by_the_safety_check(rng):
+    sc = S.from_dict({"camera": CAM, "shape": {"type": "sphere", "radius": 0.5, "unsafe_bound_scale": 3.0}})
+    assert sc.unsafe
+    assert _bound_violations(sc, rng) > 0
+
+
+def test_blob_local_bound_beats_the_global_one(scenes, rng):
+    """The local bound's steps are many times longer than f / L_global near a field of blobs."""
+    sc = scenes["blob-field"]
+    p = _points(sc, rng, 2000)
+    f, d = sc.fd(p)
+    out = f > 0
+    L_global = sum(nodes.WYVILL_SLOPE / r for r in sc.shape.radii_array)
+    assert np.median(d[out] / (f[out] / L_global)) > 20

@@ -1,0 +1,192 @@
+"""Tracers against closed-form intersections, and their invariants (status, budgets, methods)."""
+
+import math
+
+import numpy as np
+import pytest
+
+import sdfbench
+from sdfbench import frame as F, scene as S, tolerances
+from closed_form import ray_box, ray_ellipsoid, ray_sphere
+
+# float32 tracing: t accumulates one rounding per step; a few ulps of t at most, plus the
+# float32 position error of p = o + t d (|o| ~ 3).
+def f32_slack(t):
+    return 4e-6 * np.abs(t) + 2e-6
+
+
+def _check_one_sided(frame, t_true, t_inflated, eps_label):
+    """t_inflated <= t_trace <= t_true on hits; true hits are traced hits; traced hits lie on the
+    eps-inflated solid (sphere tracing on an exact SDF never overshoots)."""
+    hit = frame.hit
+    true_hit = np.isfinite(t_true)
+    assert np.all(hit[true_hit]), f"{(~hit[true_hit]).sum()} rays that hit the surface were not traced as HIT"
+    assert np.all(np.isfinite(t_inflated[hit])), "a HIT outside the eps-inflated solid"
+    t = frame.depth.astype(np.float64)
+    m = hit & true_hit
+    over = t[m] - t_true[m]
+    under = t_inflated[m] - t[m]
+    assert over.max() <= f32_slack(t_true[m]).max(), f"overshoot {over.max():.3g} past the true surface ({eps_label})"
+    assert under.max() <= f32_slack(t_true[m]).max(), f"stopped {under.max():.3g} before the eps shell ({eps_label})"
+
+
+@pytest.mark.parametrize("method", ["sphere", "relaxed"])
+def test_sphere_depth_closed_form(scenes, render_cache, method):
+    sc = scenes["sphere"]
+    eps = sc.render["eps"]
+    fr = render_cache(sc, method)
+    o, d = sc.camera.rays()
+    _check_one_sided(fr, ray_sphere(o, d, (0, 0, 0), 1.0), ray_sphere(o, d, (0, 0, 0), 1.0 + eps), f"eps {eps}")
+
+
+def test_sphere_depth_double_is_tighter(scenes, render_cache):
+    sc = scenes["sphere"]
+    fr = render_cache(sc, "sphere", precision="double", eps=1e-9)
+    o, d = sc.camera.rays()
+    t_true = ray_sphere(o, d, (0, 0, 0), 1.0)
+    m = fr.hit & np.isfinite(t_true)
+    # eps 1e-9 makes the error at non-grazing pixels ~1e-9; the float32 depth output rounds to
+    # half an ulp of t (t < 4 here: 2.4e-7).
+    err = np.abs(fr.depth[m] - t_true[m])
+    assert np.percentile(err, 50) < 1e-7
+    assert err.max() < 1e-3  # grazing pixels: sqrt(2 R eps) ~ 4.5e-5, measured ~1e-5
+
+
+def test_box_depth_closed_form(render_cache):
+    lo, hi = np.array([-0.5, -0.4, -0.3]), np.array([0.5, 0.4, 0.3])
+    sc = S.from_dict({"camera": {"eye": [1.3, 1.1, -2.0], "target": [0, 0, 0], "size": [96, 72]},
+                      "shape": {"type": "box", "half_size": hi.tolist()}}, source="box")
+    eps = 1e-4
+    fr = render_cache(sc, "sphere", eps=eps)
+    o, d = sc.camera.rays()
+    # The set {d < eps} of an exact box SDF lies inside the box grown by eps on each face.
+    _check_one_sided(fr, ray_box(o, d, lo, hi), ray_box(o, d, lo - eps, hi + eps), f"eps {eps}")
+
+
+def test_nonuniform_scale_closed_form(scenes, render_cache):
+    sc = scenes["ellipsoid"]
+    eps = sc.render.get("eps", 1e-4)
+    fr = render_cache(sc, "sphere")
+    o, d = sc.camera.rays()
+    c, s = math.cos(math.radians(30)), math.sin(math.radians(30))
+    Rz = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])
+    ol, dl = o @ Rz, d @ Rz  # rows times R = R^T applied: world -> local frame
+    radii = np.array([1.5, 0.5, 1.0])
+    # d = min(scale) * (|q| - 1) < eps  <=>  |q| < 1 + eps / min(scale)
+    t_true = ray_ellipsoid(ol, dl, radii)
+    t_infl = ray_ellipsoid(ol, dl, radii * (1 + eps / radii.min()))
+    hit, true_hit = fr.hit, np.isfinite(t_true)
+    budget = fr.status == F.BUDGET
+    # grazing rays along the flat side may spend the budget: counted, never called hits
+    assert np.all((hit | budget)[true_hit])
+    assert budget.sum() <= 0.002 * budget.size, f"{budget.sum()} BUDGET rays"
+    m = hit & true_hit
+    t = fr.depth.astype(float)
+    assert np.all(t[m] <= t_true[m] + f32_slack(t_true[m]))
+    assert np.all(t[m] >= t_infl[m] - f32_slack(t_true[m]))
+
+
+def test_hits_are_on_the_surface(scenes, render_cache):
+    """Every HIT of the sphere tracer satisfies |f| <= eps at its point (numpy float64 f)."""
+    for name in ("csg", "torus", "morph", "smooth-displace", "flat-faces"):
+        sc = scenes[name]
+        fr = render_cache(sc, "sphere", size=(64, 48))
+        cam = sc.camera.with_size((64, 48))
+        o, d = cam.rays()
+        p = o[fr.hit] + fr.depth[fr.hit, None].astype(float) * d[fr.hit]
+        f = sc.f(p)
+        eps = sc.render.get("eps", 1e-4)
+        # f vs d: for scaled or normalised nodes f may be larger than d by the bound's factor
+        L = sc.shape.lipschitz
+        assert np.all(f <= eps * max(L, 1) * 4 + f32_slack(fr.depth[fr.hit]) * 10), name
+        assert np.all(f >= -f32_slack(fr.depth[fr.hit]) * 10 - eps), name
+
+
+def test_budget_is_never_a_hit(scenes):
+    sc = scenes["sphere"]
+    fr = sdfbench.render(sc, "sphere", size=(32, 24), max_steps=2)
+    assert (fr.status == F.BUDGET).sum() > 0
+    assert not np.any(fr.hit & (fr.steps > 3))
+    b = fr.status == F.BUDGET
+    assert np.all(np.isinf(fr.depth[b])) and np.all(fr.normal[b] == 0)
+
+
+def test_eye_inside_is_inside(render_cache):
+    sc = S.from_dict({"camera": {"eye": [0.1, 0.0, 0.0], "target": [1, 0, 0], "size": [16, 12]},
+                      "shape": {"type": "box", "half_size": [1, 1, 1]}}, source="inside")
+    for m in ("sphere", "relaxed", "linear"):
+        fr = render_cache(sc, m)
+        assert np.all(fr.status == F.INSIDE), m
+
+
+@pytest.mark.parametrize("name", ["sphere", "csg", "torus", "morph", "ellipsoid", "flat-faces", "thin-plate", "blobs"])
+def test_relaxed_matches_sphere_mask(scenes, render_cache, name):
+    sc = scenes[name]
+    a = render_cache(sc, "sphere", size=(96, 72))
+    b = render_cache(sc, "relaxed", size=(96, 72))
+    differ = (a.hit != b.hit).sum()
+    assert differ <= tolerances.RELAXED_MASK_FRACTION * a.hit.size + 2, f"{differ} pixels differ"
+
+
+def test_relaxed_takes_fewer_steps_on_flat_faces(scenes, render_cache):
+    sc = scenes["flat-faces"]
+    a = render_cache(sc, "sphere", size=(96, 72))
+    b = render_cache(sc, "relaxed", size=(96, 72))
+    assert b.steps.mean() < 0.9 * a.steps.mean(), (b.steps.mean(), a.steps.mean())
+
+
+def test_linear_steps_over_the_thin_plate(scenes, render_cache):
+    sc = scenes["thin-plate"]
+    o, d = sc.camera.with_size((96, 72)).rays()
+    c, s = math.cos(math.radians(10)), math.sin(math.radians(10))
+    Rx = np.array([[1, 0, 0], [0, c, -s], [0, s, c]])
+    h = np.array([0.8, 0.002, 0.6])
+    t_true = ray_box(o @ Rx, d @ Rx, -h, h)
+    truth = np.isfinite(t_true)
+    coarse = render_cache(sc, "linear", size=(96, 72), dt=0.05)
+    fine = render_cache(sc, "linear", size=(96, 72), dt=0.0005, max_steps=20000)
+    assert truth.sum() > 500
+    assert (coarse.hit & truth).sum() < 0.5 * truth.sum(), "dt = 0.05 should miss most of a 0.004 plate"
+    missed_fine = (truth & ~fine.hit).sum()
+    assert missed_fine <= 0.01 * truth.sum(), f"dt = 0.0005 missed {missed_fine} of {truth.sum()}"
+
+
+def test_linear_depth_closed_form(scenes, render_cache):
+    sc = scenes["sphere"]
+    fr = render_cache(sc, "linear", size=(64, 48))
+    o, d = sc.camera.with_size((64, 48)).rays()
+    t_true = ray_sphere(o, d, (0, 0, 0), 1.0)
+    m = fr.hit & np.isfinite(t_true)
+    assert m.sum() == np.isfinite(t_true).sum()
+    # refinement stops when the bracket is below eps; the returned point is its inside end
+    assert np.abs(fr.depth[m] - t_true[m]).max() <= sc.render["eps"] + f32_slack(3.0)
+
+
+def test_normals_unit_and_close(scenes, render_cache):
+    sc = scenes["sphere"]
+    fr = render_cache(sc, "sphere")
+    o, d = sc.camera.rays()
+    p = o[fr.hit] + fr.depth[fr.hit, None] * d[fr.hit]
+    n_true = p / np.linalg.norm(p, axis=-1, keepdims=True)
+    n = fr.normal[fr.hit]
+    assert np.allclose(np.linalg.norm(n, axis=-1), 1, atol=1e-5)
+    ang = np.degrees(np.arccos(np.clip((n * n_true).sum(-1), -1, 1)))
+    assert np.percentile(ang, 99) < 0.1 and ang.max() < 1.0
+
+
+def test_frame_file_contract(scenes, render_cache, tmp_path):
+    fr = render_cache(scenes["torus"], "sphere", size=(32, 24))
+    path = tmp_path / "f.npz"
+    fr.save(path)
+    z = np.load(path, allow_pickle=False)
+    assert z["depth"].dtype == np.float32 and z["depth"].shape == (24, 32)
+    assert z["hit"].dtype == bool and np.array_equal(z["hit"], z["status"] == 1)
+    assert z["status"].dtype == np.uint8 and z["normal"].shape == (24, 32, 3)
+    assert z["steps"].dtype == np.int32
+    import json
+    meta = json.loads(str(z["meta"][()]))
+    assert meta["format_version"] == 1 and meta["method"] == "sphere" and meta["scene"] == "torus"
+    assert np.all(np.isinf(z["depth"][~z["hit"]]))
+    assert np.all(z["normal"][~z["hit"]] == 0)
+    back = sdfbench.Frame.load(path)
+    assert np.array_equal(back.depth, fr.depth)
