@@ -68,3 +68,12 @@ def _json_default(o):
 def dumps(obj) -> str:
     """JSON with numpy scalars and arrays converted (the one JSON encoder of the project)."""
     return json.dumps(obj, default=_json_default)
+
+
+def safe_name(name: str) -> str:
+    """A file-name-safe form of a scene name: letters, digits, '-', '_', '.'; never a path.
+
+    Scene names are user text: this keeps them from escaping an output folder ('../x', '/etc')."""
+    import re
+    s = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "scene"
+    return s[:100]

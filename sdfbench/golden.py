@@ -1,0 +1,71 @@
+"""Golden references in `reference/`: one mesh-reference Frame per bundled scene at a
+test-friendly size, and a manifest.  Written only by `sdfbench golden` (`build_golden`)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from . import fileio
+from .frame import Frame
+from .reference import default_res, reference_frame
+from .scene import Scene
+
+REFERENCE_DIR = Path(__file__).resolve().parent.parent / "reference"
+GOLDEN_WIDTH = 160
+GOLDEN_MAX_RES = 256
+
+
+class StaleReference(Exception):
+    """The golden reference was built for another version of the scene (hash differs)."""
+
+
+def golden_size(scene: Scene) -> tuple[int, int]:
+    W, H = scene.camera.size
+    w = min(W, GOLDEN_WIDTH)
+    return (w, max(1, round(H * w / W)))
+
+
+def golden_res(scene: Scene) -> int:
+    return min(default_res(scene), GOLDEN_MAX_RES)
+
+
+def _manifest_path(folder: Path) -> Path:
+    return folder / "manifest.json"
+
+
+def read_manifest(folder: Path = REFERENCE_DIR) -> dict:
+    p = _manifest_path(folder)
+    return json.loads(p.read_text()) if p.exists() else {}
+
+
+def build_golden(scene: Scene, folder: Path = REFERENCE_DIR) -> Frame:
+    """Rebuild one golden reference and its manifest entry (atomic writes)."""
+    fr = reference_frame(scene, golden_res(scene), size=golden_size(scene))
+    name = fileio.safe_name(scene.name)
+    arrays = fr.arrays()
+    buf_path = folder / f"{name}.npz"
+    import io
+    b = io.BytesIO()
+    np.savez_compressed(b, **arrays)
+    fileio.write_bytes(buf_path, b.getvalue())
+    man = read_manifest(folder)
+    man[scene.name] = {"file": buf_path.name, "scene_hash": scene.hash, "res": fr.meta["params"]["res"],
+                       "size": fr.meta["size"], "voxel": fr.meta["voxel"], "versions": fr.meta["versions"],
+                       "mesh": fr.meta["mesh"], "certificate": fr.meta["certificate"]}
+    fileio.write_json(_manifest_path(folder), dict(sorted(man.items())))
+    return fr
+
+
+def load_golden(scene: Scene, folder: Path = REFERENCE_DIR) -> Frame:
+    """The golden reference of `scene`; `StaleReference` if the scene changed since it was built,
+    FileNotFoundError if there is none."""
+    entry = read_manifest(folder).get(scene.name)
+    if entry is None:
+        raise FileNotFoundError(f"no golden reference for {scene.name!r} in {folder}; run `sdfbench golden`")
+    if entry["scene_hash"] != scene.hash:
+        raise StaleReference(f"golden reference of {scene.name!r} is stale (scene hash {scene.hash}, "
+                             f"reference built for {entry['scene_hash']}); run `sdfbench golden {scene.path}`")
+    return Frame.load(folder / entry["file"])
