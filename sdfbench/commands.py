@@ -82,3 +82,29 @@ def cmd_compare(args) -> int:
     m = compare(t, r)
     print(fileio.dumps(m.to_dict()) if args.json else m.table())
     return 0
+
+
+@command
+def _grid(sub):
+    p = sub.add_parser("grid", help="the distance grid file (danielsson, exact or sampled)")
+    p.add_argument("scene")
+    p.add_argument("--res", required=True)
+    p.add_argument("--method", default="danielsson", choices=("danielsson", "exact", "sampled"))
+    p.add_argument("--variant", default="full", choices=("full", "paper"),
+                   help="danielsson: full passes, or the method's simplified two-pass window")
+    p.add_argument("--cube", action="store_true", help="an N^3 cube around the bounds (as the method's Table 1)")
+    p.add_argument("--device")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=cmd_grid)
+
+
+def cmd_grid(args) -> int:
+    from .distance import distance_grid
+    scene = load_scene(args.scene)
+    g = distance_grid(scene, _res(args.res), method=args.method, variant=args.variant, cube=args.cube,
+                      device=args.device)
+    g.save(args.out)
+    t = g.meta["timings"]
+    print(f"{scene.name} {args.method}: {'x'.join(map(str, g.distance.shape))}, h {g.spacing:.4g}, "
+          f"sampling {t['sampling_s']:.2f} s, transform {t['transform_s']:.2f} s -> {args.out}")
+    return 0

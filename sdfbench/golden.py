@@ -10,7 +10,7 @@ import numpy as np
 
 from . import fileio
 from .frame import Frame
-from .reference import default_res, reference_frame
+from .reference import build_mesh, default_res, mesh_measures, reference_frame
 from .scene import Scene
 
 REFERENCE_DIR = Path(__file__).resolve().parent.parent / "reference"
@@ -43,7 +43,10 @@ def read_manifest(folder: Path = REFERENCE_DIR) -> dict:
 
 def build_golden(scene: Scene, folder: Path = REFERENCE_DIR) -> Frame:
     """Rebuild one golden reference and its manifest entry (atomic writes)."""
-    fr = reference_frame(scene, golden_res(scene), size=golden_size(scene))
+    res = golden_res(scene)
+    mesh = build_mesh(scene, res)
+    fr = reference_frame(scene, res, size=golden_size(scene), mesh=mesh)
+    fr.meta["mesh_measures"] = mesh_measures(scene, mesh, build_mesh(scene, res // 2))
     name = fileio.safe_name(scene.name)
     arrays = fr.arrays()
     buf_path = folder / f"{name}.npz"
@@ -54,7 +57,8 @@ def build_golden(scene: Scene, folder: Path = REFERENCE_DIR) -> Frame:
     man = read_manifest(folder)
     man[scene.name] = {"file": buf_path.name, "scene_hash": scene.hash, "res": fr.meta["params"]["res"],
                        "size": fr.meta["size"], "voxel": fr.meta["voxel"], "versions": fr.meta["versions"],
-                       "mesh": fr.meta["mesh"], "certificate": fr.meta["certificate"]}
+                       "mesh": fr.meta["mesh"], "certificate": fr.meta["certificate"],
+                       "mesh_measures": fr.meta["mesh_measures"]}
     fileio.write_json(_manifest_path(folder), dict(sorted(man.items())))
     return fr
 

@@ -264,3 +264,45 @@ def certificate(scene: Scene, frame: Frame, res: int, *, size=None, convergence=
                  "error_estimate_voxels": _stats(diff / h),
                  "note": "error ~ h^2 assumed; at CSG creases and silhouettes it is not (first order)"})
     return cert
+
+
+def mesh_measures(scene: Scene, mesh: Mesh, coarse: Mesh, *, samples: int = 20000, seed: int = 0) -> dict:
+    """Mesh-level error bars, each from a library that shares no code with the ray cast:
+
+    - ``hausdorff``: two-sided Hausdorff distance between the meshes at res and res/2
+      (pymeshlab; every parameter explicit: vertices, edges and faces sampled, `samples` points,
+      no distance cut-off, since its defaults sample 8 points a face and drop far samples);
+    - ``surface_to_mesh``: libigl's signed distance (pseudonormal sign) from points on the true
+      surface (mesh vertices projected onto f = 0 by two Newton steps on the float64 f) to the mesh.
+
+    A library that cannot be imported is named with the reason, and its measure left out.
+    """
+    out: dict = {}
+    try:
+        import pymeshlab
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(mesh.vertices, mesh.faces))
+        ms.add_mesh(pymeshlab.Mesh(coarse.vertices, coarse.faces))
+        kw = dict(savesample=False, samplevert=True, sampleedge=True, samplefauxedge=False,
+                  sampleface=True, samplenum=samples, maxdist=pymeshlab.PercentageValue(100))
+        a = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, **kw)
+        b = ms.get_hausdorff_distance(sampledmesh=1, targetmesh=0, **kw)
+        out["hausdorff"] = {"max": max(a["max"], b["max"]), "mean": (a["mean"] + b["mean"]) / 2,
+                            "coarse_res": coarse.info["res"], "samples": samples}
+    except Exception as e:  # noqa: BLE001 (import or library failure: say which, go on)
+        out["hausdorff"] = {"unavailable": f"pymeshlab: {type(e).__name__}: {e}"}
+    try:
+        import igl
+        rng = np.random.default_rng(seed)
+        idx = rng.choice(len(mesh.vertices), size=min(samples, len(mesh.vertices)), replace=False)
+        x = mesh.vertices[idx]
+        for _ in range(2):  # Newton onto f = 0
+            g = _gradient(scene, x, mesh.grid.h * 1e-3)
+            x = x - (scene.f(x) / np.maximum((g * g).sum(-1), 1e-300))[:, None] * g
+        s = igl.signed_distance(x, mesh.vertices, mesh.faces, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)[0]
+        ok = np.abs(scene.f(x)) < 1e-6 * max(1.0, mesh.grid.h)
+        out["surface_to_mesh"] = {**_stats(np.abs(s[ok])), "points": int(ok.sum()),
+                                  "voxels_max": float(np.abs(s[ok]).max() / mesh.grid.h) if ok.any() else None}
+    except Exception as e:  # noqa: BLE001
+        out["surface_to_mesh"] = {"unavailable": f"libigl: {type(e).__name__}: {e}"}
+    return out

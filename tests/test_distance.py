@@ -1,0 +1,90 @@
+"""Distance transforms against scipy's exact EDT, and the grid tracer's measured behaviour."""
+
+import numpy as np
+import pytest
+
+import sdfbench
+from sdfbench import clrt, golden, scene as S
+from sdfbench.distance import distance_grid, exact_transform, vector_transform
+from sdfbench.errors import InputError
+from sdfbench.frame import INVALID
+from sdfbench.metrics import compare
+
+HALF_VOXEL = 0.5
+
+
+@pytest.mark.parametrize("name", ["sphere", "csg", "blobs", "torus", "flat-faces"])
+def test_danielsson_within_half_a_voxel(scenes, name):
+    g = distance_grid(scenes[name], 48)
+    err = (g.distance - exact_transform(g.inside, g.spacing)) / g.spacing
+    assert np.abs(err).max() <= HALF_VOXEL, np.abs(err).max()
+
+
+def test_paper_variant_error_is_measured_and_larger(scenes):
+    sc = scenes["sphere"]
+    full = distance_grid(sc, 48)
+    paper = distance_grid(sc, 48, variant="paper")
+    ex = exact_transform(full.inside, full.spacing)
+    e_full = np.abs(full.distance - ex).max() / full.spacing
+    e_paper = np.abs(paper.distance - ex).max() / full.spacing
+    print(f"max error: full {e_full:.3f} voxels, paper {e_paper:.3f} voxels")
+    assert e_paper > 2 * e_full  # the simplified window misses diagonal paths
+
+
+def test_plane_distances_exact():
+    rt = clrt.runtime()
+    inside = np.zeros((20, 17, 15), bool)
+    inside[:, :6, :] = True  # the half-space y < 6 in samples
+    d, _ = vector_transform(inside, 0.1, rt)
+    assert np.allclose(d, exact_transform(inside, 0.1), atol=1e-6)
+
+
+def test_single_inside_voxel():
+    rt = clrt.runtime()
+    inside = np.zeros((9, 11, 7), bool)
+    inside[4, 5, 3] = True
+    d, _ = vector_transform(inside, 1.0, rt)
+    assert np.allclose(d, exact_transform(inside, 1.0), atol=1e-6)
+    assert d[4, 5, 3] == -1.0  # nearest outside sample one step away
+
+
+def test_empty_grid_is_an_error():
+    sc = S.from_dict({"camera": {"eye": [0, 0, -3], "target": [0, 0, 0]},
+                      "shape": {"type": "sphere", "radius": 0.5},
+                      "bounds": {"min": [2, 2, 2], "max": [3, 3, 3]}})
+    with pytest.raises(InputError, match="empty"):
+        distance_grid(sc, 16)
+
+
+def test_non_cubic_bounds(scenes):
+    g = distance_grid(scenes["flat-faces"], 40)
+    assert g.distance.shape[0] == 40 and g.distance.shape[1] < 20
+    assert np.abs(g.distance - exact_transform(g.inside, g.spacing)).max() <= HALF_VOXEL * g.spacing
+
+
+def test_memory_refused_before_allocation(scenes, monkeypatch):
+    from sdfbench import sampling
+    monkeypatch.setattr(sampling, "available_bytes", lambda: 1 << 20)
+    with pytest.raises(InputError, match="GiB"):
+        distance_grid(scenes["sphere"], 256)
+
+
+def test_grid_tracer_needs_its_correction(scenes):
+    """Without the conservative correction, fixed steps on sample-to-sample distances land inside
+    the solid on many rays (INVALID: no bracket); with it, the mask matches the reference."""
+    sc = scenes["blobs"]
+    ref = golden.load_golden(sc)
+    size = golden.golden_size(sc)
+    on = sdfbench.render(sc, "grid", size=size, res=128, iters=20)
+    off = sdfbench.render(sc, "grid", size=size, res=128, iters=20, correction=0.0)
+    m_on, m_off = compare(on, ref), compare(off, ref)
+    assert (off.status == INVALID).sum() > 10 * max(1, (on.status == INVALID).sum())
+    assert m_on.get("mask.mismatch_fraction") < 0.05
+    assert m_on.get("depth_interior.p99") < 4 * ref.meta["voxel"]
+
+
+def test_image_and_buffer_sampling_agree(scenes):
+    sc = scenes["sphere"]
+    a = sdfbench.render(sc, "grid", size=(80, 60), res=64, iters=20)
+    b = sdfbench.render(sc, "grid", size=(80, 60), res=64, iters=20, sampler="image")
+    assert (a.hit != b.hit).sum() <= 0.01 * a.hit.size
