@@ -84,33 +84,37 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full",
     nx, ny, nz = inside.shape
     n = inside.size
     occ = rt.buffer(inside.astype(np.uint8))
-    vout, vin = rt.empty(8 * n), rt.empty(8 * n)
-    k = {name: cl.Kernel(prg, name) for name in ("dt_init", "dt_slice", "dt_paper_plane", "dt_signed")}
+    k = {name: cl.Kernel(prg, name) for name in
+         ("dt_init", "dt_slice", "dt_paper_plane", "dt_signed", "dt_fill", "dt_signed1")}
     q = rt.queue
     events = []
-    for v, feature in ((vout, 1), (vin, 0)):
-        events.append(k["dt_init"](q, (n,), None, occ, np.int32(feature), v))
-        if variant == "paper":
+    out = rt.empty(4 * n)
+    if variant == "paper":
+        vout, vin = rt.empty(8 * n), rt.empty(8 * n)
+        for v, feature in ((vout, 1), (vin, 0)):
+            events.append(k["dt_init"](q, (n,), None, occ, np.int32(feature), v))
             for direction in (1, -1):
                 planes = range(0, nx + ny + nz - 2) if direction > 0 else range(nx + ny + nz - 3, -1, -1)
                 for kk in planes:
                     events.append(k["dt_paper_plane"](q, (nx, ny), None, v, np.int32(nx), np.int32(ny),
                                                       np.int32(nz), np.int32(kk), np.int32(direction)))
-        else:
-            shape, strides = (nx, ny, nz), (ny * nz, nz, 1)
-            unit = [np.array(tuple(int(i == j) for j in range(3)) + (0,), dtype=cl.cltypes.short4) for i in range(3)]
-            for _ in range(rounds):
-                for axis in (0, 1, 2):
-                    a1, a2 = [i for i in range(3) if i != axis]
-                    for direction in (1, -1):
-                        slices = range(1, shape[axis]) if direction > 0 else range(shape[axis] - 2, -1, -1)
-                        for s in slices:
-                            events.append(k["dt_slice"](
-                                q, (shape[a1], shape[a2]), None, v, np.int32(shape[a1]), np.int32(shape[a2]),
-                                np.int32(strides[axis]), np.int32(strides[a1]), np.int32(strides[a2]),
-                                np.int32(s), np.int32(direction), unit[axis], unit[a1], unit[a2]))
-    out = rt.empty(4 * n)
-    events.append(k["dt_signed"](q, (n,), None, occ, vout, vin, np.float32(h), out))
+        events.append(k["dt_signed"](q, (n,), None, occ, vout, vin, np.float32(h), out))
+    else:
+        v = rt.empty(8 * n)
+        events.append(k["dt_fill"](q, (n,), None, v))
+        shape, strides = (nx, ny, nz), (ny * nz, nz, 1)
+        unit = [np.array(tuple(int(i == j) for j in range(3)) + (0,), dtype=cl.cltypes.short4) for i in range(3)]
+        for _ in range(rounds):
+            for axis in (0, 1, 2):
+                a1, a2 = [i for i in range(3) if i != axis]
+                for direction in (1, -1):
+                    slices = range(1, shape[axis]) if direction > 0 else range(shape[axis] - 2, -1, -1)
+                    for s in slices:
+                        events.append(k["dt_slice"](
+                            q, (shape[a1], shape[a2]), None, v, occ, np.int32(shape[a1]), np.int32(shape[a2]),
+                            np.int32(strides[axis]), np.int32(strides[a1]), np.int32(strides[a2]),
+                            np.int32(s), np.int32(direction), unit[axis], unit[a1], unit[a2]))
+        events.append(k["dt_signed1"](q, (n,), None, occ, v, np.float32(h), out))
     host = np.empty(inside.shape, np.float32)
     cl.enqueue_copy(q, host, out)
     q.finish()

@@ -17,31 +17,6 @@ __kernel void dt_init(__global const uchar* inside, const int feature_value, __g
     v[i] = inside[i] == feature_value ? (short4)(0, 0, 0, 0) : (short4)(FAR, FAR, FAR, 0);
 }
 
-// One directed line sweep: every line along `axis` is one work-item; along it, each voxel takes
-// its predecessor's vector plus the unit step if that is nearer (vector propagation).
-__kernel void dt_sweep(__global short4* v, const int nx, const int ny, const int nz,
-                       const int axis, const int dir) {
-    const int a = get_global_id(0), b = get_global_id(1);
-    int n, x, y, z;
-    if (axis == 0) { n = nx; y = a; z = b; if (y >= ny || z >= nz) return; }
-    else if (axis == 1) { n = ny; x = a; z = b; if (x >= nx || z >= nz) return; }
-    else { n = nz; x = a; y = b; if (x >= nx || y >= ny) return; }
-    const short4 e = (short4)(axis == 0 ? dir : 0, axis == 1 ? dir : 0, axis == 2 ? dir : 0, 0);
-    int k = dir > 0 ? 1 : n - 2;
-    int prev = axis == 0 ? idx3(k - dir, y, z, ny, nz) : axis == 1 ? idx3(x, k - dir, z, ny, nz) : idx3(x, y, k - dir, ny, nz);
-    short4 pv = v[prev];
-    for (int s = 0; s < n - 1; ++s, k += dir) {
-        const int i = axis == 0 ? idx3(k, y, z, ny, nz) : axis == 1 ? idx3(x, k, z, ny, nz) : idx3(x, y, k, ny, nz);
-        short4 cur = v[i];
-        if (pv.x < FAR) {
-            // the predecessor's feature, seen from here: its vector plus the step back to it
-            const short4 cand = pv - e;
-            if (len2(cand) < len2(cur)) { cur = cand; v[i] = cur; }
-        }
-        pv = cur;
-    }
-}
-
 // The method's simplified window (the "paper" variant): a forward raster pass taking the
 // neighbours at -x, -y, -z, then a backward pass taking +x, +y, +z.  Raster order makes
 // voxel (x, y, z) depend on the plane x + y + z - 1 only, so each wavefront plane x + y + z = k
@@ -75,32 +50,50 @@ __kernel void dt_signed(__global const uchar* inside, __global const short4* vou
     dist[i] = inside[i] ? -sqrt((float)len2(vin[i])) * h : sqrt((float)len2(vout[i])) * h;
 }
 
-// One slice of a raster pass along one axis in direction `dir`: each voxel of slice s takes the
-// vectors of the 3 x 3 voxels of slice s - dir (already final in this pass) plus the step back to
-// them.  The passes +-x, +-y, +-z in turn carry every feature across the volume; the 3 x 3 window
-// also propagates along diagonals within a pass.  Index of (slice s, a, b) = s sa + a s1 + b s2;
-// ea, e1, e2 are the unit vectors of the pass axis and of the slice's two axes.
-__kernel void dt_slice(__global short4* v, const int n1, const int n2, const int sa,
-                       const int s1, const int s2, const int s, const int dir,
+// One slice of a raster pass along one axis in direction `dir`, for both classes at once: each
+// voxel carries the vector to the nearest voxel of the *other* class.  A voxel of slice s looks
+// at the 3 x 3 voxels q of slice s - dir (already final in this pass): a q of its own class
+// offers q's feature (q's vector minus the step from q to here), a q of the other class is
+// itself a feature.  The passes +-x, +-y, +-z in turn carry every feature across the volume.
+// Index of (slice s, a, b) = s sa + a s1 + b s2; ea, e1, e2 are the unit vectors of the pass
+// axis and of the slice's two axes.  Branch-free (clamped neighbours just repeat a candidate),
+// so PoCL can vectorise across work-items.
+__kernel void dt_slice(__global short4* v, __global const uchar* occ, const int n1, const int n2,
+                       const int sa, const int s1, const int s2, const int s, const int dir,
                        const short4 ea, const short4 e1, const short4 e2) {
     const int a = get_global_id(0), b = get_global_id(1);
     if (a >= n1 || b >= n2) return;
     const int i = s * sa + a * s1 + b * s2;
+    const uchar me = occ[i];
     short4 cur = v[i];
     int best = len2(cur);
     const int prev = (s - dir) * sa;
     const short4 back = (short4)(dir) * ea;
     for (int d1 = -1; d1 <= 1; ++d1) {
-        if (a + d1 < 0 || a + d1 >= n1) continue;
+        const int qa = clamp(a + d1, 0, n1 - 1);
         for (int d2 = -1; d2 <= 1; ++d2) {
-            if (b + d2 < 0 || b + d2 >= n2) continue;
-            const short4 pv = v[prev + (a + d1) * s1 + (b + d2) * s2];
-            if (pv.x >= FAR) continue;
-            // here - q = dir ea - d1 e1 - d2 e2; the feature seen from here is pv - (here - q)
-            const short4 cand = pv - back + (short4)(d1) * e1 + (short4)(d2) * e2;
+            const int qb = clamp(b + d2, 0, n2 - 1);
+            const int j = prev + qa * s1 + qb * s2;
+            // here - q = dir ea - (qa - a) e1 - (qb - b) e2
+            const short4 step = back - (short4)(qa - a) * e1 - (short4)(qb - b) * e2;
+            const short4 pv = v[j];
+            const short4 cand = occ[j] == me ? pv - step : -step;
             const int c2 = len2(cand);
-            if (c2 < best) { best = c2; cur = cand; }
+            const int better = c2 < best;
+            best = better ? c2 : best;
+            cur = better ? cand : cur;
         }
     }
     v[i] = cur;
 }
+
+__kernel void dt_fill(__global short4* v) { v[get_global_id(0)] = (short4)(FAR, FAR, FAR, 0); }
+
+// Signed result of the one-field transform: outside +|v| h, inside -|v| h.
+__kernel void dt_signed1(__global const uchar* inside, __global const short4* v, const float h,
+                         __global float* dist) {
+    const int i = get_global_id(0);
+    const float l = sqrt((float)len2(v[i])) * h;
+    dist[i] = inside[i] ? -l : l;
+}
+
