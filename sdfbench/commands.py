@@ -108,3 +108,60 @@ def cmd_grid(args) -> int:
     print(f"{scene.name} {args.method}: {'x'.join(map(str, g.distance.shape))}, h {g.spacing:.4g}, "
           f"sampling {t['sampling_s']:.2f} s, transform {t['transform_s']:.2f} s -> {args.out}")
     return 0
+
+
+def _int_list(text, flag):
+    try:
+        vals = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise InputError(flag, "", f"expected comma-separated integers, got {text!r}") from None
+    if not vals:
+        raise InputError(flag, "", "empty list")
+    return vals
+
+
+def _bounds_arg(text, flag="--adequate"):
+    from .metrics_keys import UPPER_BOUNDED
+    out = {}
+    for part in filter(None, (text or "").split(",")):
+        k, _, v = part.partition("=")
+        if k not in UPPER_BOUNDED:
+            raise InputError(flag, "", f"{k!r} is not a metric that takes an upper bound")
+        try:
+            out[k] = float(v)
+        except ValueError:
+            raise InputError(flag, "", f"{part!r}: expected KEY=NUMBER") from None
+    return out
+
+
+@command
+def _table(sub):
+    p = sub.add_parser("table", help="the method's Table 1: resolution x iterations, accuracy beside speed")
+    p.add_argument("scene", nargs="?", help="default: the bundled blob object (scenes/blobs.toml)")
+    p.add_argument("--res", default="64,128,256")
+    p.add_argument("--iters", default="5,10,15,20")
+    p.add_argument("--size", default="1280x1024")
+    p.add_argument("--cube", action="store_true", help="N^3 cube grids around the bounds, as the method used")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--adequate", help="KEY=V,... thresholds of the adequate flag (default in sdfbench/table.py)")
+    p.add_argument("--plot", metavar="PNG", help="write the error-vs-time plot here")
+    p.add_argument("--device")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_table)
+
+
+def cmd_table(args) -> int:
+    from .cli import SCENES_DIR
+    from .params import PARAMS
+    from .table import format_table, plot_table, run_table
+    scene = load_scene(args.scene or SCENES_DIR / "blobs.toml")
+    res = [PARAMS["res"].check(r, "", "--res") for r in _int_list(args.res, "--res")]
+    iters = [PARAMS["iters"].check(k, "", "--iters") for k in _int_list(args.iters, "--iters")]
+    if args.repeats < 1:
+        raise InputError("--repeats", "", "must be >= 1")
+    result = run_table(scene, res, iters, parse_size(args.size), cube=args.cube, repeats=args.repeats,
+                       adequate=_bounds_arg(args.adequate), device=args.device, progress=not args.json)
+    if args.plot:
+        fileio.write_bytes(args.plot, plot_table(result))
+    print(fileio.dumps(result) if args.json else format_table(result))
+    return 0

@@ -37,9 +37,11 @@ def prepare_grid(scene: Scene, *, size=None, device=None, grid=None, **overrides
         raise InputError("--precision", "", "the grid tracer runs in float (its grid is float32)")
     size = tuple(size or scene.camera.size)
     rt = clrt.runtime(device)
-    t = time.perf_counter()
     g = grid or cached_grid(scene, p["res"], p["transform"], device)
+    t = time.perf_counter()
     prg, pbuf = scene_program(rt, scene, "float", "trace.cl", "grid.cl")
+    build_ms = (time.perf_counter() - t) * 1e3
+    t = time.perf_counter()
     nx, ny, nz = g.distance.shape
     if p["sampler"] == "image":
         if not rt.device.image_support:
@@ -51,6 +53,7 @@ def prepare_grid(scene: Scene, *, size=None, device=None, grid=None, **overrides
     else:
         src = rt.buffer(np.ascontiguousarray(g.distance, np.float32))
         kernel = cl.Kernel(prg, "trace_grid_buffer")
+    rt.queue.finish()
     upload_ms = (time.perf_counter() - t) * 1e3
     bufs, scalars = trace_scalars(scene, {**p, "max_steps": p["iters"]}, size, np.float32)
     out = output_buffers(rt, size)
@@ -60,6 +63,6 @@ def prepare_grid(scene: Scene, *, size=None, device=None, grid=None, **overrides
             + [o[0], o[1], o[2], np.float32(g.spacing), np.int32(nx), np.int32(ny), np.int32(nz),
                np.int32(p["iters"]), np.float32(p["correction"]), np.float32(p["delta"]),
                np.float32(p["grid_eps"]), np.int32(p["refine_iters"]), src])
-    tr = Trace(scene, "grid", p, rt, size, kernel, args, out, upload_ms)
-    tr.grid = g
+    tr = Trace(scene, "grid", p, rt, size, kernel, args, out, build_ms)
+    tr.grid, tr.upload_ms = g, upload_ms
     return tr
