@@ -165,3 +165,74 @@ def cmd_table(args) -> int:
         fileio.write_bytes(args.plot, plot_table(result))
     print(fileio.dumps(result) if args.json else format_table(result))
     return 0
+
+
+@command
+def _bench(sub):
+    p = sub.add_parser("bench", help="speed/accuracy sweep of every method, Embree side by side")
+    p.add_argument("scenes", nargs="*")
+    p.add_argument("--quick", action="store_true", help="the quick preset (well under a minute on 2 cores for a few scenes)")
+    p.add_argument("--size", help="WxH (default: each scene's golden size)")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--out", metavar="DIR", help="write results.json, results.csv and pareto PNGs here")
+    p.add_argument("--baseline", metavar="OLD.json", help="show what changed against an earlier results.json")
+    p.set_defaults(func=cmd_bench)
+
+
+def cmd_bench(args) -> int:
+    import json
+    from pathlib import Path
+    from . import bench
+    scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
+    if args.repeats < 1:
+        raise InputError("--repeats", "", "must be >= 1")
+    old = None
+    if args.baseline:
+        try:
+            old = json.loads(Path(args.baseline).read_text())
+        except (OSError, ValueError) as e:
+            raise InputError(args.baseline, "", f"not a readable results.json ({e})") from None
+    data = bench.run_bench(scenes, quick=args.quick, size=parse_size(args.size), repeats=args.repeats,
+                           progress=not args.json)
+    if args.out:
+        out = Path(args.out)
+        fileio.write_json(out / "results.json", data)
+        fileio.write_text(out / "results.csv", bench.to_csv(data))
+        for sc in scenes:
+            fileio.write_bytes(out / f"pareto_{fileio.safe_name(sc.name)}.png", bench.pareto_png(data, sc.name))
+    if args.json:
+        print(fileio.dumps(data))
+    else:
+        print(bench.format_results(data))
+    if old is not None:
+        changes = bench.baseline_diff(data, old)
+        print("\nchanges against the baseline beyond the noise:" if changes else "\nno change beyond the noise",
+              file=sys.stderr if args.json else sys.stdout)
+        for line in changes:
+            print("  " + line, file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+@command
+def _report(sub):
+    p = sub.add_parser("report", help="self-contained HTML report (default: the bundled scenes, quick preset)")
+    p.add_argument("scenes", nargs="*")
+    p.add_argument("--out", default=None, help="report folder (default reports/latest)")
+    p.add_argument("--from", dest="from_dir", metavar="DIR", help="read results.json / table.json from DIR instead of running")
+    p.add_argument("--device")
+    p.set_defaults(func=cmd_report)
+
+
+def cmd_report(args) -> int:
+    from pathlib import Path
+    from .cli import SCENES_DIR
+    from .report import build_report
+    scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
+    out = Path(args.out) if args.out else SCENES_DIR.parent / "reports" / "latest"
+    if args.from_dir and not Path(args.from_dir).is_dir():
+        raise InputError("--from", "", f"no such folder: {args.from_dir}")
+    index = build_report(scenes, out, from_dir=Path(args.from_dir) if args.from_dir else None, device=args.device)
+    size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+    print(f"report: {index} ({size / 1e6:.1f} MB)")
+    return 0

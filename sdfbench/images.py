@@ -78,3 +78,31 @@ def write_frame_pngs(frame: Frame, folder: str | Path, stem: str) -> list[Path]:
         fileio.write_bytes(p, data)
         out.append(p)
     return out
+
+
+def colormap_png(values: np.ndarray, cmap: str, vmin: float, vmax: float, *, log: bool = False) -> bytes:
+    """Fast heatmap PNG (no figure): nan pixels dark grey.  The report draws the colour bar."""
+    import matplotlib
+    v = np.asarray(values, float)
+    if log:
+        v = np.log10(np.maximum(v, vmin))
+        vmin, vmax = np.log10(vmin), np.log10(vmax)
+    t = np.clip((v - vmin) / max(vmax - vmin, 1e-300), 0, 1)
+    rgb = (matplotlib.colormaps[cmap](np.nan_to_num(t))[..., :3] * 255).astype(np.uint8)
+    rgb[~np.isfinite(v)] = (32, 32, 32)
+    return rgb_png(rgb)
+
+
+MASK_COLOURS = {"both": (150, 150, 150), "false_hit": (230, 40, 40), "false_miss": (40, 110, 240)}
+
+
+def mask_overlay(test: Frame, ref: Frame) -> np.ndarray:
+    """(H, W, 3) uint8: agreement grey, false hits red, false misses blue; then the test's
+    BUDGET, INSIDE and INVALID pixels in their status colours (drawn last: they explain misses)."""
+    rgb = np.full(test.shape + (3,), 24, np.uint8)
+    rgb[test.hit & ref.hit] = MASK_COLOURS["both"]
+    rgb[test.hit & ~ref.hit] = MASK_COLOURS["false_hit"]
+    rgb[~test.hit & ref.hit] = MASK_COLOURS["false_miss"]
+    for st, c in STATUS_COLOURS.items():
+        rgb[test.status == st] = c
+    return rgb
