@@ -52,6 +52,12 @@ def _reference_for(scene: Scene, size):
         return cache.frame(k, lambda: reference_frame(scene, default_res(scene), size=size)), "fresh"
 
 
+def _short(c) -> str:
+    v = "-" if c.value is None else f"{c.value:.3g}"
+    mark = {"pass": "ok", "fail": "FAIL", "cannot judge": "cannot judge", "no data": "no data"}[c.outcome]
+    return f"{c.key} {v} <= {c.bound:.3g}: {mark}" + (" (slack)" if c.slack else "")
+
+
 def _range(a):
     a = a[np.isfinite(a)]
     return (float(a.min()), float(a.max())) if a.size else (0.0, 1.0)
@@ -82,9 +88,10 @@ def scene_section(scene: Scene, img: _Images, device) -> dict:
         ang = np.where(fr.hit & ref.hit, np.degrees(np.arccos(cos)), np.nan)
         checks = check_bounds(met, scene.expect[m]["bounds"]) if m in scene.expect else []
         rows.append({
-            "method": m, "params": bench.params_text(p), "metrics": met.to_dict(),
+            "method": m, "params": bench.params_text({k: v for k, v in p.items() if v != P.PARAMS[k].default}) or "defaults",
+            "metrics": met.to_dict(),
             "kernel_ms": fr.meta.get("timings", {}).get("kernel_ms"),
-            "checks": [{"line": c.line(), "outcome": c.outcome, "slack": c.slack} for c in checks],
+            "checks": [{"line": c.line(), "short": _short(c), "outcome": c.outcome, "slack": c.slack} for c in checks],
             "img": {"depth": img.put(f"{name}.{m}.depth.png", images.colormap_png(
                         np.where(fr.hit, fr.depth, np.nan), "viridis_r", dmin, dmax)),
                     "normal": img.put(f"{name}.{m}.normal.png", images.rgb_png(images.normal_rgb(fr))),

@@ -1,0 +1,61 @@
+"""`sdfbench bench`: the JSON contract, the frontier, a slowdown caught by --baseline, executors."""
+
+import json
+from concurrent.futures import ThreadPoolExecutor
+
+from sdfbench import bench
+from sdfbench.cli import main
+
+
+def _run(scene, capsys, tmp_path, *extra):
+    rc = main(["bench", scene, "--quick", "--json", "--size", "48x36", "--repeats", "2", *extra])
+    cap = capsys.readouterr()
+    assert rc == 0, cap.err
+    return json.loads(cap.out), cap.err
+
+
+def test_bench_json_contract(scenes, capsys, tmp_path):
+    d, _ = _run(scenes["sphere"].path, capsys, tmp_path, "--out", str(tmp_path / "b"))
+    assert {"environment", "results", "pareto"} <= set(d)
+    assert {r["method"] for r in d["results"]} == {"sphere", "relaxed", "linear", "grid", "mesh"}
+    for r in d["results"]:
+        for k in ("scene", "method", "params", "kernel_ms", "kernel_iqr_ms", "repeats", "host_ms",
+                  "preprocess_ms", "mrays", "metrics", "vs_embree"):
+            assert k in r
+        assert r["repeats"] == 2 and r["kernel_ms"] > 0
+    front = d["pareto"]["sphere"]
+    assert front and all(0 <= i < len(d["results"]) for i in front)
+    # no frontier point is dominated by another eligible point
+    for i in front:
+        a = d["results"][i]
+        for b in d["results"]:
+            if b is a or b.get("self_reference") or b["metrics"]["mask"]["mismatch_fraction"] > bench.MASK_TARGET:
+                continue
+            assert not (b["kernel_ms"] < a["kernel_ms"] and bench.error_of(b) < bench.error_of(a))
+    assert (tmp_path / "b" / "results.json").exists() and (tmp_path / "b" / "results.csv").exists()
+    assert (tmp_path / "b" / "pareto_sphere.png").stat().st_size > 1000
+
+
+def test_baseline_reports_a_slowdown(scenes, capsys, tmp_path):
+    d, _ = _run(scenes["sphere"].path, capsys, tmp_path)
+    old = json.loads(json.dumps(d))
+    for r in old["results"]:  # the baseline was 3x faster: the new run is a deliberate slowdown
+        r["kernel_ms"] /= 3
+        r["kernel_iqr_ms"] = 0.0
+    p = tmp_path / "old.json"
+    p.write_text(json.dumps(old))
+    _, err = _run(scenes["sphere"].path, capsys, tmp_path, "--baseline", str(p))
+    assert "slower" in err and "changes against the baseline" in err
+
+
+def test_cells_run_through_an_executor(scenes):
+    with ThreadPoolExecutor(max_workers=1) as ex:
+        d = bench.run_bench([scenes["torus"]], quick=True, size=(32, 24), repeats=1, executor=ex, progress=False)
+    assert len(d["results"]) == len(bench.configurations(scenes["torus"], True))
+
+
+def test_report_command(scenes, tmp_path, capsys, monkeypatch):
+    from sdfbench import cache
+    monkeypatch.setattr(cache, "ROOT", tmp_path / "cache")
+    assert main(["report", scenes["torus"].path, "--out", str(tmp_path / "r")]) == 0
+    assert "report:" in capsys.readouterr().out and (tmp_path / "r" / "index.html").exists()

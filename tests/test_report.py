@@ -1,0 +1,66 @@
+"""The HTML report: user text escaped, and opened in a real (headless) browser."""
+
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from sdfbench import cache, scene as S
+from sdfbench.report import build_report
+
+EVIL = '<script>window.sdfbenchErrors = 99</script><b>bold</b> & "quotes"'
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory, scenes):
+    tmp = tmp_path_factory.mktemp("report")
+    old = cache.ROOT
+    cache.ROOT = tmp / "cache"
+    try:
+        evil = S.from_dict({"name": "evil <i>name</i>", "description": EVIL,
+                            "camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [64, 48]},
+                            "shape": {"type": "torus", "major": 0.6, "minor": 0.2}}, source="evil.toml")
+        index = build_report([scenes["sphere"], evil], tmp / "out", progress=False)
+    finally:
+        cache.ROOT = old
+    return index
+
+
+def test_user_text_is_escaped(report):
+    html = report.read_text()
+    assert "&lt;script&gt;window.sdfbenchErrors = 99&lt;/script&gt;" in html
+    assert "<b>bold</b>" not in html and "evil &lt;i&gt;name&lt;/i&gt;" in html
+    # file names from scene names stay inside the report folder
+    for src in re.findall(r'src="([^"]+)"', html):
+        assert src.startswith("img/") and ".." not in src and "<" not in src
+
+
+def _chromium():
+    for name in ("chromium", "chromium-browser", "google-chrome"):
+        if shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def test_report_in_a_real_browser(report, tmp_path):
+    exe = _chromium()
+    if exe is None:
+        pytest.skip("Chromium is not installed (.ci/run installs Debian's chromium); browser test not run")
+    flags = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars"]
+    url = report.resolve().as_uri()
+    dom = subprocess.run(flags + ["--virtual-time-budget=10000", "--dump-dom", url],
+                         capture_output=True, text=True, timeout=120).stdout
+    body = re.search(r"<body([^>]*)>", dom)
+    assert body, dom[:500]
+    attrs = dict(re.findall(r'data-([a-z-]+)="([^"]*)"', body.group(1)))
+    assert int(attrs["images"]) > 10, attrs
+    assert attrs["images-broken"] == "0", attrs
+    assert attrs["errors"] == "0", attrs
+    shot = tmp_path / "shot.png"
+    subprocess.run(flags + ["--window-size=1280,1600", f"--screenshot={shot}", url],
+                   capture_output=True, timeout=120)
+    from PIL import Image
+    px = np.asarray(Image.open(shot).convert("L"), float)
+    assert px.std() > 10, "the screenshot is blank"
