@@ -8,9 +8,13 @@ import numpy as np
 from .nodes import Box, Node, Sphere
 
 
-def first_hit(root: Node, o: np.ndarray, d: np.ndarray) -> np.ndarray | None:
-    """t of the first hit of rays o + t d ((..., 3) float64), inf on a miss; None if no closed form."""
-    if not isinstance(root, (Sphere, Box)) or root.unsafe_bound_scale != 1:
+def first_hit(root: Node, o: np.ndarray, d: np.ndarray, *, surface_only: bool = False) -> np.ndarray | None:
+    """t of the first hit of rays o + t d ((..., 3) float64), inf on a miss; None if no closed form.
+
+    An ``unsafe_bound_scale`` changes the bound, not the surface: by default such a scene gets no
+    certificate (its reference should not look trustworthy); ``surface_only=True`` gives the
+    surface's closed form anyway (the stress cases judge the wrong bound against it)."""
+    if not isinstance(root, (Sphere, Box)) or (root.unsafe_bound_scale != 1 and not surface_only):
         return None
     tr = root.transform
     if tr is not None:  # local ray q = R^T (p - t) / s keeps the parameter t

@@ -236,3 +236,17 @@ def cmd_report(args) -> int:
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     print(f"report: {index} ({size / 1e6:.1f} MB)")
     return 0
+
+
+@command
+def _stress(sub):
+    p = sub.add_parser("stress", help="the stability cases x methods, measured against closed forms")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_stress)
+
+
+def cmd_stress(args) -> int:
+    from .stress import format_rows, run_stress
+    rows = run_stress(progress=not args.json)
+    print(fileio.dumps(rows) if args.json else format_rows(rows))
+    return 0

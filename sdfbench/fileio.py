@@ -22,7 +22,8 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside `path`; rename it onto `path` if the block succeeds."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    _remove_stale_temps(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
     os.close(fd)
     tmp = Path(tmp)
     try:
@@ -33,6 +34,18 @@ def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
     finally:
         if tmp.exists():
             tmp.unlink()
+
+
+def _remove_stale_temps(path: Path) -> None:
+    """Temp files of `path` left by a writer that was killed (its pid no longer runs)."""
+    for t in path.parent.glob(f".{path.name}.*.tmp"):
+        try:
+            pid = int(t.name[len(path.name) + 2 :].split(".")[0])
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            t.unlink(missing_ok=True)
+        except (ValueError, PermissionError, OSError):
+            continue
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> None:
@@ -75,5 +88,5 @@ def safe_name(name: str) -> str:
 
     Scene names are user text: this keeps them from escaping an output folder ('../x', '/etc')."""
     import re
-    s = re.sub(r"[^A-Za-z0-9_.-]+", "_", name).strip("._") or "scene"
+    s = re.sub(r"\.{2,}", ".", re.sub(r"[^A-Za-z0-9_.-]+", "_", name)).strip("._") or "scene"
     return s[:100]
