@@ -32,14 +32,14 @@ from .scene import Scene
 from .versions import __version__, cpu_name, library_versions
 
 QUICK = {
-    "sphere": {"eps": [1e-2, 1e-3, 1e-4]},
+    "sphere": {"eps": [1e-2, 1e-3, 1e-4], "lanes": [1, 8]},
     "relaxed": {"omega": [1.3, 1.6, 1.9]},
     "linear": {"dt": [0.05, 0.02, 0.005], "max_steps": [4096]},
     "grid": {"res": [64, 128], "iters": [10, 20]},
     "mesh": {"res": [32, 64]},
 }
 FULL = {
-    "sphere": {"eps": [1e-2, 1e-3, 1e-4, 1e-5], "max_steps": [64, 256, 1024]},
+    "sphere": {"eps": [1e-2, 1e-3, 1e-4, 1e-5], "max_steps": [64, 256, 1024], "lanes": [1, 8]},
     "relaxed": {"omega": [1.2, 1.4, 1.6, 1.8, 1.95]},
     "linear": {"dt": [0.1, 0.05, 0.02, 0.01, 0.005, 0.002], "max_steps": [8192]},
     "grid": {"res": [64, 128, 256], "iters": [5, 10, 15, 20], "sampler": ["buffer", "image"],
@@ -50,12 +50,13 @@ ERROR_KEY = "depth_voxels.p99"  # the error axis of the frontier
 MASK_TARGET = 0.01  # configurations with more mask mismatch than this are not on the frontier
 
 
-def configurations(scene: Scene, quick: bool) -> list[tuple[str, dict]]:
-    """(method, params) of every cell for a scene: the preset, overridden by its [sweep] table."""
-    preset = QUICK if quick else FULL
+def configurations(scene: Scene, quick: bool, sweep: dict | None = None) -> list[tuple[str, dict]]:
+    """(method, params) of every cell for a scene: the preset, overridden by its [sweep] table;
+    a sweep file (`sweep`, the same format) replaces the preset: only its methods run."""
+    preset = sweep if sweep is not None else (QUICK if quick else FULL)
     out = []
     for method, grid in preset.items():
-        grid = {**grid, **scene.sweep.get(method, {})}
+        grid = {**grid, **(scene.sweep.get(method, {}) if sweep is None else {})}
         if method != "mesh" and "analytic" not in scene.supports and method != "grid":
             continue
         keys = list(grid)
@@ -161,14 +162,28 @@ class _Serial:
         return self._Done(fn(*args, **kw))
 
 
+def load_sweep(path) -> dict:
+    """A sweep file: TOML with the scene's [sweep] format, {method = {param = [values]}}."""
+    import tomllib
+    from .errors import InputError
+    from .scene import _sweep
+    try:
+        raw = tomllib.loads(open(path, encoding="utf-8").read())
+    except OSError as e:
+        raise InputError(str(path), "", f"cannot read: {e.strerror}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(str(path), "(toml)", f"syntax error: {e}") from None
+    return _sweep(raw, str(path))
+
+
 def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: int = 5,
-              executor=None, progress: bool = True) -> dict:
+              executor=None, progress: bool = True, sweep: dict | None = None) -> dict:
     from tqdm import tqdm
     executor = executor or _Serial()
     jobs = []
     for sc in scenes:
         sz = tuple(size) if size else golden.golden_size(sc)
-        for method, params in configurations(sc, quick):
+        for method, params in configurations(sc, quick, sweep):
             jobs.append((sc, method, params, sz))
     bar = tqdm(total=len(jobs), desc="bench", file=sys.stderr, disable=not progress or None)
     results = []
@@ -179,7 +194,8 @@ def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: in
         bar.update(1)
     bar.close()
     _add_ratios(results)
-    return {"environment": environment(), "preset": "quick" if quick else "full", "results": results,
+    return {"environment": environment(), "preset": "sweep file" if sweep is not None else "quick" if quick else "full",
+            "results": results,
             "pareto": {sc.name: pareto(results, sc.name) for sc in scenes},
             "sdfbench": __version__}
 

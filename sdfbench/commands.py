@@ -177,6 +177,7 @@ def _bench(sub):
     p.add_argument("--json", action="store_true")
     p.add_argument("--out", metavar="DIR", help="write results.json, results.csv and pareto PNGs here")
     p.add_argument("--baseline", metavar="OLD.json", help="show what changed against an earlier results.json")
+    p.add_argument("--sweep", metavar="FILE.toml", help="a sweep file ({method = {param = [values]}}) instead of the preset")
     p.set_defaults(func=cmd_bench)
 
 
@@ -193,8 +194,9 @@ def cmd_bench(args) -> int:
             old = json.loads(Path(args.baseline).read_text())
         except (OSError, ValueError) as e:
             raise InputError(args.baseline, "", f"not a readable results.json ({e})") from None
+    sweep = bench.load_sweep(args.sweep) if args.sweep else None
     data = bench.run_bench(scenes, quick=args.quick, size=parse_size(args.size), repeats=args.repeats,
-                           progress=not args.json)
+                           progress=not args.json, sweep=sweep)
     if args.out:
         out = Path(args.out)
         fileio.write_json(out / "results.json", data)

@@ -10,6 +10,13 @@ from . import schema as S
 from .errors import InputError
 
 
+def _lanes(v, key, src):
+    v = S.integer(1, 8)(v, key, src)
+    if v not in (1, 8):
+        raise InputError(src, key, f"must be 1 or 8, got {v}")
+    return v
+
+
 @dataclass(frozen=True)
 class Param:
     check: Callable
@@ -33,12 +40,14 @@ PARAMS: dict[str, Param] = {
     "correction": Param(S.nonnegative, 1.0, "conservative grid correction, in voxels (0: off)", "--correction"),
     "delta": Param(S.positive, 0.5, "overshoot past the grid surface, in voxels", "--delta"),
     "grid_eps": Param(S.nonnegative, 0.0, "grid tracer: stop early when d < grid_eps voxels (0: fixed iterations)", "--grid-eps"),
+    "lanes": Param(lambda v, k, src: _lanes(v, k, src), 1,
+                   "rays per work-item: 1 (scalar) or 8 (packet form in float8 lanes; sphere, float)", "--lanes"),
     "transform": Param(S.choice("danielsson", "exact", "sampled"), "danielsson", "distance transform of the grid", "--transform"),
 }
 
 _TRACE = ("eps", "eps_mode", "max_steps", "t_max", "precision")
 METHODS: dict[str, tuple[str, ...]] = {
-    "sphere": _TRACE,
+    "sphere": _TRACE + ("lanes",),
     "relaxed": _TRACE + ("omega",),
     "linear": ("dt", "max_steps", "t_max", "refine_iters", "eps", "precision"),
     "grid": ("res", "iters", "sampler", "correction", "delta", "grid_eps", "transform",

@@ -21,14 +21,14 @@ from .versions import library_versions
 KERNELS = {"sphere": "trace_sphere", "relaxed": "trace_relaxed", "linear": "trace_linear"}
 
 
-def scene_program(rt: clrt.Runtime, scene: Scene, precision: str, *files: str):
+def scene_program(rt: clrt.Runtime, scene: Scene, precision: str, *files: str, packet: bool = False):
     """(program, params buffer) for a scene: the generated scene code plus the kernel files."""
     double = precision == "double"
     if double and not rt.has_double:
         raise InputError("--precision", "", f"double needs cl_khr_fp64, which {rt.name} lacks")
     if "analytic" not in scene.supports:
         raise InputError(scene.path, "shape", "has a node that only the grid method can render")
-    code = emit_scene(scene.shape, double=double, title=f"{scene.name} ({scene.hash})")
+    code = emit_scene(scene.shape, double=double, title=f"{scene.name} ({scene.hash})", packet=packet)
     opts = ("-D", "SDF_DOUBLE") if double else ()
     prg = rt.build(program_source(code, *files), opts)
     return prg, rt.buffer(code.params.astype(np.float64 if double else np.float32))
@@ -47,10 +47,11 @@ class Trace:
     args: list
     outputs: dict
     build_ms: float
+    lanes: int = 1  # rays per work-item along a row
 
     def launch(self):
         W, H = self.size
-        return self.kernel(self.rt.queue, (W, H), None, *self.args)
+        return self.kernel(self.rt.queue, (-(-W // self.lanes), H), None, *self.args)
 
     def time(self, repeats: int = 5, warmup: int = 1) -> list[float]:
         """Kernel milliseconds of `repeats` launches after `warmup` (profiling events)."""
@@ -123,8 +124,12 @@ def prepare(scene: Scene, method: str = "sphere", *, size=None, device: str | No
     p = P.resolve(method, scene.render, overrides)
     size = tuple(size or scene.camera.size)
     rt = clrt.runtime(device)
+    lanes = p.get("lanes", 1)
+    if lanes != 1 and p["precision"] != "float":
+        raise InputError("--lanes", "", "the packet form runs in float only")
     t = time.perf_counter()
-    prg, pbuf = scene_program(rt, scene, p["precision"], "trace.cl")
+    files = ("trace.cl", "packet.cl") if lanes != 1 else ("trace.cl",)
+    prg, pbuf = scene_program(rt, scene, p["precision"], *files, packet=lanes != 1)
     build_ms = (time.perf_counter() - t) * 1e3
     rtype = np.float64 if p["precision"] == "double" else np.float32
     bufs, scalars = trace_scalars(scene, p, size, rtype)
@@ -134,8 +139,9 @@ def prepare(scene: Scene, method: str = "sphere", *, size=None, device: str | No
     args = ([pbuf] + [rt.buffer(b) for b in bufs] + scalars
             + [out["depth"], out["status"], out["normal"], out["steps"]] + extra)
     import pyopencl as cl
-    kernel = cl.Kernel(prg, KERNELS[method])  # a fresh kernel object: its arguments are ours
-    return Trace(scene, method, p, rt, size, kernel, args, out, build_ms)
+    name = "trace_sphere8" if lanes != 1 else KERNELS[method]
+    kernel = cl.Kernel(prg, name)  # a fresh kernel object: its arguments are ours
+    return Trace(scene, method, p, rt, size, kernel, args, out, build_ms, lanes)
 
 
 def render(scene: Scene, method: str = "sphere", **kw) -> Frame:

@@ -190,3 +190,28 @@ def test_frame_file_contract(scenes, render_cache, tmp_path):
     assert np.all(z["normal"][~z["hit"]] == 0)
     back = sdfbench.Frame.load(path)
     assert np.array_equal(back.depth, fr.depth)
+
+
+@pytest.mark.parametrize("name", ["sphere", "csg", "torus", "morph", "blobs", "flat-faces", "smooth-displace", "ellipsoid"])
+def test_packet_form_matches_scalar(scenes, render_cache, name):
+    """Eight rays per work-item in float8 lanes: the same tree, the same results (the packet's
+    camera rounds differently by an ulp, so a step may land eps apart)."""
+    sc = scenes[name]
+    a = render_cache(sc, "sphere", size=(100, 60))  # 100: not a multiple of 8, the tail is handled
+    b = render_cache(sc, "sphere", size=(100, 60), lanes=8)
+    assert (a.hit != b.hit).sum() <= 2
+    m = a.hit & b.hit
+    eps = sc.render.get("eps", 1e-4)
+    assert np.abs(a.depth[m] - b.depth[m]).max() <= 2 * eps + f32_slack(a.depth[m]).max()
+    assert np.array_equal(a.status == F.BUDGET, b.status == F.BUDGET) or abs(int((a.status == F.BUDGET).sum()) - int((b.status == F.BUDGET).sum())) <= 2
+    assert abs(a.steps.mean() - b.steps.mean()) < 0.01 * a.steps.mean() + 0.1
+    cos = np.sum(a.normal[m] * b.normal[m], -1)
+    assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 1.0
+
+
+def test_packet_form_closed_form(scenes, render_cache):
+    sc = scenes["sphere"]
+    eps = sc.render["eps"]
+    fr = render_cache(sc, "sphere", lanes=8)
+    o, d = sc.camera.rays()
+    _check_one_sided(fr, ray_sphere(o, d, (0, 0, 0), 1.0), ray_sphere(o, d, (0, 0, 0), 1.0 + eps), f"eps {eps}, packet")
