@@ -88,6 +88,18 @@ class NumpyMath:
         return f.reshape(shape), d.reshape(shape)
 
 
+def _numpy_grid_lookup(vals, origin, h, x, y, z):
+    """Trilinear interpolation of vals (nx, ny, nz) at world points (clamped to the grid)."""
+    from scipy.ndimage import map_coordinates
+    shape = np.broadcast(x, y, z).shape
+    u = [((np.broadcast_to(c, shape) - o) / h).ravel() for c, o in zip((x, y, z), origin)]
+    u = [np.clip(c, 0, n - 1) for c, n in zip(u, vals.shape)]
+    return map_coordinates(vals, u, order=1, mode="nearest").reshape(shape)
+
+
+NumpyMath.grid_lookup = staticmethod(_numpy_grid_lookup)
+
+
 def blob_table(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
     """(n, 8) float64 per blob: cx, cy, cz, R, (R + rcap)^2, slope / R, 1 / R^2, 0.
 
@@ -212,6 +224,15 @@ class CLWriter:
         for a in args[1:]:
             out = self.call("fmax", out, a)
         return out
+
+    def grid_lookup(self, vals, origin, h, x, y, z):
+        """Trilinear read of a sampled field stored in the parameter buffer (`grid_trilinear`)."""
+        off = len(self.params)
+        self.params.extend(np.asarray(vals, float).ravel().tolist())
+        nx, ny, nz = vals.shape
+        o = [self.literal(v) for v in origin]
+        args = ", ".join(self.operand(v) for v in (x, y, z))
+        return self.let(f"grid_trilinear(P + {off}, {nx}, {ny}, {nz}, {o[0]}, {o[1]}, {o[2]}, {self.literal(h)}, {args})")
 
     def blobs(self, centers, radii, threshold, x, y, z):
         tab = blob_table(centers, radii)

@@ -10,7 +10,7 @@ import numpy as np
 
 from . import fileio
 from .frame import Frame
-from .reference import build_mesh, default_res, mesh_measures, reference_frame
+from .reference import build_mesh, default_res, exact_mesh, mesh_measures, reference_frame
 from .scene import Scene
 
 REFERENCE_DIR = Path(__file__).resolve().parent.parent / "reference"
@@ -44,9 +44,10 @@ def read_manifest(folder: Path = REFERENCE_DIR) -> dict:
 def build_golden(scene: Scene, folder: Path = REFERENCE_DIR) -> Frame:
     """Rebuild one golden reference and its manifest entry (atomic writes)."""
     res = golden_res(scene)
-    mesh = build_mesh(scene, res)
+    mesh = exact_mesh(scene) or build_mesh(scene, res)
     fr = reference_frame(scene, res, size=golden_size(scene), mesh=mesh)
-    fr.meta["mesh_measures"] = mesh_measures(scene, mesh, build_mesh(scene, res // 2))
+    if not mesh.info.get("exact"):
+        fr.meta["mesh_measures"] = mesh_measures(scene, mesh, build_mesh(scene, res // 2))
     name = fileio.safe_name(scene.name)
     arrays = fr.arrays()
     buf_path = folder / f"{name}.npz"
@@ -58,7 +59,7 @@ def build_golden(scene: Scene, folder: Path = REFERENCE_DIR) -> Frame:
     man[scene.name] = {"file": buf_path.name, "scene_hash": scene.hash, "res": fr.meta["params"]["res"],
                        "size": fr.meta["size"], "voxel": fr.meta["voxel"], "versions": fr.meta["versions"],
                        "mesh": fr.meta["mesh"], "certificate": fr.meta["certificate"],
-                       "mesh_measures": fr.meta["mesh_measures"]}
+                       "mesh_measures": fr.meta.get("mesh_measures", {})}
     fileio.write_json(_manifest_path(folder), dict(sorted(man.items())))
     return fr
 

@@ -39,7 +39,7 @@ def prepare_grid(scene: Scene, *, size=None, device=None, grid=None, **overrides
     rt = clrt.runtime(device)
     g = grid or cached_grid(scene, p["res"], p["transform"], device)
     t = time.perf_counter()
-    prg, pbuf = scene_program(rt, scene, "float", "trace.cl", "grid.cl")
+    prg, pbuf = scene_program(rt, scene, "float", "trace.cl", "grid.cl", need="grid")
     build_ms = (time.perf_counter() - t) * 1e3
     t = time.perf_counter()
     nx, ny, nz = g.distance.shape

@@ -596,18 +596,56 @@ class Displace(Operator):
 @register
 @dataclass(frozen=True)
 class MeshNode(Node):
-    """A triangle mesh: its signed distance sampled on a grid (grid tracer only)."""
+    """A triangle mesh: f is libigl's signed distance to it (pseudonormal sign), sampled once on a
+    grid of `sdf_res` samples along the longest axis and read back with trilinear interpolation
+    (in numpy and in OpenCL alike).  The grid tracer refines on that sampled f; Embree on the mesh
+    itself is the exact reference.  `file` holds the resolved path (the scene hash uses the content)."""
 
     file: str
+    sdf_res: int = 96
     TYPE = "mesh"
-    SUPPORTS = frozenset({"grid"})
-    FIELDS = {"file": Field(S.string)}
+    SUPPORTS = frozenset({"grid", "numpy"})
+    FIELDS = {"file": Field(S.string), "sdf_res": Field(S.integer(16, 512), 96)}
+
+    @cached_property
+    def mesh(self):
+        import trimesh
+        m = trimesh.load(self.file, force="mesh")
+        return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
+
+    @cached_property
+    def sdf(self):
+        """(values (nx, ny, nz) float64, origin (3,), h): the sampled signed distance."""
+        import igl
+        from .sampling import sampling_grid
+        v, f = self.mesh
+        lo, hi = v.min(0), v.max(0)
+        g = sampling_grid(np.stack([lo, hi]), self.sdf_res)
+        pts = np.stack(np.meshgrid(*g.axes(), indexing="ij"), -1).reshape(-1, 3)
+        dist = igl.signed_distance(pts, v, f, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)[0]
+        return dist.reshape(g.shape), g.origin, g.h
+
+    def params(self) -> dict:
+        """The file's content hash, not its path: the scene hash must not depend on the checkout."""
+        import hashlib
+        out = super().params()
+        out["file"] = "sha256:" + hashlib.sha256(open(self.file, "rb").read()).hexdigest()
+        return out
 
     def local_fd(self, m, x, y, z):
-        raise NotImplementedError("mesh nodes are sampled on a grid (method 'grid' only)")
+        vals, origin, h = self.sdf
+        f = m.grid_lookup(vals, origin, h, x, y, z)
+        return f, f / self.local_lipschitz
+
+    @property
+    def local_lipschitz(self) -> float:
+        """Trilinear interpolation of samples of a 1-Lipschitz distance keeps each partial
+        derivative within [-1, 1] (a convex combination of finite differences), so |grad| <= sqrt 3."""
+        return math.sqrt(3.0)
 
     def local_bounds(self):
-        raise NotImplementedError
+        v, _ = self.mesh
+        return v.min(0), v.max(0)
 
 
 def supports(root: Node) -> frozenset:

@@ -62,6 +62,22 @@ def default_res(scene: Scene) -> int:
     return int(np.clip(want, MIN_RES, MAX_RES))
 
 
+def exact_mesh(scene: Scene) -> Mesh | None:
+    """The scene's own triangle mesh when its root is a plain mesh node: then Embree on it is the
+    exact reference (no marching-cubes error)."""
+    from .nodes import MeshNode
+    root = scene.shape
+    if not isinstance(root, MeshNode) or root.transform is not None or root.unsafe_bound_scale != 1:
+        return None
+    v, f = root.mesh
+    _, origin, h = root.sdf
+    mesh = Mesh(v, f.astype(np.int32), sampling.Grid(origin, h, root.sdf[0].shape), {})
+    mesh.info = {"res": None, "exact": True, "h": h, "vertices": len(v), "faces": len(f),
+                 "smallest_feature_resolved": 0.0, **_topology(mesh),
+                 "timings": {"sampling_s": 0.0, "marching_cubes_s": 0.0}}
+    return mesh
+
+
 def build_mesh(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
     """Sample f, run marching cubes, orient the mesh outward, check it is closed."""
     from skimage.measure import marching_cubes
@@ -169,7 +185,8 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
                     t_max: float | None = None, convergence: bool = True) -> Frame:
     """Render the mesh reference frame (DESIGN.md: normal_face, depth_error_bound)."""
     res = res or default_res(scene)
-    mesh = mesh or build_mesh(scene, res)
+    mesh = mesh or exact_mesh(scene) or build_mesh(scene, res)
+    exact = bool(mesh.info.get("exact"))
     cam = scene.camera.with_size(size)
     W, H = cam.size
     o, d = cam.rays()
@@ -199,14 +216,15 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
     depth[from_outside] = t0[from_outside]
     hit = status == HIT
     x = o[hit] + depth[hit, None] * d[hit]
-    g = _gradient(scene, x, mesh.grid.h * 1e-3)
+    # the exact mesh is the surface: its own normals, and no error beyond Embree's float32
+    g = nface[hit] if exact else _gradient(scene, x, mesh.grid.h * 1e-3)
     gn = np.linalg.norm(g, axis=-1, keepdims=True)
     normal = np.zeros((W * H, 3))
     normal[hit] = np.where(gn > 0, g / np.maximum(gn, 1e-300), -d[hit])
     nface[~hit] = 0
     # |t_ref - t_true| ~ |f(x)| / |grad f(x) . d| (first order); inf at grazing rays
     bound = np.zeros(W * H)
-    fx = np.abs(scene.f(x))
+    fx = np.zeros(len(x)) if exact else np.abs(scene.f(x))
     slope = np.abs(np.sum(g * d[hit], -1))
     with np.errstate(divide="ignore", invalid="ignore"):
         bound[hit] = np.where(slope > 1e-9 * np.maximum(gn[:, 0], 1e-300), fx / slope, np.inf)
@@ -222,7 +240,10 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
                   "params": {"res": res}, "size": [W, H], "voxel": mesh.grid.h,
                   "mesh": {k: v for k, v in mesh.info.items() if k != "timings"},
                   "unsafe_bounds": scene.unsafe, "versions": library_versions(), "timings": timings}
-    frame.meta["certificate"] = certificate(scene, frame, res, size=size, convergence=convergence)
+    frame.meta["certificate"] = ({"kind": "exact_mesh", "smallest_feature_resolved": 0.0,
+                                  "smallest_feature_in_scene": 0.0, "features_unresolved": False,
+                                  "note": "Embree on the scene's own mesh: exact up to float32"}
+                                 if exact else certificate(scene, frame, res, size=size, convergence=convergence))
     return frame
 
 

@@ -55,10 +55,6 @@ class Scene:
         """Content hash of everything that changes what is rendered (not expect/sweep/description)."""
         data = {"shape": self.shape.to_data(), "camera": self.camera.__dict__,
                 "bounds": self.bounds.tolist(), "render": self.render}
-        for n in self.shape.walk():  # a mesh node's file content counts, not its path
-            if n.TYPE == "mesh":
-                data.setdefault("mesh_files", []).append(
-                    hashlib.sha256((Path(self.base_dir) / n.file).read_bytes()).hexdigest())
         blob = json.dumps(data, sort_keys=True, default=_plain).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 
@@ -140,8 +136,6 @@ def from_dict(raw: dict, *, source: str = "<scene>", stem: str = "scene", base_d
         for i in range(3):
             if not lo[i] < hi[i]:
                 raise InputError(src, f"bounds.max[{i}]", f"must be > bounds.min[{i}] ({hi[i]:g} <= {lo[i]:g})")
-    elif "grid" in nodes.supports(shape) and "analytic" not in nodes.supports(shape):
-        raise InputError(src, "bounds", "required for a scene with a mesh node")
     else:
         lo, hi = shape.bounds()
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
@@ -223,7 +217,9 @@ def _node(raw: dict, key: str, src: str, depth: int, counter: list, base_dir: Pa
     if t == "blobs":
         values = _blob_values(values, key, src)
     elif t == "mesh":
-        _check_mesh_file(base_dir / values["file"], f"{key}.file", src)
+        path = (base_dir / values["file"]).resolve()
+        _check_mesh_file(path, f"{key}.file", src)
+        values["file"] = str(path)
     return cls(**values, **kw)
 
 

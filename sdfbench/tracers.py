@@ -21,13 +21,15 @@ from .versions import library_versions
 KERNELS = {"sphere": "trace_sphere", "relaxed": "trace_relaxed", "linear": "trace_linear"}
 
 
-def scene_program(rt: clrt.Runtime, scene: Scene, precision: str, *files: str, packet: bool = False):
-    """(program, params buffer) for a scene: the generated scene code plus the kernel files."""
+def scene_program(rt: clrt.Runtime, scene: Scene, precision: str, *files: str, packet: bool = False,
+                  need: str | None = "analytic"):
+    """(program, params buffer) for a scene: the generated scene code plus the kernel files.
+    `need`: the path the scene must support (``analytic`` for the tracers, ``grid``)."""
     double = precision == "double"
     if double and not rt.has_double:
         raise InputError("--precision", "", f"double needs cl_khr_fp64, which {rt.name} lacks")
-    if "analytic" not in scene.supports:
-        raise InputError(scene.path, "shape", "has a node that only the grid method can render")
+    if need and need not in scene.supports:
+        raise InputError(scene.path, "shape", f"has a node that the {need} path cannot render (mesh: method grid only)")
     code = emit_scene(scene.shape, double=double, title=f"{scene.name} ({scene.hash})", packet=packet)
     opts = ("-D", "SDF_DOUBLE") if double else ()
     prg = rt.build(program_source(code, *files), opts)
@@ -154,7 +156,7 @@ def eval_cl(scene: Scene, points: np.ndarray, *, precision: str = "float", devic
     import pyopencl as cl
     rt = clrt.runtime(device)
     rtype = np.float64 if precision == "double" else np.float32
-    prg, pbuf = scene_program(rt, scene, precision)
+    prg, pbuf = scene_program(rt, scene, precision, need=None)
     pts = np.ascontiguousarray(points, dtype=rtype)
     n = len(pts)
     fb, db = rt.empty(n * pts.itemsize), rt.empty(n * pts.itemsize)
@@ -170,7 +172,7 @@ def camera_dirs_cl(scene: Scene, *, precision: str = "float", device=None) -> np
     import pyopencl as cl
     rt = clrt.runtime(device)
     rtype = np.float64 if precision == "double" else np.float32
-    prg, _ = scene_program(rt, scene, precision)
+    prg, _ = scene_program(rt, scene, precision, need=None)
     W, H = scene.camera.size
     out = rt.empty(W * H * 3 * np.dtype(rtype).itemsize)
     cl.Kernel(prg, "camera_rays")(rt.queue, (W, H), None, rt.buffer(scene.camera.cl_args().astype(rtype)), out).wait()

@@ -23,6 +23,22 @@ typedef float3 real3;
 inline void scene_fd(const real x, const real y, const real z, __global const real* P,
                      real* f_out, real* d_out);
 
+// Trilinear read of a sampled field g (nx, ny, nz, C order) with sample i at o + h * i, clamped
+// to the grid: a mesh node's sampled signed distance lives in the parameter buffer like this.
+inline real grid_trilinear(__global const real* g, const int nx, const int ny, const int nz,
+                           const real ox, const real oy, const real oz, const real h,
+                           const real x, const real y, const real z) {
+    const real ux = clamp((x - ox) / h, (real)0, (real)(nx - 1));
+    const real uy = clamp((y - oy) / h, (real)0, (real)(ny - 1));
+    const real uz = clamp((z - oz) / h, (real)0, (real)(nz - 1));
+    const int ix = min((int)ux, nx - 2), iy = min((int)uy, ny - 2), iz = min((int)uz, nz - 2);
+    const real fx = ux - ix, fy = uy - iy, fz = uz - iz;
+    const int b = (ix * ny + iy) * nz + iz, sy = nz, sx = ny * nz;
+    const real c00 = mix(g[b], g[b + 1], fz), c01 = mix(g[b + sy], g[b + sy + 1], fz);
+    const real c10 = mix(g[b + sx], g[b + sx + 1], fz), c11 = mix(g[b + sx + sy], g[b + sx + sy + 1], fz);
+    return mix(mix(c00, c01, fy), mix(c10, c11, fy), fx);
+}
+
 inline real scene_f(const real3 p, __global const real* P) {
     real f, d;
     scene_fd(p.x, p.y, p.z, P, &f, &d);
