@@ -143,6 +143,8 @@ def _table(sub):
     p.add_argument("--size", default="1280x1024")
     p.add_argument("--cube", action="store_true", help="N^3 cube grids around the bounds, as the method used")
     p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--lanes", type=int, default=8, choices=(1, 8),
+                   help="grid kernel: 8 rays per work-item (packet form, default) or 1 (scalar)")
     p.add_argument("--adequate", help="KEY=V,... thresholds of the adequate flag (default in sdfbench/table.py)")
     p.add_argument("--plot", metavar="PNG", help="write the error-vs-time plot here")
     p.add_argument("--device")
@@ -160,7 +162,8 @@ def cmd_table(args) -> int:
     if args.repeats < 1:
         raise InputError("--repeats", "", "must be >= 1")
     result = run_table(scene, res, iters, parse_size(args.size), cube=args.cube, repeats=args.repeats,
-                       adequate=_bounds_arg(args.adequate), device=args.device, progress=not args.json)
+                       adequate=_bounds_arg(args.adequate), device=args.device, progress=not args.json,
+                       lanes=args.lanes)
     if args.plot:
         fileio.write_bytes(args.plot, plot_table(result))
     print(fileio.dumps(result) if args.json else format_table(result))

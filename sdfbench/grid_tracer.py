@@ -17,7 +17,7 @@ from . import clrt, params as P
 from .distance import distance_grid
 from .errors import InputError
 from .scene import Scene
-from .tracers import Trace, output_buffers, scene_program, trace_scalars
+from .tracers import Trace, check_lanes, output_buffers, scene_program, trace_scalars
 
 _GRIDS: dict = {}
 
@@ -39,7 +39,12 @@ def prepare_grid(scene: Scene, *, size=None, device=None, grid=None, **overrides
     rt = clrt.runtime(device)
     g = grid or cached_grid(scene, p["res"], p["transform"], device)
     t = time.perf_counter()
-    prg, pbuf = scene_program(rt, scene, "float", "trace.cl", "grid.cl", need="grid")
+    lanes = p["lanes"]
+    check_lanes(scene, lanes, p["precision"])
+    if lanes != 1 and p["sampler"] != "buffer":
+        raise InputError("--lanes", "", "the packet form reads the grid from a buffer; use --sampler buffer")
+    files = ("trace.cl", "grid.cl", "packet.cl") if lanes != 1 else ("trace.cl", "grid.cl")
+    prg, pbuf = scene_program(rt, scene, "float", *files, need="grid", packet=lanes != 1)
     build_ms = (time.perf_counter() - t) * 1e3
     t = time.perf_counter()
     nx, ny, nz = g.distance.shape
@@ -52,7 +57,7 @@ def prepare_grid(scene: Scene, *, size=None, device=None, grid=None, **overrides
         kernel = cl.Kernel(prg, "trace_grid_image")
     else:
         src = rt.buffer(np.ascontiguousarray(g.distance, np.float32))
-        kernel = cl.Kernel(prg, "trace_grid_buffer")
+        kernel = cl.Kernel(prg, "trace_grid8" if lanes != 1 else "trace_grid_buffer")
     rt.queue.finish()
     upload_ms = (time.perf_counter() - t) * 1e3
     bufs, scalars = trace_scalars(scene, {**p, "max_steps": p["iters"]}, size, np.float32)
@@ -63,6 +68,6 @@ def prepare_grid(scene: Scene, *, size=None, device=None, grid=None, **overrides
             + [o[0], o[1], o[2], np.float32(g.spacing), np.int32(nx), np.int32(ny), np.int32(nz),
                np.int32(p["iters"]), np.float32(p["correction"]), np.float32(p["delta"]),
                np.float32(p["grid_eps"]), np.int32(p["refine_iters"]), src])
-    tr = Trace(scene, "grid", p, rt, size, kernel, args, out, build_ms)
+    tr = Trace(scene, "grid", p, rt, size, kernel, args, out, build_ms, lanes)
     tr.grid, tr.upload_ms = g, upload_ms
     return tr

@@ -41,7 +41,7 @@ PARAMS: dict[str, Param] = {
     "delta": Param(S.positive, 0.5, "overshoot past the grid surface, in voxels", "--delta"),
     "grid_eps": Param(S.nonnegative, 0.0, "grid tracer: stop early when d < grid_eps voxels (0: fixed iterations)", "--grid-eps"),
     "lanes": Param(lambda v, k, src: _lanes(v, k, src), 1,
-                   "rays per work-item: 1 (scalar) or 8 (packet form in float8 lanes; sphere, float)", "--lanes"),
+                   "rays per work-item: 1 (scalar) or 8 (packet form in float8 lanes; sphere and grid, float)", "--lanes"),
     "transform": Param(S.choice("danielsson", "exact", "sampled"), "danielsson", "distance transform of the grid", "--transform"),
 }
 
@@ -51,7 +51,7 @@ METHODS: dict[str, tuple[str, ...]] = {
     "relaxed": _TRACE + ("omega",),
     "linear": ("dt", "max_steps", "t_max", "refine_iters", "eps", "precision"),
     "grid": ("res", "iters", "sampler", "correction", "delta", "grid_eps", "transform",
-             "refine_iters", "eps", "t_max", "precision"),
+             "refine_iters", "eps", "t_max", "precision", "lanes"),
     "mesh": ("res",),
 }
 TRACER_METHODS = ("sphere", "relaxed", "linear", "grid")

@@ -28,7 +28,7 @@ ADEQUATE = {"depth_voxels.p99": 1.0, "mask.mismatch_fraction": 0.01, "stepped_th
 
 def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20), size=(1280, 1024),
               *, cube: bool = False, repeats: int = 5, adequate: dict | None = None, device=None,
-              progress: bool = True) -> dict:
+              progress: bool = True, lanes: int = 8) -> dict:
     from tqdm import tqdm
     adequate = {**ADEQUATE, **(adequate or {})}
     t = time.perf_counter()
@@ -41,7 +41,7 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
     for res in res_list:
         g = distance_grid(scene, res, cube=cube, device=device)
         for iters in iters_list:
-            tr = prepare_grid(scene, size=size, device=device, grid=g, res=res, iters=iters)
+            tr = prepare_grid(scene, size=size, device=device, grid=g, res=res, iters=iters, lanes=lanes)
             ms = float(np.median(tr.time(repeats=repeats, warmup=1)))
             fr = tr.run()
             m = compare(fr, ref)
@@ -61,7 +61,7 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
             cells.append(cell)
             bar.update(1)
     bar.close()
-    return {"scene": scene.name, "size": list(size), "device": tr.rt.name, "cube": cube,
+    return {"scene": scene.name, "size": list(size), "device": tr.rt.name, "cube": cube, "lanes": lanes,
             "reference": {"method": "mesh", "res": ref_res, "voxel": ref.meta["voxel"], "build_s": ref_s},
             "adequate_when": adequate, "repeats": repeats, "cells": cells}
 

@@ -80,6 +80,15 @@ class Trace:
         return Frame(**host, meta=frame_meta(self.scene, self.method, self.params, self.size, self.rt))
 
 
+def check_lanes(scene: Scene, lanes: int, precision: str) -> None:
+    if lanes == 1:
+        return
+    if precision != "float":
+        raise InputError("--lanes", "", "the packet form runs in float only")
+    if any(n.TYPE == "mesh" for n in scene.shape.walk()):
+        raise InputError("--lanes", "", "the packet form does not read mesh nodes' sampled distance; use --lanes 1")
+
+
 def frame_meta(scene: Scene, method: str, params: dict, size, rt: clrt.Runtime | None) -> dict:
     return {"scene": scene.name, "scene_hash": scene.hash, "method": method, "params": params,
             "size": list(size), "device": rt.info() if rt else None,
@@ -127,10 +136,9 @@ def prepare(scene: Scene, method: str = "sphere", *, size=None, device: str | No
     size = tuple(size or scene.camera.size)
     rt = clrt.runtime(device)
     lanes = p.get("lanes", 1)
-    if lanes != 1 and p["precision"] != "float":
-        raise InputError("--lanes", "", "the packet form runs in float only")
+    check_lanes(scene, lanes, p["precision"])
     t = time.perf_counter()
-    files = ("trace.cl", "packet.cl") if lanes != 1 else ("trace.cl",)
+    files = ("trace.cl", "grid.cl", "packet.cl") if lanes != 1 else ("trace.cl",)
     prg, pbuf = scene_program(rt, scene, p["precision"], *files, packet=lanes != 1)
     build_ms = (time.perf_counter() - t) * 1e3
     rtype = np.float64 if p["precision"] == "double" else np.float32

@@ -88,3 +88,38 @@ def test_image_and_buffer_sampling_agree(scenes):
     a = sdfbench.render(sc, "grid", size=(80, 60), res=64, iters=20)
     b = sdfbench.render(sc, "grid", size=(80, 60), res=64, iters=20, sampler="image")
     assert (a.hit != b.hit).sum() <= 0.01 * a.hit.size
+
+
+def test_mesh_scene_is_grid_only_with_a_clear_error(scenes, tmp_path, capsys):
+    from sdfbench.cli import main
+    rc = main(["render", scenes["icosahedron"].path, "--method", "sphere", "--out", str(tmp_path / "o.npz")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "icosahedron.toml: shape:" in err and "grid" in err
+    assert not (tmp_path / "o.npz").exists()
+
+
+def test_mesh_reference_is_exact_and_sampled_sdf_matches_libigl(scenes, rng):
+    import igl
+    sc = scenes["icosahedron"]
+    ref = golden.load_golden(sc)
+    assert ref.meta["certificate"]["kind"] == "exact_mesh"
+    assert np.all(ref.extra["depth_error_bound"] == 0)
+    node = sc.shape
+    v, f = node.mesh
+    _, origin, h = node.sdf
+    p = rng.uniform(v.min(0), v.max(0), size=(3000, 3))
+    exact = igl.signed_distance(p, v, f, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)[0]
+    # trilinear of a distance sampled at h: exact on planes, off by at most ~h/2 near edges/vertices
+    assert np.abs(sc.f(p) - exact).max() < 0.5 * h
+    # the mesh hash does not depend on where the checkout is
+    assert "sha256:" in sc.shape.params()["file"]
+
+
+@pytest.mark.parametrize("name", ["sphere", "blobs", "csg", "flat-faces"])
+def test_grid_packet_form_matches_scalar(scenes, name):
+    sc = scenes[name]
+    a = sdfbench.render(sc, "grid", size=(100, 60), res=64, iters=20)
+    b = sdfbench.render(sc, "grid", size=(100, 60), res=64, iters=20, lanes=8)
+    assert (a.status != b.status).sum() <= 2
+    m = a.hit & b.hit
+    assert np.abs(a.depth[m] - b.depth[m]).max() <= 2 * sc.render.get("eps", 1e-4) + 1e-5
