@@ -31,9 +31,6 @@ class SceneCode:
     node_types: tuple
 
 
-PACKET_LANES = 8
-
-
 def _function(root: Node, name: str, lane: str, double: bool) -> tuple[str, list]:
     w = CLWriter(double=double, lane="T")
     f, d = root.fd(w, w.var("x"), w.var("y"), w.var("z"))
@@ -48,11 +45,11 @@ def _function(root: Node, name: str, lane: str, double: bool) -> tuple[str, list
 
 
 def emit_scene(root: Node, *, double: bool = False, lane: str = "real", title: str = "",
-               packet: bool = False) -> SceneCode:
+               packet: int = 0) -> SceneCode:
     """Emit ``scene_fd`` for `root` in lane type `lane` (``real``: one ray per work-item).
 
-    With ``packet=True`` also ``scene_fd8``: the same tree in ``float8`` lanes (eight rays per
-    work-item), where SEL is a lane-wise ``select`` and ANY is ``any()`` of the lane mask.
+    With ``packet=N`` (8 or 16) also ``scene_fd_packet``: the same tree in ``floatN`` lanes (N rays
+    per work-item), where SEL is a lane-wise ``select`` and ANY is ``any()`` of the lane mask.
     """
     types = tuple(sorted({n.TYPE for n in root.walk()}))
     src, params = _function(root, "scene_fd", lane, double)
@@ -60,7 +57,7 @@ def emit_scene(root: Node, *, double: bool = False, lane: str = "real", title: s
     if packet:
         if double:
             raise ValueError("the packet form is float only")
-        p8, _ = _function(root, "scene_fd8", f"float{PACKET_LANES}", False)
+        p8, _ = _function(root, "scene_fd_packet", f"float{int(packet)}", False)
         src += ("#undef SEL\n#undef ANY\n#define SEL(c, a, b) select((T)(b), (T)(a), (c))\n#define ANY(c) any(c)\n"
                 + p8 + "#undef SEL\n#undef ANY\n#define SEL(c, a, b) ((c) ? (a) : (b))\n#define ANY(c) (c)\n")
     params = np.asarray(params or [0.0], dtype=np.float64)

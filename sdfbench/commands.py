@@ -143,8 +143,8 @@ def _table(sub):
     p.add_argument("--size", default="1280x1024")
     p.add_argument("--cube", action="store_true", help="N^3 cube grids around the bounds, as the method used")
     p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--lanes", type=int, default=8, choices=(1, 8),
-                   help="grid kernel: 8 rays per work-item (packet form, default) or 1 (scalar)")
+    p.add_argument("--lanes", type=int, default=16, choices=(1, 8, 16),
+                   help="grid kernel: rays per work-item (packet form 16 or 8, default 16; 1: scalar)")
     p.add_argument("--adequate", help="KEY=V,... thresholds of the adequate flag (default in sdfbench/table.py)")
     p.add_argument("--plot", metavar="PNG", help="write the error-vs-time plot here")
     p.add_argument("--device")

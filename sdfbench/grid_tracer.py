@@ -44,7 +44,7 @@ def prepare_grid(scene: Scene, *, size=None, device=None, grid=None, **overrides
     if lanes != 1 and p["sampler"] != "buffer":
         raise InputError("--lanes", "", "the packet form reads the grid from a buffer; use --sampler buffer")
     files = ("trace.cl", "grid.cl", "packet.cl") if lanes != 1 else ("trace.cl", "grid.cl")
-    prg, pbuf = scene_program(rt, scene, "float", *files, need="grid", packet=lanes != 1)
+    prg, pbuf = scene_program(rt, scene, "float", *files, need="grid", packet=lanes if lanes != 1 else 0)
     build_ms = (time.perf_counter() - t) * 1e3
     t = time.perf_counter()
     nx, ny, nz = g.distance.shape
@@ -57,7 +57,7 @@ def prepare_grid(scene: Scene, *, size=None, device=None, grid=None, **overrides
         kernel = cl.Kernel(prg, "trace_grid_image")
     else:
         src = rt.buffer(np.ascontiguousarray(g.distance, np.float32))
-        kernel = cl.Kernel(prg, "trace_grid8" if lanes != 1 else "trace_grid_buffer")
+        kernel = cl.Kernel(prg, "trace_grid_packet" if lanes != 1 else "trace_grid_buffer")
     rt.queue.finish()
     upload_ms = (time.perf_counter() - t) * 1e3
     bufs, scalars = trace_scalars(scene, {**p, "max_steps": p["iters"]}, size, np.float32)

@@ -11,9 +11,9 @@ from .errors import InputError
 
 
 def _lanes(v, key, src):
-    v = S.integer(1, 8)(v, key, src)
-    if v not in (1, 8):
-        raise InputError(src, key, f"must be 1 or 8, got {v}")
+    v = S.integer(1, 16)(v, key, src)
+    if v not in (1, 8, 16):
+        raise InputError(src, key, f"must be 1, 8 or 16, got {v}")
     return v
 
 
@@ -41,7 +41,7 @@ PARAMS: dict[str, Param] = {
     "delta": Param(S.positive, 0.5, "overshoot past the grid surface, in voxels", "--delta"),
     "grid_eps": Param(S.nonnegative, 0.0, "grid tracer: stop early when d < grid_eps voxels (0: fixed iterations)", "--grid-eps"),
     "lanes": Param(lambda v, k, src: _lanes(v, k, src), 1,
-                   "rays per work-item: 1 (scalar) or 8 (packet form in float8 lanes; sphere and grid, float)", "--lanes"),
+                   "rays per work-item: 1 (scalar), 8 or 16 (packet form in floatN lanes; sphere and grid, float)", "--lanes"),
     "transform": Param(S.choice("danielsson", "exact", "sampled"), "danielsson", "distance transform of the grid", "--transform"),
 }
 

@@ -28,7 +28,7 @@ ADEQUATE = {"depth_voxels.p99": 1.0, "mask.mismatch_fraction": 0.01, "stepped_th
 
 def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20), size=(1280, 1024),
               *, cube: bool = False, repeats: int = 5, adequate: dict | None = None, device=None,
-              progress: bool = True, lanes: int = 8) -> dict:
+              progress: bool = True, lanes: int = 16) -> dict:
     from tqdm import tqdm
     adequate = {**ADEQUATE, **(adequate or {})}
     t = time.perf_counter()

@@ -31,7 +31,7 @@ def scene_program(rt: clrt.Runtime, scene: Scene, precision: str, *files: str, p
     if need and need not in scene.supports:
         raise InputError(scene.path, "shape", f"has a node that the {need} path cannot render (mesh: method grid only)")
     code = emit_scene(scene.shape, double=double, title=f"{scene.name} ({scene.hash})", packet=packet)
-    opts = ("-D", "SDF_DOUBLE") if double else ()
+    opts = (("-D", "SDF_DOUBLE") if double else ()) + (("-D", f"LANES={packet}") if packet else ())
     prg = rt.build(program_source(code, *files), opts)
     return prg, rt.buffer(code.params.astype(np.float64 if double else np.float32))
 
@@ -139,7 +139,7 @@ def prepare(scene: Scene, method: str = "sphere", *, size=None, device: str | No
     check_lanes(scene, lanes, p["precision"])
     t = time.perf_counter()
     files = ("trace.cl", "grid.cl", "packet.cl") if lanes != 1 else ("trace.cl",)
-    prg, pbuf = scene_program(rt, scene, p["precision"], *files, packet=lanes != 1)
+    prg, pbuf = scene_program(rt, scene, p["precision"], *files, packet=lanes if lanes != 1 else 0)
     build_ms = (time.perf_counter() - t) * 1e3
     rtype = np.float64 if p["precision"] == "double" else np.float32
     bufs, scalars = trace_scalars(scene, p, size, rtype)
@@ -149,7 +149,7 @@ def prepare(scene: Scene, method: str = "sphere", *, size=None, device: str | No
     args = ([pbuf] + [rt.buffer(b) for b in bufs] + scalars
             + [out["depth"], out["status"], out["normal"], out["steps"]] + extra)
     import pyopencl as cl
-    name = "trace_sphere8" if lanes != 1 else KERNELS[method]
+    name = "trace_sphere_packet" if lanes != 1 else KERNELS[method]
     kernel = cl.Kernel(prg, name)  # a fresh kernel object: its arguments are ours
     return Trace(scene, method, p, rt, size, kernel, args, out, build_ms, lanes)
 

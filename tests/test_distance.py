@@ -115,11 +115,12 @@ def test_mesh_reference_is_exact_and_sampled_sdf_matches_libigl(scenes, rng):
     assert "sha256:" in sc.shape.params()["file"]
 
 
+@pytest.mark.parametrize("lanes", [8, 16])
 @pytest.mark.parametrize("name", ["sphere", "blobs", "csg", "flat-faces"])
-def test_grid_packet_form_matches_scalar(scenes, name):
+def test_grid_packet_form_matches_scalar(scenes, name, lanes):
     sc = scenes[name]
     a = sdfbench.render(sc, "grid", size=(100, 60), res=64, iters=20)
-    b = sdfbench.render(sc, "grid", size=(100, 60), res=64, iters=20, lanes=8)
+    b = sdfbench.render(sc, "grid", size=(100, 60), res=64, iters=20, lanes=lanes)
     assert (a.status != b.status).sum() <= 2
     m = a.hit & b.hit
     assert np.abs(a.depth[m] - b.depth[m]).max() <= 2 * sc.render.get("eps", 1e-4) + 1e-5

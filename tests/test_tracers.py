@@ -192,13 +192,14 @@ def test_frame_file_contract(scenes, render_cache, tmp_path):
     assert np.array_equal(back.depth, fr.depth)
 
 
+@pytest.mark.parametrize("lanes", [8, 16])
 @pytest.mark.parametrize("name", ["sphere", "csg", "torus", "morph", "blobs", "flat-faces", "smooth-displace", "ellipsoid"])
-def test_packet_form_matches_scalar(scenes, render_cache, name):
+def test_packet_form_matches_scalar(scenes, render_cache, name, lanes):
     """Eight rays per work-item in float8 lanes: the same tree, the same results (the packet's
     camera rounds differently by an ulp, so a step may land eps apart)."""
     sc = scenes[name]
     a = render_cache(sc, "sphere", size=(100, 60))  # 100: not a multiple of 8, the tail is handled
-    b = render_cache(sc, "sphere", size=(100, 60), lanes=8)
+    b = render_cache(sc, "sphere", size=(100, 60), lanes=lanes)
     assert (a.hit != b.hit).sum() <= 2
     m = a.hit & b.hit
     eps = sc.render.get("eps", 1e-4)
@@ -212,6 +213,6 @@ def test_packet_form_matches_scalar(scenes, render_cache, name):
 def test_packet_form_closed_form(scenes, render_cache):
     sc = scenes["sphere"]
     eps = sc.render["eps"]
-    fr = render_cache(sc, "sphere", lanes=8)
+    fr = render_cache(sc, "sphere", lanes=16)
     o, d = sc.camera.rays()
     _check_one_sided(fr, ray_sphere(o, d, (0, 0, 0), 1.0), ray_sphere(o, d, (0, 0, 0), 1.0 + eps), f"eps {eps}, packet")
