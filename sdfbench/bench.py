@@ -24,7 +24,7 @@ import time
 
 import numpy as np
 
-from . import clrt, golden, images
+from . import clrt, golden
 from .frame import BUDGET
 from .metrics import compare
 from .reference import Caster, build_mesh, clip_to_bounds, default_res, reference_frame
@@ -122,7 +122,6 @@ def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5
 
 
 def _measure_mesh(scene: Scene, res: int, size, repeats: int):
-    t = time.perf_counter()
     mesh = build_mesh(scene, res)
     caster = Caster(mesh)
     cam = scene.camera.with_size(size)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from . import fileio
-from .frame import BUDGET, HIT, INSIDE, INVALID, Frame
+from .frame import BUDGET, INSIDE, INVALID, Frame
 
 STATUS_COLOURS = {BUDGET: (255, 170, 0), INSIDE: (160, 0, 255), INVALID: (255, 0, 80)}
 

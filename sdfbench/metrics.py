@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import metrics_keys
-from .frame import BUDGET, HIT, MISS, STATUS_NAMES, Frame
+from .frame import BUDGET, MISS, Frame
 
 SILHOUETTE_JUMP_VOXELS = 4.0
 SILHOUETTE_JUMP_REL = 0.01

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -252,14 +251,19 @@ def _check_mesh_file(p: Path, key: str, src: str) -> None:
         raise InputError(src, key, f"not a triangle mesh: {e}") from None
 
 
-def _expect(raw, src, scene: Scene) -> dict:
-    S.table(raw, "expect", src)
-    out = {}
+def _method_tables(raw, section: str, src: str):
+    """(method, key path, table) of a per-method section ([expect] or [sweep]), each checked."""
+    S.table(raw, section, src)
     for method, tab in raw.items():
-        key = f"expect.{method}"
+        key = f"{section}.{method}"
         if method not in params.METHODS:
             raise InputError(src, key, f"unknown method (known: {', '.join(params.METHODS)})")
-        S.table(tab, key, src)
+        yield method, key, S.table(tab, key, src)
+
+
+def _expect(raw, src, scene: Scene) -> dict:
+    out = {}
+    for method, key, tab in _method_tables(raw, "expect", src):
         entry = {"params": params.check_params(tab.get("params", {}), method, f"{key}.params", src), "bounds": {}}
         for k, v in tab.items():
             if k == "params":
@@ -273,13 +277,8 @@ def _expect(raw, src, scene: Scene) -> dict:
 
 
 def _sweep(raw, src) -> dict:
-    S.table(raw, "sweep", src)
     out = {}
-    for method, tab in raw.items():
-        key = f"sweep.{method}"
-        if method not in params.METHODS:
-            raise InputError(src, key, f"unknown method (known: {', '.join(params.METHODS)})")
-        S.table(tab, key, src)
+    for method, key, tab in _method_tables(raw, "sweep", src):
         out[method] = {}
         for k, vals in tab.items():
             if not isinstance(vals, list) or not vals:

@@ -8,7 +8,6 @@ import time
 
 import numpy as np
 
-from . import images
 from .distance import distance_grid
 from .grid_tracer import prepare_grid
 from .metrics import compare

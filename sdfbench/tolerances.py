@@ -8,10 +8,9 @@ TINY_LIPSCHITZ = 1e-12
 # surface that touches its own bounding box is not clipped by the ray's entry test.
 BOUNDS_PAD_FRACTION = 1e-3
 
-# Normals: central-difference step h = max(NORMAL_H_EPS * eps_at_t, NORMAL_H_REL * t, NORMAL_H_MIN).
-# Tied to eps (the hit tolerance) and to t (float32 spacing grows with t); a step below the
-# spacing of float32 at the hit makes the difference round to zero.
-NORMAL_H_EPS = 1.0
+# Normals: central-difference step h = max(eps_at_t, NORMAL_H_REL * t, NORMAL_H_MIN) (kernels'
+# normal_step).  Tied to eps (the hit tolerance) and to t (float32 spacing grows with t); a step
+# below the spacing of float32 at the hit makes the difference round to zero.
 NORMAL_H_REL = {"float": 1e-4, "double": 1e-8}
 NORMAL_H_MIN = {"float": 1e-5, "double": 1e-10}
 

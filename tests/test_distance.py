@@ -77,7 +77,7 @@ def test_grid_tracer_needs_its_correction(scenes):
     size = golden.golden_size(sc)
     on = sdfbench.render(sc, "grid", size=size, res=128, iters=20)
     off = sdfbench.render(sc, "grid", size=size, res=128, iters=20, correction=0.0)
-    m_on, m_off = compare(on, ref), compare(off, ref)
+    m_on = compare(on, ref)
     assert (off.status == INVALID).sum() > 10 * max(1, (on.status == INVALID).sum())
     assert m_on.get("mask.mismatch_fraction") < 0.05
     assert m_on.get("depth_interior.p99") < 4 * ref.meta["voxel"]

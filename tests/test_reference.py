@@ -9,7 +9,6 @@ import pytest
 import sdfbench
 from sdfbench import golden, scene as S
 from sdfbench.frame import INSIDE
-from sdfbench.metrics import compare
 from sdfbench.reference import build_mesh, reference_frame
 from sdfbench.testing import assert_frame_close
 from closed_form import ray_sphere

@@ -1,6 +1,5 @@
 """The stability cases (sdfbench.stress) with each one's expected behaviour asserted."""
 
-import numpy as np
 import pytest
 
 from sdfbench import stress
