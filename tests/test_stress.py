@@ -89,3 +89,20 @@ def test_grid_extremes(rows):
         assert on["mismatch"] < 0.01 and on["invalid"] == 0
         assert off["invalid"] > 100  # uncorrected sample distances step inside the solid
         assert abs(img["mismatch"] - on["mismatch"]) < 0.005
+
+
+def test_frozen_regressions():
+    """Past failures replayed from their frozen floats: the hit never lies beyond the closed form."""
+    import numpy as np
+    import sdfbench
+    from sdfbench import scene as S
+    from sdfbench.closed_form import first_hit
+    from regressions import FROZEN
+    for case in FROZEN:
+        sc = S.from_dict({"camera": {"eye": case["eye"], "target": case["target"], "size": [1, 1]},
+                          "shape": case["shape"]}, source="frozen")
+        fr = sdfbench.render(sc, case["method"], **case["params"])
+        o, d = sc.camera.rays()
+        t = first_hit(sc.shape, o, d)[0, 0]
+        assert fr.hit[0, 0], case["what"]
+        assert fr.depth[0, 0] - t <= 4e-6 * t, (case["what"], float(fr.depth[0, 0] - t))
