@@ -1,0 +1,78 @@
+"""The file contracts of DESIGN.md through the command line: reference, grid, rays, report --from,
+and the README's accuracy-check snippet."""
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+
+from sdfbench.cli import main
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def test_reference_command(scenes, tmp_path, capsys):
+    out = tmp_path / "ref.npz"
+    assert main(["reference", scenes["torus"].path, "--res", "48", "--size", "40x30", "--out", str(out)]) == 0
+    z = np.load(out, allow_pickle=False)
+    assert z["depth"].shape == (30, 40) and z["normal_face"].shape == (30, 40, 3)
+    assert z["depth_error_bound"].dtype == np.float32 and np.all(z["depth_error_bound"][~z["hit"]] == 0)
+    meta = json.loads(str(z["meta"][()]))
+    assert meta["method"] == "mesh" and meta["certificate"]["kind"] in ("closed_form", "convergence")
+    assert meta["mesh"]["watertight"] and "sampling_s" in meta["timings"]
+    assert np.all(z["steps"] == 0)
+
+
+def test_grid_command_file(scenes, tmp_path):
+    for method in ("danielsson", "exact", "sampled"):
+        out = tmp_path / f"{method}.npz"
+        assert main(["grid", scenes["csg"].path, "--res", "32", "--method", method, "--out", str(out)]) == 0
+        z = np.load(out, allow_pickle=False)
+        assert z["distance"].dtype == np.float32 and z["distance"].ndim == 3
+        assert z["inside"].dtype == bool and z["inside"].shape == z["distance"].shape
+        assert z["origin"].dtype == np.float64 and z["origin"].shape == (3,) and z["spacing"].shape == ()
+        assert json.loads(str(z["meta"][()]))["method"] == method
+        # sample point = origin + spacing * index: f < 0 exactly where `inside`
+        from sdfbench import load
+        sc = load(scenes["csg"].path)
+        idx = np.argwhere(np.ones(z["inside"].shape, bool))[::97]
+        f = sc.f(z["origin"] + z["spacing"] * idx)
+        assert np.mean((f < 0) == z["inside"][tuple(idx.T)]) > 0.999  # float32 sampling at the surface
+
+
+def test_rays_command(scenes, tmp_path):
+    out = tmp_path / "rays.npz"
+    assert main(["rays", scenes["sphere"].path, "--size", "16x12", "--out", str(out)]) == 0
+    z = np.load(out, allow_pickle=False)
+    o, d = scenes["sphere"].camera.with_size((16, 12)).rays(np.float32)
+    assert np.array_equal(z["directions"], d) and np.array_equal(z["origins"], o)
+
+
+def test_report_from_existing_results(scenes, tmp_path, capsys, monkeypatch):
+    from sdfbench import cache
+    monkeypatch.setattr(cache, "ROOT", tmp_path / "cache")
+    res = tmp_path / "results"
+    assert main(["bench", scenes["sphere"].path, "--quick", "--size", "32x24", "--repeats", "1", "--out", str(res)]) == 0
+    assert main(["table", scenes["blobs"].path, "--res", "32", "--iters", "5", "--size", "48x36", "--repeats", "1",
+                 "--json"]) == 0
+    (res / "table.json").write_text(capsys.readouterr().out.strip().splitlines()[-1])
+    assert main(["report", scenes["sphere"].path, "--from", str(res), "--out", str(tmp_path / "r")]) == 0
+    html = (tmp_path / "r" / "index.html").read_text()
+    assert "Table 1" in html and "blobs" in html and "Pareto" in html
+
+
+def test_readme_accuracy_snippet(scenes, tmp_path, monkeypatch):
+    """The README's Python example runs as written on a frame from 'another renderer'."""
+    import sdfbench
+    from sdfbench.golden import golden_size
+    sc = scenes["sphere"]
+    fr = sdfbench.render(sc, "sphere", size=golden_size(sc))
+    # another renderer's dump: only the required keys
+    np.savez(tmp_path / "my_renderer_output.npz", depth=fr.depth, status=fr.status, normal=fr.normal)
+    text = (ROOT / "README.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "sphere.toml").write_text(Path(sc.path).read_text())
+    exec(compile(code, "README.md", "exec"), {})
