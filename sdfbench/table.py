@@ -42,7 +42,7 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
         for iters in iters_list:
             tr = prepare_grid(scene, size=size, device=device, grid=g, res=res, iters=iters, lanes=lanes)
             ms = float(np.median(tr.time(repeats=repeats, warmup=1)))
-            fr = tr.run()
+            fr = tr.read()  # the last timed launch's outputs: no extra frame
             m = compare(fr, ref)
             W, H = size
             pre = g.meta["timings"]
