@@ -56,8 +56,9 @@ def select_device(spec: str | None = None):
     for key, d in devs:
         if key == spec or (":" not in spec and key.split(":")[0] == spec):
             return d
-    for _, d in devs:
-        if spec.lower() in describe(d).lower():
+    for _, d in devs:  # names, plus the platform's version and vendor ("PoCL", "NVIDIA")
+        words = f"{describe(d)} {d.platform.version} {d.platform.vendor} {d.vendor}".lower()
+        if spec.lower() in words:
             return d
     known = "; ".join(f"{k} {describe(d)}" for k, d in devs)
     raise InputError("--device", "", f"no OpenCL device matches {spec!r} (available: {known})")
