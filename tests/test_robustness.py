@@ -123,7 +123,12 @@ def test_killed_writer_leaves_the_old_file(tmp_path):
     interrupted = 0
     for trial in range(6):
         p = subprocess.Popen([sys.executable, "-c", SCRIPT, str(target), "2"], env=env)
-        time.sleep(float(rng.uniform(0.3, 1.2)))
+        # signal the writer while it writes: once its own temp file (named by its pid) exists
+        deadline = time.monotonic() + 60
+        while (not list(tmp_path.glob(f".result.npz.{p.pid}.*.tmp")) and p.poll() is None
+               and time.monotonic() < deadline):
+            time.sleep(0.002)
+        time.sleep(float(rng.uniform(0, 0.05)))
         p.send_signal(signal.SIGKILL if trial % 2 == 0 else signal.SIGINT)
         p.wait()
         with np.load(target) as z:  # always a complete file: the old one or the new one
