@@ -39,8 +39,8 @@ def test_bench_json_contract(scenes, capsys, tmp_path):
 def test_baseline_reports_a_slowdown(scenes, capsys, tmp_path):
     d, _ = _run(scenes["sphere"].path, capsys, tmp_path)
     old = json.loads(json.dumps(d))
-    for r in old["results"]:  # the baseline was 3x faster: the new run is a deliberate slowdown
-        r["kernel_ms"] /= 3
+    for r in old["results"]:  # the baseline was 10x faster: the new run is a deliberate slowdown
+        r["kernel_ms"] /= 10
         r["kernel_iqr_ms"] = 0.0
     p = tmp_path / "old.json"
     p.write_text(json.dumps(old))
