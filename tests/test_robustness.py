@@ -65,7 +65,7 @@ def mutated(draw):
     return raw
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(mutated())
 def test_loader_rejects_with_input_error_only(raw):
     try:
@@ -75,7 +75,8 @@ def test_loader_rejects_with_input_error_only(raw):
         assert "\n" not in e.line()
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(max_examples=40, deadline=None, derandomize=True,
+          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(mutated())
 def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path_factory, raw):
     d = tmp_path_factory.mktemp("fz")
