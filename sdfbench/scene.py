@@ -23,6 +23,7 @@ MAX_DEPTH = 64          # nesting of shape tables
 MAX_NODES = 10_000      # nodes in one tree (blob centres are data, not nodes)
 MAX_PIXELS = 64 * 1024 * 1024
 MAX_SIDE = 16384
+COORD_LIMIT = 1e30  # float32 reaches 3.4e38; products of coordinates must stay finite too
 
 FORMAT_KEYS = ("name", "description", "camera", "render", "shape", "bounds", "expect", "sweep")
 
@@ -144,6 +145,9 @@ def from_dict(raw: dict, *, source: str = "<scene>", stem: str = "scene", base_d
         pad = tolerances.BOUNDS_PAD_FRACTION * float(np.max(hi - lo))
         lo, hi = lo - pad, hi + pad
 
+    if np.any(np.abs(np.stack([lo, hi])) > COORD_LIMIT):
+        raise InputError(src, "bounds" if bounds_given else "shape",
+                         f"the bounds reach beyond +-{COORD_LIMIT:g}: not representable in the float32 kernels")
     scene = Scene(name=name, description=description, path=src, camera=camera, render=render,
                   shape=shape, bounds=np.stack([lo, hi]), bounds_given=bounds_given,
                   base_dir=base_dir)
@@ -158,6 +162,9 @@ def _camera(raw: dict, src: str) -> Camera:
         "fov_y": Field(S.in_range(0, 180, lo_open=True, hi_open=True), 45.0),
         "size": Field(_size, (640, 480)),
     }, "camera", src)
+    for k in ("eye", "target"):
+        if max(abs(v) for v in c[k]) > COORD_LIMIT:
+            raise InputError(src, f"camera.{k}", f"beyond +-{COORD_LIMIT:g}: not representable in the float32 kernels")
     fwd = np.subtract(c["target"], c["eye"])
     if np.linalg.norm(fwd) == 0:
         raise InputError(src, "camera.target", "equals camera.eye: no view direction")

@@ -243,7 +243,7 @@ def case_nan_inf():
         ("axis-aligned 1x1", _scene({"type": "sphere", "radius": 1.0}, (0, 0, -3), (0, 0, 0), size=(1, 1))),
         ("axis-aligned -z", _scene({"type": "sphere", "radius": 1.0}, (0, 0, 3), (0, 0, 0), size=(1, 1))),
         ("eye at 1e30", _scene({"type": "sphere", "radius": 1.0}, (0, 0, -1e30), (0, 0, 0), size=(4, 4))),
-        ("eye at 1e38 along x", _scene({"type": "box", "half_size": [1, 1, 1]}, (1e38, 0, 0), (0, 0, 0), size=(4, 4))),
+        ("eye at 1e29 along x", _scene({"type": "box", "half_size": [1, 1, 1]}, (1e29, 0, 0), (0, 0, 0), size=(4, 4))),
     ):
         for m in ALL:
             fr = render(sc, m, **({"res": 16} if m == "grid" else {}))

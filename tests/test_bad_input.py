@@ -63,6 +63,8 @@ CASES = [
     ("expect param of another method", CAMERA + SPHERE + '[expect.sphere]\nparams = { omega = 1.5 }\n', "expect.sphere.params.omega"),
     ("sweep bad value", CAMERA + SPHERE + '[sweep]\nsphere = { eps = [1e-3, -1.0] }\n', "sweep.sphere.eps[1]"),
     ("sweep unknown param", CAMERA + SPHERE + '[sweep]\nsphere = { dt = [0.1] }\n', "sweep.sphere.dt"),
+    ("eye beyond float32", '[camera]\neye = [1e300, 0.0, 0.0]\ntarget = [-1e300, 0.0, 0.0]\n' + SPHERE, "camera.eye"),
+    ("shape beyond float32", CAMERA + '[shape]\ntype = "sphere"\nradius = 1e35\n', "shape"),
     ("name empty", 'name = " "\n' + CAMERA + SPHERE, "name"),
     ("deep nesting", CAMERA + "[shape]\n" + "".join(f'type = "union"\n[[shape{".children" * (i + 1)}]]\n' for i in range(70)) + 'type = "sphere"\nradius = 1.0\n', "nesting deeper"),
 ]
