@@ -25,16 +25,21 @@ from . import tolerances
 WYVILL = (-22.0 / 9.0, 17.0 / 9.0, -4.0 / 9.0)
 
 
-def wyvill_max_slope() -> float:
-    """max |C'(r)| on [0, 1]: the Lipschitz constant of C(|p - c| / R) times R (about 1.5836)."""
-    # C'(r) = 2 a r + 4 b r^3 + 6 c r^5; its extremum solves 2a + 12 b r^2 + 30 c r^4 = 0.
+def wyvill_slope(u):
+    """|C'(u)| = |2 a u + 4 b u^3 + 6 c u^5| (numbers or arrays)."""
+    a, b, c = WYVILL
+    return abs(2 * a * u + 4 * b * u**3 + 6 * c * u**5)
+
+
+def _wyvill_peak() -> float:
+    """The u in [0, 1] where |C'(u)| is largest: a root of C''(u) = 2a + 12 b u^2 + 30 c u^4."""
     a, b, c = WYVILL
     roots = np.roots([30 * c, 12 * b, 2 * a])
-    rs = [math.sqrt(x.real) for x in roots if abs(x.imag) < 1e-12 and 0 <= x.real <= 1]
-    return max(abs(2 * a * r + 4 * b * r**3 + 6 * c * r**5) for r in rs + [1.0])
+    return float(min(math.sqrt(x.real) for x in roots if abs(x.imag) < 1e-12 and 0 <= x.real <= 1))
 
 
-WYVILL_SLOPE = wyvill_max_slope()
+WYVILL_PEAK = _wyvill_peak()  # about 0.5035
+WYVILL_SLOPE = float(wyvill_slope(WYVILL_PEAK))  # max |C'| on [0, 1]: L of C(|p - c| / R) times R, about 1.5836
 
 
 class NumpyMath:

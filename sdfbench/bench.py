@@ -27,7 +27,7 @@ import numpy as np
 from . import clrt, golden
 from .frame import BUDGET
 from .metrics import compare
-from .reference import Caster, build_mesh, clip_to_bounds, default_res, reference_frame
+from .reference import Caster, build_mesh, clip_to_bounds, reference_frame
 from .scene import Scene
 from .versions import __version__, cpu_name, library_versions
 
@@ -72,26 +72,9 @@ def environment() -> dict:
             "command": " ".join(["sdfbench"] + sys.argv[1:])}
 
 
-_REFS: dict = {}
-
-
-def best_reference(scene: Scene, size):
-    """The golden reference at its size if valid, else a mesh reference at the default res."""
-    key = (scene.hash, tuple(size))
-    if key not in _REFS:
-        ref = None
-        if tuple(size) == golden.golden_size(scene):
-            try:
-                ref = golden.load_golden(scene)
-            except (FileNotFoundError, golden.StaleReference):
-                ref = None
-        _REFS[key] = ref or reference_frame(scene, default_res(scene), size=size, convergence=False)
-    return _REFS[key]
-
-
 def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5) -> dict:
     """One configuration: timings and metrics (JSON-able)."""
-    ref = best_reference(scene, size)
+    ref, _ = golden.best_reference(scene, size)
     W, H = size
     if method == "mesh":
         cell, frame = _measure_mesh(scene, params["res"], size, repeats)
@@ -101,8 +84,7 @@ def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5
         tr = prepare(scene, method, size=size, **params)
         pre_ms = (time.perf_counter() - t) * 1e3
         if method == "grid":
-            g = tr.grid.meta["timings"]
-            pre_ms = (g["sampling_s"] + g["transform_s"]) * 1e3 + tr.upload_ms
+            pre_ms = tr.preprocess_ms
         times = tr.time(repeats=repeats, warmup=1)
         t = time.perf_counter()
         frame = tr.run()

@@ -61,10 +61,10 @@ def write_json(path: str | os.PathLike, obj) -> None:
     write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n")
 
 
-def write_npz(path: str | os.PathLike, arrays: dict) -> None:
-    """Write an uncompressed ``.npz`` atomically (loadable with ``allow_pickle=False``)."""
+def write_npz(path: str | os.PathLike, arrays: dict, *, compressed: bool = False) -> None:
+    """Write a ``.npz`` atomically (loadable with ``allow_pickle=False``)."""
     buf = io.BytesIO()
-    np.savez(buf, **arrays)
+    (np.savez_compressed if compressed else np.savez)(buf, **arrays)
     write_bytes(path, buf.getvalue())
 
 
@@ -78,9 +78,9 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def dumps(obj) -> str:
+def dumps(obj, *, sort_keys: bool = False) -> str:
     """JSON with numpy scalars and arrays converted (the one JSON encoder of the project)."""
-    return json.dumps(obj, default=_json_default)
+    return json.dumps(obj, default=_json_default, sort_keys=sort_keys)
 
 
 def safe_name(name: str) -> str:

@@ -6,7 +6,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
 
 from . import fileio
 from .frame import Frame
@@ -49,12 +48,8 @@ def build_golden(scene: Scene, folder: Path = REFERENCE_DIR) -> Frame:
     if not mesh.info.get("exact"):
         fr.meta["mesh_measures"] = mesh_measures(scene, mesh, build_mesh(scene, res // 2))
     name = fileio.safe_name(scene.name)
-    arrays = fr.arrays()
     buf_path = folder / f"{name}.npz"
-    import io
-    b = io.BytesIO()
-    np.savez_compressed(b, **arrays)
-    fileio.write_bytes(buf_path, b.getvalue())
+    fileio.write_npz(buf_path, fr.arrays(), compressed=True)
     man = read_manifest(folder)
     man[scene.name] = {"file": buf_path.name, "scene_hash": scene.hash, "res": fr.meta["params"]["res"],
                        "size": fr.meta["size"], "voxel": fr.meta["voxel"], "versions": fr.meta["versions"],
@@ -62,6 +57,21 @@ def build_golden(scene: Scene, folder: Path = REFERENCE_DIR) -> Frame:
                        "mesh_measures": fr.meta.get("mesh_measures", {})}
     fileio.write_json(_manifest_path(folder), dict(sorted(man.items())))
     return fr
+
+
+def best_reference(scene: Scene, size) -> tuple[Frame, str]:
+    """(frame, kind): the golden reference when `size` is its size and it is valid ("golden"),
+    else a mesh reference at the scene's default resolution, built once and kept in the result
+    cache ("fresh")."""
+    from . import cache
+    size = tuple(size)
+    if size == golden_size(scene):
+        try:
+            return load_golden(scene), "golden"
+        except (FileNotFoundError, StaleReference):
+            pass
+    k = cache.key(kind="reference", scene=scene.hash, size=list(size))
+    return cache.frame(k, lambda: reference_frame(scene, default_res(scene), size=size)), "fresh"
 
 
 def load_golden(scene: Scene, folder: Path = REFERENCE_DIR) -> Frame:

@@ -69,5 +69,7 @@ def prepare_grid(scene: Scene, *, size=None, device=None, grid=None, **overrides
                np.int32(p["iters"]), np.float32(p["correction"]), np.float32(p["delta"]),
                np.float32(p["grid_eps"]), np.int32(p["refine_iters"]), src])
     tr = Trace(scene, "grid", p, rt, size, kernel, args, out, build_ms, lanes)
+    pre = g.meta["timings"]
     tr.grid, tr.upload_ms = g, upload_ms
+    tr.preprocess_ms = (pre["sampling_s"] + pre["transform_s"]) * 1e3 + upload_ms  # sampling + transform + upload
     return tr

@@ -40,7 +40,7 @@ from typing import ClassVar
 import numpy as np
 
 from . import schema as S
-from .backends import WYVILL_SLOPE
+from .backends import WYVILL_PEAK, WYVILL_SLOPE, wyvill_slope
 from .schema import Field
 
 INF = math.inf
@@ -388,8 +388,6 @@ class Blobs(Node):
         cell sum bounds L; it is far tighter than summing slope / R over overlapping blobs (which
         ignores where each |C'| peaks).  Only parents that normalise f by L use it (smooth_union,
         displace, morph); the tracer steps by the local bound d."""
-        from .backends import WYVILL
-        a, b, c3 = WYVILL
         lo, hi = self.local_bounds()
         # cells x blobs bounded so a field of hundreds of blobs costs about a second
         n = int(np.clip((BLOB_LIPSCHITZ_WORK / len(self.centers)) ** (1 / 3), 16, 48))
@@ -397,28 +395,19 @@ class Blobs(Node):
         g = np.meshgrid(*[e[:-1] for e in edges], indexing="ij")
         cell_lo = np.stack([x.ravel() for x in g], -1)
         cell_hi = cell_lo + (hi - lo) / n
-        slope = lambda u: np.abs(2 * a * u + 4 * b * u**3 + 6 * c3 * u**5)
-        u_peak = _wyvill_peak()
         total = np.zeros(len(cell_lo))
         for ci, R in zip(self.centers_array, self.radii_array):
             near = np.clip(ci, cell_lo, cell_hi)
             far = np.where(np.abs(cell_lo - ci) > np.abs(cell_hi - ci), cell_lo, cell_hi)
             u0 = np.linalg.norm(near - ci, axis=-1) / R
             u1 = np.minimum(np.linalg.norm(far - ci, axis=-1) / R, 1.0)
-            m = np.where((u0 <= u_peak) & (u_peak <= u1), WYVILL_SLOPE, np.maximum(slope(u0), slope(u1)))
+            m = np.where((u0 <= WYVILL_PEAK) & (WYVILL_PEAK <= u1), WYVILL_SLOPE,
+                         np.maximum(wyvill_slope(u0), wyvill_slope(u1)))
             total += np.where(u0 < 1.0, m / R, 0.0)
         return float(total.max())
 
 
 BLOB_LIPSCHITZ_WORK = 5_000_000  # cells x blobs for the blob Lipschitz bound
-
-
-def _wyvill_peak() -> float:
-    """The u in [0, 1] where |C'(u)| is largest."""
-    from .backends import WYVILL
-    a, b, c = WYVILL
-    roots = np.roots([30 * c, 12 * b, 2 * a])
-    return float(min(np.sqrt(r.real) for r in roots if abs(r.imag) < 1e-12 and 0 <= r.real <= 1))
 
 
 # ----------------------------------------------------------------------------------- operators

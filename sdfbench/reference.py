@@ -17,7 +17,12 @@ from . import closed_form, sampling
 from .errors import DeviceError, InputError
 from .frame import HIT, INSIDE, MISS, Frame
 from .scene import Scene
+from .metrics import stats
 from .versions import library_versions
+
+
+def _stats4(a: np.ndarray) -> dict:
+    return stats(a, ("p50", "p99", "max", "mean"))
 
 MIN_RES, MAX_RES = 128, 512
 FEATURE_SAMPLES = 4  # default resolution puts this many samples across the smallest feature
@@ -247,14 +252,6 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
     return frame
 
 
-def _stats(a: np.ndarray) -> dict:
-    a = a[np.isfinite(a)]
-    if a.size == 0:
-        return {"p50": None, "p99": None, "max": None, "mean": None}
-    return {"p50": float(np.percentile(a, 50)), "p99": float(np.percentile(a, 99)),
-            "max": float(a.max()), "mean": float(a.mean())}
-
-
 def certificate(scene: Scene, frame: Frame, res: int, *, size=None, convergence=True) -> dict:
     """How far the reference is from the truth: the closed form where the scene has one, else
     the convergence between res and res/2 (error ~ h^2 on smooth parts: |t_N - t_N/2| ~ 3 e_N)."""
@@ -270,7 +267,7 @@ def certificate(scene: Scene, frame: Frame, res: int, *, size=None, convergence=
         both = hit & np.isfinite(t_cf)
         err = np.abs(frame.depth[both].astype(float) - t_cf[both])
         b = bound[both].astype(float)
-        cert.update({"kind": "closed_form", "error": _stats(err), "error_voxels": _stats(err / h),
+        cert.update({"kind": "closed_form", "error": _stats4(err), "error_voxels": _stats4(err / h),
                      "mask_mismatch": int(np.sum(hit != np.isfinite(t_cf))),
                      "bound_covers_fraction": float(np.mean(b >= err)) if err.size else None,
                      "bound_over_error_median": float(np.median(b[err > 0] / err[err > 0])) if np.any(err > 0) else None})
@@ -281,8 +278,8 @@ def certificate(scene: Scene, frame: Frame, res: int, *, size=None, convergence=
     coarse = reference_frame(scene, res // 2, size=size, convergence=False)
     both = hit & coarse.hit
     diff = np.abs(frame.depth[both].astype(float) - coarse.depth[both]) / 3
-    cert.update({"kind": "convergence", "coarse_res": res // 2, "error_estimate": _stats(diff),
-                 "error_estimate_voxels": _stats(diff / h),
+    cert.update({"kind": "convergence", "coarse_res": res // 2, "error_estimate": _stats4(diff),
+                 "error_estimate_voxels": _stats4(diff / h),
                  "note": "error ~ h^2 assumed; at CSG creases and silhouettes it is not (first order)"})
     return cert
 
@@ -322,7 +319,7 @@ def mesh_measures(scene: Scene, mesh: Mesh, coarse: Mesh, *, samples: int = 2000
             x = x - (scene.f(x) / np.maximum((g * g).sum(-1), 1e-300))[:, None] * g
         s = igl.signed_distance(x, mesh.vertices, mesh.faces, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)[0]
         ok = np.abs(scene.f(x)) < 1e-6 * max(1.0, mesh.grid.h)
-        out["surface_to_mesh"] = {**_stats(np.abs(s[ok])), "points": int(ok.sum()),
+        out["surface_to_mesh"] = {**_stats4(np.abs(s[ok])), "points": int(ok.sum()),
                                   "voxels_max": float(np.abs(s[ok]).max() / mesh.grid.h) if ok.any() else None}
     except Exception as e:  # noqa: BLE001
         out["surface_to_mesh"] = {"unavailable": f"libigl: {type(e).__name__}: {e}"}

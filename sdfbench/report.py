@@ -43,15 +43,6 @@ def _frame_for(scene: Scene, method: str, size, device):
                                          **scene.expect.get(method, {}).get("params", {}))), p
 
 
-def _reference_for(scene: Scene, size):
-    try:
-        return golden.load_golden(scene), "golden"
-    except (FileNotFoundError, golden.StaleReference):
-        from .reference import default_res, reference_frame
-        k = cache.key(kind="reference", scene=scene.hash, size=list(size))
-        return cache.frame(k, lambda: reference_frame(scene, default_res(scene), size=size)), "fresh"
-
-
 def _short(c) -> str:
     v = "-" if c.value is None else f"{c.value:.3g}"
     mark = {"pass": "ok", "fail": "FAIL", "cannot judge": "cannot judge", "no data": "no data"}[c.outcome]
@@ -65,7 +56,7 @@ def _range(a):
 
 def scene_section(scene: Scene, img: _Images, device) -> dict:
     size = golden.golden_size(scene)
-    ref, ref_kind = _reference_for(scene, size)
+    ref, ref_kind = golden.best_reference(scene, size)
     h = ref.meta["voxel"]
     name = fileio.safe_name(scene.name)
     dmin, dmax = _range(np.where(ref.hit, ref.depth, np.nan))

@@ -7,14 +7,14 @@ complete before anything is rendered or written.
 from __future__ import annotations
 
 import hashlib
-import json
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
 
-from . import metrics_keys, nodes, params, schema as S, tolerances
+from . import fileio, metrics_keys, nodes, params, schema as S, tolerances
 from .camera import Camera
 from .errors import InputError
 from .schema import Field
@@ -50,13 +50,12 @@ class Scene:
     sweep: dict = field(default_factory=dict)
     base_dir: str = "."
 
-    @property
+    @cached_property
     def hash(self) -> str:
         """Content hash of everything that changes what is rendered (not expect/sweep/description)."""
         data = {"shape": self.shape.to_data(), "camera": self.camera.__dict__,
                 "bounds": self.bounds.tolist(), "render": self.render}
-        blob = json.dumps(data, sort_keys=True, default=_plain).encode()
-        return hashlib.sha256(blob).hexdigest()[:16]
+        return hashlib.sha256(fileio.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
     @property
     def supports(self) -> frozenset:
@@ -78,14 +77,6 @@ class Scene:
         from .backends import NumpyMath
         p = np.asarray(p, float)
         return self.shape.fd(NumpyMath, p[..., 0], p[..., 1], p[..., 2])
-
-
-def _plain(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer)):
-        return o.item()
-    return str(o)
 
 
 # ----------------------------------------------------------------------------------- loading
@@ -153,7 +144,7 @@ def from_dict(raw: dict, *, source: str = "<scene>", stem: str = "scene", base_d
                   base_dir=base_dir)
     expect = _expect(raw.get("expect", {}), src, scene)
     sweep = _sweep(raw.get("sweep", {}), src)
-    return Scene(**{**scene.__dict__, "expect": expect, "sweep": sweep})
+    return replace(scene, expect=expect, sweep=sweep)
 
 
 def _camera(raw: dict, src: str) -> Camera:

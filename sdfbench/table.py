@@ -47,7 +47,7 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
             W, H = size
             pre = g.meta["timings"]
             cell = {"res": res, "iters": iters, "grid_shape": list(g.distance.shape),
-                    "preprocess_ms": (pre["sampling_s"] + pre["transform_s"]) * 1e3 + tr.upload_ms,
+                    "preprocess_ms": tr.preprocess_ms,
                     "sampling_ms": pre["sampling_s"] * 1e3, "transform_ms": pre["transform_s"] * 1e3,
                     "upload_ms": tr.upload_ms, "ms": ms, "fps": 1e3 / ms, "mrays": W * H / ms / 1e3,
                     "depth_p50": m.get("depth.p50"), "depth_p99": m.get("depth.p99"),

@@ -70,20 +70,31 @@ CASES = [
 ]
 
 
-@pytest.mark.parametrize("label,text,key", CASES, ids=[c[0] for c in CASES])
-def test_scene_error(tmp_path, capsys, label, text, key):
+def _render(tmp_path, capsys, text, *flags):
+    """Write the scene and run `render` in-process: (exit status, stderr, scene path, output path)."""
     scene = tmp_path / "s.toml"
     scene.write_text(text)
     out = tmp_path / "out.npz"
-    rc = main(["render", str(scene), "--out", str(out), "--size", "8x6"])
-    err = capsys.readouterr().err
+    rc = main(["render", str(scene), "--out", str(out), *flags])
+    return rc, capsys.readouterr().err, scene, out
+
+
+def _assert_bad_input(rc, err, out, key):
+    """Exit 2, one line naming the key, no traceback, no output file."""
     assert rc == 2, err
     lines = err.strip().splitlines()
     assert len(lines) == 1, err
-    assert lines[0].startswith(f"sdfbench: error: {scene}: "), lines[0]
     assert key in lines[0], lines[0]
     assert "Traceback" not in err
-    assert not out.exists() and list(tmp_path.iterdir()) == [scene]
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("label,text,key", CASES, ids=[c[0] for c in CASES])
+def test_scene_error(tmp_path, capsys, label, text, key):
+    rc, err, scene, out = _render(tmp_path, capsys, text, "--size", "8x6")
+    _assert_bad_input(rc, err, out, key)
+    assert err.startswith(f"sdfbench: error: {scene}: "), err
+    assert list(tmp_path.iterdir()) == [scene]
 
 
 FLAG_CASES = [
@@ -102,13 +113,8 @@ FLAG_CASES = [
 
 @pytest.mark.parametrize("flags,key", FLAG_CASES, ids=[" ".join(c[0]) for c in FLAG_CASES])
 def test_flag_error(tmp_path, capsys, flags, key):
-    scene = tmp_path / "s.toml"
-    scene.write_text(CAMERA + SPHERE)
-    out = tmp_path / "out.npz"
-    rc = main(["render", str(scene), "--out", str(out)] + flags)
-    err = capsys.readouterr().err
-    assert rc == 2 and len(err.strip().splitlines()) == 1 and key in err, err
-    assert not out.exists()
+    rc, err, _, out = _render(tmp_path, capsys, CAMERA + SPHERE, *flags)
+    _assert_bad_input(rc, err, out, key)
 
 
 def test_missing_scene_file(tmp_path, capsys):
@@ -117,8 +123,6 @@ def test_missing_scene_file(tmp_path, capsys):
 
 
 def test_good_scene_renders(tmp_path, capsys):
-    scene = tmp_path / "s.toml"
-    scene.write_text(CAMERA + SPHERE)
-    out = tmp_path / "out.npz"
-    assert main(["render", str(scene), "--out", str(out), "--png", str(tmp_path / "png")]) == 0
+    rc, _, _, out = _render(tmp_path, capsys, CAMERA + SPHERE, "--png", str(tmp_path / "png"))
+    assert rc == 0
     assert out.exists() and len(list((tmp_path / "png").glob("*.png"))) == 3
