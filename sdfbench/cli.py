@@ -88,9 +88,11 @@ def cmd_render(args) -> int:
         write_frame_pngs(frame, args.png, f"{scene.name}.{args.method}")
     c = frame.status_counts()
     t = frame.meta["timings"]
+    traced = frame.steps[frame.steps > 0]  # as compare's `steps`: rays that evaluated f at all
     print(f"{scene.name} {args.method}: {frame.shape[1]}x{frame.shape[0]}, "
           + ", ".join(f"{k} {v}" for k, v in c.items() if v)
-          + f"; steps mean {frame.steps.mean():.1f} max {frame.steps.max()}; kernel {t['kernel_ms']:.2f} ms -> {args.out}")
+          + f"; steps per traced ray mean {traced.mean() if traced.size else 0:.1f} max {frame.steps.max()}"
+          + f"; kernel {t['kernel_ms']:.2f} ms -> {args.out}")
     return 0
 
 

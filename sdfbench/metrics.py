@@ -13,7 +13,8 @@ Formulas (all over pixels of one image, H x W):
 - ``stepped_through``: fraction of reference hits where the test went through the surface:
   its hit lies beyond the reference hit by more than 2 h + the reference's own error bound,
   or it reports MISS where the reference hits (BUDGET is counted apart, as not converged);
-- ``steps``: mean, p50, p99, max of the test's evaluations per ray;
+- ``steps``: mean, p50, p99, max of the test's evaluations per ray, over the rays that evaluated
+  f at all (a ray that misses the bounds costs nothing and is left out; `render` prints the same);
 - ``reference_error``: p99 and max of the reference's depth_error_bound over pixels HIT in both
   (non-finite, i.e. grazing, pixels counted in ``grazing``); ``status``: counts per status.
 """
