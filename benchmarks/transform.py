@@ -1,9 +1,14 @@
-"""Signed distance transforms at 128^3 and 256^3, in one run: ours (OpenCL vector propagation,
-kernel time from profiling events) beside the edt package (signed: two calls, 2 threads) and
-scipy (two calls), and the accuracy of ours and of the paper's two-pass window against exact.
+"""Signed distance transforms at 128^3 and 256^3, in one run: ours (OpenCL vector propagation)
+beside the edt package (signed: two calls, 2 threads) and scipy (two calls), signed against signed,
+and the accuracy of ours and of the paper's two-pass window against exact.
+
+Times are wall-clock medians of 5 runs (scipy: 3) after one warm-up, each from the boolean
+occupancy to the signed float32 distances on the host; ours also gives its kernel time from
+OpenCL profiling events.
 
     python benchmarks/transform.py
 """
+import statistics
 import time
 
 import numpy as np
@@ -12,26 +17,29 @@ from sdfbench import clrt
 from sdfbench.distance import edt_signed, exact_transform, vector_transform
 
 
+def median_s(fn, repeats):
+    fn()  # warm-up (program build, caches)
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times), out
+
+
 def main():
     rt = clrt.runtime()
     print(f"device: {rt.name}")
     for n in (128, 256):
         x, y, z = np.meshgrid(*[np.arange(n) - n / 2 + 0.3] * 3, indexing="ij")
         inside = x * x + y * y + z * z < (n / 3) ** 2  # a sphere, off the sample centres
-        vector_transform(inside, 1.0, rt)  # warm-up (build)
-        t = time.perf_counter()
-        ours, kernel_ms = vector_transform(inside, 1.0, rt)
-        ours_s = time.perf_counter() - t
-        t = time.perf_counter()
-        peer = edt_signed(inside, 1.0)
-        edt_s = time.perf_counter() - t
-        t = time.perf_counter()
-        exact = exact_transform(inside, 1.0)
-        scipy_s = time.perf_counter() - t
+        ours_s, (ours, kernel_ms) = median_s(lambda: vector_transform(inside, 1.0, rt), 5)
+        edt_s, peer = median_s(lambda: edt_signed(inside, 1.0), 5)
+        scipy_s, exact = median_s(lambda: exact_transform(inside, 1.0), 3)
         paper, _ = vector_transform(inside, 1.0, rt, variant="paper")
         e, ep = np.abs(ours - exact), np.abs(paper - exact)
-        print(f"{n}^3: ours {ours_s:.2f} s (kernels {kernel_ms / 1e3:.2f} s), edt {edt_s:.2f} s, scipy {scipy_s:.2f} s; "
-              f"ours/edt {ours_s / edt_s:.1f}x slower, ours/scipy {ours_s / scipy_s:.2f}x; "
+        print(f"{n}^3: ours {ours_s:.3f} s (kernels {kernel_ms / 1e3:.3f} s), edt {edt_s:.3f} s, scipy {scipy_s:.2f} s; "
+              f"speed-up over edt {edt_s / ours_s:.2f}x, over scipy {scipy_s / ours_s:.1f}x; "
               f"error (voxels) ours max {e.max():.3f} mean {e.mean():.2e}, paper max {ep.max():.2f} mean {ep.mean():.3f}, "
               f"edt vs scipy max {np.abs(peer - exact).max():.1e}")
 

@@ -2,8 +2,8 @@
 occupancy f < 0, and a signed sample-to-sample distance by one of three methods.
 
 - ``danielsson``: vector propagation (Danielsson 1980) on the device: every voxel carries the
-  integer vector to its nearest feature voxel, passed along lines in both directions of each
-  axis (a forward and a reverse sub-scan per axis), the axis passes repeated `rounds` times;
+  integer vector to its nearest voxel of the other class, passed slice by slice along +-x, +-y
+  and +-z, each voxel taking the best of the 3 x 3 voxels of the previous slice;
 - ``exact``: the same quantity exactly (scipy's EDT, two calls);
 - ``sampled``: the scene's own distance bound d at the samples.
 
@@ -25,7 +25,6 @@ from .scene import Scene
 
 METHODS = ("danielsson", "exact", "sampled")
 VARIANTS = ("full", "paper")
-DANIELSSON_ROUNDS = 1
 
 
 @dataclass
@@ -50,10 +49,10 @@ def grid_bytes(shape, method: str) -> int:
     n = int(np.prod(shape))
     per = 4 + 1 + 4  # samples (float32), occupancy, distance
     if method == "danielsson":
-        per += 2 * 8  # two short4 vector fields on the device
+        per += 2 * 7 * padded_voxels(shape) / n  # two padded layouts of 3 shorts + a class byte
     elif method == "exact":
         per += 2 * 8 + 8  # scipy's float64 outputs and its index workspace
-    return n * per
+    return int(n * per)
 
 
 def _program(rt, scene: Scene):
@@ -76,19 +75,36 @@ def sample_on_device(scene: Scene, grid: sampling.Grid, rt) -> np.ndarray:
     return host
 
 
-def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full",
-                     rounds: int = DANIELSSON_ROUNDS) -> tuple[np.ndarray, float]:
-    """Signed Danielsson distance (float32, inside's shape) and its kernel time in ms."""
+LANES = 16  # voxels per work-item in dt_pass (distance.cl)
+
+
+def _lane_pitch(n: int) -> int:
+    """Padded length of the lane axis: one pad voxel each side, the data rounded up to 16 lanes."""
+    return -(-n // LANES) * LANES + 2
+
+
+def padded_voxels(shape) -> int:
+    """Voxels in the larger of the two padded layouts of the full transform (distance.cl)."""
+    nx, ny, nz = shape
+    return max((nx + 2) * (ny + 2) * _lane_pitch(nz), (nx + 2) * (nz + 2) * _lane_pitch(ny))
+
+
+def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full") -> tuple[np.ndarray, float]:
+    """Signed Danielsson distance (float32, inside's shape) and its kernel time in ms.
+
+    inside : (nx, ny, nz) bool.  ``full``: raster passes +-x, +-y (layout x, y, z), then +-z
+    (layout x, z, y), each slice from the 3 x 3 voxels of the previous one (distance.cl).
+    """
     import pyopencl as cl
     prg = rt.build(cl_source())
+    k = {name: cl.Kernel(prg, name) for name in
+         ("dt_init", "dt_paper_plane", "dt_signed", "dt_pass", "dt_load", "dt_swap", "dt_finish")}
     nx, ny, nz = inside.shape
     n = inside.size
+    q, i32 = rt.queue, np.int32
     occ = rt.buffer(inside.astype(np.uint8))
-    k = {name: cl.Kernel(prg, name) for name in
-         ("dt_init", "dt_slice", "dt_paper_plane", "dt_signed", "dt_fill", "dt_signed1")}
-    q = rt.queue
-    events = []
     out = rt.empty(4 * n)
+    events = []
     if variant == "paper":
         vout, vin = rt.empty(8 * n), rt.empty(8 * n)
         for v, feature in ((vout, 1), (vin, 0)):
@@ -96,25 +112,30 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full",
             for direction in (1, -1):
                 planes = range(0, nx + ny + nz - 2) if direction > 0 else range(nx + ny + nz - 3, -1, -1)
                 for kk in planes:
-                    events.append(k["dt_paper_plane"](q, (nx, ny), None, v, np.int32(nx), np.int32(ny),
-                                                      np.int32(nz), np.int32(kk), np.int32(direction)))
+                    events.append(k["dt_paper_plane"](q, (nx, ny), None, v, i32(nx), i32(ny), i32(nz),
+                                                      i32(kk), i32(direction)))
         events.append(k["dt_signed"](q, (n,), None, occ, vout, vin, np.float32(h), out))
     else:
-        v = rt.empty(8 * n)
-        events.append(k["dt_fill"](q, (n,), None, v))
-        shape, strides = (nx, ny, nz), (ny * nz, nz, 1)
-        unit = [np.array(tuple(int(i == j) for j in range(3)) + (0,), dtype=cl.cltypes.short4) for i in range(3)]
-        for _ in range(rounds):
-            for axis in (0, 1, 2):
-                a1, a2 = [i for i in range(3) if i != axis]
-                for direction in (1, -1):
-                    slices = range(1, shape[axis]) if direction > 0 else range(shape[axis] - 2, -1, -1)
-                    for s in slices:
-                        events.append(k["dt_slice"](
-                            q, (shape[a1], shape[a2]), None, v, occ, np.int32(shape[a1]), np.int32(shape[a2]),
-                            np.int32(strides[axis]), np.int32(strides[a1]), np.int32(strides[a2]),
-                            np.int32(s), np.int32(direction), unit[axis], unit[a1], unit[a2]))
-        events.append(k["dt_signed1"](q, (n,), None, occ, v, np.float32(h), out))
+        cap = padded_voxels(inside.shape)
+        xyz = [rt.empty(2 * cap) for _ in range(3)] + [rt.empty(cap)]  # vx, vy, vz, class
+        xzy = [rt.empty(2 * cap) for _ in range(3)] + [rt.empty(cap)]
+        m2, k2 = _lane_pitch(nz), _lane_pitch(ny)
+
+        def passes(vp, vr, vl, cls, n_pass, n_rows, pitch, sa, sr):
+            for direction in (1, -1):
+                slices = range(2, n_pass + 1) if direction > 0 else range(n_pass - 1, 0, -1)
+                for s in slices:  # padded slice index; the first slice of each pass has no predecessor
+                    events.append(k["dt_pass"](q, ((pitch - 2) // LANES, n_rows), None, vp, vr, vl, cls,
+                                               i32(sa), i32(sr), i32(s), i32(direction)))
+
+        vx, vy, vz, cls = xyz
+        events.append(k["dt_load"](q, (m2, ny + 2, nx + 2), None, occ, *xyz, i32(nx), i32(ny), i32(nz), i32(m2)))
+        passes(vx, vy, vz, cls, nx, ny, m2, (ny + 2) * m2, m2)  # along x, rows y, lanes z
+        passes(vy, vx, vz, cls, ny, nx, m2, m2, (ny + 2) * m2)  # along y, rows x, lanes z
+        events.append(k["dt_swap"](q, (nz + 2, k2, nx + 2), None, *xyz, *xzy, i32(ny), i32(nz), i32(m2), i32(k2)))
+        vx, vy, vz, cls = xzy
+        passes(vz, vx, vy, cls, nz, nx, k2, k2, (nz + 2) * k2)  # along z, rows x, lanes y
+        events.append(k["dt_finish"](q, (ny, nz, nx), None, *xzy, i32(ny), i32(nz), i32(k2), np.float32(h), out))
     host = np.empty(inside.shape, np.float32)
     cl.enqueue_copy(q, host, out)
     q.finish()

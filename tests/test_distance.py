@@ -39,6 +39,18 @@ def test_plane_distances_exact():
     assert np.allclose(d, exact_transform(inside, 0.1), atol=1e-6)
 
 
+@pytest.mark.parametrize("shape", [(37, 23, 50), (5, 40, 17), (31, 3, 2), (1, 1, 33), (16, 16, 16)])
+def test_danielsson_on_odd_shapes(shape):
+    """Shapes off the kernel's 16 lanes, thin and single-voxel axes: the padding must neither act
+    as a feature nor change, whatever the shape."""
+    rng = np.random.default_rng(sum(shape))
+    inside = rng.random(shape) < 0.03
+    inside.flat[0] = True
+    inside.flat[-1] = False
+    d, _ = vector_transform(inside, 0.5, clrt.runtime())
+    assert np.abs(d - exact_transform(inside, 0.5)).max() <= HALF_VOXEL * 0.5
+
+
 def test_single_inside_voxel():
     rt = clrt.runtime()
     inside = np.zeros((9, 11, 7), bool)

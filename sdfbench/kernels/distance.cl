@@ -50,50 +50,107 @@ __kernel void dt_signed(__global const uchar* inside, __global const short4* vou
     dist[i] = inside[i] ? -sqrt((float)len2(vin[i])) * h : sqrt((float)len2(vout[i])) * h;
 }
 
-// One slice of a raster pass along one axis in direction `dir`, for both classes at once: each
-// voxel carries the vector to the nearest voxel of the *other* class.  A voxel of slice s looks
-// at the 3 x 3 voxels q of slice s - dir (already final in this pass): a q of its own class
-// offers q's feature (q's vector minus the step from q to here), a q of the other class is
-// itself a feature.  The passes +-x, +-y, +-z in turn carry every feature across the volume.
-// Index of (slice s, a, b) = s sa + a s1 + b s2; ea, e1, e2 are the unit vectors of the pass
-// axis and of the slice's two axes.  Branch-free (clamped neighbours just repeat a candidate),
-// so PoCL can vectorise across work-items.
-__kernel void dt_slice(__global short4* v, __global const uchar* occ, const int n1, const int n2,
-                       const int sa, const int s1, const int s2, const int s, const int dir,
-                       const short4 ea, const short4 e1, const short4 e2) {
-    const int a = get_global_id(0), b = get_global_id(1);
-    if (a >= n1 || b >= n2) return;
-    const int i = s * sa + a * s1 + b * s2;
-    const uchar me = occ[i];
-    short4 cur = v[i];
-    int best = len2(cur);
-    const int prev = (s - dir) * sa;
-    const short4 back = (short4)(dir) * ea;
+// ---- The full transform: one field for both classes, structure of arrays, 16 lanes ----------
+//
+// Each voxel carries the integer vector to the nearest voxel of the *other* class: components in
+// three short arrays (one per grid axis), the class (0 outside, 1 inside) in a char array.  A
+// raster pass along one axis takes slice s from slice s - dir, whose 3 x 3 neighbours are final in
+// this pass: a neighbour q of the voxel's own class offers q's feature (q's vector minus the step
+// from q to here), a q of the other class is itself a feature.  The passes +-x, +-y, +-z in turn
+// carry every feature across the volume.
+//
+// Why this layout: PoCL runs a work-item's code as written, so the kernel does its own SIMD.
+// A work-item takes 16 voxels that are consecutive in memory (the "lane" axis, never the pass
+// axis) and the 3 x 3 window is 9 unaligned 16-wide loads from the previous slice.  The volume is
+// padded by one voxel on every side (and the lane axis up to a multiple of 16) with voxels of class
+// PADC, which are never a feature and never change, so the kernel needs no bounds checks.  The x
+// and y passes run in layout (x, y, z) with lanes along z; the z pass runs in layout (x, z, y) with
+// lanes along y, one transpose away.  Loads and stores go through typedefs of alignment 1 and 2:
+// PoCL leaves vload16/select as calls, which halve the speed (measured).
+
+#define W 16
+#define PADC 2
+typedef short16 __attribute__((aligned(2))) short16_u;
+typedef char16 __attribute__((aligned(1))) char16_u;
+#define LOAD_S(p) (*(__global const short16_u*)(p))
+#define LOAD_C(p) (*(__global const char16_u*)(p))
+
+inline int16 len2_16(const short16 a, const short16 b, const short16 c) {
+    const int16 x = convert_int16(a), y = convert_int16(b), z = convert_int16(c);
+    return x * x + y * y + z * z;
+}
+
+// One slice s of a pass in direction dir.  vp, vr, vl: the vector components along the pass axis,
+// the row axis and the lane axis; sa, sr: strides of slice and row (lane stride 1), padded
+// coordinates.  Global size (lanes / 16, rows).
+__kernel void dt_pass(__global short* vp, __global short* vr, __global short* vl, __global const char* cls,
+                      const int sa, const int sr, const int s, const int dir) {
+    const int i = s * sa + (get_global_id(1) + 1) * sr + 1 + get_global_id(0) * W;
+    const char16 me = LOAD_C(cls + i);
+    const short16 writable = convert_short16(me != (char16)PADC);
+    short16 cp = LOAD_S(vp + i), cr = LOAD_S(vr + i), cl = LOAD_S(vl + i);
+    int16 best = len2_16(cp, cr, cl);
+    const int prev = i - dir * sa;
     for (int d1 = -1; d1 <= 1; ++d1) {
-        const int qa = clamp(a + d1, 0, n1 - 1);
         for (int d2 = -1; d2 <= 1; ++d2) {
-            const int qb = clamp(b + d2, 0, n2 - 1);
-            const int j = prev + qa * s1 + qb * s2;
-            // here - q = dir ea - (qa - a) e1 - (qb - b) e2
-            const short4 step = back - (short4)(qa - a) * e1 - (short4)(qb - b) * e2;
-            const short4 pv = v[j];
-            const short4 cand = occ[j] == me ? pv - step : -step;
-            const int c2 = len2(cand);
-            const int better = c2 < best;
+            // step = here - q = (dir, -d1, -d2); candidate = (q's vector or 0) - step
+            const int j = prev + d1 * sr + d2;
+            const char16 cq = LOAD_C(cls + j);
+            const short16 feature = convert_short16((cq != me) & (cq != (char16)PADC));
+            const short16 qp = (feature ? (short16)0 : LOAD_S(vp + j)) - (short16)(dir);
+            const short16 qr = (feature ? (short16)0 : LOAD_S(vr + j)) + (short16)(d1);
+            const short16 ql = (feature ? (short16)0 : LOAD_S(vl + j)) + (short16)(d2);
+            const int16 c2 = len2_16(qp, qr, ql);
+            const int16 better = c2 < best;
             best = better ? c2 : best;
-            cur = better ? cand : cur;
+            const short16 take = convert_short16(better) & writable;
+            cp = take ? qp : cp;
+            cr = take ? qr : cr;
+            cl = take ? ql : cl;
         }
     }
-    v[i] = cur;
+    *(__global short16_u*)(vp + i) = cp;
+    *(__global short16_u*)(vr + i) = cr;
+    *(__global short16_u*)(vl + i) = cl;
 }
 
-__kernel void dt_fill(__global short4* v) { v[get_global_id(0)] = (short4)(FAR, FAR, FAR, 0); }
-
-// Signed result of the one-field transform: outside +|v| h, inside -|v| h.
-__kernel void dt_signed1(__global const uchar* inside, __global const short4* v, const float h,
-                         __global float* dist) {
-    const int i = get_global_id(0);
-    const float l = sqrt((float)len2(v[i])) * h;
-    dist[i] = inside[i] ? -l : l;
+inline int pad_index(const int a, const int b, const int c, const int n1, const int m2) {
+    return (a * (n1 + 2) + b) * m2 + c;
 }
 
+// occupancy (nx, ny, nz) -> the padded layout (x, y, z): dims (nx + 2, ny + 2, m2), every voxel far.
+// Global size (m2, ny + 2, nx + 2), over padded coordinates.
+__kernel void dt_load(__global const uchar* occ, __global short* vx, __global short* vy, __global short* vz,
+                      __global char* cls, const int nx, const int ny, const int nz, const int m2) {
+    const int c = get_global_id(0), b = get_global_id(1), a = get_global_id(2);
+    const int j = pad_index(a, b, c, ny, m2);
+    const int pad = a == 0 || a > nx || b == 0 || b > ny || c == 0 || c > nz;
+    vx[j] = FAR; vy[j] = FAR; vz[j] = FAR;
+    cls[j] = pad ? PADC : occ[((a - 1) * ny + b - 1) * nz + c - 1];
+}
+
+// Swap the last two axes: padded (n0 + 2, n1 + 2, m2) -> padded (n0 + 2, n2 + 2, k2).
+// Global size (n2 + 2, k2, n0 + 2) over the destination's (a, c, b).
+__kernel void dt_swap(__global const short* ax, __global const short* ay, __global const short* az,
+                      __global const char* ac, __global short* bx, __global short* by, __global short* bz,
+                      __global char* bc, const int n1, const int n2, const int m2, const int k2) {
+    const int b = get_global_id(0), c = get_global_id(1), a = get_global_id(2);
+    const int j = pad_index(a, b, c, n2, k2);
+    const int pad = b == 0 || b > n2 || c == 0 || c > n1;
+    const int i = pad_index(a, c, b, n1, m2);
+    bx[j] = pad ? FAR : ax[i];
+    by[j] = pad ? FAR : ay[i];
+    bz[j] = pad ? FAR : az[i];
+    bc[j] = pad ? PADC : ac[i];
+}
+
+// Signed distance (nx, ny, nz) from the padded layout (x, z, y): outside +|v| h, inside -|v| h.
+// Global size (ny, nz, nx).
+__kernel void dt_finish(__global const short* vx, __global const short* vy, __global const short* vz,
+                        __global const char* cls, const int ny, const int nz, const int k2, const float h,
+                        __global float* dist) {
+    const int y = get_global_id(0), z = get_global_id(1), x = get_global_id(2);
+    const int j = pad_index(x + 1, z + 1, y + 1, nz, k2);
+    const float l = sqrt((float)((int)vx[j] * vx[j] + (int)vy[j] * vy[j] + (int)vz[j] * vz[j])) * h;
+    dist[(x * ny + y) * nz + z] = cls[j] ? -l : l;
+}
