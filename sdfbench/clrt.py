@@ -79,22 +79,38 @@ class Runtime:
     def has_double(self) -> bool:
         return "cl_khr_fp64" in self.device.extensions
 
+    @property
+    def inline_builtins(self) -> bool:
+        """Whether programs are built with kernels/builtins.cl active: on PoCL's CPU device, whose
+        binary distribution leaves OpenCL builtins as calls; ``SDFBENCH_INLINE_BUILTINS=0`` turns it
+        off to measure the difference."""
+        cl = _cl()
+        if os.environ.get("SDFBENCH_INLINE_BUILTINS", "1") == "0":
+            return False
+        return "portable computing language" in self.device.platform.name.lower() and bool(
+            self.device.type & cl.device_type.CPU)
+
     def info(self) -> dict:
         d = self.device
         return {"device": self.name, "device_version": d.version.strip(),
                 "driver": d.driver_version.strip(), "compute_units": d.max_compute_units,
-                "image_support": bool(d.image_support), "fp64": self.has_double}
+                "image_support": bool(d.image_support), "fp64": self.has_double,
+                "inline_builtins": self.inline_builtins}
 
     def build(self, source: str, options: tuple[str, ...] = ()):
         """Build (or fetch from this runtime's cache) a program; on failure raise `DeviceError`
-        carrying the build log and the numbered source."""
+        carrying the build log and the numbered source.  Every program starts with builtins.cl."""
         cl = _cl()
+        from .codegen import kernel_file
+        prelude = kernel_file("builtins.cl") + "\n#line 1\n"  # the log's line numbers stay the caller's
+        if self.inline_builtins:
+            options = tuple(options) + ("-D", "SDF_INLINE_BUILTINS")
         key = hashlib.sha256((source + "\0" + " ".join(options)).encode()).hexdigest()
         prg = self.programs.get(key)
         if prg is None:
             t = time.perf_counter()
             try:
-                prg = cl.Program(self.ctx, source).build(options=list(options))
+                prg = cl.Program(self.ctx, prelude + source).build(options=list(options))
             except cl.RuntimeError as e:
                 numbered = "\n".join(f"{i + 1:5d} | {l}" for i, l in enumerate(source.splitlines()))
                 raise DeviceError(f"OpenCL build failed on {self.name}:\n{e}\n--- source ---\n{numbered}") from None

@@ -36,7 +36,7 @@ def _function(root: Node, name: str, lane: str, double: bool) -> tuple[str, list
     f, d = root.fd(w, w.var("x"), w.var("y"), w.var("z"))
     body = "\n    ".join(w.lines)
     return (f"#define T {lane}\n"
-            f"inline void {name}(const T x, const T y, const T z, __global const real* P,\n"
+            f"SDF_INLINE void {name}(const T x, const T y, const T z, __global const real* P,\n"
             f"                     T* f_out, T* d_out) {{\n"
             f"    {body}\n"
             f"    *f_out = {w.operand(f)};\n"

@@ -20,12 +20,12 @@ typedef float3 real3;
 #define ST_INSIDE 3
 #define ST_INVALID 4
 
-inline void scene_fd(const real x, const real y, const real z, __global const real* P,
+SDF_INLINE void scene_fd(const real x, const real y, const real z, __global const real* P,
                      real* f_out, real* d_out);
 
 // Trilinear read of a sampled field g (nx, ny, nz, C order) with sample i at o + h * i, clamped
 // to the grid: a mesh node's sampled signed distance lives in the parameter buffer like this.
-inline real grid_trilinear(__global const real* g, const int nx, const int ny, const int nz,
+SDF_INLINE real grid_trilinear(__global const real* g, const int nx, const int ny, const int nz,
                            const real ox, const real oy, const real oz, const real h,
                            const real x, const real y, const real z) {
     const real ux = clamp((x - ox) / h, (real)0, (real)(nx - 1));
@@ -39,20 +39,20 @@ inline real grid_trilinear(__global const real* g, const int nx, const int ny, c
     return mix(mix(c00, c01, fy), mix(c10, c11, fy), fx);
 }
 
-inline real scene_f(const real3 p, __global const real* P) {
+SDF_INLINE real scene_f(const real3 p, __global const real* P) {
     real f, d;
     scene_fd(p.x, p.y, p.z, P, &f, &d);
     return f;
 }
 
-inline real scene_d(const real3 p, __global const real* P) {
+SDF_INLINE real scene_d(const real3 p, __global const real* P) {
     real f, d;
     scene_fd(p.x, p.y, p.z, P, &f, &d);
     return d;
 }
 
 // cam: eye[3], fwd[3], right[3], up[3], tan(fov_y / 2), aspect, W, H (DESIGN.md camera).
-inline real3 camera_dir(__global const real* cam, const int x, const int y) {
+SDF_INLINE real3 camera_dir(__global const real* cam, const int x, const int y) {
     const real3 fwd = (real3)(cam[3], cam[4], cam[5]);
     const real3 right = (real3)(cam[6], cam[7], cam[8]);
     const real3 up = (real3)(cam[9], cam[10], cam[11]);
@@ -64,7 +64,7 @@ inline real3 camera_dir(__global const real* cam, const int x, const int y) {
 
 // Slab test against box = lo[3], hi[3].  fmin/fmax drop the NaN of 0 * inf, so axis-parallel
 // rays (direction components 0 or -0.0) are handled without a special case.
-inline int clip_ray(const real3 o, const real3 d, __global const real* box, real* t0, real* t1) {
+SDF_INLINE int clip_ray(const real3 o, const real3 d, __global const real* box, real* t0, real* t1) {
     const real3 inv = (real3)(1, 1, 1) / d;
     const real3 ta = ((real3)(box[0], box[1], box[2]) - o) * inv;
     const real3 tb = ((real3)(box[3], box[4], box[5]) - o) * inv;
@@ -76,7 +76,7 @@ inline int clip_ray(const real3 o, const real3 d, __global const real* box, real
 
 // Unit outward normal from central differences of f; -d (facing the eye) where the gradient
 // vanishes or is not finite, so a normal is always finite and unit.
-inline real3 normal_at(const real3 p, const real h, const real3 d, __global const real* P) {
+SDF_INLINE real3 normal_at(const real3 p, const real h, const real3 d, __global const real* P) {
     const real3 ex = (real3)(h, 0, 0), ey = (real3)(0, h, 0), ez = (real3)(0, 0, h);
     const real3 g = (real3)(scene_f(p + ex, P) - scene_f(p - ex, P),
                             scene_f(p + ey, P) - scene_f(p - ey, P),
@@ -88,7 +88,7 @@ inline real3 normal_at(const real3 p, const real h, const real3 d, __global cons
 
 // Illinois regula falsi on the true f between ta (f = fa > 0) and tb (f = fb <= 0), at most
 // `iters` evaluations (each counted in *n); stops when the bracket is narrower than tol.
-inline real refine_root(const real3 o, const real3 d, real ta, real fa, real tb, real fb,
+SDF_INLINE real refine_root(const real3 o, const real3 d, real ta, real fa, real tb, real fb,
                         const int iters, const real tol, __global const real* P, int* n) {
     int side = 0;
     real tm = tb;
@@ -111,11 +111,11 @@ inline real refine_root(const real3 o, const real3 d, real ta, real fa, real tb,
     return tb;  // the first point known inside (or on) the surface
 }
 
-inline real normal_step(const real eps_t, const real t, const real h_rel, const real h_min) {
+SDF_INLINE real normal_step(const real eps_t, const real t, const real h_rel, const real h_min) {
     return fmax(fmax(eps_t, h_rel * t), h_min);
 }
 
-inline void write_result(const int idx, const uchar st, const real t, const real3 o,
+SDF_INLINE void write_result(const int idx, const uchar st, const real t, const real3 o,
                          const real3 d, const int n, const real eps_t, const real h_rel,
                          const real h_min, __global const real* P, __global float* depth,
                          __global uchar* status, __global float* normal, __global int* steps) {

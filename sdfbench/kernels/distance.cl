@@ -5,11 +5,11 @@
 
 #define FAR 16000  // 3 * FAR^2 must fit an int: far voxels must compare as far
 
-inline int idx3(const int x, const int y, const int z, const int ny, const int nz) {
+SDF_INLINE int idx3(const int x, const int y, const int z, const int ny, const int nz) {
     return (x * ny + y) * nz + z;
 }
 
-inline int len2(const short4 v) { return (int)v.x * v.x + (int)v.y * v.y + (int)v.z * v.z; }
+SDF_INLINE int len2(const short4 v) { return (int)v.x * v.x + (int)v.y * v.y + (int)v.z * v.z; }
 
 // Features get vector 0, everything else FAR.
 __kernel void dt_init(__global const uchar* inside, const int feature_value, __global short4* v) {
@@ -75,7 +75,7 @@ typedef char16 __attribute__((aligned(1))) char16_u;
 #define LOAD_S(p) (*(__global const short16_u*)(p))
 #define LOAD_C(p) (*(__global const char16_u*)(p))
 
-inline int16 len2_16(const short16 a, const short16 b, const short16 c) {
+SDF_INLINE int16 len2_16(const short16 a, const short16 b, const short16 c) {
     const int16 x = convert_int16(a), y = convert_int16(b), z = convert_int16(c);
     return x * x + y * y + z * z;
 }
@@ -114,7 +114,7 @@ __kernel void dt_pass(__global short* vp, __global short* vr, __global short* vl
     *(__global short16_u*)(vl + i) = cl;
 }
 
-inline int pad_index(const int a, const int b, const int c, const int n1, const int m2) {
+SDF_INLINE int pad_index(const int a, const int b, const int c, const int n1, const int m2) {
     return (a * (n1 + 2) + b) * m2 + c;
 }
 

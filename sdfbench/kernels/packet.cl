@@ -22,13 +22,13 @@
 #error "LANES must be 8 or 16"
 #endif
 
-inline floatL scene_dL(const floatL x, const floatL y, const floatL z, __global const real* P) {
+SDF_INLINE floatL scene_dL(const floatL x, const floatL y, const floatL z, __global const real* P) {
     floatL f, d;
     scene_fd_packet(x, y, z, P, &f, &d);
     return d;
 }
 
-inline floatL scene_fL(const floatL x, const floatL y, const floatL z, __global const real* P) {
+SDF_INLINE floatL scene_fL(const floatL x, const floatL y, const floatL z, __global const real* P) {
     floatL f, d;
     scene_fd_packet(x, y, z, P, &f, &d);
     return f;
@@ -38,7 +38,7 @@ typedef struct { floatL dx, dy, dz, t, tend; intL active, st, n; } Packet;
 
 // The packet's rays (camera_dir in lanes), clipped to the bounds, and the INSIDE test (one
 // scalar evaluation serves every lane: they share the eye).
-inline Packet packet_start(__global const real* P, __global const real* cam, __global const real* box,
+SDF_INLINE Packet packet_start(__global const real* P, __global const real* cam, __global const real* box,
                            const float t_max, const int x0, const int y) {
     Packet k;
     const floatL px = (floatL)(x0) + IOTA;
@@ -74,7 +74,7 @@ inline Packet packet_start(__global const real* P, __global const real* cam, __g
 
 // Normals of the lanes that hit (central differences in lanes, the scalar formula), then the
 // stores of every lane inside the image.
-inline void packet_finish(const Packet k, const floatL e, const float h_rel, const float h_min,
+SDF_INLINE void packet_finish(const Packet k, const floatL e, const float h_rel, const float h_min,
                           __global const real* P, __global const real* cam, const int x0, const int y,
                           __global float* depth, __global uchar* status, __global float* normal,
                           __global int* steps) {
@@ -131,7 +131,7 @@ __kernel void trace_sphere_packet(TRACE_ARGS) {
 }
 
 // Manual trilinear reads in lanes (a gather of the eight corners per lane).
-inline floatL grid_bufferL(__global const float* g, const int nx, const int ny, const int nz,
+SDF_INLINE floatL grid_bufferL(__global const float* g, const int nx, const int ny, const int nz,
                            floatL ux, floatL uy, floatL uz) {
     ux = clamp(ux, 0.0f, nx - 1 - 1e-4f); uy = clamp(uy, 0.0f, ny - 1 - 1e-4f); uz = clamp(uz, 0.0f, nz - 1 - 1e-4f);
     const intL ix = min(convert_intL(floor(ux)), nx - 2), iy = min(convert_intL(floor(uy)), ny - 2), iz = min(convert_intL(floor(uz)), nz - 2);

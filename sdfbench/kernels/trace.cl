@@ -9,7 +9,7 @@
 
 // Common start: the ray, its clipped interval [*t, *tend], and INSIDE / MISS decided early.
 // Returns 1 when marching should go on.
-inline int start_ray(__global const real* P, __global const real* cam, __global const real* box,
+SDF_INLINE int start_ray(__global const real* P, __global const real* cam, __global const real* box,
                      const real t_max, real3* o, real3* d, real* t, real* tend, uchar* st, int* n) {
     const int x = get_global_id(0), y = get_global_id(1);
     *o = (real3)(cam[0], cam[1], cam[2]);
