@@ -36,6 +36,10 @@ def scene_program(rt: clrt.Runtime, scene: Scene, precision: str, *files: str, p
     return prg, rt.buffer(code.params.astype(np.float64 if double else np.float32))
 
 
+# Pixels (x, y) one work-item traces, by lanes (packet.cl's TILE_X and LANES / TILE_X)
+PACKET_TILE = {1: (1, 1), 8: (4, 2), 16: (4, 4)}
+
+
 @dataclass
 class Trace:
     """A prepared render: program, kernel arguments and output buffers."""
@@ -49,11 +53,12 @@ class Trace:
     args: list
     outputs: dict
     build_ms: float
-    lanes: int = 1  # rays per work-item along a row
+    lanes: int = 1  # rays per work-item: 1, or a packet tile of PACKET_TILE[lanes] pixels
 
     def launch(self):
         W, H = self.size
-        return self.kernel(self.rt.queue, (-(-W // self.lanes), H), None, *self.args)
+        tx, ty = PACKET_TILE[self.lanes]
+        return self.kernel(self.rt.queue, (-(-W // tx), -(-H // ty)), None, *self.args)
 
     def time(self, repeats: int = 5, warmup: int = 1) -> list[float]:
         """Kernel milliseconds of `repeats` launches after `warmup` (profiling events)."""

@@ -60,14 +60,18 @@ SDF_FLOAT_SAME(double3)
 SDF_FLOAT_MIXED(double3, double)
 #endif
 
-// sqrt: per lane through the scalar builtin; LLVM packs the lanes into vsqrtps again.
+// sqrt: per lane through the scalar builtin, all lanes in one constructor so that LLVM packs
+// them into one full-width vsqrtps (halves of halves came out as four xmm ones plus shuffles).
+#define SDF_SQ(i) __builtin_sqrtf(a.s##i)
 SDF_OVL float sdf_sqrt(const float a) { return __builtin_sqrtf(a); }
-SDF_OVL float3 sdf_sqrt(const float3 a) { return (float3)(__builtin_sqrtf(a.x), __builtin_sqrtf(a.y), __builtin_sqrtf(a.z)); }
-SDF_OVL float4 sdf_sqrt(const float4 a) {
-    return (float4)(__builtin_sqrtf(a.x), __builtin_sqrtf(a.y), __builtin_sqrtf(a.z), __builtin_sqrtf(a.w));
+SDF_OVL float3 sdf_sqrt(const float3 a) { return (float3)(SDF_SQ(0), SDF_SQ(1), SDF_SQ(2)); }
+SDF_OVL float8 sdf_sqrt(const float8 a) {
+    return (float8)(SDF_SQ(0), SDF_SQ(1), SDF_SQ(2), SDF_SQ(3), SDF_SQ(4), SDF_SQ(5), SDF_SQ(6), SDF_SQ(7));
 }
-SDF_OVL float8 sdf_sqrt(const float8 a) { return (float8)(sdf_sqrt(a.lo), sdf_sqrt(a.hi)); }
-SDF_OVL float16 sdf_sqrt(const float16 a) { return (float16)(sdf_sqrt(a.lo), sdf_sqrt(a.hi)); }
+SDF_OVL float16 sdf_sqrt(const float16 a) {
+    return (float16)(SDF_SQ(0), SDF_SQ(1), SDF_SQ(2), SDF_SQ(3), SDF_SQ(4), SDF_SQ(5), SDF_SQ(6), SDF_SQ(7),
+                     SDF_SQ(8), SDF_SQ(9), SDF_SQ(a), SDF_SQ(b), SDF_SQ(c), SDF_SQ(d), SDF_SQ(e), SDF_SQ(f));
+}
 #ifdef SDF_DOUBLE
 SDF_OVL double sdf_sqrt(const double a) { return __builtin_sqrt(a); }
 #endif

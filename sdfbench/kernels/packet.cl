@@ -1,4 +1,5 @@
-// Packet form: LANES rays of one row per work-item (8 or 16, set with -D LANES=N), in floatN
+// Packet form: LANES rays per work-item (8 or 16, set with -D LANES=N), a 4 x 2 or 4 x 4 tile of
+// pixels (a tile crosses fewer silhouettes than a row of 16: fewer lanes idle while one grazes), in floatN
 // lanes, so PoCL runs the data-dependent marches as vector code.  Lanes that finish are masked
 // and the packet goes on while any lane is active; each lane follows the scalar kernel's
 // formulas.  Float only.  Lane masks are intN (-1 true), as OpenCL vector comparisons give them.
@@ -10,14 +11,21 @@
 #define CAT(a, b) CAT_(a, b)
 #define floatL CAT(float, LANES)
 #define intL CAT(int, LANES)
-#define vstoreL CAT(vstore, LANES)
-#define vloadL CAT(vload, LANES)
 #define convert_intL CAT(convert_int, LANES)
 #define convert_floatL CAT(convert_float, LANES)
+// vloadN / vstoreN spelled out: a name pasted by CAT escapes builtins.cl's macros (measured)
 #if LANES == 16
-#define IOTA (float16)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)
+#define vstoreL vstore16
+#define vloadL vload16
+#define TILE_X 4  // a packet is a TILE_X x (LANES / TILE_X) tile of pixels
+#define IOTA_X (float16)(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3)
+#define IOTA_Y (float16)(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3)
 #elif LANES == 8
-#define IOTA (float8)(0, 1, 2, 3, 4, 5, 6, 7)
+#define vstoreL vstore8
+#define vloadL vload8
+#define TILE_X 4
+#define IOTA_X (float8)(0, 1, 2, 3, 0, 1, 2, 3)
+#define IOTA_Y (float8)(0, 0, 0, 0, 1, 1, 1, 1)
 #else
 #error "LANES must be 8 or 16"
 #endif
@@ -39,10 +47,10 @@ typedef struct { floatL dx, dy, dz, t, tend; intL active, st, n; } Packet;
 // The packet's rays (camera_dir in lanes), clipped to the bounds, and the INSIDE test (one
 // scalar evaluation serves every lane: they share the eye).
 SDF_INLINE Packet packet_start(__global const real* P, __global const real* cam, __global const real* box,
-                           const float t_max, const int x0, const int y) {
+                           const float t_max, const int x0, const int y0) {
     Packet k;
-    const floatL px = (floatL)(x0) + IOTA;
-    const float sy = (1 - 2 * ((float)y + 0.5f) / cam[15]) * cam[12];
+    const floatL px = (floatL)(x0) + IOTA_X, py = (floatL)(y0) + IOTA_Y;
+    const floatL sy = (1 - 2 * (py + 0.5f) / cam[15]) * cam[12];
     const floatL sx = (2 * (px + 0.5f) / cam[14] - 1) * cam[12] * cam[13];
     floatL dx = cam[3] + sx * cam[6] + sy * cam[9];
     floatL dy = cam[4] + sx * cam[7] + sy * cam[10];
@@ -75,7 +83,7 @@ SDF_INLINE Packet packet_start(__global const real* P, __global const real* cam,
 // Normals of the lanes that hit (central differences in lanes, the scalar formula), then the
 // stores of every lane inside the image.
 SDF_INLINE void packet_finish(const Packet k, const floatL e, const float h_rel, const float h_min,
-                          __global const real* P, __global const real* cam, const int x0, const int y,
+                          __global const real* P, __global const real* cam, const int x0, const int y0,
                           __global float* depth, __global uchar* status, __global float* normal,
                           __global int* steps) {
     const int W = (int)cam[14];
@@ -97,8 +105,11 @@ SDF_INLINE void packet_finish(const Packet k, const floatL e, const float h_rel,
     int as[LANES], an[LANES];
     vstoreL(dep, 0, ad); vstoreL(nx, 0, anx); vstoreL(ny, 0, any_); vstoreL(nz, 0, anz);
     vstoreL(k.st, 0, as); vstoreL(k.n, 0, an);
-    for (int j = 0; j < LANES && x0 + j < W; ++j) {
-        const int idx = y * W + x0 + j;
+    const int H = (int)cam[15];
+    for (int j = 0; j < LANES; ++j) {
+        const int x = x0 + j % TILE_X, y = y0 + j / TILE_X;
+        if (x >= W || y >= H) continue;
+        const int idx = y * W + x;
         depth[idx] = ad[j];
         status[idx] = (uchar)as[j];
         steps[idx] = an[j];
@@ -107,9 +118,9 @@ SDF_INLINE void packet_finish(const Packet k, const floatL e, const float h_rel,
 }
 
 __kernel void trace_sphere_packet(TRACE_ARGS) {
-    const int x0 = LANES * get_global_id(0), y = get_global_id(1);
-    if (x0 >= (int)cam[14] || y >= (int)cam[15]) return;
-    Packet k = packet_start(P, cam, box, t_max, x0, y);
+    const int x0 = TILE_X * get_global_id(0), y0 = (LANES / TILE_X) * get_global_id(1);
+    if (x0 >= (int)cam[14] || y0 >= (int)cam[15]) return;
+    Packet k = packet_start(P, cam, box, t_max, x0, y0);
     const float ox = cam[0], oy = cam[1], oz = cam[2];
     floatL e = (floatL)(eps);
     for (int i = 0; i < max_steps && any(k.active); ++i) {
@@ -127,7 +138,7 @@ __kernel void trace_sphere_packet(TRACE_ARGS) {
         k.st = select(k.st, (intL)(ST_MISS), out);
         k.active &= ~out;
     }
-    packet_finish(k, e, h_rel, h_min, P, cam, x0, y, depth, status, normal, steps);
+    packet_finish(k, e, h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps);
 }
 
 // Manual trilinear reads in lanes (a gather of the eight corners per lane).
@@ -153,9 +164,9 @@ SDF_INLINE floatL grid_bufferL(__global const float* g, const int nx, const int 
 
 // The grid tracer in lanes (buffer sampling): the scalar kernel's steps, probes and refinement.
 __kernel void trace_grid_packet(GRID_ARGS, __global const float* g) {
-    const int x0 = LANES * get_global_id(0), y = get_global_id(1);
-    if (x0 >= (int)cam[14] || y >= (int)cam[15]) return;
-    Packet k = packet_start(P, cam, box, t_max, x0, y);
+    const int x0 = TILE_X * get_global_id(0), y0 = (LANES / TILE_X) * get_global_id(1);
+    if (x0 >= (int)cam[14] || y0 >= (int)cam[15]) return;
+    Packet k = packet_start(P, cam, box, t_max, x0, y0);
     const float ex = cam[0], ey = cam[1], ez = cam[2];  // ox, oy, oz: the grid origin
     floatL dist = (floatL)(INFINITY);
     intL march = k.active;
@@ -210,5 +221,5 @@ __kernel void trace_grid_packet(GRID_ARGS, __global const float* g) {
         k.t = select(k.t, tb, hit);
         k.st = select(k.st, (intL)(ST_HIT), hit);
     }
-    packet_finish(k, (floatL)(eps), h_rel, h_min, P, cam, x0, y, depth, status, normal, steps);
+    packet_finish(k, (floatL)(eps), h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps);
 }
