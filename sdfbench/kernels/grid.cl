@@ -44,8 +44,10 @@ SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny
     const float3 org = (float3)(ox, oy, oz);                                                    \
     if (start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) {                            \
         float dist = INFINITY;                                                                  \
+        /* the ray in grid coordinates (samples): no division in the loop */                    \
+        const float3 u0 = (convert_float3(o) - org) / h, du = convert_float3(d) / h;            \
         for (int i = 0; i < iters; ++i) {                                                       \
-            const float3 u = (convert_float3(o + t * d) - org) / h;                             \
+            const float3 u = u0 + (float)t * du;                                                \
             dist = READ(u);                                                                     \
             n += 1;                                                                             \
             if (grid_eps > 0 && dist < grid_eps * h) break;                                     \

@@ -170,9 +170,11 @@ __kernel void trace_grid_packet(GRID_ARGS, __global const float* g) {
     const float ex = cam[0], ey = cam[1], ez = cam[2];  // ox, oy, oz: the grid origin
     floatL dist = (floatL)(INFINITY);
     intL march = k.active;
+    // the rays in grid coordinates (samples), as the scalar kernel: no division in the loop
+    const float ux = (ex - ox) / h, uy = (ey - oy) / h, uz = (ez - oz) / h;
+    const floatL dux = k.dx / h, duy = k.dy / h, duz = k.dz / h;
     for (int i = 0; i < iters && any(march); ++i) {
-        const floatL dl = grid_bufferL(g, nx, ny, nz, (ex + k.t * k.dx - ox) / h, (ey + k.t * k.dy - oy) / h,
-                                       (ez + k.t * k.dz - oz) / h);
+        const floatL dl = grid_bufferL(g, nx, ny, nz, ux + k.t * dux, uy + k.t * duy, uz + k.t * duz);
         dist = select(dist, dl, march);
         k.n = select(k.n, k.n + 1, march);
         if (grid_eps > 0) march &= ~(dist < grid_eps * h);
