@@ -15,7 +15,9 @@ backend, so the same tree can be emitted for either form.
 
 from __future__ import annotations
 
+import functools
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -66,28 +68,36 @@ class NumpyMath:
 
     @staticmethod
     def blobs(centers, radii, threshold, x, y, z):
-        """Wyvill soft objects: (f, d) with d the local Lipschitz bound (see `blob_table`)."""
+        """Wyvill soft objects: (f, d) with d the local Lipschitz bound (`blob_table`), its far
+        term through the cell lists (`blob_cells`)."""
         p = np.stack(np.broadcast_arrays(x, y, z), axis=-1).reshape(-1, 3)
         tab = blob_table(centers, radii)
+        cells = blob_cells(centers, radii)
         rcap = float(radii.max())
         f = np.full(p.shape[0], float(threshold))
         lip = np.zeros(p.shape[0])
         dnear = np.full(p.shape[0], np.inf)
         far2 = np.full(p.shape[0], np.inf)
+        if cells is None:  # every blob listed everywhere: the far term over all of them
+            cell, cell_far = np.zeros(p.shape[0], int), np.full(p.shape[0], np.inf)
+        else:
+            cell, cell_far = cells.locate(p)
         a, b, c = WYVILL
         chunk = max(1, 4_000_000 // max(1, len(centers)))
         for s in range(0, p.shape[0], chunk):
             q = p[s : s + chunk]
+            listed = (True if cells is None else
+                      np.where(cell[s : s + chunk, None] >= 0, cells.member[np.maximum(cell[s : s + chunk], 0)], False))
             r2 = ((q[:, None, :] - tab[None, :, :3]) ** 2).sum(-1)  # (n, blobs)
-            near = r2 < tab[:, 4]
+            near = r2 < tab[:, 4]  # every near blob is listed (its grown support meets the cell)
             r = np.sqrt(np.where(near, r2, 0.0))
             u2 = r2 * tab[:, 6]
             cval = np.where(near & (u2 < 1.0), 1.0 + u2 * (a + u2 * (b + u2 * c)), 0.0)
             f[s : s + chunk] -= cval.sum(-1)
             lip[s : s + chunk] = np.where(near, tab[:, 5], 0.0).sum(-1)
             dnear[s : s + chunk] = np.where(near, r - tab[:, 3], np.inf).min(-1)
-            far2[s : s + chunk] = np.where(near, np.inf, r2).min(-1)
-        dnear = np.minimum(dnear, np.sqrt(far2) - rcap)
+            far2[s : s + chunk] = np.where(listed & ~near, r2, np.inf).min(-1)
+        dnear = np.minimum(np.minimum(dnear, np.sqrt(far2) - rcap), cell_far)
         d = _blob_bound(f, lip, dnear, rcap)
         shape = np.broadcast(x, y, z).shape
         return f.reshape(shape), d.reshape(shape)
@@ -123,6 +133,88 @@ def blob_table(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
     tab[:, 5] = WYVILL_SLOPE / radii
     tab[:, 6] = 1.0 / radii**2
     return tab
+
+
+@dataclass(frozen=True)
+class BlobCells:
+    """Cell lists of a blob set: a uniform grid over the box `lo`..`hi` that holds every blob's
+    support grown by rcap, and for each cell the blobs whose grown support meets it.
+
+    A point's near blobs (|p - c| < R + rcap: all that f and the local bound need) are all in its
+    cell's list, so evaluating the list gives exactly f, L and the near distance of evaluating all
+    blobs.  The far term (a lower bound on the distance to the support of every other blob) becomes:
+    sqrt(min r^2 over the list's far blobs) - rcap, and for the blobs not listed the cell's
+    precomputed `far` = (distance from the cell to the nearest unlisted centre) - rcap; outside the
+    box, where no blob reaches, the distance to the box + rcap.
+
+    lo, hi : (3,) float64; size : cell edge; rcap : the largest radius; n : (3,) cells per axis;
+    offset, count : (cells,) int into `index` (blob numbers, C order of cells); far : (cells,) float64;
+    member : (cells, blobs) bool.
+    """
+
+    lo: np.ndarray
+    hi: np.ndarray
+    size: float
+    rcap: float
+    n: tuple
+    offset: np.ndarray
+    count: np.ndarray
+    far: np.ndarray
+    index: np.ndarray
+    member: np.ndarray
+
+    def locate(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """p (N, 3) float64 -> cell number (N,) int (-1 outside the box) and the far term (N,)."""
+        outside = ((p < self.lo) | (p > self.hi)).any(-1)
+        ijk = np.clip(np.floor((p - self.lo) * (1.0 / self.size)).astype(np.int64), 0, np.array(self.n) - 1)
+        cell = np.where(outside, -1, (ijk[:, 0] * self.n[1] + ijk[:, 1]) * self.n[2] + ijk[:, 2])
+        box = np.sqrt((np.maximum(np.maximum(self.lo - p, p - self.hi), 0.0) ** 2).sum(-1))
+        return cell, np.where(outside, box + self.rcap, self.far[np.maximum(cell, 0)])
+
+
+BLOB_CELLS_MAX = 32  # cells per axis at most (memory of the lists and of the membership test)
+BLOB_FAR_NONE = 1e30  # a cell that lists every blob has no unlisted blob to be near
+
+
+@functools.lru_cache(maxsize=16)
+def _blob_cells(key: bytes, n_blobs: int) -> BlobCells:
+    arr = np.frombuffer(key, np.float64).reshape(n_blobs, 4)
+    centers, radii = arr[:, :3], arr[:, 3]
+    rcap = float(radii.max())
+    grown = radii + rcap
+    lo, hi = (centers - grown[:, None]).min(0), (centers + grown[:, None]).max(0)
+    # cell edge rcap (a grown support spans at most 5 cells per axis), fewer cells if the box is large
+    size = max(rcap, float((hi - lo).max()) / BLOB_CELLS_MAX)
+    n = tuple(int(v) for v in np.maximum(np.ceil((hi - lo) / size), 1).astype(int))
+    # squared distance from each cell box to each centre, separable per axis: (nx, ny, nz, blobs)
+    d2 = 0.0
+    for axis in range(3):
+        e0 = lo[axis] + size * np.arange(n[axis])
+        gap = np.maximum(np.maximum(e0[:, None] - centers[None, :, axis], centers[None, :, axis] - (e0[:, None] + size)), 0.0)
+        shape = [1, 1, 1, len(centers)]
+        shape[axis] = n[axis]
+        d2 = d2 + (gap**2).reshape(shape)
+    d2 = np.broadcast_to(d2, n + (len(centers),)).reshape(-1, len(centers))
+    member = d2 < grown[None, :] ** 2
+    count = member.sum(1)
+    offset = np.concatenate([[0], np.cumsum(count)[:-1]])
+    index = np.nonzero(member)[1]
+    unlisted = np.where(member, np.inf, d2).min(1)
+    # rounded down a little so that the float32 copy in the kernels' parameters stays a lower bound
+    far = np.where(np.isfinite(unlisted), (np.sqrt(unlisted) - rcap) * (1 - 1e-6), BLOB_FAR_NONE)
+    return BlobCells(lo, lo + size * np.array(n), size, rcap, n, offset, count, far, index, member)
+
+
+BLOB_CELLS_MIN = 100  # blobs from which the kernels go through cell lists (README, Blobs)
+
+
+def blob_cells(centers: np.ndarray, radii: np.ndarray) -> BlobCells | None:
+    """The cell lists of a blob set, or None below BLOB_CELLS_MIN blobs, where one loop over all of
+    them is faster (cached: the numpy evaluator asks on every call)."""
+    if len(centers) < BLOB_CELLS_MIN:
+        return None
+    key = np.ascontiguousarray(np.column_stack([centers, radii]), np.float64)
+    return _blob_cells(key.tobytes(), len(centers))
 
 
 def _blob_bound(f, lip, dnear, rcap):
@@ -230,6 +322,45 @@ class CLWriter:
             out = self.call("fmax", out, a)
         return out
 
+    def _blob_cell_loop(self, cells, tab, cf, xo, yo, zo, L, terms, i):
+        """Statements: the point's cell (-1 outside the box), then each distinct cell's list."""
+        coff = len(self.params)
+        self.params.extend(np.column_stack([cells.offset, cells.count, cells.far]).ravel().tolist())
+        ioff = len(self.params)  # each cell's blobs' rows of the table, copied in list order: no indirection
+        self.params.extend(tab[cells.index].ravel().tolist() or [0.0])
+        cell, todo = f"bk{i}", f"bt{i}"
+        lo, hi, inv = [L(v) for v in cells.lo], [L(v) for v in cells.hi], L(1.0 / cells.size)
+        _, n1, n2 = cells.n
+        T = self.lane
+        out = " | ".join(f"({v} < {l}) | ({v} > {h})" for v, l, h in zip((xo, yo, zo), lo, hi))
+        gap = " + ".join(f"sq{i}_{k} * sq{i}_{k}" for k in range(3))
+        return [
+            f"TI {cell};",
+            "{",
+            f"    const TI outside = {out};",
+            *(f"    const TI c{k} = clamp(TO_TI(floor(({v} - {l}) * {inv})), 0, {nk - 1});"
+              for k, (v, l, nk) in enumerate(zip((xo, yo, zo), lo, cells.n))),
+            f"    {cell} = outside ? (TI)(-1) : (c0 * {n1} + c1) * {n2} + c2;",
+            *(f"    const {T} sq{i}_{k} = fmax(fmax({l} - {v}, {v} - {h}), {L(0.0)});"
+              for k, (v, l, h) in enumerate(zip((xo, yo, zo), lo, hi))),
+            f"    {cf} = sqrt({gap}) + {L(cells.rcap)};  // outside the box: no blob within the distance to it",
+            "}",
+            f"TI {todo} = ALL_LANES;",
+            f"while (ANY({todo})) {{  // once per distinct cell among the lanes",
+            f"    const int cc = PICK({todo}, {cell});",
+            f"    const TI in = {todo} & ({cell} == cc);",
+            f"    {todo} &= ~in;",
+            "    if (cc < 0) continue;",
+            f"    __global const real* cl = P + {coff} + 3 * cc;",
+            f"    {cf} = SEL(in, cl[2], {cf});",
+            "    const int first = (int)cl[0], count = (int)cl[1];",
+            "    for (int j = first; j < first + count; ++j) {",
+            f"        __global const real* q = P + {ioff} + 8 * j;",
+            *terms,
+            "    }",
+            "}",
+        ]
+
     def grid_lookup(self, vals, origin, h, x, y, z):
         """Trilinear read of a sampled field stored in the parameter buffer (`grid_trilinear`)."""
         off = len(self.params)
@@ -240,34 +371,45 @@ class CLWriter:
         return self.let(f"grid_trilinear(P + {off}, {nx}, {ny}, {nz}, {o[0]}, {o[1]}, {o[2]}, {self.literal(h)}, {args})")
 
     def blobs(self, centers, radii, threshold, x, y, z):
+        """Wyvill blobs: one loop over all of them, or (from BLOB_CELLS_MIN blobs) over the list
+        of the point's cell (`BlobCells`).  Lanes of a packet in one cell share its list (the common
+        case in a 4 x 4 tile); a packet over several cells takes each distinct cell in turn with the
+        other lanes masked, so every lane computes what the scalar code does."""
         tab = blob_table(centers, radii)
-        off = len(self.params)
-        self.params.extend(tab.ravel().tolist())
-        n = len(centers)
+        cells = blob_cells(centers, radii)
         rcap = float(radii.max())
         i = self._n
         self._n += 1
-        s, lip, dn, far = f"bs{i}", f"bl{i}", f"bn{i}", f"bf{i}"
+        s, lip, dn, far, cf = f"bs{i}", f"bl{i}", f"bn{i}", f"bf{i}", f"bc{i}"
         L = self.literal
         a, b, c = (L(v) for v in WYVILL)
         xo, yo, zo = (self.operand(v) for v in (x, y, z))
         T = self.lane
-        self.lines += [
-            f"{T} {s} = 0, {lip} = 0, {dn} = INFINITY, {far} = INFINITY;",
-            f"for (int k = 0; k < {n}; ++k) {{",
-            f"    __global const real* q = P + {off} + 8 * k;",
-            f"    const {T} dx = {xo} - q[0], dy = {yo} - q[1], dz = {zo} - q[2];",
-            f"    const {T} r2 = dx * dx + dy * dy + dz * dz;",
-            f"    {far} = SEL(r2 < q[4], {far}, fmin({far}, r2));",
-            f"    if (ANY(r2 < q[4])) {{  // near: inside the support grown by rcap",
-            f"        const {T} u2 = r2 * q[6];",
-            f"        {s} += SEL(u2 < 1, 1 + u2 * ({a} + u2 * ({b} + u2 * {c})), 0);",
-            f"        {lip} += SEL(r2 < q[4], q[5], 0);",
-            f"        {dn} = SEL(r2 < q[4], fmin({dn}, sqrt(r2) - q[3]), {dn});",
-            "    }",
-            "}",
-        ]
-        dn2 = self.let(f"fmin({dn}, sqrt({far}) - {L(rcap)})")
+        # one blob's terms: q its table row, `mask` the lanes it counts for
+        def terms(mask):
+            m = f"{mask} & " if mask else ""
+            return [
+                f"        const {T} dx = {xo} - q[0], dy = {yo} - q[1], dz = {zo} - q[2];",
+                f"        const {T} r2 = dx * dx + dy * dy + dz * dz;",
+                f"        const TI nr = {m}(r2 < q[4]);  // near: inside the support grown by rcap",
+                f"        {far} = SEL({m}~nr, fmin({far}, r2), {far});" if mask else
+                f"        {far} = SEL(nr, {far}, fmin({far}, r2));",
+                "        if (ANY(nr)) {",
+                f"            const {T} u2 = r2 * q[6];",
+                f"            {s} += SEL(nr & (u2 < 1), 1 + u2 * ({a} + u2 * ({b} + u2 * {c})), 0);",
+                f"            {lip} += SEL(nr, q[5], 0);",
+                f"            {dn} = SEL(nr, fmin({dn}, sqrt(r2) - q[3]), {dn});",
+                "        }",
+            ]
+        self.lines.append(f"{T} {s} = 0, {lip} = 0, {dn} = INFINITY, {far} = INFINITY, {cf} = INFINITY;")
+        if cells is None:
+            off = len(self.params)
+            self.params.extend(tab.ravel().tolist())
+            self.lines += [f"for (int k = 0; k < {len(centers)}; ++k) {{",
+                           f"    __global const real* q = P + {off} + 8 * k;", *[t[4:] for t in terms("")], "}"]
+        else:
+            self.lines += self._blob_cell_loop(cells, tab, cf, xo, yo, zo, L, terms("in"), i)
+        dn2 = self.let(f"fmin(fmin({dn}, sqrt({far}) - {L(rcap)}), {cf})")
         f = self.let(f"{L(threshold)} - {s}")
         local = self.let(f"fmin({L(rcap)}, fabs({f}) / fmax({lip}, {L(tolerances.TINY_LIPSCHITZ)}))")
         d = self.let(f"SEL({f} > 0, fmax({dn2}, {local}), -{local})")

@@ -35,13 +35,20 @@ def _function(root: Node, name: str, lane: str, double: bool) -> tuple[str, list
     w = CLWriter(double=double, lane="T")
     f, d = root.fd(w, w.var("x"), w.var("y"), w.var("z"))
     body = "\n    ".join(w.lines)
-    return (f"#define T {lane}\n"
-            f"SDF_INLINE void {name}(const T x, const T y, const T z, __global const real* P,\n"
+    vec = lane.startswith("float") and lane[5:].isdigit()
+    # TI: the lane type of integers and masks; ALL_LANES: the lanes whose result is wanted (a
+    # packet's active lanes: the blob cell loop visits only their cells)
+    ints = (f"#define TI int{lane[5:]}\n#define TO_TI(v) convert_int{lane[5:]}(v)\n#define ALL_LANES lanes\n"
+            f"#define PICK(m, v) pick_first{lane[5:]}(m, v)\n" if vec else
+            "#define TI int\n#define TO_TI(v) ((int)(v))\n#define ALL_LANES 1\n#define PICK(m, v) (v)\n")
+    mask = "const TI lanes, " if vec else ""
+    return (ints + f"#define T {lane}\n"
+            f"SDF_INLINE void {name}(const T x, const T y, const T z, __global const real* P, {mask}\n"
             f"                     T* f_out, T* d_out) {{\n"
             f"    {body}\n"
             f"    *f_out = {w.operand(f)};\n"
             f"    *d_out = {w.operand(d)};\n"
-            f"}}\n#undef T\n"), w.params
+            f"}}\n#undef T\n#undef TI\n#undef TO_TI\n#undef ALL_LANES\n#undef PICK\n"), w.params
 
 
 def emit_scene(root: Node, *, double: bool = False, lane: str = "real", title: str = "",
@@ -58,8 +65,13 @@ def emit_scene(root: Node, *, double: bool = False, lane: str = "real", title: s
         if double:
             raise ValueError("the packet form is float only")
         p8, _ = _function(root, "scene_fd_packet", f"float{int(packet)}", False)
+        n = int(packet)
+        # PICK(mask, v): v of the first lane whose mask is set (the blob cell loop)
+        pick = (f"SDF_INLINE int pick_first{n}(const int{n} m, const int{n} v) {{\n"
+                f"    int a[{n}], b[{n}];\n    vstore{n}(m, 0, a);\n    vstore{n}(v, 0, b);\n"
+                f"    for (int j = 0; j < {n}; ++j) if (a[j]) return b[j];\n    return b[0];\n}}\n")
         src += ("#undef SEL\n#undef ANY\n#define SEL(c, a, b) select((T)(b), (T)(a), (c))\n#define ANY(c) any(c)\n"
-                + p8 + "#undef SEL\n#undef ANY\n#define SEL(c, a, b) ((c) ? (a) : (b))\n#define ANY(c) (c)\n")
+                + pick + p8 + "#undef SEL\n#undef ANY\n#define SEL(c, a, b) ((c) ? (a) : (b))\n#define ANY(c) (c)\n")
     params = np.asarray(params or [0.0], dtype=np.float64)
     return SceneCode(source=src, params=params, node_types=types)
 

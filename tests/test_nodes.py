@@ -4,6 +4,7 @@ each Lipschitz constant is safe and not far too loose; each distance bound is sa
 import numpy as np
 import pytest
 
+import sdfbench
 from sdfbench import nodes, scene as S, tolerances, tracers
 from sdfbench.backends import CLWriter, NumpyMath
 from conftest import SCENE_IDS
@@ -140,3 +141,30 @@ def test_blob_local_bound_beats_the_global_one(scenes, rng):
     out = f > 0
     L_global = sum(nodes.WYVILL_SLOPE / r for r in sc.shape.radii_array)
     assert np.median(d[out] / (f[out] / L_global)) > 20
+
+
+def test_blob_cell_lists_give_the_same_field(scenes, rng, monkeypatch):
+    """From BLOB_CELLS_MIN blobs the evaluators go through cell lists: f must be exactly that of
+    the loop over every blob, and the bound never looser (a lower bound on the far blobs'
+    distance), inside the cells, on their faces and outside the box; the sphere tracer's steps,
+    which is what the far term is for, about the same."""
+    from sdfbench import backends
+    sc = scenes["blob-field"]
+    blobs = sc.shape
+    cells = backends.blob_cells(blobs.centers_array, blobs.radii_array)
+    assert cells is not None and cells.count.mean() < len(blobs.centers) / 10
+    lo, hi = cells.lo, cells.hi
+    p = rng.uniform(lo - 0.3 * (hi - lo), hi + 0.3 * (hi - lo), size=(3000, 3))
+    p[:500, 0] = lo[0] + cells.size * rng.integers(0, cells.n[0], 500)  # on cell faces
+    f_cells, d_cells = sc.fd(p)
+    steps_cells = sdfbench.render(sc, "sphere", size=(48, 36)).steps.mean()
+    monkeypatch.setattr(backends, "BLOB_CELLS_MIN", 10**9)
+    assert backends.blob_cells(blobs.centers_array, blobs.radii_array) is None
+    f_all, d_all = sc.fd(p)
+    steps_all = sdfbench.render(sc, "sphere", size=(48, 36)).steps.mean()
+    assert np.array_equal(f_cells, f_all)
+    assert np.all(d_cells <= d_all)
+    # at these points the median is 0.81 (the far term is shorter in empty space and outside the
+    # box), but the rays step where the near blobs bound them: the same steps within 2%
+    assert np.median(d_cells / d_all) > 0.5
+    assert abs(steps_cells / steps_all - 1) < 0.02, (steps_cells, steps_all)

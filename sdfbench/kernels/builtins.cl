@@ -119,6 +119,20 @@ SDF_OVL float sdf_dot(const float3 a, const float3 b) { return a.x * b.x + a.y *
 SDF_OVL double sdf_dot(const double3 a, const double3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
 #endif
 
+// Conversions (OpenCL's default: round toward zero for float -> int, as a C cast)
+#undef convert_int8
+#define convert_int8(v) __builtin_convertvector(v, int8)
+#undef convert_int16
+#define convert_int16(v) __builtin_convertvector(v, int16)
+#undef convert_float8
+#define convert_float8(v) __builtin_convertvector(v, float8)
+#undef convert_float16
+#define convert_float16(v) __builtin_convertvector(v, float16)
+#undef convert_short8
+#define convert_short8(v) __builtin_convertvector(v, short8)
+#undef convert_short16
+#define convert_short16(v) __builtin_convertvector(v, short16)
+
 // PoCL's headers define some of these names as macros already
 #undef min
 #define min sdf_min

@@ -11,18 +11,20 @@
 #define CAT(a, b) CAT_(a, b)
 #define floatL CAT(float, LANES)
 #define intL CAT(int, LANES)
-#define convert_intL CAT(convert_int, LANES)
-#define convert_floatL CAT(convert_float, LANES)
-// vloadN / vstoreN spelled out: a name pasted by CAT escapes builtins.cl's macros (measured)
+// Builtin names spelled out: a name pasted by CAT escapes builtins.cl's macros (measured)
 #if LANES == 16
 #define vstoreL vstore16
 #define vloadL vload16
+#define convert_intL convert_int16
+#define convert_floatL convert_float16
 #define TILE_X 4  // a packet is a TILE_X x (LANES / TILE_X) tile of pixels
 #define IOTA_X (float16)(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3)
 #define IOTA_Y (float16)(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3)
 #elif LANES == 8
 #define vstoreL vstore8
 #define vloadL vload8
+#define convert_intL convert_int8
+#define convert_floatL convert_float8
 #define TILE_X 4
 #define IOTA_X (float8)(0, 1, 2, 3, 0, 1, 2, 3)
 #define IOTA_Y (float8)(0, 0, 0, 0, 1, 1, 1, 1)
@@ -30,15 +32,16 @@
 #error "LANES must be 8 or 16"
 #endif
 
-SDF_INLINE floatL scene_dL(const floatL x, const floatL y, const floatL z, __global const real* P) {
+// m: the lanes whose value is wanted (the others may come back as anything)
+SDF_INLINE floatL scene_dL(const floatL x, const floatL y, const floatL z, __global const real* P, const intL m) {
     floatL f, d;
-    scene_fd_packet(x, y, z, P, &f, &d);
+    scene_fd_packet(x, y, z, P, m, &f, &d);
     return d;
 }
 
-SDF_INLINE floatL scene_fL(const floatL x, const floatL y, const floatL z, __global const real* P) {
+SDF_INLINE floatL scene_fL(const floatL x, const floatL y, const floatL z, __global const real* P, const intL m) {
     floatL f, d;
-    scene_fd_packet(x, y, z, P, &f, &d);
+    scene_fd_packet(x, y, z, P, m, &f, &d);
     return f;
 }
 
@@ -92,9 +95,9 @@ SDF_INLINE void packet_finish(const Packet k, const floatL e, const float h_rel,
     if (any(hit)) {
         const floatL h = fmax(fmax(e, h_rel * k.t), h_min);
         const floatL qx = cam[0] + k.t * k.dx, qy = cam[1] + k.t * k.dy, qz = cam[2] + k.t * k.dz;
-        nx = scene_fL(qx + h, qy, qz, P) - scene_fL(qx - h, qy, qz, P);
-        ny = scene_fL(qx, qy + h, qz, P) - scene_fL(qx, qy - h, qz, P);
-        nz = scene_fL(qx, qy, qz + h, P) - scene_fL(qx, qy, qz - h, P);
+        nx = scene_fL(qx + h, qy, qz, P, hit) - scene_fL(qx - h, qy, qz, P, hit);
+        ny = scene_fL(qx, qy + h, qz, P, hit) - scene_fL(qx, qy - h, qz, P, hit);
+        nz = scene_fL(qx, qy, qz + h, P, hit) - scene_fL(qx, qy, qz - h, P, hit);
         const floatL len = sqrt(nx * nx + ny * ny + nz * nz);
         const intL ok = (len > 0) & isfinite(len);
         nx = select(-k.dx, nx / len, ok); ny = select(-k.dy, ny / len, ok); nz = select(-k.dz, nz / len, ok);
@@ -124,7 +127,7 @@ __kernel void trace_sphere_packet(TRACE_ARGS) {
     const float ox = cam[0], oy = cam[1], oz = cam[2];
     floatL e = (floatL)(eps);
     for (int i = 0; i < max_steps && any(k.active); ++i) {
-        const floatL dist = scene_dL(ox + k.t * k.dx, oy + k.t * k.dy, oz + k.t * k.dz, P);
+        const floatL dist = scene_dL(ox + k.t * k.dx, oy + k.t * k.dy, oz + k.t * k.dz, P, k.active);
         k.n = select(k.n, k.n + 1, k.active);
         const intL bad = k.active & isnan(dist);
         k.st = select(k.st, (intL)(ST_INVALID), bad);
@@ -187,7 +190,7 @@ __kernel void trace_grid_packet(GRID_ARGS, __global const float* g) {
     k.st = select(k.st, (intL)(ST_BUDGET), far);
     intL near = k.active & ~gone & ~far;
     if (any(near)) {
-        floatL t_out = k.t, f_out = scene_fL(ex + k.t * k.dx, ey + k.t * k.dy, ez + k.t * k.dz, P);
+        floatL t_out = k.t, f_out = scene_fL(ex + k.t * k.dx, ey + k.t * k.dy, ez + k.t * k.dz, P, near);
         floatL t_in = t_out, f_in = f_out;
         k.n = select(k.n, k.n + 1, near);
         for (int j = 1; j <= GRID_PROBES; ++j) {
@@ -195,7 +198,7 @@ __kernel void trace_grid_packet(GRID_ARGS, __global const float* g) {
             if (!any(pa)) break;
             t_out = select(t_out, t_in, pa); f_out = select(f_out, f_in, pa);
             t_in = select(t_in, fmin(k.t + j * (corr + delta) * h, k.tend), pa);
-            f_in = select(f_in, scene_fL(ex + t_in * k.dx, ey + t_in * k.dy, ez + t_in * k.dz, P), pa);
+            f_in = select(f_in, scene_fL(ex + t_in * k.dx, ey + t_in * k.dy, ez + t_in * k.dz, P, pa), pa);
             k.n = select(k.n, k.n + 1, pa);
         }
         const intL bad = near & (isnan(f_in) | isnan(f_out) | ((f_in <= 0) & (f_out <= 0)));
@@ -210,7 +213,7 @@ __kernel void trace_grid_packet(GRID_ARGS, __global const float* g) {
         for (int j = 0; j < refine_iters && any(ref); ++j) {
             floatL tm = (ta * fb - tb * fa) / (fb - fa);
             tm = select(0.5f * (ta + tb), tm, (tm > ta) & (tm < tb));
-            const floatL fm = scene_fL(ex + tm * k.dx, ey + tm * k.dy, ez + tm * k.dz, P);
+            const floatL fm = scene_fL(ex + tm * k.dx, ey + tm * k.dy, ez + tm * k.dz, P, ref);
             k.n = select(k.n, k.n + 1, ref);
             const intL pos = ref & (fm > 0), neg = ref & ~(fm > 0);
             ta = select(ta, tm, pos); fb = select(fb, 0.5f * fb, pos & (side == 1));
