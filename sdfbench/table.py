@@ -72,8 +72,8 @@ def format_table(result: dict) -> str:
     by = {(c["res"], c["iters"]): c for c in result["cells"]}
     W, H = result["size"]
     lines = [f"Table 1 reproduction: {result['scene']} at {W}x{H} on {result['device']}",
-             f"(fps = 1000 / median kernel ms; published fps on an 8600GTS in brackets; "
-             f"depth p99 in reference voxels; * = adequate: "
+             "(fps = 1000 / median kernel ms; published fps on an 8600GTS in brackets; "
+             "depth p99 in reference voxels; * = adequate: "
              + ", ".join(f"{k} <= {v:g}" for k, v in result["adequate_when"].items()) + ")", ""]
     head = f"{'res':>5} | " + " | ".join(f"{f'{k} iterations':^30}" for k in iters)
     lines += [head, "-" * len(head)]

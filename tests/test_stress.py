@@ -93,7 +93,6 @@ def test_grid_extremes(rows):
 
 def test_frozen_regressions():
     """Past failures replayed from their frozen floats: the hit never lies beyond the closed form."""
-    import numpy as np
     import sdfbench
     from sdfbench import scene as S
     from sdfbench.closed_form import first_hit
