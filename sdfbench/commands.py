@@ -145,6 +145,8 @@ def _table(sub):
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--lanes", type=int, default=16, choices=(1, 8, 16),
                    help="grid kernel: rays per work-item (packet form 16 or 8, default 16; 1: scalar)")
+    p.add_argument("--resumes", type=int, default=0,
+                   help="grazing rays march again up to N times (default 0: the method as published)")
     p.add_argument("--adequate", help="KEY=V,... thresholds of the adequate flag (default in sdfbench/table.py)")
     p.add_argument("--plot", metavar="PNG", help="write the error-vs-time plot here")
     p.add_argument("--device")
@@ -161,9 +163,10 @@ def cmd_table(args) -> int:
     iters = [PARAMS["iters"].check(k, "", "--iters") for k in _int_list(args.iters, "--iters")]
     if args.repeats < 1:
         raise InputError("--repeats", "", "must be >= 1")
+    resumes = PARAMS["resumes"].check(args.resumes, "", "--resumes")
     result = run_table(scene, res, iters, parse_size(args.size), cube=args.cube, repeats=args.repeats,
                        adequate=_bounds_arg(args.adequate), device=args.device, progress=not args.json,
-                       lanes=args.lanes)
+                       lanes=args.lanes, resumes=resumes)
     if args.plot:
         fileio.write_bytes(args.plot, plot_table(result))
     print(fileio.dumps(result) if args.json else format_table(result))

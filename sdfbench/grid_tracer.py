@@ -5,6 +5,11 @@ The conservative correction: sample-to-sample distances overestimate the distanc
 by up to about a voxel, and their trilinear interpolant can overestimate further, so each step is
 ``max(d_grid - correction * h, 0)`` (``correction`` in voxels, default 1; 0 turns it off).  The
 overshoot past the last point is ``(correction + delta) * h``.
+
+Grazing rays: a ray that passes within about a voxel of a surface without meeting it stalls there
+(its steps are d_grid - correction * h <= 0), and the probes past it find no inside point.  The
+method ends it as a MISS, even where the ray goes on to hit something behind; ``resumes = N`` lets
+such a ray march again from its last probe, up to N times (each pass `iters` grid reads more).
 """
 
 from __future__ import annotations
@@ -67,7 +72,7 @@ def prepare_grid(scene: Scene, *, size=None, device=None, grid=None, **overrides
             + [out["depth"], out["status"], out["normal"], out["steps"]]
             + [o[0], o[1], o[2], np.float32(g.spacing), np.int32(nx), np.int32(ny), np.int32(nz),
                np.int32(p["iters"]), np.float32(p["correction"]), np.float32(p["delta"]),
-               np.float32(p["grid_eps"]), np.int32(p["refine_iters"]), src])
+               np.float32(p["grid_eps"]), np.int32(p["refine_iters"]), np.int32(p["resumes"]), src])
     tr = Trace(scene, "grid", p, rt, size, kernel, args, out, build_ms, lanes)
     pre = g.meta["timings"]
     tr.grid, tr.upload_ms = g, upload_ms

@@ -40,6 +40,9 @@ PARAMS: dict[str, Param] = {
     "correction": Param(S.nonnegative, 1.0, "conservative grid correction, in voxels (0: off)", "--correction"),
     "delta": Param(S.positive, 0.5, "overshoot past the grid surface, in voxels", "--delta"),
     "grid_eps": Param(S.nonnegative, 0.0, "grid tracer: stop early when d < grid_eps voxels (0: fixed iterations)", "--grid-eps"),
+    "resumes": Param(S.integer(0, 64), 0,
+                     "grid tracer: when the overshoot finds no inside point (a grazing ray), march again from the "
+                     "last probe, up to this many times (0: the method's MISS)", "--resumes"),
     "lanes": Param(lambda v, k, src: _lanes(v, k, src), 1,
                    "rays per work-item: 1 (scalar), 8 or 16 (packet form in floatN lanes; sphere and grid, float)", "--lanes"),
     "transform": Param(S.choice("danielsson", "exact", "sampled"), "danielsson", "distance transform of the grid", "--transform"),
@@ -50,7 +53,7 @@ METHODS: dict[str, tuple[str, ...]] = {
     "sphere": _TRACE + ("lanes",),
     "relaxed": _TRACE + ("omega",),
     "linear": ("dt", "max_steps", "t_max", "refine_iters", "eps", "precision"),
-    "grid": ("res", "iters", "sampler", "correction", "delta", "grid_eps", "transform",
+    "grid": ("res", "iters", "sampler", "correction", "delta", "grid_eps", "resumes", "transform",
              "refine_iters", "eps", "t_max", "precision", "lanes"),
     "mesh": ("res",),
 }

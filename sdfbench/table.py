@@ -27,7 +27,7 @@ ADEQUATE = {"depth_voxels.p99": 1.0, "mask.mismatch_fraction": 0.01, "stepped_th
 
 def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20), size=(1280, 1024),
               *, cube: bool = False, repeats: int = 5, adequate: dict | None = None, device=None,
-              progress: bool = True, lanes: int = 16) -> dict:
+              progress: bool = True, lanes: int = 16, resumes: int = 0) -> dict:
     from tqdm import tqdm
     adequate = {**ADEQUATE, **(adequate or {})}
     t = time.perf_counter()
@@ -40,7 +40,8 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
     for res in res_list:
         g = distance_grid(scene, res, cube=cube, device=device)
         for iters in iters_list:
-            tr = prepare_grid(scene, size=size, device=device, grid=g, res=res, iters=iters, lanes=lanes)
+            tr = prepare_grid(scene, size=size, device=device, grid=g, res=res, iters=iters, lanes=lanes,
+                              resumes=resumes)
             ms = float(np.median(tr.time(repeats=repeats, warmup=1)))
             fr = tr.read()  # the last timed launch's outputs: no extra frame
             m = compare(fr, ref)
@@ -61,6 +62,7 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
             bar.update(1)
     bar.close()
     return {"scene": scene.name, "size": list(size), "device": tr.rt.name, "cube": cube, "lanes": lanes,
+            "resumes": resumes,
             "reference": {"method": "mesh", "res": ref_res, "voxel": ref.meta["voxel"], "build_s": ref_s},
             "adequate_when": adequate, "repeats": repeats, "cells": cells}
 
@@ -71,7 +73,8 @@ def format_table(result: dict) -> str:
     res = sorted({c["res"] for c in result["cells"]})
     by = {(c["res"], c["iters"]): c for c in result["cells"]}
     W, H = result["size"]
-    lines = [f"Table 1 reproduction: {result['scene']} at {W}x{H} on {result['device']}",
+    resumed = f", grazing rays resumed up to {result['resumes']} times" if result.get("resumes") else ""
+    lines = [f"Table 1 reproduction: {result['scene']} at {W}x{H} on {result['device']}{resumed}",
              "(fps = 1000 / median kernel ms; published fps on an 8600GTS in brackets; "
              "depth p99 in reference voxels; * = adequate: "
              + ", ".join(f"{k} <= {v:g}" for k, v in result["adequate_when"].items()) + ")", ""]

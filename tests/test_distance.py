@@ -128,11 +128,28 @@ def test_mesh_reference_is_exact_and_sampled_sdf_matches_libigl(scenes, rng):
 
 
 @pytest.mark.parametrize("lanes", [8, 16])
-@pytest.mark.parametrize("name", ["sphere", "blobs", "csg", "flat-faces"])
-def test_grid_packet_form_matches_scalar(scenes, name, lanes):
+@pytest.mark.parametrize("name,resumes", [("sphere", 0), ("blobs", 0), ("csg", 0), ("flat-faces", 0),
+                                          ("blobs", 4), ("blob-field", 4)])
+def test_grid_packet_form_matches_scalar(scenes, name, resumes, lanes):
     sc = scenes[name]
-    a = sdfbench.render(sc, "grid", size=(100, 60), res=64, iters=20)
-    b = sdfbench.render(sc, "grid", size=(100, 60), res=64, iters=20, lanes=lanes)
+    a = sdfbench.render(sc, "grid", size=(100, 60), res=64, iters=20, resumes=resumes)
+    b = sdfbench.render(sc, "grid", size=(100, 60), res=64, iters=20, lanes=lanes, resumes=resumes)
     assert (a.status != b.status).sum() <= 2
     m = a.hit & b.hit
     assert np.abs(a.depth[m] - b.depth[m]).max() <= 2 * sc.render.get("eps", 1e-4) + 1e-5
+
+
+@pytest.mark.parametrize("name", ["blobs", "blob-field"])
+def test_resumes_turn_grazing_misses_into_the_hits_behind(scenes, name):
+    """The method ends a ray that stalls beside a surface it does not meet as a MISS (the probes
+    find no inside point); marching on from the last probe finds what lies behind.  Measured on
+    the golden frames at res 128, 20 iterations: blobs 2.2% -> 0.2% mask mismatch, blob-field
+    6.7% -> 0.9%, and no false hits made."""
+    sc = scenes[name]
+    ref = golden.load_golden(sc)
+    size = golden.golden_size(sc)
+    m0 = compare(sdfbench.render(sc, "grid", size=size, res=128, iters=20, lanes=16), ref).get("mask")
+    m4 = compare(sdfbench.render(sc, "grid", size=size, res=128, iters=20, lanes=16, resumes=4), ref).get("mask")
+    assert m0["mismatch_fraction"] > 0.015  # the method's grazing misses are there to be fixed
+    assert m4["mismatch_fraction"] < m0["mismatch_fraction"] / 5
+    assert m4["false_hit"] <= m0["false_hit"] + 0.001 * ref.status.size

@@ -28,7 +28,7 @@ SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny
     __global float* normal, __global int* steps,                                               \
     const float ox, const float oy, const float oz, const float h, const int nx, const int ny,  \
     const int nz, const int iters, const float corr, const float delta, const float grid_eps,  \
-    const int refine_iters
+    const int refine_iters, const int resumes
 
 #define GRID_PROBES 4  // overshoot probes after the fixed iterations (bounded)
 
@@ -43,21 +43,21 @@ SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny
     int n = 0;                                                                                  \
     const float3 org = (float3)(ox, oy, oz);                                                    \
     if (start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) {                            \
-        float dist = INFINITY;                                                                  \
         /* the ray in grid coordinates (samples): no division in the loop */                    \
         const float3 u0 = (convert_float3(o) - org) / h, du = convert_float3(d) / h;            \
-        for (int i = 0; i < iters; ++i) {                                                       \
-            const float3 u = u0 + (float)t * du;                                                \
-            dist = READ(u);                                                                     \
-            n += 1;                                                                             \
-            if (grid_eps > 0 && dist < grid_eps * h) break;                                     \
-            t += fmax(dist - corr * h, 0.0f);                                                   \
-            if (t > tend) break;                                                                \
-        }                                                                                       \
-        if (t > tend) st = ST_MISS;                                                             \
-        else if (dist > (corr + 2.0f) * h) st = ST_BUDGET;  /* iterations ran out far away */    \
-        else {                                                                                  \
-            /* overshoot to a point inside: probes at k (corr + delta) h past t, k = 1..PROBES */ \
+        for (int pass = 0; pass <= resumes; ++pass) {  /* a grazing ray marches again */        \
+            float dist = INFINITY;                                                              \
+            for (int i = 0; i < iters; ++i) {                                                   \
+                const float3 u = u0 + (float)t * du;                                            \
+                dist = READ(u);                                                                 \
+                n += 1;                                                                         \
+                if (grid_eps > 0 && dist < grid_eps * h) break;                                 \
+                t += fmax(dist - corr * h, 0.0f);                                               \
+                if (t > tend) break;                                                            \
+            }                                                                                   \
+            if (t > tend) { st = ST_MISS; break; }                                              \
+            if (dist > (corr + 2.0f) * h) { st = ST_BUDGET; break; }  /* iterations ran out far away */\
+            /* overshoot to a point inside: probes at k (corr + delta) h past t, k = 1..PROBES */\
             real t_out = t, f_out = scene_f(o + t * d, P), t_in = t, f_in = f_out;              \
             n += 1;                                                                             \
             for (int k = 1; k <= GRID_PROBES && f_in > 0 && t_in < tend; ++k) {                 \
@@ -67,12 +67,16 @@ SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny
                 n += 1;                                                                         \
             }                                                                                   \
             if (isnan(f_in) || isnan(f_out)) st = ST_INVALID;                                   \
-            else if (f_in > 0) st = ST_MISS;   /* the grid's surface is not confirmed */        \
+            else if (f_in > 0) {  /* no inside point: the grid's surface is not confirmed */    \
+                st = ST_MISS;                                                                   \
+                if (pass < resumes && t_in < tend) { t = t_in; continue; }  /* grazing: march on */\
+            }                                                                                   \
             else if (f_out <= 0) st = ST_INVALID;  /* no point known outside: no bracket */     \
             else {                                                                              \
                 t = refine_root(o, d, t_out, f_out, t_in, f_in, refine_iters, eps, P, &n);      \
                 st = ST_HIT;                                                                    \
             }                                                                                   \
+            break;                                                                              \
         }                                                                                       \
     }                                                                                           \
     write_result(y * W + x, st, t, o, d, n, eps, h_rel, h_min, P, depth, status, normal, steps);

@@ -171,27 +171,33 @@ __kernel void trace_grid_packet(GRID_ARGS, __global const float* g) {
     if (x0 >= (int)cam[14] || y0 >= (int)cam[15]) return;
     Packet k = packet_start(P, cam, box, t_max, x0, y0);
     const float ex = cam[0], ey = cam[1], ez = cam[2];  // ox, oy, oz: the grid origin
-    floatL dist = (floatL)(INFINITY);
-    intL march = k.active;
     // the rays in grid coordinates (samples), as the scalar kernel: no division in the loop
     const float ux = (ex - ox) / h, uy = (ey - oy) / h, uz = (ez - oz) / h;
     const floatL dux = k.dx / h, duy = k.dy / h, duz = k.dz / h;
-    for (int i = 0; i < iters && any(march); ++i) {
-        const floatL dl = grid_bufferL(g, nx, ny, nz, ux + k.t * dux, uy + k.t * duy, uz + k.t * duz);
-        dist = select(dist, dl, march);
-        k.n = select(k.n, k.n + 1, march);
-        if (grid_eps > 0) march &= ~(dist < grid_eps * h);
-        k.t = select(k.t, k.t + fmax(dist - corr * h, 0.0f), march);
-        march &= ~(k.t > k.tend);
-    }
-    const intL gone = k.active & (k.t > k.tend);
-    k.st = select(k.st, (intL)(ST_MISS), gone);
-    const intL far = k.active & ~gone & (dist > (corr + 2.0f) * h);  // iterations ran out far away
-    k.st = select(k.st, (intL)(ST_BUDGET), far);
-    intL near = k.active & ~gone & ~far;
-    if (any(near)) {
-        floatL t_out = k.t, f_out = scene_fL(ex + k.t * k.dx, ey + k.t * k.dy, ez + k.t * k.dz, P, near);
-        floatL t_in = t_out, f_in = f_out;
+    floatL t_out = 0, f_out = 0, t_in = 0, f_in = 0;
+    intL todo = k.active, bracket = (intL)(0);
+    for (int pass = 0; pass <= resumes && any(todo); ++pass) {  // a grazing ray marches again
+        floatL dist = (floatL)(INFINITY);
+        intL march = todo;
+        for (int i = 0; i < iters && any(march); ++i) {
+            const floatL dl = grid_bufferL(g, nx, ny, nz, ux + k.t * dux, uy + k.t * duy, uz + k.t * duz);
+            dist = select(dist, dl, march);
+            k.n = select(k.n, k.n + 1, march);
+            if (grid_eps > 0) march &= ~(dist < grid_eps * h);
+            k.t = select(k.t, k.t + fmax(dist - corr * h, 0.0f), march);
+            march &= ~(k.t > k.tend);
+        }
+        const intL gone = todo & (k.t > k.tend);
+        k.st = select(k.st, (intL)(ST_MISS), gone);
+        const intL far = todo & ~gone & (dist > (corr + 2.0f) * h);  // iterations ran out far away
+        k.st = select(k.st, (intL)(ST_BUDGET), far);
+        const intL near = todo & ~gone & ~far;
+        todo = (intL)(0);
+        if (!any(near)) break;
+        t_out = select(t_out, k.t, near);
+        f_out = select(f_out, scene_fL(ex + k.t * k.dx, ey + k.t * k.dy, ez + k.t * k.dz, P, near), near);
+        t_in = select(t_in, t_out, near);
+        f_in = select(f_in, f_out, near);
         k.n = select(k.n, k.n + 1, near);
         for (int j = 1; j <= GRID_PROBES; ++j) {
             const intL pa = near & (f_in > 0) & (t_in < k.tend);
@@ -203,13 +209,19 @@ __kernel void trace_grid_packet(GRID_ARGS, __global const float* g) {
         }
         const intL bad = near & (isnan(f_in) | isnan(f_out) | ((f_in <= 0) & (f_out <= 0)));
         const intL miss = near & ~bad & (f_in > 0);
-        intL ref = near & ~bad & ~miss;
+        // no inside point past a near approach: a grazing ray, which marches on from the last probe
+        const intL graze = pass < resumes ? miss & (t_in < k.tend) : (intL)(0);  // masks are -1, not 1
+        k.t = select(k.t, t_in, graze);
+        todo = graze;
         k.st = select(k.st, (intL)(ST_INVALID), bad);
-        k.st = select(k.st, (intL)(ST_MISS), miss);
+        k.st = select(k.st, (intL)(ST_MISS), miss & ~graze);
+        bracket |= near & ~bad & ~miss;
+    }
+    if (any(bracket)) {
         // Illinois regula falsi in lanes (refine_root's rules)
         floatL ta = t_out, fa = f_out, tb = t_in, fb = f_in;
         intL side = (intL)(0);
-        ref &= (tb - ta > eps);
+        intL ref = bracket & (tb - ta > eps);
         for (int j = 0; j < refine_iters && any(ref); ++j) {
             floatL tm = (ta * fb - tb * fa) / (fb - fa);
             tm = select(0.5f * (ta + tb), tm, (tm > ta) & (tm < tb));
@@ -222,9 +234,8 @@ __kernel void trace_grid_packet(GRID_ARGS, __global const float* g) {
             fb = select(fb, fm, neg); side = select(side, (intL)(-1), neg);
             ref &= ~(neg & (fm == 0)) & (tb - ta > eps);
         }
-        const intL hit = near & ~bad & ~miss;
-        k.t = select(k.t, tb, hit);
-        k.st = select(k.st, (intL)(ST_HIT), hit);
+        k.t = select(k.t, tb, bracket);
+        k.st = select(k.st, (intL)(ST_HIT), bracket);
     }
     packet_finish(k, (floatL)(eps), h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps);
 }
