@@ -36,8 +36,8 @@ def scene_program(rt: clrt.Runtime, scene: Scene, precision: str, *files: str, p
     return prg, rt.buffer(code.params.astype(np.float64 if double else np.float32))
 
 
-# Pixels (x, y) one work-item traces, by lanes (packet.cl's TILE_X and LANES / TILE_X)
-PACKET_TILE = {1: (1, 1), 8: (4, 2), 16: (4, 4)}
+# Pixels (x, y) one work-item traces, by lanes: packet.cl's two packets of TILE_X x LANES / TILE_X
+PACKET_TILE = {1: (1, 1), 8: (4, 4), 16: (4, 8)}
 
 
 @dataclass

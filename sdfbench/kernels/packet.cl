@@ -1,8 +1,11 @@
-// Packet form: LANES rays per work-item (8 or 16, set with -D LANES=N), a 4 x 2 or 4 x 4 tile of
-// pixels (a tile crosses fewer silhouettes than a row of 16: fewer lanes idle while one grazes), in floatN
-// lanes, so PoCL runs the data-dependent marches as vector code.  Lanes that finish are masked
-// and the packet goes on while any lane is active; each lane follows the scalar kernel's
-// formulas.  Float only.  Lane masks are intN (-1 true), as OpenCL vector comparisons give them.
+// Packet form: LANES rays per packet (8 or 16, set with -D LANES=N), a 4 x 2 or 4 x 4 tile of
+// pixels (a tile crosses fewer silhouettes than a row of 16: fewer lanes idle while one grazes), in
+// floatN lanes, so PoCL runs the data-dependent marches as vector code.  Each work-item traces two
+// packets, one tile above the other, with their steps interleaved in one loop: a step is a chain
+// of dependent operations, and two independent chains keep the core busy while each waits (the
+// sphere scene at 1024x1024: 19.7 -> 15.6 ms, A/B).  Lanes that finish are masked and a packet goes
+// on while any lane is active; each lane follows the scalar kernel's formulas.  Float only.  Lane
+// masks are intN (-1 true), as OpenCL vector comparisons give them.
 
 #ifndef LANES
 #define LANES 8
@@ -120,28 +123,36 @@ SDF_INLINE void packet_finish(const Packet k, const floatL e, const float h_rel,
     }
 }
 
-__kernel void trace_sphere_packet(TRACE_ARGS) {
-    const int x0 = TILE_X * get_global_id(0), y0 = (LANES / TILE_X) * get_global_id(1);
-    if (x0 >= (int)cam[14] || y0 >= (int)cam[15]) return;
-    Packet k = packet_start(P, cam, box, t_max, x0, y0);
-    const float ox = cam[0], oy = cam[1], oz = cam[2];
-    floatL e = (floatL)(eps);
-    for (int i = 0; i < max_steps && any(k.active); ++i) {
-        const floatL dist = scene_dL(ox + k.t * k.dx, oy + k.t * k.dy, oz + k.t * k.dz, P, k.active);
-        k.n = select(k.n, k.n + 1, k.active);
-        const intL bad = k.active & isnan(dist);
-        k.st = select(k.st, (intL)(ST_INVALID), bad);
-        k.active &= ~bad;
-        e = select(e, eps_rel ? eps * k.t : (floatL)(eps), k.active);
-        const intL hit = k.active & (dist < e);
-        k.st = select(k.st, (intL)(ST_HIT), hit);
-        k.active &= ~hit;
-        k.t = select(k.t, k.t + dist, k.active);
-        const intL out = k.active & (k.t > k.tend);
-        k.st = select(k.st, (intL)(ST_MISS), out);
-        k.active &= ~out;
+#define SPHERE_STEP(k, e)                                                                  \
+    {                                                                                      \
+        const floatL dist = scene_dL(ox + k.t * k.dx, oy + k.t * k.dy, oz + k.t * k.dz, P, k.active); \
+        k.n = select(k.n, k.n + 1, k.active);                                              \
+        const intL bad = k.active & isnan(dist);                                           \
+        k.st = select(k.st, (intL)(ST_INVALID), bad);                                      \
+        k.active &= ~bad;                                                                  \
+        e = select(e, eps_rel ? eps * k.t : (floatL)(eps), k.active);                      \
+        const intL hit = k.active & (dist < e);                                            \
+        k.st = select(k.st, (intL)(ST_HIT), hit);                                          \
+        k.active &= ~hit;                                                                  \
+        k.t = select(k.t, k.t + dist, k.active);                                           \
+        const intL out = k.active & (k.t > k.tend);                                        \
+        k.st = select(k.st, (intL)(ST_MISS), out);                                         \
+        k.active &= ~out;                                                                  \
     }
-    packet_finish(k, e, h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps);
+
+__kernel void trace_sphere_packet(TRACE_ARGS) {
+    const int x0 = TILE_X * get_global_id(0), y0 = 2 * (LANES / TILE_X) * get_global_id(1);
+    if (x0 >= (int)cam[14] || y0 >= (int)cam[15]) return;
+    const int y1 = y0 + LANES / TILE_X;
+    Packet a = packet_start(P, cam, box, t_max, x0, y0), b = packet_start(P, cam, box, t_max, x0, y1);
+    const float ox = cam[0], oy = cam[1], oz = cam[2];
+    floatL ea = (floatL)(eps), eb = (floatL)(eps);
+    for (int i = 0; i < max_steps && (any(a.active) || any(b.active)); ++i) {
+        SPHERE_STEP(a, ea)
+        SPHERE_STEP(b, eb)
+    }
+    packet_finish(a, ea, h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps);
+    if (y1 < (int)cam[15]) packet_finish(b, eb, h_rel, h_min, P, cam, x0, y1, depth, status, normal, steps);
 }
 
 // Manual trilinear reads in lanes (a gather of the eight corners per lane).
@@ -166,76 +177,108 @@ SDF_INLINE floatL grid_bufferL(__global const float* g, const int nx, const int 
 }
 
 // The grid tracer in lanes (buffer sampling): the scalar kernel's steps, probes and refinement.
+// The grid tracer in lanes, two packets per work-item like the sphere tracer.  The state of one
+// packet between the passes of its march (see the scalar kernel): the ray in grid coordinates,
+// the lanes still marching, the bracket found by the probes.
+typedef struct { floatL dux, duy, duz, dist, t_out, f_out, t_in, f_in; intL todo, march, bracket; } GridRays;
+
+#define GRID_STEP(k, s)                                                                      \
+    if (any(s.march)) {                                                                      \
+        const floatL dl = grid_bufferL(g, nx, ny, nz, ux + k.t * s.dux, uy + k.t * s.duy, uz + k.t * s.duz); \
+        s.dist = select(s.dist, dl, s.march);                                               \
+        k.n = select(k.n, k.n + 1, s.march);                                                \
+        if (grid_eps > 0) s.march &= ~(s.dist < grid_eps * h);                              \
+        k.t = select(k.t, k.t + fmax(s.dist - corr * h, 0.0f), s.march);                    \
+        s.march &= ~(k.t > k.tend);                                                          \
+    }
+
+// After a march: classify, probe past the near lanes, and send grazing lanes back (s->todo).
+SDF_INLINE void grid_probe(Packet* k, GridRays* s, const int pass, const int resumes, const float corr,
+                           const float delta, const float h, __global const real* P, __global const real* cam) {
+    const float ex = cam[0], ey = cam[1], ez = cam[2];
+    const intL gone = s->todo & (k->t > k->tend);
+    k->st = select(k->st, (intL)(ST_MISS), gone);
+    const intL far = s->todo & ~gone & (s->dist > (corr + 2.0f) * h);  // iterations ran out far away
+    k->st = select(k->st, (intL)(ST_BUDGET), far);
+    const intL near = s->todo & ~gone & ~far;
+    s->todo = (intL)(0);
+    if (!any(near)) return;
+    s->t_out = select(s->t_out, k->t, near);
+    s->f_out = select(s->f_out, scene_fL(ex + k->t * k->dx, ey + k->t * k->dy, ez + k->t * k->dz, P, near), near);
+    s->t_in = select(s->t_in, s->t_out, near);
+    s->f_in = select(s->f_in, s->f_out, near);
+    k->n = select(k->n, k->n + 1, near);
+    for (int j = 1; j <= GRID_PROBES; ++j) {
+        const intL pa = near & (s->f_in > 0) & (s->t_in < k->tend);
+        if (!any(pa)) break;
+        s->t_out = select(s->t_out, s->t_in, pa); s->f_out = select(s->f_out, s->f_in, pa);
+        s->t_in = select(s->t_in, fmin(k->t + j * (corr + delta) * h, k->tend), pa);
+        s->f_in = select(s->f_in, scene_fL(ex + s->t_in * k->dx, ey + s->t_in * k->dy, ez + s->t_in * k->dz, P, pa), pa);
+        k->n = select(k->n, k->n + 1, pa);
+    }
+    const intL bad = near & (isnan(s->f_in) | isnan(s->f_out) | ((s->f_in <= 0) & (s->f_out <= 0)));
+    const intL miss = near & ~bad & (s->f_in > 0);
+    // no inside point past a near approach: a grazing ray, which marches on from the last probe
+    const intL graze = pass < resumes ? miss & (s->t_in < k->tend) : (intL)(0);  // masks are -1, not 1
+    k->t = select(k->t, s->t_in, graze);
+    s->todo = graze;
+    k->st = select(k->st, (intL)(ST_INVALID), bad);
+    k->st = select(k->st, (intL)(ST_MISS), miss & ~graze);
+    s->bracket |= near & ~bad & ~miss;
+}
+
+// Illinois regula falsi in lanes (refine_root's rules) on the bracketed lanes.
+SDF_INLINE void grid_refine(Packet* k, const GridRays* s, const int refine_iters, const float eps,
+                            __global const real* P, __global const real* cam) {
+    if (!any(s->bracket)) return;
+    const float ex = cam[0], ey = cam[1], ez = cam[2];
+    floatL ta = s->t_out, fa = s->f_out, tb = s->t_in, fb = s->f_in;
+    intL side = (intL)(0);
+    intL ref = s->bracket & (tb - ta > eps);
+    for (int j = 0; j < refine_iters && any(ref); ++j) {
+        floatL tm = (ta * fb - tb * fa) / (fb - fa);
+        tm = select(0.5f * (ta + tb), tm, (tm > ta) & (tm < tb));
+        const floatL fm = scene_fL(ex + tm * k->dx, ey + tm * k->dy, ez + tm * k->dz, P, ref);
+        k->n = select(k->n, k->n + 1, ref);
+        const intL pos = ref & (fm > 0), neg = ref & ~(fm > 0);
+        ta = select(ta, tm, pos); fb = select(fb, 0.5f * fb, pos & (side == 1));
+        fa = select(fa, fm, pos); side = select(side, (intL)(1), pos);
+        tb = select(tb, tm, neg); fa = select(fa, 0.5f * fa, neg & (side == -1));
+        fb = select(fb, fm, neg); side = select(side, (intL)(-1), neg);
+        ref &= ~(neg & (fm == 0)) & (tb - ta > eps);
+    }
+    k->t = select(k->t, tb, s->bracket);
+    k->st = select(k->st, (intL)(ST_HIT), s->bracket);
+}
+
+SDF_INLINE GridRays grid_rays(const Packet k, const float h) {
+    GridRays s;
+    s.dux = k.dx / h; s.duy = k.dy / h; s.duz = k.dz / h;  // as the scalar kernel: no division in the loop
+    s.dist = (floatL)(INFINITY);
+    s.t_out = s.f_out = s.t_in = s.f_in = (floatL)(0);
+    s.todo = k.active; s.march = (intL)(0); s.bracket = (intL)(0);
+    return s;
+}
+
 __kernel void trace_grid_packet(GRID_ARGS, __global const float* g) {
-    const int x0 = TILE_X * get_global_id(0), y0 = (LANES / TILE_X) * get_global_id(1);
+    const int x0 = TILE_X * get_global_id(0), y0 = 2 * (LANES / TILE_X) * get_global_id(1);
     if (x0 >= (int)cam[14] || y0 >= (int)cam[15]) return;
-    Packet k = packet_start(P, cam, box, t_max, x0, y0);
-    const float ex = cam[0], ey = cam[1], ez = cam[2];  // ox, oy, oz: the grid origin
-    // the rays in grid coordinates (samples), as the scalar kernel: no division in the loop
-    const float ux = (ex - ox) / h, uy = (ey - oy) / h, uz = (ez - oz) / h;
-    const floatL dux = k.dx / h, duy = k.dy / h, duz = k.dz / h;
-    floatL t_out = 0, f_out = 0, t_in = 0, f_in = 0;
-    intL todo = k.active, bracket = (intL)(0);
-    for (int pass = 0; pass <= resumes && any(todo); ++pass) {  // a grazing ray marches again
-        floatL dist = (floatL)(INFINITY);
-        intL march = todo;
-        for (int i = 0; i < iters && any(march); ++i) {
-            const floatL dl = grid_bufferL(g, nx, ny, nz, ux + k.t * dux, uy + k.t * duy, uz + k.t * duz);
-            dist = select(dist, dl, march);
-            k.n = select(k.n, k.n + 1, march);
-            if (grid_eps > 0) march &= ~(dist < grid_eps * h);
-            k.t = select(k.t, k.t + fmax(dist - corr * h, 0.0f), march);
-            march &= ~(k.t > k.tend);
+    const int y1 = y0 + LANES / TILE_X;
+    Packet a = packet_start(P, cam, box, t_max, x0, y0), b = packet_start(P, cam, box, t_max, x0, y1);
+    GridRays sa = grid_rays(a, h), sb = grid_rays(b, h);
+    const float ux = (cam[0] - ox) / h, uy = (cam[1] - oy) / h, uz = (cam[2] - oz) / h;
+    for (int pass = 0; pass <= resumes && (any(sa.todo) || any(sb.todo)); ++pass) {  // grazing rays march again
+        sa.march = sa.todo; sb.march = sb.todo;
+        sa.dist = sb.dist = (floatL)(INFINITY);
+        for (int i = 0; i < iters && (any(sa.march) || any(sb.march)); ++i) {
+            GRID_STEP(a, sa)  // the two packets' steps interleave: each hides the other's latency
+            GRID_STEP(b, sb)
         }
-        const intL gone = todo & (k.t > k.tend);
-        k.st = select(k.st, (intL)(ST_MISS), gone);
-        const intL far = todo & ~gone & (dist > (corr + 2.0f) * h);  // iterations ran out far away
-        k.st = select(k.st, (intL)(ST_BUDGET), far);
-        const intL near = todo & ~gone & ~far;
-        todo = (intL)(0);
-        if (!any(near)) break;
-        t_out = select(t_out, k.t, near);
-        f_out = select(f_out, scene_fL(ex + k.t * k.dx, ey + k.t * k.dy, ez + k.t * k.dz, P, near), near);
-        t_in = select(t_in, t_out, near);
-        f_in = select(f_in, f_out, near);
-        k.n = select(k.n, k.n + 1, near);
-        for (int j = 1; j <= GRID_PROBES; ++j) {
-            const intL pa = near & (f_in > 0) & (t_in < k.tend);
-            if (!any(pa)) break;
-            t_out = select(t_out, t_in, pa); f_out = select(f_out, f_in, pa);
-            t_in = select(t_in, fmin(k.t + j * (corr + delta) * h, k.tend), pa);
-            f_in = select(f_in, scene_fL(ex + t_in * k.dx, ey + t_in * k.dy, ez + t_in * k.dz, P, pa), pa);
-            k.n = select(k.n, k.n + 1, pa);
-        }
-        const intL bad = near & (isnan(f_in) | isnan(f_out) | ((f_in <= 0) & (f_out <= 0)));
-        const intL miss = near & ~bad & (f_in > 0);
-        // no inside point past a near approach: a grazing ray, which marches on from the last probe
-        const intL graze = pass < resumes ? miss & (t_in < k.tend) : (intL)(0);  // masks are -1, not 1
-        k.t = select(k.t, t_in, graze);
-        todo = graze;
-        k.st = select(k.st, (intL)(ST_INVALID), bad);
-        k.st = select(k.st, (intL)(ST_MISS), miss & ~graze);
-        bracket |= near & ~bad & ~miss;
+        grid_probe(&a, &sa, pass, resumes, corr, delta, h, P, cam);
+        grid_probe(&b, &sb, pass, resumes, corr, delta, h, P, cam);
     }
-    if (any(bracket)) {
-        // Illinois regula falsi in lanes (refine_root's rules)
-        floatL ta = t_out, fa = f_out, tb = t_in, fb = f_in;
-        intL side = (intL)(0);
-        intL ref = bracket & (tb - ta > eps);
-        for (int j = 0; j < refine_iters && any(ref); ++j) {
-            floatL tm = (ta * fb - tb * fa) / (fb - fa);
-            tm = select(0.5f * (ta + tb), tm, (tm > ta) & (tm < tb));
-            const floatL fm = scene_fL(ex + tm * k.dx, ey + tm * k.dy, ez + tm * k.dz, P, ref);
-            k.n = select(k.n, k.n + 1, ref);
-            const intL pos = ref & (fm > 0), neg = ref & ~(fm > 0);
-            ta = select(ta, tm, pos); fb = select(fb, 0.5f * fb, pos & (side == 1));
-            fa = select(fa, fm, pos); side = select(side, (intL)(1), pos);
-            tb = select(tb, tm, neg); fa = select(fa, 0.5f * fa, neg & (side == -1));
-            fb = select(fb, fm, neg); side = select(side, (intL)(-1), neg);
-            ref &= ~(neg & (fm == 0)) & (tb - ta > eps);
-        }
-        k.t = select(k.t, tb, bracket);
-        k.st = select(k.st, (intL)(ST_HIT), bracket);
-    }
-    packet_finish(k, (floatL)(eps), h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps);
+    grid_refine(&a, &sa, refine_iters, eps, P, cam);
+    grid_refine(&b, &sb, refine_iters, eps, P, cam);
+    packet_finish(a, (floatL)(eps), h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps);
+    if (y1 < (int)cam[15]) packet_finish(b, (floatL)(eps), h_rel, h_min, P, cam, x0, y1, depth, status, normal, steps);
 }
