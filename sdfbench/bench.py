@@ -240,14 +240,14 @@ def format_results(data: dict) -> str:
     for scene, front in data["pareto"].items():
         lines.append("")
         lines.append(f"== {scene}  (error = depth p99 in reference voxels; * = Pareto frontier)")
-        lines.append(f"{'method':8} {'params':34} {'kernel ms':>10} {'iqr':>7} {'pre ms':>8} {'Mrays/s':>8} "
+        lines.append(f"{'method':8} {'params':40} {'kernel ms':>10} {'iqr':>7} {'pre ms':>8} {'Mrays/s':>8} "
                      f"{'vs Embree':>9} {'error':>7} {'mask':>7} {'thru':>7} {'steps':>6} {'p99':>5} {'budget':>6}")
         for i, r in enumerate(res):
             if r["scene"] != scene:
                 continue
             m = r["metrics"]
             lines.append(
-                f"{r['method']:8} {params_text(r['params'])[:34]:34} {r['kernel_ms']:10.2f} {r['kernel_iqr_ms']:7.2f} "
+                f"{r['method']:8} {params_text(r['params'])[:40]:40} {r['kernel_ms']:10.2f} {r['kernel_iqr_ms']:7.2f} "
                 f"{r['preprocess_ms']:8.0f} {r['mrays'] or 0:8.2f} {r.get('vs_embree') or 0:9.2f} "
                 f"{error_of(r):7.3f} {m['mask']['mismatch_fraction']:7.2%} {m['stepped_through']:7.2%} "
                 f"{(m['steps']['mean'] or 0):6.1f} {(m['steps']['p99'] or 0):5.0f} {r['budget']:6d}"
