@@ -59,3 +59,13 @@ def test_report_command(scenes, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(cache, "ROOT", tmp_path / "cache")
     assert main(["report", scenes["torus"].path, "--out", str(tmp_path / "r")]) == 0
     assert "report:" in capsys.readouterr().out and (tmp_path / "r" / "index.html").exists()
+
+
+def test_quick_preset_runs_the_mesh_scene_scalar(scenes, capsys, tmp_path):
+    """The packet form cannot read a mesh node: the preset's lanes cells run with lanes = 1 there
+    (`sdfbench bench scenes/*.toml --quick` must get through every bundled scene)."""
+    cells = bench.configurations(scenes["icosahedron"], True)
+    assert cells and all(p.get("lanes", 1) == 1 for _, p in cells)
+    assert len({(m, tuple(sorted(p.items()))) for m, p in cells}) == len(cells)
+    d, _ = _run(scenes["icosahedron"].path, capsys, tmp_path)
+    assert {r["method"] for r in d["results"]} == {"grid", "mesh"}
