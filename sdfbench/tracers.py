@@ -53,7 +53,7 @@ class Trace:
     args: list
     outputs: dict
     build_ms: float
-    lanes: int = 1  # rays per work-item: 1, or a packet tile of PACKET_TILE[lanes] pixels
+    lanes: int = 1  # rays per packet (1: scalar); a work-item traces PACKET_TILE[lanes] pixels
 
     def launch(self):
         W, H = self.size
