@@ -338,7 +338,9 @@ class CLWriter:
             f"TI {cell};",
             "{",
             f"    const TI outside = {out};",
-            *(f"    const TI c{k} = clamp(TO_TI(floor(({v} - {l}) * {inv})), 0, {nk - 1});"
+            # clamped in float, before the conversion: fmax/fmin return 0 for a NaN, and a NaN or an
+            # infinity converted to int is undefined (LLVM: poison, which reached a load's index)
+            *(f"    const TI c{k} = TO_TI(floor(fmin(fmax(({v} - {l}) * {inv}, {L(0.0)}), {L(nk - 1)})));"
               for k, (v, l, nk) in enumerate(zip((xo, yo, zo), lo, cells.n))),
             f"    {cell} = outside ? (TI)(-1) : (c0 * {n1} + c1) * {n2} + c2;",
             *(f"    const {T} sq{i}_{k} = fmax(fmax({l} - {v}, {v} - {h}), {L(0.0)});"

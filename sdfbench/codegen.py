@@ -67,9 +67,15 @@ def emit_scene(root: Node, *, double: bool = False, lane: str = "real", title: s
         p8, _ = _function(root, "scene_fd_packet", f"float{int(packet)}", False)
         n = int(packet)
         # PICK(mask, v): v of the first lane whose mask is set (the blob cell loop)
+        # (PoCL: lanes by subscript, no private arrays: their stack slots, one set per inlined
+        # call, overflowed PoCL's work-group stack at 640x512 and crashed it)
         pick = (f"SDF_INLINE int pick_first{n}(const int{n} m, const int{n} v) {{\n"
+                f"#ifdef SDF_INLINE_BUILTINS\n"
+                f"    for (int j = 0; j < {n}; ++j) if (m[j]) return v[j];\n    return v[0];\n"
+                f"#else\n"
                 f"    int a[{n}], b[{n}];\n    vstore{n}(m, 0, a);\n    vstore{n}(v, 0, b);\n"
-                f"    for (int j = 0; j < {n}; ++j) if (a[j]) return b[j];\n    return b[0];\n}}\n")
+                f"    for (int j = 0; j < {n}; ++j) if (a[j]) return b[j];\n    return b[0];\n"
+                f"#endif\n}}\n")
         src += ("#undef SEL\n#undef ANY\n#define SEL(c, a, b) select((T)(b), (T)(a), (c))\n#define ANY(c) any(c)\n"
                 + pick + p8 + "#undef SEL\n#undef ANY\n#define SEL(c, a, b) ((c) ? (a) : (b))\n#define ANY(c) (c)\n")
     params = np.asarray(params or [0.0], dtype=np.float64)

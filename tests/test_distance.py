@@ -153,3 +153,17 @@ def test_resumes_turn_grazing_misses_into_the_hits_behind(scenes, name):
     assert m0["mismatch_fraction"] > 0.015  # the method's grazing misses are there to be fixed
     assert m4["mismatch_fraction"] < m0["mismatch_fraction"] / 5
     assert m4["false_hit"] <= m0["false_hit"] + 0.001 * ref.status.size
+
+
+def test_grid_packets_on_a_large_frame_with_cell_lists(scenes):
+    """Regression: with the blob cell lists, each inlined evaluation kept private arrays, and at
+    640x512 the 16-lane grid kernel overflowed PoCL's work-group stack (a segfault).  Run in a child
+    process so that a crash is a failure with its exit status, not the end of the suite."""
+    import subprocess
+    import sys
+    code = ("import sdfbench; sc = sdfbench.load(%r); "
+            "fr = sdfbench.render(sc, 'grid', size=(640, 512), res=64, iters=10, lanes=16, resumes=4); "
+            "print(int((fr.status == 1).sum()))") % scenes["blob-field"].path
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, (run.returncode, run.stderr[-2000:])
+    assert int(run.stdout.split()[-1]) > 1000
