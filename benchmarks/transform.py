@@ -3,8 +3,8 @@ beside the edt package (signed: two calls, 2 threads) and scipy (two calls), sig
 and the accuracy of ours and of the paper's two-pass window against exact.
 
 Times are wall-clock medians of 5 runs (scipy: 3) after one warm-up, each from the boolean
-occupancy to the signed float32 distances on the host; ours also gives its kernel time from
-OpenCL profiling events.
+occupancy to the signed float32 distances on the host; ours also gives the median of its kernel
+time from OpenCL profiling events.
 
     python benchmarks/transform.py
 """
@@ -18,6 +18,7 @@ from sdfbench.distance import edt_signed, exact_transform, vector_transform
 
 
 def median_s(fn, repeats):
+    """Median wall seconds of `repeats` calls after a warm-up, and the last call's result."""
     fn()  # warm-up (program build, caches)
     times = []
     for _ in range(repeats):
@@ -27,17 +28,29 @@ def median_s(fn, repeats):
     return statistics.median(times), out
 
 
+def ours(inside, rt, repeats=5):
+    """Median wall seconds and median kernel milliseconds (profiling events) of our transform."""
+    kernel_ms = []
+
+    def run():
+        d, ms = vector_transform(inside, 1.0, rt)
+        kernel_ms.append(ms)
+        return d
+    wall, d = median_s(run, repeats)
+    return wall, d, statistics.median(kernel_ms[1:])
+
+
 def main():
     rt = clrt.runtime()
     print(f"device: {rt.name}")
     for n in (128, 256):
         x, y, z = np.meshgrid(*[np.arange(n) - n / 2 + 0.3] * 3, indexing="ij")
         inside = x * x + y * y + z * z < (n / 3) ** 2  # a sphere, off the sample centres
-        ours_s, (ours, kernel_ms) = median_s(lambda: vector_transform(inside, 1.0, rt), 5)
+        ours_s, mine, kernel_ms = ours(inside, rt)
         edt_s, peer = median_s(lambda: edt_signed(inside, 1.0), 5)
         scipy_s, exact = median_s(lambda: exact_transform(inside, 1.0), 3)
         paper, _ = vector_transform(inside, 1.0, rt, variant="paper")
-        e, ep = np.abs(ours - exact), np.abs(paper - exact)
+        e, ep = np.abs(mine - exact), np.abs(paper - exact)
         print(f"{n}^3: ours {ours_s:.3f} s (kernels {kernel_ms / 1e3:.3f} s), edt {edt_s:.3f} s, scipy {scipy_s:.2f} s; "
               f"speed-up over edt {edt_s / ours_s:.2f}x, over scipy {scipy_s / ours_s:.1f}x; "
               f"error (voxels) ours max {e.max():.3f} mean {e.mean():.2e}, paper max {ep.max():.2f} mean {ep.mean():.3f}, "
