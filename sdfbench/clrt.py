@@ -80,15 +80,25 @@ class Runtime:
         return "cl_khr_fp64" in self.device.extensions
 
     @property
+    def pocl_cpu(self) -> bool:
+        cl = _cl()
+        return "portable computing language" in self.device.platform.name.lower() and bool(
+            self.device.type & cl.device_type.CPU)
+
+    @property
     def inline_builtins(self) -> bool:
         """Whether programs are built with kernels/builtins.cl active: on PoCL's CPU device, whose
         binary distribution leaves OpenCL builtins as calls; ``SDFBENCH_INLINE_BUILTINS=0`` turns it
         off to measure the difference."""
-        cl = _cl()
-        if os.environ.get("SDFBENCH_INLINE_BUILTINS", "1") == "0":
-            return False
-        return "portable computing language" in self.device.platform.name.lower() and bool(
-            self.device.type & cl.device_type.CPU)
+        return self.pocl_cpu and os.environ.get("SDFBENCH_INLINE_BUILTINS", "1") != "0"
+
+    @property
+    def packet_local_size(self):
+        """Work-group size of the packet kernels: one work-item on PoCL's CPU device, whose
+        work-group function keeps every work-item's private arrays on one thread's stack (a
+        heavy packet kernel overflowed it at the default size: a segfault, measured), and where
+        a work-item of 32 rays is work enough; the driver's choice elsewhere."""
+        return (1, 1) if self.pocl_cpu else None
 
     def info(self) -> dict:
         d = self.device

@@ -58,7 +58,8 @@ class Trace:
     def launch(self):
         W, H = self.size
         tx, ty = PACKET_TILE[self.lanes]
-        return self.kernel(self.rt.queue, (-(-W // tx), -(-H // ty)), None, *self.args)
+        local = self.rt.packet_local_size if self.lanes != 1 else None
+        return self.kernel(self.rt.queue, (-(-W // tx), -(-H // ty)), local, *self.args)
 
     def time(self, repeats: int = 5, warmup: int = 1) -> list[float]:
         """Kernel milliseconds of `repeats` launches after `warmup` (profiling events)."""
