@@ -370,7 +370,7 @@ class CLWriter:
         nx, ny, nz = vals.shape
         o = [self.literal(v) for v in origin]
         args = ", ".join(self.operand(v) for v in (x, y, z))
-        return self.let(f"grid_trilinear(P + {off}, {nx}, {ny}, {nz}, {o[0]}, {o[1]}, {o[2]}, {self.literal(h)}, {args})")
+        return self.let(f"GRID_TRILINEAR(P + {off}, {nx}, {ny}, {nz}, {o[0]}, {o[1]}, {o[2]}, {self.literal(h)}, {args})")
 
     def blobs(self, centers, radii, threshold, x, y, z):
         """Wyvill blobs: one loop over all of them, or (from BLOB_CELLS_MIN blobs) over the list

@@ -26,7 +26,6 @@ import numpy as np
 
 from . import clrt, golden
 from .frame import BUDGET
-from .tracers import packets_supported
 from .metrics import compare
 from .reference import Caster, build_mesh, clip_to_bounds, reference_frame
 from .scene import Scene
@@ -53,16 +52,13 @@ MASK_TARGET = 0.01  # configurations with more mask mismatch than this are not o
 
 def configurations(scene: Scene, quick: bool, sweep: dict | None = None) -> list[tuple[str, dict]]:
     """(method, params) of every cell for a scene: the preset, overridden by its [sweep] table;
-    a sweep file (`sweep`, the same format) replaces the preset: only its methods run.  Scenes the
-    packet form cannot trace (mesh nodes) run the lanes cells with lanes = 1."""
+    a sweep file (`sweep`, the same format) replaces the preset: only its methods run."""
     preset = sweep if sweep is not None else (QUICK if quick else FULL)
     out = []
     for method, grid in preset.items():
         grid = {**grid, **(scene.sweep.get(method, {}) if sweep is None else {})}
         if method != "mesh" and "analytic" not in scene.supports and method != "grid":
             continue
-        if "lanes" in grid and not packets_supported(scene):  # a preset's packets: scalar here
-            grid = {**grid, "lanes": [1]}
         keys = list(grid)
         for vals in itertools.product(*(grid[k] for k in keys)):
             out.append((method, dict(zip(keys, vals))))

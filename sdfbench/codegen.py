@@ -39,8 +39,9 @@ def _function(root: Node, name: str, lane: str, double: bool) -> tuple[str, list
     # TI: the lane type of integers and masks; ALL_LANES: the lanes whose result is wanted (a
     # packet's active lanes: the blob cell loop visits only their cells)
     ints = (f"#define TI int{lane[5:]}\n#define TO_TI(v) convert_int{lane[5:]}(v)\n#define ALL_LANES lanes\n"
-            f"#define PICK(m, v) pick_first{lane[5:]}(m, v)\n" if vec else
-            "#define TI int\n#define TO_TI(v) ((int)(v))\n#define ALL_LANES 1\n#define PICK(m, v) (v)\n")
+            "#define PICK(m, v) pick_firstL(m, v)\n#define GRID_TRILINEAR grid_trilinearL\n" if vec else
+            "#define TI int\n#define TO_TI(v) ((int)(v))\n#define ALL_LANES 1\n#define PICK(m, v) (v)\n"
+            "#define GRID_TRILINEAR grid_trilinear\n")
     mask = "const TI lanes, " if vec else ""
     return (ints + f"#define T {lane}\n"
             f"SDF_INLINE void {name}(const T x, const T y, const T z, __global const real* P, {mask}\n"
@@ -48,7 +49,7 @@ def _function(root: Node, name: str, lane: str, double: bool) -> tuple[str, list
             f"    {body}\n"
             f"    *f_out = {w.operand(f)};\n"
             f"    *d_out = {w.operand(d)};\n"
-            f"}}\n#undef T\n#undef TI\n#undef TO_TI\n#undef ALL_LANES\n#undef PICK\n"), w.params
+            f"}}\n#undef T\n#undef TI\n#undef TO_TI\n#undef ALL_LANES\n#undef PICK\n#undef GRID_TRILINEAR\n"), w.params
 
 
 def emit_scene(root: Node, *, double: bool = False, lane: str = "real", title: str = "",
@@ -65,19 +66,8 @@ def emit_scene(root: Node, *, double: bool = False, lane: str = "real", title: s
         if double:
             raise ValueError("the packet form is float only")
         p8, _ = _function(root, "scene_fd_packet", f"float{int(packet)}", False)
-        n = int(packet)
-        # PICK(mask, v): v of the first lane whose mask is set (the blob cell loop)
-        # (PoCL: lanes by subscript, no private arrays: their stack slots, one set per inlined
-        # call, overflowed PoCL's work-group stack at 640x512 and crashed it)
-        pick = (f"SDF_INLINE int pick_first{n}(const int{n} m, const int{n} v) {{\n"
-                f"#ifdef SDF_INLINE_BUILTINS\n"
-                f"    for (int j = 0; j < {n}; ++j) if (m[j]) return v[j];\n    return v[0];\n"
-                f"#else\n"
-                f"    int a[{n}], b[{n}];\n    vstore{n}(m, 0, a);\n    vstore{n}(v, 0, b);\n"
-                f"    for (int j = 0; j < {n}; ++j) if (a[j]) return b[j];\n    return b[0];\n"
-                f"#endif\n}}\n")
         src += ("#undef SEL\n#undef ANY\n#define SEL(c, a, b) select((T)(b), (T)(a), (c))\n#define ANY(c) any(c)\n"
-                + pick + p8 + "#undef SEL\n#undef ANY\n#define SEL(c, a, b) ((c) ? (a) : (b))\n#define ANY(c) (c)\n")
+                + f"#ifndef LANES\n#define LANES {int(packet)}\n#endif\n" + kernel_file("lanes.cl") + p8 + "#undef SEL\n#undef ANY\n#define SEL(c, a, b) ((c) ? (a) : (b))\n#define ANY(c) (c)\n")
     params = np.asarray(params or [0.0], dtype=np.float64)
     return SceneCode(source=src, params=params, node_types=types)
 

@@ -86,18 +86,9 @@ class Trace:
         return Frame(**host, meta=frame_meta(self.scene, self.method, self.params, self.size, self.rt))
 
 
-def packets_supported(scene: Scene) -> bool:
-    """Whether the packet form can trace the scene: not where a mesh node's sampled distance is read."""
-    return not any(n.TYPE == "mesh" for n in scene.shape.walk())
-
-
 def check_lanes(scene: Scene, lanes: int, precision: str) -> None:
-    if lanes == 1:
-        return
-    if precision != "float":
+    if lanes != 1 and precision != "float":
         raise InputError("--lanes", "", "the packet form runs in float only")
-    if not packets_supported(scene):
-        raise InputError("--lanes", "", "the packet form does not read mesh nodes' sampled distance; use --lanes 1")
 
 
 def frame_meta(scene: Scene, method: str, params: dict, size, rt: clrt.Runtime | None) -> dict:

@@ -61,11 +61,10 @@ def test_report_command(scenes, tmp_path, capsys, monkeypatch):
     assert "report:" in capsys.readouterr().out and (tmp_path / "r" / "index.html").exists()
 
 
-def test_quick_preset_runs_the_mesh_scene_scalar(scenes, capsys, tmp_path):
-    """The packet form cannot read a mesh node: the preset's lanes cells run with lanes = 1 there
-    (`sdfbench bench scenes/*.toml --quick` must get through every bundled scene)."""
+def test_quick_preset_runs_the_mesh_scene(scenes, capsys, tmp_path):
+    """`sdfbench bench scenes/*.toml --quick` must get through every bundled scene, the mesh scene
+    (grid only, its 16-lane cells reading the mesh node's sampled distance lane by lane) included."""
     cells = bench.configurations(scenes["icosahedron"], True)
-    assert cells and all(p.get("lanes", 1) == 1 for _, p in cells)
-    assert len({(m, tuple(sorted(p.items()))) for m, p in cells}) == len(cells)
+    assert any(p.get("lanes") == 16 for m, p in cells if m == "grid")
     d, _ = _run(scenes["icosahedron"].path, capsys, tmp_path)
     assert {r["method"] for r in d["results"]} == {"grid", "mesh"}

@@ -129,7 +129,7 @@ def test_mesh_reference_is_exact_and_sampled_sdf_matches_libigl(scenes, rng):
 
 @pytest.mark.parametrize("lanes", [8, 16])
 @pytest.mark.parametrize("name,resumes", [("sphere", 0), ("blobs", 0), ("csg", 0), ("flat-faces", 0),
-                                          ("blobs", 4), ("blob-field", 4)])
+                                          ("blobs", 4), ("blob-field", 4), ("icosahedron", 0)])
 def test_grid_packet_form_matches_scalar(scenes, name, resumes, lanes):
     sc = scenes[name]
     a = sdfbench.render(sc, "grid", size=(100, 60), res=64, iters=20, resumes=resumes)

@@ -7,32 +7,14 @@
 // on while any lane is active; each lane follows the scalar kernel's formulas.  Float only.  Lane
 // masks are intN (-1 true), as OpenCL vector comparisons give them.
 
-#ifndef LANES
-#define LANES 8
-#endif
-#define CAT_(a, b) a##b
-#define CAT(a, b) CAT_(a, b)
-#define floatL CAT(float, LANES)
-#define intL CAT(int, LANES)
-// Builtin names spelled out: a name pasted by CAT escapes builtins.cl's macros (measured)
-#if LANES == 16
-#define vstoreL vstore16
-#define vloadL vload16
-#define convert_intL convert_int16
-#define convert_floatL convert_float16
+// lanes.cl (pasted before the scene's packet code) defines floatL, intL and the lane helpers.
 #define TILE_X 4  // a packet is a TILE_X x (LANES / TILE_X) tile of pixels
+#if LANES == 16
 #define IOTA_X (float16)(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3)
 #define IOTA_Y (float16)(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3)
-#elif LANES == 8
-#define vstoreL vstore8
-#define vloadL vload8
-#define convert_intL convert_int8
-#define convert_floatL convert_float8
-#define TILE_X 4
+#else
 #define IOTA_X (float8)(0, 1, 2, 3, 0, 1, 2, 3)
 #define IOTA_Y (float8)(0, 0, 0, 0, 1, 1, 1, 1)
-#else
-#error "LANES must be 8 or 16"
 #endif
 
 // m: the lanes whose value is wanted (the others may come back as anything)
