@@ -387,7 +387,9 @@ class CLWriter:
         a, b, c = (L(v) for v in WYVILL)
         xo, yo, zo = (self.operand(v) for v in (x, y, z))
         T = self.lane
-        # one blob's terms: q its table row, `mask` the lanes it counts for
+        # one blob's terms: q its table row, `mask` the lanes it counts for ("": all).  The far
+        # test is written per case: ~ is a lane not on -1/0 masks but not on a scalar's 1/0, while
+        # mask & ~nr is right for both (mask is 1 or -1 where set)
         def terms(mask):
             m = f"{mask} & " if mask else ""
             return [
@@ -408,7 +410,7 @@ class CLWriter:
             off = len(self.params)
             self.params.extend(tab.ravel().tolist())
             self.lines += [f"for (int k = 0; k < {len(centers)}; ++k) {{",
-                           f"    __global const real* q = P + {off} + 8 * k;", *[t[4:] for t in terms("")], "}"]
+                           f"    __global const real* q = P + {off} + 8 * k;", *terms(""), "}"]
         else:
             self.lines += self._blob_cell_loop(cells, tab, cf, xo, yo, zo, L, terms("in"), i)
         dn2 = self.let(f"fmin(fmin({dn}, sqrt({far}) - {L(rcap)}), {cf})")
