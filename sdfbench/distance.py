@@ -56,7 +56,7 @@ def grid_bytes(shape, method: str) -> int:
 
 
 def _program(rt, scene: Scene):
-    code = emit_scene(scene.shape, title=f"{scene.name} ({scene.hash})")
+    code = emit_scene(scene.shape)
     prg = rt.build(program_source(code, "trace.cl", "grid.cl"))
     return prg, rt.buffer(code.params.astype(np.float32))
 

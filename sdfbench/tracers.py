@@ -30,7 +30,7 @@ def scene_program(rt: clrt.Runtime, scene: Scene, precision: str, *files: str, p
         raise InputError("--precision", "", f"double needs cl_khr_fp64, which {rt.name} lacks")
     if need and need not in scene.supports:
         raise InputError(scene.path, "shape", f"has a node that the {need} path cannot render (mesh: method grid only)")
-    code = emit_scene(scene.shape, double=double, title=f"{scene.name} ({scene.hash})", packet=packet)
+    code = emit_scene(scene.shape, double=double, packet=packet)
     opts = (("-D", "SDF_DOUBLE") if double else ()) + (("-D", f"LANES={packet}") if packet else ())
     prg = rt.build(program_source(code, *files), opts)
     return prg, rt.buffer(code.params.astype(np.float64 if double else np.float32))

@@ -1,0 +1,88 @@
+"""User text (scene names, descriptions) never enters generated OpenCL source (DESIGN.md "Files,
+places and user text"): a hostile name builds the same program and renders the same frame, bit for
+bit, as the clean scene."""
+
+import numpy as np
+import pytest
+import tomli_w
+
+import sdfbench
+from sdfbench import clrt, tracers
+from sdfbench.cli import main
+from sdfbench.frame import Frame
+
+CLEAN = {
+    "name": "clean",
+    "camera": {"eye": [0.3, 0.6, -2.5], "target": [0.0, 0.0, 0.0], "fov_y": 40.0, "size": [24, 16]},
+    "render": {"eps": 1e-3, "max_steps": 96},
+    "shape": {"type": "difference", "children": [
+        {"type": "box", "half_size": [0.5, 0.4, 0.5]},
+        {"type": "sphere", "radius": 0.6}]},
+}
+
+# The family: line breaks of every kind (a `//` comment ends at each), preprocessor lines, comment
+# terminators, quotes, backslash line continuation, NUL-free control characters and non-ASCII.
+HOSTILE = [
+    "x\n#define ST_HIT 3",
+    "x\r\n#define ST_MISS 1\r\n",
+    "x\r#undef ST_HIT",
+    "x\\\n#define ST_HIT 3",
+    "*/ #define ST_HIT 3 /*",
+    "\" ' ` $(rm -rf /) ; }",
+    "x\u2028y\u2029z\x0b\x0c",
+    "sph\u00e8re \u7403 \U0001f600",
+]
+
+
+METHODS = [("sphere", {}), ("sphere", {"lanes": 16}), ("linear", {}), ("grid", {"res": 32, "iters": 10})]
+
+
+def _scene(tmp_path, name, description=""):
+    raw = dict(CLEAN, name=name, description=description)
+    p = tmp_path / "s.toml"
+    p.write_text(tomli_w.dumps(raw))
+    return sdfbench.load(p)
+
+
+def _built_sources(monkeypatch, scene) -> list[str]:
+    """Every OpenCL source that rendering `scene` with each method hands to the runtime."""
+    seen = []
+    real = clrt.Runtime.build
+    monkeypatch.setattr(clrt.Runtime, "build", lambda self, src, opts=(): seen.append(src) or real(self, src, opts))
+    for method, params in METHODS:
+        tracers.render(scene, method, **params)
+    monkeypatch.setattr(clrt.Runtime, "build", real)
+    return seen
+
+
+def test_generated_source_holds_no_scene_text(tmp_path, monkeypatch):
+    ref = _built_sources(monkeypatch, _scene(tmp_path, "clean"))
+    assert len(ref) >= len(METHODS)
+    for text in HOSTILE:
+        s = _scene(tmp_path, text, description=text)
+        assert s.name == text  # the hostile text is really there, in the scene
+        built = _built_sources(monkeypatch, s)  # (a grid cached by scene hash is not sampled again)
+        assert len(built) >= len(METHODS)
+        assert set(built) <= set(ref), f"name {text!r} changed a generated program"
+
+
+@pytest.mark.parametrize("method,params", METHODS)
+def test_hostile_names_render_bit_for_bit(tmp_path, method, params):
+    clean = tracers.render(_scene(tmp_path, "clean"), method, **params)
+    assert clean.hit.any()
+    for text in HOSTILE[:3]:
+        f = tracers.render(_scene(tmp_path, text, description=text), method, **params)
+        for key in ("depth", "status", "normal", "steps"):
+            np.testing.assert_array_equal(getattr(f, key), getattr(clean, key), err_msg=f"{text!r}: {key}")
+
+
+def test_hostile_name_through_the_cli(tmp_path):
+    out_clean, out_bad = tmp_path / "clean.npz", tmp_path / "bad.npz"
+    p = tmp_path / "s.toml"
+    p.write_text(tomli_w.dumps(CLEAN))
+    assert main(["render", str(p), "--method", "sphere", "--out", str(out_clean)]) == 0
+    p.write_text(tomli_w.dumps(dict(CLEAN, name=HOSTILE[0])))
+    assert main(["render", str(p), "--method", "sphere", "--out", str(out_bad)]) == 0
+    a, b = Frame.load(out_clean), Frame.load(out_bad)
+    np.testing.assert_array_equal(a.status, b.status)
+    np.testing.assert_array_equal(a.depth, b.depth)
