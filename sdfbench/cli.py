@@ -22,6 +22,15 @@ class _Parser(argparse.ArgumentParser):
         raise InputError("arguments", "", message)
 
 
+def out_file(flag: str):
+    """argparse `type` for an output file: checked when the arguments are parsed, before any work
+    (`fileio.check_file_target`: never a symlink, a device, a FIFO or a directory)."""
+    def check(text: str):
+        from .fileio import check_file_target
+        return str(check_file_target(text, flag))
+    return check
+
+
 def bundled_scenes() -> list[Path]:
     """The bundled scene files (the default of every command without a scene argument)."""
     return sorted(SCENES_DIR.glob("*.toml"))
@@ -118,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("render", help="trace one frame")
     r.add_argument("scene")
     r.add_argument("--method", default="sphere", choices=P.TRACER_METHODS)
-    r.add_argument("--out", required=True, help="Frame file (.npz)")
+    r.add_argument("--out", required=True, type=out_file("--out"), help="Frame file (.npz)")
     r.add_argument("--png", metavar="DIR", help="also write depth, normal and steps PNGs here")
     r.add_argument("--size", help="WxH (default: the scene's camera size)")
     r.add_argument("--device", help="OpenCL device: 'p:d' indices or a name substring (default PoCL CPU)")
@@ -127,7 +136,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     y = sub.add_parser("rays", help="export the camera's rays for other renderers")
     y.add_argument("scene")
-    y.add_argument("--out", required=True)
+    y.add_argument("--out", required=True, type=out_file("--out"), help="rays file (.npz): origins, directions, meta")
     y.add_argument("--size")
     y.set_defaults(func=cmd_rays)
 

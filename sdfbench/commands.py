@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 from . import fileio
-from .cli import bundled_scenes, command, load_scene, parse_size
+from .cli import bundled_scenes, command, load_scene, out_file, parse_size
 from .errors import InputError
 
 
@@ -24,7 +24,7 @@ def _reference(sub):
     p.add_argument("scene")
     p.add_argument("--res", help="samples along the longest axis (default: from the scene's smallest feature)")
     p.add_argument("--size", help="WxH (default: the scene's camera size)")
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", required=True, type=out_file("--out"), help="reference Frame file (.npz)")
     p.set_defaults(func=cmd_reference)
 
 
@@ -94,7 +94,7 @@ def _grid(sub):
                    help="danielsson: full passes, or the method's simplified two-pass window")
     p.add_argument("--cube", action="store_true", help="an N^3 cube around the bounds (as the method's Table 1)")
     p.add_argument("--device")
-    p.add_argument("--out", required=True)
+    p.add_argument("--out", required=True, type=out_file("--out"), help="distance grid file (.npz)")
     p.set_defaults(func=cmd_grid)
 
 
@@ -148,7 +148,7 @@ def _table(sub):
     p.add_argument("--resumes", type=int, default=0,
                    help="grazing rays march again up to N times (default 0: the method as published)")
     p.add_argument("--adequate", help="KEY=V,... thresholds of the adequate flag (default in sdfbench/table.py)")
-    p.add_argument("--plot", metavar="PNG", help="write the error-vs-time plot here")
+    p.add_argument("--plot", metavar="PNG", type=out_file("--plot"), help="write the error-vs-time plot here")
     p.add_argument("--device")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_table)

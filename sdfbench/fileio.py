@@ -1,7 +1,9 @@
 """Atomic writes: a temp file in the destination folder, then ``os.replace``.
 
 An interrupted run never leaves a half-written file where a good one is expected: the old file
-stays until the new one is complete and flushed.
+stays until the new one is complete and flushed.  Only a regular file (or nothing) is ever
+replaced: a symlink, a device, a FIFO or a directory at the target is refused (`check_file_target`,
+which the command line runs on every output path before any work).  Files get the user's umask.
 """
 
 from __future__ import annotations
@@ -16,20 +18,61 @@ from typing import Iterator
 
 import numpy as np
 
+from .errors import InputError
+
+
+def check_file_target(path: str | os.PathLike, what: str = "--out") -> Path:
+    """`path` as an output file, or `InputError` naming `what` (the flag) if writing there would
+    replace something that is not a regular file or go through a symlink.
+
+    Checked before any work (so a bad target costs nothing) and again by `atomic_path` just before
+    the rename (so no caller can bypass it).  Existing regular files are replaced.
+    """
+    text = os.fspath(path)
+    if not text.strip():
+        raise InputError(what, "", "an empty path is not an output file")
+    path = Path(text)
+    if text.endswith(("/", os.sep)) or path.name in ("", ".", ".."):
+        raise InputError(what, "", f"{text!r} names a folder, not an output file")
+    if path.is_symlink():
+        raise InputError(what, "", f"{text} is a symbolic link; refusing to write through it")
+    if path.exists() and not path.is_file():
+        kind = "a directory" if path.is_dir() else "not a regular file (a device, FIFO or socket)"
+        raise InputError(what, "", f"{text} is {kind}; refusing to replace it")
+    for parent in path.parents:  # the nearest existing ancestor must be a folder we can write in
+        if parent.exists() or parent.is_symlink():
+            if not parent.is_dir():
+                raise InputError(what, "", f"{parent} is not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise InputError(what, "", f"cannot write in {parent} (permission denied)")
+            break
+    return path
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
 
 @contextlib.contextmanager
-def atomic_path(path: str | os.PathLike) -> Iterator[Path]:
-    """Yield a temporary path beside `path`; rename it onto `path` if the block succeeds."""
-    path = Path(path)
+def atomic_path(path: str | os.PathLike, what: str = "output") -> Iterator[Path]:
+    """Yield a temporary path beside `path`; rename it onto `path` if the block succeeds.
+
+    The temp file is created with mode 0666 less the umask (as ``open`` would), not mkstemp's 0600.
+    """
+    path = check_file_target(path, what)
     path.parent.mkdir(parents=True, exist_ok=True)
     _remove_stale_temps(path)
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
     os.close(fd)
     tmp = Path(tmp)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())
         yield tmp
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        check_file_target(path, what)  # nothing has put a link or a device there meanwhile
         os.replace(tmp, path)
     finally:
         if tmp.exists():
