@@ -6,9 +6,9 @@ voxels (interior and silhouette), how well depth_error_bound predicts it, Embree
 import numpy as np
 
 import sdfbench
-from sdfbench.closed_form import first_hit
-from sdfbench.metrics import silhouette_mask
-from sdfbench.reference import reference_frame
+from sdfbench.truth.closed_form import first_hit
+from sdfbench.compare.metrics import silhouette_mask
+from sdfbench.truth.reference import reference_frame
 
 
 def main():

@@ -13,8 +13,8 @@ import time
 
 import numpy as np
 
-from sdfbench import clrt
-from sdfbench.distance import edt_signed, exact_transform, vector_transform
+from sdfbench.trace import runtime as clrt
+from sdfbench.trace.distance import edt_signed, exact_transform, vector_transform
 
 
 def median_s(fn, repeats):

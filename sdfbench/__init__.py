@@ -9,13 +9,13 @@ The Python API (see README.md)::
 
 from .errors import DeviceError, InputError
 from .frame import Frame
-from .scene import Scene, load
+from .scene.model import Scene, load
 from .versions import __version__
 
 
 def render(scene, method="sphere", **kw):
     """Trace a frame with one of the OpenCL tracers (see `sdfbench.tracers.prepare`)."""
-    from .tracers import render as _render
+    from .trace import render as _render
     return _render(scene, method, **kw)
 
 

@@ -1,19 +1,16 @@
-"""Result cache in `.sdfbench-cache/` (or $SDFBENCH_CACHE): entries keyed by the scene hash, the
-parameters, the sdfbench version and the device, written atomically, so a re-run reuses what is
-still valid and never reads a half-written entry."""
+"""Result cache in `sdfbench.paths.cache_dir()` ($SDFBENCH_CACHE, else the user cache folder):
+entries keyed by the scene hash, the parameters, the sdfbench version and the device, written
+atomically, so a re-run reuses what is still valid and never reads a half-written entry."""
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
-from pathlib import Path
 
-from . import fileio
+from . import fileio, paths
 from .frame import Frame
 from .versions import __version__
 
-ROOT = Path(os.environ.get("SDFBENCH_CACHE", Path(__file__).resolve().parent.parent / ".sdfbench-cache"))
 
 
 def key(**parts) -> str:
@@ -22,7 +19,7 @@ def key(**parts) -> str:
 
 
 def frame(k: str, compute) -> Frame:
-    p = ROOT / f"{k}.npz"
+    p = paths.cache_dir() / f"{k}.npz"
     if p.exists():
         try:
             return Frame.load(p)
@@ -34,7 +31,7 @@ def frame(k: str, compute) -> Frame:
 
 
 def data(k: str, compute):
-    p = ROOT / f"{k}.json"
+    p = paths.cache_dir() / f"{k}.json"
     if p.exists():
         try:
             return json.loads(p.read_text())

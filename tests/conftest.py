@@ -3,15 +3,19 @@ program in about half a second, so tests share built programs and frames)."""
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
 import sdfbench
-from sdfbench import tracers
+from sdfbench import trace as tracers
+from sdfbench.trace import probes
 
 ROOT = Path(__file__).resolve().parent.parent
+# the tests' result cache: the checkout's (ignored by git), unless the caller names one
+os.environ.setdefault("SDFBENCH_CACHE", str(ROOT / ".sdfbench-cache"))
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))
 SCENE_IDS = [p.stem for p in SCENES]
 

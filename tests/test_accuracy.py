@@ -9,9 +9,10 @@ import numpy as np
 import pytest
 
 import sdfbench
-from sdfbench import images, golden
-from sdfbench.metrics import compare
-from sdfbench.testing import check_bounds
+from sdfbench.report import images
+from sdfbench.truth import golden
+from sdfbench.compare.metrics import compare
+from sdfbench.compare.testing import check_bounds
 from conftest import SCENES
 
 OUT = Path(__file__).resolve().parent.parent / "test-output"
@@ -55,7 +56,7 @@ def test_accuracy(path, method, render_cache):
         ref = golden.load_golden(sc)
     except golden.StaleReference as e:
         pytest.fail(str(e))  # never used, never silently skipped
-    cert = golden.read_manifest()[sc.name]["certificate"]
+    cert = ref.meta["certificate"]
     if cert.get("features_unresolved"):
         pytest.skip(f"reference cannot judge: features of {cert['smallest_feature_in_scene']:.3g} "
                     f"below its resolution {cert['smallest_feature_resolved']:.3g}")

@@ -3,7 +3,7 @@ written.  Runs the CLI entry point in-process (fast)."""
 
 import pytest
 
-from sdfbench.cli import main
+from sdfbench.cli.main import main
 
 CAMERA = '[camera]\neye = [0.0, 0.0, -3.0]\ntarget = [0.0, 0.0, 0.0]\nsize = [8, 6]\n'
 SPHERE = '[shape]\ntype = "sphere"\nradius = 1.0\n'

@@ -3,8 +3,8 @@
 import json
 from concurrent.futures import ThreadPoolExecutor
 
-from sdfbench import bench
-from sdfbench.cli import main
+from sdfbench.bench import sweep as bench
+from sdfbench.cli.main import main
 
 
 def _run(scene, capsys, tmp_path, *extra):
@@ -56,7 +56,7 @@ def test_cells_run_through_an_executor(scenes):
 
 def test_report_command(scenes, tmp_path, capsys, monkeypatch):
     from sdfbench import cache
-    monkeypatch.setattr(cache, "ROOT", tmp_path / "cache")
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
     assert main(["report", scenes["torus"].path, "--out", str(tmp_path / "r")]) == 0
     assert "report:" in capsys.readouterr().out and (tmp_path / "r" / "index.html").exists()
 

@@ -2,18 +2,20 @@
 
 import numpy as np
 
-from sdfbench import tolerances, tracers
-from sdfbench.camera import zbuffer_to_t
+from sdfbench import tolerances
+from sdfbench import trace as tracers
+from sdfbench.trace import probes
+from sdfbench.scene.camera import zbuffer_to_t
 
 
 def test_numpy_and_opencl_rays_agree(scenes):
     for name in ("sphere", "flat-faces", "csg"):
         sc = scenes[name]
         _, d_np = sc.camera.rays()
-        d_cl = tracers.camera_dirs_cl(sc)
+        d_cl = probes.camera_dirs_cl(sc)
         ulp = np.spacing(np.float32(1))
         assert np.abs(d_cl - d_np).max() <= tolerances.CAMERA_ULPS * ulp, name
-        d64 = tracers.camera_dirs_cl(sc, precision="double")
+        d64 = probes.camera_dirs_cl(sc, precision="double")
         assert np.abs(d64 - d_np).max() <= 1e-14
 
 

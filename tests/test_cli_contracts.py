@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sdfbench.cli import main
+from sdfbench.cli.main import main
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -51,7 +51,7 @@ def test_rays_command(scenes, tmp_path):
 
 def test_report_from_existing_results(scenes, tmp_path, capsys, monkeypatch):
     from sdfbench import cache
-    monkeypatch.setattr(cache, "ROOT", tmp_path / "cache")
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
     res = tmp_path / "results"
     assert main(["bench", scenes["sphere"].path, "--quick", "--size", "32x24", "--repeats", "1", "--out", str(res)]) == 0
     assert main(["table", scenes["blobs"].path, "--res", "32", "--iters", "5", "--size", "48x36", "--repeats", "1",
@@ -65,7 +65,7 @@ def test_report_from_existing_results(scenes, tmp_path, capsys, monkeypatch):
 def test_readme_accuracy_snippet(scenes, tmp_path, monkeypatch):
     """The README's Python example runs as written on a frame from 'another renderer'."""
     import sdfbench
-    from sdfbench.golden import golden_size
+    from sdfbench.truth.golden import golden_size
     sc = scenes["sphere"]
     fr = sdfbench.render(sc, "sphere", size=golden_size(sc))
     # another renderer's dump: only the required keys

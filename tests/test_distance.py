@@ -4,11 +4,13 @@ import numpy as np
 import pytest
 
 import sdfbench
-from sdfbench import clrt, golden, scene as S
-from sdfbench.distance import distance_grid, exact_transform, vector_transform
+from sdfbench.trace import runtime as clrt
+from sdfbench.truth import golden
+from sdfbench.scene import model as S
+from sdfbench.trace.distance import distance_grid, exact_transform, vector_transform
 from sdfbench.errors import InputError
 from sdfbench.frame import INVALID
-from sdfbench.metrics import compare
+from sdfbench.compare.metrics import compare
 
 HALF_VOXEL = 0.5
 
@@ -75,7 +77,7 @@ def test_non_cubic_bounds(scenes):
 
 
 def test_memory_refused_before_allocation(scenes, monkeypatch):
-    from sdfbench import sampling
+    from sdfbench.scene import sampling
     monkeypatch.setattr(sampling, "available_bytes", lambda: 1 << 20)
     with pytest.raises(InputError, match="GiB"):
         distance_grid(scenes["sphere"], 256)
@@ -103,7 +105,7 @@ def test_image_and_buffer_sampling_agree(scenes):
 
 
 def test_mesh_scene_is_grid_only_with_a_clear_error(scenes, tmp_path, capsys):
-    from sdfbench.cli import main
+    from sdfbench.cli.main import main
     rc = main(["render", scenes["icosahedron"].path, "--method", "sphere", "--out", str(tmp_path / "o.npz")])
     err = capsys.readouterr().err
     assert rc == 2 and "icosahedron.toml: shape:" in err and "grid" in err

@@ -5,8 +5,13 @@ import numpy as np
 import pytest
 
 import sdfbench
-from sdfbench import nodes, scene as S, tolerances, tracers
-from sdfbench.backends import CLWriter, NumpyMath
+from sdfbench.scene import nodes
+from sdfbench.scene import model as S
+from sdfbench import tolerances
+from sdfbench import trace as tracers
+from sdfbench.trace import probes
+from sdfbench.codegen.writer import CLWriter
+from sdfbench.scene.evaluate import NumpyMath
 from conftest import SCENE_IDS
 
 CAM = {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [8, 8]}
@@ -58,7 +63,7 @@ def test_every_type_has_a_sample_and_declares_its_paths():
 
 
 def test_code_holds_only_the_scene_nodes(scenes):
-    from sdfbench.codegen import emit_scene
+    from sdfbench.codegen.emit import emit_scene
     src = emit_scene(scenes["sphere"].shape).source
     assert "sqrt" in src and "for (" not in src and "sin(" not in src  # no blob loop, no noise
     src = emit_scene(scenes["blobs"].shape).source
@@ -83,11 +88,11 @@ def test_opencl_matches_numpy(scenes, name, rng):
     p = _points(sc, rng, 2000 if "field" in name else 8000)
     f_np, d_np = sc.fd(p)
     scale = float(np.max(sc.bounds[1] - sc.bounds[0]))
-    f32, d32 = tracers.eval_cl(sc, p, precision="float")
+    f32, d32 = probes.eval_cl(sc, p, precision="float")
     tol = tolerances.EVAL_F32_RTOL * (1 + np.abs(f_np)) * max(1.0, scale)
     assert np.all(np.abs(f32 - f_np) <= tol), np.abs(f32 - f_np).max()
     assert np.all(np.abs(d32 - d_np) <= tolerances.EVAL_F32_RTOL * (1 + np.abs(d_np)) * max(1.0, scale))
-    f64, d64 = tracers.eval_cl(sc, p, precision="double")
+    f64, d64 = probes.eval_cl(sc, p, precision="double")
     assert np.allclose(f64, f_np, rtol=1e-10, atol=1e-12) and np.allclose(d64, d_np, rtol=1e-10, atol=1e-12)
 
 
@@ -148,7 +153,7 @@ def test_blob_cell_lists_give_the_same_field(scenes, rng, monkeypatch):
     the loop over every blob, and the bound never looser (a lower bound on the far blobs'
     distance), inside the cells, on their faces and outside the box; the sphere tracer's steps,
     which is what the far term is for, about the same."""
-    from sdfbench import backends
+    from sdfbench.scene import blobs as backends
     sc = scenes["blob-field"]
     blobs = sc.shape
     cells = backends.blob_cells(blobs.centers_array, blobs.radii_array)

@@ -7,9 +7,9 @@ import stat
 
 import pytest
 
-import sdfbench.cli
+import sdfbench.cli.commands
 from sdfbench import fileio
-from sdfbench.cli import main
+from sdfbench.cli.main import main
 from sdfbench.errors import InputError
 
 from conftest import ROOT
@@ -62,7 +62,7 @@ def _targets(tmp_path):
 def test_bad_file_targets_are_refused_before_work(tmp_path, monkeypatch, capsys, argv, flag):
     def no_work(*a, **k):
         raise AssertionError("the scene was loaded: the output was not checked first")
-    monkeypatch.setattr(sdfbench.cli, "load_scene", no_work)
+    monkeypatch.setattr(sdfbench.cli.commands, "load_scene", no_work)
     monkeypatch.chdir(tmp_path)
     for kind, (target, intact) in _targets(tmp_path).items():
         assert main(argv + [str(target)]) == 2, kind

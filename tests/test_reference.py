@@ -7,10 +7,12 @@ import numpy as np
 import pytest
 
 import sdfbench
-from sdfbench import golden, scene as S
+from sdfbench import paths
+from sdfbench.truth import golden
+from sdfbench.scene import model as S
 from sdfbench.frame import INSIDE
-from sdfbench.reference import build_mesh, reference_frame
-from sdfbench.testing import assert_frame_close
+from sdfbench.truth.reference import build_mesh, reference_frame
+from sdfbench.compare.testing import assert_frame_close
 from closed_form import ray_sphere
 
 
@@ -136,12 +138,12 @@ def test_stale_reference_is_reported(scenes, tmp_path):
 
 
 def test_compare_cli_json(scenes, tmp_path, capsys):
-    from sdfbench.cli import main
+    from sdfbench.cli.main import main
     sc = scenes["sphere"]
     t = tmp_path / "t.npz"
     assert main(["render", sc.path, "--out", str(t), "--size", "160x120"]) == 0
     capsys.readouterr()
-    assert main(["compare", str(t), str(golden.REFERENCE_DIR / "sphere.npz"), "--json"]) == 0
+    assert main(["compare", str(t), str(paths.packaged_references() / "sphere.npz"), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     for k in ("depth", "depth_voxels", "depth_interior", "depth_silhouette", "normal_deg", "mask",
               "status", "steps", "reference_error"):

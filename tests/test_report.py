@@ -1,5 +1,6 @@
 """The HTML report: user text escaped, and opened in a real (headless) browser."""
 
+import os
 import re
 import shutil
 import subprocess
@@ -7,8 +8,9 @@ import subprocess
 import numpy as np
 import pytest
 
-from sdfbench import cache, scene as S
-from sdfbench.report import build_report
+from sdfbench import cache
+from sdfbench.scene import model as S
+from sdfbench.report.html import build_report
 
 EVIL = '<script>window.sdfbenchErrors = 99</script><b>bold</b> & "quotes"'
 
@@ -16,15 +18,18 @@ EVIL = '<script>window.sdfbenchErrors = 99</script><b>bold</b> & "quotes"'
 @pytest.fixture(scope="module")
 def report(tmp_path_factory, scenes):
     tmp = tmp_path_factory.mktemp("report")
-    old = cache.ROOT
-    cache.ROOT = tmp / "cache"
+    old = os.environ.get("SDFBENCH_CACHE")
+    os.environ["SDFBENCH_CACHE"] = str(tmp / "cache")
     try:
         evil = S.from_dict({"name": "evil <i>name</i>", "description": EVIL,
                             "camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [64, 48]},
                             "shape": {"type": "torus", "major": 0.6, "minor": 0.2}}, source="evil.toml")
         index = build_report([scenes["sphere"], evil], tmp / "out", progress=False)
     finally:
-        cache.ROOT = old
+        if old is None:
+            del os.environ["SDFBENCH_CACHE"]
+        else:
+            os.environ["SDFBENCH_CACHE"] = old
     return index
 
 

@@ -12,8 +12,9 @@ import numpy as np
 import tomli_w
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from sdfbench import fileio, scene as S
-from sdfbench.cli import main
+from sdfbench import fileio
+from sdfbench.scene import model as S
+from sdfbench.cli.main import main
 from sdfbench.errors import InputError
 
 BASE = {

@@ -3,7 +3,7 @@ that show the numbered source and the build log."""
 
 import pytest
 
-from sdfbench import clrt
+from sdfbench.trace import runtime as clrt
 from sdfbench.errors import DeviceError, InputError
 
 
@@ -28,30 +28,40 @@ def test_build_failure_shows_numbered_source_and_log():
     assert "undefined_name" in text.split("--- source ---")[0]  # the compiler's log names it
 
 
+# N lanes (floatN): every builtin that builtins.cl replaces, on vectors and on scalars; each
+# work-item writes 8 N floats.  sin is PoCL's library call in both builds (builtins.cl only splits
+# its float16 form in halves).
 BUILTINS_PROBE = """
 __kernel void probe(__global const float* a, __global const float* b, __global float* out) {
     const int i = get_global_id(0);
-    const float16 x = vload16(i, a), y = vload16(i, b);
-    const float s = a[16 * i], t = b[16 * i];
+    const floatN x = vloadN(i, a), y = vloadN(i, b);
+    const float s = a[N * i], t = b[N * i];
     const float sn = isnan(s) ? 0 : s, tn = isnan(t) ? 0 : t;  // min/max of a NaN are undefined
-    float r[16];
-    int m[16];
-    vstore16(fmin(x, y) + 2 * fmax(x, 0.5f), 0, r);
-    vstore16(isnan(x) * 3 + isfinite(y) * 5 + (x < y), 0, m);
-    __global float* o = out + 128 * i;
-    for (int j = 0; j < 16; ++j) { o[j] = r[j]; o[16 + j] = m[j]; }
-    vstore16(select(x, y, isnan(x) | (y > x)), 2, o);
-    vstore16(sqrt(fabs(x)) + floor(y) - clamp(x, -1.0f, 1.0f), 3, o);
-    vstore16(mix(x, y, 0.25f) + min(isnan(x) ? 0 : x, y) - max(isnan(y) ? 1 : y, 2.0f), 4, o);
-    vstore16((float16)(any(isnan(x)), all(x == x), isnan(s), isfinite(t), fmin(s, t), fmax(s, t),
-                       sqrt(fabs(s)), clamp(s, 0.0f, 1.0f), min(sn, tn), max(sn, tn), mix(s, t, 0.5f),
-                       floor(t), fabs(t), dot((float3)(s, t, 1), (float3)(t, s, 2)), 0, 0), 5, o);
-    for (int j = 0; j < 32; ++j) o[96 + j] = 0;
+    float r[N];
+    int m[N];
+    vstoreN(fmin(x, y) + 2 * fmax(x, 0.5f), 0, r);
+    vstoreN(isnan(x) * 3 + isfinite(y) * 5 + (x < y), 0, m);
+    __global float* o = out + 8 * N * i;
+    for (int j = 0; j < N; ++j) { o[j] = r[j]; o[N + j] = m[j]; }
+    vstoreN(select(x, y, isnan(x) | (y > x)), 2, o);
+    vstoreN(sqrt(fabs(x)) + floor(y) - clamp(x, -1.0f, 1.0f) + sin(isfinite(x) ? x : 0), 3, o);
+    vstoreN(mix(x, y, 0.25f) + min(isnan(x) ? 0 : x, y) - max(isnan(y) ? 1 : y, 2.0f), 4, o);
+    const float sc[16] = {any(isnan(x)), all(x == x), isnan(s), isfinite(t), fmin(s, t), fmax(s, t),
+                          sqrt(fabs(s)), clamp(s, 0.0f, 1.0f), min(sn, tn), max(sn, tn), mix(s, t, 0.5f),
+                          floor(t), fabs(t), dot((float3)(s, t, 1), (float3)(t, s, 2)), sin(tn), 0};
+    for (int j = 0; j < 16; ++j) o[5 * N + j] = sc[j];
+    for (int j = 5 * N + 16; j < 8 * N; ++j) o[j] = 0;
 }
 """
 
 
-def test_inline_builtins_match_the_opencl_builtins():
+def _probe(lanes: int) -> str:
+    return BUILTINS_PROBE.replace("floatN", f"float{lanes}").replace("vloadN", f"vload{lanes}").replace(
+        "vstoreN", f"vstore{lanes}").replace("N", str(lanes))
+
+
+@pytest.mark.parametrize("lanes", [8, 16])
+def test_inline_builtins_match_the_opencl_builtins(lanes):
     """kernels/builtins.cl (PoCL CPU) against PoCL's own builtins, bit for bit, on NaN, +-inf,
     +-0, denormals and ordinary values."""
     import numpy as np
@@ -64,12 +74,19 @@ def test_inline_builtins_match_the_opencl_builtins():
     rng = np.random.default_rng(0)
     a = np.concatenate([np.repeat(special, 16), rng.normal(0, 3, 256)]).astype(np.float32)
     b = np.concatenate([np.tile(special, 16), rng.normal(0, 3, 256)]).astype(np.float32)
-    n = a.size // 16
+    n = a.size // lanes
+    src = _probe(lanes)
+    library_prg = cl.Program(rt.ctx, src).build()
+    if "probe" not in library_prg.get_info(cl.program_info.KERNEL_NAMES).split(";"):
+        # PoCL 3.0 on a CPU without AVX-512 builds a program that calls its library with float16
+        # arguments into no kernel at all (a 512-bit vector changes the call's ABI): there is no
+        # reference to compare with here; builtins.cl's own build is checked in the tracer tests
+        pytest.skip(f"PoCL builds no float{lanes} library calls on {rt.name} (no AVX-512): nothing to compare with")
     outs = []
-    for prg in (rt.build(BUILTINS_PROBE), cl.Program(rt.ctx, BUILTINS_PROBE).build()):
-        out = rt.empty(4 * 128 * n)
+    for prg in (rt.build(src), library_prg):
+        out = rt.empty(4 * 8 * lanes * n)
         cl.Kernel(prg, "probe")(rt.queue, (n,), None, rt.buffer(a), rt.buffer(b), out)
-        host = np.empty(128 * n, np.float32)
+        host = np.empty(8 * lanes * n, np.float32)
         cl.enqueue_copy(rt.queue, host, out)
         outs.append(host)
     inline, library = outs

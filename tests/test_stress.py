@@ -2,7 +2,7 @@
 
 import pytest
 
-from sdfbench import stress
+from sdfbench.bench import stress
 
 
 @pytest.fixture(scope="module")
@@ -94,8 +94,8 @@ def test_grid_extremes(rows):
 def test_frozen_regressions():
     """Past failures replayed from their frozen floats: the hit never lies beyond the closed form."""
     import sdfbench
-    from sdfbench import scene as S
-    from sdfbench.closed_form import first_hit
+    from sdfbench.scene import model as S
+    from sdfbench.truth.closed_form import first_hit
     from regressions import FROZEN
     for case in FROZEN:
         sc = S.from_dict({"camera": {"eye": case["eye"], "target": case["target"], "size": [1, 1]},

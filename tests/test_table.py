@@ -2,7 +2,7 @@
 
 import json
 
-from sdfbench.cli import main
+from sdfbench.cli.main import main
 
 
 def test_table_json_and_trend(scenes, capsys, tmp_path):

@@ -6,7 +6,9 @@ import numpy as np
 import pytest
 
 import sdfbench
-from sdfbench import frame as F, scene as S, tolerances
+from sdfbench import frame as F
+from sdfbench.scene import model as S
+from sdfbench import tolerances
 from closed_form import ray_box, ray_ellipsoid, ray_sphere
 
 # float32 tracing: t accumulates one rounding per step; a few ulps of t at most, plus the

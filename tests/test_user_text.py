@@ -7,8 +7,10 @@ import pytest
 import tomli_w
 
 import sdfbench
-from sdfbench import clrt, tracers
-from sdfbench.cli import main
+from sdfbench.trace import runtime as clrt
+from sdfbench import trace as tracers
+from sdfbench.trace import probes
+from sdfbench.cli.main import main
 from sdfbench.frame import Frame
 
 CLEAN = {

@@ -1,0 +1,1 @@
+"""The bundled scene files, shipped as package data (sdfbench.scenes); see sdfbench/paths.py."""

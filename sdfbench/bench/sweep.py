@@ -1,0 +1,331 @@
+"""`sdfbench bench`: the speed/accuracy trade of every method, measured side by side.
+
+Each configuration (scene, method, params) is one *cell*: warm-up, then `repeats` timed launches;
+kernel time from OpenCL profiling events (median and interquartile range), host time separately;
+accuracy from the compare metrics against the scene's best reference (its golden reference at the
+golden size, else a fresh mesh reference at the scene's default resolution).  Embree is timed in
+the same process on the same rays (both cores) for the `mesh` method, so every speed is also a
+ratio against it (``vs_embree`` = Embree ray-cast ms / this kernel's ms).
+
+Cells are independent: `run_bench` takes any `concurrent.futures`-style executor (an object with
+``submit(fn, *args)`` returning futures with ``result()``), e.g. a ``dask.distributed.Client``.  The
+default runs them one after another in this process, which is what timings on one machine need.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime
+import io
+import itertools
+import platform
+import sys
+import time
+
+import numpy as np
+
+from ..trace import runtime as clrt
+from ..truth import golden
+from ..frame import BUDGET
+from ..compare.metrics import compare
+from ..truth.reference import Caster, build_mesh, clip_to_bounds, reference_frame
+from ..scene.model import Scene
+from ..methods import METHODS
+from ..versions import __version__, cpu_name, library_versions
+
+QUICK = {
+    "sphere": {"eps": [1e-2, 1e-3, 1e-4], "lanes": [1, 16]},
+    "relaxed": {"omega": [1.3, 1.6, 1.9]},
+    "linear": {"dt": [0.05, 0.02, 0.005], "max_steps": [4096]},
+    "grid": {"res": [64, 128], "iters": [20], "resumes": [0, 4], "lanes": [16]},
+    "mesh": {"res": [32, 64]},
+}
+FULL = {
+    "sphere": {"eps": [1e-2, 1e-3, 1e-4, 1e-5], "max_steps": [64, 256, 1024], "lanes": [1, 8, 16]},
+    "relaxed": {"omega": [1.2, 1.4, 1.6, 1.8, 1.95]},
+    "linear": {"dt": [0.1, 0.05, 0.02, 0.01, 0.005, 0.002], "max_steps": [8192]},
+    "grid": {"res": [64, 128, 256], "iters": [5, 10, 15, 20], "sampler": ["buffer", "image"],
+             "correction": [0.0, 1.0], "resumes": [0, 4], "lanes": [1]},
+    "mesh": {"res": [64, 128, 256]},
+}
+ERROR_KEY = "depth_voxels.p99"  # the error axis of the frontier
+MASK_TARGET = 0.01  # configurations with more mask mismatch than this are not on the frontier
+
+
+def configurations(scene: Scene, quick: bool, sweep: dict | None = None) -> list[tuple[str, dict]]:
+    """(method, params) of every cell for a scene: the preset, overridden by its [sweep] table;
+    a sweep file (`sweep`, the same format) replaces the preset: only its methods run."""
+    preset = sweep if sweep is not None else (QUICK if quick else FULL)
+    out = []
+    for method, grid in preset.items():
+        grid = {**grid, **(scene.sweep.get(method, {}) if sweep is None else {})}
+        if METHODS[method].needs not in scene.supports:
+            continue
+        keys = list(grid)
+        for vals in itertools.product(*(grid[k] for k in keys)):
+            out.append((method, dict(zip(keys, vals))))
+    return out
+
+
+def environment() -> dict:
+    rt = clrt.runtime()
+    return {**rt.info(), "cpu": cpu_name(), "platform": platform.platform(),
+            "versions": library_versions(), "date": datetime.datetime.now().isoformat(timespec="seconds"),
+            "command": " ".join(["sdfbench"] + sys.argv[1:])}
+
+
+def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5) -> dict:
+    """One configuration: timings and metrics (JSON-able)."""
+    ref, _ = golden.best_reference(scene, size)
+    W, H = size
+    if not METHODS[method].tracer:  # the mesh reference, measured as a method
+        cell, frame = _measure_mesh(scene, params["res"], size, repeats)
+    else:
+        from ..trace import prepare
+        t = time.perf_counter()
+        tr = prepare(scene, method, size=size, **params)
+        # a preparation (the grid) is timed by its own parts; otherwise the program build and upload
+        pre_ms = tr.prep.get("preprocess_ms", (time.perf_counter() - t) * 1e3)
+        times = tr.time(repeats=repeats, warmup=1)
+        t = time.perf_counter()
+        frame = tr.run()
+        host_ms = (time.perf_counter() - t) * 1e3
+        q1, med, q3 = np.percentile(times, [25, 50, 75])
+        cell = {"kernel_ms": float(med), "kernel_iqr_ms": float(q3 - q1), "repeats": repeats,
+                "host_ms": host_ms, "preprocess_ms": pre_ms, "build_ms": tr.build_ms}
+    m = compare(frame, ref).to_dict()
+    ref_res = (ref.meta.get("params") or {}).get("res")
+    # a mesh at the reference's own resolution is the reference: it cannot judge itself
+    cell["self_reference"] = bool(not METHODS[method].tracer and ref_res and params["res"] >= ref_res)
+    cell.update({"scene": scene.name, "method": method, "params": params, "size": list(size),
+                 "mrays": W * H / cell["kernel_ms"] / 1e3 if cell["kernel_ms"] > 0 else None,
+                 "metrics": m, "budget": int(np.sum(frame.status == BUDGET)),
+                 "unsafe_bounds": scene.unsafe})
+    return cell
+
+
+def _measure_mesh(scene: Scene, res: int, size, repeats: int):
+    mesh = build_mesh(scene, res)
+    caster = Caster(mesh)
+    cam = scene.camera.with_size(size)
+    o, d = cam.rays()
+    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    t0, t1, ok = clip_to_bounds(scene.bounds, o, d)
+    start = (o + t0[:, None] * d).astype(np.float32)
+    d32 = d.astype(np.float32)
+    far = np.where(ok, np.maximum(t1 - t0, 0), 0).astype(np.float32)
+    caster.cast(start, d32, far)  # warm-up
+    times = []
+    for _ in range(repeats):
+        tc = time.perf_counter()
+        caster.cast(start, d32, far)
+        times.append((time.perf_counter() - tc) * 1e3)
+    frame = reference_frame(scene, res, size=size, mesh=mesh, convergence=False)
+    q1, med, q3 = np.percentile(times, [25, 50, 75])
+    tm = mesh.info["timings"]
+    pre = (tm["sampling_s"] + tm["marching_cubes_s"] + caster.build_s) * 1e3
+    return ({"kernel_ms": float(med), "kernel_iqr_ms": float(q3 - q1), "repeats": repeats,
+             "host_ms": float(med), "preprocess_ms": pre, "total_ms": pre + float(med),
+             "sampling_ms": tm["sampling_s"] * 1e3, "marching_cubes_ms": tm["marching_cubes_s"] * 1e3,
+             "bvh_ms": caster.build_s * 1e3}, frame)
+
+
+class _Serial:
+    """The default executor: run each cell now, in this process."""
+
+    class _Done:
+        def __init__(self, v):
+            self.v = v
+
+        def result(self):
+            return self.v
+
+    def submit(self, fn, *args, **kw):
+        return self._Done(fn(*args, **kw))
+
+
+def load_sweep(path) -> dict:
+    """A sweep file: TOML with the scene's [sweep] format, {method = {param = [values]}}."""
+    import tomllib
+    from ..errors import InputError
+    from ..scene.model import _sweep
+    try:
+        raw = tomllib.loads(open(path, encoding="utf-8").read())
+    except OSError as e:
+        raise InputError(str(path), "", f"cannot read: {e.strerror}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(str(path), "(toml)", f"syntax error: {e}") from None
+    return _sweep(raw, str(path))
+
+
+def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: int = 5,
+              executor=None, progress: bool = True, sweep: dict | None = None) -> dict:
+    from tqdm import tqdm
+    executor = executor or _Serial()
+    jobs = []
+    for sc in scenes:
+        sz = tuple(size) if size else golden.golden_size(sc)
+        for method, params in configurations(sc, quick, sweep):
+            jobs.append((sc, method, params, sz))
+    bar = tqdm(total=len(jobs), desc="bench", file=sys.stderr, disable=not progress or None)
+    results = []
+    futures = [(executor.submit(measure_cell, sc, m, p, sz, repeats), sc.name, m) for sc, m, p, sz in jobs]
+    for fut, name, m in futures:
+        results.append(fut.result())
+        bar.set_postfix_str(f"{name} {m}")
+        bar.update(1)
+    bar.close()
+    _add_ratios(results)
+    return {"environment": environment(), "preset": "sweep file" if sweep is not None else "quick" if quick else "full",
+            "results": results,
+            "pareto": {sc.name: pareto(results, sc.name) for sc in scenes},
+            "sdfbench": __version__}
+
+
+def _add_ratios(results: list[dict]) -> None:
+    """vs_embree: Embree's ray-cast ms (its finest mesh in the sweep, same scene and rays) / ours."""
+    for name in {r["scene"] for r in results}:
+        mesh = [r for r in results if r["scene"] == name and not METHODS[r["method"]].tracer]
+        if not mesh:
+            continue
+        peer = max(mesh, key=lambda r: r["params"]["res"])
+        for r in results:
+            if r["scene"] == name:
+                r["vs_embree"] = peer["kernel_ms"] / r["kernel_ms"] if r["kernel_ms"] else None
+                r["embree_peer"] = {"res": peer["params"]["res"], "ms": peer["kernel_ms"]}
+
+
+def error_of(r: dict) -> float:
+    v = r["metrics"]["depth_voxels"]["p99"]
+    return float("inf") if v is None else v
+
+
+def pareto(results: list[dict], scene: str) -> list[int]:
+    """Indices (into results) of the non-dominated cells of a scene in (kernel_ms, error), among
+    cells whose mask mismatch is at most MASK_TARGET."""
+    idx = [i for i, r in enumerate(results) if r["scene"] == scene
+           and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET and np.isfinite(error_of(r))
+           and not r.get("self_reference")]
+    front = []
+    for i in idx:
+        ti, ei = results[i]["kernel_ms"], error_of(results[i])
+        if not any((results[j]["kernel_ms"] <= ti and error_of(results[j]) <= ei)
+                   and (results[j]["kernel_ms"] < ti or error_of(results[j]) < ei) for j in idx):
+            front.append(i)
+    return sorted(front, key=lambda i: results[i]["kernel_ms"])
+
+
+def cheapest_meeting(results: list[dict], scene: str, target: float) -> dict | None:
+    ok = [r for r in results if r["scene"] == scene and error_of(r) <= target and not r.get("self_reference")
+          and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET]
+    return min(ok, key=lambda r: r["kernel_ms"]) if ok else None
+
+
+def plateau(results: list[dict], scene: str, method: str) -> float | None:
+    """The error at which a method stops improving: its best error within 10% of its minimum."""
+    errs = sorted(error_of(r) for r in results if r["scene"] == scene and r["method"] == method
+                  and not r.get("self_reference"))
+    errs = [e for e in errs if np.isfinite(e)]
+    return errs[0] if errs else None
+
+
+def params_text(p: dict) -> str:
+    return " ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in p.items())
+
+
+def format_results(data: dict) -> str:
+    lines = []
+    res = data["results"]
+    env = data["environment"]
+    lines.append(f"device: {env['device']} ({env['driver']}); cpu: {env['cpu']}; preset {data['preset']}")
+    for scene, front in data["pareto"].items():
+        lines.append("")
+        lines.append(f"== {scene}  (error = depth p99 in reference voxels; * = Pareto frontier)")
+        lines.append(f"{'method':8} {'params':40} {'kernel ms':>10} {'iqr':>7} {'pre ms':>8} {'Mrays/s':>8} "
+                     f"{'vs Embree':>9} {'error':>7} {'mask':>7} {'thru':>7} {'steps':>6} {'p99':>5} {'budget':>6}")
+        for i, r in enumerate(res):
+            if r["scene"] != scene:
+                continue
+            m = r["metrics"]
+            lines.append(
+                f"{r['method']:8} {params_text(r['params'])[:40]:40} {r['kernel_ms']:10.2f} {r['kernel_iqr_ms']:7.2f} "
+                f"{r['preprocess_ms']:8.0f} {r['mrays'] or 0:8.2f} {r.get('vs_embree') or 0:9.2f} "
+                f"{error_of(r):7.3f} {m['mask']['mismatch_fraction']:7.2%} {m['stepped_through']:7.2%} "
+                f"{(m['steps']['mean'] or 0):6.1f} {(m['steps']['p99'] or 0):5.0f} {r['budget']:6d}"
+                + (" *" if i in front else "") + (" (the reference itself)" if r.get("self_reference") else ""))
+        for target in (1.0, 0.1):
+            c = cheapest_meeting(res, scene, target)
+            lines.append(f"cheapest with error <= {target:g} voxel: "
+                         + (f"{c['method']} {params_text(c['params'])} at {c['kernel_ms']:.2f} ms" if c else "none"))
+        lines.append("error where each method stops improving: " + ", ".join(
+            f"{m} {plateau(res, scene, m):.3g}" for m in sorted({r['method'] for r in res if r['scene'] == scene})
+            if plateau(res, scene, m) is not None))
+    return "\n".join(lines)
+
+
+def to_csv(data: dict) -> str:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["scene", "method", "params", "kernel_ms", "kernel_iqr_ms", "repeats", "host_ms", "preprocess_ms",
+                "mrays", "vs_embree", "depth_voxels_p99", "depth_p99", "normal_p99_deg", "mismatch_fraction",
+                "stepped_through", "steps_mean", "steps_p99", "steps_max", "budget"])
+    for r in data["results"]:
+        m = r["metrics"]
+        w.writerow([r["scene"], r["method"], params_text(r["params"]), r["kernel_ms"], r["kernel_iqr_ms"],
+                    r["repeats"], r["host_ms"], r["preprocess_ms"], r["mrays"], r.get("vs_embree"),
+                    m["depth_voxels"]["p99"], m["depth"]["p99"], m["normal_deg"]["p99"],
+                    m["mask"]["mismatch_fraction"], m["stepped_through"], m["steps"]["mean"], m["steps"]["p99"],
+                    m["steps"]["max"], r["budget"]])
+    return buf.getvalue()
+
+
+def pareto_png(data: dict, scene: str) -> bytes:
+    """Error against kernel time, log-log, one series per method, frontier marked."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    res = data["results"]
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=100)
+    for method in METHODS:
+        rs = [r for r in res if r["scene"] == scene and r["method"] == method and np.isfinite(error_of(r))]
+        if rs:
+            ax.scatter([r["kernel_ms"] for r in rs], [max(error_of(r), 1e-5) for r in rs], label=method, s=22)
+    front = [res[i] for i in data["pareto"].get(scene, [])]
+    if front:
+        ax.plot([r["kernel_ms"] for r in front], [max(error_of(r), 1e-5) for r in front], "k--", lw=1,
+                label="Pareto frontier")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("kernel ms per frame (Embree: ray cast ms)")
+    ax.set_ylabel("depth error p99 (reference voxels)")
+    ax.set_title(f"{scene}: speed / accuracy", fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def baseline_diff(new: dict, old: dict, *, rel: float = 0.10) -> list[str]:
+    """What changed beyond the noise: kernel time by more than max(rel, 3 IQR) and accuracy by more
+    than 20% of depth error or 0.1% of mask mismatch, matching cells by (scene, method, params)."""
+    key = lambda r: (r["scene"], r["method"], params_text(r["params"]))
+    olds = {key(r): r for r in old.get("results", [])}
+    out = []
+    for r in new["results"]:
+        o = olds.get(key(r))
+        if o is None:
+            continue
+        a, b = o["kernel_ms"], r["kernel_ms"]
+        noise = max(rel * a, 3 * max(r.get("kernel_iqr_ms", 0), o.get("kernel_iqr_ms", 0)))
+        if abs(b - a) > noise:
+            out.append(f"{key(r)[0]} {key(r)[1]} {key(r)[2]}: kernel {a:.2f} -> {b:.2f} ms "
+                       f"({'slower' if b > a else 'faster'}, {b / a:.2f}x; noise {noise:.2f} ms)")
+        ea, eb = error_of(o), error_of(r)
+        if np.isfinite(ea) and np.isfinite(eb) and abs(eb - ea) > 0.2 * max(ea, 1e-6) and abs(eb - ea) > 1e-3:
+            out.append(f"{key(r)[0]} {key(r)[1]} {key(r)[2]}: error {ea:.4g} -> {eb:.4g} voxels")
+        ma, mb = o["metrics"]["mask"]["mismatch_fraction"], r["metrics"]["mask"]["mismatch_fraction"]
+        if abs(mb - ma) > 1e-3:
+            out.append(f"{key(r)[0]} {key(r)[1]} {key(r)[2]}: mask mismatch {ma:.3%} -> {mb:.3%}")
+    return out

@@ -1,0 +1,119 @@
+"""The method's Table 1 (frame rate against grid resolution x iteration count) with measured
+accuracy beside every speed (`sdfbench table`)."""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from ..trace.distance import distance_grid
+from ..trace import prepare
+from ..compare.metrics import compare
+from ..truth.reference import default_res, reference_frame
+from ..scene.model import Scene
+
+# The method's published Table 1 (fps, 8600GTS, blob object); None: not given.
+PUBLISHED_FPS = {(64, 5): 146, (64, 10): 91, (64, 15): 62, (64, 20): 42,
+                 (128, 5): 147, (128, 10): 83, (128, 15): 42, (128, 20): 27,
+                 (256, 5): 40, (256, 10): 6.5, (256, 15): 2.5, (256, 20): None}
+
+# A cell is "adequate" when every one of these holds (override with --adequate KEY=V,...):
+# depth within one reference voxel on 99% of pixels, at most 1% of pixels with a wrong hit mask,
+# at most 1% of the reference's hits stepped through.
+ADEQUATE = {"depth_voxels.p99": 1.0, "mask.mismatch_fraction": 0.01, "stepped_through": 0.01}
+
+
+def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20), size=(1280, 1024),
+              *, cube: bool = False, repeats: int = 5, adequate: dict | None = None, device=None,
+              progress: bool = True, lanes: int = 16, resumes: int = 0) -> dict:
+    from tqdm import tqdm
+    adequate = {**ADEQUATE, **(adequate or {})}
+    t = time.perf_counter()
+    ref_res = default_res(scene)
+    ref = reference_frame(scene, ref_res, size=size, convergence=False)
+    ref_s = time.perf_counter() - t
+    cells = []
+    bar = tqdm(total=len(res_list) * len(iters_list), desc=f"table {scene.name}", file=sys.stderr,
+               disable=not progress or None)
+    for res in res_list:
+        g = distance_grid(scene, res, cube=cube, device=device)
+        for iters in iters_list:
+            tr = prepare(scene, "grid", size=size, device=device, grid=g, res=res, iters=iters, lanes=lanes,
+                         resumes=resumes)
+            ms = float(np.median(tr.time(repeats=repeats, warmup=1)))
+            fr = tr.read()  # the last timed launch's outputs: no extra frame
+            m = compare(fr, ref)
+            W, H = size
+            pre = g.meta["timings"]
+            cell = {"res": res, "iters": iters, "grid_shape": list(g.distance.shape),
+                    "preprocess_ms": tr.prep["preprocess_ms"],
+                    "sampling_ms": pre["sampling_s"] * 1e3, "transform_ms": pre["transform_s"] * 1e3,
+                    "upload_ms": tr.prep["upload_ms"], "ms": ms, "fps": 1e3 / ms, "mrays": W * H / ms / 1e3,
+                    "depth_p50": m.get("depth.p50"), "depth_p99": m.get("depth.p99"),
+                    "depth_p99_voxels": m.get("depth_voxels.p99"),
+                    "normal_p99_deg": m.get("normal_deg.p99"), "false_hit": m.get("mask.false_hit"),
+                    "false_miss": m.get("mask.false_miss"), "mismatch": m.get("mask.mismatch_fraction"),
+                    "stepped_through": m.get("stepped_through"), "status": fr.status_counts(),
+                    "steps_mean": m.get("steps.mean"), "published_fps": PUBLISHED_FPS.get((res, iters))}
+            cell["adequate"] = all(m.get(k) is not None and m.get(k) <= v for k, v in adequate.items())
+            cells.append(cell)
+            bar.update(1)
+    bar.close()
+    return {"scene": scene.name, "size": list(size), "device": tr.rt.name, "cube": cube, "lanes": lanes,
+            "resumes": resumes,
+            "reference": {"method": "mesh", "res": ref_res, "voxel": ref.meta["voxel"], "build_s": ref_s},
+            "adequate_when": adequate, "repeats": repeats, "cells": cells}
+
+
+def format_table(result: dict) -> str:
+    """Rows: resolution; columns: iterations; each cell fps (published) / depth p99 / adequate."""
+    iters = sorted({c["iters"] for c in result["cells"]})
+    res = sorted({c["res"] for c in result["cells"]})
+    by = {(c["res"], c["iters"]): c for c in result["cells"]}
+    W, H = result["size"]
+    resumed = f", grazing rays resumed up to {result['resumes']} times" if result.get("resumes") else ""
+    lines = [f"Table 1 reproduction: {result['scene']} at {W}x{H} on {result['device']}{resumed}",
+             "(fps = 1000 / median kernel ms; published fps on an 8600GTS in brackets; "
+             "depth p99 in reference voxels; * = adequate: "
+             + ", ".join(f"{k} <= {v:g}" for k, v in result["adequate_when"].items()) + ")", ""]
+    head = f"{'res':>5} | " + " | ".join(f"{f'{k} iterations':^30}" for k in iters)
+    lines += [head, "-" * len(head)]
+    for r in res:
+        cells = []
+        for k in iters:
+            c = by[(r, k)]
+            pub = "-" if c["published_fps"] is None else f"{c['published_fps']:g}"
+            dv = "-" if c["depth_p99_voxels"] is None else f"{c['depth_p99_voxels']:.2f}"
+            cells.append(f"{c['fps']:6.1f} ({pub:>4}) {dv:>5}v {c['mismatch']:6.2%}{'*' if c['adequate'] else ' '}")
+        lines.append(f"{r:>5} | " + " | ".join(f"{s:^30}" for s in cells))
+    lines.append("")
+    lines.append("cell: fps (published) depth-p99 mask-mismatch; preprocessing per resolution: "
+                 + ", ".join(f"{c['res']}: {c['preprocess_ms']:.0f} ms" for c in result["cells"] if c["iters"] == iters[0]))
+    return "\n".join(lines)
+
+
+def plot_table(result: dict) -> bytes:
+    """PNG: depth error p99 (voxels) against kernel ms, one series per resolution."""
+    import io
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
+    for r in sorted({c["res"] for c in result["cells"]}):
+        cs = [c for c in result["cells"] if c["res"] == r]
+        ax.plot([c["ms"] for c in cs], [max(c["depth_p99_voxels"] or np.nan, 1e-4) for c in cs], "o-", label=f"res {r}")
+        for c in cs:
+            ax.annotate(str(c["iters"]), (c["ms"], max(c["depth_p99_voxels"] or np.nan, 1e-4)), fontsize=7,
+                        xytext=(3, 3), textcoords="offset points")
+    ax.set_xlabel("kernel ms per frame")
+    ax.set_ylabel("depth error p99 (reference voxels)")
+    ax.set_yscale("log")
+    ax.set_title(f"{result['scene']}: error against time (labels: iterations)", fontsize=9)
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()

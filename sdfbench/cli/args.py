@@ -1,0 +1,70 @@
+"""Argument helpers shared by the commands: sizes, method parameters as flags, output paths
+checked at parse time (before any work), scenes."""
+
+from __future__ import annotations
+
+import argparse
+
+from ..errors import InputError
+from ..scene import params as P
+
+
+class Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own errors are bad input too: one line, exit 2
+        raise InputError("arguments", "", message)
+
+
+def out_file(flag: str):
+    """argparse `type` for an output file: checked when the arguments are parsed, before any work
+    (`fileio.check_file_target`: never a symlink, a device, a FIFO or a directory)."""
+    def check(text: str):
+        from ..fileio import check_file_target
+        return str(check_file_target(text, flag))
+    return check
+
+
+def parse_size(text: str | None, flag="--size"):
+    if text is None:
+        return None
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise InputError(flag, "", f"expected WxH such as 640x480, got {text!r}") from None
+    from ..scene.model import MAX_PIXELS, MAX_SIDE
+    if not (1 <= w <= MAX_SIDE and 1 <= h <= MAX_SIDE) or w * h > MAX_PIXELS:
+        raise InputError(flag, "", f"{w}x{h}: each side 1..{MAX_SIDE}, at most {MAX_PIXELS} pixels")
+    return (w, h)
+
+
+def _param_value(name: str, text: str):
+    """Parse a flag's text with the parameter's own checker (the one scene files use)."""
+    p = P.PARAMS[name]
+    for conv in (int, float):
+        try:
+            v = conv(text)
+            break
+        except ValueError:
+            v = text
+    if isinstance(p.default, float) and isinstance(v, int):
+        v = float(v)
+    return p.check(v, "", p.flag)
+
+
+def add_param_flags(ap: argparse.ArgumentParser) -> None:
+    for name, p in P.PARAMS.items():
+        ap.add_argument(p.flag, dest=f"param_{name}", default=None, metavar=name.upper(),
+                        help=f"{p.doc} (default {p.default})")
+
+
+def param_overrides(args) -> dict:
+    out = {}
+    for name in P.PARAMS:
+        text = getattr(args, f"param_{name}", None)
+        if text is not None:
+            out[name] = _param_value(name, text)
+    return out
+
+
+def load_scene(path):
+    from ..scene.model import load
+    return load(path)

@@ -1,0 +1,318 @@
+"""The subcommands: for each, a function that adds its parser and a function that runs it, and
+`COMMANDS`, the one ordered table of them that `sdfbench.cli.main` reads.  Each command imports
+the stages it needs when it runs, so ``sdfbench --help`` imports none of them."""
+
+from __future__ import annotations
+
+import sys
+
+from .. import fileio
+from .args import add_param_flags, load_scene, out_file, param_overrides, parse_size
+from ..methods import METHODS, TRACERS
+from ..paths import bundled_scene, bundled_scenes
+from ..scene import params as P
+from ..errors import InputError
+
+
+def _res(text, flag="--res"):
+    from ..scene.params import PARAMS
+    try:
+        v = int(text)
+    except ValueError:
+        raise InputError(flag, "", f"expected an integer, got {text!r}") from None
+    return PARAMS["res"].check(v, "", flag)
+
+
+def _render(sub):
+    r = sub.add_parser("render", help="trace one frame")
+    r.add_argument("scene")
+    r.add_argument("--method", default="sphere", choices=TRACERS)
+    r.add_argument("--out", required=True, type=out_file("--out"), help="Frame file (.npz)")
+    r.add_argument("--png", metavar="DIR", help="also write depth, normal and steps PNGs here")
+    r.add_argument("--size", help="WxH (default: the scene's camera size)")
+    r.add_argument("--device", help="OpenCL device: 'p:d' indices or a name substring (default PoCL CPU)")
+    add_param_flags(r)
+    r.set_defaults(func=cmd_render)
+
+
+def _rays(sub):
+    y = sub.add_parser("rays", help="export the camera's rays for other renderers")
+    y.add_argument("scene")
+    y.add_argument("--out", required=True, type=out_file("--out"), help="rays file (.npz): origins, directions, meta")
+    y.add_argument("--size")
+    y.set_defaults(func=cmd_rays)
+
+
+def cmd_render(args) -> int:
+    from ..report.images import write_frame_pngs
+    from ..trace import render
+    scene = load_scene(args.scene)
+    over = param_overrides(args)
+    unknown = [k for k in over if k not in METHODS[args.method].params]
+    if unknown:
+        raise InputError(P.PARAMS[unknown[0]].flag, "", f"not a parameter of method {args.method!r}")
+    frame = render(scene, args.method, size=parse_size(args.size), device=args.device, **over)
+    frame.save(args.out)
+    if args.png:
+        write_frame_pngs(frame, args.png, f"{scene.name}.{args.method}")
+    c = frame.status_counts()
+    t = frame.meta["timings"]
+    traced = frame.steps[frame.steps > 0]  # as compare's `steps`: rays that evaluated f at all
+    print(f"{scene.name} {args.method}: {frame.shape[1]}x{frame.shape[0]}, "
+          + ", ".join(f"{k} {v}" for k, v in c.items() if v)
+          + f"; steps per traced ray mean {traced.mean() if traced.size else 0:.1f} max {frame.steps.max()}"
+          + f"; kernel {t['kernel_ms']:.2f} ms -> {args.out}")
+    return 0
+
+
+def cmd_rays(args) -> int:
+    import numpy as np
+    from .. import fileio
+    scene = load_scene(args.scene)
+    cam = scene.camera.with_size(parse_size(args.size))
+    o, d = cam.rays(np.float32)
+    meta = {"scene": scene.name, "scene_hash": scene.hash, "size": list(cam.size),
+            "camera": {k: v for k, v in cam.__dict__.items()}, "bounds": scene.bounds.tolist()}
+    fileio.write_npz(args.out, {"origins": o, "directions": d, "meta": np.array(fileio.dumps(meta))})
+    print(f"{cam.width}x{cam.height} rays -> {args.out}")
+    return 0
+
+
+def _reference(sub):
+    p = sub.add_parser("reference", help="marching cubes + Embree reference frame with error bounds")
+    p.add_argument("scene")
+    p.add_argument("--res", help="samples along the longest axis (default: from the scene's smallest feature)")
+    p.add_argument("--size", help="WxH (default: the scene's camera size)")
+    p.add_argument("--out", required=True, type=out_file("--out"), help="reference Frame file (.npz)")
+    p.set_defaults(func=cmd_reference)
+
+
+def cmd_reference(args) -> int:
+    from ..truth.reference import reference_frame
+    scene = load_scene(args.scene)
+    res = _res(args.res) if args.res else None
+    fr = reference_frame(scene, res, size=parse_size(args.size))
+    fr.save(args.out)
+    m, t, c = fr.meta["mesh"], fr.meta["timings"], fr.meta["certificate"]
+    print(f"{scene.name} reference: res {fr.meta['params']['res']} (h {fr.meta['voxel']:.4g}), "
+          f"{m['faces']} faces, watertight {m['watertight']}, outward {m['outward']}")
+    print(f"  sampling {t['sampling_s']:.2f} s, marching cubes {t['marching_cubes_s']:.2f} s, "
+          f"BVH {t['bvh_build_s']:.2f} s, ray cast {t['ray_cast_s']:.3f} s ({t['rays_per_s'] / 1e6:.2f} Mrays/s)")
+    print(f"  certificate: {fileio.dumps(c)}")
+    print(f"  -> {args.out}")
+    return 0
+
+
+def _golden(sub):
+    p = sub.add_parser("golden", help="rebuild the golden references in reference/")
+    p.add_argument("scenes", nargs="*")
+    p.set_defaults(func=cmd_golden)
+
+
+def cmd_golden(args) -> int:
+    from tqdm import tqdm
+    from ..paths import golden_dir
+    from ..truth.golden import build_golden
+    paths = args.scenes or bundled_scenes()
+    scenes = [load_scene(p) for p in paths]  # validate all before writing any
+    for sc in tqdm(scenes, desc="golden references", file=sys.stderr, disable=None):
+        fr = build_golden(sc)
+        tqdm.write(f"{sc.name}: res {fr.meta['params']['res']}, {fr.meta['size'][0]}x{fr.meta['size'][1]}, "
+                   f"certificate {fr.meta['certificate']['kind']}", file=sys.stderr)
+    print(f"golden references -> {golden_dir()}")
+    return 0
+
+
+def _compare(sub):
+    p = sub.add_parser("compare", help="metrics of a test frame against a reference frame")
+    p.add_argument("test")
+    p.add_argument("ref")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_compare)
+
+
+def cmd_compare(args) -> int:
+    from ..frame import Frame
+    from ..compare.metrics import compare
+    t, r = Frame.load(args.test), Frame.load(args.ref)
+    if t.shape != r.shape:
+        raise InputError(args.test, "depth", f"shape {t.shape} differs from the reference's {r.shape}")
+    m = compare(t, r)
+    print(fileio.dumps(m.to_dict()) if args.json else m.table())
+    return 0
+
+
+def _grid(sub):
+    p = sub.add_parser("grid", help="the distance grid file (danielsson, exact or sampled)")
+    p.add_argument("scene")
+    p.add_argument("--res", required=True)
+    p.add_argument("--method", default="danielsson", choices=("danielsson", "exact", "sampled"))
+    p.add_argument("--variant", default="full", choices=("full", "paper"),
+                   help="danielsson: full passes, or the method's simplified two-pass window")
+    p.add_argument("--cube", action="store_true", help="an N^3 cube around the bounds (as the method's Table 1)")
+    p.add_argument("--device")
+    p.add_argument("--out", required=True, type=out_file("--out"), help="distance grid file (.npz)")
+    p.set_defaults(func=cmd_grid)
+
+
+def cmd_grid(args) -> int:
+    from ..trace.distance import distance_grid
+    scene = load_scene(args.scene)
+    g = distance_grid(scene, _res(args.res), method=args.method, variant=args.variant, cube=args.cube,
+                      device=args.device)
+    g.save(args.out)
+    t = g.meta["timings"]
+    print(f"{scene.name} {args.method}: {'x'.join(map(str, g.distance.shape))}, h {g.spacing:.4g}, "
+          f"sampling {t['sampling_s']:.2f} s, transform {t['transform_s']:.2f} s -> {args.out}")
+    return 0
+
+
+def _int_list(text, flag):
+    try:
+        vals = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise InputError(flag, "", f"expected comma-separated integers, got {text!r}") from None
+    if not vals:
+        raise InputError(flag, "", "empty list")
+    return vals
+
+
+def _bounds_arg(text, flag="--adequate"):
+    from ..metric_keys import UPPER_BOUNDED
+    out = {}
+    for part in filter(None, (text or "").split(",")):
+        k, _, v = part.partition("=")
+        if k not in UPPER_BOUNDED:
+            raise InputError(flag, "", f"{k!r} is not a metric that takes an upper bound")
+        try:
+            out[k] = float(v)
+        except ValueError:
+            raise InputError(flag, "", f"{part!r}: expected KEY=NUMBER") from None
+    return out
+
+
+def _table(sub):
+    p = sub.add_parser("table", help="the method's Table 1: resolution x iterations, accuracy beside speed")
+    p.add_argument("scene", nargs="?", help="default: the bundled blob object (scenes/blobs.toml)")
+    p.add_argument("--res", default="64,128,256")
+    p.add_argument("--iters", default="5,10,15,20")
+    p.add_argument("--size", default="1280x1024")
+    p.add_argument("--cube", action="store_true", help="N^3 cube grids around the bounds, as the method used")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--lanes", type=int, default=16, choices=(1, 8, 16),
+                   help="grid kernel: rays per work-item (packet form 16 or 8, default 16; 1: scalar)")
+    p.add_argument("--resumes", type=int, default=0,
+                   help="grazing rays march again up to N times (default 0: the method as published)")
+    p.add_argument("--adequate", help="KEY=V,... thresholds of the adequate flag (default in sdfbench/table.py)")
+    p.add_argument("--plot", metavar="PNG", type=out_file("--plot"), help="write the error-vs-time plot here")
+    p.add_argument("--device")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_table)
+
+
+def cmd_table(args) -> int:
+    from ..scene.params import PARAMS
+    from ..bench.table import format_table, plot_table, run_table
+    scene = load_scene(args.scene or bundled_scene("blobs"))
+    res = [PARAMS["res"].check(r, "", "--res") for r in _int_list(args.res, "--res")]
+    iters = [PARAMS["iters"].check(k, "", "--iters") for k in _int_list(args.iters, "--iters")]
+    if args.repeats < 1:
+        raise InputError("--repeats", "", "must be >= 1")
+    resumes = PARAMS["resumes"].check(args.resumes, "", "--resumes")
+    result = run_table(scene, res, iters, parse_size(args.size), cube=args.cube, repeats=args.repeats,
+                       adequate=_bounds_arg(args.adequate), device=args.device, progress=not args.json,
+                       lanes=args.lanes, resumes=resumes)
+    if args.plot:
+        fileio.write_bytes(args.plot, plot_table(result))
+    print(fileio.dumps(result) if args.json else format_table(result))
+    return 0
+
+
+def _bench(sub):
+    p = sub.add_parser("bench", help="speed/accuracy sweep of every method, Embree side by side")
+    p.add_argument("scenes", nargs="*")
+    p.add_argument("--quick", action="store_true", help="the quick preset (well under a minute on 2 cores for a few scenes)")
+    p.add_argument("--size", help="WxH (default: each scene's golden size)")
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--json", action="store_true")
+    p.add_argument("--out", metavar="DIR", help="write results.json, results.csv and pareto PNGs here")
+    p.add_argument("--baseline", metavar="OLD.json", help="show what changed against an earlier results.json")
+    p.add_argument("--sweep", metavar="FILE.toml", help="a sweep file ({method = {param = [values]}}) instead of the preset")
+    p.set_defaults(func=cmd_bench)
+
+
+def cmd_bench(args) -> int:
+    import json
+    from pathlib import Path
+    from ..bench import sweep as bench
+    scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
+    if args.repeats < 1:
+        raise InputError("--repeats", "", "must be >= 1")
+    old = None
+    if args.baseline:
+        try:
+            old = json.loads(Path(args.baseline).read_text())
+        except (OSError, ValueError) as e:
+            raise InputError(args.baseline, "", f"not a readable results.json ({e})") from None
+    sweep = bench.load_sweep(args.sweep) if args.sweep else None
+    data = bench.run_bench(scenes, quick=args.quick, size=parse_size(args.size), repeats=args.repeats,
+                           progress=not args.json, sweep=sweep)
+    if args.out:
+        out = Path(args.out)
+        fileio.write_json(out / "results.json", data)
+        fileio.write_text(out / "results.csv", bench.to_csv(data))
+        for sc in scenes:
+            fileio.write_bytes(out / f"pareto_{fileio.safe_name(sc.name)}.png", bench.pareto_png(data, sc.name))
+    if args.json:
+        print(fileio.dumps(data))
+    else:
+        print(bench.format_results(data))
+    if old is not None:
+        changes = bench.baseline_diff(data, old)
+        print("\nchanges against the baseline beyond the noise:" if changes else "\nno change beyond the noise",
+              file=sys.stderr if args.json else sys.stdout)
+        for line in changes:
+            print("  " + line, file=sys.stderr if args.json else sys.stdout)
+    return 0
+
+
+def _report(sub):
+    p = sub.add_parser("report", help="self-contained HTML report (default: the bundled scenes, quick preset)")
+    p.add_argument("scenes", nargs="*")
+    p.add_argument("--out", default=None, help="report folder (default reports/latest)")
+    p.add_argument("--from", dest="from_dir", metavar="DIR", help="read results.json / table.json from DIR instead of running")
+    p.add_argument("--device")
+    p.set_defaults(func=cmd_report)
+
+
+def cmd_report(args) -> int:
+    from pathlib import Path
+    from ..paths import default_report_dir
+    from ..report.html import build_report
+    scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
+    out = Path(args.out) if args.out else default_report_dir()
+    if args.from_dir and not Path(args.from_dir).is_dir():
+        raise InputError("--from", "", f"no such folder: {args.from_dir}")
+    index = build_report(scenes, out, from_dir=Path(args.from_dir) if args.from_dir else None, device=args.device)
+    size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
+    print(f"report: {index} ({size / 1e6:.1f} MB)")
+    return 0
+
+
+def _stress(sub):
+    p = sub.add_parser("stress", help="the stability cases x methods, measured against closed forms")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_stress)
+
+
+def cmd_stress(args) -> int:
+    from ..bench.stress import format_rows, run_stress
+    rows = run_stress(progress=not args.json)
+    print(fileio.dumps(rows) if args.json else format_rows(rows))
+    return 0
+
+
+# The commands in the order of `sdfbench --help`: name -> the function that adds its parser.
+COMMANDS = {"render": _render, "rays": _rays, "reference": _reference, "golden": _golden,
+            "compare": _compare, "grid": _grid, "table": _table, "bench": _bench, "report": _report,
+            "stress": _stress}

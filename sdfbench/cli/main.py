@@ -1,0 +1,54 @@
+"""The `sdfbench` command line (DESIGN.md, Command line).
+
+Exit status 0 on success, 2 on bad input (one line ``sdfbench: error: <file>: <key>: <what>``
+on stderr, no traceback unless --debug, no output written), 1 on anything else.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from .args import Parser
+from .commands import COMMANDS
+from ..errors import DeviceError, InputError
+from ..versions import __version__
+
+
+def build_parser() -> Parser:
+    ap = Parser(prog="sdfbench", description="Accuracy and speed of sphere tracing implicit surfaces.")
+    ap.add_argument("--version", action="version", version=f"sdfbench {__version__}")
+    ap.add_argument("--debug", action="store_true", help="show tracebacks")
+    sub = ap.add_subparsers(dest="command", required=True, parser_class=Parser)
+    for add in COMMANDS.values():
+        add(sub)
+    return ap
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in argv
+    try:
+        args = build_parser().parse_args(argv)
+        return int(args.func(args) or 0)
+    except InputError as e:
+        if debug:
+            raise
+        print(f"sdfbench: error: {e.line()}", file=sys.stderr)
+        return 2
+    except DeviceError as e:
+        if debug:
+            raise
+        print(f"sdfbench: device error: {e}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("sdfbench: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:  # noqa: BLE001
+        if debug:
+            raise
+        print(f"sdfbench: internal error: {type(e).__name__}: {e} (run with --debug for the traceback)", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

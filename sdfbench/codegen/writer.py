@@ -1,0 +1,215 @@
+"""The OpenCL C backend of the node math (`sdfbench.scene.evaluate` is the numpy one).
+
+The OpenCL side is written in one lane type (``T`` in the source): ``real`` for the scalar
+kernels, or a vector type such as ``float8`` for a packet of rays per work-item.  The emitted code
+therefore avoids ``if`` on values: comparisons go through the ``SEL`` macro and loops through the
+backend, so the same tree can be emitted for either form.  Only numbers reach the source: every
+constant goes through `CLWriter.literal`, which accepts finite floats alone.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import tolerances
+from ..scene.blobs import WYVILL, blob_cells, blob_table
+
+
+class Sym:
+    """A value in emitted OpenCL source: a temp variable name or a literal."""
+
+    __slots__ = ("code", "w")
+
+    def __init__(self, code: str, w: "CLWriter"):
+        self.code = code
+        self.w = w
+
+    def _bin(self, op, other, swap=False):
+        a, b = self.code, self.w.operand(other)
+        if swap:
+            a, b = b, a
+        return self.w.let(f"{a} {op} {b}")
+
+    __add__ = lambda s, o: s._bin("+", o)
+    __radd__ = lambda s, o: s._bin("+", o, True)
+    __sub__ = lambda s, o: s._bin("-", o)
+    __rsub__ = lambda s, o: s._bin("-", o, True)
+    __mul__ = lambda s, o: s._bin("*", o)
+    __rmul__ = lambda s, o: s._bin("*", o, True)
+    __truediv__ = lambda s, o: s._bin("/", o)
+    __rtruediv__ = lambda s, o: s._bin("/", o, True)
+
+    def __neg__(self):
+        return self.w.let(f"-{self.code}")
+
+    def __str__(self):
+        return self.code
+
+
+class CLWriter:
+    """OpenCL C backend: records one statement per operation into `lines`.
+
+    Parameters
+    ----------
+    double : bool
+        Literals without the ``f`` suffix (the program is built with ``-D SDF_DOUBLE``).
+    lane : str
+        The lane type name used for every temporary (``T``).
+    """
+
+    def __init__(self, *, double: bool = False, lane: str = "T"):
+        self.double = double
+        self.lane = lane
+        self.lines: list[str] = []
+        self.params: list[float] = []  # the parameter buffer (large node data: blobs)
+        self._n = 0
+
+    # -- plumbing ------------------------------------------------------------------------
+    def literal(self, v: float) -> str:
+        v = float(v)
+        if not math.isfinite(v):
+            raise ValueError(f"non-finite constant {v} in emitted code")
+        s = repr(v)
+        if "e" not in s and "." not in s:
+            s += ".0"
+        s = s if self.double else s + "f"
+        return f"({s})" if v < 0 else s
+
+    def operand(self, v) -> str:
+        return v.code if isinstance(v, Sym) else self.literal(v)
+
+    def let(self, expr: str) -> Sym:
+        name = f"t{self._n}"
+        self._n += 1
+        self.lines.append(f"const {self.lane} {name} = {expr};")
+        return Sym(name, self)
+
+    def var(self, name: str) -> Sym:
+        return Sym(name, self)
+
+    def call(self, fn, *args) -> Sym:
+        return self.let(f"{fn}({', '.join(self.operand(a) for a in args)})")
+
+    # -- the math namespace ----------------------------------------------------------------
+    def sqrt(self, a):
+        return self.call("sqrt", a)
+
+    def abs(self, a):
+        return self.call("fabs", a)
+
+    def sin(self, a):
+        return self.call("sin", a)
+
+    def clamp(self, a, lo, hi):
+        return self.call("clamp", a, lo, hi)
+
+    def min(self, *args):
+        out = args[0]
+        for a in args[1:]:
+            out = self.call("fmin", out, a)
+        return out
+
+    def max(self, *args):
+        out = args[0]
+        for a in args[1:]:
+            out = self.call("fmax", out, a)
+        return out
+
+    def _blob_cell_loop(self, cells, tab, cf, xo, yo, zo, L, terms, i):
+        """Statements: the point's cell (-1 outside the box), then each distinct cell's list."""
+        coff = len(self.params)
+        self.params.extend(np.column_stack([cells.offset, cells.count, cells.far]).ravel().tolist())
+        ioff = len(self.params)  # each cell's blobs' rows of the table, copied in list order: no indirection
+        self.params.extend(tab[cells.index].ravel().tolist() or [0.0])
+        cell, todo = f"bk{i}", f"bt{i}"
+        lo, hi, inv = [L(v) for v in cells.lo], [L(v) for v in cells.hi], L(1.0 / cells.size)
+        _, n1, n2 = cells.n
+        T = self.lane
+        out = " | ".join(f"({v} < {l}) | ({v} > {h})" for v, l, h in zip((xo, yo, zo), lo, hi))
+        gap = " + ".join(f"sq{i}_{k} * sq{i}_{k}" for k in range(3))
+        return [
+            f"TI {cell};",
+            "{",
+            f"    const TI outside = {out};",
+            # clamped in float, before the conversion: fmax/fmin return 0 for a NaN, and a NaN or an
+            # infinity converted to int is undefined (LLVM: poison, which reached a load's index)
+            *(f"    const TI c{k} = TO_TI(floor(fmin(fmax(({v} - {l}) * {inv}, {L(0.0)}), {L(nk - 1)})));"
+              for k, (v, l, nk) in enumerate(zip((xo, yo, zo), lo, cells.n))),
+            f"    {cell} = outside ? (TI)(-1) : (c0 * {n1} + c1) * {n2} + c2;",
+            *(f"    const {T} sq{i}_{k} = fmax(fmax({l} - {v}, {v} - {h}), {L(0.0)});"
+              for k, (v, l, h) in enumerate(zip((xo, yo, zo), lo, hi))),
+            f"    {cf} = sqrt({gap}) + {L(cells.rcap)};  // outside the box: no blob within the distance to it",
+            "}",
+            f"TI {todo} = ALL_LANES;",
+            f"while (ANY({todo})) {{  // once per distinct cell among the lanes",
+            f"    const int cc = PICK({todo}, {cell});",
+            f"    const TI in = {todo} & ({cell} == cc);",
+            f"    {todo} &= ~in;",
+            "    if (cc < 0) continue;",
+            f"    __global const real* cl = P + {coff} + 3 * cc;",
+            f"    {cf} = SEL(in, cl[2], {cf});",
+            "    const int first = (int)cl[0], count = (int)cl[1];",
+            "    for (int j = first; j < first + count; ++j) {",
+            f"        __global const real* q = P + {ioff} + 8 * j;",
+            *terms,
+            "    }",
+            "}",
+        ]
+
+    def grid_lookup(self, vals, origin, h, x, y, z):
+        """Trilinear read of a sampled field stored in the parameter buffer (`grid_trilinear`)."""
+        off = len(self.params)
+        self.params.extend(np.asarray(vals, float).ravel().tolist())
+        nx, ny, nz = vals.shape
+        o = [self.literal(v) for v in origin]
+        args = ", ".join(self.operand(v) for v in (x, y, z))
+        return self.let(f"GRID_TRILINEAR(P + {off}, {nx}, {ny}, {nz}, {o[0]}, {o[1]}, {o[2]}, {self.literal(h)}, {args})")
+
+    def blobs(self, centers, radii, threshold, x, y, z):
+        """Wyvill blobs: one loop over all of them, or (from BLOB_CELLS_MIN blobs) over the list
+        of the point's cell (`BlobCells`).  Lanes of a packet in one cell share its list (the common
+        case in a 4 x 4 tile); a packet over several cells takes each distinct cell in turn with the
+        other lanes masked, so every lane computes what the scalar code does."""
+        tab = blob_table(centers, radii)
+        cells = blob_cells(centers, radii)
+        rcap = float(radii.max())
+        i = self._n
+        self._n += 1
+        s, lip, dn, far, cf = f"bs{i}", f"bl{i}", f"bn{i}", f"bf{i}", f"bc{i}"
+        L = self.literal
+        a, b, c = (L(v) for v in WYVILL)
+        xo, yo, zo = (self.operand(v) for v in (x, y, z))
+        T = self.lane
+        # one blob's terms: q its table row, `mask` the lanes it counts for ("": all).  The far
+        # test is written per case: ~ is a lane not on -1/0 masks but not on a scalar's 1/0, while
+        # mask & ~nr is right for both (mask is 1 or -1 where set)
+        def terms(mask):
+            m = f"{mask} & " if mask else ""
+            return [
+                f"        const {T} dx = {xo} - q[0], dy = {yo} - q[1], dz = {zo} - q[2];",
+                f"        const {T} r2 = dx * dx + dy * dy + dz * dz;",
+                f"        const TI nr = {m}(r2 < q[4]);  // near: inside the support grown by rcap",
+                f"        {far} = SEL({m}~nr, fmin({far}, r2), {far});" if mask else
+                f"        {far} = SEL(nr, {far}, fmin({far}, r2));",
+                "        if (ANY(nr)) {",
+                f"            const {T} u2 = r2 * q[6];",
+                f"            {s} += SEL(nr & (u2 < 1), 1 + u2 * ({a} + u2 * ({b} + u2 * {c})), 0);",
+                f"            {lip} += SEL(nr, q[5], 0);",
+                f"            {dn} = SEL(nr, fmin({dn}, sqrt(r2) - q[3]), {dn});",
+                "        }",
+            ]
+        self.lines.append(f"{T} {s} = 0, {lip} = 0, {dn} = INFINITY, {far} = INFINITY, {cf} = INFINITY;")
+        if cells is None:
+            off = len(self.params)
+            self.params.extend(tab.ravel().tolist())
+            self.lines += [f"for (int k = 0; k < {len(centers)}; ++k) {{",
+                           f"    __global const real* q = P + {off} + 8 * k;", *terms(""), "}"]
+        else:
+            self.lines += self._blob_cell_loop(cells, tab, cf, xo, yo, zo, L, terms("in"), i)
+        dn2 = self.let(f"fmin(fmin({dn}, sqrt({far}) - {L(rcap)}), {cf})")
+        f = self.let(f"{L(threshold)} - {s}")
+        local = self.let(f"fmin({L(rcap)}, fabs({f}) / fmax({lip}, {L(tolerances.TINY_LIPSCHITZ)}))")
+        d = self.let(f"SEL({f} > 0, fmax({dn2}, {local}), -{local})")
+        return f, d

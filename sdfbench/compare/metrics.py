@@ -1,0 +1,138 @@
+"""Comparing a test frame with a reference frame: the `compare --json` metrics (DESIGN.md).
+
+Formulas (all over pixels of one image, H x W):
+
+- ``depth``: statistics of |t_test - t_ref| over pixels HIT in both, scene units;
+  ``depth_voxels``: the same divided by the reference voxel h;
+- ``depth_silhouette`` / ``depth_interior``: the same split by whether the pixel lies within one
+  pixel (8-neighbourhood) of a reference depth discontinuity: a neighbour with a different hit
+  state or with |t - t_nbr| > SILHOUETTE_JUMP_VOXELS * h + SILHOUETTE_JUMP_REL * t;
+- ``normal_deg``: angle between the unit normals, degrees, over pixels HIT in both;
+- ``mask``: false_hit = test HIT, reference not; false_miss = reference HIT, test not;
+  mismatch_fraction = (false_hit + false_miss) / (H W); iou = |both| / |either|;
+- ``stepped_through``: fraction of reference hits where the test went through the surface:
+  its hit lies beyond the reference hit by more than 2 h + the reference's own error bound,
+  or it reports MISS where the reference hits (BUDGET is counted apart, as not converged);
+- ``steps``: mean, p50, p99, max of the test's evaluations per ray, over the rays that evaluated
+  f at all (a ray that misses the bounds costs nothing and is left out; `render` prints the same);
+- ``reference_error``: p99 and max of the reference's depth_error_bound over pixels HIT in both
+  (non-finite, i.e. grazing, pixels counted in ``grazing``); ``status``: counts per status.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import metric_keys as metrics_keys
+from ..frame import BUDGET, MISS, Frame
+from ..stats import stats
+
+SILHOUETTE_JUMP_VOXELS = 4.0
+SILHOUETTE_JUMP_REL = 0.01
+
+
+def silhouette_mask(ref: Frame, h: float) -> np.ndarray:
+    """(H, W) bool: pixels within one pixel of a reference depth discontinuity."""
+    hit = ref.hit
+    t = np.where(hit, ref.depth.astype(float), 0.0)
+    H, W = hit.shape
+    pad_t = np.pad(t, 1, mode="edge")
+    pad_h = np.pad(hit, 1, mode="edge")
+    out = np.zeros((H, W), bool)
+    for dy in (-1, 0, 1):
+        for dx in (-1, 0, 1):
+            if dx == dy == 0:
+                continue
+            nt = pad_t[1 + dy : 1 + dy + H, 1 + dx : 1 + dx + W]
+            nh = pad_h[1 + dy : 1 + dy + H, 1 + dx : 1 + dx + W]
+            jump = np.abs(t - nt) > SILHOUETTE_JUMP_VOXELS * h + SILHOUETTE_JUMP_REL * np.abs(t)
+            out |= (nh != hit) | (hit & nh & jump)
+    return out
+
+
+@dataclass
+class Metrics:
+    data: dict
+
+    def to_dict(self) -> dict:
+        return self.data
+
+    def get(self, path: str):
+        """A metric by its dotted key path, e.g. ``"depth_voxels.p99"``."""
+        v = self.data
+        for part in path.split("."):
+            v = v[part]
+        return v
+
+    def table(self) -> str:
+        """Human-readable summary."""
+        d = self.data
+        lines = []
+
+        def row(name, s, unit=""):
+            vals = "  ".join(f"{k} {_fmt(v)}" for k, v in s.items())
+            lines.append(f"{name:<18}{vals}{unit}")
+
+        for g in ("depth", "depth_voxels", "depth_interior", "depth_silhouette"):
+            row(g, d[g], "" if g == "depth_voxels" else "  (scene units)" if g == "depth" else "")
+        row("normal_deg", d["normal_deg"])
+        m = d["mask"]
+        lines.append(f"{'mask':<18}false_hit {m['false_hit']}  false_miss {m['false_miss']}  "
+                     f"mismatch {m['mismatch_fraction']:.4%}  iou {_fmt(m['iou'])}")
+        lines.append(f"{'stepped_through':<18}{d['stepped_through']:.4%} ({d['stepped_through_count']} px)")
+        row("steps", d["steps"])
+        row("reference_error", {k: d["reference_error"][k] for k in ("p99", "max")}, "  (scene units)")
+        st = d["status"]
+        lines.append(f"{'status test':<18}" + "  ".join(f"{k} {v}" for k, v in st["test"].items() if v))
+        lines.append(f"{'status reference':<18}" + "  ".join(f"{k} {v}" for k, v in st["reference"].items() if v))
+        return "\n".join(lines)
+
+
+def _fmt(v):
+    return "-" if v is None else f"{v:.4g}"
+
+
+def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
+    """Metrics of `test` against `ref` (frames of the same size)."""
+    if test.shape != ref.shape:
+        raise ValueError(f"frame sizes differ: test {test.shape}, reference {ref.shape}")
+    h = voxel or ref.meta.get("voxel") or 1.0
+    th, rh = test.hit, ref.hit
+    both = th & rh
+    with np.errstate(invalid="ignore"):  # inf - inf off the common hits, masked below
+        err = np.where(both, np.abs(test.depth.astype(float) - ref.depth.astype(float)), np.nan)
+        ahead = test.depth.astype(float) - ref.depth.astype(float)
+    sil = silhouette_mask(ref, h)
+    nt, nr = test.normal.astype(float), ref.normal.astype(float)
+    cos = np.clip(np.sum(nt * nr, -1), -1, 1)
+    ang = np.where(both, np.degrees(np.arccos(cos)), np.nan)
+    bound = ref.extra.get("depth_error_bound")
+    bound = np.zeros(ref.shape) if bound is None else bound.astype(float)
+    beyond = both & (np.where(both, ahead, 0) > 2 * h + np.where(np.isfinite(bound), bound, 0))
+    missed = rh & (test.status == MISS)
+    n_ref = max(int(rh.sum()), 1)
+    fh, fm = int(np.sum(th & ~rh)), int(np.sum(~th & rh))
+    either = int(np.sum(th | rh))
+    rb = bound[both]
+    data = {
+        "depth": stats(err[both]),
+        "depth_voxels": stats(err[both] / h),
+        "depth_interior": stats(err[both & ~sil]),
+        "depth_silhouette": stats(err[both & sil]),
+        "normal_deg": stats(ang[both], ("p50", "p95", "p99", "max")),
+        "mask": {"false_hit": fh, "false_miss": fm, "mismatch_fraction": (fh + fm) / th.size,
+                 "iou": (int(both.sum()) / either) if either else None},
+        "stepped_through": int(beyond.sum() + missed.sum()) / n_ref,
+        "stepped_through_count": int(beyond.sum() + missed.sum()),
+        "budget_count": int(np.sum(test.status == BUDGET)),
+        "status": {"test": test.status_counts(), "reference": ref.status_counts()},
+        "steps": stats(test.steps[test.steps > 0] if np.any(test.steps > 0) else np.zeros(0),
+                       ("mean", "p50", "p99", "max")),
+        "reference_error": {"p99": stats(rb, ("p99",))["p99"], "max": stats(rb, ("max",))["max"],
+                            "grazing": int(np.sum(~np.isfinite(rb)))},
+        "voxel": h,
+        "pixels": {"both_hit": int(both.sum()), "silhouette": int(np.sum(both & sil))},
+    }
+    return Metrics(data)

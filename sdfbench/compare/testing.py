@@ -1,0 +1,75 @@
+"""Accuracy checks for pytest and for users' own tests: bounds on compare metrics, judged
+against the reference's own error (DESIGN.md: ground truth has error bars)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..frame import Frame
+from .metrics import Metrics, compare
+
+SLACK_FACTOR = 10.0  # a bound this many times above the measured value (and above the
+#                      reference's own error) is reported as slack
+
+
+@dataclass
+class Check:
+    key: str
+    value: float | None
+    bound: float
+    outcome: str  # "pass", "fail", "cannot judge", "no data"
+    note: str = ""
+    slack: bool = False
+
+    def line(self) -> str:
+        v = "-" if self.value is None else f"{self.value:.4g}"
+        s = f"{self.key} = {v} (bound {self.bound:.4g}): {self.outcome}"
+        return s + (f"; {self.note}" if self.note else "")
+
+
+def reference_error_for(key: str, m: Metrics) -> float | None:
+    """The reference's own error in the units of metric `key` (None: not comparable)."""
+    p99 = m.get("reference_error.p99")
+    if p99 is None:
+        return None
+    if key.startswith("depth_voxels"):
+        return p99 / m.get("voxel")
+    if key.startswith("depth"):
+        return p99
+    return None
+
+
+def check_bounds(m: Metrics, bounds: dict[str, float]) -> list[Check]:
+    out = []
+    for key, bound in bounds.items():
+        v = m.get(key)
+        ref_err = reference_error_for(key, m)
+        if v is None:
+            out.append(Check(key, None, bound, "no data", "no pixel is HIT in both frames"))
+        elif ref_err is not None and bound < ref_err:
+            out.append(Check(key, v, bound, "cannot judge",
+                             f"the bound is below the reference's own error {ref_err:.4g}"))
+        elif v > bound:
+            out.append(Check(key, v, bound, "fail"))
+        else:
+            slack = bound > SLACK_FACTOR * max(v, 1e-300) and (ref_err is None or bound > ref_err)
+            out.append(Check(key, v, bound, "pass",
+                             (f"slack: bound is {bound / v:.3g}x the measured value" if v > 0 else
+                              "slack: measured 0") if slack else "",
+                             slack))
+    return out
+
+
+def assert_frame_close(test: Frame, reference: Frame, bounds: dict[str, float]) -> Metrics:
+    """Assert that `test` is within `bounds` ({compare key path: upper bound}) of `reference`.
+
+    Raises AssertionError naming each failing metric with its value and bound.  A bound below
+    the reference's own error cannot be judged: that raises too (use a finer reference), rather
+    than passing silently.  Returns the metrics.
+    """
+    m = compare(test, reference)
+    checks = check_bounds(m, bounds)
+    bad = [c for c in checks if c.outcome in ("fail", "cannot judge")]
+    if bad:
+        raise AssertionError("; ".join(c.line() for c in bad))
+    return m

@@ -1,0 +1,91 @@
+"""The method table: one entry per method, the only place that knows what a method is.
+
+The command line (``--method`` choices, which flags apply), the scene checker (``[render]``,
+``[expect.M]``, ``[sweep]``), the tracers (which kernel, which arguments, which preparation), bench,
+report, stress and Table 1 read it; nothing else branches on a method's name.  Adding a method is
+adding an entry here (plus its kernel in ``trace/kernels`` if it is a new tracer).
+
+The table is plain data (a shared leaf: every stage may read it).  Parameters are named here and
+defined (checker, default, flag) in `sdfbench.scene.params`; kernel argument groups are named here
+and declared in `sdfbench.trace.programs`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+_TRACE = ("eps", "eps_mode", "max_steps", "t_max", "precision")
+
+
+@dataclass(frozen=True)
+class Method:
+    """One way of rendering a scene.
+
+    Attributes
+    ----------
+    name : str
+    doc : str
+        One line for ``--help`` and the report.
+    params : tuple of str
+        The parameters it accepts (keys of `sdfbench.scene.params.PARAMS`).
+    kernel, packet_kernel : str or None
+        The OpenCL kernel of the scalar form and of the packet form (``lanes`` 8 or 16; None: no
+        packet form).  None for a method that is not an OpenCL tracer.
+    args : tuple of str
+        The argument groups of `kernel`'s signature, in order (`sdfbench.trace.programs.ARGS`).
+    files : tuple of str
+        Kernel files its program needs (after ``common.cl`` and the scene code).
+    needs : str
+        What the scene must support (`sdfbench.scene.nodes.Node.SUPPORTS`).
+    preparation : str or None
+        ``"grid"``: a distance grid is built before tracing (its time is reported apart).
+    tracer : bool
+        False for the mesh reference (bench measures it as a method; it never renders a tracer frame).
+    records : tuple of str
+        What it adds to ``meta["timings"]`` beyond kernel, build and host time.
+    small : dict
+        Parameters for small frames (stress cases, tests): what keeps it cheap but meaningful.
+    """
+
+    name: str
+    doc: str
+    params: tuple
+    kernel: str | None = None
+    packet_kernel: str | None = None
+    args: tuple = ("TRACE_ARGS",)
+    files: tuple = ("trace.cl",)
+    needs: str = "analytic"
+    preparation: str | None = None
+    tracer: bool = True
+    records: tuple = ()
+    small: dict = field(default_factory=dict)
+
+
+METHODS: dict[str, Method] = {m.name: m for m in (
+    Method("sphere", "sphere tracing on the distance bound (Hart 1996)", _TRACE + ("lanes",),
+           kernel="trace_sphere", packet_kernel="trace_sphere_packet"),
+    Method("relaxed", "over-relaxed sphere tracing (Keinert et al. 2014)", _TRACE + ("omega",),
+           kernel="trace_relaxed", args=("TRACE_ARGS", "RELAXED_ARGS")),
+    Method("linear", "fixed steps on the sign of f, then Illinois regula falsi",
+           ("dt", "max_steps", "t_max", "refine_iters", "eps", "precision"),
+           kernel="trace_linear", args=("TRACE_ARGS", "LINEAR_ARGS")),
+    Method("grid", "the method's distance grid: Danielsson transform, fixed iterations, regula falsi",
+           ("res", "iters", "sampler", "correction", "delta", "grid_eps", "resumes", "transform",
+            "refine_iters", "eps", "t_max", "precision", "lanes"),
+           kernel="trace_grid_buffer", packet_kernel="trace_grid_packet", args=("GRID_ARGS", "GRID_BUFFER"),
+           files=("trace.cl", "grid.cl"),
+           needs="grid", preparation="grid", records=("preprocess_ms", "upload_ms"),
+           small={"res": 32, "iters": 20}),
+    Method("mesh", "marching cubes + Embree (the reference, measured as a method)", ("res",),
+           args=(), files=(), tracer=False, needs="numpy"),
+)}
+
+TRACERS = tuple(name for name, m in METHODS.items() if m.tracer)
+
+
+def get(name: str) -> Method:
+    """The entry of `name`; KeyError names the known ones."""
+    try:
+        return METHODS[name]
+    except KeyError:
+        raise KeyError(f"unknown method {name!r} (known: {', '.join(METHODS)})") from None

@@ -1,0 +1,1 @@
+"""The HTML report (`html.build_report`) and the images it shows (`images`)."""

@@ -1,0 +1,186 @@
+"""`sdfbench report`: one self-contained HTML report (index.html plus its images beside it)."""
+
+from __future__ import annotations
+
+import datetime
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..bench import sweep as bench
+from .. import cache, fileio
+from ..trace import runtime as clrt
+from ..truth import golden
+from . import images
+from ..scene import params as P
+from ..frame import STATUS_NAMES
+from ..methods import METHODS, TRACERS
+from ..compare.metrics import compare
+from ..scene.model import Scene
+from ..bench.table import PUBLISHED_FPS, format_table, plot_table, run_table
+from ..compare.testing import check_bounds
+from ..versions import __version__, cpu_name, library_versions
+
+QUICK_TABLE = {"res": (64, 128), "iters": (5, 10, 20), "size": (320, 256), "repeats": 3}
+BENCH_SCENES = ("sphere", "blobs", "flat-faces")  # the quick speed/accuracy section
+DEPTH_ERR_VMAX_VOXELS = 1.0
+
+
+class _Images:
+    """Writes PNGs into the report's img/ folder and hands back their relative paths."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+
+    def put(self, name: str, png: bytes) -> str:
+        fileio.write_bytes(self.folder / "img" / name, png)
+        return f"img/{name}"
+
+
+def _frame_for(scene: Scene, method: str, size, device):
+    p = P.resolve(method, scene.render, scene.expect.get(method, {}).get("params", {}))
+    dev = clrt.runtime(device).name
+    k = cache.key(kind="frame", scene=scene.hash, method=method, params=p, size=list(size), device=dev)
+    from ..trace import render
+    return cache.frame(k, lambda: render(scene, method, size=size, device=device,
+                                         **scene.expect.get(method, {}).get("params", {}))), p
+
+
+def _short(c) -> str:
+    v = "-" if c.value is None else f"{c.value:.3g}"
+    mark = {"pass": "ok", "fail": "FAIL", "cannot judge": "cannot judge", "no data": "no data"}[c.outcome]
+    return f"{c.key} {v} <= {c.bound:.3g}: {mark}" + (" (slack)" if c.slack else "")
+
+
+def _range(a):
+    a = a[np.isfinite(a)]
+    return (float(a.min()), float(a.max())) if a.size else (0.0, 1.0)
+
+
+def scene_section(scene: Scene, img: _Images, device) -> dict:
+    size = golden.golden_size(scene)
+    ref, ref_kind = golden.best_reference(scene, size)
+    h = ref.meta["voxel"]
+    name = fileio.safe_name(scene.name)
+    dmin, dmax = _range(np.where(ref.hit, ref.depth, np.nan))
+    smax = 1
+    frames = {}
+    for m in TRACERS:
+        if METHODS[m].needs not in scene.supports:
+            continue
+        frames[m] = _frame_for(scene, m, size, device)
+        smax = max(smax, int(frames[m][0].steps.max()))
+    rows = []
+    ref_imgs = {"depth": img.put(f"{name}.ref.depth.png", images.colormap_png(
+        np.where(ref.hit, ref.depth, np.nan), "viridis_r", dmin, dmax)),
+        "normal": img.put(f"{name}.ref.normal.png", images.rgb_png(images.normal_rgb(ref)))}
+    for m, (fr, p) in frames.items():
+        met = compare(fr, ref)
+        with np.errstate(invalid="ignore"):  # inf - inf off the common hits
+            err = np.where(fr.hit & ref.hit, np.abs(fr.depth - ref.depth) / h, np.nan)
+        cos = np.clip(np.sum(fr.normal * ref.normal, -1), -1, 1)
+        ang = np.where(fr.hit & ref.hit, np.degrees(np.arccos(cos)), np.nan)
+        checks = check_bounds(met, scene.expect[m]["bounds"]) if m in scene.expect else []
+        rows.append({
+            "method": m, "params": bench.params_text({k: v for k, v in p.items() if v != P.PARAMS[k].default}) or "defaults",
+            "metrics": met.to_dict(),
+            "kernel_ms": fr.meta.get("timings", {}).get("kernel_ms"),
+            "checks": [{"line": c.line(), "short": _short(c), "outcome": c.outcome, "slack": c.slack} for c in checks],
+            "img": {"depth": img.put(f"{name}.{m}.depth.png", images.colormap_png(
+                        np.where(fr.hit, fr.depth, np.nan), "viridis_r", dmin, dmax)),
+                    "normal": img.put(f"{name}.{m}.normal.png", images.rgb_png(images.normal_rgb(fr))),
+                    "steps": img.put(f"{name}.{m}.steps.png", images.colormap_png(
+                        np.where(fr.steps > 0, fr.steps, np.nan), "magma", 1, max(smax, 2), log=True)),
+                    "depth_err": img.put(f"{name}.{m}.derr.png", images.colormap_png(err, "inferno", 0, DEPTH_ERR_VMAX_VOXELS)),
+                    "normal_err": img.put(f"{name}.{m}.nerr.png", images.colormap_png(ang, "inferno", 0, 10.0)),
+                    "mask": img.put(f"{name}.{m}.mask.png", images.rgb_png(images.mask_overlay(fr, ref)))}})
+    return {"name": scene.name, "anchor": name, "description": scene.description, "path": scene.path,
+            "unsafe": scene.unsafe, "size": list(size), "voxel": h, "ref_kind": ref_kind,
+            "ref_res": ref.meta.get("params", {}).get("res"), "depth_range": [dmin, dmax], "steps_max": smax,
+            "certificate": ref.meta.get("certificate", {}), "mesh": ref.meta.get("mesh", {}),
+            "mesh_measures": ref.meta.get("mesh_measures", {}),
+            "ref_img": ref_imgs, "rows": rows}
+
+
+def build_report(scenes: list[Scene], out: Path, *, from_dir: Path | None = None, device=None,
+                 progress: bool = True) -> Path:
+    import jinja2
+    from tqdm import tqdm
+    t_all = time.perf_counter()
+    out = Path(out)
+    img = _Images(out)
+    timings = {}
+    sections = []
+    bar = tqdm(total=len(scenes) + 2, desc="report", file=sys.stderr, disable=not progress or None)
+    t = time.perf_counter()
+    for sc in scenes:
+        bar.set_postfix_str(sc.name)
+        sections.append(scene_section(sc, img, device))
+        bar.update(1)
+    timings["scenes_s"] = time.perf_counter() - t
+
+    # Table 1 (quick preset unless results are given with --from)
+    t = time.perf_counter()
+    blobs = next((s for s in scenes if s.name == "blobs"), None)
+    table = None
+    if from_dir and (from_dir / "table.json").exists():
+        import json
+        table = json.loads((from_dir / "table.json").read_text())
+    elif blobs is not None:
+        dev = clrt.runtime(device).name
+        k = cache.key(kind="table", scene=blobs.hash, device=dev, **{k: list(v) if isinstance(v, tuple) else v
+                                                                     for k, v in QUICK_TABLE.items()})
+        table = cache.data(k, lambda: run_table(blobs, QUICK_TABLE["res"], QUICK_TABLE["iters"], QUICK_TABLE["size"],
+                                                repeats=QUICK_TABLE["repeats"], device=device, progress=False))
+    table_view = None
+    if table:
+        by = {(c["res"], c["iters"]): c for c in table["cells"]}
+        table_view = {"data": table, "res": sorted({c["res"] for c in table["cells"]}),
+                      "iters": sorted({c["iters"] for c in table["cells"]}), "by": by,
+                      "published": PUBLISHED_FPS, "text": format_table(table),
+                      "plot": img.put("table1.png", plot_table(table))}
+    bar.update(1)
+    timings["table_s"] = time.perf_counter() - t
+
+    # speed / accuracy (quick bench on a few scenes, or results.json from --from)
+    t = time.perf_counter()
+    if from_dir and (from_dir / "results.json").exists():
+        import json
+        bres = json.loads((from_dir / "results.json").read_text())
+    else:
+        bscenes = [s for s in scenes if s.name in BENCH_SCENES]
+        dev = clrt.runtime(device).name
+        k = cache.key(kind="bench", scenes=[s.hash for s in bscenes], device=dev, preset="quick")
+        bres = cache.data(k, lambda: bench.run_bench(bscenes, quick=True, repeats=3, progress=False)) if bscenes else None
+    bench_view = None
+    if bres:
+        bench_view = {"data": bres, "scenes": []}
+        for name, front in bres["pareto"].items():
+            rows = [dict(r, index=i, frontier=i in front) for i, r in enumerate(bres["results"]) if r["scene"] == name]
+            bench_view["scenes"].append({
+                "name": name, "rows": rows, "plot": img.put(f"pareto_{fileio.safe_name(name)}.png", bench.pareto_png(bres, name)),
+                "cheapest": {str(tg): bench.cheapest_meeting(bres["results"], name, tg) for tg in (1.0, 0.1)}})
+    bar.update(1)
+    timings["bench_s"] = time.perf_counter() - t
+    bar.close()
+
+    cbars = {c: img.put(f"cbar_{c}.png", images.colormap_png(np.tile(np.linspace(0, 1, 256), (10, 1)), c, 0, 1))
+             for c in ("viridis_r", "inferno", "magma")}
+    rt = clrt.runtime(device)
+    env = {**rt.info(), "cpu": cpu_name(), "versions": library_versions(),
+           "date": datetime.datetime.now().isoformat(timespec="seconds"),
+           "command": " ".join(["sdfbench"] + sys.argv[1:])}
+    timings["total_s"] = time.perf_counter() - t_all
+    envj = jinja2.Environment(loader=jinja2.PackageLoader("sdfbench.report", "templates"),
+                              autoescape=jinja2.select_autoescape(["html"]), undefined=jinja2.StrictUndefined)
+    envj.filters["g"] = lambda v, f="{:.3g}": "-" if v is None else f.format(v)
+    envj.filters["pct"] = lambda v: "-" if v is None else f"{v:.2%}"
+    html = envj.get_template("report.html").render(
+        sections=sections, table=table_view, bench=bench_view, env=env, timings=timings,
+        version=__version__, status_names=STATUS_NAMES, mask_colours=images.MASK_COLOURS,
+        status_colours={STATUS_NAMES[k]: v for k, v in images.STATUS_COLOURS.items()},
+        depth_err_vmax=DEPTH_ERR_VMAX_VOXELS, cbars=cbars)
+    fileio.write_text(out / "index.html", html)
+    return out / "index.html"

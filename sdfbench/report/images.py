@@ -1,0 +1,108 @@
+"""PNG images of frames for people: depth with a colour scale, normals as RGB, step counts."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+
+from .. import fileio
+from ..frame import BUDGET, INSIDE, INVALID, Frame
+
+STATUS_COLOURS = {BUDGET: (255, 170, 0), INSIDE: (160, 0, 255), INVALID: (255, 0, 80)}
+
+
+def _figure_png(img, *, cmap, label, vmin=None, vmax=None, log=False, title="") -> bytes:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import LogNorm
+    H, W = img.shape[:2]
+    fig, ax = plt.subplots(figsize=(max(3.0, W / 100 + 1.2), max(2.4, H / 100 + 0.4)), dpi=100)
+    norm = LogNorm(vmin=vmin, vmax=vmax) if log else None
+    cm = plt.get_cmap(cmap).with_extremes(bad="#202020")
+    im = ax.imshow(np.ma.masked_invalid(img), cmap=cm, norm=norm,
+                   vmin=None if log else vmin, vmax=None if log else vmax, interpolation="nearest")
+    ax.set_axis_off()
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03).set_label(label, fontsize=8)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", bbox_inches="tight")
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def depth_png(frame: Frame, title="depth") -> bytes:
+    d = np.where(frame.hit, frame.depth, np.nan)
+    return _figure_png(d, cmap="viridis_r", label="t (scene units)", title=title)
+
+
+def steps_png(frame: Frame, title="steps") -> bytes:
+    s = np.where(frame.steps > 0, frame.steps.astype(float), np.nan)
+    vmax = float(np.nanmax(s)) if np.isfinite(s).any() else 1.0
+    return _figure_png(s, cmap="magma", label="evaluations per ray", vmin=1, vmax=max(vmax, 2), log=True, title=title)
+
+
+def error_png(err: np.ndarray, label: str, title: str = "", vmax=None) -> bytes:
+    """Heatmap of a per-pixel error (nan where undefined)."""
+    if vmax is None:
+        fin = err[np.isfinite(err)]
+        vmax = float(np.percentile(fin, 99.5)) if fin.size else 1.0
+    return _figure_png(err, cmap="inferno", label=label, vmin=0, vmax=max(vmax, 1e-12), title=title)
+
+
+def normal_rgb(frame: Frame) -> np.ndarray:
+    """(H, W, 3) uint8: normals mapped [-1, 1] -> [0, 255]; status classes in their colours."""
+    rgb = np.where(frame.hit[..., None], (frame.normal * 0.5 + 0.5) * 255, 32).astype(np.uint8)
+    for st, c in STATUS_COLOURS.items():
+        rgb[frame.status == st] = c
+    return rgb
+
+
+def rgb_png(rgb: np.ndarray) -> bytes:
+    from PIL import Image
+    buf = io.BytesIO()
+    Image.fromarray(rgb).save(buf, format="PNG")
+    return buf.getvalue()
+
+
+def write_frame_pngs(frame: Frame, folder: str | Path, stem: str) -> list[Path]:
+    """depth, normal and steps PNGs of a frame into `folder` (atomic writes)."""
+    folder = Path(folder)
+    out = []
+    for kind, data in (("depth", depth_png(frame, f"{stem}: depth")), ("normal", rgb_png(normal_rgb(frame))),
+                       ("steps", steps_png(frame, f"{stem}: steps"))):
+        p = folder / f"{stem}.{kind}.png"
+        fileio.write_bytes(p, data)
+        out.append(p)
+    return out
+
+
+def colormap_png(values: np.ndarray, cmap: str, vmin: float, vmax: float, *, log: bool = False) -> bytes:
+    """Fast heatmap PNG (no figure): nan pixels dark grey.  The report draws the colour bar."""
+    import matplotlib
+    v = np.asarray(values, float)
+    if log:
+        v = np.log10(np.maximum(v, vmin))
+        vmin, vmax = np.log10(vmin), np.log10(vmax)
+    t = np.clip((v - vmin) / max(vmax - vmin, 1e-300), 0, 1)
+    rgb = (matplotlib.colormaps[cmap](np.nan_to_num(t))[..., :3] * 255).astype(np.uint8)
+    rgb[~np.isfinite(v)] = (32, 32, 32)
+    return rgb_png(rgb)
+
+
+MASK_COLOURS = {"both": (150, 150, 150), "false_hit": (230, 40, 40), "false_miss": (40, 110, 240)}
+
+
+def mask_overlay(test: Frame, ref: Frame) -> np.ndarray:
+    """(H, W, 3) uint8: agreement grey, false hits red, false misses blue; then the test's
+    BUDGET, INSIDE and INVALID pixels in their status colours (drawn last: they explain misses)."""
+    rgb = np.full(test.shape + (3,), 24, np.uint8)
+    rgb[test.hit & ref.hit] = MASK_COLOURS["both"]
+    rgb[test.hit & ~ref.hit] = MASK_COLOURS["false_hit"]
+    rgb[~test.hit & ref.hit] = MASK_COLOURS["false_miss"]
+    for st, c in STATUS_COLOURS.items():
+        rgb[test.status == st] = c
+    return rgb

@@ -1,0 +1,181 @@
+"""Wyvill soft objects (blobs): the kernel C, the local Lipschitz bound (Hart 1996), the cell lists
+that let large blob sets be evaluated through a point's cell only, and the float64 evaluator.
+
+The OpenCL form of the same computation is written by `sdfbench.codegen.writer.CLWriter.blobs`
+from the same tables (`blob_table`, `blob_cells`).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import tolerances
+
+# Wyvill soft-object kernel C(r) = 1 - 4/9 r^6 + 17/9 r^4 - 22/9 r^2 for r < 1, else 0.
+WYVILL = (-22.0 / 9.0, 17.0 / 9.0, -4.0 / 9.0)
+
+
+def wyvill_slope(u):
+    """|C'(u)| = |2 a u + 4 b u^3 + 6 c u^5| (numbers or arrays)."""
+    a, b, c = WYVILL
+    return abs(2 * a * u + 4 * b * u**3 + 6 * c * u**5)
+
+
+def _wyvill_peak() -> float:
+    """The u in [0, 1] where |C'(u)| is largest: a root of C''(u) = 2a + 12 b u^2 + 30 c u^4."""
+    a, b, c = WYVILL
+    roots = np.roots([30 * c, 12 * b, 2 * a])
+    return float(min(math.sqrt(x.real) for x in roots if abs(x.imag) < 1e-12 and 0 <= x.real <= 1))
+
+
+WYVILL_PEAK = _wyvill_peak()  # about 0.5035
+WYVILL_SLOPE = float(wyvill_slope(WYVILL_PEAK))  # max |C'| on [0, 1]: L of C(|p - c| / R) times R, about 1.5836
+
+
+def blob_table(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(n, 8) float64 per blob: cx, cy, cz, R, (R + rcap)^2, slope / R, 1 / R^2, 0.
+
+    The local bound at p (Hart 1996): a blob is *near* when |p - c| < R + rcap (rcap = the
+    largest radius, the largest step the local bound takes).  Only near blobs can affect f within
+    the step ball, so L = sum of slope / R over near blobs and the step is min(rcap, |f| / L); outside
+    every support the step may also be the distance to the nearest support sphere, which for far
+    blobs is bounded below by sqrt(min r^2) - rcap without a square root per blob.
+    """
+    rcap = float(radii.max())
+    n = len(centers)
+    tab = np.zeros((n, 8))
+    tab[:, :3] = centers
+    tab[:, 3] = radii
+    tab[:, 4] = (radii + rcap) ** 2
+    tab[:, 5] = WYVILL_SLOPE / radii
+    tab[:, 6] = 1.0 / radii**2
+    return tab
+
+
+@dataclass(frozen=True)
+class BlobCells:
+    """Cell lists of a blob set: a uniform grid over the box `lo`..`hi` that holds every blob's
+    support grown by rcap, and for each cell the blobs whose grown support meets it.
+
+    A point's near blobs (|p - c| < R + rcap: all that f and the local bound need) are all in its
+    cell's list, so evaluating the list gives exactly f, L and the near distance of evaluating all
+    blobs.  The far term (a lower bound on the distance to the support of every other blob) becomes:
+    sqrt(min r^2 over the list's far blobs) - rcap, and for the blobs not listed the cell's
+    precomputed `far` = (distance from the cell to the nearest unlisted centre) - rcap; outside the
+    box, where no blob reaches, the distance to the box + rcap.
+
+    lo, hi : (3,) float64; size : cell edge; rcap : the largest radius; n : (3,) cells per axis;
+    offset, count : (cells,) int into `index` (blob numbers, C order of cells); far : (cells,) float64;
+    member : (cells, blobs) bool.
+    """
+
+    lo: np.ndarray
+    hi: np.ndarray
+    size: float
+    rcap: float
+    n: tuple
+    offset: np.ndarray
+    count: np.ndarray
+    far: np.ndarray
+    index: np.ndarray
+    member: np.ndarray
+
+    def locate(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """p (N, 3) float64 -> cell number (N,) int (-1 outside the box) and the far term (N,)."""
+        outside = ((p < self.lo) | (p > self.hi)).any(-1)
+        ijk = np.clip(np.floor((p - self.lo) * (1.0 / self.size)).astype(np.int64), 0, np.array(self.n) - 1)
+        cell = np.where(outside, -1, (ijk[:, 0] * self.n[1] + ijk[:, 1]) * self.n[2] + ijk[:, 2])
+        box = np.sqrt((np.maximum(np.maximum(self.lo - p, p - self.hi), 0.0) ** 2).sum(-1))
+        return cell, np.where(outside, box + self.rcap, self.far[np.maximum(cell, 0)])
+
+
+BLOB_CELLS_MAX = 32  # cells per axis at most (memory of the lists and of the membership test)
+BLOB_FAR_NONE = 1e30  # a cell that lists every blob has no unlisted blob to be near
+
+
+@functools.lru_cache(maxsize=16)
+def _blob_cells(key: bytes, n_blobs: int) -> BlobCells:
+    arr = np.frombuffer(key, np.float64).reshape(n_blobs, 4)
+    centers, radii = arr[:, :3], arr[:, 3]
+    rcap = float(radii.max())
+    grown = radii + rcap
+    lo, hi = (centers - grown[:, None]).min(0), (centers + grown[:, None]).max(0)
+    # cell edge rcap (a grown support spans at most 5 cells per axis), fewer cells if the box is large
+    size = max(rcap, float((hi - lo).max()) / BLOB_CELLS_MAX)
+    n = tuple(int(v) for v in np.maximum(np.ceil((hi - lo) / size), 1).astype(int))
+    # squared distance from each cell box to each centre, separable per axis: (nx, ny, nz, blobs)
+    d2 = 0.0
+    for axis in range(3):
+        e0 = lo[axis] + size * np.arange(n[axis])
+        gap = np.maximum(np.maximum(e0[:, None] - centers[None, :, axis], centers[None, :, axis] - (e0[:, None] + size)), 0.0)
+        shape = [1, 1, 1, len(centers)]
+        shape[axis] = n[axis]
+        d2 = d2 + (gap**2).reshape(shape)
+    d2 = np.broadcast_to(d2, n + (len(centers),)).reshape(-1, len(centers))
+    member = d2 < grown[None, :] ** 2
+    count = member.sum(1)
+    offset = np.concatenate([[0], np.cumsum(count)[:-1]])
+    index = np.nonzero(member)[1]
+    unlisted = np.where(member, np.inf, d2).min(1)
+    # rounded down a little so that the float32 copy in the kernels' parameters stays a lower bound
+    far = np.where(np.isfinite(unlisted), (np.sqrt(unlisted) - rcap) * (1 - 1e-6), BLOB_FAR_NONE)
+    return BlobCells(lo, lo + size * np.array(n), size, rcap, n, offset, count, far, index, member)
+
+
+BLOB_CELLS_MIN = 100  # blobs from which the kernels go through cell lists (README, Blobs)
+
+
+def blob_cells(centers: np.ndarray, radii: np.ndarray) -> BlobCells | None:
+    """The cell lists of a blob set, or None below BLOB_CELLS_MIN blobs, where one loop over all of
+    them is faster (cached: the numpy evaluator asks on every call)."""
+    if len(centers) < BLOB_CELLS_MIN:
+        return None
+    key = np.ascontiguousarray(np.column_stack([centers, radii]), np.float64)
+    return _blob_cells(key.tobytes(), len(centers))
+
+
+def _blob_bound(f, lip, dnear, rcap):
+    local = np.minimum(rcap, np.abs(f) / np.maximum(lip, tolerances.TINY_LIPSCHITZ))
+    return np.where(f > 0, np.maximum(dnear, local), -local)
+
+
+
+
+def evaluate(centers, radii, threshold, x, y, z):
+    """Wyvill soft objects: (f, d) with d the local Lipschitz bound (`blob_table`), its far
+    term through the cell lists (`blob_cells`)."""
+    p = np.stack(np.broadcast_arrays(x, y, z), axis=-1).reshape(-1, 3)
+    tab = blob_table(centers, radii)
+    cells = blob_cells(centers, radii)
+    rcap = float(radii.max())
+    f = np.full(p.shape[0], float(threshold))
+    lip = np.zeros(p.shape[0])
+    dnear = np.full(p.shape[0], np.inf)
+    far2 = np.full(p.shape[0], np.inf)
+    if cells is None:  # every blob listed everywhere: the far term over all of them
+        cell, cell_far = np.zeros(p.shape[0], int), np.full(p.shape[0], np.inf)
+    else:
+        cell, cell_far = cells.locate(p)
+    a, b, c = WYVILL
+    chunk = max(1, 4_000_000 // max(1, len(centers)))
+    for s in range(0, p.shape[0], chunk):
+        q = p[s : s + chunk]
+        listed = (True if cells is None else
+                  np.where(cell[s : s + chunk, None] >= 0, cells.member[np.maximum(cell[s : s + chunk], 0)], False))
+        r2 = ((q[:, None, :] - tab[None, :, :3]) ** 2).sum(-1)  # (n, blobs)
+        near = r2 < tab[:, 4]  # every near blob is listed (its grown support meets the cell)
+        r = np.sqrt(np.where(near, r2, 0.0))
+        u2 = r2 * tab[:, 6]
+        cval = np.where(near & (u2 < 1.0), 1.0 + u2 * (a + u2 * (b + u2 * c)), 0.0)
+        f[s : s + chunk] -= cval.sum(-1)
+        lip[s : s + chunk] = np.where(near, tab[:, 5], 0.0).sum(-1)
+        dnear[s : s + chunk] = np.where(near, r - tab[:, 3], np.inf).min(-1)
+        far2[s : s + chunk] = np.where(listed & ~near, r2, np.inf).min(-1)
+    dnear = np.minimum(np.minimum(dnear, np.sqrt(far2) - rcap), cell_far)
+    d = _blob_bound(f, lip, dnear, rcap)
+    shape = np.broadcast(x, y, z).shape
+    return f.reshape(shape), d.reshape(shape)

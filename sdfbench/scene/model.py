@@ -1,0 +1,259 @@
+"""Load and validate scene files (TOML, data only, never executed) into a `Scene`.
+
+Every rule has its own message naming the file and the key path (`InputError`); validation is
+complete before anything is rendered or written.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import tomllib
+from dataclasses import dataclass, field, replace
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from .. import fileio, metric_keys as metrics_keys, tolerances
+from . import nodes, params, schema as S
+from .camera import Camera
+from ..errors import InputError
+from ..methods import METHODS
+from .schema import Field
+
+MAX_DEPTH = 64          # nesting of shape tables
+MAX_NODES = 10_000      # nodes in one tree (blob centres are data, not nodes)
+MAX_PIXELS = 64 * 1024 * 1024
+MAX_SIDE = 16384
+COORD_LIMIT = 1e30  # float32 reaches 3.4e38; products of coordinates must stay finite too
+
+FORMAT_KEYS = ("name", "description", "camera", "render", "shape", "bounds", "expect", "sweep")
+
+
+@dataclass(frozen=True)
+class Scene:
+    """A validated scene.
+
+    Attributes
+    ----------
+    bounds : (2, 3) float64
+        Box that holds the solid: rays are clipped to it, grids sample it (padded).
+    """
+
+    name: str
+    description: str
+    path: str
+    camera: Camera
+    render: dict
+    shape: nodes.Node
+    bounds: np.ndarray
+    bounds_given: bool
+    expect: dict = field(default_factory=dict)
+    sweep: dict = field(default_factory=dict)
+    base_dir: str = "."
+
+    @cached_property
+    def hash(self) -> str:
+        """Content hash of everything that changes what is rendered (not expect/sweep/description)."""
+        data = {"shape": self.shape.to_data(), "camera": self.camera.__dict__,
+                "bounds": self.bounds.tolist(), "render": self.render}
+        return hashlib.sha256(fileio.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
+
+    @property
+    def supports(self) -> frozenset:
+        return nodes.supports(self.shape)
+
+    @property
+    def smallest_feature(self) -> float:
+        """The smallest length a primitive of the scene is made of (`Node.feature_sizes`)."""
+        return self.shape.smallest_feature()
+
+    @property
+    def unsafe(self) -> bool:
+        """True when a node carries unsafe_bound_scale != 1 (every report says so)."""
+        return any(n.unsafe_bound_scale != 1 for n in self.shape.walk())
+
+    def f(self, p: np.ndarray) -> np.ndarray:
+        """The implicit function f at points p (..., 3) float64 (numpy evaluator)."""
+        from .evaluate import NumpyMath
+        p = np.asarray(p, float)
+        return self.shape.fd(NumpyMath, p[..., 0], p[..., 1], p[..., 2])[0]
+
+    def fd(self, p: np.ndarray):
+        """(f, d) at points p (..., 3): the function and its safe distance bound."""
+        from .evaluate import NumpyMath
+        p = np.asarray(p, float)
+        return self.shape.fd(NumpyMath, p[..., 0], p[..., 1], p[..., 2])
+
+
+# ----------------------------------------------------------------------------------- loading
+def load(path: str | Path) -> Scene:
+    """Read and validate a scene file; raises `InputError` naming the file and key on any fault."""
+    path = Path(path)
+    src = str(path)
+    try:
+        text = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(src, "", "no such scene file") from None
+    except (IsADirectoryError, PermissionError, OSError) as e:
+        raise InputError(src, "", f"cannot read: {e.strerror or e}") from None
+    try:
+        raw = tomllib.loads(text.decode("utf-8"))
+    except UnicodeDecodeError:
+        raise InputError(src, "", "not UTF-8 text") from None
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(src, "(toml)", f"syntax error: {e}") from None
+    return from_dict(raw, source=src, stem=path.stem, base_dir=str(path.parent))
+
+
+def from_dict(raw: dict, *, source: str = "<scene>", stem: str = "scene", base_dir: str = ".") -> Scene:
+    src = source
+    for k in raw:
+        if k not in FORMAT_KEYS:
+            raise InputError(src, k, f"unknown key (known: {', '.join(FORMAT_KEYS)})")
+    name = S.string(raw.get("name", stem), "name", src)
+    if not name.strip():
+        raise InputError(src, "name", "must not be empty")
+    description = S.string(raw.get("description", ""), "description", src)
+
+    if "camera" not in raw:
+        raise InputError(src, "camera", "required table is missing")
+    camera = _camera(S.table(raw["camera"], "camera", src), src)
+    render = params.check_params(raw.get("render", {}), None, "render", src)
+
+    if "shape" not in raw:
+        raise InputError(src, "shape", "required table is missing")
+    counter = [0]
+    shape = _node(S.table(raw["shape"], "shape", src), "shape", src, 0, counter, Path(base_dir))
+
+    bounds_given = "bounds" in raw
+    if bounds_given:
+        b = S.check_table(S.table(raw["bounds"], "bounds", src),
+                          {"min": Field(S.vec3), "max": Field(S.vec3)}, "bounds", src)
+        lo, hi = np.array(b["min"]), np.array(b["max"])
+        for i in range(3):
+            if not lo[i] < hi[i]:
+                raise InputError(src, f"bounds.max[{i}]", f"must be > bounds.min[{i}] ({hi[i]:g} <= {lo[i]:g})")
+    else:
+        lo, hi = shape.bounds()
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            raise InputError(src, "bounds", "required: the shape is unbounded (a plane); give [bounds] min and max")
+        if np.any(hi <= lo):
+            raise InputError(src, "shape", "the shape is empty (its bounding box has no volume)")
+        pad = tolerances.BOUNDS_PAD_FRACTION * float(np.max(hi - lo))
+        lo, hi = lo - pad, hi + pad
+
+    if np.any(np.abs(np.stack([lo, hi])) > COORD_LIMIT):
+        raise InputError(src, "bounds" if bounds_given else "shape",
+                         f"the bounds reach beyond +-{COORD_LIMIT:g}: not representable in the float32 kernels")
+    scene = Scene(name=name, description=description, path=src, camera=camera, render=render,
+                  shape=shape, bounds=np.stack([lo, hi]), bounds_given=bounds_given,
+                  base_dir=base_dir)
+    expect = _expect(raw.get("expect", {}), src, scene)
+    sweep = _sweep(raw.get("sweep", {}), src)
+    return replace(scene, expect=expect, sweep=sweep)
+
+
+def _camera(raw: dict, src: str) -> Camera:
+    c = S.check_table(raw, {
+        "eye": Field(S.vec3), "target": Field(S.vec3), "up": Field(S.vec3, (0.0, 1.0, 0.0)),
+        "fov_y": Field(S.in_range(0, 180, lo_open=True, hi_open=True), 45.0),
+        "size": Field(_size, (640, 480)),
+    }, "camera", src)
+    for k in ("eye", "target"):
+        if max(abs(v) for v in c[k]) > COORD_LIMIT:
+            raise InputError(src, f"camera.{k}", f"beyond +-{COORD_LIMIT:g}: not representable in the float32 kernels")
+    fwd = np.subtract(c["target"], c["eye"])
+    if np.linalg.norm(fwd) == 0:
+        raise InputError(src, "camera.target", "equals camera.eye: no view direction")
+    up = np.asarray(c["up"])
+    if np.linalg.norm(up) == 0:
+        raise InputError(src, "camera.up", "must not be the zero vector")
+    cr = np.linalg.norm(np.cross(fwd / np.linalg.norm(fwd), up / np.linalg.norm(up)))
+    if cr < 1e-6:
+        raise InputError(src, "camera.up", "is parallel to the view direction (target - eye)")
+    return Camera(**c)
+
+
+def _size(v, key, src):
+    if not isinstance(v, list) or len(v) != 2:
+        raise InputError(src, key, f"expected [width, height], got {v!r}")
+    w, h = (S.integer(1, MAX_SIDE)(x, f"{key}[{i}]", src) for i, x in enumerate(v))
+    if w * h > MAX_PIXELS:
+        raise InputError(src, key, f"{w}x{h} = {w * h} pixels; at most {MAX_PIXELS}")
+    return (w, h)
+
+
+def _node(raw: dict, key: str, src: str, depth: int, counter: list, base_dir: Path) -> nodes.Node:
+    if depth > MAX_DEPTH:
+        raise InputError(src, key, f"nesting deeper than {MAX_DEPTH} levels")
+    counter[0] += 1
+    if counter[0] > MAX_NODES:
+        raise InputError(src, key, f"more than {MAX_NODES} nodes")
+    if "type" not in raw:
+        raise InputError(src, f"{key}.type", "required key is missing")
+    t = S.string(raw["type"], f"{key}.type", src)
+    cls = nodes.NODE_TYPES.get(t)
+    if cls is None:
+        raise InputError(src, f"{key}.type", f"unknown node type {t!r} (known: {', '.join(sorted(nodes.NODE_TYPES))})")
+    own = {k: v for k, v in raw.items() if k not in nodes.COMMON_KEYS and k != "children"}
+    values = S.check_table(own, cls.FIELDS, key, src)
+    kw = {"transform": nodes._transform_check(raw, key, src)}
+    if "unsafe_bound_scale" in raw:
+        kw["unsafe_bound_scale"] = S.positive(raw["unsafe_bound_scale"], f"{key}.unsafe_bound_scale", src)
+
+    lo, hi = cls.ARITY
+    if hi == 0:
+        if "children" in raw:
+            raise InputError(src, f"{key}.children", f"a {t} node has no children")
+    else:
+        ch = raw.get("children")
+        if ch is None:
+            raise InputError(src, f"{key}.children", "required key is missing")
+        if not isinstance(ch, list) or not all(isinstance(c, dict) for c in ch):
+            raise InputError(src, f"{key}.children", "expected a list of tables ([[...children]])")
+        if not lo <= len(ch) <= hi:
+            want = f"exactly {lo}" if lo == hi else f"at least {lo}" if hi >= 1024 else f"{lo} to {hi}"
+            raise InputError(src, f"{key}.children", f"{t} takes {want} children, got {len(ch)}")
+        kw["children"] = tuple(_node(c, f"{key}.children[{i}]", src, depth + 1, counter, base_dir)
+                               for i, c in enumerate(ch))
+
+    return cls(**cls.load_values(values, key, src, base_dir), **kw)
+
+
+def _method_tables(raw, section: str, src: str):
+    """(method, key path, table) of a per-method section ([expect] or [sweep]), each checked."""
+    S.table(raw, section, src)
+    for method, tab in raw.items():
+        key = f"{section}.{method}"
+        if method not in METHODS:
+            raise InputError(src, key, f"unknown method (known: {', '.join(METHODS)})")
+        yield method, key, S.table(tab, key, src)
+
+
+def _expect(raw, src, scene: Scene) -> dict:
+    out = {}
+    for method, key, tab in _method_tables(raw, "expect", src):
+        entry = {"params": params.check_params(tab.get("params", {}), method, f"{key}.params", src), "bounds": {}}
+        for k, v in tab.items():
+            if k == "params":
+                continue
+            if k not in metrics_keys.UPPER_BOUNDED:
+                hint = " (higher is better; bound mask.mismatch_fraction instead)" if k in metrics_keys.ALL else ""
+                raise InputError(src, f'{key}."{k}"', f"not a metric that takes an upper bound{hint}")
+            entry["bounds"][k] = S.nonnegative(v, f'{key}."{k}"', src)
+        out[method] = entry
+    return out
+
+
+def _sweep(raw, src) -> dict:
+    out = {}
+    for method, key, tab in _method_tables(raw, "sweep", src):
+        out[method] = {}
+        for k, vals in tab.items():
+            if not isinstance(vals, list) or not vals:
+                raise InputError(src, f"{key}.{k}", "expected a non-empty list of values")
+            if k not in METHODS[method].params:
+                params.check_params({k: None}, method, key, src)  # raises: names the known ones
+            out[method][k] = [params.PARAMS[k].check(v, f"{key}.{k}[{i}]", src) for i, v in enumerate(vals)]
+    return out

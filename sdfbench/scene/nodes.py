@@ -1,0 +1,728 @@
+"""Scene nodes: frozen dataclasses, one per node type, in one registry (`NODE_TYPES`).
+
+Each node type declares, in one place:
+
+- ``FIELDS``: its TOML keys and their checkers (the schema);
+- ``local_fd(m, x, y, z)``: its function, written once against a math backend (`evaluate`, `sdfbench.codegen.writer`),
+  which yields both the numpy float64 evaluator and the OpenCL emitter;
+- ``local_bounds()``: an axis-aligned box that holds its solid (f <= 0);
+- ``local_lipschitz``: the Lipschitz constant L of its function f;
+- ``feature_sizes()``: the lengths its solid is made of (a sphere's diameter, a box's thinnest
+  side), from which the reference resolution is derived; () for a node with none of its own;
+- ``load_values()``: what loading does beyond checking ``FIELDS`` (defaults: nothing);
+- ``SUPPORTS``: which paths can render it (``analytic`` OpenCL, ``numpy``, ``grid``).
+
+The registry test fails for a node type that lacks any of them.
+
+Every node yields two values at a point: **f**, the implicit function (continuous; f < 0 inside,
+its zero set is the surface; used for refinement, normals and meshing), and **d**, a safe distance
+bound (same sign as f, |d| <= distance to the surface; the sphere-tracing step).  For exact SDF
+primitives d = f.  Where L is applied:
+
+- primitives are exact distances (L = 1);
+- union / intersection / difference take min / max of the children's f (L = max of theirs) and of
+  their d (min / max of safe bounds is a safe bound of the CSG result);
+- smooth_union divides each child by its L first (k is a distance), then takes the polynomial
+  smooth minimum, which is 1-Lipschitz; d = f;
+- morph blends the children's own f (not divided by L, which would move the surface):
+  f = (1 - w) f_a + w f_b, L = (1 - w) L_a + w L_b, d = f / L;
+- displace adds noise to the child's f / L: L = 1 + amplitude * frequency * NOISE_SLOPE, d = f / L;
+- blobs: f = threshold - sum C(|p - c_i| / R_i) and d is a *local* bound (Hart 1996): only blobs
+  whose support meets the step ball count towards L, and outside every support the step is the
+  distance to the nearest support sphere;
+- a transform (scale, then rotate, then translate) maps p to local q; f and d are multiplied by the
+  smallest scale, which keeps L and keeps d safe under non-uniform scale;
+- ``unsafe_bound_scale`` multiplies d only (deliberately wrong bounds for the stability cases).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from functools import cached_property
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+
+from . import schema as S
+from ..errors import InputError
+from .blobs import WYVILL_PEAK, WYVILL_SLOPE, wyvill_slope
+from .schema import Field
+
+INF = math.inf
+
+NODE_TYPES: dict[str, type["Node"]] = {}
+
+
+def register(cls):
+    NODE_TYPES[cls.TYPE] = cls
+    return cls
+
+
+@dataclass(frozen=True)
+class Transform:
+    """Scale, then rotate, then translate: world p = R (s * q) + t."""
+
+    translate: tuple = (0.0, 0.0, 0.0)
+    axis: tuple = (0.0, 1.0, 0.0)
+    degrees: float = 0.0
+    scale: tuple = (1.0, 1.0, 1.0)
+
+    @cached_property
+    def matrix(self) -> np.ndarray:
+        """(3, 3) float64 rotation R (Rodrigues)."""
+        a = np.asarray(self.axis, float)
+        a = a / np.linalg.norm(a)
+        th = math.radians(self.degrees)
+        K = np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+        return np.eye(3) + math.sin(th) * K + (1 - math.cos(th)) * (K @ K)
+
+    @property
+    def min_scale(self) -> float:
+        return min(self.scale)
+
+    def to_local(self, m, x, y, z):
+        """World point -> local point q = R^T (p - t) / s, skipping zero terms in emitted code."""
+        px = x - self.translate[0] if self.translate[0] else x
+        py = y - self.translate[1] if self.translate[1] else y
+        pz = z - self.translate[2] if self.translate[2] else z
+        out = [px, py, pz]
+        if self.degrees % 360:
+            R = self.matrix
+            out = []
+            for i in range(3):  # row i of R^T = column i of R
+                terms = [(R[j, i], v) for j, v in enumerate((px, py, pz)) if abs(R[j, i]) > 1e-15]
+                acc = terms[0][1] * terms[0][0]
+                for c, v in terms[1:]:
+                    acc = acc + v * c
+                out.append(acc)
+        return tuple(o / s if s != 1 else o for o, s in zip(out, self.scale))
+
+    def box_to_world(self, lo, hi):
+        if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
+            return np.full(3, -INF), np.full(3, INF)
+        corners = np.array([[lo[0] if i & 1 else hi[0], lo[1] if i & 2 else hi[1],
+                             lo[2] if i & 4 else hi[2]] for i in range(8)])
+        w = (self.matrix @ (corners * np.asarray(self.scale)).T).T + np.asarray(self.translate)
+        return w.min(0), w.max(0)
+
+
+def _transform_check(raw, key, src):
+    """The transform keys of any node -> Transform or None."""
+    t = S.vec3(raw["translate"], f"{key}.translate", src) if "translate" in raw else (0.0, 0.0, 0.0)
+    axis, deg = (0.0, 1.0, 0.0), 0.0
+    if "rotate" in raw:
+        rot = S.check_table(S.table(raw["rotate"], f"{key}.rotate", src),
+                            {"axis": Field(S.vec3_nonzero), "degrees": Field(S.number)},
+                            f"{key}.rotate", src)
+        axis, deg = rot["axis"], rot["degrees"]
+    s = S.scale(raw["scale"], f"{key}.scale", src) if "scale" in raw else (1.0, 1.0, 1.0)
+    if t == (0.0, 0.0, 0.0) and deg % 360 == 0 and s == (1.0, 1.0, 1.0):
+        return None
+    return Transform(translate=t, axis=axis, degrees=deg, scale=s)
+
+
+COMMON_KEYS = ("type", "translate", "rotate", "scale", "unsafe_bound_scale")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Node:
+    """Base of every node: the transform and the bound scale, applied around `local_fd`."""
+
+    transform: Transform | None = None
+    unsafe_bound_scale: float = 1.0
+
+    TYPE: ClassVar[str] = ""
+    FIELDS: ClassVar[dict[str, Field]] = {}
+    ARITY: ClassVar[tuple[int, int]] = (0, 0)  # (min, max) children
+    SUPPORTS: ClassVar[frozenset] = frozenset({"analytic", "numpy", "grid"})
+    children: ClassVar[tuple] = ()  # operators make this a field
+
+    # -- what every type provides -------------------------------------------------------------
+    def local_fd(self, m, x, y, z):
+        raise NotImplementedError
+
+    def local_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    @property
+    def local_lipschitz(self) -> float:
+        return 1.0
+
+    def feature_sizes(self) -> tuple:
+        """The lengths (local units) the node's own solid is made of; () when it has none."""
+        raise NotImplementedError
+
+    @classmethod
+    def load_values(cls, values: dict, key: str, src: str, base_dir) -> dict:
+        """The checked ``FIELDS`` values -> the constructor's keywords (a hook for node types whose
+        keys need more than a checker: blobs drawn at random, a mesh file resolved and read)."""
+        return values
+
+    # -- derived -------------------------------------------------------------------------------
+    def smallest_feature(self) -> float:
+        """The smallest feature length in the tree below (world units; inf when there is none)."""
+        s = self.transform.min_scale if self.transform else 1.0
+        own = [s * v for v in self.feature_sizes()]
+        return min(own + [c.smallest_feature() for c in self.children] + [math.inf])
+
+    def fd(self, m, x, y, z):
+        """(f, d) at world points, with the transform and the bound scale applied."""
+        tr = self.transform
+        if tr is not None:
+            x, y, z = tr.to_local(m, x, y, z)
+        f, d = self.local_fd(m, x, y, z)
+        if tr is not None and tr.min_scale != 1:
+            f, d = (f * tr.min_scale, f * tr.min_scale) if d is f else (f * tr.min_scale, d * tr.min_scale)
+        if self.unsafe_bound_scale != 1:
+            d = d * self.unsafe_bound_scale
+        return f, d
+
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        lo, hi = self.local_bounds()
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        if self.transform is not None:
+            lo, hi = self.transform.box_to_world(lo, hi)
+        return lo, hi
+
+    @property
+    def lipschitz(self) -> float:
+        """Lipschitz constant of f in world units (a transform keeps it: f is rescaled by min s)."""
+        return self.local_lipschitz
+
+    def walk(self):
+        yield self
+        for c in self.children:
+            yield from c.walk()
+
+    def params(self) -> dict:
+        """The node's own parameters (not children), as plain data for hashing and reports."""
+        out = {}
+        for fl in fields(self):
+            if fl.name in ("children",):
+                continue
+            v = getattr(self, fl.name)
+            if isinstance(v, Transform):
+                v = {"translate": v.translate, "axis": v.axis, "degrees": v.degrees, "scale": v.scale}
+            out[fl.name] = v
+        return out
+
+    def to_data(self) -> dict:
+        d = {"type": self.TYPE, **self.params()}
+        if self.children:
+            d["children"] = [c.to_data() for c in self.children]
+        return d
+
+
+def _sphere_sdf(m, x, y, z, r):
+    return m.sqrt(x * x + y * y + z * z) - r
+
+
+def _shift(x, y, z, c):
+    return tuple(v - ci if ci else v for v, ci in zip((x, y, z), c))
+
+
+# ---------------------------------------------------------------------------------- primitives
+@register
+@dataclass(frozen=True)
+class Sphere(Node):
+    radius: float
+    center: tuple = (0.0, 0.0, 0.0)
+    TYPE = "sphere"
+    FIELDS = {"radius": Field(S.positive), "center": Field(S.vec3, (0.0, 0.0, 0.0))}
+
+    def local_fd(self, m, x, y, z):
+        f = _sphere_sdf(m, *_shift(x, y, z, self.center), self.radius)
+        return f, f
+
+    def feature_sizes(self):
+        return (2 * self.radius,)
+
+    def local_bounds(self):
+        c = np.asarray(self.center)
+        return c - self.radius, c + self.radius
+
+
+@register
+@dataclass(frozen=True)
+class Box(Node):
+    half_size: tuple
+    center: tuple = (0.0, 0.0, 0.0)
+    TYPE = "box"
+    FIELDS = {"half_size": Field(S.vec3_positive), "center": Field(S.vec3, (0.0, 0.0, 0.0))}
+
+    def local_fd(self, m, x, y, z):
+        qx, qy, qz = (m.abs(v) - h for v, h in zip(_shift(x, y, z, self.center), self.half_size))
+        ox, oy, oz = m.max(qx, 0.0), m.max(qy, 0.0), m.max(qz, 0.0)
+        f = m.sqrt(ox * ox + oy * oy + oz * oz) + m.min(m.max(qx, qy, qz), 0.0)
+        return f, f
+
+    def feature_sizes(self):
+        return (2 * min(self.half_size),)
+
+    def local_bounds(self):
+        c, h = np.asarray(self.center), np.asarray(self.half_size)
+        return c - h, c + h
+
+
+@register
+@dataclass(frozen=True)
+class Torus(Node):
+    major: float
+    minor: float
+    TYPE = "torus"
+    FIELDS = {"major": Field(S.positive), "minor": Field(S.positive)}
+
+    def local_fd(self, m, x, y, z):
+        qx = m.sqrt(x * x + z * z) - self.major
+        f = m.sqrt(qx * qx + y * y) - self.minor
+        return f, f
+
+    def feature_sizes(self):
+        return (2 * self.minor,)
+
+    def local_bounds(self):
+        R, r = self.major, self.minor
+        return np.array([-R - r, -r, -R - r]), np.array([R + r, r, R + r])
+
+
+@register
+@dataclass(frozen=True)
+class Cylinder(Node):
+    radius: float
+    half_height: float
+    TYPE = "cylinder"
+    FIELDS = {"radius": Field(S.positive), "half_height": Field(S.positive)}
+
+    def local_fd(self, m, x, y, z):
+        dx = m.sqrt(x * x + z * z) - self.radius
+        dy = m.abs(y) - self.half_height
+        ox, oy = m.max(dx, 0.0), m.max(dy, 0.0)
+        f = m.min(m.max(dx, dy), 0.0) + m.sqrt(ox * ox + oy * oy)
+        return f, f
+
+    def feature_sizes(self):
+        return (2 * min(self.radius, self.half_height),)
+
+    def local_bounds(self):
+        r, h = self.radius, self.half_height
+        return np.array([-r, -h, -r]), np.array([r, h, r])
+
+
+@register
+@dataclass(frozen=True)
+class Capsule(Node):
+    a: tuple
+    b: tuple
+    radius: float
+    TYPE = "capsule"
+    FIELDS = {"a": Field(S.vec3), "b": Field(S.vec3), "radius": Field(S.positive)}
+
+    def local_fd(self, m, x, y, z):
+        ba = np.subtract(self.b, self.a)
+        bb = float(ba @ ba)
+        px, py, pz = _shift(x, y, z, self.a)
+        if bb == 0:
+            f = _sphere_sdf(m, px, py, pz, self.radius)
+            return f, f
+        h = m.clamp((px * ba[0] + py * ba[1] + pz * ba[2]) / bb, 0.0, 1.0)
+        f = _sphere_sdf(m, px - h * ba[0], py - h * ba[1], pz - h * ba[2], self.radius)
+        return f, f
+
+    def feature_sizes(self):
+        return (2 * self.radius,)
+
+    def local_bounds(self):
+        a, b = np.asarray(self.a), np.asarray(self.b)
+        return np.minimum(a, b) - self.radius, np.maximum(a, b) + self.radius
+
+
+@register
+@dataclass(frozen=True)
+class Plane(Node):
+    """f = dot(p, n) - offset with n normalised at load (offset divided by |n| too)."""
+
+    normal: tuple
+    offset: float = 0.0
+    TYPE = "plane"
+    FIELDS = {"normal": Field(S.vec3_nonzero), "offset": Field(S.number, 0.0)}
+
+    def __post_init__(self):
+        n = math.sqrt(sum(v * v for v in self.normal))
+        if abs(n - 1) > 1e-15:
+            object.__setattr__(self, "normal", tuple(v / n for v in self.normal))
+            object.__setattr__(self, "offset", self.offset / n)
+
+    def local_fd(self, m, x, y, z):
+        nx, ny, nz = self.normal
+        terms = [v * c for v, c in ((x, nx), (y, ny), (z, nz)) if c != 0]
+        f = terms[0]
+        for t in terms[1:]:
+            f = f + t
+        f = f - self.offset
+        return f, f
+
+    def feature_sizes(self):
+        return ()  # unbounded: the scene's [bounds] give the scale
+
+    def local_bounds(self):
+        return np.full(3, -INF), np.full(3, INF)
+
+
+def _blob_random(v, key, src):
+    r = S.check_table(S.table(v, key, src), {
+        "count": Field(S.integer(1, 100_000)), "seed": Field(S.integer(0)),
+        "extent": Field(S.positive), "radius": Field(S.positive)}, key, src)
+    return r
+
+
+def _vec3_list(v, key, src):
+    if not isinstance(v, list) or not v:
+        raise InputError(src, key, f"expected a non-empty list of [x, y, z], got {v!r}")
+    if len(v) > 100_000:
+        raise InputError(src, key, f"{len(v)} entries; at most 100000")
+    return tuple(S.vec3(c, f"{key}[{i}]", src) for i, c in enumerate(v))
+
+
+def _radius_or_list(v, key, src):
+    if isinstance(v, list):
+        return tuple(S.positive(r, f"{key}[{i}]", src) for i, r in enumerate(v))
+    return S.positive(v, key, src)
+
+
+@register
+@dataclass(frozen=True)
+class Blobs(Node):
+    """Wyvill soft objects: f = threshold - sum_i C(|p - c_i| / R_i), local Lipschitz bound."""
+
+    centers: tuple
+    radius: tuple
+    threshold: float = 0.5
+    TYPE = "blobs"
+    FIELDS = {
+        "centers": Field(_vec3_list, None),
+        "radius": Field(_radius_or_list, None),
+        "threshold": Field(S.in_range(0, 1, lo_open=True, hi_open=True), 0.5),
+        "random": Field(_blob_random, None),
+    }
+
+    @classmethod
+    def load_values(cls, v: dict, key: str, src: str, base_dir) -> dict:
+        """`random` drawn into centres (``numpy.random.default_rng(seed)``, uniform in the cube), or
+        the given centres and radii checked against each other."""
+        rnd = v.pop("random")
+        if rnd is not None:
+            if v["centers"] is not None or v["radius"] is not None:
+                raise InputError(src, f"{key}.random", "give either random or centers/radius, not both")
+            rng = np.random.default_rng(rnd["seed"])
+            c = rng.uniform(-rnd["extent"], rnd["extent"], size=(rnd["count"], 3))
+            return {"centers": tuple(map(tuple, c.tolist())), "radius": rnd["radius"], "threshold": v["threshold"]}
+        if v["centers"] is None:
+            raise InputError(src, f"{key}.centers", "required key is missing (or give random)")
+        if v["radius"] is None:
+            raise InputError(src, f"{key}.radius", "required key is missing")
+        if isinstance(v["radius"], tuple) and len(v["radius"]) != len(v["centers"]):
+            raise InputError(src, f"{key}.radius", f"{len(v['radius'])} radii for {len(v['centers'])} centers")
+        return v
+
+    @cached_property
+    def centers_array(self) -> np.ndarray:
+        return np.asarray(self.centers, float).reshape(-1, 3)
+
+    @cached_property
+    def radii_array(self) -> np.ndarray:
+        return np.broadcast_to(np.asarray(self.radius, float), (len(self.centers),)).copy()
+
+    def local_fd(self, m, x, y, z):
+        return m.blobs(self.centers_array, self.radii_array, self.threshold, x, y, z)
+
+    def feature_sizes(self):
+        return (float(self.radii_array.min()),)  # a blob's solid is about its radius across
+
+    def local_bounds(self):
+        c, r = self.centers_array, self.radii_array[:, None]
+        return (c - r).min(0), (c + r).max(0)
+
+    @cached_property
+    def local_lipschitz(self) -> float:
+        """Global L of f, bounded per cell: |grad f| <= sum_i |C'(|p - c_i| / R_i)| / R_i, and over
+        a cell each term is at most max |C'| over the cell's range of distances to c_i.  The largest
+        cell sum bounds L; it is far tighter than summing slope / R over overlapping blobs (which
+        ignores where each |C'| peaks).  Only parents that normalise f by L use it (smooth_union,
+        displace, morph); the tracer steps by the local bound d."""
+        lo, hi = self.local_bounds()
+        # cells x blobs bounded so a field of hundreds of blobs costs about a second
+        n = int(np.clip((BLOB_LIPSCHITZ_WORK / len(self.centers)) ** (1 / 3), 16, 48))
+        edges = [np.linspace(lo[i], hi[i], n + 1) for i in range(3)]
+        g = np.meshgrid(*[e[:-1] for e in edges], indexing="ij")
+        cell_lo = np.stack([x.ravel() for x in g], -1)
+        cell_hi = cell_lo + (hi - lo) / n
+        total = np.zeros(len(cell_lo))
+        for ci, R in zip(self.centers_array, self.radii_array):
+            near = np.clip(ci, cell_lo, cell_hi)
+            far = np.where(np.abs(cell_lo - ci) > np.abs(cell_hi - ci), cell_lo, cell_hi)
+            u0 = np.linalg.norm(near - ci, axis=-1) / R
+            u1 = np.minimum(np.linalg.norm(far - ci, axis=-1) / R, 1.0)
+            m = np.where((u0 <= WYVILL_PEAK) & (WYVILL_PEAK <= u1), WYVILL_SLOPE,
+                         np.maximum(wyvill_slope(u0), wyvill_slope(u1)))
+            total += np.where(u0 < 1.0, m / R, 0.0)
+        return float(total.max())
+
+
+BLOB_LIPSCHITZ_WORK = 5_000_000  # cells x blobs for the blob Lipschitz bound
+
+
+# ----------------------------------------------------------------------------------- operators
+@dataclass(frozen=True)
+class Operator(Node):
+    children: tuple
+    ARITY = (1, 1024)
+
+    @property
+    def local_lipschitz(self) -> float:
+        return max(c.lipschitz for c in self.children)
+
+    def child_fds(self, m, x, y, z):
+        return [c.fd(m, x, y, z) for c in self.children]
+
+    def feature_sizes(self):
+        return ()  # the children's features are the tree's
+
+
+def _combine(op, fds):
+    """op over the children's f and over their d (computed once where every d is its f)."""
+    f = op(*[f for f, _ in fds])
+    if all(d is fc for fc, d in fds):
+        return f, f
+    return f, op(*[d for _, d in fds])
+
+
+def _negate(fd):
+    f, d = fd
+    nf = -f
+    return (nf, nf) if d is f else (nf, -d)
+
+
+@register
+@dataclass(frozen=True)
+class Union(Operator):
+    TYPE = "union"
+
+    def local_fd(self, m, x, y, z):
+        return _combine(m.min, self.child_fds(m, x, y, z))
+
+    def local_bounds(self):
+        bs = [c.bounds() for c in self.children]
+        return np.min([b[0] for b in bs], 0), np.max([b[1] for b in bs], 0)
+
+
+@register
+@dataclass(frozen=True)
+class Intersection(Operator):
+    TYPE = "intersection"
+
+    def local_fd(self, m, x, y, z):
+        return _combine(m.max, self.child_fds(m, x, y, z))
+
+    def local_bounds(self):
+        bs = [c.bounds() for c in self.children]
+        return np.max([b[0] for b in bs], 0), np.min([b[1] for b in bs], 0)
+
+
+@register
+@dataclass(frozen=True)
+class Difference(Operator):
+    """The first child minus the others: max(f_0, -f_1, ...)."""
+
+    TYPE = "difference"
+    ARITY = (2, 1024)
+
+    def local_fd(self, m, x, y, z):
+        fds = self.child_fds(m, x, y, z)
+        return _combine(m.max, [fds[0]] + [_negate(fd) for fd in fds[1:]])
+
+    def local_bounds(self):
+        return self.children[0].bounds()
+
+
+def _smin(m, a, b, k):
+    h = m.max(k - m.abs(a - b), 0.0) / k
+    return m.min(a, b) - h * h * (k * 0.25)
+
+
+@register
+@dataclass(frozen=True)
+class SmoothUnion(Operator):
+    """Polynomial smooth minimum of the children's f / L; lies up to k/4 below their min."""
+
+    k: float = 0.1
+    TYPE = "smooth_union"
+    ARITY = (2, 1024)
+    FIELDS = {"k": Field(S.positive, 0.1)}
+
+    def local_fd(self, m, x, y, z):
+        gs = [f / c.lipschitz if c.lipschitz != 1 else f
+              for (f, _), c in zip(self.child_fds(m, x, y, z), self.children)]
+        f = gs[0]
+        for g in gs[1:]:
+            f = _smin(m, f, g, self.k)
+        return f, f
+
+    @property
+    def local_lipschitz(self) -> float:
+        return 1.0
+
+    def local_bounds(self):
+        bs = [c.bounds() for c in self.children]
+        pad = self.k / 4 * (len(self.children) - 1)
+        return np.min([b[0] for b in bs], 0) - pad, np.max([b[1] for b in bs], 0) + pad
+
+
+@register
+@dataclass(frozen=True)
+class Morph(Operator):
+    """(1 - w) f_a + w f_b of the children's own f; L = (1 - w) L_a + w L_b, d = f / L."""
+
+    weight: float = 0.5
+    TYPE = "morph"
+    ARITY = (2, 2)
+    FIELDS = {"weight": Field(S.in_range(0, 1))}
+
+    def local_fd(self, m, x, y, z):
+        (fa, _), (fb, _) = self.child_fds(m, x, y, z)
+        w = self.weight
+        f = fa * (1 - w) + fb * w
+        return f, f / self.local_lipschitz
+
+    @property
+    def local_lipschitz(self) -> float:
+        a, b = self.children
+        return (1 - self.weight) * a.lipschitz + self.weight * b.lipschitz
+
+    def local_bounds(self):  # f < 0 needs f_a < 0 or f_b < 0
+        bs = [c.bounds() for c in self.children]
+        return np.min([b[0] for b in bs], 0), np.max([b[1] for b in bs], 0)
+
+
+# Displacement noise: a fixed sum of sines n(q) = sum_i w_i sin(m_i k_i . q + phi_i), unit k_i,
+# sum w_i = 1 so |n| <= 1, and |grad n| <= sum w_i m_i = NOISE_SLOPE.  Band-limited and the same
+# in numpy and OpenCL to float precision (no integer hashing to keep in step).
+_NOISE = [((0.36, 0.48, 0.8), 1.0, 0.3, 0.25), ((-0.6, 0.8, 0.0), 1.3, 1.7, 0.2),
+          ((0.0, -0.6, 0.8), 1.7, 2.9, 0.2), ((0.8, 0.0, -0.6), 2.1, 4.1, 0.15),
+          ((0.48, -0.8, -0.36), 2.9, 5.3, 0.12), ((-0.64, -0.48, 0.6), 3.7, 0.9, 0.08)]
+NOISE_SLOPE = sum(w * mult for _, mult, _, w in _NOISE)
+
+
+def noise(m, x, y, z):
+    out = 0.0
+    for (kx, ky, kz), mult, phase, w in _NOISE:
+        arg = x * (kx * mult) + y * (ky * mult) + z * (kz * mult) + phase
+        out = m.sin(arg) * w + out
+    return out
+
+
+@register
+@dataclass(frozen=True)
+class Displace(Operator):
+    amplitude: float = 0.05
+    frequency: float = 4.0
+    TYPE = "displace"
+    ARITY = (1, 1)
+    FIELDS = {"amplitude": Field(S.positive), "frequency": Field(S.positive)}
+
+    def local_fd(self, m, x, y, z):
+        (fc, _), = self.child_fds(m, x, y, z)
+        c = self.children[0]
+        g = fc / c.lipschitz if c.lipschitz != 1 else fc
+        q = self.frequency
+        f = g + noise(m, x * q, y * q, z * q) * self.amplitude
+        return f, f / self.local_lipschitz
+
+    @property
+    def local_lipschitz(self) -> float:
+        return 1.0 + self.amplitude * self.frequency * NOISE_SLOPE
+
+    def local_bounds(self):
+        lo, hi = self.children[0].bounds()
+        return lo - self.amplitude, hi + self.amplitude
+
+
+@register
+@dataclass(frozen=True)
+class MeshNode(Node):
+    """A triangle mesh: f is libigl's signed distance to it (pseudonormal sign), sampled once on a
+    grid of `sdf_res` samples along the longest axis and read back with trilinear interpolation
+    (in numpy and in OpenCL alike).  The grid tracer refines on that sampled f; Embree on the mesh
+    itself is the exact reference.  `file` holds the resolved path (the scene hash uses the content)."""
+
+    file: str
+    sdf_res: int = 96
+    TYPE = "mesh"
+    SUPPORTS = frozenset({"grid", "numpy"})
+    FIELDS = {"file": Field(S.string), "sdf_res": Field(S.integer(16, 512), 96)}
+
+    @classmethod
+    def load_values(cls, values: dict, key: str, src: str, base_dir) -> dict:
+        """`file` resolved against the scene file's folder, and read: it must hold triangles."""
+        path = (Path(base_dir) / values["file"]).resolve()
+        if not path.is_file():
+            raise InputError(src, f"{key}.file", f"no such mesh file: {path}")
+        try:
+            import trimesh
+            m = trimesh.load(path, force="mesh")
+            if len(m.faces) == 0:
+                raise ValueError("no triangles")
+        except Exception as e:  # noqa: BLE001 (any reader failure is bad input here)
+            raise InputError(src, f"{key}.file", f"not a triangle mesh: {e}") from None
+        return {**values, "file": str(path)}
+
+    def feature_sizes(self):
+        return ()  # its reference is the mesh itself (exact), not a sampled one
+
+    @cached_property
+    def mesh(self):
+        import trimesh
+        m = trimesh.load(self.file, force="mesh")
+        return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
+
+    @cached_property
+    def sdf(self):
+        """(values (nx, ny, nz) float64, origin (3,), h): the sampled signed distance."""
+        import igl
+        from .sampling import sampling_grid
+        v, f = self.mesh
+        lo, hi = v.min(0), v.max(0)
+        g = sampling_grid(np.stack([lo, hi]), self.sdf_res)
+        pts = np.stack(np.meshgrid(*g.axes(), indexing="ij"), -1).reshape(-1, 3)
+        dist = igl.signed_distance(pts, v, f, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)[0]
+        return dist.reshape(g.shape), g.origin, g.h
+
+    def params(self) -> dict:
+        """The file's content hash, not its path: the scene hash must not depend on the checkout."""
+        import hashlib
+        out = super().params()
+        out["file"] = "sha256:" + hashlib.sha256(open(self.file, "rb").read()).hexdigest()
+        return out
+
+    def local_fd(self, m, x, y, z):
+        vals, origin, h = self.sdf
+        f = m.grid_lookup(vals, origin, h, x, y, z)
+        return f, f / self.local_lipschitz
+
+    @property
+    def local_lipschitz(self) -> float:
+        """Trilinear interpolation of samples of a 1-Lipschitz distance keeps each partial
+        derivative within [-1, 1] (a convex combination of finite differences), so |grad| <= sqrt 3."""
+        return math.sqrt(3.0)
+
+    def local_bounds(self):
+        v, _ = self.mesh
+        return v.min(0), v.max(0)
+
+
+def supports(root: Node) -> frozenset:
+    out = frozenset({"analytic", "numpy", "grid"})
+    for n in root.walk():
+        out &= n.SUPPORTS
+    return out

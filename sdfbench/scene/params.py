@@ -1,0 +1,74 @@
+"""The method parameters: one table (checker, default, help, flag) that drives the command-line
+flags, the scene's ``[render]``, ``[expect.M].params`` and ``[sweep]`` checks, and the defaults.
+Which method takes which parameter is the method table's (`sdfbench.methods`)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from . import schema as S
+from ..errors import InputError
+from ..methods import get as get_method
+
+
+def _lanes(v, key, src):
+    v = S.integer(1, 16)(v, key, src)
+    if v not in (1, 8, 16):
+        raise InputError(src, key, f"must be 1, 8 or 16, got {v}")
+    return v
+
+
+@dataclass(frozen=True)
+class Param:
+    check: Callable
+    default: Any
+    doc: str
+    flag: str  # command-line flag
+
+
+PARAMS: dict[str, Param] = {
+    "eps": Param(S.positive, 1e-4, "hit when d(p) < eps (scene units), or eps * t if relative", "--eps"),
+    "eps_mode": Param(S.choice("absolute", "relative"), "absolute", "absolute or relative eps", "--eps-mode"),
+    "max_steps": Param(S.integer(1, 1_000_000), 256, "marching step budget per ray", "--max-steps"),
+    "t_max": Param(S.positive, 100.0, "rays end (MISS) beyond this t", "--t-max"),
+    "omega": Param(S.in_range(1.0, 2.0, hi_open=True), 1.6, "over-relaxation factor (relaxed)", "--omega"),
+    "dt": Param(S.positive, 0.01, "fixed step of linear search (scene units)", "--dt"),
+    "refine_iters": Param(S.integer(1, 200), 24, "root refinement iterations (Illinois)", "--refine-iters"),
+    "precision": Param(S.choice("float", "double"), "float", "kernel arithmetic", "--precision"),
+    "res": Param(S.integer(8, 1024), 64, "grid samples along the longest axis", "--res"),
+    "iters": Param(S.integer(1, 10_000), 10, "fixed sphere-tracing iterations on the grid", "--iters"),
+    "sampler": Param(S.choice("buffer", "image"), "buffer", "grid reads: manual trilinear or 3D image", "--sampler"),
+    "correction": Param(S.nonnegative, 1.0, "conservative grid correction, in voxels (0: off)", "--correction"),
+    "delta": Param(S.positive, 0.5, "overshoot past the grid surface, in voxels", "--delta"),
+    "grid_eps": Param(S.nonnegative, 0.0, "grid tracer: stop early when d < grid_eps voxels (0: fixed iterations)", "--grid-eps"),
+    "resumes": Param(S.integer(0, 64), 0,
+                     "grid tracer: when the overshoot finds no inside point (a grazing ray), march again from the "
+                     "last probe, up to this many times (0: the method's MISS)", "--resumes"),
+    "lanes": Param(lambda v, k, src: _lanes(v, k, src), 1,
+                   "rays per work-item: 1 (scalar), 8 or 16 (packet form in floatN lanes; sphere and grid, float)", "--lanes"),
+    "transform": Param(S.choice("danielsson", "exact", "sampled"), "danielsson", "distance transform of the grid", "--transform"),
+}
+
+def resolve(method: str, *layers: dict) -> dict:
+    """The method's full parameter set: defaults, overridden by each layer in turn (keys the
+    method does not take are ignored, so one ``[render]`` table can serve every method)."""
+    out = {k: PARAMS[k].default for k in get_method(method).params}
+    for layer in layers:
+        for k, v in (layer or {}).items():
+            if k in out and v is not None:
+                out[k] = v
+    return out
+
+
+def check_params(raw: dict, method: str | None, key: str, src: str) -> dict:
+    """Check a table of parameters (for `method`, or for any method if None)."""
+    allowed = get_method(method).params if method else tuple(PARAMS)
+    S.table(raw, key, src)
+    out = {}
+    for k, v in raw.items():
+        if k not in allowed:
+            who = f"method {method!r}" if method else "any method"
+            raise InputError(src, f"{key}.{k}", f"not a parameter of {who} (known: {', '.join(allowed)})")
+        out[k] = PARAMS[k].check(v, f"{key}.{k}", src)
+    return out

@@ -1,0 +1,148 @@
+"""Value checkers for scene files: each takes (value, key path, file) and returns the clean value
+or raises `InputError` naming the file and key path."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from ..errors import InputError
+
+MISSING = object()
+
+
+@dataclass(frozen=True)
+class Field:
+    """One key of a table: its checker and its default (`MISSING`: required)."""
+
+    check: Callable[[Any, str, str], Any]
+    default: Any = MISSING
+    doc: str = ""
+
+
+def _type_name(v) -> str:
+    return type(v).__name__
+
+
+def number(v, key, src):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise InputError(src, key, f"expected a number, got {_type_name(v)} {v!r}")
+    v = float(v)
+    if not math.isfinite(v):
+        raise InputError(src, key, f"must be finite, got {v}")
+    return v
+
+
+def positive(v, key, src):
+    v = number(v, key, src)
+    if v <= 0:
+        raise InputError(src, key, f"must be > 0, got {v:g}")
+    return v
+
+
+def nonnegative(v, key, src):
+    v = number(v, key, src)
+    if v < 0:
+        raise InputError(src, key, f"must be >= 0, got {v:g}")
+    return v
+
+
+def in_range(lo, hi, *, lo_open=False, hi_open=False):
+    def check(v, key, src):
+        v = number(v, key, src)
+        bad = (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi)
+        if bad:
+            lb, rb = ("(" if lo_open else "["), (")" if hi_open else "]")
+            raise InputError(src, key, f"must be in {lb}{lo:g}, {hi:g}{rb}, got {v:g}")
+        return v
+
+    return check
+
+
+def integer(lo=None, hi=None):
+    def check(v, key, src):
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise InputError(src, key, f"expected an integer, got {_type_name(v)} {v!r}")
+        if lo is not None and v < lo:
+            raise InputError(src, key, f"must be >= {lo}, got {v}")
+        if hi is not None and v > hi:
+            raise InputError(src, key, f"must be <= {hi}, got {v}")
+        return v
+
+    return check
+
+
+def boolean(v, key, src):
+    if not isinstance(v, bool):
+        raise InputError(src, key, f"expected true or false, got {_type_name(v)} {v!r}")
+    return v
+
+
+def string(v, key, src):
+    if not isinstance(v, str):
+        raise InputError(src, key, f"expected a string, got {_type_name(v)} {v!r}")
+    return v
+
+
+def choice(*options):
+    def check(v, key, src):
+        v = string(v, key, src)
+        if v not in options:
+            raise InputError(src, key, f"must be one of {', '.join(options)}; got {v!r}")
+        return v
+
+    return check
+
+
+def vec3(v, key, src):
+    if not isinstance(v, list) or len(v) != 3:
+        raise InputError(src, key, f"expected a list of 3 numbers, got {v!r}")
+    return tuple(number(x, f"{key}[{i}]", src) for i, x in enumerate(v))
+
+
+def vec3_positive(v, key, src):
+    out = vec3(v, key, src)
+    for i, x in enumerate(out):
+        if x <= 0:
+            raise InputError(src, f"{key}[{i}]", f"must be > 0, got {x:g}")
+    return out
+
+
+def vec3_nonzero(v, key, src):
+    out = vec3(v, key, src)
+    if math.hypot(*out) == 0:
+        raise InputError(src, key, "must not be the zero vector")
+    return out
+
+
+def scale(v, key, src):
+    """``s`` or ``[sx, sy, sz]``, each > 0."""
+    if isinstance(v, list):
+        return vec3_positive(v, key, src)
+    s = positive(v, key, src)
+    return (s, s, s)
+
+
+def table(v, key, src):
+    if not isinstance(v, dict):
+        raise InputError(src, key, f"expected a table, got {_type_name(v)} {v!r}")
+    return v
+
+
+def check_table(raw: dict, fields: dict[str, Field], key: str, src: str, *, ignore=()) -> dict:
+    """Check every key of `raw` against `fields`; unknown keys and missing required ones are errors."""
+    prefix = f"{key}." if key else ""
+    for k in raw:
+        if k not in fields and k not in ignore:
+            known = ", ".join(sorted(fields)) or "none"
+            raise InputError(src, f"{prefix}{k}", f"unknown key (known here: {known})")
+    out = {}
+    for k, fld in fields.items():
+        if k in raw:
+            out[k] = fld.check(raw[k], f"{prefix}{k}", src)
+        elif fld.default is MISSING:
+            raise InputError(src, f"{prefix}{k}", "required key is missing")
+        else:
+            out[k] = fld.default
+    return out

@@ -1,0 +1,43 @@
+"""Tracing: the OpenCL runtime, programs and their arguments, the analytic and grid tracers, and
+the distance transforms.  `prepare` and `render` are the entry points; the method table
+(`sdfbench.methods`) says which tracer, kernel and preparation a method uses."""
+
+from __future__ import annotations
+
+from ..errors import InputError
+from ..frame import Frame
+from ..methods import METHODS, TRACERS
+from .tracer import Trace
+
+
+def prepare(scene, method: str = "sphere", *, size=None, device: str | None = None, **overrides) -> Trace:
+    """Build the program and buffers for one method on one scene.
+
+    Parameters
+    ----------
+    scene : Scene
+    method : str
+        A tracer of the method table (`sdfbench.methods.TRACERS`).
+    size : (W, H), optional
+        Overrides the camera's size.
+    device : str, optional
+        See `sdfbench.trace.runtime.select_device`.
+    **overrides
+        Method parameters (``eps``, ``max_steps``, ...), over the scene's ``[render]`` table.
+    """
+    if method not in TRACERS:
+        raise InputError("--method", "", f"unknown method {method!r} (known: {', '.join(TRACERS)})")
+    m = METHODS[method]
+    if m.preparation == "grid":
+        from .grid import prepare_grid as prep
+    else:
+        from .analytic import prepare_analytic as prep
+    return prep(scene, m, size=size, device=device, **overrides)
+
+
+def render(scene, method: str = "sphere", **kw) -> Frame:
+    """Trace one frame (see `prepare` for the arguments)."""
+    return prepare(scene, method, **kw).run()
+
+
+__all__ = ["Trace", "prepare", "render"]

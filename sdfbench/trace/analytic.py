@@ -1,0 +1,43 @@
+"""The analytic OpenCL tracers (sphere, relaxed, linear): the method's kernel on the scene's
+generated distance bound, behind `Trace`.  Which kernel and which arguments is the method table's
+(`sdfbench.methods`)."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from . import runtime as clrt
+from .programs import kernel_args, scene_program
+from .tracer import Trace, common_values, kernel_files
+from ..errors import InputError
+from ..methods import Method
+from ..scene import params as P
+from ..scene.model import Scene
+
+
+def check_lanes(lanes: int, precision: str, method: Method) -> None:
+    if lanes != 1 and precision != "float":
+        raise InputError("--lanes", "", "the packet form runs in float only")
+    if lanes != 1 and method.packet_kernel is None:
+        raise InputError("--lanes", "", f"method {method.name!r} has no packet form")
+
+
+def prepare_analytic(scene: Scene, method: Method, *, size=None, device: str | None = None, **overrides) -> Trace:
+    p = P.resolve(method.name, scene.render, overrides)
+    size = tuple(size or scene.camera.size)
+    rt = clrt.runtime(device)
+    lanes = p.get("lanes", 1)
+    check_lanes(lanes, p["precision"], method)
+    t = time.perf_counter()
+    prg, pbuf = scene_program(rt, scene, p["precision"], *kernel_files(method, lanes),
+                              packet=lanes if lanes != 1 else 0, need=method.needs)
+    build_ms = (time.perf_counter() - t) * 1e3
+    real = np.float64 if p["precision"] == "double" else np.float32
+    values, out = common_values(rt, scene, p, size, real)
+    values["P"] = pbuf
+    import pyopencl as cl
+    kernel = cl.Kernel(prg, method.kernel if lanes == 1 else method.packet_kernel)  # fresh: its arguments are ours
+    args = kernel_args(method.args, values, p, real)
+    return Trace(scene, method, p, rt, size, kernel, args, out, build_ms, lanes)

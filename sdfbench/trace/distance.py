@@ -1,0 +1,207 @@
+"""Distance grids (DESIGN.md, distance grid file): the scene sampled over its sampling domain,
+occupancy f < 0, and a signed sample-to-sample distance by one of three methods.
+
+- ``danielsson``: vector propagation (Danielsson 1980) on the device: every voxel carries the
+  integer vector to its nearest voxel of the other class, passed slice by slice along +-x, +-y
+  and +-z, each voxel taking the best of the 3 x 3 voxels of the previous slice;
+- ``exact``: the same quantity exactly (scipy's EDT, two calls);
+- ``sampled``: the scene's own distance bound d at the samples.
+
+``--variant paper`` runs the method's simplified window instead: one forward raster pass with the
+three neighbours -x, -y, -z and one backward pass with +x, +y, +z.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import runtime as clrt
+from .. import fileio
+from ..scene import sampling
+from ..codegen.emit import emit_scene
+from .programs import program_source
+from ..errors import InputError
+from ..scene.model import Scene
+
+METHODS = ("danielsson", "exact", "sampled")
+VARIANTS = ("full", "paper")
+
+
+@dataclass
+class DistanceGrid:
+    """distance : (nx, ny, nz) float32; inside : same shape bool; origin (3,) float64; spacing h."""
+
+    distance: np.ndarray
+    inside: np.ndarray
+    origin: np.ndarray
+    spacing: float
+    meta: dict = field(default_factory=dict)
+
+    def describe(self) -> dict:
+        """The grid a frame was traced on, for its ``meta``: shape, origin, spacing, transform."""
+        return {"shape": list(self.distance.shape), "origin": [float(v) for v in self.origin],
+                "spacing": float(self.spacing), "method": self.meta.get("method"),
+                "variant": self.meta.get("variant")}
+
+    def save(self, path) -> None:
+        fileio.write_npz(path, {"distance": self.distance.astype(np.float32), "inside": self.inside,
+                                "origin": np.asarray(self.origin, np.float64),
+                                "spacing": np.float64(self.spacing),
+                                "meta": np.array(fileio.dumps({"format_version": 1, **self.meta}))})
+
+
+def grid_bytes(shape, method: str) -> int:
+    """Host + device bytes a distance grid of `shape` needs (checked before allocating)."""
+    n = int(np.prod(shape))
+    per = 4 + 1 + 4  # samples (float32), occupancy, distance
+    if method == "danielsson":
+        per += 2 * 7 * padded_voxels(shape) / n  # two padded layouts of 3 shorts + a class byte
+    elif method == "exact":
+        per += 2 * 8 + 8  # scipy's float64 outputs and its index workspace
+    return int(n * per)
+
+
+def _program(rt, scene: Scene):
+    code = emit_scene(scene.shape)
+    prg = rt.build(program_source(code, "trace.cl", "grid.cl"))
+    return prg, rt.buffer(code.params.astype(np.float32))
+
+
+def sample_on_device(scene: Scene, grid: sampling.Grid, rt) -> np.ndarray:
+    """f (float32, (nx, ny, nz)) at the grid samples, evaluated by the scene's OpenCL code."""
+    import pyopencl as cl
+    prg, pbuf = _program(rt, scene)
+    out = rt.empty(grid.count * 4)
+    nx, ny, nz = grid.shape
+    cl.Kernel(prg, "sample_grid")(rt.queue, (nx, ny, nz), None, pbuf, np.float32(grid.origin[0]),
+                                  np.float32(grid.origin[1]), np.float32(grid.origin[2]),
+                                  np.float32(grid.h), np.int32(ny), np.int32(nz), out).wait()
+    host = np.empty(grid.shape, np.float32)
+    cl.enqueue_copy(rt.queue, host, out)
+    return host
+
+
+LANES = 16  # voxels per work-item in dt_pass (distance.cl)
+
+
+def _lane_pitch(n: int) -> int:
+    """Padded length of the lane axis: one pad voxel each side, the data rounded up to 16 lanes."""
+    return -(-n // LANES) * LANES + 2
+
+
+def padded_voxels(shape) -> int:
+    """Voxels in the larger of the two padded layouts of the full transform (distance.cl)."""
+    nx, ny, nz = shape
+    return max((nx + 2) * (ny + 2) * _lane_pitch(nz), (nx + 2) * (nz + 2) * _lane_pitch(ny))
+
+
+def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full") -> tuple[np.ndarray, float]:
+    """Signed Danielsson distance (float32, inside's shape) and its kernel time in ms.
+
+    inside : (nx, ny, nz) bool.  ``full``: raster passes +-x, +-y (layout x, y, z), then +-z
+    (layout x, z, y), each slice from the 3 x 3 voxels of the previous one (distance.cl).
+    """
+    import pyopencl as cl
+    prg = rt.build(cl_source())
+    k = {name: cl.Kernel(prg, name) for name in
+         ("dt_init", "dt_paper_plane", "dt_signed", "dt_pass", "dt_load", "dt_swap", "dt_finish")}
+    nx, ny, nz = inside.shape
+    n = inside.size
+    q, i32 = rt.queue, np.int32
+    occ = rt.buffer(inside.astype(np.uint8))
+    out = rt.empty(4 * n)
+    events = []
+    if variant == "paper":
+        vout, vin = rt.empty(8 * n), rt.empty(8 * n)
+        for v, feature in ((vout, 1), (vin, 0)):
+            events.append(k["dt_init"](q, (n,), None, occ, np.int32(feature), v))
+            for direction in (1, -1):
+                planes = range(0, nx + ny + nz - 2) if direction > 0 else range(nx + ny + nz - 3, -1, -1)
+                for kk in planes:
+                    events.append(k["dt_paper_plane"](q, (nx, ny), None, v, i32(nx), i32(ny), i32(nz),
+                                                      i32(kk), i32(direction)))
+        events.append(k["dt_signed"](q, (n,), None, occ, vout, vin, np.float32(h), out))
+    else:
+        cap = padded_voxels(inside.shape)
+        xyz = [rt.empty(2 * cap) for _ in range(3)] + [rt.empty(cap)]  # vx, vy, vz, class
+        xzy = [rt.empty(2 * cap) for _ in range(3)] + [rt.empty(cap)]
+        m2, k2 = _lane_pitch(nz), _lane_pitch(ny)
+
+        def passes(vp, vr, vl, cls, n_pass, n_rows, pitch, sa, sr):
+            for direction in (1, -1):
+                slices = range(2, n_pass + 1) if direction > 0 else range(n_pass - 1, 0, -1)
+                for s in slices:  # padded slice index; the first slice of each pass has no predecessor
+                    events.append(k["dt_pass"](q, ((pitch - 2) // LANES, n_rows), None, vp, vr, vl, cls,
+                                               i32(sa), i32(sr), i32(s), i32(direction)))
+
+        vx, vy, vz, cls = xyz
+        events.append(k["dt_load"](q, (m2, ny + 2, nx + 2), None, occ, *xyz, i32(nx), i32(ny), i32(nz), i32(m2)))
+        passes(vx, vy, vz, cls, nx, ny, m2, (ny + 2) * m2, m2)  # along x, rows y, lanes z
+        passes(vy, vx, vz, cls, ny, nx, m2, m2, (ny + 2) * m2)  # along y, rows x, lanes z
+        events.append(k["dt_swap"](q, (nz + 2, k2, nx + 2), None, *xyz, *xzy, i32(ny), i32(nz), i32(m2), i32(k2)))
+        vx, vy, vz, cls = xzy
+        passes(vz, vx, vy, cls, nz, nx, k2, k2, (nz + 2) * k2)  # along z, rows x, lanes y
+        events.append(k["dt_finish"](q, (ny, nz, nx), None, *xzy, i32(ny), i32(nz), i32(k2), np.float32(h), out))
+    host = np.empty(inside.shape, np.float32)
+    cl.enqueue_copy(q, host, out)
+    q.finish()
+    return host, sum(clrt.event_ms(e) for e in events)
+
+
+def cl_source() -> str:
+    from .. import paths
+    return paths.kernel_text("distance.cl")
+
+
+def exact_transform(inside: np.ndarray, h: float) -> np.ndarray:
+    """distance_transform_edt(~inside) * h - distance_transform_edt(inside) * h (scipy)."""
+    from scipy.ndimage import distance_transform_edt
+    return (distance_transform_edt(~inside) * h - distance_transform_edt(inside) * h).astype(np.float32)
+
+
+def edt_signed(inside: np.ndarray, h: float, threads: int = 2) -> np.ndarray:
+    """The same signed quantity with the `edt` package (the speed peer), signed against signed."""
+    import edt
+    a = inside.astype(np.uint8)
+    return (edt.edt(1 - a, anisotropy=(h, h, h), parallel=threads)
+            - edt.edt(a, anisotropy=(h, h, h), parallel=threads)).astype(np.float32)
+
+
+def distance_grid(scene: Scene, res: int, *, method: str = "danielsson", variant: str = "full",
+                  cube: bool = False, device=None) -> DistanceGrid:
+    """Build the distance grid file's content; refuses (InputError) a grid that will not fit."""
+    if method not in METHODS:
+        raise InputError("--method", "", f"unknown distance method {method!r} (known: {', '.join(METHODS)})")
+    grid = sampling.sampling_grid(scene.bounds, res, cube=cube)
+    sampling.check_memory(grid_bytes(grid.shape, method), f"a {'x'.join(map(str, grid.shape))} {method} grid")
+    rt = clrt.runtime(device)
+    t0 = time.perf_counter()
+    if method == "sampled":
+        f, d = scene.fd(_points(grid))
+        vals, dist = f.astype(np.float32), d.astype(np.float32)
+    else:
+        vals = sample_on_device(scene, grid, rt)
+    t1 = time.perf_counter()
+    inside = vals < 0
+    if not inside.any() or inside.all():
+        raise InputError(scene.path, "shape", f"the grid at res {res} is {'empty' if not inside.any() else 'full'}: "
+                                              "no inside/outside boundary to measure distance to")
+    kernel_ms = None
+    if method == "danielsson":
+        dist, kernel_ms = vector_transform(inside, grid.h, rt, variant=variant)
+    elif method == "exact":
+        dist = exact_transform(inside, grid.h)
+    t2 = time.perf_counter()
+    meta = {"method": method, "variant": variant if method == "danielsson" else None, "res": res,
+            "cube": cube, "shape": list(grid.shape), "scene": scene.name, "scene_hash": scene.hash,
+            "device": rt.name, "timings": {"sampling_s": t1 - t0, "transform_s": t2 - t1,
+                                           "transform_kernel_ms": kernel_ms}}
+    return DistanceGrid(dist, inside, grid.origin, grid.h, meta)
+
+
+def _points(grid: sampling.Grid) -> np.ndarray:
+    ax = grid.axes()
+    return np.stack(np.meshgrid(*ax, indexing="ij"), -1)

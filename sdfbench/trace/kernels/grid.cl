@@ -1,0 +1,84 @@
+// The method's preprocessed path: a fixed number of sphere-tracing steps on a distance grid read
+// with trilinear interpolation, an overshoot to a point inside, a check with the true f, and
+// regula falsi on the true f between the last point known outside and the first known inside.
+
+// f at the grid samples: origin + h * (ix, iy, iz), C order (nx, ny, nz).
+__kernel void sample_grid(__global const real* P, const float ox, const float oy, const float oz,
+                          const float h, const int ny, const int nz, __global float* out) {
+    const int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
+    const real3 p = (real3)(ox + h * x, oy + h * y, oz + h * z);
+    out[(x * ny + y) * nz + z] = (float)scene_f(p, P);
+}
+
+// Manual trilinear interpolation from a buffer, in float (the precise path).
+SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny, const int nz, const float3 u) {
+    const float3 c = clamp(u, (float3)(0), (float3)(nx - 1, ny - 1, nz - 1) - 1e-4f);
+    const int3 i = min(convert_int3(floor(c)), (int3)(nx - 2, ny - 2, nz - 2));
+    const float3 f = c - convert_float3(i);
+    const int b = (i.x * ny + i.y) * nz + i.z, sy = nz, sx = ny * nz;
+    const float c00 = mix(g[b], g[b + 1], f.z), c01 = mix(g[b + sy], g[b + sy + 1], f.z);
+    const float c10 = mix(g[b + sx], g[b + sx + 1], f.z), c11 = mix(g[b + sx + sy], g[b + sx + sy + 1], f.z);
+    return mix(mix(c00, c01, f.y), mix(c10, c11, f.y), f.x);
+}
+
+// GRID_ARGS: the kernels' common arguments, declared once in trace/programs.py
+
+#define GRID_PROBES 4  // overshoot probes after the fixed iterations (bounded)
+
+// READ(u) yields the grid distance at grid coordinates u (in samples); the image path adds the
+// texel-centre offset 0.5 itself.
+#define GRID_TRACE_BODY(READ)                                                                    \
+    const int x = get_global_id(0), y = get_global_id(1), W = (int)cam[CAM_W];                     \
+    if (x >= W || y >= (int)cam[CAM_H]) return;                                                    \
+    real3 o, d;                                                                                 \
+    real t, tend;                                                                               \
+    uchar st;                                                                                   \
+    int n = 0;                                                                                  \
+    const float3 org = (float3)(ox, oy, oz);                                                    \
+    if (start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) {                            \
+        /* the ray in grid coordinates (samples): no division in the loop */                    \
+        const float3 u0 = (convert_float3(o) - org) / h, du = convert_float3(d) / h;            \
+        for (int pass = 0; pass <= resumes; ++pass) {  /* a grazing ray marches again */        \
+            float dist = INFINITY;                                                              \
+            for (int i = 0; i < iters; ++i) {                                                   \
+                const float3 u = u0 + (float)t * du;                                            \
+                dist = READ(u);                                                                 \
+                n += 1;                                                                         \
+                if (grid_eps > 0 && dist < grid_eps * h) break;                                 \
+                t += fmax(dist - corr * h, 0.0f);                                               \
+                if (t > tend) break;                                                            \
+            }                                                                                   \
+            if (t > tend) { st = ST_MISS; break; }                                              \
+            if (dist > (corr + 2.0f) * h) { st = ST_BUDGET; break; }  /* iterations ran out far away */\
+            /* overshoot to a point inside: probes at k (corr + delta) h past t, k = 1..PROBES */\
+            real t_out = t, f_out = scene_f(o + t * d, P), t_in = t, f_in = f_out;              \
+            n += 1;                                                                             \
+            for (int k = 1; k <= GRID_PROBES && f_in > 0 && t_in < tend; ++k) {                 \
+                t_out = t_in; f_out = f_in;                                                     \
+                t_in = fmin(t + k * (corr + delta) * h, tend);                                  \
+                f_in = scene_f(o + t_in * d, P);                                                \
+                n += 1;                                                                         \
+            }                                                                                   \
+            if (isnan(f_in) || isnan(f_out)) st = ST_INVALID;                                   \
+            else if (f_in > 0) {  /* no inside point: the grid's surface is not confirmed */    \
+                st = ST_MISS;                                                                   \
+                if (pass < resumes && t_in < tend) { t = t_in; continue; }  /* grazing: march on */\
+            }                                                                                   \
+            else if (f_out <= 0) st = ST_INVALID;  /* no point known outside: no bracket */     \
+            else {                                                                              \
+                t = refine_root(o, d, t_out, f_out, t_in, f_in, refine_iters, eps, P, &n);      \
+                st = ST_HIT;                                                                    \
+            }                                                                                   \
+            break;                                                                              \
+        }                                                                                       \
+    }                                                                                           \
+    write_result(y * W + x, st, t, o, d, n, eps, h_rel, h_min, P, depth, status, normal, steps);
+
+#define READ_BUFFER(u) grid_buffer(g, nx, ny, nz, u)
+__kernel void trace_grid_buffer(GRID_ARGS, GRID_BUFFER) { GRID_TRACE_BODY(READ_BUFFER) }
+
+#define READ_IMAGE(u) read_imagef(img, smp, (float4)((u).z + 0.5f, (u).y + 0.5f, (u).x + 0.5f, 0.0f)).x
+__kernel void trace_grid_image(GRID_ARGS, GRID_IMAGE) {
+    const sampler_t smp = CLK_NORMALIZED_COORDS_FALSE | CLK_ADDRESS_CLAMP_TO_EDGE | CLK_FILTER_LINEAR;
+    GRID_TRACE_BODY(READ_IMAGE)
+}

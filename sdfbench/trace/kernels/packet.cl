@@ -1,0 +1,266 @@
+// Packet form: LANES rays per packet (8 or 16, set with -D LANES=N), a 4 x 2 or 4 x 4 tile of
+// pixels (a tile crosses fewer silhouettes than a row of 16: fewer lanes idle while one grazes), in
+// floatN lanes, so PoCL runs the data-dependent marches as vector code.  Each work-item traces two
+// packets, one tile above the other, with their steps interleaved in one loop: a step is a chain
+// of dependent operations, and two independent chains keep the core busy while each waits (the
+// sphere scene at 1024x1024: 19.7 -> 15.6 ms, A/B).  Lanes that finish are masked and a packet goes
+// on while any lane is active; each lane follows the scalar kernel's formulas.  Float only.  Lane
+// masks are intN (-1 true), as OpenCL vector comparisons give them.
+
+// lanes.cl (pasted before the scene's packet code) defines floatL, intL and the lane helpers.
+#define TILE_X 4  // a packet is a TILE_X x (LANES / TILE_X) tile of pixels
+#if LANES == 16
+#define IOTA_X (float16)(0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3, 0, 1, 2, 3)
+#define IOTA_Y (float16)(0, 0, 0, 0, 1, 1, 1, 1, 2, 2, 2, 2, 3, 3, 3, 3)
+#else
+#define IOTA_X (float8)(0, 1, 2, 3, 0, 1, 2, 3)
+#define IOTA_Y (float8)(0, 0, 0, 0, 1, 1, 1, 1)
+#endif
+
+// m: the lanes whose value is wanted (the others may come back as anything)
+SDF_INLINE floatL scene_dL(const floatL x, const floatL y, const floatL z, __global const real* P, const intL m) {
+    floatL f, d;
+    scene_fd_packet(x, y, z, P, m, &f, &d);
+    return d;
+}
+
+SDF_INLINE floatL scene_fL(const floatL x, const floatL y, const floatL z, __global const real* P, const intL m) {
+    floatL f, d;
+    scene_fd_packet(x, y, z, P, m, &f, &d);
+    return f;
+}
+
+typedef struct { floatL dx, dy, dz, t, tend; intL active, st, n; } Packet;
+
+// The packet's rays (camera_dir in lanes), clipped to the bounds, and the INSIDE test (one
+// scalar evaluation serves every lane: they share the eye).
+SDF_INLINE Packet packet_start(__global const real* P, __global const real* cam, __global const real* box,
+                           const float t_max, const int x0, const int y0) {
+    Packet k;
+    const floatL px = (floatL)(x0) + IOTA_X, py = (floatL)(y0) + IOTA_Y;
+    const floatL sy = (1 - 2 * (py + 0.5f) / cam[CAM_H]) * cam[CAM_TAN_HALF_FOV];
+    const floatL sx = (2 * (px + 0.5f) / cam[CAM_W] - 1) * cam[CAM_TAN_HALF_FOV] * cam[CAM_ASPECT];
+    floatL dx = cam[CAM_FWD] + sx * cam[CAM_RIGHT] + sy * cam[CAM_UP];
+    floatL dy = cam[CAM_FWD + 1] + sx * cam[CAM_RIGHT + 1] + sy * cam[CAM_UP + 1];
+    floatL dz = cam[CAM_FWD + 2] + sx * cam[CAM_RIGHT + 2] + sy * cam[CAM_UP + 2];
+    const floatL inv_len = 1 / sqrt(dx * dx + dy * dy + dz * dz);
+    k.dx = dx * inv_len; k.dy = dy * inv_len; k.dz = dz * inv_len;
+    const float ox = cam[CAM_EYE], oy = cam[CAM_EYE + 1], oz = cam[CAM_EYE + 2];
+    // fmin/fmax drop the NaN of 0 * inf: axis-parallel rays need no special case
+    const floatL ax = (box[0] - ox) / k.dx, bx = (box[3] - ox) / k.dx;
+    const floatL ay = (box[1] - oy) / k.dy, by = (box[4] - oy) / k.dy;
+    const floatL az = (box[2] - oz) / k.dz, bz = (box[5] - oz) / k.dz;
+    const floatL t0 = fmax(fmax(fmin(ax, bx), fmin(ay, by)), fmin(az, bz));
+    const floatL t1 = fmin(fmin(fmax(ax, bx), fmax(ay, by)), fmax(az, bz));
+    k.tend = fmin(t1, t_max);
+    k.t = fmax(t0, 0.0f);
+    k.active = (t1 >= k.t) & (k.t <= k.tend);
+    k.st = (intL)(ST_MISS);
+    k.n = (intL)(0);
+    const int eye_in_box = ox >= box[0] && ox <= box[3] && oy >= box[1] && oy <= box[4] && oz >= box[2] && oz <= box[5];
+    if (eye_in_box && any(k.active)) {
+        const float f0 = scene_f((real3)(ox, oy, oz), P);
+        k.n = select(k.n, k.n + 1, k.active);
+        if (isnan(f0)) { k.st = select(k.st, (intL)(ST_INVALID), k.active); k.active = (intL)(0); }
+        else if (f0 < 0) { k.st = select(k.st, (intL)(ST_INSIDE), k.active); k.active = (intL)(0); }
+    }
+    k.st = select(k.st, (intL)(ST_BUDGET), k.active);
+    return k;
+}
+
+// Normals of the lanes that hit (central differences in lanes, the scalar formula), then the
+// stores of every lane inside the image.
+SDF_INLINE void packet_finish(const Packet k, const floatL e, const float h_rel, const float h_min,
+                          __global const real* P, __global const real* cam, const int x0, const int y0,
+                          __global float* depth, __global uchar* status, __global float* normal,
+                          __global int* steps) {
+    const int W = (int)cam[CAM_W];
+    const intL hit = k.st == (intL)(ST_HIT);
+    floatL nx = 0, ny = 0, nz = 0;
+    if (any(hit)) {
+        const floatL h = fmax(fmax(e, h_rel * k.t), h_min);
+        const floatL qx = cam[CAM_EYE] + k.t * k.dx, qy = cam[CAM_EYE + 1] + k.t * k.dy, qz = cam[CAM_EYE + 2] + k.t * k.dz;
+        nx = scene_fL(qx + h, qy, qz, P, hit) - scene_fL(qx - h, qy, qz, P, hit);
+        ny = scene_fL(qx, qy + h, qz, P, hit) - scene_fL(qx, qy - h, qz, P, hit);
+        nz = scene_fL(qx, qy, qz + h, P, hit) - scene_fL(qx, qy, qz - h, P, hit);
+        const floatL len = sqrt(nx * nx + ny * ny + nz * nz);
+        const intL ok = (len > 0) & isfinite(len);
+        nx = select(-k.dx, nx / len, ok); ny = select(-k.dy, ny / len, ok); nz = select(-k.dz, nz / len, ok);
+        nx = select((floatL)(0), nx, hit); ny = select((floatL)(0), ny, hit); nz = select((floatL)(0), nz, hit);
+    }
+    const floatL dep = select((floatL)(INFINITY), k.t, hit);
+    float ad[LANES], anx[LANES], any_[LANES], anz[LANES];
+    int as[LANES], an[LANES];
+    vstoreL(dep, 0, ad); vstoreL(nx, 0, anx); vstoreL(ny, 0, any_); vstoreL(nz, 0, anz);
+    vstoreL(k.st, 0, as); vstoreL(k.n, 0, an);
+    const int H = (int)cam[CAM_H];
+    for (int j = 0; j < LANES; ++j) {
+        const int x = x0 + j % TILE_X, y = y0 + j / TILE_X;
+        if (x >= W || y >= H) continue;
+        const int idx = y * W + x;
+        depth[idx] = ad[j];
+        status[idx] = (uchar)as[j];
+        steps[idx] = an[j];
+        normal[3 * idx] = anx[j]; normal[3 * idx + 1] = any_[j]; normal[3 * idx + 2] = anz[j];
+    }
+}
+
+#define SPHERE_STEP(k, e)                                                                  \
+    {                                                                                      \
+        const floatL dist = scene_dL(ox + k.t * k.dx, oy + k.t * k.dy, oz + k.t * k.dz, P, k.active); \
+        k.n = select(k.n, k.n + 1, k.active);                                              \
+        const intL bad = k.active & isnan(dist);                                           \
+        k.st = select(k.st, (intL)(ST_INVALID), bad);                                      \
+        k.active &= ~bad;                                                                  \
+        e = select(e, eps_rel ? eps * k.t : (floatL)(eps), k.active);                      \
+        const intL hit = k.active & (dist < e);                                            \
+        k.st = select(k.st, (intL)(ST_HIT), hit);                                          \
+        k.active &= ~hit;                                                                  \
+        k.t = select(k.t, k.t + dist, k.active);                                           \
+        const intL out = k.active & (k.t > k.tend);                                        \
+        k.st = select(k.st, (intL)(ST_MISS), out);                                         \
+        k.active &= ~out;                                                                  \
+    }
+
+__kernel void trace_sphere_packet(TRACE_ARGS) {
+    const int x0 = TILE_X * get_global_id(0), y0 = 2 * (LANES / TILE_X) * get_global_id(1);
+    if (x0 >= (int)cam[CAM_W] || y0 >= (int)cam[CAM_H]) return;
+    const int y1 = y0 + LANES / TILE_X;
+    Packet a = packet_start(P, cam, box, t_max, x0, y0), b = packet_start(P, cam, box, t_max, x0, y1);
+    const float ox = cam[CAM_EYE], oy = cam[CAM_EYE + 1], oz = cam[CAM_EYE + 2];
+    floatL ea = (floatL)(eps), eb = (floatL)(eps);
+    for (int i = 0; i < max_steps && (any(a.active) || any(b.active)); ++i) {
+        SPHERE_STEP(a, ea)
+        SPHERE_STEP(b, eb)
+    }
+    packet_finish(a, ea, h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps);
+    if (y1 < (int)cam[CAM_H]) packet_finish(b, eb, h_rel, h_min, P, cam, x0, y1, depth, status, normal, steps);
+}
+
+// Manual trilinear reads in lanes (a gather of the eight corners per lane).
+SDF_INLINE floatL grid_bufferL(__global const float* g, const int nx, const int ny, const int nz,
+                           floatL ux, floatL uy, floatL uz) {
+    ux = clamp(ux, 0.0f, nx - 1 - 1e-4f); uy = clamp(uy, 0.0f, ny - 1 - 1e-4f); uz = clamp(uz, 0.0f, nz - 1 - 1e-4f);
+    const intL ix = min(convert_intL(floor(ux)), nx - 2), iy = min(convert_intL(floor(uy)), ny - 2), iz = min(convert_intL(floor(uz)), nz - 2);
+    const floatL fx = ux - convert_floatL(ix), fy = uy - convert_floatL(iy), fz = uz - convert_floatL(iz);
+    const intL b = (ix * ny + iy) * nz + iz;
+    const int sy = nz, sx = ny * nz;
+    int bb[LANES];
+    vstoreL(b, 0, bb);
+    float c[8][LANES];  // [corner][lane]
+    for (int j = 0; j < LANES; ++j) {
+        const int o = bb[j];
+        c[0][j] = g[o]; c[1][j] = g[o + 1]; c[2][j] = g[o + sy]; c[3][j] = g[o + sy + 1];
+        c[4][j] = g[o + sx]; c[5][j] = g[o + sx + 1]; c[6][j] = g[o + sx + sy]; c[7][j] = g[o + sx + sy + 1];
+    }
+    const floatL c00 = mix(vloadL(0, c[0]), vloadL(0, c[1]), fz), c01 = mix(vloadL(0, c[2]), vloadL(0, c[3]), fz);
+    const floatL c10 = mix(vloadL(0, c[4]), vloadL(0, c[5]), fz), c11 = mix(vloadL(0, c[6]), vloadL(0, c[7]), fz);
+    return mix(mix(c00, c01, fy), mix(c10, c11, fy), fx);
+}
+
+// The grid tracer in lanes (buffer sampling): the scalar kernel's steps, probes and refinement.
+// The grid tracer in lanes, two packets per work-item like the sphere tracer.  The state of one
+// packet between the passes of its march (see the scalar kernel): the ray in grid coordinates,
+// the lanes still marching, the bracket found by the probes.
+typedef struct { floatL dux, duy, duz, dist, t_out, f_out, t_in, f_in; intL todo, march, bracket; } GridRays;
+
+#define GRID_STEP(k, s)                                                                      \
+    if (any(s.march)) {                                                                      \
+        const floatL dl = grid_bufferL(g, nx, ny, nz, ux + k.t * s.dux, uy + k.t * s.duy, uz + k.t * s.duz); \
+        s.dist = select(s.dist, dl, s.march);                                               \
+        k.n = select(k.n, k.n + 1, s.march);                                                \
+        if (grid_eps > 0) s.march &= ~(s.dist < grid_eps * h);                              \
+        k.t = select(k.t, k.t + fmax(s.dist - corr * h, 0.0f), s.march);                    \
+        s.march &= ~(k.t > k.tend);                                                          \
+    }
+
+// After a march: classify, probe past the near lanes, and send grazing lanes back (s->todo).
+SDF_INLINE void grid_probe(Packet* k, GridRays* s, const int pass, const int resumes, const float corr,
+                           const float delta, const float h, __global const real* P, __global const real* cam) {
+    const float ex = cam[CAM_EYE], ey = cam[CAM_EYE + 1], ez = cam[CAM_EYE + 2];
+    const intL gone = s->todo & (k->t > k->tend);
+    k->st = select(k->st, (intL)(ST_MISS), gone);
+    const intL far = s->todo & ~gone & (s->dist > (corr + 2.0f) * h);  // iterations ran out far away
+    k->st = select(k->st, (intL)(ST_BUDGET), far);
+    const intL near = s->todo & ~gone & ~far;
+    s->todo = (intL)(0);
+    if (!any(near)) return;
+    s->t_out = select(s->t_out, k->t, near);
+    s->f_out = select(s->f_out, scene_fL(ex + k->t * k->dx, ey + k->t * k->dy, ez + k->t * k->dz, P, near), near);
+    s->t_in = select(s->t_in, s->t_out, near);
+    s->f_in = select(s->f_in, s->f_out, near);
+    k->n = select(k->n, k->n + 1, near);
+    for (int j = 1; j <= GRID_PROBES; ++j) {
+        const intL pa = near & (s->f_in > 0) & (s->t_in < k->tend);
+        if (!any(pa)) break;
+        s->t_out = select(s->t_out, s->t_in, pa); s->f_out = select(s->f_out, s->f_in, pa);
+        s->t_in = select(s->t_in, fmin(k->t + j * (corr + delta) * h, k->tend), pa);
+        s->f_in = select(s->f_in, scene_fL(ex + s->t_in * k->dx, ey + s->t_in * k->dy, ez + s->t_in * k->dz, P, pa), pa);
+        k->n = select(k->n, k->n + 1, pa);
+    }
+    const intL bad = near & (isnan(s->f_in) | isnan(s->f_out) | ((s->f_in <= 0) & (s->f_out <= 0)));
+    const intL miss = near & ~bad & (s->f_in > 0);
+    // no inside point past a near approach: a grazing ray, which marches on from the last probe
+    const intL graze = pass < resumes ? miss & (s->t_in < k->tend) : (intL)(0);  // masks are -1, not 1
+    k->t = select(k->t, s->t_in, graze);
+    s->todo = graze;
+    k->st = select(k->st, (intL)(ST_INVALID), bad);
+    k->st = select(k->st, (intL)(ST_MISS), miss & ~graze);
+    s->bracket |= near & ~bad & ~miss;
+}
+
+// Illinois regula falsi in lanes (refine_root's rules) on the bracketed lanes.
+SDF_INLINE void grid_refine(Packet* k, const GridRays* s, const int refine_iters, const float eps,
+                            __global const real* P, __global const real* cam) {
+    if (!any(s->bracket)) return;
+    const float ex = cam[CAM_EYE], ey = cam[CAM_EYE + 1], ez = cam[CAM_EYE + 2];
+    floatL ta = s->t_out, fa = s->f_out, tb = s->t_in, fb = s->f_in;
+    intL side = (intL)(0);
+    intL ref = s->bracket & (tb - ta > eps);
+    for (int j = 0; j < refine_iters && any(ref); ++j) {
+        floatL tm = (ta * fb - tb * fa) / (fb - fa);
+        tm = select(0.5f * (ta + tb), tm, (tm > ta) & (tm < tb));
+        const floatL fm = scene_fL(ex + tm * k->dx, ey + tm * k->dy, ez + tm * k->dz, P, ref);
+        k->n = select(k->n, k->n + 1, ref);
+        const intL pos = ref & (fm > 0), neg = ref & ~(fm > 0);
+        ta = select(ta, tm, pos); fb = select(fb, 0.5f * fb, pos & (side == 1));
+        fa = select(fa, fm, pos); side = select(side, (intL)(1), pos);
+        tb = select(tb, tm, neg); fa = select(fa, 0.5f * fa, neg & (side == -1));
+        fb = select(fb, fm, neg); side = select(side, (intL)(-1), neg);
+        ref &= ~(neg & (fm == 0)) & (tb - ta > eps);
+    }
+    k->t = select(k->t, tb, s->bracket);
+    k->st = select(k->st, (intL)(ST_HIT), s->bracket);
+}
+
+SDF_INLINE GridRays grid_rays(const Packet k, const float h) {
+    GridRays s;
+    s.dux = k.dx / h; s.duy = k.dy / h; s.duz = k.dz / h;  // as the scalar kernel: no division in the loop
+    s.dist = (floatL)(INFINITY);
+    s.t_out = s.f_out = s.t_in = s.f_in = (floatL)(0);
+    s.todo = k.active; s.march = (intL)(0); s.bracket = (intL)(0);
+    return s;
+}
+
+__kernel void trace_grid_packet(GRID_ARGS, GRID_BUFFER) {
+    const int x0 = TILE_X * get_global_id(0), y0 = 2 * (LANES / TILE_X) * get_global_id(1);
+    if (x0 >= (int)cam[CAM_W] || y0 >= (int)cam[CAM_H]) return;
+    const int y1 = y0 + LANES / TILE_X;
+    Packet a = packet_start(P, cam, box, t_max, x0, y0), b = packet_start(P, cam, box, t_max, x0, y1);
+    GridRays sa = grid_rays(a, h), sb = grid_rays(b, h);
+    const float ux = (cam[CAM_EYE] - ox) / h, uy = (cam[CAM_EYE + 1] - oy) / h, uz = (cam[CAM_EYE + 2] - oz) / h;
+    for (int pass = 0; pass <= resumes && (any(sa.todo) || any(sb.todo)); ++pass) {  // grazing rays march again
+        sa.march = sa.todo; sb.march = sb.todo;
+        sa.dist = sb.dist = (floatL)(INFINITY);
+        for (int i = 0; i < iters && (any(sa.march) || any(sb.march)); ++i) {
+            GRID_STEP(a, sa)  // the two packets' steps interleave: each hides the other's latency
+            GRID_STEP(b, sb)
+        }
+        grid_probe(&a, &sa, pass, resumes, corr, delta, h, P, cam);
+        grid_probe(&b, &sb, pass, resumes, corr, delta, h, P, cam);
+    }
+    grid_refine(&a, &sa, refine_iters, eps, P, cam);
+    grid_refine(&b, &sb, refine_iters, eps, P, cam);
+    packet_finish(a, (floatL)(eps), h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps);
+    if (y1 < (int)cam[CAM_H]) packet_finish(b, (floatL)(eps), h_rel, h_min, P, cam, x0, y1, depth, status, normal, steps);
+}

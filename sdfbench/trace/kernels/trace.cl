@@ -1,0 +1,121 @@
+// Analytic tracers: sphere tracing, over-relaxed sphere tracing, linear search.
+// Every kernel: one work-item per pixel, bounded loops, every f / d evaluation counted.
+
+// TRACE_ARGS: the kernels' common arguments, declared once in trace/programs.py
+
+// Common start: the ray, its clipped interval [*t, *tend], and INSIDE / MISS decided early.
+// Returns 1 when marching should go on.
+SDF_INLINE int start_ray(__global const real* P, __global const real* cam, __global const real* box,
+                     const real t_max, real3* o, real3* d, real* t, real* tend, uchar* st, int* n) {
+    const int x = get_global_id(0), y = get_global_id(1);
+    *o = (real3)(cam[CAM_EYE], cam[CAM_EYE + 1], cam[CAM_EYE + 2]);
+    *d = camera_dir(cam, x, y);
+    real t0, t1;
+    *st = ST_MISS;
+    *t = 0;
+    if (!clip_ray(*o, *d, box, &t0, &t1)) return 0;
+    *t = fmax(t0, (real)0);
+    *tend = fmin(t1, t_max);
+    if (*t > *tend) return 0;
+    if (t0 <= 0) {  // the eye is inside the bounds: is it inside the solid?
+        const real f0 = scene_f(*o, P);
+        *n += 1;
+        if (isnan(f0)) { *st = ST_INVALID; return 0; }
+        if (f0 < 0) { *st = ST_INSIDE; return 0; }
+    }
+    *st = ST_BUDGET;
+    return 1;
+}
+
+__kernel void trace_sphere(TRACE_ARGS) {
+    const int x = get_global_id(0), y = get_global_id(1), W = (int)cam[CAM_W];
+    if (x >= W || y >= (int)cam[CAM_H]) return;
+    real3 o, d;
+    real t, tend, e = eps;
+    uchar st;
+    int n = 0;
+    if (start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) {
+        for (int i = 0; i < max_steps; ++i) {
+            const real dist = scene_d(o + t * d, P);
+            n += 1;
+            if (isnan(dist)) { st = ST_INVALID; break; }
+            e = eps_rel ? eps * t : eps;
+            if (dist < e) { st = ST_HIT; break; }
+            t += dist;
+            if (t > tend) { st = ST_MISS; break; }
+        }
+    }
+    write_result(y * W + x, st, t, o, d, n, e, h_rel, h_min, P, depth, status, normal, steps);
+}
+
+// Over-relaxed sphere tracing (Keinert et al. 2014): step omega * d; when the unbounding spheres
+// of two successive points stop overlapping, or the step crossed the surface, the space between
+// them is not certified: go back to the plain step from the last point and continue with
+// omega = 1.
+__kernel void trace_relaxed(TRACE_ARGS, RELAXED_ARGS) {
+    const int x = get_global_id(0), y = get_global_id(1), W = (int)cam[CAM_W];
+    if (x >= W || y >= (int)cam[CAM_H]) return;
+    real3 o, d;
+    real t, tend, e = eps;
+    uchar st;
+    int n = 0;
+    if (start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) {
+        real w = omega, t_prev = t, r_prev = 0;
+        for (int i = 0; i < max_steps; ++i) {
+            const real dist = scene_d(o + t * d, P);
+            n += 1;
+            if (isnan(dist)) { st = ST_INVALID; break; }
+            // dist < 0: the relaxed step crossed the surface (the spheres may still overlap
+            // across it, so the overlap test alone would accept a point past the surface).
+            if (w > 1 && (dist < 0 || fabs(dist) + r_prev < t - t_prev)) {
+                t = t_prev + r_prev;
+                w = 1;
+                continue;
+            }
+            e = eps_rel ? eps * t : eps;
+            if (dist < e) { st = ST_HIT; break; }
+            t_prev = t;
+            r_prev = dist;
+            t += w * dist;
+            if (t > tend) {
+                if (t_prev + r_prev > tend) { st = ST_MISS; break; }
+                t = t_prev + r_prev;  // the relaxed step left the interval: take the plain one
+            }
+        }
+    }
+    write_result(y * W + x, st, t, o, d, n, e, h_rel, h_min, P, depth, status, normal, steps);
+}
+
+// Fixed-step linear search on the sign of the true f, then Illinois refinement.  A feature
+// thinner than dt can fall between two samples: that is what this baseline is for.
+__kernel void trace_linear(TRACE_ARGS, LINEAR_ARGS) {
+    const int x = get_global_id(0), y = get_global_id(1), W = (int)cam[CAM_W];
+    if (x >= W || y >= (int)cam[CAM_H]) return;
+    real3 o, d;
+    real t, tend;
+    uchar st;
+    int n = 0;
+    if (start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) {
+        real fa = scene_f(o + t * d, P);
+        n += 1;
+        if (isnan(fa)) st = ST_INVALID;
+        else if (fa <= 0) st = ST_HIT;  // the surface is cut by the bounds at the entry point
+        else {
+            for (int i = 0; i < max_steps; ++i) {
+                const real tb = fmin(t + dt, tend);
+                const real fb = scene_f(o + tb * d, P);
+                n += 1;
+                if (isnan(fb)) { st = ST_INVALID; break; }
+                if (fb <= 0) {
+                    t = refine_root(o, d, t, fa, tb, fb, refine_iters, eps, P, &n);
+                    st = ST_HIT;
+                    break;
+                }
+                if (tb >= tend) { st = ST_MISS; t = tb; break; }
+                t = tb;
+                fa = fb;
+            }
+        }
+    }
+    write_result(y * W + x, st, t, o, d, n, eps, h_rel, h_min, P, depth, status, normal, steps);
+}

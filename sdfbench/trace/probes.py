@@ -1,0 +1,40 @@
+"""The scene's OpenCL code evaluated outside a tracer, for the tests: f and d at given points, and
+the camera's ray directions, to compare with the numpy float64 evaluator and camera."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import runtime as clrt
+from .programs import scene_program
+from ..scene.model import Scene
+
+
+def eval_cl(scene: Scene, points: np.ndarray, *, precision: str = "float", device=None):
+    """(f, d) of the scene at points (n, 3) evaluated by the OpenCL code."""
+    import pyopencl as cl
+    rt = clrt.runtime(device)
+    rtype = np.float64 if precision == "double" else np.float32
+    prg, pbuf = scene_program(rt, scene, precision, need=None)
+    pts = np.ascontiguousarray(points, dtype=rtype)
+    n = len(pts)
+    fb, db = rt.empty(n * pts.itemsize), rt.empty(n * pts.itemsize)
+    cl.Kernel(prg, "eval_fd")(rt.queue, (n,), None, pbuf, rt.buffer(pts), np.int32(n), fb, db).wait()
+    f, d = np.empty(n, rtype), np.empty(n, rtype)
+    cl.enqueue_copy(rt.queue, f, fb)
+    cl.enqueue_copy(rt.queue, d, db)
+    return f, d
+
+
+def camera_dirs_cl(scene: Scene, *, precision: str = "float", device=None) -> np.ndarray:
+    """(H, W, 3) ray directions computed by the OpenCL camera code."""
+    import pyopencl as cl
+    rt = clrt.runtime(device)
+    rtype = np.float64 if precision == "double" else np.float32
+    prg, _ = scene_program(rt, scene, precision, need=None)
+    W, H = scene.camera.size
+    out = rt.empty(W * H * 3 * np.dtype(rtype).itemsize)
+    cl.Kernel(prg, "camera_rays")(rt.queue, (W, H), None, rt.buffer(scene.camera.cl_args().astype(rtype)), out).wait()
+    host = np.empty((H, W, 3), rtype)
+    cl.enqueue_copy(rt.queue, host, out)
+    return host

@@ -1,0 +1,140 @@
+"""Programs and their arguments: the kernel files put together with the scene's generated code,
+and every kernel argument declared once.
+
+A program is ``builtins.cl`` (added by the runtime), then a generated header, then ``common.cl``,
+the scene's ``scene_fd`` (and ``scene_fd_packet`` after ``lanes.cl`` for the packet form), then
+the method's kernel files.  The header defines, from their one Python definition each:
+
+- ``ST_MISS`` ... ``ST_INVALID``: `sdfbench.frame`'s status codes;
+- ``CAM_*``: the offsets of the camera buffer (`sdfbench.scene.camera.CL_LAYOUT`);
+- ``TRACE_ARGS``, ``GRID_ARGS``, ...: the argument groups of `ARGS`, which the kernels' signatures
+  name (``__kernel void trace_relaxed(TRACE_ARGS, RELAXED_ARGS)``).
+
+`kernel_args` sets a kernel's arguments by name from the same declarations, so a signature and
+the values passed to it cannot drift apart (as pyopencl's own ``VectorArg`` / ``ScalarArg`` do).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .. import frame, paths
+from ..codegen.emit import SceneCode, emit_scene
+from ..errors import InputError
+from ..scene.camera import CL_LAYOUT
+from ..scene.model import Scene
+
+
+@dataclass(frozen=True)
+class Arg:
+    """One kernel argument.
+
+    name : the C name; ctype : its declared type (``real`` follows the program's precision);
+    param : the method parameter whose value it carries, if any (else the preparing code passes it
+    by `name`); doc : where its value comes from, in words.
+    """
+
+    name: str
+    ctype: str
+    param: str | None = None
+    doc: str = ""
+
+    def declarator(self) -> str:
+        return f"{self.ctype} {self.name}"
+
+    def convert(self, value, real):
+        """The value as the kernel wants it: scalars in their C type, buffers and images as they are."""
+        if "*" in self.ctype or "image" in self.ctype:
+            return value
+        kind = self.ctype.split()[-1]
+        return {"real": real, "float": np.float32, "int": np.int32}[kind](value)
+
+
+_COMMON = (
+    Arg("P", "__global const real*", doc="the scene's parameter buffer (blob tables, sampled fields)"),
+    Arg("cam", "__global const real*", doc="Camera.cl_args, laid out by CL_LAYOUT"),
+    Arg("box", "__global const real*", doc="the scene bounds: lo[3], hi[3]"),
+    Arg("eps", "const real", "eps"),
+    Arg("eps_rel", "const int", doc="eps_mode == 'relative'"),
+    Arg("max_steps", "const int", "max_steps", "the grid tracer passes iters"),
+    Arg("t_max", "const real", "t_max"),
+    Arg("h_rel", "const real", doc="tolerances.NORMAL_H_REL of the precision"),
+    Arg("h_min", "const real", doc="tolerances.NORMAL_H_MIN of the precision"),
+    Arg("depth", "__global float*", doc="output (H, W)"),
+    Arg("status", "__global uchar*", doc="output (H, W)"),
+    Arg("normal", "__global float*", doc="output (H, W, 3)"),
+    Arg("steps", "__global int*", doc="output (H, W)"),
+)
+
+ARGS: dict[str, tuple[Arg, ...]] = {
+    "TRACE_ARGS": _COMMON,
+    "RELAXED_ARGS": (Arg("omega", "const real", "omega"),),
+    "LINEAR_ARGS": (Arg("dt", "const real", "dt"), Arg("refine_iters", "const int", "refine_iters")),
+    "GRID_ARGS": _COMMON + (
+        Arg("ox", "const float", doc="grid origin x"), Arg("oy", "const float", doc="grid origin y"),
+        Arg("oz", "const float", doc="grid origin z"), Arg("h", "const float", doc="grid spacing"),
+        Arg("nx", "const int", doc="grid samples along x"), Arg("ny", "const int", doc="along y"),
+        Arg("nz", "const int", doc="along z"), Arg("iters", "const int", "iters"),
+        Arg("corr", "const float", "correction", "voxels"), Arg("delta", "const float", "delta", "voxels"),
+        Arg("grid_eps", "const float", "grid_eps", "voxels"),
+        Arg("refine_iters", "const int", "refine_iters"), Arg("resumes", "const int", "resumes")),
+    "GRID_BUFFER": (Arg("g", "__global const float*", doc="the distance grid (nx, ny, nz), C order"),),
+    "GRID_IMAGE": (Arg("img", "read_only image3d_t", doc="the distance grid as a 3D image (z, y, x)"),),
+}
+
+
+def program_header() -> str:
+    """``#define`` lines for the status codes, the camera layout and the argument groups."""
+    lines = [f"#define ST_{name} {code}" for code, name in enumerate(frame.STATUS_NAMES)]
+    lines += [f"#define CAM_{name.upper()} {off}" for name, (off, _) in CL_LAYOUT.items()]
+    lines += [f"#define {group} {', '.join(a.declarator() for a in args)}" for group, args in ARGS.items()]
+    return "\n".join(lines) + "\n"
+
+
+def program_source(code: SceneCode, *files: str) -> str:
+    """The header, common.cl, the generated scene code (its packet form after lanes.cl), then the
+    named kernel files."""
+    parts = [program_header(), paths.kernel_text("common.cl"), code.source]
+    if code.packet_source:
+        parts += [PACKET_PRELUDE.format(lanes=code.packet_lanes), paths.kernel_text("lanes.cl"),
+                  code.packet_source, PACKET_EPILOGUE]
+    parts += [paths.kernel_text(f) for f in files]
+    return "\n".join(parts)
+
+
+# The packet form's SEL/ANY are lane-wise; the scalar ones come back after it.
+PACKET_PRELUDE = ("#undef SEL\n#undef ANY\n#define SEL(c, a, b) select((T)(b), (T)(a), (c))\n#define ANY(c) any(c)\n"
+                  "#ifndef LANES\n#define LANES {lanes}\n#endif\n")
+PACKET_EPILOGUE = "#undef SEL\n#undef ANY\n#define SEL(c, a, b) ((c) ? (a) : (b))\n#define ANY(c) (c)\n"
+
+
+def scene_program(rt, scene: Scene, precision: str, *files: str, packet: int = 0,
+                  need: str | None = "analytic"):
+    """(program, params buffer) for a scene: the generated scene code plus the kernel files.
+    `need`: the path the scene must support (``analytic`` for the tracers, ``grid``)."""
+    double = precision == "double"
+    if double and not rt.has_double:
+        raise InputError("--precision", "", f"double needs cl_khr_fp64, which {rt.name} lacks")
+    if need and need not in scene.supports:
+        raise InputError(scene.path, "shape", f"has a node that the {need} path cannot render (mesh: method grid only)")
+    code = emit_scene(scene.shape, double=double, packet=packet)
+    opts = (("-D", "SDF_DOUBLE") if double else ()) + (("-D", f"LANES={packet}") if packet else ())
+    prg = rt.build(program_source(code, *files), opts)
+    return prg, rt.buffer(code.params.astype(np.float64 if double else np.float32))
+
+
+def kernel_args(groups: tuple[str, ...], values: dict, params: dict, real) -> list:
+    """The argument list of a kernel whose signature is `groups`: each argument from `values` by
+    name, else from the method parameter it carries.
+
+    A missing value, or a value the signature does not take, is an error: the declaration and the
+    caller are checked against each other on every launch preparation."""
+    decl = [a for g in groups for a in ARGS[g]]
+    names = {a.name for a in decl}
+    missing = [a.name for a in decl if a.name not in values and (a.param is None or a.param not in params)]
+    extra = [n for n in values if n not in names]
+    if missing or extra:
+        raise TypeError(f"kernel arguments {groups}: missing {missing}, not in the signature {extra}")
+    return [a.convert(values[a.name] if a.name in values else params[a.param], real) for a in decl]

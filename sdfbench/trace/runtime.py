@@ -1,0 +1,157 @@
+"""OpenCL runtime: device selection (never the interactive prompt), one context and profiling
+queue per device, program builds cached per source, build failures shown with numbered source."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import DeviceError, InputError
+
+_RUNTIMES: dict[str, "Runtime"] = {}
+
+
+def _cl():
+    try:
+        import pyopencl as cl
+    except ImportError as e:  # surfaces when used, not at import of sdfbench
+        raise DeviceError(f"pyopencl is not importable ({e}); install sdfbench's dependencies") from None
+    return cl
+
+
+def list_devices() -> list[tuple[str, object]]:
+    """[("p:d", device)] for every OpenCL device found."""
+    cl = _cl()
+    try:
+        plats = cl.get_platforms()
+    except cl.Error as e:
+        raise DeviceError(f"no OpenCL platform found ({e}); pocl-binary-distribution provides one") from None
+    return [(f"{i}:{j}", d) for i, p in enumerate(plats) for j, d in enumerate(p.get_devices())]
+
+
+def describe(dev) -> str:
+    return f"{dev.platform.name.strip()} / {dev.name.strip()}"
+
+
+def select_device(spec: str | None = None):
+    """The device named by `spec`, ``$SDFBENCH_DEVICE`` or ``$PYOPENCL_CTX``, else PoCL's CPU.
+
+    `spec` is ``"p"`` or ``"p:d"`` (platform and device indices, as PYOPENCL_CTX), or a
+    case-insensitive substring of "platform / device" (``"pocl"``, ``"nvidia"``).
+    """
+    cl = _cl()
+    spec = spec or os.environ.get("SDFBENCH_DEVICE") or os.environ.get("PYOPENCL_CTX") or ""
+    devs = list_devices()
+    if not devs:
+        raise DeviceError("no OpenCL device found; pocl-binary-distribution provides a CPU one")
+    if not spec:
+        for _, d in devs:
+            if "portable computing language" in d.platform.name.lower() and d.type & cl.device_type.CPU:
+                return d
+        return devs[0][1]
+    for key, d in devs:
+        if key == spec or (":" not in spec and key.split(":")[0] == spec):
+            return d
+    for _, d in devs:  # names, plus the platform's version and vendor ("PoCL", "NVIDIA")
+        words = f"{describe(d)} {d.platform.version} {d.platform.vendor} {d.vendor}".lower()
+        if spec.lower() in words:
+            return d
+    known = "; ".join(f"{k} {describe(d)}" for k, d in devs)
+    raise InputError("--device", "", f"no OpenCL device matches {spec!r} (available: {known})")
+
+
+@dataclass
+class Runtime:
+    device: object
+    ctx: object
+    queue: object
+    programs: dict = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return describe(self.device)
+
+    @property
+    def has_double(self) -> bool:
+        return "cl_khr_fp64" in self.device.extensions
+
+    @property
+    def pocl_cpu(self) -> bool:
+        cl = _cl()
+        return "portable computing language" in self.device.platform.name.lower() and bool(
+            self.device.type & cl.device_type.CPU)
+
+    @property
+    def inline_builtins(self) -> bool:
+        """Whether programs are built with kernels/builtins.cl active: on PoCL's CPU device, whose
+        binary distribution leaves OpenCL builtins as calls; ``SDFBENCH_INLINE_BUILTINS=0`` turns it
+        off to measure the difference."""
+        return self.pocl_cpu and os.environ.get("SDFBENCH_INLINE_BUILTINS", "1") != "0"
+
+    @property
+    def packet_local_size(self):
+        """Work-group size of the packet kernels: one work-item on PoCL's CPU device, whose
+        work-group function keeps every work-item's private arrays on one thread's stack (a
+        heavy packet kernel overflowed it at the default size: a segfault, measured), and where
+        a work-item of 32 rays is work enough; the driver's choice elsewhere."""
+        return (1, 1) if self.pocl_cpu else None
+
+    def info(self) -> dict:
+        d = self.device
+        return {"device": self.name, "device_version": d.version.strip(),
+                "driver": d.driver_version.strip(), "compute_units": d.max_compute_units,
+                "image_support": bool(d.image_support), "fp64": self.has_double,
+                "inline_builtins": self.inline_builtins}
+
+    def build(self, source: str, options: tuple[str, ...] = ()):
+        """Build (or fetch from this runtime's cache) a program; on failure raise `DeviceError`
+        carrying the build log and the numbered source.  Every program starts with builtins.cl."""
+        cl = _cl()
+        from .. import paths
+        prelude = paths.kernel_text("builtins.cl") + "\n#line 1\n"  # the log's line numbers stay the caller's
+        if self.inline_builtins:
+            options = tuple(options) + ("-D", "SDF_INLINE_BUILTINS")
+        key = hashlib.sha256((source + "\0" + " ".join(options)).encode()).hexdigest()
+        prg = self.programs.get(key)
+        if prg is None:
+            t = time.perf_counter()
+            try:
+                prg = cl.Program(self.ctx, prelude + source).build(options=list(options))
+            except cl.RuntimeError as e:
+                numbered = "\n".join(f"{i + 1:5d} | {l}" for i, l in enumerate(source.splitlines()))
+                raise DeviceError(f"OpenCL build failed on {self.name}:\n{e}\n--- source ---\n{numbered}") from None
+            prg.build_seconds = time.perf_counter() - t
+            self.programs[key] = prg
+        return prg
+
+    def buffer(self, array: np.ndarray):
+        cl = _cl()
+        return cl.Buffer(self.ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+                         hostbuf=np.ascontiguousarray(array))
+
+    def empty(self, nbytes: int):
+        cl = _cl()
+        return cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, max(1, int(nbytes)))
+
+
+def runtime(spec: str | None = None) -> Runtime:
+    """The shared runtime of a device (one context and queue per device per process)."""
+    cl = _cl()
+    dev = select_device(spec)
+    key = describe(dev) + str(dev.int_ptr)
+    rt = _RUNTIMES.get(key)
+    if rt is None:
+        ctx = cl.Context([dev])
+        q = cl.CommandQueue(ctx, properties=cl.command_queue_properties.PROFILING_ENABLE)
+        rt = _RUNTIMES[key] = Runtime(dev, ctx, q)
+    return rt
+
+
+def event_ms(ev) -> float:
+    """Kernel time of a finished event from OpenCL profiling counters, in milliseconds."""
+    ev.wait()
+    return (ev.profile.end - ev.profile.start) * 1e-6

@@ -1,0 +1,101 @@
+"""`Trace`: a prepared render behind one interface for every tracer (program, arguments, output
+buffers), and the plumbing every tracer shares (common arguments, outputs, frame metadata)."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import runtime as clrt
+from .. import tolerances
+from ..frame import Frame
+from ..methods import Method
+from ..scene.model import Scene
+from ..versions import library_versions
+
+# Pixels (x, y) one work-item traces, by lanes: packet.cl's two packets of TILE_X x LANES / TILE_X
+PACKET_TILE = {1: (1, 1), 8: (4, 4), 16: (4, 8)}
+
+
+@dataclass
+class Trace:
+    """A prepared render: program, kernel arguments and output buffers.
+
+    `prep` holds what the method's preparation measured (``preprocess_ms``, ``upload_ms``: the
+    entries `Method.records` names), `grid` the distance grid it traced (or None).
+    """
+
+    scene: Scene
+    method: Method
+    params: dict
+    rt: clrt.Runtime
+    size: tuple
+    kernel: object
+    args: list
+    outputs: dict
+    build_ms: float
+    lanes: int = 1  # rays per packet (1: scalar); a work-item traces PACKET_TILE[lanes] pixels
+    prep: dict = field(default_factory=dict)
+    grid: object = None
+
+    def launch(self):
+        W, H = self.size
+        tx, ty = PACKET_TILE[self.lanes]
+        local = self.rt.packet_local_size if self.lanes != 1 else None
+        return self.kernel(self.rt.queue, (-(-W // tx), -(-H // ty)), local, *self.args)
+
+    def time(self, repeats: int = 5, warmup: int = 1) -> list[float]:
+        """Kernel milliseconds of `repeats` launches after `warmup` (profiling events)."""
+        for _ in range(warmup):
+            self.launch().wait()
+        return [clrt.event_ms(self.launch()) for _ in range(repeats)]
+
+    def run(self) -> Frame:
+        t = time.perf_counter()
+        kernel_ms = clrt.event_ms(self.launch())
+        frame = self.read()
+        frame.meta["timings"] = {"kernel_ms": kernel_ms, "build_ms": self.build_ms,
+                                 "host_ms": (time.perf_counter() - t) * 1e3, **self.prep}
+        return frame
+
+    def read(self) -> Frame:
+        import pyopencl as cl
+        W, H = self.size
+        host = {"depth": np.empty((H, W), np.float32), "status": np.empty((H, W), np.uint8),
+                "normal": np.empty((H, W, 3), np.float32), "steps": np.empty((H, W), np.int32)}
+        for k, a in host.items():
+            cl.enqueue_copy(self.rt.queue, a, self.outputs[k])
+        self.rt.queue.finish()
+        meta = frame_meta(self.scene, self.method.name, self.params, self.size, self.rt)
+        if self.grid is not None:
+            meta["grid"] = self.grid.describe()
+        return Frame(**host, meta=meta)
+
+
+def frame_meta(scene: Scene, method: str, params: dict, size, rt: clrt.Runtime | None) -> dict:
+    return {"scene": scene.name, "scene_hash": scene.hash, "method": method, "params": params,
+            "size": list(size), "device": rt.info() if rt else None,
+            "unsafe_bounds": scene.unsafe, "versions": library_versions()}
+
+
+def common_values(rt: clrt.Runtime, scene: Scene, p: dict, size, real) -> tuple[dict, dict]:
+    """(values, outputs): the values of the common arguments (`programs.ARGS`) that no parameter
+    carries, by name, and the output buffers among them."""
+    W, H = size
+    n = W * H
+    out = {"depth": rt.empty(4 * n), "status": rt.empty(n), "normal": rt.empty(12 * n), "steps": rt.empty(4 * n)}
+    prec = p.get("precision", "float")
+    values = {
+        "cam": rt.buffer(scene.camera.with_size(size).cl_args().astype(real)),
+        "box": rt.buffer(scene.bounds.ravel().astype(real)),
+        "eps_rel": p.get("eps_mode") == "relative",
+        "h_rel": tolerances.NORMAL_H_REL[prec], "h_min": tolerances.NORMAL_H_MIN[prec], **out}
+    return values, out
+
+
+def kernel_files(method: Method, lanes: int) -> tuple:
+    """The method's kernel files, with the packet kernels' file for lanes 8 and 16."""
+    files = method.files + (("grid.cl", "packet.cl") if lanes != 1 else ())
+    return tuple(dict.fromkeys(files))

@@ -1,0 +1,319 @@
+"""The mesh reference: the scene's float64 f sampled on a grid, meshed by marching cubes
+(scikit-image), ray cast with Embree (embreex), with a per-pixel error bound and a certificate.
+
+Time split in ``meta["timings"]``: sampling, marching cubes, BVH build, ray cast.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import closed_form
+from ..scene import sampling
+from ..errors import DeviceError, InputError
+from ..frame import HIT, INSIDE, MISS, Frame
+from ..scene.model import Scene
+from ..stats import stats
+from ..versions import library_versions
+
+
+def _stats4(a: np.ndarray) -> dict:
+    return stats(a, ("p50", "p99", "max", "mean"))
+
+MIN_RES, MAX_RES = 128, 512
+FEATURE_SAMPLES = 4  # default resolution puts this many samples across the smallest feature
+
+
+@dataclass
+class Mesh:
+    """Triangle mesh in world coordinates with outward winding.
+
+    vertices : (V, 3) float64; faces : (F, 3) int32; grid : the sampling grid it came from.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    grid: sampling.Grid
+    info: dict
+
+    def face_normals(self) -> np.ndarray:
+        v = self.vertices[self.faces]
+        n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
+        return n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)
+
+
+def smallest_feature(scene: Scene) -> float:
+    """The smallest length a primitive of the scene is made of (radius, half-size, thickness x 2)."""
+    return scene.smallest_feature
+
+
+def default_res(scene: Scene) -> int:
+    """Samples along the longest axis so the smallest feature gets FEATURE_SAMPLES samples."""
+    ext = float(np.max(scene.bounds[1] - scene.bounds[0]))
+    feat = smallest_feature(scene)
+    want = math.ceil(FEATURE_SAMPLES * ext / feat) + 1 + 2 * sampling.PAD if math.isfinite(feat) else 256
+    return int(np.clip(want, MIN_RES, MAX_RES))
+
+
+def exact_mesh(scene: Scene) -> Mesh | None:
+    """The scene's own triangle mesh when its root is a plain mesh node: then Embree on it is the
+    exact reference (no marching-cubes error)."""
+    from ..scene.nodes import MeshNode
+    root = scene.shape
+    if not isinstance(root, MeshNode) or root.transform is not None or root.unsafe_bound_scale != 1:
+        return None
+    v, f = root.mesh
+    _, origin, h = root.sdf
+    mesh = Mesh(v, f.astype(np.int32), sampling.Grid(origin, h, root.sdf[0].shape), {})
+    mesh.info = {"res": None, "exact": True, "h": h, "vertices": len(v), "faces": len(f),
+                 "smallest_feature_resolved": 0.0, **_topology(mesh),
+                 "timings": {"sampling_s": 0.0, "marching_cubes_s": 0.0}}
+    return mesh
+
+
+def build_mesh(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
+    """Sample f, run marching cubes, orient the mesh outward, check it is closed."""
+    from skimage.measure import marching_cubes
+    if "numpy" not in scene.supports:
+        raise InputError(scene.path, "shape", "has no numpy evaluator (mesh nodes: use Embree on the mesh itself)")
+    grid = sampling.sampling_grid(scene.bounds, res, cube=cube)
+    sampling.check_memory(grid.count * 8 * 3, f"a {'x'.join(map(str, grid.shape))} float64 sample grid")
+    t0 = time.perf_counter()
+    vals = sampling.sample(scene.f, grid)
+    t1 = time.perf_counter()
+    # exact zeros at the level can leave holes: nudge them to the outside by a tiny amount
+    zeros = int(np.count_nonzero(vals == 0))
+    vals[vals == 0] = 1e-12 * grid.h
+    if not (vals.min() < 0 < vals.max()):
+        raise InputError(scene.path, "shape", f"no surface inside the sampling domain at res {res}")
+    verts, faces, _, _ = marching_cubes(vals, level=0.0, spacing=(grid.h,) * 3)
+    verts = verts + grid.origin  # skimage adds no origin
+    faces = faces.astype(np.int32)
+    t2 = time.perf_counter()
+    mesh = Mesh(verts, faces, grid, {})
+    # orientation: f < 0 inside; outward normals must point along grad f at the face centres
+    c = verts[faces].mean(1)
+    sample_idx = np.linspace(0, len(faces) - 1, min(len(faces), 2000)).astype(int)
+    g = _gradient(scene, c[sample_idx], grid.h * 1e-3)
+    agree = np.sum(np.sum(g * mesh.face_normals()[sample_idx], -1) > 0)
+    if agree < len(sample_idx) / 2:
+        mesh.faces = faces[:, ::-1].copy()
+    mesh.info = {"res": res, "grid_shape": list(grid.shape), "h": grid.h, "origin": grid.origin.tolist(),
+                 "vertices": len(verts), "faces": len(faces), "zeros_nudged": zeros,
+                 "smallest_feature_resolved": 2 * grid.h, **_topology(mesh),
+                 "timings": {"sampling_s": t1 - t0, "marching_cubes_s": t2 - t1}}
+    return mesh
+
+
+def _topology(mesh: Mesh) -> dict:
+    """Closed and outward? Counts edges used once (open boundary) and checks the signed volume."""
+    f = mesh.faces
+    e = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(e, axis=0, return_counts=True)
+    boundary = int(np.sum(counts == 1))
+    v = mesh.vertices[f]
+    volume = float(np.sum(np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2]))) / 6)
+    return {"watertight": boundary == 0 and bool(np.all(counts == 2)), "open_boundary_edges": boundary,
+            "nonmanifold_edges": int(np.sum(counts > 2)), "signed_volume": volume,
+            "outward": volume > 0}
+
+
+def _gradient(scene: Scene, p: np.ndarray, h: float) -> np.ndarray:
+    """Central-difference gradient of the float64 f at points (n, 3)."""
+    g = np.empty_like(p)
+    for i in range(3):
+        e = np.zeros(3)
+        e[i] = h
+        g[:, i] = (scene.f(p + e) - scene.f(p - e)) / (2 * h)
+    return g
+
+
+class Caster:
+    """Embree (embreex) ray caster over a mesh, split over threads (embreex releases the GIL)."""
+
+    def __init__(self, mesh: Mesh):
+        try:
+            from embreex import mesh_construction, rtcore_scene
+        except ImportError as e:
+            raise DeviceError(f"embreex is not importable ({e}); the mesh reference needs it") from None
+        t = time.perf_counter()
+        self.scene = rtcore_scene.EmbreeScene()
+        # embree operates on float32 values
+        mesh_construction.TriangleMesh(self.scene, mesh.vertices.astype(np.float32), mesh.faces)
+        self.scene.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32), output=1)  # builds the BVH
+        self.build_s = time.perf_counter() - t
+
+    def cast(self, o: np.ndarray, d: np.ndarray, tfar: np.ndarray, threads: int = 2):
+        """(t, primID) for rays (n, 3) float32 up to tfar (n,); t = inf and -1 on a miss."""
+        n = len(o)
+        t = np.full(n, np.inf, np.float32)
+        prim = np.full(n, -1, np.int32)
+
+        def run(s, e):
+            r = self.scene.run(o[s:e], d[s:e], dists=tfar[s:e].copy(), output=1)
+            ok = r["primID"] >= 0
+            t[s:e][ok] = r["tfar"][ok]
+            prim[s:e] = r["primID"]
+
+        bounds = np.linspace(0, n, threads + 1).astype(int)
+        ths = [threading.Thread(target=run, args=(bounds[i], bounds[i + 1])) for i in range(threads)]
+        for th in ths:
+            th.start()
+        for th in ths:
+            th.join()
+        return t, prim
+
+
+def clip_to_bounds(bounds, o, d):
+    """(t0, t1, ok) of rays against the scene bounds (the tracers clip the same way)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ta, tb = (bounds[0] - o) / d, (bounds[1] - o) / d
+    t0 = np.nanmax(np.minimum(ta, tb), -1)
+    t1 = np.nanmin(np.maximum(ta, tb), -1)
+    ok = t1 >= np.maximum(t0, 0)
+    return np.maximum(t0, 0), t1, ok
+
+
+def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Mesh | None = None,
+                    t_max: float | None = None, convergence: bool = True) -> Frame:
+    """Render the mesh reference frame (DESIGN.md: normal_face, depth_error_bound)."""
+    res = res or default_res(scene)
+    mesh = mesh or exact_mesh(scene) or build_mesh(scene, res)
+    exact = bool(mesh.info.get("exact"))
+    cam = scene.camera.with_size(size)
+    W, H = cam.size
+    o, d = cam.rays()
+    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    t0, t1, ok = clip_to_bounds(scene.bounds, o, d)
+    t1 = np.minimum(t1, t_max or scene.render.get("t_max", 100.0))
+    caster = Caster(mesh)
+    start = o + t0[:, None] * d  # Embree has no tnear: start the rays at the bounds
+    tc = time.perf_counter()
+    t, prim = caster.cast(start.astype(np.float32), d.astype(np.float32),
+                          np.where(ok, np.maximum(t1 - t0, 0), 0).astype(np.float32))
+    cast_s = time.perf_counter() - tc
+    hitmask = ok & (prim >= 0)
+    depth = np.full(W * H, np.inf)
+    depth[hitmask] = t0[hitmask] + t[hitmask]
+    status = np.full(W * H, MISS, np.uint8)
+    fn = mesh.face_normals()
+    nface = np.zeros((W * H, 3))
+    nface[hitmask] = fn[prim[hitmask]]
+    back = hitmask & (np.sum(nface * d, -1) > 0)
+    status[hitmask] = HIT
+    # a back face first: the ray starts inside the solid (INSIDE); if it entered the bounds from
+    # outside, the surface is cut by the bounds and the tracers call the entry point a hit
+    from_outside = back & (t0 > 0)
+    status[back & ~from_outside] = INSIDE
+    depth[back & ~from_outside] = np.inf
+    depth[from_outside] = t0[from_outside]
+    hit = status == HIT
+    x = o[hit] + depth[hit, None] * d[hit]
+    # the exact mesh is the surface: its own normals, and no error beyond Embree's float32
+    g = nface[hit] if exact else _gradient(scene, x, mesh.grid.h * 1e-3)
+    gn = np.linalg.norm(g, axis=-1, keepdims=True)
+    normal = np.zeros((W * H, 3))
+    normal[hit] = np.where(gn > 0, g / np.maximum(gn, 1e-300), -d[hit])
+    nface[~hit] = 0
+    # |t_ref - t_true| ~ |f(x)| / |grad f(x) . d| (first order); inf at grazing rays
+    bound = np.zeros(W * H)
+    fx = np.zeros(len(x)) if exact else np.abs(scene.f(x))
+    slope = np.abs(np.sum(g * d[hit], -1))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound[hit] = np.where(slope > 1e-9 * np.maximum(gn[:, 0], 1e-300), fx / slope, np.inf)
+    bound[from_outside] = 0  # the entry point is exact (the bounds are a plane of the box)
+    frame = Frame(depth=depth.reshape(H, W).astype(np.float32), status=status.reshape(H, W),
+                  normal=normal.reshape(H, W, 3).astype(np.float32),
+                  steps=np.zeros((H, W), np.int32),
+                  extra={"normal_face": nface.reshape(H, W, 3).astype(np.float32),
+                         "depth_error_bound": bound.reshape(H, W).astype(np.float32)})
+    timings = {**mesh.info["timings"], "bvh_build_s": caster.build_s, "ray_cast_s": cast_s,
+               "rays_per_s": W * H / cast_s if cast_s > 0 else None}
+    frame.meta = {"scene": scene.name, "scene_hash": scene.hash, "method": "mesh",
+                  "params": {"res": res}, "size": [W, H], "voxel": mesh.grid.h,
+                  "mesh": {k: v for k, v in mesh.info.items() if k != "timings"},
+                  "unsafe_bounds": scene.unsafe, "versions": library_versions(), "timings": timings}
+    frame.meta["certificate"] = ({"kind": "exact_mesh", "smallest_feature_resolved": 0.0,
+                                  "smallest_feature_in_scene": 0.0, "features_unresolved": False,
+                                  "note": "Embree on the scene's own mesh: exact up to float32"}
+                                 if exact else certificate(scene, frame, res, size=size, convergence=convergence))
+    return frame
+
+
+def certificate(scene: Scene, frame: Frame, res: int, *, size=None, convergence=True) -> dict:
+    """How far the reference is from the truth: the closed form where the scene has one, else
+    the convergence between res and res/2 (error ~ h^2 on smooth parts: |t_N - t_N/2| ~ 3 e_N)."""
+    h = frame.meta["voxel"]
+    cam = scene.camera.with_size(size)
+    o, d = cam.rays()
+    hit = frame.hit
+    cert = {"smallest_feature_resolved": 2 * h, "smallest_feature_in_scene": smallest_feature(scene)}
+    cert["features_unresolved"] = bool(cert["smallest_feature_in_scene"] < cert["smallest_feature_resolved"])
+    t_cf = closed_form.first_hit(scene.shape, o, d)
+    bound = frame.extra["depth_error_bound"]
+    if t_cf is not None:
+        both = hit & np.isfinite(t_cf)
+        err = np.abs(frame.depth[both].astype(float) - t_cf[both])
+        b = bound[both].astype(float)
+        cert.update({"kind": "closed_form", "error": _stats4(err), "error_voxels": _stats4(err / h),
+                     "mask_mismatch": int(np.sum(hit != np.isfinite(t_cf))),
+                     "bound_covers_fraction": float(np.mean(b >= err)) if err.size else None,
+                     "bound_over_error_median": float(np.median(b[err > 0] / err[err > 0])) if np.any(err > 0) else None})
+        return cert
+    if not convergence or res // 2 < 16:
+        cert["kind"] = "none"
+        return cert
+    coarse = reference_frame(scene, res // 2, size=size, convergence=False)
+    both = hit & coarse.hit
+    diff = np.abs(frame.depth[both].astype(float) - coarse.depth[both]) / 3
+    cert.update({"kind": "convergence", "coarse_res": res // 2, "error_estimate": _stats4(diff),
+                 "error_estimate_voxels": _stats4(diff / h),
+                 "note": "error ~ h^2 assumed; at CSG creases and silhouettes it is not (first order)"})
+    return cert
+
+
+def mesh_measures(scene: Scene, mesh: Mesh, coarse: Mesh, *, samples: int = 20000, seed: int = 0) -> dict:
+    """Mesh-level error bars, each from a library that shares no code with the ray cast:
+
+    - ``hausdorff``: two-sided Hausdorff distance between the meshes at res and res/2
+      (pymeshlab; every parameter explicit: vertices, edges and faces sampled, `samples` points,
+      no distance cut-off, since its defaults sample 8 points a face and drop far samples);
+    - ``surface_to_mesh``: libigl's signed distance (pseudonormal sign) from points on the true
+      surface (mesh vertices projected onto f = 0 by two Newton steps on the float64 f) to the mesh.
+
+    A library that cannot be imported is named with the reason, and its measure left out.
+    """
+    out: dict = {}
+    try:
+        import pymeshlab
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(mesh.vertices, mesh.faces))
+        ms.add_mesh(pymeshlab.Mesh(coarse.vertices, coarse.faces))
+        kw = dict(savesample=False, samplevert=True, sampleedge=True, samplefauxedge=False,
+                  sampleface=True, samplenum=samples, maxdist=pymeshlab.PercentageValue(100))
+        a = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, **kw)
+        b = ms.get_hausdorff_distance(sampledmesh=1, targetmesh=0, **kw)
+        out["hausdorff"] = {"max": max(a["max"], b["max"]), "mean": (a["mean"] + b["mean"]) / 2,
+                            "coarse_res": coarse.info["res"], "samples": samples}
+    except Exception as e:  # noqa: BLE001 (import or library failure: say which, go on)
+        out["hausdorff"] = {"unavailable": f"pymeshlab: {type(e).__name__}: {e}"}
+    try:
+        import igl
+        rng = np.random.default_rng(seed)
+        idx = rng.choice(len(mesh.vertices), size=min(samples, len(mesh.vertices)), replace=False)
+        x = mesh.vertices[idx]
+        for _ in range(2):  # Newton onto f = 0
+            g = _gradient(scene, x, mesh.grid.h * 1e-3)
+            x = x - (scene.f(x) / np.maximum((g * g).sum(-1), 1e-300))[:, None] * g
+        s = igl.signed_distance(x, mesh.vertices, mesh.faces, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)[0]
+        ok = np.abs(scene.f(x)) < 1e-6 * max(1.0, mesh.grid.h)
+        out["surface_to_mesh"] = {**_stats4(np.abs(s[ok])), "points": int(ok.sum()),
+                                  "voxels_max": float(np.abs(s[ok]).max() / mesh.grid.h) if ok.any() else None}
+    except Exception as e:  # noqa: BLE001
+        out["surface_to_mesh"] = {"unavailable": f"libigl: {type(e).__name__}: {e}"}
+    return out
