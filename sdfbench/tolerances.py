@@ -1,4 +1,7 @@
-"""Every numerical constant the code and tests rely on, named and explained in one place."""
+"""The numerical constants shared across stages (kernels and numpy, code and tests), named and
+explained in one place.  A constant that one module alone uses is named, with the reason for its
+value, beside the function that uses it (for example the mesh reference's in
+`sdfbench.truth.reference`, the blob cell lists' in `sdfbench.scene.blobs`)."""
 
 # Blobs: floor of the local Lipschitz sum, to avoid 0/0 where no support is near (then the
 # bound is the distance to the nearest support sphere anyway).

@@ -51,6 +51,15 @@ def test_every_type_has_a_sample_and_declares_its_paths():
     assert set(SAMPLES) | GRID_ONLY == set(nodes.NODE_TYPES)
     for t, cls in nodes.NODE_TYPES.items():
         assert cls.TYPE == t and isinstance(cls.FIELDS, dict)
+        # every type owns its knowledge: function, bounds, feature sizes, loading (no type -> lambda
+        # table elsewhere, so a new primitive cannot silently lack a feature size)
+        for hook in ("local_fd", "local_bounds", "feature_sizes"):
+            assert getattr(cls, hook) is not getattr(nodes.Node, hook), (t, hook)
+        assert callable(cls.load_values)
+        if t in SAMPLES:
+            sc = sample_scene(t)
+            feats = sc.shape.feature_sizes()
+            assert isinstance(feats, tuple) and all(v > 0 for v in feats), t
         if "analytic" in cls.SUPPORTS:
             sc = sample_scene(t)
             f, d = sc.shape.fd(NumpyMath, np.zeros(3), np.zeros(3), np.zeros(3))  # numpy evaluator

@@ -26,6 +26,7 @@ MAX_NODES = 10_000      # nodes in one tree (blob centres are data, not nodes)
 MAX_PIXELS = 64 * 1024 * 1024
 MAX_SIDE = 16384
 COORD_LIMIT = 1e30  # float32 reaches 3.4e38; products of coordinates must stay finite too
+UP_PARALLEL_SINE = 1e-6  # |fwd x up| below this: up is parallel to the view (right is undefined)
 
 FORMAT_KEYS = ("name", "description", "camera", "render", "shape", "bounds", "expect", "sweep")
 
@@ -170,7 +171,7 @@ def _camera(raw: dict, src: str) -> Camera:
     if np.linalg.norm(up) == 0:
         raise InputError(src, "camera.up", "must not be the zero vector")
     cr = np.linalg.norm(np.cross(fwd / np.linalg.norm(fwd), up / np.linalg.norm(up)))
-    if cr < 1e-6:
+    if cr < UP_PARALLEL_SINE:
         raise InputError(src, "camera.up", "is parallel to the view direction (target - eye)")
     return Camera(**c)
 

@@ -51,6 +51,9 @@ from .blobs import WYVILL_PEAK, WYVILL_SLOPE, wyvill_slope
 from .schema import Field
 
 INF = math.inf
+# Rotation-matrix entries and normal lengths this close to 0 or 1 are rounding of exact values
+# (a 90-degree turn gives cos = 6e-17): emitted code drops such terms, a unit normal is kept as given.
+ROUNDING = 1e-15
 
 NODE_TYPES: dict[str, type["Node"]] = {}
 
@@ -92,7 +95,7 @@ class Transform:
             R = self.matrix
             out = []
             for i in range(3):  # row i of R^T = column i of R
-                terms = [(R[j, i], v) for j, v in enumerate((px, py, pz)) if abs(R[j, i]) > 1e-15]
+                terms = [(R[j, i], v) for j, v in enumerate((px, py, pz)) if abs(R[j, i]) > ROUNDING]
                 acc = terms[0][1] * terms[0][0]
                 for c, v in terms[1:]:
                     acc = acc + v * c
@@ -350,7 +353,7 @@ class Plane(Node):
 
     def __post_init__(self):
         n = math.sqrt(sum(v * v for v in self.normal))
-        if abs(n - 1) > 1e-15:
+        if abs(n - 1) > ROUNDING:
             object.__setattr__(self, "normal", tuple(v / n for v in self.normal))
             object.__setattr__(self, "offset", self.offset / n)
 

@@ -12,6 +12,7 @@ import numpy as np
 from ..errors import InputError
 
 PAD = 3
+EXTENT_ROUNDING = 1e-9  # an extent that is a whole number of spacings, up to rounding, gets no extra sample
 
 
 @dataclass(frozen=True)
@@ -38,7 +39,7 @@ def sampling_grid(bounds: np.ndarray, res: int, *, cube: bool = False) -> Grid:
     if cube:
         c = (lo + hi) / 2
         return Grid(c - h * (res - 1) / 2, h, (res, res, res))
-    n = tuple(int(min(res, math.ceil(e / h - 1e-9) + 1 + 2 * PAD)) for e in ext)
+    n = tuple(int(min(res, math.ceil(e / h - EXTENT_ROUNDING) + 1 + 2 * PAD)) for e in ext)
     # centre the samples on the bounds along the shorter axes
     origin = (lo + hi) / 2 - h * (np.array(n) - 1) / 2
     return Grid(origin, h, n)

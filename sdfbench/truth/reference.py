@@ -28,6 +28,21 @@ def _stats4(a: np.ndarray) -> dict:
 MIN_RES, MAX_RES = 128, 512
 FEATURE_SAMPLES = 4  # default resolution puts this many samples across the smallest feature
 
+# Numerical constants of the mesh reference (used here only; tolerances.py holds the shared ones).
+# Exact zeros of f at the samples leave holes in marching cubes: they are moved outside by this
+# fraction of a voxel, far below any error the reference reports.
+ZERO_NUDGE_VOXELS = 1e-12
+# Central differences of the float64 f for gradients: a step of this fraction of a voxel sits
+# between float64 rounding (f ~ 1, 1e-16 / 1e-3 h) and curvature error (h^2 1e-6).
+GRADIENT_STEP_VOXELS = 1e-3
+# The first-order error estimate |f| / |grad f . d| is inf where the ray is tangent: below this
+# fraction of |grad f| the slope counts as zero.
+GRAZING_SLOPE = 1e-9
+# Newton projection of mesh vertices onto f = 0 (mesh_measures) counts as landed when |f| is
+# below this fraction of max(1, h): a millionth of a voxel at the coarsest scale.
+ON_SURFACE_F = 1e-6
+TINY = 1e-300  # a floor under norms, so a zero vector divides to 0, not NaN
+
 
 @dataclass
 class Mesh:
@@ -44,7 +59,7 @@ class Mesh:
     def face_normals(self) -> np.ndarray:
         v = self.vertices[self.faces]
         n = np.cross(v[:, 1] - v[:, 0], v[:, 2] - v[:, 0])
-        return n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), 1e-300)
+        return n / np.maximum(np.linalg.norm(n, axis=-1, keepdims=True), TINY)
 
 
 def smallest_feature(scene: Scene) -> float:
@@ -88,7 +103,7 @@ def build_mesh(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
     t1 = time.perf_counter()
     # exact zeros at the level can leave holes: nudge them to the outside by a tiny amount
     zeros = int(np.count_nonzero(vals == 0))
-    vals[vals == 0] = 1e-12 * grid.h
+    vals[vals == 0] = ZERO_NUDGE_VOXELS * grid.h
     if not (vals.min() < 0 < vals.max()):
         raise InputError(scene.path, "shape", f"no surface inside the sampling domain at res {res}")
     verts, faces, _, _ = marching_cubes(vals, level=0.0, spacing=(grid.h,) * 3)
@@ -99,7 +114,7 @@ def build_mesh(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
     # orientation: f < 0 inside; outward normals must point along grad f at the face centres
     c = verts[faces].mean(1)
     sample_idx = np.linspace(0, len(faces) - 1, min(len(faces), 2000)).astype(int)
-    g = _gradient(scene, c[sample_idx], grid.h * 1e-3)
+    g = _gradient(scene, c[sample_idx], grid.h * GRADIENT_STEP_VOXELS)
     agree = np.sum(np.sum(g * mesh.face_normals()[sample_idx], -1) > 0)
     if agree < len(sample_idx) / 2:
         mesh.faces = faces[:, ::-1].copy()
@@ -215,17 +230,17 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
     hit = status == HIT
     x = o[hit] + depth[hit, None] * d[hit]
     # the exact mesh is the surface: its own normals, and no error beyond Embree's float32
-    g = nface[hit] if exact else _gradient(scene, x, mesh.grid.h * 1e-3)
+    g = nface[hit] if exact else _gradient(scene, x, mesh.grid.h * GRADIENT_STEP_VOXELS)
     gn = np.linalg.norm(g, axis=-1, keepdims=True)
     normal = np.zeros((W * H, 3))
-    normal[hit] = np.where(gn > 0, g / np.maximum(gn, 1e-300), -d[hit])
+    normal[hit] = np.where(gn > 0, g / np.maximum(gn, TINY), -d[hit])
     nface[~hit] = 0
     # |t_ref - t_true| ~ |f(x)| / |grad f(x) . d| (first order); inf at grazing rays
     bound = np.zeros(W * H)
     fx = np.zeros(len(x)) if exact else np.abs(scene.f(x))
     slope = np.abs(np.sum(g * d[hit], -1))
     with np.errstate(divide="ignore", invalid="ignore"):
-        bound[hit] = np.where(slope > 1e-9 * np.maximum(gn[:, 0], 1e-300), fx / slope, np.inf)
+        bound[hit] = np.where(slope > GRAZING_SLOPE * np.maximum(gn[:, 0], TINY), fx / slope, np.inf)
     bound[from_outside] = 0  # the entry point is exact (the bounds are a plane of the box)
     frame = Frame(depth=depth.reshape(H, W).astype(np.float32), status=status.reshape(H, W),
                   normal=normal.reshape(H, W, 3).astype(np.float32),
@@ -308,10 +323,10 @@ def mesh_measures(scene: Scene, mesh: Mesh, coarse: Mesh, *, samples: int = 2000
         idx = rng.choice(len(mesh.vertices), size=min(samples, len(mesh.vertices)), replace=False)
         x = mesh.vertices[idx]
         for _ in range(2):  # Newton onto f = 0
-            g = _gradient(scene, x, mesh.grid.h * 1e-3)
-            x = x - (scene.f(x) / np.maximum((g * g).sum(-1), 1e-300))[:, None] * g
+            g = _gradient(scene, x, mesh.grid.h * GRADIENT_STEP_VOXELS)
+            x = x - (scene.f(x) / np.maximum((g * g).sum(-1), TINY))[:, None] * g
         s = igl.signed_distance(x, mesh.vertices, mesh.faces, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)[0]
-        ok = np.abs(scene.f(x)) < 1e-6 * max(1.0, mesh.grid.h)
+        ok = np.abs(scene.f(x)) < ON_SURFACE_F * max(1.0, mesh.grid.h)
         out["surface_to_mesh"] = {**_stats4(np.abs(s[ok])), "points": int(ok.sum()),
                                   "voxels_max": float(np.abs(s[ok]).max() / mesh.grid.h) if ok.any() else None}
     except Exception as e:  # noqa: BLE001
