@@ -11,7 +11,7 @@ import pytest
 import sdfbench
 from sdfbench.report import images
 from sdfbench.truth import golden
-from sdfbench.compare.metrics import compare
+from sdfbench.compare.metrics import compare, pixel_errors
 from sdfbench.compare.testing import check_bounds
 from conftest import SCENES
 
@@ -44,7 +44,7 @@ def _dump(name, test, ref):
     OUT.mkdir(exist_ok=True)
     images.write_frame_pngs(test, OUT, f"{name}.test")
     images.write_frame_pngs(ref, OUT, f"{name}.reference")
-    err = np.where(test.hit & ref.hit, np.abs(test.depth - ref.depth) / ref.meta["voxel"], np.nan)
+    err = pixel_errors(test, ref)[0] / ref.meta["voxel"]
     (OUT / f"{name}.depth_error.png").write_bytes(images.error_png(err, "|t - t_ref| (voxels)", name))
     return OUT
 

@@ -1,7 +1,12 @@
 """`sdfbench bench`: the JSON contract, the frontier, a slowdown caught by --baseline, executors."""
 
 import json
+import shutil
 from concurrent.futures import ThreadPoolExecutor
+
+import pytest
+
+import sdfbench
 
 from sdfbench.bench import sweep as bench
 from sdfbench.cli.main import main
@@ -68,3 +73,25 @@ def test_quick_preset_runs_the_mesh_scene(scenes, capsys, tmp_path):
     assert any(p.get("lanes") == 16 for m, p in cells if m == "grid")
     d, _ = _run(scenes["icosahedron"].path, capsys, tmp_path)
     assert {r["method"] for r in d["results"]} == {"grid", "mesh"}
+
+
+def test_a_dask_cluster_gives_the_serial_results(scenes, tmp_path, monkeypatch):
+    """Two worker processes (each builds its own OpenCL context; the scenes travel with the
+    tasks, the mesh scene's file content included): every result but the timings equals the
+    serial run's."""
+    distributed = pytest.importorskip("distributed", reason="the cluster extra (dask, distributed) is not installed")
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))  # workers inherit it
+    # the mesh scene from a copy whose mesh file is gone before the run: the content travels
+    src = scenes["icosahedron"]
+    shutil.copytree(src.base_dir, tmp_path / "scenes", ignore=shutil.ignore_patterns("*.py", "__pycache__"))
+    mesh_scene = sdfbench.load(tmp_path / "scenes" / "icosahedron.toml")
+    shutil.rmtree(tmp_path / "scenes" / "meshes")
+    chosen = [scenes["torus"], mesh_scene]
+    kw = dict(quick=True, size=(24, 18), repeats=1, progress=False)
+    serial = bench.run_bench(chosen, **kw)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                                  worker_dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        assert len(client.scheduler_info()["workers"]) == 2
+        clustered = bench.run_bench(chosen, executor=client, **kw)
+    assert bench.results_without_timings(clustered) == bench.results_without_timings(serial)
+    assert len(serial["results"]) > 5

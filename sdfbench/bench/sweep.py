@@ -130,6 +130,17 @@ def _measure_mesh(scene: Scene, res: int, size, repeats: int):
              "bvh_ms": caster.build_s * 1e3}, frame)
 
 
+# What a cell measures of time (differs run to run); everything else in a cell is a result that a
+# run elsewhere (a cluster worker) must reproduce exactly.
+TIMING_KEYS = frozenset({"kernel_ms", "kernel_iqr_ms", "host_ms", "preprocess_ms", "build_ms", "total_ms",
+                         "sampling_ms", "marching_cubes_ms", "bvh_ms", "mrays", "vs_embree", "embree_peer"})
+
+
+def results_without_timings(data: dict) -> list[dict]:
+    """The cells of a `run_bench` result with their `TIMING_KEYS` removed."""
+    return [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in data["results"]]
+
+
 class _Serial:
     """The default executor: run each cell now, in this process."""
 

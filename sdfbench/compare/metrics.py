@@ -94,6 +94,23 @@ def _fmt(v):
     return "-" if v is None else f"{v:.4g}"
 
 
+def pixel_errors(test: Frame, ref: Frame) -> tuple[np.ndarray, np.ndarray]:
+    """The per-pixel errors every metric, heatmap and check is built from (one formula each).
+
+    Returns
+    -------
+    depth : (H, W) float64
+        |t_test - t_ref| in scene units where both hit, NaN elsewhere.
+    normal_deg : (H, W) float64
+        The angle between the two normals in degrees where both hit, NaN elsewhere.
+    """
+    both = test.hit & ref.hit
+    with np.errstate(invalid="ignore"):  # inf - inf off the common hits, masked
+        depth = np.where(both, np.abs(test.depth.astype(float) - ref.depth.astype(float)), np.nan)
+    cos = np.clip(np.sum(test.normal.astype(float) * ref.normal.astype(float), -1), -1, 1)
+    return depth, np.where(both, np.degrees(np.arccos(cos)), np.nan)
+
+
 def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
     """Metrics of `test` against `ref` (frames of the same size)."""
     if test.shape != ref.shape:
@@ -101,13 +118,10 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
     h = voxel or ref.meta.get("voxel") or 1.0
     th, rh = test.hit, ref.hit
     both = th & rh
+    err, ang = pixel_errors(test, ref)
     with np.errstate(invalid="ignore"):  # inf - inf off the common hits, masked below
-        err = np.where(both, np.abs(test.depth.astype(float) - ref.depth.astype(float)), np.nan)
         ahead = test.depth.astype(float) - ref.depth.astype(float)
     sil = silhouette_mask(ref, h)
-    nt, nr = test.normal.astype(float), ref.normal.astype(float)
-    cos = np.clip(np.sum(nt * nr, -1), -1, 1)
-    ang = np.where(both, np.degrees(np.arccos(cos)), np.nan)
     bound = ref.extra.get("depth_error_bound")
     bound = np.zeros(ref.shape) if bound is None else bound.astype(float)
     beyond = both & (np.where(both, ahead, 0) > 2 * h + np.where(np.isfinite(bound), bound, 0))

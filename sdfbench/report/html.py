@@ -17,7 +17,7 @@ from . import images
 from ..scene import params as P
 from ..frame import STATUS_NAMES
 from ..methods import METHODS, TRACERS
-from ..compare.metrics import compare
+from ..compare.metrics import compare, pixel_errors
 from ..scene.model import Scene
 from ..bench.table import PUBLISHED_FPS, format_table, plot_table, run_table
 from ..compare.testing import check_bounds
@@ -78,10 +78,8 @@ def scene_section(scene: Scene, img: _Images, device) -> dict:
         "normal": img.put(f"{name}.ref.normal.png", images.rgb_png(images.normal_rgb(ref)))}
     for m, (fr, p) in frames.items():
         met = compare(fr, ref)
-        with np.errstate(invalid="ignore"):  # inf - inf off the common hits
-            err = np.where(fr.hit & ref.hit, np.abs(fr.depth - ref.depth) / h, np.nan)
-        cos = np.clip(np.sum(fr.normal * ref.normal, -1), -1, 1)
-        ang = np.where(fr.hit & ref.hit, np.degrees(np.arccos(cos)), np.nan)
+        err, ang = pixel_errors(fr, ref)
+        err = err / h  # voxels
         checks = check_bounds(met, scene.expect[m]["bounds"]) if m in scene.expect else []
         rows.append({
             "method": m, "params": bench.params_text({k: v for k, v in p.items() if v != P.PARAMS[k].default}) or "defaults",

@@ -38,7 +38,7 @@ primitives d = f.  Where L is applied:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, field, fields
 from functools import cached_property
 from pathlib import Path
 from typing import ClassVar
@@ -657,10 +657,13 @@ class MeshNode(Node):
     """A triangle mesh: f is libigl's signed distance to it (pseudonormal sign), sampled once on a
     grid of `sdf_res` samples along the longest axis and read back with trilinear interpolation
     (in numpy and in OpenCL alike).  The grid tracer refines on that sampled f; Embree on the mesh
-    itself is the exact reference.  `file` holds the resolved path (the scene hash uses the content)."""
+    itself is the exact reference.  `file` holds the resolved path (for messages) and `content` the
+    file's bytes, read once at load: the node needs no file system after that (a benchmark worker
+    on another machine gets the mesh with the scene), and the scene hash uses the content."""
 
     file: str
     sdf_res: int = 96
+    content: bytes = field(default=b"", repr=False)
     TYPE = "mesh"
     SUPPORTS = frozenset({"grid", "numpy"})
     FIELDS = {"file": Field(S.string), "sdf_res": Field(S.integer(16, 512), 96)}
@@ -672,21 +675,19 @@ class MeshNode(Node):
         if not path.is_file():
             raise InputError(src, f"{key}.file", f"no such mesh file: {path}")
         try:
-            import trimesh
-            m = trimesh.load(path, force="mesh")
-            if len(m.faces) == 0:
+            content = path.read_bytes()
+            if len(_read_mesh(content, path.suffix).faces) == 0:
                 raise ValueError("no triangles")
         except Exception as e:  # noqa: BLE001 (any reader failure is bad input here)
             raise InputError(src, f"{key}.file", f"not a triangle mesh: {e}") from None
-        return {**values, "file": str(path)}
+        return {**values, "file": str(path), "content": content}
 
     def feature_sizes(self):
         return ()  # its reference is the mesh itself (exact), not a sampled one
 
     @cached_property
     def mesh(self):
-        import trimesh
-        m = trimesh.load(self.file, force="mesh")
+        m = _read_mesh(self.content, Path(self.file).suffix)
         return np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
 
     @cached_property
@@ -705,7 +706,8 @@ class MeshNode(Node):
         """The file's content hash, not its path: the scene hash must not depend on the checkout."""
         import hashlib
         out = super().params()
-        out["file"] = "sha256:" + hashlib.sha256(open(self.file, "rb").read()).hexdigest()
+        del out["content"]
+        out["file"] = "sha256:" + hashlib.sha256(self.content).hexdigest()
         return out
 
     def local_fd(self, m, x, y, z):
@@ -722,6 +724,13 @@ class MeshNode(Node):
     def local_bounds(self):
         v, _ = self.mesh
         return v.min(0), v.max(0)
+
+
+def _read_mesh(content: bytes, suffix: str):
+    """A trimesh mesh from a file's bytes (the type from its suffix)."""
+    import io
+    import trimesh
+    return trimesh.load(io.BytesIO(content), file_type=suffix.lstrip(".").lower(), force="mesh")
 
 
 def supports(root: Node) -> frozenset:
