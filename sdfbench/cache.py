@@ -6,8 +6,10 @@ from __future__ import annotations
 
 import hashlib
 import json
+import sys
 
 from . import fileio, paths
+from .errors import InputError
 from .frame import Frame
 from .versions import __version__
 
@@ -18,15 +20,38 @@ def key(**parts) -> str:
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 
+_warned: set = set()
+
+
+def _store(p, write) -> None:
+    """Write a cache entry; a cache that cannot be written is skipped with one warning line per
+    folder and the run goes on uncached (DESIGN.md)."""
+    try:
+        write(p)
+    except (OSError, InputError) as e:
+        if p.parent not in _warned:
+            _warned.add(p.parent)
+            why = e.line() if isinstance(e, InputError) else (e.strerror or str(e))
+            print(f"sdfbench: warning: cannot write the cache in {p.parent} ({why}); going on uncached",
+                  file=sys.stderr)
+
+
+def _drop(p) -> None:
+    try:
+        p.unlink(missing_ok=True)
+    except OSError:
+        pass
+
+
 def frame(k: str, compute) -> Frame:
     p = paths.cache_dir() / f"{k}.npz"
     if p.exists():
         try:
             return Frame.load(p)
-        except Exception:  # noqa: BLE001 (a damaged entry is recomputed)
-            p.unlink(missing_ok=True)
+        except InputError:  # a damaged entry is recomputed
+            _drop(p)
     fr = compute()
-    fr.save(p)
+    _store(p, fr.save)
     return fr
 
 
@@ -35,8 +60,8 @@ def data(k: str, compute):
     if p.exists():
         try:
             return json.loads(p.read_text())
-        except ValueError:
-            p.unlink(missing_ok=True)
+        except (ValueError, OSError):
+            _drop(p)
     d = compute()
-    fileio.write_json(p, d)
+    _store(p, lambda path: fileio.write_json(path, d))
     return json.loads(fileio.dumps(d))

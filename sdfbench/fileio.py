@@ -82,13 +82,73 @@ def atomic_path(path: str | os.PathLike, what: str = "output") -> Iterator[Path]
 def _remove_stale_temps(path: Path) -> None:
     """Temp files of `path` left by a writer that was killed (its pid no longer runs)."""
     for t in path.parent.glob(f".{path.name}.*.tmp"):
-        try:
-            pid = int(t.name[len(path.name) + 2 :].split(".")[0])
-            os.kill(pid, 0)
-        except ProcessLookupError:
-            t.unlink(missing_ok=True)
-        except (ValueError, PermissionError, OSError):
-            continue
+        _remove_if_dead(t, path.name, lambda p: p.unlink(missing_ok=True))
+
+
+def _remove_if_dead(temp: Path, name: str, remove) -> None:
+    """Remove `temp` (``.<name>.<pid>.<...>``) if the process that made it no longer runs."""
+    try:
+        pid = int(temp.name[len(name) + 2 :].split(".")[0])
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        remove(temp)
+    except (ValueError, PermissionError, OSError):
+        pass
+
+
+MARKER = ".sdfbench-output"  # in every folder sdfbench writes as a whole (report, bench --out, --png)
+
+
+def check_folder_target(path: str | os.PathLike, what: str = "--out") -> Path:
+    """`path` as an output folder, or `InputError` naming `what`: it must be new, empty, or one
+    that sdfbench wrote (holding `MARKER`), never a symlink or a file; so no user's own files are
+    ever replaced.  Checked before any work."""
+    text = os.fspath(path)
+    if not text.strip():
+        raise InputError(what, "", "an empty path is not an output folder")
+    path = Path(text)
+    if path.is_symlink():
+        raise InputError(what, "", f"{text} is a symbolic link; refusing to write through it")
+    if path.exists():
+        if not path.is_dir():
+            raise InputError(what, "", f"{text} exists and is not a folder; refusing to replace it")
+        if any(path.iterdir()) and not (path / MARKER).is_file():
+            raise InputError(what, "", f"{text} holds files that sdfbench did not write (no {MARKER}); "
+                             "give a new or empty folder")
+    parent = path.resolve().parent
+    check_file_target(parent / f".{path.name}.probe", what)  # the parent: a folder we can write in
+    return path
+
+
+@contextlib.contextmanager
+def atomic_folder(path: str | os.PathLike, *, keep: bool = False, what: str = "--out") -> Iterator[Path]:
+    """Build a folder's new contents in a sibling temp folder, then swap it in by renames (the old
+    set renamed aside, the new one into place, the old one removed): a reader sees the old set or
+    the new one, never a mix; an interrupted run leaves the old set.  ``keep``: start the new set
+    from a copy of the old one's files (outputs that add files to a folder, as ``--png``)."""
+    import shutil
+    path = check_folder_target(path, what)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    for stale in path.parent.glob(f".{path.name}.*.tmpdir"):  # left by a killed run
+        _remove_if_dead(stale, path.name, shutil.rmtree)
+    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmpdir"))
+    try:
+        os.chmod(tmp, 0o777 & ~_umask())
+        if keep and path.is_dir():
+            shutil.copytree(path, tmp, dirs_exist_ok=True)
+        yield tmp
+        (tmp / MARKER).write_text("written by sdfbench: this folder is replaced as a whole by the next run\n")
+        check_folder_target(path, what)  # still ours (nothing put a link or a user's folder there meanwhile)
+        old = None
+        if path.exists():
+            old = path.parent / f".{path.name}.{os.getpid()}.old.tmpdir"
+            os.rename(path, old)
+        os.rename(tmp, path)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> None:
@@ -124,6 +184,32 @@ def _json_default(o):
 def dumps(obj, *, sort_keys: bool = False) -> str:
     """JSON with numpy scalars and arrays converted (the one JSON encoder of the project)."""
     return json.dumps(obj, default=_json_default, sort_keys=sort_keys)
+
+
+@contextlib.contextmanager
+def locked(path: str | os.PathLike) -> Iterator[None]:
+    """Hold an exclusive lock on ``<path>.lock`` (beside the shared file `path`) for the block, so
+    that read-modify-write cycles of concurrent runs do not lose each other's changes."""
+    import fcntl
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path.with_name(path.name + ".lock"), "a") as fh:
+        fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
+
+
+def unique_name(name: str) -> str:
+    """A file-name stem for a scene name, distinct for distinct names: the name itself when it is
+    already safe, else its `safe_name` plus ``~`` and a hash of the exact name ('ball 1' and
+    'ball_1' get different files; ``~`` never occurs in a safe name, so no safe name matches)."""
+    safe = safe_name(name)
+    if safe == name:
+        return name
+    import hashlib
+    return f"{safe}~{hashlib.sha256(name.encode()).hexdigest()[:8]}"
 
 
 def safe_name(name: str) -> str:

@@ -67,37 +67,95 @@ class Frame:
         """Write the Frame file atomically."""
         fileio.write_npz(path, self.arrays())
 
+    def check(self, src: str = "frame") -> "Frame":
+        """`InputError` (naming `src` and the key) unless every array has its dtype kind, shape and
+        range (DESIGN.md, Frame file): status 0..4; depth real, finite and >= 0 where HIT, >= 0 or
+        +inf elsewhere; normals finite where HIT; steps >= 0.  Returns the frame."""
+        H, W = self.shape
+        if self.status.shape != (H, W):
+            raise InputError(src, "status", f"expected shape {(H, W)}, got {self.status.shape}")
+        hit = self.hit
+        depth = self.depth
+        bad = (hit & ~np.isfinite(depth)) | ~(depth >= 0)  # NaN fails >= 0; +inf passes it
+        if bad.any():
+            y, x = np.argwhere(bad)[0]
+            raise InputError(src, "depth", f"{int(bad.sum())} pixels out of range (first at row {y}, column {x}: "
+                             f"{depth[y, x]!r}, status {STATUS_NAMES[self.status[y, x]]}); a hit needs a finite t >= 0, "
+                             "a non-hit t >= 0 or +inf")
+        if self.normal.shape != (H, W, 3):
+            raise InputError(src, "normal", f"expected shape {(H, W, 3)}, got {self.normal.shape}")
+        if not np.isfinite(self.normal[hit]).all():
+            raise InputError(src, "normal", "non-finite normal on a HIT pixel")
+        if self.steps.shape != (H, W):
+            raise InputError(src, "steps", f"expected shape {(H, W)}, got {self.steps.shape}")
+        if (self.steps < 0).any():
+            raise InputError(src, "steps", "negative step counts")
+        for k, a in self.extra.items():
+            want = (H, W) + OPTIONAL[k][0]
+            if a.shape != want:
+                raise InputError(src, k, f"expected shape {want}, got {a.shape}")
+        return self
+
     @classmethod
     def load(cls, path: str | Path) -> "Frame":
-        """Read a Frame file (ours or another renderer's), checking keys, dtypes and shapes."""
+        """Read a Frame file (ours or another renderer's), checking keys, dtypes, shapes and value
+        ranges (`check`); a frame with ``hit`` and no ``status`` gets its status from ``hit``."""
         src = str(path)
         try:
             z = np.load(path, allow_pickle=False)
         except FileNotFoundError:
             raise InputError(src, "", "no such frame file") from None
+        except IsADirectoryError:
+            raise InputError(src, "", "is a folder, not a frame file") from None
         except Exception as e:  # noqa: BLE001
-            raise InputError(src, "", f"not a readable .npz frame file ({e})") from None
+            raise InputError(src, "", f"not a readable .npz frame file ({type(e).__name__}: {e})") from None
+        if not isinstance(z, np.lib.npyio.NpzFile):
+            raise InputError(src, "", "a single array (.npy), not a .npz frame file with depth, status, normal")
         with z:
-            for k in ("depth", "status", "normal"):
+            def read(key, kinds, ndim=None):
+                try:
+                    a = z[key]
+                except Exception as e:  # noqa: BLE001 (a damaged member: CRC, truncation, pickled object)
+                    raise InputError(src, key, f"cannot be read ({type(e).__name__}: {e})") from None
+                if a.dtype.kind not in kinds:
+                    raise InputError(src, key, f"expected {_KIND_WORDS[kinds]}, got dtype {a.dtype}")
+                if ndim is not None and a.ndim != ndim:
+                    raise InputError(src, key, f"expected {ndim} dimensions, got shape {a.shape}")
+                return a
+
+            for k in ("depth", "normal"):
                 if k not in z:
                     raise InputError(src, k, "required array is missing")
-            depth = z["depth"].astype(np.float32)
-            if depth.ndim != 2:
-                raise InputError(src, "depth", f"expected shape (H, W), got {depth.shape}")
-            H, W = depth.shape
-            status = z["status"]
-            if status.shape != (H, W) or status.dtype.kind not in "ui" or status.max(initial=0) > 4:
-                raise InputError(src, "status", "expected (H, W) integers 0..4")
-            normal = z["normal"].astype(np.float32)
-            if normal.shape != (H, W, 3):
-                raise InputError(src, "normal", f"expected shape ({H}, {W}, 3), got {normal.shape}")
-            steps = z["steps"].astype(np.int32) if "steps" in z else np.zeros((H, W), np.int32)
+            depth = read("depth", "fiu", 2)
+            if depth.size == 0:
+                raise InputError(src, "depth", "empty frame")
+            if "status" in z:
+                status = read("status", "iu", 2)
+                if status.size and (status.min() < 0 or status.max() > INVALID):
+                    raise InputError(src, "status", f"values {status.min()}..{status.max()}; expected 0..4 "
+                                     f"({', '.join(f'{i} {n}' for i, n in enumerate(STATUS_NAMES))})")
+            elif "hit" in z:  # a foreign frame with a mask only
+                status = np.where(read("hit", "b", 2), HIT, MISS)
+            else:
+                raise InputError(src, "status", "required array is missing (or give a bool `hit` mask)")
+            normal = read("normal", "fiu", 3)
+            steps = read("steps", "iu", 2) if "steps" in z else np.zeros(depth.shape, np.int32)
             meta = {}
             if "meta" in z:
+                m = read("meta", "US")
                 try:
-                    meta = json.loads(str(z["meta"][()]))
-                except ValueError:
+                    meta = json.loads(str(m[()] if m.ndim == 0 else m))
+                except (ValueError, TypeError):
                     raise InputError(src, "meta", "not JSON") from None
-            extra = {k: z[k] for k in ("normal_face", "depth_error_bound") if k in z}
-        return cls(depth=depth, status=status.astype(np.uint8), normal=normal, steps=steps,
-                   meta=meta, extra=extra)
+                if not isinstance(meta, dict):
+                    raise InputError(src, "meta", f"expected a JSON object, got {type(meta).__name__}")
+            extra = {k: read(k, OPTIONAL[k][1]).astype(np.float32) for k in OPTIONAL if k in z}
+        with np.errstate(invalid="ignore"):
+            fr = cls(depth=depth.astype(np.float32), status=status.astype(np.uint8), normal=normal.astype(np.float32),
+                     steps=steps.astype(np.int32), meta=meta, extra=extra)
+        return fr.check(src)
+
+
+# Optional arrays a Frame file may carry: name -> (shape after (H, W), accepted dtype kinds).
+OPTIONAL = {"normal_face": ((3,), "fiu"), "depth_error_bound": ((), "fiu")}
+_KIND_WORDS = {"fiu": "real numbers", "iu": "integers", "b": "booleans", "US": "a JSON string"}

@@ -71,7 +71,7 @@ def test_readme_accuracy_snippet(scenes, tmp_path, monkeypatch):
     # another renderer's dump: only the required keys
     np.savez(tmp_path / "my_renderer_output.npz", depth=fr.depth, status=fr.status, normal=fr.normal)
     text = (ROOT / "README.md").read_text()
-    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    code = next(c for c in re.findall(r"```python\n(.*?)```", text, re.S) if "assert_frame_close" in c)
     monkeypatch.chdir(tmp_path)
     (tmp_path / "scenes").mkdir()
     (tmp_path / "scenes" / "sphere.toml").write_text(Path(sc.path).read_text())

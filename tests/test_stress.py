@@ -105,3 +105,14 @@ def test_frozen_regressions():
         t = first_hit(sc.shape, o, d)[0, 0]
         assert fr.hit[0, 0], case["what"]
         assert fr.depth[0, 0] - t <= 4e-6 * t, (case["what"], float(fr.depth[0, 0] - t))
+
+
+def test_far_eyes_are_refused_with_the_numbers(rows):
+    """Beyond the schema's limit at load; within it but where float32 cannot resolve the object,
+    before tracing, naming the spacing, the feature and the fix."""
+    load = _pick(rows["nan-inf"], variant="eye at 1e30")
+    assert [r["method"] for r in load] == ["load"] and "camera.eye" in load[0]["refused"]
+    far = _pick(rows["nan-inf"], variant="eye at 1e17 along x")
+    assert {r["method"] for r in far} == set(stress.ALL)
+    for r in far:
+        assert "refused" in r and "float32 spacing" in r["refused"] and "precision double" in r["refused"], r

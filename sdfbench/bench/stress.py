@@ -242,17 +242,29 @@ def _dense_through(sc, fr, samples=4000) -> int:
 
 
 def case_nan_inf():
-    """Degenerate input: an axis-aligned ray (direction components exactly 0 and -0.0), an eye at
-    1e30, a 1x1 image.  Expected: no hang, no NaN in outputs, valid statuses."""
+    """Degenerate input: an axis-aligned ray (direction components exactly 0 and -0.0), a 1x1
+    image, an eye far beyond the object.  Expected: no hang, no NaN in outputs, valid statuses; an
+    eye beyond the schema's limit is refused at load, and a float32 trace whose rays reach
+    coordinates where float32 cannot resolve the object is refused before tracing (``refused``)."""
     rows = []
-    for label, sc in (
-        ("axis-aligned 1x1", _scene({"type": "sphere", "radius": 1.0}, (0, 0, -3), (0, 0, 0), size=(1, 1))),
-        ("axis-aligned -z", _scene({"type": "sphere", "radius": 1.0}, (0, 0, 3), (0, 0, 0), size=(1, 1))),
-        ("eye at 1e30", _scene({"type": "sphere", "radius": 1.0}, (0, 0, -1e30), (0, 0, 0), size=(4, 4))),
-        ("eye at 1e29 along x", _scene({"type": "box", "half_size": [1, 1, 1]}, (1e29, 0, 0), (0, 0, 0), size=(4, 4))),
+    for label, shape, eye in (
+        ("axis-aligned 1x1", {"type": "sphere", "radius": 1.0}, (0, 0, -3)),
+        ("axis-aligned -z", {"type": "sphere", "radius": 1.0}, (0, 0, 3)),
+        ("eye at 1e30", {"type": "sphere", "radius": 1.0}, (0, 0, -1e30)),
+        ("eye at 1e17 along x", {"type": "box", "half_size": [1, 1, 1]}, (1e17, 0, 0)),
     ):
+        size = (1, 1) if "1x1" in label or "-z" in label else (4, 4)
+        try:
+            sc = _scene(shape, eye, (0, 0, 0), size=size)
+        except InputError as e:
+            rows.append({"case": "nan-inf", "method": "load", "variant": label, "refused": e.line()})
+            continue
         for m in ALL:
-            fr = render(sc, m, **({"res": 16} if _gridded(m) else {}))
+            try:
+                fr = render(sc, m, **({"res": 16} if _gridded(m) else {}))
+            except InputError as e:
+                rows.append({"case": "nan-inf", "method": m, "variant": label, "refused": e.line()})
+                continue
             rows.append({"case": "nan-inf", "method": m, "variant": label, "valid": _valid_outputs(fr),
                          "status": fr.status_counts()})
     return rows

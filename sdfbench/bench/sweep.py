@@ -67,15 +67,15 @@ def configurations(scene: Scene, quick: bool, sweep: dict | None = None) -> list
     return out
 
 
-def environment() -> dict:
-    rt = clrt.runtime()
+def environment(device=None) -> dict:
+    rt = clrt.runtime(device)
     return {**rt.info(), "cpu": cpu_name(), "platform": platform.platform(),
             "versions": library_versions(), "date": datetime.datetime.now().isoformat(timespec="seconds"),
             "command": " ".join(["sdfbench"] + sys.argv[1:])}
 
 
-def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5) -> dict:
-    """One configuration: timings and metrics (JSON-able)."""
+def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5, device=None) -> dict:
+    """One configuration: timings and metrics (JSON-able), the tracers on `device`."""
     ref, _ = golden.best_reference(scene, size)
     W, H = size
     if not METHODS[method].tracer:  # the mesh reference, measured as a method
@@ -83,7 +83,7 @@ def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5
     else:
         from ..trace import prepare
         t = time.perf_counter()
-        tr = prepare(scene, method, size=size, **params)
+        tr = prepare(scene, method, size=size, device=device, **params)
         # a preparation (the grid) is timed by its own parts; otherwise the program build and upload
         pre_ms = tr.prep.get("preprocess_ms", (time.perf_counter() - t) * 1e3)
         times = tr.time(repeats=repeats, warmup=1)
@@ -156,21 +156,21 @@ class _Serial:
 
 
 def load_sweep(path) -> dict:
-    """A sweep file: TOML with the scene's [sweep] format, {method = {param = [values]}}."""
-    import tomllib
+    """A sweep file: TOML with the scene's [sweep] format, {method = {param = [values]}}; an empty
+    one is bad input (it would sweep nothing)."""
     from ..errors import InputError
     from ..scene.model import _sweep
-    try:
-        raw = tomllib.loads(open(path, encoding="utf-8").read())
-    except OSError as e:
-        raise InputError(str(path), "", f"cannot read: {e.strerror}") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(str(path), "(toml)", f"syntax error: {e}") from None
-    return _sweep(raw, str(path))
+    from ..scene.schema import read_toml
+    sweep = _sweep(read_toml(path, "sweep file"), str(path))
+    if not sweep:
+        raise InputError(str(path), "", "names no method: give {method = {param = [values]}} tables")
+    return sweep
 
 
 def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: int = 5,
-              executor=None, progress: bool = True, sweep: dict | None = None) -> dict:
+              executor=None, progress: bool = True, sweep: dict | None = None, device=None) -> dict:
+    """Every cell of the preset (or `sweep`) on every scene, through `executor` (default: one after
+    another here), the tracers on `device` (default PoCL's CPU device)."""
     from tqdm import tqdm
     executor = executor or _Serial()
     jobs = []
@@ -180,14 +180,14 @@ def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: in
             jobs.append((sc, method, params, sz))
     bar = tqdm(total=len(jobs), desc="bench", file=sys.stderr, disable=not progress or None)
     results = []
-    futures = [(executor.submit(measure_cell, sc, m, p, sz, repeats), sc.name, m) for sc, m, p, sz in jobs]
+    futures = [(executor.submit(measure_cell, sc, m, p, sz, repeats, device), sc.name, m) for sc, m, p, sz in jobs]
     for fut, name, m in futures:
         results.append(fut.result())
         bar.set_postfix_str(f"{name} {m}")
         bar.update(1)
     bar.close()
     _add_ratios(results)
-    return {"environment": environment(), "preset": "sweep file" if sweep is not None else "quick" if quick else "full",
+    return {"environment": environment(device), "preset": "sweep file" if sweep is not None else "quick" if quick else "full",
             "results": results,
             "pareto": {sc.name: pareto(results, sc.name) for sc in scenes},
             "sdfbench": __version__}
@@ -316,6 +316,17 @@ def pareto_png(data: dict, scene: str) -> bytes:
     fig.savefig(buf, format="png", bbox_inches="tight")
     plt.close(fig)
     return buf.getvalue()
+
+
+def check_results(data: dict) -> None:
+    """Raise (KeyError, TypeError, ValueError) unless `data` is a complete `run_bench` result:
+    what the formatter, the frontier plots and `baseline_diff` read."""
+    if not isinstance(data["results"], list) or not data["results"]:
+        raise ValueError("no results")
+    format_results(data)
+    baseline_diff(data, data)
+    if not isinstance(data["pareto"], dict):
+        raise TypeError("pareto is not a table")
 
 
 def baseline_diff(new: dict, old: dict, *, rel: float = 0.10) -> list[str]:

@@ -23,6 +23,15 @@ def out_file(flag: str):
     return check
 
 
+def out_folder(flag: str):
+    """argparse `type` for an output folder (`fileio.check_folder_target`: new, empty or one
+    sdfbench wrote), checked when the arguments are parsed."""
+    def check(text: str):
+        from ..fileio import check_folder_target
+        return str(check_folder_target(text, flag))
+    return check
+
+
 def parse_size(text: str | None, flag="--size"):
     if text is None:
         return None
@@ -63,6 +72,30 @@ def param_overrides(args) -> dict:
         if text is not None:
             out[name] = _param_value(name, text)
     return out
+
+
+def load_results(path, use, what: str) -> dict:
+    """A JSON results file (bench's results.json, table's table.json) read for `use`, a function
+    that consumes it (its formatter): `InputError` naming the file if it is unreadable, not UTF-8,
+    not a JSON object, or lacks what `use` needs (incomplete, damaged, another tool's file)."""
+    import json
+    from pathlib import Path
+    src = str(path)
+    try:
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+    except OSError as e:
+        raise InputError(src, "", f"cannot read: {e.strerror or e}") from None
+    except UnicodeDecodeError:
+        raise InputError(src, "", "not UTF-8 text") from None
+    except ValueError as e:
+        raise InputError(src, "", f"not JSON ({e})") from None
+    if not isinstance(data, dict):
+        raise InputError(src, "", f"expected a JSON object ({what}), got {type(data).__name__}")
+    try:
+        use(data)
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError, ZeroDivisionError) as e:
+        raise InputError(src, "", f"not a complete {what} ({type(e).__name__}: {e})") from None
+    return data
 
 
 def load_scene(path):

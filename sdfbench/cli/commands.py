@@ -7,7 +7,7 @@ from __future__ import annotations
 import sys
 
 from .. import fileio
-from .args import add_param_flags, load_scene, out_file, param_overrides, parse_size
+from .args import add_param_flags, load_results, load_scene, out_file, out_folder, param_overrides, parse_size
 from ..methods import METHODS, TRACERS
 from ..paths import bundled_scene, bundled_scenes
 from ..scene import params as P
@@ -23,14 +23,19 @@ def _res(text, flag="--res"):
     return PARAMS["res"].check(v, "", flag)
 
 
+DEVICE_HELP = ("OpenCL device: 'p:d' indices or a name substring such as 'pocl' or 'nvidia' "
+               "(default: $SDFBENCH_DEVICE, $PYOPENCL_CTX, else PoCL's CPU device)")
+
+
 def _render(sub):
     r = sub.add_parser("render", help="trace one frame")
     r.add_argument("scene")
     r.add_argument("--method", default="sphere", choices=TRACERS)
     r.add_argument("--out", required=True, type=out_file("--out"), help="Frame file (.npz)")
-    r.add_argument("--png", metavar="DIR", help="also write depth, normal and steps PNGs here")
+    r.add_argument("--png", metavar="DIR", type=out_folder("--png"),
+                   help="also write depth, normal and steps PNGs into this folder (new, or one sdfbench wrote)")
     r.add_argument("--size", help="WxH (default: the scene's camera size)")
-    r.add_argument("--device", help="OpenCL device: 'p:d' indices or a name substring (default PoCL CPU)")
+    r.add_argument("--device", help=DEVICE_HELP)
     add_param_flags(r)
     r.set_defaults(func=cmd_render)
 
@@ -52,9 +57,10 @@ def cmd_render(args) -> int:
     if unknown:
         raise InputError(P.PARAMS[unknown[0]].flag, "", f"not a parameter of method {args.method!r}")
     frame = render(scene, args.method, size=parse_size(args.size), device=args.device, **over)
+    if args.png:  # the folder's other PNGs are kept: the new set is the old one plus these
+        with fileio.atomic_folder(args.png, keep=True, what="--png") as tmp:
+            write_frame_pngs(frame, tmp, f"{fileio.unique_name(scene.name)}.{args.method}")
     frame.save(args.out)
-    if args.png:
-        write_frame_pngs(frame, args.png, f"{scene.name}.{args.method}")
     c = frame.status_counts()
     t = frame.meta["timings"]
     traced = frame.steps[frame.steps > 0]  # as compare's `steps`: rays that evaluated f at all
@@ -115,29 +121,53 @@ def cmd_golden(args) -> int:
     from ..truth.golden import build_golden
     paths = args.scenes or bundled_scenes()
     scenes = [load_scene(p) for p in paths]  # validate all before writing any
+    unique_scene_names(scenes)
     for sc in tqdm(scenes, desc="golden references", file=sys.stderr, disable=None):
         fr = build_golden(sc)
         tqdm.write(f"{sc.name}: res {fr.meta['params']['res']}, {fr.meta['size'][0]}x{fr.meta['size'][1]}, "
-                   f"certificate {fr.meta['certificate']['kind']}", file=sys.stderr)
+                   f"certificate {fr.meta['certificate']['kind']} -> {fr.meta['golden_file']}", file=sys.stderr)
     print(f"golden references -> {golden_dir()}")
     return 0
 
 
+def unique_scene_names(scenes) -> None:
+    """Two scenes of one name would share a golden entry, a report section, a result row: refused."""
+    seen = {}
+    for sc in scenes:
+        if sc.name in seen:
+            raise InputError(sc.path, "name", f"{sc.name!r} is also the name of {seen[sc.name]}: "
+                             "scene names must differ (set `name` in one of them)")
+        seen[sc.name] = sc.path
+
+
 def _compare(sub):
     p = sub.add_parser("compare", help="metrics of a test frame against a reference frame")
-    p.add_argument("test")
-    p.add_argument("ref")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("test", help="the frame to judge (.npz: depth, status or hit, normal; any renderer's)")
+    p.add_argument("ref", help="the reference frame (.npz), e.g. from `sdfbench reference`")
+    p.add_argument("--voxel", type=_positive("--voxel"), metavar="H",
+                   help="length of a voxel in scene units, for a reference that names none (default: the reference's)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.set_defaults(func=cmd_compare)
+
+
+def _positive(flag):
+    def check(text):
+        try:
+            v = float(text)
+        except ValueError:
+            raise InputError(flag, "", f"expected a positive number, got {text!r}") from None
+        if not (v > 0 and v < float("inf")):
+            raise InputError(flag, "", f"expected a positive finite number, got {text!r}")
+        return v
+    return check
 
 
 def cmd_compare(args) -> int:
     from ..frame import Frame
-    from ..compare.metrics import compare
+    from ..compare.metrics import check_pair, compare, reference_voxel
     t, r = Frame.load(args.test), Frame.load(args.ref)
-    if t.shape != r.shape:
-        raise InputError(args.test, "depth", f"shape {t.shape} differs from the reference's {r.shape}")
-    m = compare(t, r)
+    check_pair(t, r, args.test, args.ref)
+    m = compare(t, r, voxel=reference_voxel(r, args.voxel, args.ref))
     print(fileio.dumps(m.to_dict()) if args.json else m.table())
     return 0
 
@@ -150,7 +180,7 @@ def _grid(sub):
     p.add_argument("--variant", default="full", choices=("full", "paper"),
                    help="danielsson: full passes, or the method's simplified two-pass window")
     p.add_argument("--cube", action="store_true", help="an N^3 cube around the bounds (as the method's Table 1)")
-    p.add_argument("--device")
+    p.add_argument("--device", help=DEVICE_HELP)
     p.add_argument("--out", required=True, type=out_file("--out"), help="distance grid file (.npz)")
     p.set_defaults(func=cmd_grid)
 
@@ -205,7 +235,7 @@ def _table(sub):
                    help="grazing rays march again up to N times (default 0: the method as published)")
     p.add_argument("--adequate", help="KEY=V,... thresholds of the adequate flag (default in sdfbench/table.py)")
     p.add_argument("--plot", metavar="PNG", type=out_file("--plot"), help="write the error-vs-time plot here")
-    p.add_argument("--device")
+    p.add_argument("--device", help=DEVICE_HELP)
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_table)
 
@@ -235,9 +265,11 @@ def _bench(sub):
     p.add_argument("--size", help="WxH (default: each scene's golden size)")
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--json", action="store_true")
-    p.add_argument("--out", metavar="DIR", help="write results.json, results.csv and pareto PNGs here")
+    p.add_argument("--out", metavar="DIR", type=out_folder("--out"),
+                   help="write results.json, results.csv and pareto PNGs into this folder (new, or one sdfbench wrote)")
     p.add_argument("--baseline", metavar="OLD.json", help="show what changed against an earlier results.json")
     p.add_argument("--sweep", metavar="FILE.toml", help="a sweep file ({method = {param = [values]}}) instead of the preset")
+    p.add_argument("--device", help=DEVICE_HELP)
     p.set_defaults(func=cmd_bench)
 
 
@@ -246,23 +278,20 @@ def cmd_bench(args) -> int:
     from pathlib import Path
     from ..bench import sweep as bench
     scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
+    unique_scene_names(scenes)
     if args.repeats < 1:
         raise InputError("--repeats", "", "must be >= 1")
-    old = None
-    if args.baseline:
-        try:
-            old = json.loads(Path(args.baseline).read_text())
-        except (OSError, ValueError) as e:
-            raise InputError(args.baseline, "", f"not a readable results.json ({e})") from None
+    old = load_results(args.baseline, bench.check_results, "results.json of `sdfbench bench`") if args.baseline else None
     sweep = bench.load_sweep(args.sweep) if args.sweep else None
-    data = bench.run_bench(scenes, quick=args.quick, size=parse_size(args.size), repeats=args.repeats,
-                           progress=not args.json, sweep=sweep)
+    size = parse_size(args.size)
+    data = bench.run_bench(scenes, quick=args.quick, size=size, repeats=args.repeats,
+                           progress=not args.json, sweep=sweep, device=args.device)
     if args.out:
-        out = Path(args.out)
-        fileio.write_json(out / "results.json", data)
-        fileio.write_text(out / "results.csv", bench.to_csv(data))
-        for sc in scenes:
-            fileio.write_bytes(out / f"pareto_{fileio.safe_name(sc.name)}.png", bench.pareto_png(data, sc.name))
+        with fileio.atomic_folder(args.out) as out:
+            fileio.write_json(out / "results.json", data)
+            fileio.write_text(out / "results.csv", bench.to_csv(data))
+            for sc in scenes:
+                fileio.write_bytes(out / f"pareto_{fileio.unique_name(sc.name)}.png", bench.pareto_png(data, sc.name))
     if args.json:
         print(fileio.dumps(data))
     else:
@@ -279,23 +308,37 @@ def cmd_bench(args) -> int:
 def _report(sub):
     p = sub.add_parser("report", help="self-contained HTML report (default: the bundled scenes, quick preset)")
     p.add_argument("scenes", nargs="*")
-    p.add_argument("--out", default=None, help="report folder (default reports/latest)")
+    p.add_argument("--out", default=None, type=out_folder("--out"),
+                   help="report folder, new or one sdfbench wrote (default reports/latest)")
     p.add_argument("--from", dest="from_dir", metavar="DIR", help="read results.json / table.json from DIR instead of running")
-    p.add_argument("--device")
+    p.add_argument("--device", help=DEVICE_HELP)
     p.set_defaults(func=cmd_report)
 
 
 def cmd_report(args) -> int:
     from pathlib import Path
+    from ..bench import sweep as bench
+    from ..bench.table import format_table
     from ..paths import default_report_dir
     from ..report.html import build_report
+    out = Path(args.out) if args.out else fileio.check_folder_target(default_report_dir(), "--out")
+    given = {}
+    if args.from_dir:
+        src = Path(args.from_dir)
+        if not src.is_dir():
+            raise InputError("--from", "", f"no such folder: {args.from_dir}")
+        for name, use, what in (("results.json", bench.check_results, "results.json of `sdfbench bench`"),
+                                ("table.json", format_table, "table.json of `sdfbench table --json`")):
+            if (src / name).exists():
+                given[name] = load_results(src / name, use, what)
+        if not given:
+            raise InputError("--from", "", f"{args.from_dir} holds neither results.json nor table.json")
     scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
-    out = Path(args.out) if args.out else default_report_dir()
-    if args.from_dir and not Path(args.from_dir).is_dir():
-        raise InputError("--from", "", f"no such folder: {args.from_dir}")
-    index = build_report(scenes, out, from_dir=Path(args.from_dir) if args.from_dir else None, device=args.device)
+    unique_scene_names(scenes)
+    with fileio.atomic_folder(out) as tmp:
+        build_report(scenes, tmp, given=given, device=args.device)
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
-    print(f"report: {index} ({size / 1e6:.1f} MB)")
+    print(f"report: {out / 'index.html'} ({size / 1e6:.1f} MB)")
     return 0
 
 

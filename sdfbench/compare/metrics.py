@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .. import metric_keys as metrics_keys
+from ..errors import InputError
 from ..frame import BUDGET, MISS, Frame
 from ..stats import stats
 
@@ -111,19 +112,46 @@ def pixel_errors(test: Frame, ref: Frame) -> tuple[np.ndarray, np.ndarray]:
     return depth, np.where(both, np.degrees(np.arccos(cos)), np.nan)
 
 
-def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
-    """Metrics of `test` against `ref` (frames of the same size)."""
+def reference_voxel(ref: Frame, voxel: float | None = None, src: str = "reference") -> float:
+    """The length that depth errors are counted in voxels of: `voxel` if given, else the
+    reference's own (its ``meta``), else `InputError` (a foreign reference names none: give it)."""
+    h = voxel if voxel is not None else ref.meta.get("voxel")
+    if h is None:
+        raise InputError(src, "meta.voxel", "the reference names no voxel size (a foreign frame?); give --voxel H")
+    if isinstance(h, bool) or not isinstance(h, (int, float)) or not np.isfinite(h) or h <= 0:
+        raise InputError(src, "meta.voxel" if voxel is None else "--voxel", f"expected a positive number, got {h!r}")
+    return float(h)
+
+
+def check_pair(test: Frame, ref: Frame, test_src: str = "test", ref_src: str = "reference") -> None:
+    """`InputError` unless both frames are valid (`Frame.check`) and of one scene and size."""
+    test.check(test_src)
+    ref.check(ref_src)
     if test.shape != ref.shape:
-        raise ValueError(f"frame sizes differ: test {test.shape}, reference {ref.shape}")
-    h = voxel or ref.meta.get("voxel") or 1.0
+        (h, w), (rh, rw) = test.shape, ref.shape
+        raise InputError(test_src, "depth", f"frame is {w}x{h}, the reference {rw}x{rh}: render the test with "
+                         f"--size {rw}x{rh} (or build the reference with --size {w}x{h})")
+    a, b = test.meta.get("scene_hash"), ref.meta.get("scene_hash")
+    if a and b and a != b:
+        raise InputError(test_src, "meta.scene_hash", f"frame of scene {test.meta.get('scene', '?')!r} ({a}), "
+                         f"the reference of {ref.meta.get('scene', '?')!r} ({b}): compare frames of one scene "
+                         "(rebuild the reference with `sdfbench reference SCENE`)")
+
+
+def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
+    """Metrics of `test` against `ref`: frames of one scene and size (`check_pair`), voxel size
+    from `voxel` or the reference (`reference_voxel`).  A reference without `depth_error_bound`
+    (a foreign frame) has an unknown error: ``reference_error`` is None then, never 0."""
+    check_pair(test, ref)
+    h = reference_voxel(ref, voxel)
     th, rh = test.hit, ref.hit
     both = th & rh
     err, ang = pixel_errors(test, ref)
     with np.errstate(invalid="ignore"):  # inf - inf off the common hits, masked below
         ahead = test.depth.astype(float) - ref.depth.astype(float)
     sil = silhouette_mask(ref, h)
-    bound = ref.extra.get("depth_error_bound")
-    bound = np.zeros(ref.shape) if bound is None else bound.astype(float)
+    known = "depth_error_bound" in ref.extra
+    bound = ref.extra["depth_error_bound"].astype(float) if known else np.zeros(ref.shape)
     beyond = both & (np.where(both, ahead, 0) > 2 * h + np.where(np.isfinite(bound), bound, 0))
     missed = rh & (test.status == MISS)
     n_ref = max(int(rh.sum()), 1)
@@ -144,8 +172,9 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
         "status": {"test": test.status_counts(), "reference": ref.status_counts()},
         "steps": stats(test.steps[test.steps > 0] if np.any(test.steps > 0) else np.zeros(0),
                        ("mean", "p50", "p99", "max")),
-        "reference_error": {"p99": stats(rb, ("p99",))["p99"], "max": stats(rb, ("max",))["max"],
-                            "grazing": int(np.sum(~np.isfinite(rb)))},
+        "reference_error": ({"p99": stats(rb, ("p99",))["p99"], "max": stats(rb, ("max",))["max"],
+                             "grazing": int(np.sum(~np.isfinite(rb)))} if known else
+                            {"p99": None, "max": None, "grazing": None, "unknown": True}),
         "voxel": h,
         "pixels": {"both_hit": int(both.sum()), "silhouette": int(np.sum(both & sil))},
     }

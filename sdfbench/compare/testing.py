@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from ..errors import InputError
 from ..frame import Frame
 from .metrics import Metrics, compare
 
@@ -46,6 +47,10 @@ def check_bounds(m: Metrics, bounds: dict[str, float]) -> list[Check]:
         ref_err = reference_error_for(key, m)
         if v is None:
             out.append(Check(key, None, bound, "no data", "no pixel is HIT in both frames"))
+        elif m.get("reference_error").get("unknown") and key.startswith("depth"):
+            out.append(Check(key, v, bound, "pass" if v <= bound else "fail",
+                             "the reference's own error is unknown (a frame without depth_error_bound): "
+                             "this judges against it as if it were exact"))
         elif ref_err is not None and bound < ref_err:
             out.append(Check(key, v, bound, "cannot judge",
                              f"the bound is below the reference's own error {ref_err:.4g}"))
@@ -64,12 +69,17 @@ def assert_frame_close(test: Frame, reference: Frame, bounds: dict[str, float]) 
     """Assert that `test` is within `bounds` ({compare key path: upper bound}) of `reference`.
 
     Raises AssertionError naming each failing metric with its value and bound.  A bound below
-    the reference's own error cannot be judged: that raises too (use a finer reference), rather
-    than passing silently.  Returns the metrics.
+    the reference's own error cannot be judged, and a bound on no data (no pixel HIT in both)
+    judges nothing: both raise too, rather than passing silently.  So does an invalid frame (a
+    non-finite depth or normal where a pixel is HIT, a status outside 0..4: `Frame.check`).
+    Returns the metrics.
     """
-    m = compare(test, reference)
+    try:
+        m = compare(test, reference)
+    except InputError as e:
+        raise AssertionError(f"cannot compare: {e.line()}") from None
     checks = check_bounds(m, bounds)
-    bad = [c for c in checks if c.outcome in ("fail", "cannot judge")]
+    bad = [c for c in checks if c.outcome in ("fail", "cannot judge", "no data")]
     if bad:
         raise AssertionError("; ".join(c.line() for c in bad))
     return m

@@ -63,7 +63,7 @@ def scene_section(scene: Scene, img: _Images, device) -> dict:
     size = golden.golden_size(scene)
     ref, ref_kind = golden.best_reference(scene, size)
     h = ref.meta["voxel"]
-    name = fileio.safe_name(scene.name)
+    name = fileio.unique_name(scene.name)
     dmin, dmax = _range(np.where(ref.hit, ref.depth, np.nan))
     smax = 1
     frames = {}
@@ -102,8 +102,11 @@ def scene_section(scene: Scene, img: _Images, device) -> dict:
             "ref_img": ref_imgs, "rows": rows}
 
 
-def build_report(scenes: list[Scene], out: Path, *, from_dir: Path | None = None, device=None,
+def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, device=None,
                  progress: bool = True) -> Path:
+    """Write the report into the folder `out`; `given`: results read instead of run
+    ({"results.json": bench result, "table.json": Table 1 result}, as `report --from` reads them)."""
+    given = given or {}
     import jinja2
     from tqdm import tqdm
     t_all = time.perf_counter()
@@ -123,9 +126,8 @@ def build_report(scenes: list[Scene], out: Path, *, from_dir: Path | None = None
     t = time.perf_counter()
     blobs = next((s for s in scenes if s.name == "blobs"), None)
     table = None
-    if from_dir and (from_dir / "table.json").exists():
-        import json
-        table = json.loads((from_dir / "table.json").read_text())
+    if "table.json" in given:
+        table = given["table.json"]
     elif blobs is not None:
         dev = clrt.runtime(device).name
         k = cache.key(kind="table", scene=blobs.hash, device=dev, **{k: list(v) if isinstance(v, tuple) else v
@@ -144,21 +146,21 @@ def build_report(scenes: list[Scene], out: Path, *, from_dir: Path | None = None
 
     # speed / accuracy (quick bench on a few scenes, or results.json from --from)
     t = time.perf_counter()
-    if from_dir and (from_dir / "results.json").exists():
-        import json
-        bres = json.loads((from_dir / "results.json").read_text())
+    if "results.json" in given:
+        bres = given["results.json"]
     else:
         bscenes = [s for s in scenes if s.name in BENCH_SCENES]
         dev = clrt.runtime(device).name
         k = cache.key(kind="bench", scenes=[s.hash for s in bscenes], device=dev, preset="quick")
-        bres = cache.data(k, lambda: bench.run_bench(bscenes, quick=True, repeats=3, progress=False)) if bscenes else None
+        bres = cache.data(k, lambda: bench.run_bench(bscenes, quick=True, repeats=3, progress=False,
+                                                     device=device)) if bscenes else None
     bench_view = None
     if bres:
         bench_view = {"data": bres, "scenes": []}
         for name, front in bres["pareto"].items():
             rows = [dict(r, index=i, frontier=i in front) for i, r in enumerate(bres["results"]) if r["scene"] == name]
             bench_view["scenes"].append({
-                "name": name, "rows": rows, "plot": img.put(f"pareto_{fileio.safe_name(name)}.png", bench.pareto_png(bres, name)),
+                "name": name, "rows": rows, "plot": img.put(f"pareto_{fileio.unique_name(name)}.png", bench.pareto_png(bres, name)),
                 "cheapest": {str(tg): bench.cheapest_meeting(bres["results"], name, tg) for tg in (1.0, 0.1)}})
     bar.update(1)
     timings["bench_s"] = time.perf_counter() - t

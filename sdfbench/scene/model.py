@@ -7,7 +7,6 @@ complete before anything is rendered or written.
 from __future__ import annotations
 
 import hashlib
-import tomllib
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from pathlib import Path
@@ -25,7 +24,9 @@ MAX_DEPTH = 64          # nesting of shape tables
 MAX_NODES = 10_000      # nodes in one tree (blob centres are data, not nodes)
 MAX_PIXELS = 64 * 1024 * 1024
 MAX_SIDE = 16384
-COORD_LIMIT = 1e30  # float32 reaches 3.4e38; products of coordinates must stay finite too
+# Derived bounds (a node's size plus its offset) may reach a few times schema.NUMBER_LIMIT; three
+# squares of 4e18 stay well inside float32's 3.4e38.
+COORD_LIMIT = 4 * S.NUMBER_LIMIT
 UP_PARALLEL_SINE = 1e-6  # |fwd x up| below this: up is parallel to the view (right is undefined)
 
 FORMAT_KEYS = ("name", "description", "camera", "render", "shape", "bounds", "expect", "sweep")
@@ -91,20 +92,8 @@ class Scene:
 def load(path: str | Path) -> Scene:
     """Read and validate a scene file; raises `InputError` naming the file and key on any fault."""
     path = Path(path)
-    src = str(path)
-    try:
-        text = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(src, "", "no such scene file") from None
-    except (IsADirectoryError, PermissionError, OSError) as e:
-        raise InputError(src, "", f"cannot read: {e.strerror or e}") from None
-    try:
-        raw = tomllib.loads(text.decode("utf-8"))
-    except UnicodeDecodeError:
-        raise InputError(src, "", "not UTF-8 text") from None
-    except tomllib.TOMLDecodeError as e:
-        raise InputError(src, "(toml)", f"syntax error: {e}") from None
-    return from_dict(raw, source=src, stem=path.stem, base_dir=str(path.parent))
+    raw = S.read_toml(path, "scene file")
+    return from_dict(raw, source=str(path), stem=path.stem, base_dir=str(path.parent))
 
 
 def from_dict(raw: dict, *, source: str = "<scene>", stem: str = "scene", base_dir: str = ".") -> Scene:

@@ -25,12 +25,54 @@ def _type_name(v) -> str:
     return type(v).__name__
 
 
+# Every number of a scene reaches float32 kernels: it must stay finite there and leave room for
+# the arithmetic on it (a squared distance of 1.8e19 overflows float32's 3.4e38).  Coordinates and
+# lengths far beyond the scene's own scale are caught by the precision check of the tracers.
+NUMBER_LIMIT = 1e18
+
+
+def read_toml(path, what: str = "file") -> dict:
+    """A TOML file (a scene, a sweep) as data, never executed: `InputError` naming the file for
+    any fault (unreadable, not UTF-8, syntax, nesting too deep for the parser, an integer beyond
+    Python's 4300-digit conversion limit).  A UTF-8 byte-order mark is accepted."""
+    import tomllib
+    from pathlib import Path
+    src = str(path)
+    try:
+        data = Path(path).read_bytes()
+    except FileNotFoundError:
+        raise InputError(src, "", f"no such {what}") from None
+    except IsADirectoryError:
+        raise InputError(src, "", f"is a folder, not a {what}") from None
+    except OSError as e:
+        raise InputError(src, "", f"cannot read: {e.strerror or e}") from None
+    try:
+        text = data.decode("utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise InputError(src, "", f"not UTF-8 text (byte {e.start}: {data[e.start:e.start + 1]!r})") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        raise InputError(src, "(toml)", f"syntax error: {e}") from None
+    except RecursionError:
+        raise InputError(src, "(toml)", "nested too deeply to parse (scenes nest at most 64 levels)") from None
+    except ValueError as e:  # an integer of more than 4300 digits
+        raise InputError(src, "(toml)", f"a value cannot be read: {e}") from None
+
+
 def number(v, key, src):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise InputError(src, key, f"expected a number, got {_type_name(v)} {v!r}")
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:
+        raise InputError(src, key, f"must be at most {NUMBER_LIMIT:g} in magnitude, got an integer of "
+                         f"{len(str(abs(v)))} digits") from None
     if not math.isfinite(v):
         raise InputError(src, key, f"must be finite, got {v}")
+    if abs(v) > NUMBER_LIMIT:
+        raise InputError(src, key, f"must be at most {NUMBER_LIMIT:g} in magnitude (the float32 kernels "
+                         f"square it), got {v:g}")
     return v
 
 

@@ -10,7 +10,7 @@ import numpy as np
 
 from . import runtime as clrt
 from .programs import kernel_args, scene_program
-from .tracer import Trace, common_values, kernel_files
+from .tracer import Trace, check_precision, common_values, kernel_files
 from ..errors import InputError
 from ..methods import Method
 from ..scene import params as P
@@ -30,6 +30,7 @@ def prepare_analytic(scene: Scene, method: Method, *, size=None, device: str | N
     rt = clrt.runtime(device)
     lanes = p.get("lanes", 1)
     check_lanes(lanes, p["precision"], method)
+    check_precision(scene, p["precision"], method)
     t = time.perf_counter()
     prg, pbuf = scene_program(rt, scene, p["precision"], *kernel_files(method, lanes),
                               packet=lanes if lanes != 1 else 0, need=method.needs)

@@ -22,7 +22,7 @@ from . import runtime as clrt
 from .analytic import check_lanes
 from .distance import distance_grid
 from .programs import kernel_args, scene_program
-from .tracer import Trace, common_values, kernel_files
+from .tracer import Trace, check_precision, common_values, kernel_files
 from ..errors import InputError
 from ..methods import Method
 from ..scene import params as P
@@ -63,6 +63,7 @@ def prepare_grid(scene: Scene, method: Method, *, size=None, device=None, grid=N
     t = time.perf_counter()
     lanes = p["lanes"]
     check_lanes(lanes, p["precision"], method)
+    check_precision(scene, p["precision"], method)
     if lanes != 1 and p["sampler"] != "buffer":
         raise InputError("--lanes", "", "the packet form reads the grid from a buffer; use --sampler buffer")
     prg, pbuf = scene_program(rt, scene, "float", *kernel_files(method, lanes), need=method.needs,

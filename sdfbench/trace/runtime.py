@@ -44,7 +44,9 @@ def select_device(spec: str | None = None):
     case-insensitive substring of "platform / device" (``"pocl"``, ``"nvidia"``).
     """
     cl = _cl()
-    spec = spec or os.environ.get("SDFBENCH_DEVICE") or os.environ.get("PYOPENCL_CTX") or ""
+    if spec is not None and not spec.strip():
+        raise InputError("--device", "", "a blank device name matches every device; give an index or a name")
+    spec = (spec or os.environ.get("SDFBENCH_DEVICE") or os.environ.get("PYOPENCL_CTX") or "").strip()
     devs = list_devices()
     if not devs:
         raise DeviceError("no OpenCL device found; pocl-binary-distribution provides a CPU one")

@@ -10,6 +10,7 @@ import numpy as np
 
 from . import runtime as clrt
 from .. import tolerances
+from ..errors import InputError
 from ..frame import Frame
 from ..methods import Method
 from ..scene.model import Scene
@@ -93,6 +94,27 @@ def common_values(rt: clrt.Runtime, scene: Scene, p: dict, size, real) -> tuple[
         "eps_rel": p.get("eps_mode") == "relative",
         "h_rel": tolerances.NORMAL_H_REL[prec], "h_min": tolerances.NORMAL_H_MIN[prec], **out}
     return values, out
+
+
+# float32 resolves a coordinate of magnitude R to R * 2^-23; a feature spanning fewer than this many
+# such steps is not traced but rounded (a unit sphere at 1e7 falls below float32's spacing there).
+FEATURE_ULPS = 8
+FLOAT32_EPS = 2.0 ** -23
+
+
+def check_precision(scene: Scene, precision: str, method: Method) -> None:
+    """Refuse, with the numbers, a float32 trace of a scene whose smallest feature is below
+    `FEATURE_ULPS` float32 steps at the largest coordinate the rays reach (the eye or the bounds)."""
+    if precision != "float":
+        return
+    reach = float(max(np.abs(scene.bounds).max(), np.abs(scene.camera.eye).max()))
+    feature = min(scene.smallest_feature, float((scene.bounds[1] - scene.bounds[0]).min()))
+    step = reach * FLOAT32_EPS
+    if step * FEATURE_ULPS > feature:
+        fix = ("--precision double (or move the scene near the origin)" if "precision" in method.params
+               and method.preparation is None else "an analytic method with --precision double, or a scene near the origin")
+        raise InputError(scene.path, "shape", f"float32 spacing at |x| = {reach:.3g} is {step:.3g}, too coarse for the "
+                         f"smallest feature {feature:.3g} (it needs {FEATURE_ULPS} steps across): trace with {fix}")
 
 
 def kernel_files(method: Method, lanes: int) -> tuple:

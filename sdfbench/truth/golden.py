@@ -9,6 +9,7 @@ from pathlib import Path
 
 
 from .. import fileio, paths
+from ..errors import InputError
 from ..frame import Frame
 from .reference import build_mesh, default_res, exact_mesh, mesh_measures, reference_frame
 from ..scene.model import Scene
@@ -19,6 +20,11 @@ GOLDEN_MAX_RES = 256
 
 class StaleReference(Exception):
     """The golden reference was built for another version of the scene (hash differs)."""
+
+
+class DamagedReference(StaleReference):
+    """A golden reference or its manifest cannot be read (truncated, not JSON, a bad zip member);
+    its message names the command that rebuilds it.  A kind of StaleReference: not to be used."""
 
 
 def golden_size(scene: Scene) -> tuple[int, int]:
@@ -36,28 +42,63 @@ def _manifest_path(folder: Path) -> Path:
 
 
 def read_manifest(folder: Path) -> dict:
+    """The manifest of `folder` ({} if there is none); `DamagedReference` if it is not readable JSON."""
     p = _manifest_path(folder)
-    return json.loads(p.read_text()) if p.exists() else {}
+    if not p.exists():
+        return {}
+    try:
+        man = json.loads(p.read_text(encoding="utf-8"))
+        if not isinstance(man, dict):
+            raise ValueError("not a JSON object")
+        return man
+    except (ValueError, UnicodeDecodeError) as e:
+        raise DamagedReference(f"{p} is damaged ({e}); `sdfbench golden` rebuilds it") from None
+
+
+def _manifest_entry(scene: Scene, fr: Frame, file: str) -> dict:
+    return {"file": file, "scene_hash": scene.hash, "res": fr.meta["params"]["res"],
+            "size": fr.meta["size"], "voxel": fr.meta["voxel"], "versions": fr.meta["versions"],
+            "mesh": fr.meta["mesh"], "certificate": fr.meta["certificate"],
+            "mesh_measures": fr.meta.get("mesh_measures", {})}
+
+
+def _rebuilt_manifest(folder: Path) -> dict:
+    """A manifest made anew from the reference files of `folder` (each carries its scene's name
+    and hash in its meta); damaged files are left out (their scenes are rebuilt when asked for)."""
+    man = {}
+    for f in sorted(folder.glob("*.npz")):
+        try:
+            fr = Frame.load(f)
+            man[fr.meta["scene"]] = {"file": f.name, "scene_hash": fr.meta["scene_hash"],
+                                     **{k: fr.meta.get(k) for k in ("size", "voxel", "versions", "mesh", "certificate")},
+                                     "res": fr.meta.get("params", {}).get("res"),
+                                     "mesh_measures": fr.meta.get("mesh_measures", {})}
+        except (InputError, KeyError):
+            continue
+    return man
 
 
 def build_golden(scene: Scene, folder: Path | None = None) -> Frame:
-    """Rebuild one golden reference and its manifest entry (atomic writes) in `folder`, by default
-    `sdfbench.paths.golden_dir()`."""
+    """Rebuild one golden reference and its manifest entry in `folder`, by default
+    `sdfbench.paths.golden_dir()`.  The reference file is written atomically; the manifest is
+    read, changed and written under a lock (concurrent runs lose no entry), and made anew from
+    the reference files when it is damaged."""
     folder = Path(folder) if folder is not None else paths.golden_dir()
     res = golden_res(scene)
     mesh = exact_mesh(scene) or build_mesh(scene, res)
     fr = reference_frame(scene, res, size=golden_size(scene), mesh=mesh)
     if not mesh.info.get("exact"):
         fr.meta["mesh_measures"] = mesh_measures(scene, mesh, build_mesh(scene, res // 2))
-    name = fileio.safe_name(scene.name)
-    buf_path = folder / f"{name}.npz"
-    fileio.write_npz(buf_path, fr.arrays(), compressed=True)
-    man = read_manifest(folder)
-    man[scene.name] = {"file": buf_path.name, "scene_hash": scene.hash, "res": fr.meta["params"]["res"],
-                       "size": fr.meta["size"], "voxel": fr.meta["voxel"], "versions": fr.meta["versions"],
-                       "mesh": fr.meta["mesh"], "certificate": fr.meta["certificate"],
-                       "mesh_measures": fr.meta.get("mesh_measures", {})}
-    fileio.write_json(_manifest_path(folder), dict(sorted(man.items())))
+    path = folder / f"{fileio.unique_name(scene.name)}.npz"
+    fileio.write_npz(path, fr.arrays(), compressed=True)
+    with fileio.locked(_manifest_path(folder)):
+        try:
+            man = read_manifest(folder)
+        except DamagedReference:
+            man = _rebuilt_manifest(folder)
+        man[scene.name] = _manifest_entry(scene, fr, path.name)
+        fileio.write_json(_manifest_path(folder), dict(sorted(man.items())))
+    fr.meta["golden_file"] = str(path)
     return fr
 
 
@@ -70,7 +111,7 @@ def best_reference(scene: Scene, size) -> tuple[Frame, str]:
     if size == golden_size(scene):
         try:
             return load_golden(scene), "golden"
-        except (FileNotFoundError, StaleReference):
+        except (FileNotFoundError, StaleReference):  # damaged too: a fresh one is built instead
             pass
     k = cache.key(kind="reference", scene=scene.hash, size=list(size))
     return cache.frame(k, lambda: reference_frame(scene, default_res(scene), size=size)), "fresh"
@@ -78,18 +119,32 @@ def best_reference(scene: Scene, size) -> tuple[Frame, str]:
 
 def load_golden(scene: Scene, folder: Path | None = None) -> Frame:
     """The golden reference of `scene` from `folder`, by default the first of
-    `sdfbench.paths.reference_dirs()` that has one; `StaleReference` if the scene changed since it
-    was built, FileNotFoundError if there is none."""
+    `sdfbench.paths.reference_dirs()` that has one.
+
+    Raises FileNotFoundError if there is none, `StaleReference` if the scene changed since it was
+    built (the manifest's hash or the frame's own ``scene_hash`` differs), `DamagedReference` if
+    the manifest or the file cannot be read; each names ``sdfbench golden SCENE`` as the fix."""
+    fix = f"run `sdfbench golden {scene.path}`"
     folders = [Path(folder)] if folder is not None else paths.reference_dirs()
     entry = None
     for folder in folders:
-        entry = read_manifest(folder).get(scene.name)
+        try:
+            entry = read_manifest(folder).get(scene.name)
+        except DamagedReference as e:
+            raise DamagedReference(f"{e}: {fix}") from None
         if entry is not None:
             break
     if entry is None:
-        raise FileNotFoundError(f"no golden reference for {scene.name!r} in {', '.join(map(str, folders))}; "
-                                f"run `sdfbench golden {scene.path}`")
-    if entry["scene_hash"] != scene.hash:
+        raise FileNotFoundError(f"no golden reference for {scene.name!r} in {', '.join(map(str, folders))}; {fix}")
+    if entry.get("scene_hash") != scene.hash:
         raise StaleReference(f"golden reference of {scene.name!r} is stale (scene hash {scene.hash}, "
-                             f"reference built for {entry['scene_hash']}); run `sdfbench golden {scene.path}`")
-    return Frame.load(folder / entry["file"])
+                             f"reference built for {entry.get('scene_hash')}); {fix}")
+    path = folder / Path(str(entry.get("file"))).name  # a file of this folder, whatever the manifest says
+    try:
+        fr = Frame.load(path)
+    except InputError as e:
+        raise DamagedReference(f"golden reference of {scene.name!r} is damaged ({e.line()}); {fix}") from None
+    if fr.meta.get("scene_hash") != scene.hash:
+        raise StaleReference(f"golden file {path} holds scene {fr.meta.get('scene')!r} ({fr.meta.get('scene_hash')}), "
+                             f"not {scene.name!r} ({scene.hash}); {fix}")
+    return fr
