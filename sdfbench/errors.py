@@ -36,3 +36,8 @@ class InputError(Exception):
 
 class DeviceError(RuntimeError):
     """No usable OpenCL device, or a kernel that failed to build (exit status 1)."""
+
+
+class SdfbenchWarning(UserWarning):
+    """Something the user should know that does not stop the run (the command line prints each
+    once, as one ``sdfbench: warning:`` line after the command's output)."""

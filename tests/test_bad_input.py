@@ -66,6 +66,7 @@ CASES = [
     ("eye beyond float32", '[camera]\neye = [1e300, 0.0, 0.0]\ntarget = [-1e300, 0.0, 0.0]\n' + SPHERE, "camera.eye"),
     ("shape beyond float32", CAMERA + '[shape]\ntype = "sphere"\nradius = 1e35\n', "shape"),
     ("name empty", 'name = " "\n' + CAMERA + SPHERE, "name"),
+    ("too many nodes", CAMERA + '[shape]\ntype = "union"\n' + '[[shape.children]]\ntype = "sphere"\nradius = 0.1\n' * 520, "more than 512 nodes"),
     ("deep nesting", CAMERA + "[shape]\n" + "".join(f'type = "union"\n[[shape{".children" * (i + 1)}]]\n' for i in range(70)) + 'type = "sphere"\nradius = 1.0\n', "nesting deeper"),
 ]
 

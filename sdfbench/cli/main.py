@@ -7,10 +7,11 @@ on stderr, no traceback unless --debug, no output written), 1 on anything else.
 from __future__ import annotations
 
 import sys
+import warnings
 
 from .args import Parser
 from .commands import COMMANDS
-from ..errors import DeviceError, InputError
+from ..errors import DeviceError, InputError, SdfbenchWarning
 from ..versions import __version__
 
 
@@ -27,6 +28,19 @@ def build_parser() -> Parser:
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv
+    with warnings.catch_warnings(record=True) as caught:
+        # our own warnings are shown once each, after the output; the libraries' (PoCL's compiler
+        # output, numpy's floating-point notes) only with --debug; none mixes into an error line
+        warnings.simplefilter("always" if debug else "ignore")
+        warnings.simplefilter("always", SdfbenchWarning)
+        rc = _run(argv, debug)
+    if rc != 2:
+        for text in dict.fromkeys(str(w.message).replace("\n", " ") for w in caught):
+            print(f"sdfbench: warning: {text}", file=sys.stderr)
+    return rc
+
+
+def _run(argv, debug: bool) -> int:
     try:
         args = build_parser().parse_args(argv)
         return int(args.func(args) or 0)

@@ -77,6 +77,6 @@ def emit_scene(root: Node, *, double: bool = False, lane: str = "real", packet: 
         if double:
             raise ValueError("the packet form is float only")
         packet_src, _ = _function(root, "scene_fd_packet", f"float{int(packet)}", False)
-    params = np.asarray(params or [0.0], dtype=np.float64)
+    params = np.asarray(params, dtype=np.float64)
     return SceneCode(source=src, packet_source=packet_src, params=params, node_types=types,
                      packet_lanes=int(packet))

@@ -63,7 +63,8 @@ class CLWriter:
         self.double = double
         self.lane = lane
         self.lines: list[str] = []
-        self.params: list[float] = []  # the parameter buffer (large node data: blobs)
+        self._params: list[np.ndarray] = []  # the parameter buffer in pieces (large node data: blobs)
+        self.n_params = 0
         self._n = 0
 
     # -- plumbing ------------------------------------------------------------------------
@@ -76,6 +77,19 @@ class CLWriter:
             s += ".0"
         s = s if self.double else s + "f"
         return f"({s})" if v < 0 else s
+
+    def put(self, values) -> int:
+        """Append `values` (any shape, flattened) to the parameter buffer; their offset in it."""
+        a = np.asarray(values, np.float64).ravel()
+        off = self.n_params
+        self._params.append(a)
+        self.n_params += a.size
+        return off
+
+    @property
+    def params(self) -> np.ndarray:
+        """(n,) float64: the parameter buffer the emitted code indexes (at least one element)."""
+        return np.concatenate(self._params) if self._params else np.zeros(1)
 
     def operand(self, v) -> str:
         return v.code if isinstance(v, Sym) else self.literal(v)
@@ -119,10 +133,9 @@ class CLWriter:
 
     def _blob_cell_loop(self, cells, tab, cf, xo, yo, zo, L, terms, i):
         """Statements: the point's cell (-1 outside the box), then each distinct cell's list."""
-        coff = len(self.params)
-        self.params.extend(np.column_stack([cells.offset, cells.count, cells.far]).ravel().tolist())
-        ioff = len(self.params)  # each cell's blobs' rows of the table, copied in list order: no indirection
-        self.params.extend(tab[cells.index].ravel().tolist() or [0.0])
+        coff = self.put(np.column_stack([cells.offset, cells.count, cells.far]))
+        # each cell's blobs' rows of the table, copied in list order: no indirection
+        ioff = self.put(tab[cells.index] if len(cells.index) else [0.0])
         cell, todo = f"bk{i}", f"bt{i}"
         lo, hi, inv = [L(v) for v in cells.lo], [L(v) for v in cells.hi], L(1.0 / cells.size)
         _, n1, n2 = cells.n
@@ -160,8 +173,7 @@ class CLWriter:
 
     def grid_lookup(self, vals, origin, h, x, y, z):
         """Trilinear read of a sampled field stored in the parameter buffer (`grid_trilinear`)."""
-        off = len(self.params)
-        self.params.extend(np.asarray(vals, float).ravel().tolist())
+        off = self.put(vals)
         nx, ny, nz = vals.shape
         o = [self.literal(v) for v in origin]
         args = ", ".join(self.operand(v) for v in (x, y, z))
@@ -202,8 +214,7 @@ class CLWriter:
             ]
         self.lines.append(f"{T} {s} = 0, {lip} = 0, {dn} = INFINITY, {far} = INFINITY, {cf} = INFINITY;")
         if cells is None:
-            off = len(self.params)
-            self.params.extend(tab.ravel().tolist())
+            off = self.put(tab)
             self.lines += [f"for (int k = 0; k < {len(centers)}; ++k) {{",
                            f"    __global const real* q = P + {off} + 8 * k;", *terms(""), "}"]
         else:

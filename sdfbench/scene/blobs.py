@@ -69,8 +69,8 @@ class BlobCells:
     box, where no blob reaches, the distance to the box + rcap.
 
     lo, hi : (3,) float64; size : cell edge; rcap : the largest radius; n : (3,) cells per axis;
-    offset, count : (cells,) int into `index` (blob numbers, C order of cells); far : (cells,) float64;
-    member : (cells, blobs) bool.
+    offset, count : (cells,) int into `index` (blob numbers, C order of cells); far : (cells,) float64.
+    Memory is the lists' (no cells x blobs matrix is kept: `listed` recomputes membership).
     """
 
     lo: np.ndarray
@@ -82,19 +82,29 @@ class BlobCells:
     count: np.ndarray
     far: np.ndarray
     index: np.ndarray
-    member: np.ndarray
 
     def locate(self, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """p (N, 3) float64 -> cell number (N,) int (-1 outside the box) and the far term (N,)."""
         outside = ((p < self.lo) | (p > self.hi)).any(-1)
-        ijk = np.clip(np.floor((p - self.lo) * (1.0 / self.size)).astype(np.int64), 0, np.array(self.n) - 1)
+        ijk = self._ijk(p)
         cell = np.where(outside, -1, (ijk[:, 0] * self.n[1] + ijk[:, 1]) * self.n[2] + ijk[:, 2])
         box = np.sqrt((np.maximum(np.maximum(self.lo - p, p - self.hi), 0.0) ** 2).sum(-1))
         return cell, np.where(outside, box + self.rcap, self.far[np.maximum(cell, 0)])
 
+    def _ijk(self, p):
+        return np.clip(np.floor((p - self.lo) * (1.0 / self.size)).astype(np.int64), 0, np.array(self.n) - 1)
 
-BLOB_CELLS_MAX = 32  # cells per axis at most (memory of the lists and of the membership test)
+    def listed(self, p: np.ndarray, cell: np.ndarray, centers: np.ndarray, grown2: np.ndarray) -> np.ndarray:
+        """(N, blobs) bool: whether each blob is in the list of each point's cell (False outside
+        the box): the same box-distance test that built the lists, recomputed for these points."""
+        c0 = self.lo + self.size * self._ijk(p)  # (N, 3) the cells' low corners
+        gap = np.maximum(np.maximum(c0[:, None, :] - centers[None], centers[None] - (c0[:, None, :] + self.size)), 0.0)
+        return ((gap**2).sum(-1) < grown2[None]) & (cell[:, None] >= 0)
+
+
+BLOB_CELLS_MAX = 32  # cells per axis at most (memory of the lists)
 BLOB_FAR_NONE = 1e30  # a cell that lists every blob has no unlisted blob to be near
+BLOB_CHUNK_ENTRIES = 1 << 24  # cells x blobs computed at once when building the lists (128 MB float64)
 
 
 @functools.lru_cache(maxsize=16)
@@ -107,23 +117,34 @@ def _blob_cells(key: bytes, n_blobs: int) -> BlobCells:
     # cell edge rcap (a grown support spans at most 5 cells per axis), fewer cells if the box is large
     size = max(rcap, float((hi - lo).max()) / BLOB_CELLS_MAX)
     n = tuple(int(v) for v in np.maximum(np.ceil((hi - lo) / size), 1).astype(int))
-    # squared distance from each cell box to each centre, separable per axis: (nx, ny, nz, blobs)
-    d2 = 0.0
-    for axis in range(3):
-        e0 = lo[axis] + size * np.arange(n[axis])
-        gap = np.maximum(np.maximum(e0[:, None] - centers[None, :, axis], centers[None, :, axis] - (e0[:, None] + size)), 0.0)
-        shape = [1, 1, 1, len(centers)]
-        shape[axis] = n[axis]
-        d2 = d2 + (gap**2).reshape(shape)
-    d2 = np.broadcast_to(d2, n + (len(centers),)).reshape(-1, len(centers))
-    member = d2 < grown[None, :] ** 2
-    count = member.sum(1)
+    n_cells = int(np.prod(n))
+    edges = [lo[axis] + size * np.arange(n[axis]) for axis in range(3)]
+    unlisted = np.full(n_cells, np.inf)
+    cells_of, blobs_of = [], []
+    step = max(1, BLOB_CHUNK_ENTRIES // n_cells)
+    for s in range(0, n_blobs, step):  # blobs in chunks: memory cells x chunk, whatever the count
+        c = centers[s : s + step]
+        d2 = 0.0  # squared distance from each cell box to each centre, separable per axis
+        for axis in range(3):
+            e0 = edges[axis]
+            gap = np.maximum(np.maximum(e0[:, None] - c[None, :, axis], c[None, :, axis] - (e0[:, None] + size)), 0.0)
+            shape = [1, 1, 1, len(c)]
+            shape[axis] = n[axis]
+            d2 = d2 + (gap**2).reshape(shape)
+        d2 = np.broadcast_to(d2, n + (len(c),)).reshape(n_cells, len(c))
+        member = d2 < grown[None, s : s + step] ** 2
+        ci, bi = np.nonzero(member)
+        cells_of.append(ci)
+        blobs_of.append(bi + s)
+        unlisted = np.minimum(unlisted, np.where(member, np.inf, d2).min(1))
+    ci, bi = np.concatenate(cells_of), np.concatenate(blobs_of)
+    order = np.lexsort((bi, ci))  # by cell, then blob number: the lists in C order of cells
+    index = bi[order]
+    count = np.bincount(ci, minlength=n_cells)
     offset = np.concatenate([[0], np.cumsum(count)[:-1]])
-    index = np.nonzero(member)[1]
-    unlisted = np.where(member, np.inf, d2).min(1)
     # rounded down a little so that the float32 copy in the kernels' parameters stays a lower bound
     far = np.where(np.isfinite(unlisted), (np.sqrt(unlisted) - rcap) * (1 - 1e-6), BLOB_FAR_NONE)
-    return BlobCells(lo, lo + size * np.array(n), size, rcap, n, offset, count, far, index, member)
+    return BlobCells(lo, lo + size * np.array(n), size, rcap, n, offset, count, far, index)
 
 
 BLOB_CELLS_MIN = 100  # blobs from which the kernels go through cell lists (README, Blobs)
@@ -160,12 +181,12 @@ def evaluate(centers, radii, threshold, x, y, z):
         cell, cell_far = np.zeros(p.shape[0], int), np.full(p.shape[0], np.inf)
     else:
         cell, cell_far = cells.locate(p)
+        grown2 = (radii + rcap) ** 2
     a, b, c = WYVILL
     chunk = max(1, 4_000_000 // max(1, len(centers)))
     for s in range(0, p.shape[0], chunk):
         q = p[s : s + chunk]
-        listed = (True if cells is None else
-                  np.where(cell[s : s + chunk, None] >= 0, cells.member[np.maximum(cell[s : s + chunk], 0)], False))
+        listed = True if cells is None else cells.listed(q, cell[s : s + chunk], tab[:, :3], grown2)
         r2 = ((q[:, None, :] - tab[None, :, :3]) ** 2).sum(-1)  # (n, blobs)
         near = r2 < tab[:, 4]  # every near blob is listed (its grown support meets the cell)
         r = np.sqrt(np.where(near, r2, 0.0))

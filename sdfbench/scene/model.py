@@ -21,7 +21,11 @@ from ..methods import METHODS
 from .schema import Field
 
 MAX_DEPTH = 64          # nesting of shape tables
-MAX_NODES = 10_000      # nodes in one tree (blob centres are data, not nodes)
+# Nodes in one tree (blob centres are data, not nodes).  Every node is inlined into the kernels, and
+# the build time grows with them: measured on the 2-core PoCL machine, a union of 512 spheres (513
+# nodes) builds its scalar program in 2.1 s and its 16-lane one in 24 s (256: 0.9 s / 11.5 s);
+# 1024 children took 38 s and 9010 nodes over 300 s.  512 keeps a build under half a minute.
+MAX_NODES = 512
 MAX_PIXELS = 64 * 1024 * 1024
 MAX_SIDE = 16384
 # Derived bounds (a node's size plus its offset) may reach a few times schema.NUMBER_LIMIT; three
@@ -179,7 +183,8 @@ def _node(raw: dict, key: str, src: str, depth: int, counter: list, base_dir: Pa
         raise InputError(src, key, f"nesting deeper than {MAX_DEPTH} levels")
     counter[0] += 1
     if counter[0] > MAX_NODES:
-        raise InputError(src, key, f"more than {MAX_NODES} nodes")
+        raise InputError(src, key, f"more than {MAX_NODES} nodes (each is compiled into the kernels: "
+                         f"{MAX_NODES} take about half a minute to build); use a blobs node for many spheres")
     if "type" not in raw:
         raise InputError(src, f"{key}.type", "required key is missing")
     t = S.string(raw["type"], f"{key}.type", src)

@@ -46,7 +46,7 @@ from typing import ClassVar
 import numpy as np
 
 from . import schema as S
-from ..errors import InputError
+from ..errors import InputError, SdfbenchWarning
 from .blobs import WYVILL_PEAK, WYVILL_SLOPE, wyvill_slope
 from .schema import Field
 
@@ -676,10 +676,15 @@ class MeshNode(Node):
             raise InputError(src, f"{key}.file", f"no such mesh file: {path}")
         try:
             content = path.read_bytes()
-            if len(_read_mesh(content, path.suffix).faces) == 0:
+            m = _read_mesh(content, path.suffix)
+            if len(m.faces) == 0:
                 raise ValueError("no triangles")
+        except ModuleNotFoundError:  # trimesh guesses a text encoding for bytes it cannot decode
+            raise InputError(src, f"{key}.file", f"not a {path.suffix or 'mesh'} file trimesh can read "
+                             "(binary data where text was expected?)") from None
         except Exception as e:  # noqa: BLE001 (any reader failure is bad input here)
             raise InputError(src, f"{key}.file", f"not a triangle mesh: {e}") from None
+        _check_mesh(m, src, f"{key}.file")
         return {**values, "file": str(path), "content": content}
 
     def feature_sizes(self):
@@ -724,6 +729,24 @@ class MeshNode(Node):
     def local_bounds(self):
         v, _ = self.mesh
         return v.min(0), v.max(0)
+
+
+class MeshWarning(SdfbenchWarning):
+    """A mesh the signed distance may get wrong (open or non-manifold): traced, with a warning."""
+
+
+def _check_mesh(m, src: str, key: str) -> None:
+    """trimesh's checks: inside-out winding is an error (its signed distance is negated: every
+    surface pixel would be INVALID); open or non-manifold meshes are warned about (the sign of the
+    distance is unreliable near their holes and seams)."""
+    import warnings
+    if m.is_winding_consistent and m.is_watertight and m.volume < 0:
+        raise InputError(src, key, f"the faces are wound inward (volume {m.volume:.3g} < 0): flip their order")
+    problems = [w for w, bad in (("open (not watertight)", not m.is_watertight),
+                                 ("inconsistently wound", not m.is_winding_consistent)) if bad]
+    if problems:
+        warnings.warn(MeshWarning(f"{src}: {key}: the mesh is {' and '.join(problems)}: its signed distance, "
+                                  "and so the grid tracer, may be wrong near the defects"), stacklevel=2)
 
 
 def _read_mesh(content: bytes, suffix: str):
