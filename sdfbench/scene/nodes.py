@@ -680,7 +680,7 @@ class MeshNode(Node):
             if len(m.faces) == 0:
                 raise ValueError("no triangles")
         except ModuleNotFoundError:  # trimesh guesses a text encoding for bytes it cannot decode
-            raise InputError(src, f"{key}.file", f"not a {path.suffix or 'mesh'} file trimesh can read "
+            raise InputError(src, f"{key}.file", f"{path.name} is not a {path.suffix or 'mesh'} file trimesh can read "
                              "(binary data where text was expected?)") from None
         except Exception as e:  # noqa: BLE001 (any reader failure is bad input here)
             raise InputError(src, f"{key}.file", f"not a triangle mesh: {e}") from None
