@@ -89,6 +89,12 @@ def build_golden(scene: Scene, folder: Path | None = None) -> Frame:
     fr = reference_frame(scene, res, size=golden_size(scene), mesh=mesh)
     if not mesh.info.get("exact"):
         fr.meta["mesh_measures"] = mesh_measures(scene, mesh, build_mesh(scene, res // 2))
+    return record_golden(scene, fr, folder)
+
+
+def record_golden(scene: Scene, fr: Frame, folder: Path) -> Frame:
+    """Write `fr` as the golden reference of `scene` in `folder` (its file named by
+    `fileio.unique_name`) and enter it in the manifest under the manifest's lock."""
     path = folder / f"{fileio.unique_name(scene.name)}.npz"
     fileio.write_npz(path, fr.arrays(), compressed=True)
     with fileio.locked(_manifest_path(folder)):
