@@ -319,6 +319,14 @@ def test_blank_device_names_are_refused(tmp_path, capsys, spec):
     _bad(capsys, "render", SPHERE, "--out", tmp_path / "o.npz", "--device", spec, names="--device")
 
 
+@pytest.mark.parametrize("command", ["bench", "report"])
+def test_an_unknown_device_is_refused_before_the_run(tmp_path, capsys, command, monkeypatch):
+    """report --device X once ran its speed section on the default device and labelled it X."""
+    import sdfbench.bench.sweep as sweep
+    monkeypatch.setattr(sweep, "run_bench", lambda *a, **k: pytest.fail("the run started"))
+    _bad(capsys, command, SPHERE, "--device", "no-such-device", "--out", tmp_path / "o", names="--device")
+
+
 def test_an_unwritable_cache_is_skipped_with_one_warning(tmp_path, capsys, monkeypatch):
     blocker = tmp_path / "blocker"
     blocker.write_text("a file where the cache folder should be")

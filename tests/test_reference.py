@@ -149,3 +149,21 @@ def test_compare_cli_json(scenes, tmp_path, capsys):
               "status", "steps", "reference_error"):
         assert k in d
     assert d["mask"]["iou"] > 0.99
+
+
+def test_assert_frame_close_fails_on_invalid_frames_and_on_no_data(scenes, render_cache):
+    """A NaN or inf depth on a HIT pixel, or no pixel hit in both, never passes."""
+    import dataclasses
+    sc = scenes["sphere"]
+    ref = golden.load_golden(sc)
+    fr = render_cache(sc, "sphere", size=golden.golden_size(sc))
+    bounds = {"depth_interior.p99": 1.0, "mask.mismatch_fraction": 1.0}
+    assert_frame_close(fr, ref, bounds)
+    for bad in (np.nan, np.inf):
+        depth = fr.depth.copy()
+        depth[np.argwhere(fr.hit)[0][0], np.argwhere(fr.hit)[0][1]] = bad
+        with pytest.raises(AssertionError, match="depth"):
+            assert_frame_close(dataclasses.replace(fr, depth=depth), ref, bounds)
+    nothing = dataclasses.replace(fr, status=np.zeros_like(fr.status), depth=np.full_like(fr.depth, np.inf))
+    with pytest.raises(AssertionError, match="no data"):
+        assert_frame_close(nothing, ref, bounds)

@@ -130,6 +130,13 @@ def cmd_golden(args) -> int:
     return 0
 
 
+def check_device(spec) -> None:
+    """A --device that names no device is bad input before any work, not at the first kernel."""
+    if spec is not None:
+        from ..trace.runtime import select_device
+        select_device(spec)
+
+
 def unique_scene_names(scenes) -> None:
     """Two scenes of one name would share a golden entry, a report section, a result row: refused."""
     seen = {}
@@ -279,6 +286,7 @@ def cmd_bench(args) -> int:
     from ..bench import sweep as bench
     scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
     unique_scene_names(scenes)
+    check_device(args.device)
     if args.repeats < 1:
         raise InputError("--repeats", "", "must be >= 1")
     old = load_results(args.baseline, bench.check_results, "results.json of `sdfbench bench`") if args.baseline else None
@@ -335,6 +343,7 @@ def cmd_report(args) -> int:
             raise InputError("--from", "", f"{args.from_dir} holds neither results.json nor table.json")
     scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
     unique_scene_names(scenes)
+    check_device(args.device)
     with fileio.atomic_folder(out) as tmp:
         build_report(scenes, tmp, given=given, device=args.device)
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
