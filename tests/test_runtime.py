@@ -76,12 +76,13 @@ def test_inline_builtins_match_the_opencl_builtins(lanes):
     b = np.concatenate([np.tile(special, 16), rng.normal(0, 3, 256)]).astype(np.float32)
     n = a.size // lanes
     src = _probe(lanes)
+    if lanes == 16 and not rt.pocl_avx512:
+        # PoCL 3.0 compiling for a target without AVX-512 (here a Zen 4 EPYC taken for znver3) turns
+        # library calls with float16 arguments into no kernel at all (warm kernel cache), or into
+        # one that crashes (cold cache): a 512-bit vector changes the call's ABI.  There is no
+        # reference to compare with; builtins.cl's own 16-lane build is checked by the tracer tests
+        pytest.skip(f"PoCL's target {rt.pocl_target} has no AVX-512: its float16 library calls cannot be built")
     library_prg = cl.Program(rt.ctx, src).build()
-    if "probe" not in library_prg.get_info(cl.program_info.KERNEL_NAMES).split(";"):
-        # PoCL 3.0 on a CPU without AVX-512 builds a program that calls its library with float16
-        # arguments into no kernel at all (a 512-bit vector changes the call's ABI): there is no
-        # reference to compare with here; builtins.cl's own build is checked in the tracer tests
-        pytest.skip(f"PoCL builds no float{lanes} library calls on {rt.name} (no AVX-512): nothing to compare with")
     outs = []
     for prg in (rt.build(src), library_prg):
         out = rt.empty(4 * 8 * lanes * n)

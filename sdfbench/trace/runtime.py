@@ -95,6 +95,24 @@ class Runtime:
         return self.pocl_cpu and os.environ.get("SDFBENCH_INLINE_BUILTINS", "1") != "0"
 
     @property
+    def pocl_target(self) -> str | None:
+        """The CPU that PoCL compiles for (its LLVM's name, from the device's version string, e.g.
+        ``znver3``), or None off PoCL's CPU device.  PoCL 3.0's LLVM 14 may name an older CPU than
+        the one it runs on (a Zen 4 EPYC is compiled for as znver3: no AVX-512)."""
+        if not self.pocl_cpu:
+            return None
+        return self.device.version.strip().rsplit("-", 1)[-1]
+
+    @property
+    def pocl_avx512(self) -> bool:
+        """Whether PoCL's target has AVX-512 (float16 is then one register, and library calls with
+        float16 arguments keep their ABI)."""
+        t = self.pocl_target or ""
+        return any(k in t for k in ("avx512", "knl", "knm", "skylake-avx512", "cascadelake", "cooperlake",
+                                    "cannonlake", "icelake", "tigerlake", "rocketlake", "sapphirerapids",
+                                    "graniterapids", "emeraldrapids", "znver4", "znver5"))
+
+    @property
     def packet_local_size(self):
         """Work-group size of the packet kernels: one work-item on PoCL's CPU device, whose
         work-group function keeps every work-item's private arrays on one thread's stack (a
@@ -107,7 +125,7 @@ class Runtime:
         return {"device": self.name, "device_version": d.version.strip(),
                 "driver": d.driver_version.strip(), "compute_units": d.max_compute_units,
                 "image_support": bool(d.image_support), "fp64": self.has_double,
-                "inline_builtins": self.inline_builtins}
+                "inline_builtins": self.inline_builtins, "pocl_target": self.pocl_target}
 
     def build(self, source: str, options: tuple[str, ...] = ()):
         """Build (or fetch from this runtime's cache) a program; on failure raise `DeviceError`
