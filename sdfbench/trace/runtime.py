@@ -135,6 +135,9 @@ class Runtime:
         prelude = paths.kernel_text("builtins.cl") + "\n#line 1\n"  # the log's line numbers stay the caller's
         if self.inline_builtins:
             options = tuple(options) + ("-D", "SDF_INLINE_BUILTINS")
+        # no compiler warnings: PoCL's clang prints their count straight to stderr ("148 warnings
+        # generated", float16 ABI notes on CPUs without AVX-512); errors and the log still come
+        options = tuple(options) + ("-w",)
         key = hashlib.sha256((source + "\0" + " ".join(options)).encode()).hexdigest()
         prg = self.programs.get(key)
         if prg is None:
