@@ -76,3 +76,24 @@ def test_readme_accuracy_snippet(scenes, tmp_path, monkeypatch):
     (tmp_path / "scenes").mkdir()
     (tmp_path / "scenes" / "sphere.toml").write_text(Path(sc.path).read_text())
     exec(compile(code, "README.md", "exec"), {})
+
+
+def test_every_flag_explains_itself(capsys):
+    """Each argument of each command has help text; each default and each choice is shown."""
+    import argparse
+    from sdfbench.cli.main import build_parser
+    ap = build_parser()
+    sub = next(a for a in ap._actions if isinstance(a, argparse._SubParsersAction))
+    for name, parser in sub.choices.items():
+        text = parser.format_help()
+        for action in parser._actions:
+            if isinstance(action, argparse._HelpAction):
+                continue
+            assert action.help, f"{name} {action.dest}: no help text"
+            if action.default not in (None, False, argparse.SUPPRESS):
+                assert str(action.default) in text, f"{name} {action.dest}: default {action.default} not shown"
+            for c in action.choices or ():
+                assert str(c) in text, f"{name} {action.dest}: choice {c} not shown"
+    render = sub.choices["render"].format_help()
+    for choice in ("float, double", "buffer, image", "absolute, relative", "1, 8, 16"):
+        assert choice in " ".join(render.split()), choice

@@ -9,7 +9,21 @@ from ..errors import InputError
 from ..scene import params as P
 
 
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every flag's default in its help (unless it has none, or the help already says it)."""
+
+    def _get_help_string(self, action):
+        h = action.help or ""
+        if action.default in (None, False, argparse.SUPPRESS) or "default" in h:
+            return h
+        return super()._get_help_string(action)
+
+
 class Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kw):
+        kw.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kw)
+
     def error(self, message):  # argparse's own errors are bad input too: one line, exit 2
         raise InputError("arguments", "", message)
 
@@ -60,9 +74,12 @@ def _param_value(name: str, text: str):
 
 
 def add_param_flags(ap: argparse.ArgumentParser) -> None:
+    """One flag per method parameter, its help from the parameter table: what it does, its
+    default and, for a choice, the values it takes."""
     for name, p in P.PARAMS.items():
+        options = getattr(p.check, "options", None)
         ap.add_argument(p.flag, dest=f"param_{name}", default=None, metavar=name.upper(),
-                        help=f"{p.doc} (default {p.default})")
+                        help=f"{p.doc} (default {p.default}" + (f"; one of {', '.join(map(str, options))})" if options else ")"))
 
 
 def param_overrides(args) -> dict:

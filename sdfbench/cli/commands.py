@@ -29,8 +29,8 @@ DEVICE_HELP = ("OpenCL device: 'p:d' indices or a name substring such as 'pocl' 
 
 def _render(sub):
     r = sub.add_parser("render", help="trace one frame")
-    r.add_argument("scene")
-    r.add_argument("--method", default="sphere", choices=TRACERS)
+    r.add_argument("scene", help="scene file (.toml)")
+    r.add_argument("--method", default="sphere", choices=TRACERS, help="the tracer (sdfbench/methods.py)")
     r.add_argument("--out", required=True, type=out_file("--out"), help="Frame file (.npz)")
     r.add_argument("--png", metavar="DIR", type=out_folder("--png"),
                    help="also write depth, normal and steps PNGs into this folder (new, or one sdfbench wrote)")
@@ -42,9 +42,9 @@ def _render(sub):
 
 def _rays(sub):
     y = sub.add_parser("rays", help="export the camera's rays for other renderers")
-    y.add_argument("scene")
+    y.add_argument("scene", help="scene file (.toml)")
     y.add_argument("--out", required=True, type=out_file("--out"), help="rays file (.npz): origins, directions, meta")
-    y.add_argument("--size")
+    y.add_argument("--size", help="WxH (default: the scene's camera size)")
     y.set_defaults(func=cmd_rays)
 
 
@@ -86,7 +86,7 @@ def cmd_rays(args) -> int:
 
 def _reference(sub):
     p = sub.add_parser("reference", help="marching cubes + Embree reference frame with error bounds")
-    p.add_argument("scene")
+    p.add_argument("scene", help="scene file (.toml)")
     p.add_argument("--res", help="samples along the longest axis (default: from the scene's smallest feature)")
     p.add_argument("--size", help="WxH (default: the scene's camera size)")
     p.add_argument("--out", required=True, type=out_file("--out"), help="reference Frame file (.npz)")
@@ -111,7 +111,7 @@ def cmd_reference(args) -> int:
 
 def _golden(sub):
     p = sub.add_parser("golden", help="rebuild the golden references in reference/")
-    p.add_argument("scenes", nargs="*")
+    p.add_argument("scenes", nargs="*", help="scene files (default: the bundled scenes)")
     p.set_defaults(func=cmd_golden)
 
 
@@ -181,9 +181,10 @@ def cmd_compare(args) -> int:
 
 def _grid(sub):
     p = sub.add_parser("grid", help="the distance grid file (danielsson, exact or sampled)")
-    p.add_argument("scene")
-    p.add_argument("--res", required=True)
-    p.add_argument("--method", default="danielsson", choices=("danielsson", "exact", "sampled"))
+    p.add_argument("scene", help="scene file (.toml)")
+    p.add_argument("--res", required=True, help="samples along the longest axis of the padded bounds")
+    p.add_argument("--method", default="danielsson", choices=("danielsson", "exact", "sampled"),
+                   help="what the grid holds: the vector transform, the exact EDT, or the scene's bound at the samples")
     p.add_argument("--variant", default="full", choices=("full", "paper"),
                    help="danielsson: full passes, or the method's simplified two-pass window")
     p.add_argument("--cube", action="store_true", help="an N^3 cube around the bounds (as the method's Table 1)")
@@ -231,11 +232,11 @@ def _bounds_arg(text, flag="--adequate"):
 def _table(sub):
     p = sub.add_parser("table", help="the method's Table 1: resolution x iterations, accuracy beside speed")
     p.add_argument("scene", nargs="?", help="default: the bundled blob object (scenes/blobs.toml)")
-    p.add_argument("--res", default="64,128,256")
-    p.add_argument("--iters", default="5,10,15,20")
-    p.add_argument("--size", default="1280x1024")
+    p.add_argument("--res", default="64,128,256", help="grid resolutions, comma-separated (the table's rows)")
+    p.add_argument("--iters", default="5,10,15,20", help="fixed iteration counts, comma-separated (its columns)")
+    p.add_argument("--size", default="1280x1024", help="frame WxH (the method measured 1280x1024)")
     p.add_argument("--cube", action="store_true", help="N^3 cube grids around the bounds, as the method used")
-    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--repeats", type=int, default=5, help="timed launches per cell (median reported)")
     p.add_argument("--lanes", type=int, default=16, choices=(1, 8, 16),
                    help="grid kernel: rays per work-item (packet form 16 or 8, default 16; 1: scalar)")
     p.add_argument("--resumes", type=int, default=0,
@@ -243,7 +244,7 @@ def _table(sub):
     p.add_argument("--adequate", help="KEY=V,... thresholds of the adequate flag (default in sdfbench/table.py)")
     p.add_argument("--plot", metavar="PNG", type=out_file("--plot"), help="write the error-vs-time plot here")
     p.add_argument("--device", help=DEVICE_HELP)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.set_defaults(func=cmd_table)
 
 
@@ -267,11 +268,11 @@ def cmd_table(args) -> int:
 
 def _bench(sub):
     p = sub.add_parser("bench", help="speed/accuracy sweep of every method, Embree side by side")
-    p.add_argument("scenes", nargs="*")
+    p.add_argument("scenes", nargs="*", help="scene files (default: the bundled scenes)")
     p.add_argument("--quick", action="store_true", help="the quick preset (well under a minute on 2 cores for a few scenes)")
     p.add_argument("--size", help="WxH (default: each scene's golden size)")
-    p.add_argument("--repeats", type=int, default=5)
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--repeats", type=int, default=5, help="timed launches per cell (median and IQR reported)")
+    p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.add_argument("--out", metavar="DIR", type=out_folder("--out"),
                    help="write results.json, results.csv and pareto PNGs into this folder (new, or one sdfbench wrote)")
     p.add_argument("--baseline", metavar="OLD.json", help="show what changed against an earlier results.json")
@@ -315,7 +316,7 @@ def cmd_bench(args) -> int:
 
 def _report(sub):
     p = sub.add_parser("report", help="self-contained HTML report (default: the bundled scenes, quick preset)")
-    p.add_argument("scenes", nargs="*")
+    p.add_argument("scenes", nargs="*", help="scene files (default: the bundled scenes)")
     p.add_argument("--out", default=None, type=out_folder("--out"),
                    help="report folder, new or one sdfbench wrote (default reports/latest)")
     p.add_argument("--from", dest="from_dir", metavar="DIR", help="read results.json / table.json from DIR instead of running")
@@ -353,7 +354,7 @@ def cmd_report(args) -> int:
 
 def _stress(sub):
     p = sub.add_parser("stress", help="the stability cases x methods, measured against closed forms")
-    p.add_argument("--json", action="store_true")
+    p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.set_defaults(func=cmd_stress)
 
 

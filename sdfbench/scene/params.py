@@ -19,6 +19,9 @@ def _lanes(v, key, src):
     return v
 
 
+_lanes.options = (1, 8, 16)
+
+
 @dataclass(frozen=True)
 class Param:
     check: Callable
@@ -45,7 +48,7 @@ PARAMS: dict[str, Param] = {
     "resumes": Param(S.integer(0, 64), 0,
                      "grid tracer: when the overshoot finds no inside point (a grazing ray), march again from the "
                      "last probe, up to this many times (0: the method's MISS)", "--resumes"),
-    "lanes": Param(lambda v, k, src: _lanes(v, k, src), 1,
+    "lanes": Param(_lanes, 1,
                    "rays per work-item: 1 (scalar), 8 or 16 (packet form in floatN lanes; sphere and grid, float)", "--lanes"),
     "transform": Param(S.choice("danielsson", "exact", "sampled"), "danielsson", "distance transform of the grid", "--transform"),
 }

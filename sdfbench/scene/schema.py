@@ -134,6 +134,7 @@ def choice(*options):
             raise InputError(src, key, f"must be one of {', '.join(options)}; got {v!r}")
         return v
 
+    check.options = options  # for help texts and docs
     return check
 
 
