@@ -15,8 +15,14 @@ from .versions import __version__
 
 
 
+# Bump when what an entry holds changes for the same inputs (a reference or metric algorithm, a
+# file format): the package version alone stays 0.1.0 between such changes, and an old entry
+# would be reused.  2: frames validated on load, the layout by stage.
+CACHE_FORMAT = 2
+
+
 def key(**parts) -> str:
-    blob = json.dumps({**parts, "sdfbench": __version__}, sort_keys=True, default=str)
+    blob = json.dumps({**parts, "sdfbench": __version__, "cache_format": CACHE_FORMAT}, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:24]
 
 

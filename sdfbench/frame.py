@@ -33,7 +33,8 @@ class Frame:
     meta : dict
         JSON-able information: format_version, scene, method, parameters, device, timings.
     extra : dict of str -> ndarray
-        Optional arrays: ``normal_face`` (H, W, 3) float32, ``depth_error_bound`` (H, W) float32.
+        Optional arrays, by the table `OPTIONAL` (t_end, color, shadow, uv, uv_fallback, and for mesh
+        references normal_face, depth_mesh, truth, depth_error_bound); nothing else.
     """
 
     depth: np.ndarray
@@ -60,7 +61,7 @@ class Frame:
         out = {"depth": self.depth.astype(np.float32), "hit": self.hit,
                "status": self.status.astype(np.uint8), "normal": self.normal.astype(np.float32),
                "steps": self.steps.astype(np.int32), "meta": np.array(fileio.dumps(meta))}
-        out.update({k: v for k, v in self.extra.items()})
+        out.update({k: np.asarray(v).astype(OPTIONAL[k][2]) if k in OPTIONAL else v for k, v in self.extra.items()})
         return out
 
     def save(self, path: str | Path) -> None:
@@ -91,8 +92,11 @@ class Frame:
         if (self.steps < 0).any():
             raise InputError(src, "steps", "negative step counts")
         for k, a in self.extra.items():
-            want = (H, W) + OPTIONAL[k][0]
-            if a.shape != want:
+            if k not in OPTIONAL:
+                raise InputError(src, k, f"not a Frame key (known optional ones: {', '.join(OPTIONAL)})")
+            tail = OPTIONAL[k][0]
+            if a.shape[:2] != (H, W) or (tail is None and a.ndim != 3) or (tail is not None and a.shape[2:] != tail):
+                want = f"({H}, {W}, n)" if tail is None else str((H, W) + tail)
                 raise InputError(src, k, f"expected shape {want}, got {a.shape}")
         return self
 
@@ -149,7 +153,7 @@ class Frame:
                     raise InputError(src, "meta", "not JSON") from None
                 if not isinstance(meta, dict):
                     raise InputError(src, "meta", f"expected a JSON object, got {type(meta).__name__}")
-            extra = {k: read(k, OPTIONAL[k][1]).astype(np.float32) for k in OPTIONAL if k in z}
+            extra = {k: read(k, kinds).astype(dtype) for k, (_, kinds, dtype) in OPTIONAL.items() if k in z}
         with np.errstate(invalid="ignore"):
             fr = cls(depth=depth.astype(np.float32), status=status.astype(np.uint8), normal=normal.astype(np.float32),
                      steps=steps.astype(np.int32), meta=meta, extra=extra)
@@ -157,5 +161,18 @@ class Frame:
 
 
 # Optional arrays a Frame file may carry: name -> (shape after (H, W), accepted dtype kinds).
-OPTIONAL = {"normal_face": ((3,), "fiu"), "depth_error_bound": ((), "fiu")}
+# Optional arrays of a Frame file (DESIGN.md, Frame file), the one table `load`, `check` and
+# `arrays` read: name -> (shape after (H, W): None for any one trailing axis, accepted dtype kinds,
+# the dtype it is kept in).
+OPTIONAL = {
+    "t_end": ((), "fiu", np.float32),                # last ray parameter known to be outside
+    "color": ((3,), "fiu", np.float32),              # shaded linear RGB
+    "shadow": (None, "iu", np.uint8),                # per light: 0 lit, 1 shadow, 2 undecided
+    "uv": ((2,), "fiu", np.float32),                 # texture coordinates
+    "uv_fallback": ((), "b", np.bool_),              # uv from the nearest helper point
+    "normal_face": ((3,), "fiu", np.float32),        # mesh references: the triangle's normal
+    "depth_mesh": ((), "fiu", np.float32),           # mesh references: Embree's hit on the mesh
+    "truth": ((), "iu", np.uint8),                   # mesh references: certification class
+    "depth_error_bound": ((), "fiu", np.float32),    # mesh references: the depth's error bound
+}
 _KIND_WORDS = {"fiu": "real numbers", "iu": "integers", "b": "booleans", "US": "a JSON string"}

@@ -366,3 +366,23 @@ def test_far_objects_in_float32_are_refused_with_the_numbers(tmp_path, capsys):
     assert "--precision double" in line
     rc, _, err = _run(capsys, "render", p, "--out", tmp_path / "o.npz", "--precision", "double")
     assert rc == 0, err
+
+
+def test_every_optional_frame_key_survives_a_round_trip(tmp_path, frames):
+    """Frame reads and writes every optional key of DESIGN.md's table (and refuses others)."""
+    from sdfbench.frame import OPTIONAL, Frame
+    fr = Frame.load(frames / "test.npz")
+    H, W = fr.shape
+    rng = np.random.default_rng(0)
+    for k, (tail, kinds, dtype) in OPTIONAL.items():
+        shape = (H, W) + ((2,) if tail is None else tail)
+        fr.extra[k] = (rng.random(shape) > 0.5 if dtype == np.bool_ else rng.integers(0, 3, shape) if kinds == "iu"
+                       else rng.random(shape)).astype(dtype)
+    fr.save(tmp_path / "all.npz")
+    back = Frame.load(tmp_path / "all.npz")
+    assert set(back.extra) == set(OPTIONAL)
+    for k in OPTIONAL:
+        assert back.extra[k].dtype == OPTIONAL[k][2] and np.array_equal(back.extra[k], fr.extra[k]), k
+    fr.extra["sparkle"] = np.zeros((H, W))
+    with pytest.raises(Exception, match="sparkle"):
+        fr.check("frame")
