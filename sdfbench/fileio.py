@@ -50,6 +50,15 @@ def check_file_target(path: str | os.PathLike, what: str = "--out") -> Path:
 
 
 def _umask() -> int:
+    """The process's umask, read without changing it where Linux tells it (setting and restoring
+    it, the only portable way, would race with files other threads create meanwhile)."""
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
