@@ -97,3 +97,11 @@ def test_every_flag_explains_itself(capsys):
     render = sub.choices["render"].format_help()
     for choice in ("float, double", "buffer, image", "absolute, relative", "1, 8, 16"):
         assert choice in " ".join(render.split()), choice
+
+
+def test_progress_is_one_line_per_phase_off_a_terminal(scenes, capsys, tmp_path, monkeypatch):
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
+    assert main(["bench", scenes["torus"].path, "--quick", "--size", "16x12", "--repeats", "1"]) == 0
+    lines = [l for l in capsys.readouterr().err.splitlines() if l.startswith("sdfbench: bench:")]
+    from sdfbench.methods import METHODS
+    assert [l.split(": ")[2].split(" (")[0] for l in lines] == [f"torus {m}" for m in METHODS] + ["done"]

@@ -299,10 +299,14 @@ CASES = {"far": case_far, "far-from-origin": case_far_from_origin, "eps": case_e
 
 
 def run_stress(progress=True) -> list[dict]:
-    from tqdm import tqdm
+    from ..progress import bar as progress_bar
+    bar = progress_bar(len(CASES), "stress", progress)
     rows = []
-    for name, fn in tqdm(CASES.items(), desc="stress", file=sys.stderr, disable=not progress or None):
+    for name, fn in CASES.items():
+        bar.set_postfix_str(name)
         rows += fn()
+        bar.update(1)
+    bar.close()
     return rows
 
 

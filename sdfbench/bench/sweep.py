@@ -142,17 +142,19 @@ def results_without_timings(data: dict) -> list[dict]:
 
 
 class _Serial:
-    """The default executor: run each cell now, in this process."""
+    """The default executor: each cell runs in this process when its result is asked for (so
+    progress can name the cell before it runs)."""
 
-    class _Done:
-        def __init__(self, v):
-            self.v = v
+    class _Later:
+        def __init__(self, fn, args, kw):
+            self.call = (fn, args, kw)
 
         def result(self):
-            return self.v
+            fn, args, kw = self.call
+            return fn(*args, **kw)
 
     def submit(self, fn, *args, **kw):
-        return self._Done(fn(*args, **kw))
+        return self._Later(fn, args, kw)
 
 
 def load_sweep(path) -> dict:
@@ -171,19 +173,19 @@ def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: in
               executor=None, progress: bool = True, sweep: dict | None = None, device=None) -> dict:
     """Every cell of the preset (or `sweep`) on every scene, through `executor` (default: one after
     another here), the tracers on `device` (default PoCL's CPU device)."""
-    from tqdm import tqdm
     executor = executor or _Serial()
     jobs = []
     for sc in scenes:
         sz = tuple(size) if size else golden.golden_size(sc)
         for method, params in configurations(sc, quick, sweep):
             jobs.append((sc, method, params, sz))
-    bar = tqdm(total=len(jobs), desc="bench", file=sys.stderr, disable=not progress or None)
+    from ..progress import bar as progress_bar
+    bar = progress_bar(len(jobs), "bench", progress)
     results = []
     futures = [(executor.submit(measure_cell, sc, m, p, sz, repeats, device), sc.name, m) for sc, m, p, sz in jobs]
     for fut, name, m in futures:
-        results.append(fut.result())
         bar.set_postfix_str(f"{name} {m}")
+        results.append(fut.result())
         bar.update(1)
     bar.close()
     _add_ratios(results)

@@ -28,16 +28,16 @@ ADEQUATE = {"depth_voxels.p99": 1.0, "mask.mismatch_fraction": 0.01, "stepped_th
 def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20), size=(1280, 1024),
               *, cube: bool = False, repeats: int = 5, adequate: dict | None = None, device=None,
               progress: bool = True, lanes: int = 16, resumes: int = 0) -> dict:
-    from tqdm import tqdm
     adequate = {**ADEQUATE, **(adequate or {})}
     t = time.perf_counter()
     ref_res = default_res(scene)
     ref = reference_frame(scene, ref_res, size=size, convergence=False)
     ref_s = time.perf_counter() - t
     cells = []
-    bar = tqdm(total=len(res_list) * len(iters_list), desc=f"table {scene.name}", file=sys.stderr,
-               disable=not progress or None)
+    from ..progress import bar as progress_bar
+    bar = progress_bar(len(res_list) * len(iters_list), f"table {scene.name}", progress)
     for res in res_list:
+        bar.set_postfix_str(f"res {res}")
         g = distance_grid(scene, res, cube=cube, device=device)
         for iters in iters_list:
             tr = prepare(scene, "grid", size=size, device=device, grid=g, res=res, iters=iters, lanes=lanes,

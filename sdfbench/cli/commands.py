@@ -116,16 +116,20 @@ def _golden(sub):
 
 
 def cmd_golden(args) -> int:
-    from tqdm import tqdm
     from ..paths import golden_dir
+    from ..progress import bar as progress_bar
     from ..truth.golden import build_golden
     paths = args.scenes or bundled_scenes()
     scenes = [load_scene(p) for p in paths]  # validate all before writing any
     unique_scene_names(scenes)
-    for sc in tqdm(scenes, desc="golden references", file=sys.stderr, disable=None):
+    bar = progress_bar(len(scenes), "golden references")
+    for sc in scenes:
+        bar.set_postfix_str(sc.name)
         fr = build_golden(sc)
-        tqdm.write(f"{sc.name}: res {fr.meta['params']['res']}, {fr.meta['size'][0]}x{fr.meta['size'][1]}, "
-                   f"certificate {fr.meta['certificate']['kind']} -> {fr.meta['golden_file']}", file=sys.stderr)
+        bar.update(1)
+        bar.write(f"{sc.name}: res {fr.meta['params']['res']}, {fr.meta['size'][0]}x{fr.meta['size'][1]}, "
+                  f"certificate {fr.meta['certificate']['kind']} -> {fr.meta['golden_file']}", file=sys.stderr)
+    bar.close()
     print(f"golden references -> {golden_dir()}")
     return 0
 

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..bench import sweep as bench
 from .. import cache, fileio
+from ..progress import bar as progress_bar
 from ..trace import runtime as clrt
 from ..truth import golden
 from . import images
@@ -108,13 +109,12 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     ({"results.json": bench result, "table.json": Table 1 result}, as `report --from` reads them)."""
     given = given or {}
     import jinja2
-    from tqdm import tqdm
     t_all = time.perf_counter()
     out = Path(out)
     img = _Images(out)
     timings = {}
     sections = []
-    bar = tqdm(total=len(scenes) + 2, desc="report", file=sys.stderr, disable=not progress or None)
+    bar = progress_bar(len(scenes) + 2, "report", progress)
     t = time.perf_counter()
     for sc in scenes:
         bar.set_postfix_str(sc.name)
@@ -123,6 +123,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     timings["scenes_s"] = time.perf_counter() - t
 
     # Table 1 (quick preset unless results are given with --from)
+    bar.set_postfix_str("Table 1")
     t = time.perf_counter()
     blobs = next((s for s in scenes if s.name == "blobs"), None)
     table = None
@@ -145,6 +146,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     timings["table_s"] = time.perf_counter() - t
 
     # speed / accuracy (quick bench on a few scenes, or results.json from --from)
+    bar.set_postfix_str("speed / accuracy")
     t = time.perf_counter()
     if "results.json" in given:
         bres = given["results.json"]
