@@ -60,6 +60,12 @@ def test_report_from_existing_results(scenes, tmp_path, capsys, monkeypatch):
     assert main(["report", scenes["sphere"].path, "--from", str(res), "--out", str(tmp_path / "r")]) == 0
     html = (tmp_path / "r" / "index.html").read_text()
     assert "Table 1" in html and "blobs" in html and "Pareto" in html
+    # the report keeps its raw data, and a report can be rebuilt from another report's folder
+    assert json.loads((tmp_path / "r" / "results.json").read_text()) == json.loads((res / "results.json").read_text())
+    assert json.loads((tmp_path / "r" / "table.json").read_text())["scene"] == "blobs"
+    assert "commit <code>" in html or "no checkout" in html
+    assert main(["report", scenes["sphere"].path, "--from", str(tmp_path / "r"), "--out", str(tmp_path / "r2")]) == 0
+    assert (tmp_path / "r2" / "results.json").read_bytes() == (tmp_path / "r" / "results.json").read_bytes()
 
 
 def test_readme_accuracy_snippet(scenes, tmp_path, monkeypatch):

@@ -61,7 +61,9 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
             cells.append(cell)
             bar.update(1)
     bar.close()
+    import datetime
     return {"scene": scene.name, "size": list(size), "device": tr.rt.name, "cube": cube, "lanes": lanes,
+            "measured": datetime.datetime.now().isoformat(timespec="seconds"),
             "resumes": resumes,
             "reference": {"method": "mesh", "res": ref_res, "voxel": ref.meta["voxel"], "build_s": ref_s},
             "adequate_when": adequate, "repeats": repeats, "cells": cells}

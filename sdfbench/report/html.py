@@ -22,7 +22,7 @@ from ..compare.metrics import compare, pixel_errors
 from ..scene.model import Scene
 from ..bench.table import PUBLISHED_FPS, format_table, plot_table, run_table
 from ..compare.testing import check_bounds
-from ..versions import __version__, cpu_name, library_versions
+from ..versions import __version__, cpu_name, library_versions, source_revision
 
 QUICK_TABLE = {"res": (64, 128), "iters": (5, 10, 20), "size": (320, 256), "repeats": 3}
 BENCH_SCENES = ("sphere", "blobs", "flat-faces")  # the quick speed/accuracy section
@@ -173,7 +173,14 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     rt = clrt.runtime(device)
     env = {**rt.info(), "cpu": cpu_name(), "versions": library_versions(),
            "date": datetime.datetime.now().isoformat(timespec="seconds"),
-           "command": " ".join(["sdfbench"] + sys.argv[1:])}
+           "command": " ".join(["sdfbench"] + sys.argv[1:]), "source": source_revision(),
+           "bench_measured": (bres or {}).get("environment", {}).get("date"),
+           "table_measured": (table or {}).get("measured")}
+    # the raw results beside the page: `report --from` this folder reads them back
+    if bres:
+        fileio.write_json(out / "results.json", bres)
+    if table:
+        fileio.write_json(out / "table.json", table)
     timings["total_s"] = time.perf_counter() - t_all
     envj = jinja2.Environment(loader=jinja2.PackageLoader("sdfbench.report", "templates"),
                               autoescape=jinja2.select_autoescape(["html"]), undefined=jinja2.StrictUndefined)
