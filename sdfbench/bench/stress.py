@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import math
 import sys
+from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 
@@ -298,16 +300,154 @@ CASES = {"far": case_far, "far-from-origin": case_far_from_origin, "eps": case_e
          "thin": case_thin, "bounds": case_bounds, "nan-inf": case_nan_inf, "grid": case_grid}
 
 
-def run_stress(progress=True) -> list[dict]:
+def run_cases(progress=True) -> dict[str, list[dict]]:
+    """Every case of `CASES`: name -> its rows."""
     from ..progress import bar as progress_bar
     bar = progress_bar(len(CASES), "stress", progress)
-    rows = []
+    out = {}
     for name, fn in CASES.items():
         bar.set_postfix_str(name)
-        rows += fn()
+        out[name] = fn()
         bar.update(1)
     bar.close()
-    return rows
+    return out
+
+
+def run_stress(progress=True) -> list[dict]:
+    """Every case's rows, one list."""
+    return [r for rows in run_cases(progress).values() for r in rows]
+
+
+# -- what each case must show ------------------------------------------------------------------
+@dataclass(frozen=True)
+class Expect:
+    """What a case must show for a method: a guarantee (``breaks`` False: the method holds up)
+    or a known break (``breaks`` True: the case exists to break it, and the break must happen).
+    Either way, an outcome other than the declared one is a surprise (as strict as the accuracy
+    checks' known failures)."""
+
+    case: str
+    method: str
+    shows: str
+    holds: Callable[[list[dict]], bool]
+    breaks: bool = False
+
+
+def _pick(rows, **kw):
+    return [r for r in rows if all(r.get(k) == v for k, v in kw.items())]
+
+
+def _one(rows, **kw):
+    found = _pick(rows, **kw)
+    return found[0] if found else {}
+
+
+def _far_float(m):
+    def holds(rows):
+        rel = _one(rows, case="far-threshold", method=m, precision="float", eps_mode="relative")
+        far = _one(rows, case="far", method=m, precision="float", eps_mode="absolute", distance=1e5)
+        dbl = _one(rows, case="far-threshold", method=m, precision="double", eps_mode="relative")
+        return (rel.get("largest_distance_within_4_ulps") == 1e6 and dbl.get("largest_distance_within_4_ulps") == 1e6
+                and far.get("budget", 0) > 0 and far["hits"] + far["budget"] == far["truth_hits"])
+    return holds
+
+
+def _bounds(variant, through: bool):
+    def holds(rows):
+        r = _one(rows, variant=variant)
+        if not r:
+            return False
+        return r["stepped_through"] > 0.5 * r["truth_hits"] if through else r["stepped_through"] == 0
+    return holds
+
+
+def _grid_extremes(rows):
+    if not all("empty" in r.get("refused", "") for r in _pick(rows, res=8)) or not _pick(rows, res=8):
+        return False
+    for res in (12, 256):
+        on, off, img = (_one(rows, res=res, correction=c, sampler=smp) for c, smp in
+                        ((1.0, "buffer"), (0.0, "buffer"), (1.0, "image")))
+        if not (on and off and img and on["mismatch"] < 0.01 and on["invalid"] == 0 and off["invalid"] > 100
+                and abs(img["mismatch"] - on["mismatch"]) < 0.005):
+            return False
+    return True
+
+
+def _refused_far(rows):
+    load = _pick(rows, variant="eye at 1e30")
+    far = _pick(rows, variant="eye at 1e17 along x")
+    return ([r["method"] for r in load] == ["load"] and "camera.eye" in load[0]["refused"]
+            and {r["method"] for r in far} == set(ALL)
+            and all("float32 spacing" in r.get("refused", "") and "precision double" in r["refused"] for r in far))
+
+
+EXPECT = [
+    *(Expect(case, "all", "valid outputs: no NaN, statuses in range, unit normals on hits",
+             lambda rows: all(r["valid"] for r in rows if "valid" in r)) for case in CASES),
+    *(Expect("far", m, "relative eps keeps float32 within 4 ulps to 1e6 (double too); absolute eps 1e-4 "
+             "past ulp(t) ends in BUDGET, never a false hit", _far_float(m)) for m in ("sphere", "relaxed")),
+    Expect("far-from-origin", "all", ">= 95% of the closed form's hits; depth error below a few float32 "
+           "spacings at 2.2e5 (0.1; double 0.005)",
+           lambda rows: bool(rows) and all(r["hits"] >= 0.95 * r["truth_hits"] and
+                                           r["depth_err_max"] < (0.1 if r["precision"] == "float" else 0.005)
+                                           for r in rows)),
+    Expect("eps", "sphere, relaxed", "depth bias follows eps (0.5 to 2 eps) from 1e-2 down to 1e-6 with no "
+           "BUDGET; below float32 resolution (1e-7) BUDGET rays and no false hit",
+           lambda rows: bool(rows) and all((not 1e-6 <= r["eps"] <= 1e-2 or (0.5 * r["eps"] < r["bias_mean"] < 2 * r["eps"]
+                                                                            and r["budget"] == 0))
+                                           and (r["eps"] > 1e-7 or (r["budget"] > 0 and r["false_hits"] == 0))
+                                           for r in rows)),
+    Expect("inside", "all", "every ray from inside a solid is INSIDE, in every tracer and the mesh reference",
+           lambda rows: bool(rows) and all(r["inside_fraction"] == 1.0 for r in rows)),
+    Expect("thin", "sphere", "finds every plate down to 3e-4 thick",
+           lambda rows: _one(rows, case="thin-threshold", method="sphere").get("thinnest_found_99pct") == 0.0003),
+    Expect("thin", "linear", "steps over plates thinner than dt (1e-3, 3e-4 at dt 0.01): hit fraction < 0.5",
+           lambda rows: all(_one(rows, method="linear", thickness=t).get("hit_fraction", 1) < 0.5 for t in (0.001, 0.0003)),
+           breaks=True),
+    Expect("thin", "grid", "a plate thinner than a voxel (1e-3 at h ~ 0.03) is refused or missed",
+           lambda rows: (lambda r: bool(r) and ("refused" in r or r["hit_fraction"] < 0.5))(_one(rows, method="grid", thickness=0.001)),
+           breaks=True),
+    Expect("bounds", "sphere", "a safe bound (x1) never steps through", _bounds("unsafe x1 (safe)", False)),
+    Expect("bounds", "sphere", "bounds scaled x1.9 step through most hits", _bounds("unsafe x1.9", True), breaks=True),
+    Expect("bounds", "sphere", "bounds scaled x3 step through most hits", _bounds("unsafe x3", True), breaks=True),
+    Expect("bounds", "sphere", "a non-uniform scale with the corrected bound never steps through",
+           _bounds("scale [1, 0.1, 1] corrected", False)),
+    Expect("bounds", "sphere", "the same scale without the correction steps through",
+           lambda rows: _one(rows, variant="scale [1, 0.1, 1] uncorrected").get("stepped_through", 0) > 0, breaks=True),
+    Expect("bounds", "sphere", "displacement with its grown bound never steps through", _bounds("displace with bound", False)),
+    Expect("bounds", "sphere", "displacement without it steps through",
+           lambda rows: _one(rows, variant="displace without bound").get("stepped_through", 0) > 0, breaks=True),
+    Expect("bounds", "sphere", "a morph of two valid bounds never steps through", _bounds("morph of two valid bounds", False)),
+    Expect("nan-inf", "all", "an eye beyond 1e18 is refused at load; one at 1e17 is refused for float32 "
+           "with the numbers and --precision double", _refused_far),
+    Expect("grid", "grid", "res 8 is refused (empty); at res 12 and 256 the corrected grid has < 1% mask "
+           "mismatch and no INVALID, the uncorrected one steps inside (> 100 INVALID), image = buffer to 0.5%",
+           _grid_extremes),
+]
+
+
+def judge(cases: dict[str, list[dict]]) -> list[dict]:
+    """Each expectation against the case rows: its outcome ``as expected`` or ``surprise``."""
+    out = []
+    for e in EXPECT:
+        try:
+            ok = bool(e.holds(cases.get(e.case, [])))
+        except (KeyError, TypeError, ValueError):
+            ok = False
+        out.append({"case": e.case, "method": e.method, "shows": e.shows, "kind": "known break" if e.breaks else "holds",
+                    "outcome": "as expected" if ok else "surprise"})
+    return out
+
+
+def format_judgement(results: list[dict]) -> str:
+    lines = [f"{'case':16} {'method':16} {'kind':11} {'outcome':12} what it must show"]
+    for r in results:
+        lines.append(f"{r['case']:16} {r['method']:16} {r['kind']:11} {r['outcome']:12} {r['shows']}")
+    bad = [r for r in results if r["outcome"] == "surprise"]
+    breaks = sum(r["kind"] == "known break" for r in results)
+    lines.append(f"\n{len(results) - len(bad)} of {len(results)} as expected ({breaks} of them known breaks of a "
+                 f"method, shown as designed); {len(bad)} surprise{'s' if len(bad) != 1 else ''}")
+    return "\n".join(lines)
 
 
 def format_rows(rows: list[dict]) -> str:

@@ -363,10 +363,18 @@ def _stress(sub):
 
 
 def cmd_stress(args) -> int:
-    from ..bench.stress import format_rows, run_stress
-    rows = run_stress(progress=not args.json)
-    print(fileio.dumps(rows) if args.json else format_rows(rows))
-    return 0
+    """The cases, their rows, then each declared expectation's outcome; exit 1 on a surprise (an
+    expected break that did not happen, or an unexpected one), 0 otherwise."""
+    from ..bench.stress import format_judgement, format_rows, judge, run_cases
+    cases = run_cases(progress=not args.json)
+    results = judge(cases)
+    rows = [r for rs in cases.values() for r in rs]
+    if args.json:
+        print(fileio.dumps({"rows": rows, "expectations": results}))
+    else:
+        print(format_rows(rows))
+        print("\n== expectations\n" + format_judgement(results))
+    return 1 if any(r["outcome"] == "surprise" for r in results) else 0
 
 
 # The commands in the order of `sdfbench --help`: name -> the function that adds its parser.
