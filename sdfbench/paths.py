@@ -63,6 +63,13 @@ def packaged_references() -> Path:
     return _package_dir("sdfbench.references")
 
 
+def checkout_root() -> Path | None:
+    """The git checkout the package runs from (an editable install: the folder holding
+    ``pyproject.toml`` and ``.git`` above the package), or None (an installed wheel)."""
+    top = _package_dir("sdfbench").parent
+    return top if (top / "pyproject.toml").is_file() and (top / ".git").exists() else None
+
+
 def checkout_references() -> Path | None:
     """``reference/`` of a checkout (the packaged folder, when it is a writable folder beside
     ``pyproject.toml``), else None."""

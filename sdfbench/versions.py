@@ -37,9 +37,9 @@ def source_revision() -> dict | None:
     """{"commit", "dirty"} of the git checkout the package runs from (an editable install), or
     None (an installed wheel, no git): which code produced a report."""
     import subprocess
-    from pathlib import Path
-    top = Path(__file__).resolve().parent.parent
-    if not (top / ".git").exists():
+    from .paths import checkout_root
+    top = checkout_root()
+    if top is None:
         return None
     try:
         commit = subprocess.run(["git", "-C", str(top), "rev-parse", "HEAD"], capture_output=True, text=True,

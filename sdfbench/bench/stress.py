@@ -439,6 +439,13 @@ def judge(cases: dict[str, list[dict]]) -> list[dict]:
     return out
 
 
+def check_stress(data: dict) -> None:
+    """Raise (KeyError, TypeError, ValueError) unless `data` is `sdfbench stress --json` output."""
+    if not isinstance(data["rows"], list):
+        raise TypeError("rows is not a list")
+    format_judgement(data["expectations"])
+
+
 def format_judgement(results: list[dict]) -> str:
     lines = [f"{'case':16} {'method':16} {'kind':11} {'outcome':12} what it must show"]
     for r in results:

@@ -331,6 +331,7 @@ def _report(sub):
 def cmd_report(args) -> int:
     from pathlib import Path
     from ..bench import sweep as bench
+    from ..bench.stress import check_stress
     from ..bench.table import format_table
     from ..paths import default_report_dir
     from ..report.html import build_report
@@ -341,11 +342,12 @@ def cmd_report(args) -> int:
         if not src.is_dir():
             raise InputError("--from", "", f"no such folder: {args.from_dir}")
         for name, use, what in (("results.json", bench.check_results, "results.json of `sdfbench bench`"),
-                                ("table.json", format_table, "table.json of `sdfbench table --json`")):
+                                ("table.json", format_table, "table.json of `sdfbench table --json`"),
+                                ("stress.json", check_stress, "stress.json of `sdfbench stress --json`")):
             if (src / name).exists():
                 given[name] = load_results(src / name, use, what)
         if not given:
-            raise InputError("--from", "", f"{args.from_dir} holds neither results.json nor table.json")
+            raise InputError("--from", "", f"{args.from_dir} holds none of results.json, table.json, stress.json")
     scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
     unique_scene_names(scenes)
     check_device(args.device)

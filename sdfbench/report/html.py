@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bench import sweep as bench
+from ..bench import stress, sweep as bench
 from .. import cache, fileio
 from ..progress import bar as progress_bar
 from ..trace import runtime as clrt
@@ -103,6 +103,13 @@ def scene_section(scene: Scene, img: _Images, device) -> dict:
             "ref_img": ref_imgs, "rows": rows}
 
 
+def _stress(device) -> dict:
+    """The stress cases on `device` (PoCL's CPU device when None: the cases pick their methods),
+    as `sdfbench stress --json` gives them."""
+    cases = stress.run_cases(progress=False)
+    return {"rows": [r for rs in cases.values() for r in rs], "expectations": stress.judge(cases)}
+
+
 def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, device=None,
                  progress: bool = True) -> Path:
     """Write the report into the folder `out`; `given`: results read instead of run
@@ -114,7 +121,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     img = _Images(out)
     timings = {}
     sections = []
-    bar = progress_bar(len(scenes) + 2, "report", progress)
+    bar = progress_bar(len(scenes) + 3, "report", progress)
     t = time.perf_counter()
     for sc in scenes:
         bar.set_postfix_str(sc.name)
@@ -166,6 +173,18 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
                 "cheapest": {str(tg): bench.cheapest_meeting(bres["results"], name, tg) for tg in (1.0, 0.1)}})
     bar.update(1)
     timings["bench_s"] = time.perf_counter() - t
+
+    # stability: the stress cases, each expectation's outcome (or stress.json from --from)
+    bar.set_postfix_str("stability")
+    t = time.perf_counter()
+    if "stress.json" in given:
+        stress_data = given["stress.json"]
+    else:
+        dev = clrt.runtime(device).name
+        k = cache.key(kind="stress", device=dev, expectations=[e.shows for e in stress.EXPECT])
+        stress_data = cache.data(k, lambda: _stress(device))
+    bar.update(1)
+    timings["stress_s"] = time.perf_counter() - t
     bar.close()
 
     cbars = {c: img.put(f"cbar_{c}.png", images.colormap_png(np.tile(np.linspace(0, 1, 256), (10, 1)), c, 0, 1))
@@ -181,13 +200,14 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
         fileio.write_json(out / "results.json", bres)
     if table:
         fileio.write_json(out / "table.json", table)
+    fileio.write_json(out / "stress.json", stress_data)
     timings["total_s"] = time.perf_counter() - t_all
     envj = jinja2.Environment(loader=jinja2.PackageLoader("sdfbench.report", "templates"),
                               autoescape=jinja2.select_autoescape(["html"]), undefined=jinja2.StrictUndefined)
     envj.filters["g"] = lambda v, f="{:.3g}": "-" if v is None else f.format(v)
     envj.filters["pct"] = lambda v: "-" if v is None else f"{v:.2%}"
     html = envj.get_template("report.html").render(
-        sections=sections, table=table_view, bench=bench_view, env=env, timings=timings,
+        sections=sections, table=table_view, bench=bench_view, stress=stress_data, env=env, timings=timings,
         version=__version__, status_names=STATUS_NAMES, mask_colours=images.MASK_COLOURS,
         status_colours={STATUS_NAMES[k]: v for k, v in images.STATUS_COLOURS.items()},
         depth_err_vmax=DEPTH_ERR_VMAX_VOXELS, cbars=cbars)
