@@ -103,6 +103,14 @@ def scene_section(scene: Scene, img: _Images, device) -> dict:
             "ref_img": ref_imgs, "rows": rows}
 
 
+def _given_or_cached(given: dict, name: str, device, compute, **key):
+    """A section's results: the file `report --from` gave, else computed once per cache key (the
+    key's parts plus the device's name) and kept in the result cache."""
+    if name in given:
+        return given[name]
+    return cache.data(cache.key(device=clrt.runtime(device).name, **key), compute)
+
+
 def _stress(device) -> dict:
     """The stress cases on `device` (PoCL's CPU device when None: the cases pick their methods),
     as `sdfbench stress --json` gives them."""
@@ -134,14 +142,11 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     t = time.perf_counter()
     blobs = next((s for s in scenes if s.name == "blobs"), None)
     table = None
-    if "table.json" in given:
-        table = given["table.json"]
-    elif blobs is not None:
-        dev = clrt.runtime(device).name
-        k = cache.key(kind="table", scene=blobs.hash, device=dev, **{k: list(v) if isinstance(v, tuple) else v
-                                                                     for k, v in QUICK_TABLE.items()})
-        table = cache.data(k, lambda: run_table(blobs, QUICK_TABLE["res"], QUICK_TABLE["iters"], QUICK_TABLE["size"],
-                                                repeats=QUICK_TABLE["repeats"], device=device, progress=False))
+    if "table.json" in given or blobs is not None:
+        table = _given_or_cached(given, "table.json", device, lambda: run_table(
+            blobs, QUICK_TABLE["res"], QUICK_TABLE["iters"], QUICK_TABLE["size"], repeats=QUICK_TABLE["repeats"],
+            device=device, progress=False), kind="table", scene=blobs and blobs.hash,
+            **{k: list(v) if isinstance(v, tuple) else v for k, v in QUICK_TABLE.items()})
     table_view = None
     if table:
         by = {(c["res"], c["iters"]): c for c in table["cells"]}
@@ -155,14 +160,12 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     # speed / accuracy (quick bench on a few scenes, or results.json from --from)
     bar.set_postfix_str("speed / accuracy")
     t = time.perf_counter()
-    if "results.json" in given:
-        bres = given["results.json"]
-    else:
-        bscenes = [s for s in scenes if s.name in BENCH_SCENES]
-        dev = clrt.runtime(device).name
-        k = cache.key(kind="bench", scenes=[s.hash for s in bscenes], device=dev, preset="quick")
-        bres = cache.data(k, lambda: bench.run_bench(bscenes, quick=True, repeats=3, progress=False,
-                                                     device=device)) if bscenes else None
+    bscenes = [s for s in scenes if s.name in BENCH_SCENES]
+    bres = None
+    if "results.json" in given or bscenes:
+        bres = _given_or_cached(given, "results.json", device, lambda: bench.run_bench(
+            bscenes, quick=True, repeats=3, progress=False, device=device),
+            kind="bench", scenes=[s.hash for s in bscenes], preset="quick")
     bench_view = None
     if bres:
         bench_view = {"data": bres, "scenes": []}
@@ -177,12 +180,8 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     # stability: the stress cases, each expectation's outcome (or stress.json from --from)
     bar.set_postfix_str("stability")
     t = time.perf_counter()
-    if "stress.json" in given:
-        stress_data = given["stress.json"]
-    else:
-        dev = clrt.runtime(device).name
-        k = cache.key(kind="stress", device=dev, expectations=[e.shows for e in stress.EXPECT])
-        stress_data = cache.data(k, lambda: _stress(device))
+    stress_data = _given_or_cached(given, "stress.json", device, lambda: _stress(device), kind="stress",
+                                   expectations=[e.shows for e in stress.EXPECT])
     bar.update(1)
     timings["stress_s"] = time.perf_counter() - t
     bar.close()
