@@ -50,6 +50,7 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
             cell = {"res": res, "iters": iters, "grid_shape": list(g.distance.shape),
                     "preprocess_ms": tr.prep["preprocess_ms"],
                     "sampling_ms": pre["sampling_s"] * 1e3, "transform_ms": pre["transform_s"] * 1e3,
+                    "grid_build_ms": pre.get("build_s", 0.0) * 1e3, "tracer_build_ms": tr.build_ms,
                     "upload_ms": tr.prep["upload_ms"], "ms": ms, "fps": 1e3 / ms, "mrays": W * H / ms / 1e3,
                     "depth_p50": m.get("depth.p50"), "depth_p99": m.get("depth.p99"),
                     "depth_p99_voxels": m.get("depth_voxels.p99"),
@@ -91,8 +92,11 @@ def format_table(result: dict) -> str:
             cells.append(f"{c['fps']:6.1f} ({pub:>4}) {dv:>5}v {c['mismatch']:6.2%}{'*' if c['adequate'] else ' '}")
         lines.append(f"{r:>5} | " + " | ".join(f"{s:^30}" for s in cells))
     lines.append("")
-    lines.append("cell: fps (published) depth-p99 mask-mismatch; preprocessing per resolution: "
-                 + ", ".join(f"{c['res']}: {c['preprocess_ms']:.0f} ms" for c in result["cells"] if c["iters"] == iters[0]))
+    lines.append("cell: fps (published) depth-p99 mask-mismatch; preprocessing per resolution (sampling + "
+                 "transform + upload; OpenCL builds apart): "
+                 + ", ".join(f"{c['res']}: {c['preprocess_ms']:.0f} ms" + (f" (+ build {c['grid_build_ms']:.0f})"
+                                                                          if c.get("grid_build_ms", 0) >= 1 else "")
+                             for c in result["cells"] if c["iters"] == iters[0]))
     return "\n".join(lines)
 
 

@@ -178,6 +178,13 @@ def distance_grid(scene: Scene, res: int, *, method: str = "danielsson", variant
     grid = sampling.sampling_grid(scene.bounds, res, cube=cube)
     sampling.check_memory(grid_bytes(grid.shape, method), f"a {'x'.join(map(str, grid.shape))} {method} grid")
     rt = clrt.runtime(device)
+    # the programs first, timed apart (a first build costs far more than sampling a small grid;
+    # the runtime keeps them, so the timed passes below build nothing)
+    tb = time.perf_counter()
+    if method != "sampled":
+        _program(rt, scene)
+    if method == "danielsson":
+        rt.build(cl_source())
     t0 = time.perf_counter()
     if method == "sampled":
         f, d = scene.fd(_points(grid))
@@ -197,7 +204,7 @@ def distance_grid(scene: Scene, res: int, *, method: str = "danielsson", variant
     t2 = time.perf_counter()
     meta = {"method": method, "variant": variant if method == "danielsson" else None, "res": res,
             "cube": cube, "shape": list(grid.shape), "scene": scene.name, "scene_hash": scene.hash,
-            "device": rt.name, "timings": {"sampling_s": t1 - t0, "transform_s": t2 - t1,
+            "device": rt.name, "timings": {"build_s": t0 - tb, "sampling_s": t1 - t0, "transform_s": t2 - t1,
                                            "transform_kernel_ms": kernel_ms}}
     return DistanceGrid(dist, inside, grid.origin, grid.h, meta)
 
