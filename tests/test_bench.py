@@ -64,6 +64,9 @@ def test_report_command(scenes, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
     assert main(["report", scenes["torus"].path, "--out", str(tmp_path / "r")]) == 0
     assert "report:" in capsys.readouterr().out and (tmp_path / "r" / "index.html").exists()
+    html = (tmp_path / "r" / "index.html").read_text()
+    # a scene the user names gets its speed section, with its frame size
+    assert "No sweep results" not in html and "<h3>torus" in html and "at 160x120" in html
 
 
 def test_quick_preset_runs_the_mesh_scene(scenes, capsys, tmp_path):

@@ -352,7 +352,8 @@ def cmd_report(args) -> int:
     unique_scene_names(scenes)
     check_device(args.device)
     with fileio.atomic_folder(out) as tmp:
-        build_report(scenes, tmp, given=given, device=args.device)
+        # scenes the user names all get their speed section; the bundled set gets BENCH_SCENES'
+        build_report(scenes, tmp, given=given, device=args.device, speed_scenes=scenes if args.scenes else None)
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     print(f"report: {out / 'index.html'} ({size / 1e6:.1f} MB)")
     return 0

@@ -25,7 +25,9 @@ from ..compare.testing import check_bounds
 from ..versions import __version__, cpu_name, library_versions, source_revision
 
 QUICK_TABLE = {"res": (64, 128), "iters": (5, 10, 20), "size": (320, 256), "repeats": 3}
-BENCH_SCENES = ("sphere", "blobs", "flat-faces")  # the quick speed/accuracy section
+# The speed/accuracy section of a report on the bundled scenes: three that span the methods' range
+# (an exact primitive, blobs, long grazing planes); a report on scenes the user names covers them all.
+BENCH_SCENES = ("sphere", "blobs", "flat-faces")
 DEPTH_ERR_VMAX_VOXELS = 1.0
 
 
@@ -119,9 +121,10 @@ def _stress(device) -> dict:
 
 
 def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, device=None,
-                 progress: bool = True) -> Path:
+                 progress: bool = True, speed_scenes: list[Scene] | None = None) -> Path:
     """Write the report into the folder `out`; `given`: results read instead of run
-    ({"results.json": bench result, "table.json": Table 1 result}, as `report --from` reads them)."""
+    ({"results.json": bench result, "table.json": Table 1 result}, as `report --from` reads them);
+    `speed_scenes`: the scenes of the speed section (default: those of `BENCH_SCENES` present)."""
     given = given or {}
     import jinja2
     t_all = time.perf_counter()
@@ -160,7 +163,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     # speed / accuracy (quick bench on a few scenes, or results.json from --from)
     bar.set_postfix_str("speed / accuracy")
     t = time.perf_counter()
-    bscenes = [s for s in scenes if s.name in BENCH_SCENES]
+    bscenes = speed_scenes if speed_scenes is not None else [s for s in scenes if s.name in BENCH_SCENES]
     bres = None
     if "results.json" in given or bscenes:
         bres = _given_or_cached(given, "results.json", device, lambda: bench.run_bench(
@@ -172,7 +175,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
         for name, front in bres["pareto"].items():
             rows = [dict(r, index=i, frontier=i in front) for i, r in enumerate(bres["results"]) if r["scene"] == name]
             bench_view["scenes"].append({
-                "name": name, "rows": rows, "plot": img.put(f"pareto_{fileio.unique_name(name)}.png", bench.pareto_png(bres, name)),
+                "name": name, "size": rows[0]["size"] if rows else None, "rows": rows, "plot": img.put(f"pareto_{fileio.unique_name(name)}.png", bench.pareto_png(bres, name)),
                 "cheapest": {str(tg): bench.cheapest_meeting(bres["results"], name, tg) for tg in (1.0, 0.1)}})
     bar.update(1)
     timings["bench_s"] = time.perf_counter() - t
