@@ -20,11 +20,6 @@ OUT = Path(__file__).resolve().parent.parent / "test-output"
 
 # Declared expectations a method is known to miss: strict xfail, so the suite shows the failure
 # and notices when it is fixed.  (scene, method): why.
-KNOWN_FAILURES = {
-    ("blobs", "grid"): "20 fixed iterations leave grazing rays short of the surface: mask mismatch ~2%",
-    ("blob-field", "grid"): "20 fixed iterations leave grazing rays short of the surface: mask mismatch ~7%",
-    ("flat-faces", "grid"): "long grazing rays along the plane need more than 20 fixed iterations: mismatch ~9%",
-}
 
 
 class SlackWarning(UserWarning):
@@ -35,7 +30,7 @@ def _cases():
     for p in SCENES:
         sc = sdfbench.load(p)
         for method in sc.expect:
-            why = KNOWN_FAILURES.get((sc.name, method))
+            why = sc.expect[method]["known_limit"]  # the scene's own [expect.M] known_limit
             marks = [pytest.mark.xfail(reason=why, strict=True)] if why else []
             yield pytest.param(p, method, id=f"{p.stem}-{method}", marks=marks)
 

@@ -31,6 +31,8 @@ CASES = [
     ("bool radius", CAMERA + '[shape]\ntype = "sphere"\nradius = true\n', "shape.radius"),
     ("missing radius", CAMERA + '[shape]\ntype = "sphere"\n', "shape.radius"),
     ("unknown node key", CAMERA + SPHERE + 'colour = "red"\n', "shape.colour"),
+    ("known_limit not text", CAMERA + SPHERE + '[expect.sphere]\n"depth.p99" = 0.1\nknown_limit = 3\n', "expect.sphere.known_limit"),
+    ("known_limit empty", CAMERA + SPHERE + '[expect.sphere]\n"depth.p99" = 0.1\nknown_limit = " "\n', "expect.sphere.known_limit"),
     ("children on primitive", CAMERA + SPHERE + '[[shape.children]]\ntype = "sphere"\nradius = 1.0\n', "shape.children"),
     ("empty children", CAMERA + '[shape]\ntype = "union"\nchildren = []\n', "shape.children"),
     ("morph three children", CAMERA + '[shape]\ntype = "morph"\nweight = 0.5\n' + '[[shape.children]]\ntype = "sphere"\nradius = 1.0\n' * 3, "shape.children"),

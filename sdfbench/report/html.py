@@ -84,11 +84,16 @@ def scene_section(scene: Scene, img: _Images, device) -> dict:
         err, ang = pixel_errors(fr, ref)
         err = err / h  # voxels
         checks = check_bounds(met, scene.expect[m]["bounds"]) if m in scene.expect else []
+        known = scene.expect[m]["known_limit"] if m in scene.expect else None
         rows.append({
             "method": m, "params": bench.params_text({k: v for k, v in p.items() if v != P.PARAMS[k].default}) or "defaults",
             "metrics": met.to_dict(),
             "kernel_ms": fr.meta.get("timings", {}).get("kernel_ms"),
-            "checks": [{"line": c.line(), "short": _short(c), "outcome": c.outcome, "slack": c.slack} for c in checks],
+            "checks": [{"line": c.line(), "short": _short(c), "slack": c.slack,
+                        # a failure the scene declares (its [expect.M] known_limit) is the method's
+                        # known limit, shown apart from a regression
+                        "outcome": "known limit" if c.outcome == "fail" and known else c.outcome} for c in checks],
+            "known_limit": known,
             "img": {"depth": img.put(f"{name}.{m}.depth.png", images.colormap_png(
                         np.where(fr.hit, fr.depth, np.nan), "viridis_r", dmin, dmax)),
                     "normal": img.put(f"{name}.{m}.normal.png", images.rgb_png(images.normal_rgb(fr))),

@@ -229,9 +229,15 @@ def _method_tables(raw, section: str, src: str):
 def _expect(raw, src, scene: Scene) -> dict:
     out = {}
     for method, key, tab in _method_tables(raw, "expect", src):
-        entry = {"params": params.check_params(tab.get("params", {}), method, f"{key}.params", src), "bounds": {}}
+        entry = {"params": params.check_params(tab.get("params", {}), method, f"{key}.params", src), "bounds": {},
+                 "known_limit": None}
         for k, v in tab.items():
             if k == "params":
+                continue
+            if k == "known_limit":  # the method is known to miss these bounds here, and why
+                entry["known_limit"] = S.string(v, f"{key}.known_limit", src).strip() or None
+                if entry["known_limit"] is None:
+                    raise InputError(src, f"{key}.known_limit", "give the reason the method misses these bounds")
                 continue
             if k not in metrics_keys.UPPER_BOUNDED:
                 hint = " (higher is better; bound mask.mismatch_fraction instead)" if k in metrics_keys.ALL else ""
