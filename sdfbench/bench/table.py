@@ -14,7 +14,11 @@ from ..compare.metrics import compare
 from ..truth.reference import default_res, reference_frame
 from ..scene.model import Scene
 
-# The method's published Table 1 (fps, 8600GTS, blob object); None: not given.
+# The method's published Table 1: G. Liktor, "Ray Tracing Implicit Surfaces on the GPU", Computer
+# Graphics & Geometry 10(3), 2008 (fps at 1280x1024 on a GeForce 8600GTS, its blob object); None:
+# not given.
+PAPER = 'G. Liktor, "Ray Tracing Implicit Surfaces on the GPU", Computer Graphics & Geometry 10(3), 2008'
+PUBLISHED_DEVICE = "GeForce 8600GTS"
 PUBLISHED_FPS = {(64, 5): 146, (64, 10): 91, (64, 15): 62, (64, 20): 42,
                  (128, 5): 147, (128, 10): 83, (128, 15): 42, (128, 20): 27,
                  (256, 5): 40, (256, 10): 6.5, (256, 15): 2.5, (256, 20): None}
@@ -42,7 +46,8 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
         for iters in iters_list:
             tr = prepare(scene, "grid", size=size, device=device, grid=g, res=res, iters=iters, lanes=lanes,
                          resumes=resumes)
-            ms = float(np.median(tr.time(repeats=repeats, warmup=1)))
+            times = tr.time(repeats=repeats, warmup=1)
+            q1, ms, q3 = (float(v) for v in np.percentile(times, [25, 50, 75]))
             fr = tr.read()  # the last timed launch's outputs: no extra frame
             m = compare(fr, ref)
             W, H = size
@@ -51,7 +56,8 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
                     "preprocess_ms": tr.prep["preprocess_ms"],
                     "sampling_ms": pre["sampling_s"] * 1e3, "transform_ms": pre["transform_s"] * 1e3,
                     "grid_build_ms": pre.get("build_s", 0.0) * 1e3, "tracer_build_ms": tr.build_ms,
-                    "upload_ms": tr.prep["upload_ms"], "ms": ms, "fps": 1e3 / ms, "mrays": W * H / ms / 1e3,
+                    "upload_ms": tr.prep["upload_ms"], "ms": ms, "ms_iqr": q3 - q1, "ms_min": float(min(times)),
+                    "ms_max": float(max(times)), "fps": 1e3 / ms, "mrays": W * H / ms / 1e3,
                     "depth_p50": m.get("depth.p50"), "depth_p99": m.get("depth.p99"),
                     "depth_p99_voxels": m.get("depth_voxels.p99"),
                     "normal_p99_deg": m.get("normal_deg.p99"), "false_hit": m.get("mask.false_hit"),
@@ -77,8 +83,9 @@ def format_table(result: dict) -> str:
     by = {(c["res"], c["iters"]): c for c in result["cells"]}
     W, H = result["size"]
     resumed = f", grazing rays resumed up to {result['resumes']} times" if result.get("resumes") else ""
-    lines = [f"Table 1 reproduction: {result['scene']} at {W}x{H} on {result['device']}{resumed}",
-             "(fps = 1000 / median kernel ms; published fps on an 8600GTS in brackets; "
+    lines = [f"Table 1 of {PAPER}, reproduced: {result['scene']} at {W}x{H} on {result['device']}{resumed}",
+             f"(fps = 1000 / median kernel ms of {result['repeats']} frames; published fps on a {PUBLISHED_DEVICE} at "
+             "1280x1024 in brackets; "
              "depth p99 in reference voxels; * = adequate: "
              + ", ".join(f"{k} <= {v:g}" for k, v in result["adequate_when"].items()) + ")", ""]
     head = f"{'res':>5} | " + " | ".join(f"{f'{k} iterations':^30}" for k in iters)
@@ -101,24 +108,31 @@ def format_table(result: dict) -> str:
 
 
 def plot_table(result: dict) -> bytes:
-    """PNG: depth error p99 (voxels) against kernel ms, one series per resolution."""
+    """PNG: depth error p99 (voxels) and mask mismatch against kernel ms (median, the bar its
+    interquartile range), one series per resolution, labelled by iterations."""
     import io
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6, 4), dpi=100)
-    for r in sorted({c["res"] for c in result["cells"]}):
-        cs = [c for c in result["cells"] if c["res"] == r]
-        ax.plot([c["ms"] for c in cs], [max(c["depth_p99_voxels"] or np.nan, 1e-4) for c in cs], "o-", label=f"res {r}")
-        for c in cs:
-            ax.annotate(str(c["iters"]), (c["ms"], max(c["depth_p99_voxels"] or np.nan, 1e-4)), fontsize=7,
-                        xytext=(3, 3), textcoords="offset points")
-    ax.set_xlabel("kernel ms per frame")
-    ax.set_ylabel("depth error p99 (reference voxels)")
-    ax.set_yscale("log")
-    ax.set_title(f"{result['scene']}: error against time (labels: iterations)", fontsize=9)
-    ax.legend(fontsize=8)
-    ax.grid(alpha=0.3)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), dpi=100, gridspec_kw={"wspace": 0.35})
+    for ax, key, label, floor in ((axes[0], "depth_p99_voxels", "depth error p99 (reference voxels)", 1e-4),
+                                  (axes[1], "mismatch", "mask mismatch (fraction of pixels)", 1e-5)):
+        every = [max(c[key] if c[key] is not None else np.nan, floor) for c in result["cells"]]
+        for r in sorted({c["res"] for c in result["cells"]}):
+            cs = [c for c in result["cells"] if c["res"] == r]
+            ys = [max(c[key] if c[key] is not None else np.nan, floor) for c in cs]
+            ax.errorbar([c["ms"] for c in cs], ys, xerr=[c.get("ms_iqr", 0) / 2 for c in cs], fmt="o-",
+                        label=f"res {r}", capsize=2)
+            for c, y in zip(cs, ys):
+                ax.annotate(str(c["iters"]), (c["ms"], y), fontsize=7, xytext=(3, 3), textcoords="offset points")
+        ax.set_xlabel("kernel ms per frame")
+        ax.set_ylabel(label)
+        if np.nanmax(every) > 10 * np.nanmin(every):  # a log axis only where the values span a decade
+            ax.set_yscale("log")
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=8)
+    W, H = result["size"]
+    fig.suptitle(f"{result['scene']} at {W}x{H}: error and mask against time (labels: iterations)", fontsize=9)
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")
     plt.close(fig)

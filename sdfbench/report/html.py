@@ -20,11 +20,12 @@ from ..frame import STATUS_NAMES
 from ..methods import METHODS, TRACERS
 from ..compare.metrics import compare, pixel_errors
 from ..scene.model import Scene
-from ..bench.table import PUBLISHED_FPS, format_table, plot_table, run_table
+from ..bench.table import PAPER, PUBLISHED_DEVICE, PUBLISHED_FPS, format_table, plot_table, run_table
 from ..compare.testing import check_bounds
 from ..versions import __version__, cpu_name, library_versions, source_revision
 
-QUICK_TABLE = {"res": (64, 128), "iters": (5, 10, 20), "size": (320, 256), "repeats": 3}
+# Table 1 as the method measured it: its resolutions and iterations at 1280x1024 (17 s on 2 cores here)
+QUICK_TABLE = {"res": (64, 128, 256), "iters": (5, 10, 15, 20), "size": (1280, 1024), "repeats": 5}
 # The speed/accuracy section of a report on the bundled scenes: three that span the methods' range
 # (an exact primitive, blobs, long grazing planes); a report on scenes the user names covers them all.
 BENCH_SCENES = ("sphere", "blobs", "flat-faces")
@@ -160,7 +161,8 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
         by = {(c["res"], c["iters"]): c for c in table["cells"]}
         table_view = {"data": table, "res": sorted({c["res"] for c in table["cells"]}),
                       "iters": sorted({c["iters"] for c in table["cells"]}), "by": by,
-                      "published": PUBLISHED_FPS, "text": format_table(table),
+                      "published": PUBLISHED_FPS, "paper": PAPER, "published_device": PUBLISHED_DEVICE,
+                      "text": format_table(table),
                       "plot": img.put("table1.png", plot_table(table))}
     bar.update(1)
     timings["table_s"] = time.perf_counter() - t
