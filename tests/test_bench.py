@@ -67,6 +67,12 @@ def test_report_command(scenes, tmp_path, capsys, monkeypatch):
     html = (tmp_path / "r" / "index.html").read_text()
     # a scene the user names gets its speed section, with its frame size
     assert "No sweep results" not in html and "<h3>torus" in html and "at 160x120" in html
+    # the verdict: generated from the measurements, one sentence per method measured
+    verdict = html[html.index('id="verdict"'):html.index("<h2>Summary")]
+    from sdfbench.methods import METHODS
+    assert "<td class=\"l\">torus</td>" in verdict
+    for m in METHODS:
+        assert f"<li>{m}: " in verdict, m
 
 
 def test_quick_preset_runs_the_mesh_scene(scenes, capsys, tmp_path):

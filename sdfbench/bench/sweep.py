@@ -100,6 +100,7 @@ def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5
     cell.update({"scene": scene.name, "method": method, "params": params, "size": list(size),
                  "mrays": W * H / cell["kernel_ms"] / 1e3 if cell["kernel_ms"] > 0 else None,
                  "metrics": m, "budget": int(np.sum(frame.status == BUDGET)),
+                 "scene_size": float(np.max(scene.bounds[1] - scene.bounds[0])),  # for targets relative to it
                  "unsafe_bounds": scene.unsafe})
     return cell
 

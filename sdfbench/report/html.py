@@ -15,6 +15,7 @@ from ..progress import bar as progress_bar
 from ..trace import runtime as clrt
 from ..truth import golden
 from . import images
+from .verdict import verdict
 from ..scene import params as P
 from ..frame import STATUS_NAMES
 from ..methods import METHODS, TRACERS
@@ -217,6 +218,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     envj.filters["pct"] = lambda v: "-" if v is None else f"{v:.2%}"
     html = envj.get_template("report.html").render(
         sections=sections, table=table_view, bench=bench_view, stress=stress_data, env=env, timings=timings,
+        verdict=verdict(bres),
         version=__version__, status_names=STATUS_NAMES, mask_colours=images.MASK_COLOURS,
         status_colours={STATUS_NAMES[k]: v for k, v in images.STATUS_COLOURS.items()},
         depth_err_vmax=DEPTH_ERR_VMAX_VOXELS, cbars=cbars)

@@ -1,0 +1,81 @@
+"""The report's verdict: per scene and accuracy target, the cheapest configuration of each method
+that meets it, and a sentence per method saying where it wins and where it breaks, all generated
+from the bench results (never written by hand).
+
+Targets are depth errors in scene units relative to the scene's size (its largest bounds extent),
+with at most `MASK_TARGET` of the pixels' hit masks wrong: a verdict in scene units, since voxels
+belong to whichever mesh seeded the reference.
+"""
+
+from __future__ import annotations
+
+from ..methods import METHODS
+
+TARGETS = (1e-3, 1e-4, 1e-5)  # depth error p99 / scene size
+MASK_TARGET = 0.001  # mask mismatch, fraction of the image
+
+
+def _meets(r: dict, target: float) -> bool:
+    size = r.get("scene_size")
+    err = r["metrics"]["depth"]["p99"]
+    return (size is not None and err is not None and not r.get("self_reference")
+            and err <= target * size and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET)
+
+
+def cheapest(results: list[dict], scene: str, method: str, target: float) -> dict | None:
+    ok = [r for r in results if r["scene"] == scene and r["method"] == method and _meets(r, target)]
+    return min(ok, key=lambda r: r["kernel_ms"]) if ok else None
+
+
+def _cell(r: dict | None) -> dict | None:
+    if r is None:
+        return None
+    return {"params": r["params"], "ms": r["kernel_ms"], "vs_embree": r.get("vs_embree")}
+
+
+def verdict(bench: dict | None) -> dict | None:
+    """{"targets", "scenes": [{name, best: {target: {method, ms, vs_embree, params} | None},
+    methods: {method: {target: cell | None}}}], "sentences": {method: text}} or None without
+    results (or results that carry no scene size: older files)."""
+    if not bench:
+        return None
+    results = bench["results"]
+    if not any(r.get("scene_size") for r in results):
+        return None
+    scenes = list(dict.fromkeys(r["scene"] for r in results))
+    methods = [m for m in METHODS if any(r["method"] == m for r in results)]
+    out = []
+    for sc in scenes:
+        per = {m: {t: _cell(cheapest(results, sc, m, t)) for t in TARGETS} for m in methods}
+        best = {}
+        for t in TARGETS:
+            cands = [(c["ms"], m, c) for m in methods if (c := per[m][t]) is not None and METHODS[m].tracer]
+            best[t] = dict(min(cands)[2], method=min(cands)[1]) if cands else None
+        out.append({"name": sc, "best": best, "methods": per})
+    return {"targets": TARGETS, "mask_target": MASK_TARGET, "scenes": out,
+            "sentences": {m: _sentence(m, out, results) for m in methods}}
+
+
+def _sentence(method: str, scenes: list[dict], results: list[dict]) -> str:
+    """Where the method wins (the targets and scenes where it is the cheapest tracer to meet them)
+    and where it breaks (scenes where no configuration of it meets even the loosest target)."""
+    t0 = TARGETS[0]
+    wins = [(s["name"], t) for s in scenes for t in TARGETS if (s["best"][t] or {}).get("method") == method]
+    broke = [s["name"] for s in scenes if s["methods"][method][t0] is None
+             and any(r["scene"] == s["name"] and r["method"] == method for r in results)]
+    finest = {}
+    for s in scenes:
+        met = [t for t in TARGETS if s["methods"][method][t] is not None]
+        if met:
+            finest[s["name"]] = min(met)
+    parts = []
+    if not METHODS[method].tracer:
+        parts.append("the Embree peer on its own marching-cubes mesh (judged against the golden reference, "
+                     "itself a mesh: a mesh at the reference's resolution is not judged)")
+    if wins:
+        parts.append("cheapest tracer for " + ", ".join(f"{t:g} on {n}" for n, t in wins))
+    if finest:
+        parts.append("reaches " + ", ".join(f"{t:g} on {n}" for n, t in finest.items()))
+    if broke:
+        parts.append(f"misses even {t0:g} (or the {MASK_TARGET:.1%} mask) on " + ", ".join(broke))
+    return f"{method}: " + ("; ".join(parts) if parts else "no configuration was measured") + "."
