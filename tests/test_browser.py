@@ -1,0 +1,80 @@
+"""The report in a real browser (pytest-playwright driving the system Chromium through
+`executable_path`: no browser download), built from canned results with `report --from` so that
+it takes seconds.  Skips with a message where Chromium or Playwright is missing or will not launch."""
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+from sdfbench.cli.main import main
+
+from conftest import ROOT
+
+pytest.importorskip("playwright", reason="pytest-playwright is not installed (the test extra has it)")
+CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
+if CHROMIUM is None:
+    pytest.skip("Chromium is not installed (.ci/run installs Debian's chromium); browser tests not run",
+                allow_module_level=True)
+
+
+@pytest.fixture(scope="session")
+def browser_type_launch_args(browser_type_launch_args):
+    return {**browser_type_launch_args, "executable_path": CHROMIUM, "args": ["--no-sandbox"]}
+
+
+@pytest.fixture(scope="module")
+def report_url(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("browser")
+    out = tmp / "report"
+    import os
+    old = os.environ.get("SDFBENCH_CACHE")
+    os.environ["SDFBENCH_CACHE"] = str(tmp / "cache")
+    try:
+        assert main(["report", str(ROOT / "scenes" / "torus.toml"), "--from", str(ROOT / "tests" / "data" / "report"),
+                     "--out", str(out)]) == 0
+    finally:
+        os.environ.pop("SDFBENCH_CACHE") if old is None else os.environ.__setitem__("SDFBENCH_CACHE", old)
+    return (out / "index.html").resolve().as_uri()
+
+
+@pytest.fixture
+def opened(page, report_url):
+    """The report in a page that records console errors and every request it makes."""
+    errors, requests = [], []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("request", lambda r: requests.append(r.url))
+    try:
+        page.goto(report_url)
+    except Exception as e:  # noqa: BLE001 (a browser that will not run here: say so)
+        pytest.skip(f"Chromium did not load the page: {e}")
+    page.wait_for_load_state("load")
+    return page, errors, requests
+
+
+def test_the_verdict_is_visible_without_scrolling(opened):
+    page, _, _ = opened
+    page.set_viewport_size({"width": 1400, "height": 900})
+    v = page.locator("#verdict")
+    assert v.is_visible()
+    box = v.bounding_box()
+    assert box["y"] < 900 and box["y"] + 100 < 900, box  # its heading and first rows above the fold
+    assert "torus" in v.inner_text()
+
+
+def test_no_table_is_wider_than_the_viewport(opened):
+    page, _, _ = opened
+    page.set_viewport_size({"width": 900, "height": 900})
+    widths = page.evaluate("[...document.querySelectorAll('table')].map(t => t.getBoundingClientRect().right)")
+    assert widths and max(widths) <= 900, widths
+    assert page.evaluate("document.documentElement.scrollWidth") <= 900
+
+
+def test_no_request_leaves_the_page_and_no_console_error(opened):
+    page, errors, requests = opened
+    page.wait_for_timeout(200)
+    assert all(u.startswith(("file://", "data:")) for u in requests), [u for u in requests if not u.startswith("file://")]
+    assert not errors, errors
+    broken = page.evaluate("[...document.images].filter(i => !i.complete || i.naturalWidth === 0).map(i => i.src)")
+    assert not broken, broken
