@@ -78,3 +78,32 @@ def test_no_request_leaves_the_page_and_no_console_error(opened):
     assert not errors, errors
     broken = page.evaluate("[...document.images].filter(i => !i.complete || i.naturalWidth === 0).map(i => i.src)")
     assert not broken, broken
+
+
+def test_clicking_a_thumbnail_enlarges_it(opened):
+    page, errors, _ = opened
+    page.set_viewport_size({"width": 1400, "height": 900})
+    thumb = page.locator(".grid img").nth(3)
+    thumb.scroll_into_view_if_needed()
+    small = thumb.bounding_box()["width"]
+    thumb.click()
+    zoom = page.locator("#zoom")
+    assert zoom.is_visible()
+    big = zoom.locator("img")
+    assert big.get_attribute("src") == thumb.get_attribute("src")
+    assert big.bounding_box()["width"] > 2 * small
+    zoom.click()
+    assert not zoom.is_visible() and not errors
+
+
+def test_the_flip_shows_the_reference_and_back(opened):
+    page, errors, _ = opened
+    button = page.locator("button.flip").first
+    img = page.locator("img.flippable").first
+    own, ref = img.get_attribute("data-test"), img.get_attribute("data-ref")
+    assert own != ref and img.get_attribute("src") == own
+    button.click()
+    assert img.get_attribute("src") == ref
+    assert page.evaluate("(i) => i.complete && i.naturalWidth > 0", img.element_handle())
+    button.click()
+    assert img.get_attribute("src") == own and not errors

@@ -87,6 +87,8 @@ def scene_section(scene: Scene, img: _Images, device) -> dict:
         err = err / h  # voxels
         checks = check_bounds(met, scene.expect[m]["bounds"]) if m in scene.expect else []
         known = scene.expect[m]["known_limit"] if m in scene.expect else None
+        traced = fr.steps[fr.steps > 0]
+        srange = (int(traced.min()), int(traced.max())) if traced.size else (1, 1)
         rows.append({
             "method": m, "params": bench.params_text({k: v for k, v in p.items() if v != P.PARAMS[k].default}) or "defaults",
             "metrics": met.to_dict(),
@@ -95,12 +97,13 @@ def scene_section(scene: Scene, img: _Images, device) -> dict:
                         # a failure the scene declares (its [expect.M] known_limit) is the method's
                         # known limit, shown apart from a regression
                         "outcome": "known limit" if c.outcome == "fail" and known else c.outcome} for c in checks],
-            "known_limit": known,
+            "known_limit": known, "steps_range": list(srange),
             "img": {"depth": img.put(f"{name}.{m}.depth.png", images.colormap_png(
                         np.where(fr.hit, fr.depth, np.nan), "viridis_r", dmin, dmax)),
                     "normal": img.put(f"{name}.{m}.normal.png", images.rgb_png(images.normal_rgb(fr))),
+                    # each method's steps on its own scale (a shared one hid a 14-33 range under 512)
                     "steps": img.put(f"{name}.{m}.steps.png", images.colormap_png(
-                        np.where(fr.steps > 0, fr.steps, np.nan), "magma", 1, max(smax, 2), log=True)),
+                        np.where(fr.steps > 0, fr.steps, np.nan), "magma", srange[0], max(srange[1], srange[0] + 1), log=True)),
                     "depth_err": img.put(f"{name}.{m}.derr.png", images.colormap_png(err, "inferno", 0, DEPTH_ERR_VMAX_VOXELS)),
                     "normal_err": img.put(f"{name}.{m}.nerr.png", images.colormap_png(ang, "inferno", 0, 10.0)),
                     "mask": img.put(f"{name}.{m}.mask.png", images.rgb_png(images.mask_overlay(fr, ref)))}})
