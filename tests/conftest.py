@@ -11,7 +11,6 @@ import pytest
 
 import sdfbench
 from sdfbench import trace as tracers
-from sdfbench.trace import probes
 
 ROOT = Path(__file__).resolve().parent.parent
 # the tests' result cache: the checkout's (ignored by git), unless the caller names one

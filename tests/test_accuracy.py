@@ -5,7 +5,6 @@ with an [expect] table and gets a checked test with no code."""
 import warnings
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 import sdfbench

@@ -60,7 +60,6 @@ def test_cells_run_through_an_executor(scenes):
 
 
 def test_report_command(scenes, tmp_path, capsys, monkeypatch):
-    from sdfbench import cache
     monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
     assert main(["report", scenes["torus"].path, "--out", str(tmp_path / "r")]) == 0
     assert "report:" in capsys.readouterr().out and (tmp_path / "r" / "index.html").exists()

@@ -3,7 +3,6 @@
 it takes seconds.  Skips with a message where Chromium or Playwright is missing or will not launch."""
 
 import shutil
-from pathlib import Path
 
 import pytest
 

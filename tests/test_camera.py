@@ -3,7 +3,6 @@
 import numpy as np
 
 from sdfbench import tolerances
-from sdfbench import trace as tracers
 from sdfbench.trace import probes
 from sdfbench.scene.camera import zbuffer_to_t
 

@@ -50,7 +50,6 @@ def test_rays_command(scenes, tmp_path):
 
 
 def test_report_from_existing_results(scenes, tmp_path, capsys, monkeypatch):
-    from sdfbench import cache
     monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
     res = tmp_path / "results"
     assert main(["bench", scenes["sphere"].path, "--quick", "--size", "32x24", "--repeats", "1", "--out", str(res)]) == 0

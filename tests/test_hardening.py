@@ -8,12 +8,9 @@ checkout to count what failed before (``PYTHONPATH=OLD python -m pytest tests/te
 
 import json
 import os
-import shutil
-import stat
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest

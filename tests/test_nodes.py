@@ -8,7 +8,6 @@ import sdfbench
 from sdfbench.scene import nodes
 from sdfbench.scene import model as S
 from sdfbench import tolerances
-from sdfbench import trace as tracers
 from sdfbench.trace import probes
 from sdfbench.codegen.writer import CLWriter
 from sdfbench.scene.evaluate import NumpyMath

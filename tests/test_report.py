@@ -8,7 +8,6 @@ import subprocess
 import numpy as np
 import pytest
 
-from sdfbench import cache
 from sdfbench.scene import model as S
 from sdfbench.report.html import build_report
 

@@ -9,7 +9,6 @@ import tomli_w
 import sdfbench
 from sdfbench.trace import runtime as clrt
 from sdfbench import trace as tracers
-from sdfbench.trace import probes
 from sdfbench.cli.main import main
 from sdfbench.frame import Frame
 

@@ -6,7 +6,6 @@ expectations, and frozen regression floats live in tests/regressions.py."""
 from __future__ import annotations
 
 import math
-import sys
 from dataclasses import dataclass
 from typing import Callable
 

@@ -3,7 +3,6 @@ accuracy beside every speed (`sdfbench table`)."""
 
 from __future__ import annotations
 
-import sys
 import time
 
 import numpy as np

@@ -286,8 +286,6 @@ def _bench(sub):
 
 
 def cmd_bench(args) -> int:
-    import json
-    from pathlib import Path
     from ..bench import sweep as bench
     scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
     unique_scene_names(scenes)

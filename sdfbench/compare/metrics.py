@@ -25,7 +25,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import metric_keys as metrics_keys
 from ..errors import InputError
 from ..frame import BUDGET, MISS, Frame
 from ..stats import stats

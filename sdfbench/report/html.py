@@ -186,8 +186,8 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
         for name, front in bres["pareto"].items():
             rows = [dict(r, index=i, frontier=i in front) for i, r in enumerate(bres["results"]) if r["scene"] == name]
             bench_view["scenes"].append({
-                "name": name, "size": rows[0]["size"] if rows else None, "rows": rows, "plot": img.put(f"pareto_{fileio.unique_name(name)}.png", bench.pareto_png(bres, name)),
-                "cheapest": {str(tg): bench.cheapest_meeting(bres["results"], name, tg) for tg in (1.0, 0.1)}})
+                "name": name, "size": rows[0]["size"] if rows else None, "rows": rows,
+                "plot": img.put(f"pareto_{fileio.unique_name(name)}.png", bench.pareto_png(bres, name))})
     bar.update(1)
     timings["bench_s"] = time.perf_counter() - t
 
