@@ -22,7 +22,7 @@ class Frame:
 
     Attributes
     ----------
-    depth : (H, W) float32
+    depth : (H, W) float32, or float64 in mesh references (certified depth)
         Ray parameter t of the first hit; +inf where there is none.
     status : (H, W) uint8
         MISS, HIT, BUDGET, INSIDE or INVALID (0..4).
@@ -58,7 +58,7 @@ class Frame:
 
     def arrays(self) -> dict[str, np.ndarray]:
         meta = {"format_version": FORMAT_VERSION, **self.meta}
-        out = {"depth": self.depth.astype(np.float32), "hit": self.hit,
+        out = {"depth": self.depth.astype(_depth_dtype(self.depth)), "hit": self.hit,
                "status": self.status.astype(np.uint8), "normal": self.normal.astype(np.float32),
                "steps": self.steps.astype(np.int32), "meta": np.array(fileio.dumps(meta))}
         out.update({k: np.asarray(v).astype(OPTIONAL[k][2]) if k in OPTIONAL else v for k, v in self.extra.items()})
@@ -155,7 +155,7 @@ class Frame:
                     raise InputError(src, "meta", f"expected a JSON object, got {type(meta).__name__}")
             extra = {k: read(k, kinds).astype(dtype) for k, (_, kinds, dtype) in OPTIONAL.items() if k in z}
         with np.errstate(invalid="ignore"):
-            fr = cls(depth=depth.astype(np.float32), status=status.astype(np.uint8), normal=normal.astype(np.float32),
+            fr = cls(depth=depth.astype(_depth_dtype(depth)), status=status.astype(np.uint8), normal=normal.astype(np.float32),
                      steps=steps.astype(np.int32), meta=meta, extra=extra)
         return fr.check(src)
 
@@ -175,4 +175,9 @@ OPTIONAL = {
     "truth": ((), "iu", np.uint8),                   # mesh references: certification class
     "depth_error_bound": ((), "fiu", np.float32),    # mesh references: the depth's error bound
 }
+def _depth_dtype(depth: np.ndarray):
+    """float64 stays float64 (certified references); every other depth is kept as float32."""
+    return np.float64 if depth.dtype == np.float64 else np.float32
+
+
 _KIND_WORDS = {"fiu": "real numbers", "iu": "integers", "b": "booleans", "US": "a JSON string"}

@@ -24,7 +24,7 @@ def ref_of():
 
     def get(scene):
         if scene.hash not in cache:
-            cache[scene.hash] = reference_frame(scene, 32, convergence=False)
+            cache[scene.hash] = reference_frame(scene, 32)
         fr = cache[scene.hash]
         meta = dict(fr.meta, scene=scene.name)  # the hash leaves the name out: one build serves all names
         return Frame(fr.depth, fr.status, fr.normal, fr.steps, meta=meta, extra=dict(fr.extra))

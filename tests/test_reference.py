@@ -19,7 +19,7 @@ from closed_form import ray_sphere
 @pytest.fixture(scope="module")
 def sphere_refs(scenes):
     sc = scenes["sphere"]
-    return {res: reference_frame(sc, res, size=(96, 72), convergence=False) for res in (32, 64, 128)}
+    return {res: reference_frame(sc, res, size=(96, 72)) for res in (32, 64, 128)}
 
 
 def test_sphere_reference_converges_to_closed_form(scenes, sphere_refs):
@@ -75,7 +75,7 @@ def test_open_boundary_reported(scenes):
 def test_rays_from_inside_are_inside():
     sc = S.from_dict({"camera": {"eye": [0.1, 0.0, 0.0], "target": [1, 0, 0], "size": [16, 12]},
                       "shape": {"type": "box", "half_size": [1, 1, 1]}})
-    fr = reference_frame(sc, 64, convergence=False)
+    fr = reference_frame(sc, 64)
     assert np.all(fr.status == INSIDE)
 
 
@@ -83,7 +83,7 @@ def test_embree_matches_trimesh_ray_caster(scenes):
     import trimesh
     sc = scenes["torus"]
     mesh = build_mesh(sc, 64)
-    fr = reference_frame(sc, 64, size=(40, 30), mesh=mesh, convergence=False)
+    fr = reference_frame(sc, 64, size=(40, 30), mesh=mesh)
     o, d = sc.camera.with_size((40, 30)).rays()
     tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
     ray = trimesh.ray.ray_triangle.RayMeshIntersector(tm)  # trimesh's pure-numpy caster

@@ -140,7 +140,7 @@ def case_inside(methods=ALL):
         fr = render(sc, m, **({"res": 32} if _gridded(m) else {}))
         rows.append({"case": "inside", "method": m, "inside_fraction": float(np.mean(fr.status == INSIDE)),
                      "valid": _valid_outputs(fr)})
-    ref = reference_frame(sc, 48, convergence=False)
+    ref = reference_frame(sc, 48)
     rows.append({"case": "inside", "method": "mesh", "inside_fraction": float(np.mean(ref.status == INSIDE)),
                  "valid": True})
     return rows

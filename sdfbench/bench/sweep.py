@@ -121,7 +121,7 @@ def _measure_mesh(scene: Scene, res: int, size, repeats: int):
         tc = time.perf_counter()
         caster.cast(start, d32, far)
         times.append((time.perf_counter() - tc) * 1e3)
-    frame = reference_frame(scene, res, size=size, mesh=mesh, convergence=False)
+    frame = reference_frame(scene, res, size=size, mesh=mesh)
     q1, med, q3 = np.percentile(times, [25, 50, 75])
     tm = mesh.info["timings"]
     pre = (tm["sampling_s"] + tm["marching_cubes_s"] + caster.build_s) * 1e3

@@ -34,7 +34,7 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
     adequate = {**ADEQUATE, **(adequate or {})}
     t = time.perf_counter()
     ref_res = default_res(scene)
-    ref = reference_frame(scene, ref_res, size=size, convergence=False)
+    ref = reference_frame(scene, ref_res, size=size)
     ref_s = time.perf_counter() - t
     cells = []
     from ..progress import bar as progress_bar

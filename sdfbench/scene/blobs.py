@@ -94,6 +94,17 @@ class BlobCells:
     def _ijk(self, p):
         return np.clip(np.floor((p - self.lo) * (1.0 / self.size)).astype(np.int64), 0, np.array(self.n) - 1)
 
+    @functools.cached_property
+    def padded(self) -> np.ndarray:
+        """(cells + 1, longest list) int32: each cell's blob numbers, padded with -1; the last row
+        (cell -1, outside the box) is empty.  Lets numpy gather a point's list without a loop."""
+        k = max(int(self.count.max()), 1)
+        out = np.full((len(self.count) + 1, k), -1, np.int32)
+        rows = np.repeat(np.arange(len(self.count)), self.count)
+        cols = np.arange(len(self.index)) - np.repeat(self.offset, self.count)
+        out[rows, cols] = self.index
+        return out
+
     def listed(self, p: np.ndarray, cell: np.ndarray, centers: np.ndarray, grown2: np.ndarray) -> np.ndarray:
         """(N, blobs) bool: whether each blob is in the list of each point's cell (False outside
         the box): the same box-distance test that built the lists, recomputed for these points."""
@@ -183,6 +194,27 @@ def evaluate(centers, radii, threshold, x, y, z):
         cell, cell_far = cells.locate(p)
         grown2 = (radii + rcap) ** 2
     a, b, c = WYVILL
+    if cells is not None:  # through each point's cell list only: the same terms, a fraction of the work
+        pad = cells.padded
+        chunk = max(1, 4_000_000 // pad.shape[1])
+        for s in range(0, p.shape[0], chunk):
+            q = p[s : s + chunk]
+            ids = pad[cell[s : s + chunk]]  # cell -1 reads the empty last row
+            valid = ids >= 0
+            t = tab[np.maximum(ids, 0)]  # (n, k, 8)
+            r2 = ((q[:, None, :] - t[..., :3]) ** 2).sum(-1)
+            near = valid & (r2 < t[..., 4])
+            r = np.sqrt(np.where(near, r2, 0.0))
+            u2 = r2 * t[..., 6]
+            cval = np.where(near & (u2 < 1.0), 1.0 + u2 * (a + u2 * (b + u2 * c)), 0.0)
+            f[s : s + chunk] -= cval.sum(-1)
+            lip[s : s + chunk] = np.where(near, t[..., 5], 0.0).sum(-1)
+            dnear[s : s + chunk] = np.where(near, r - t[..., 3], np.inf).min(-1)
+            far2[s : s + chunk] = np.where(valid & ~near, r2, np.inf).min(-1)
+        dnear = np.minimum(np.minimum(dnear, np.sqrt(far2) - rcap), cell_far)
+        d = _blob_bound(f, lip, dnear, rcap)
+        shape = np.broadcast(x, y, z).shape
+        return f.reshape(shape), d.reshape(shape)
     chunk = max(1, 4_000_000 // max(1, len(centers)))
     for s in range(0, p.shape[0], chunk):
         q = p[s : s + chunk]

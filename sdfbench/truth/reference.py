@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import closed_form
+from . import certify, closed_form
 from ..scene import sampling
 from ..errors import DeviceError, InputError
 from ..frame import HIT, INSIDE, MISS, Frame
@@ -194,12 +194,25 @@ def clip_to_bounds(bounds, o, d):
     return np.maximum(t0, 0), t1, ok
 
 
-def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Mesh | None = None,
-                    t_max: float | None = None, convergence: bool = True) -> Frame:
-    """Render the mesh reference frame (DESIGN.md: normal_face, depth_error_bound)."""
-    res = res or default_res(scene)
-    mesh = mesh or exact_mesh(scene) or build_mesh(scene, res)
-    exact = bool(mesh.info.get("exact"))
+def face_distance(scene: Scene, mesh: Mesh, faces: np.ndarray) -> np.ndarray:
+    """(len(faces),) float64: the measured distance of each triangle to the true surface, the
+    largest first-order distance |f| / |grad f| at its three vertices and its centre."""
+    v = mesh.vertices[mesh.faces[faces]]
+    p = np.concatenate([v, v.mean(1, keepdims=True)], 1).reshape(-1, 3)
+    return _surface_distance(scene, p, mesh.grid.h).reshape(len(faces), 4).max(1)
+
+
+def _surface_distance(scene: Scene, p: np.ndarray, h: float) -> np.ndarray:
+    g = _gradient(scene, p, h * GRADIENT_STEP_VOXELS)
+    return np.abs(scene.f(p)) / np.maximum(np.linalg.norm(g, axis=-1), TINY)
+
+
+def cast_mesh(scene: Scene, mesh: Mesh, size=None, t_max: float | None = None) -> dict:
+    """Embree on the mesh for the camera's rays at `size`, without the true f: what a mesh
+    renderer sees.  Returns arrays (H*W,) / (H*W, 3): ``o``, ``d`` float64, ``t0``, ``t1``,
+    ``inbounds``, ``t_mesh`` (inf on a miss or INSIDE), ``status``, ``prim``, ``normal_face``,
+    ``entry_hit`` (a back face after entering from outside: the bounds cut the solid, hit at the
+    entry), ``size``, ``cast_s``, ``bvh_build_s``."""
     cam = scene.camera.with_size(size)
     W, H = cam.size
     o, d = cam.rays()
@@ -216,9 +229,8 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
     depth = np.full(W * H, np.inf)
     depth[hitmask] = t0[hitmask] + t[hitmask]
     status = np.full(W * H, MISS, np.uint8)
-    fn = mesh.face_normals()
     nface = np.zeros((W * H, 3))
-    nface[hitmask] = fn[prim[hitmask]]
+    nface[hitmask] = mesh.face_normals()[prim[hitmask]]
     back = hitmask & (np.sum(nface * d, -1) > 0)
     status[hitmask] = HIT
     # a back face first: the ray starts inside the solid (INSIDE); if it entered the bounds from
@@ -227,68 +239,147 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
     status[back & ~from_outside] = INSIDE
     depth[back & ~from_outside] = np.inf
     depth[from_outside] = t0[from_outside]
-    hit = status == HIT
-    x = o[hit] + depth[hit, None] * d[hit]
-    # the exact mesh is the surface: its own normals, and no error beyond Embree's float32
-    g = nface[hit] if exact else _gradient(scene, x, mesh.grid.h * GRADIENT_STEP_VOXELS)
+    nface[status != HIT] = 0
+    return {"o": o, "d": d, "t0": t0, "t1": t1, "inbounds": ok, "t_mesh": depth, "status": status,
+            "prim": prim, "normal_face": nface, "entry_hit": from_outside, "size": (W, H),
+            "cast_s": cast_s, "bvh_build_s": caster.build_s}
+
+
+def mesh_method_frame(ref: Frame) -> Frame:
+    """The mesh as a renderer (bench's ``mesh`` method): Embree's hit on the marching-cubes mesh
+    (`depth_mesh`) and the triangle's normal, judged against a fixed certified reference rather
+    than against the truth it was itself refined into."""
+    hit = ref.status == HIT
+    return Frame(depth=np.where(hit, ref.extra["depth_mesh"], np.inf).astype(np.float32), status=ref.status.copy(),
+                 normal=ref.extra["normal_face"].copy(), steps=np.zeros(ref.shape, np.int32),
+                 meta={**ref.meta, "method": "mesh"})
+
+
+def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Mesh | None = None,
+                    t_max: float | None = None) -> Frame:
+    """Render the mesh reference frame with certified depth (DESIGN.md: depth float64,
+    depth_mesh, normal_face, truth, depth_error_bound; `certify`)."""
+    res = res or default_res(scene)
+    mesh = mesh or exact_mesh(scene) or build_mesh(scene, res)
+    exact = bool(mesh.info.get("exact"))
+    r = cast_mesh(scene, mesh, size, t_max)
+    W, H = r["size"]
+    o, d, status, t_mesh = r["o"], r["d"], r["status"], r["t_mesh"]
+    tc = time.perf_counter()
+    if exact:  # the mesh is the surface: Embree's hit is the truth, up to its float32
+        hit = status == HIT
+        cert = certify.Certified(np.where(hit, t_mesh, np.inf), np.zeros(W * H),
+                                 np.where(hit, certify.EXACT, certify.NO_HIT).astype(np.uint8),
+                                 np.zeros(W * H, np.int64), {})
+        first_order = {}
+    else:
+        meshhit = (status == HIT) & ~r["entry_hit"]
+        e_face = np.zeros(W * H)
+        faces, inv = np.unique(r["prim"][meshhit], return_inverse=True)
+        e_face[meshhit] = face_distance(scene, mesh, faces)[inv]
+        x_mesh = o[meshhit] + t_mesh[meshhit, None] * d[meshhit]
+        e_pix = _surface_distance(scene, x_mesh, mesh.grid.h)
+        e_face[meshhit] = np.maximum(e_face[meshhit], e_pix)
+        cand = np.where(status == INSIDE, np.inf, t_mesh)
+        cert = certify.certify(scene, o, d, r["t0"], r["t1"], r["inbounds"] & (status != INSIDE), cand,
+                               r["normal_face"], e_face)
+        first_order = _first_order_safety(scene, o, d, t_mesh, cert, mesh.grid.h)
+    certify_s = time.perf_counter() - tc
+    # the certified root's status: HIT where f's first hit is known or the mesh's is all there is
+    hit = (status == HIT) | ((cert.truth == certify.DISAGREE) & np.isfinite(cert.depth))
+    status = np.where(hit, HIT, np.where(status == HIT, MISS, status)).astype(np.uint8)
+    x = o[hit] + cert.depth[hit, None] * d[hit]
+    g = r["normal_face"][hit] if exact else _gradient(scene, x, mesh.grid.h * GRADIENT_STEP_VOXELS)
     gn = np.linalg.norm(g, axis=-1, keepdims=True)
     normal = np.zeros((W * H, 3))
     normal[hit] = np.where(gn > 0, g / np.maximum(gn, TINY), -d[hit])
-    nface[~hit] = 0
-    # |t_ref - t_true| ~ |f(x)| / |grad f(x) . d| (first order); inf at grazing rays
-    bound = np.zeros(W * H)
-    fx = np.zeros(len(x)) if exact else np.abs(scene.f(x))
-    slope = np.abs(np.sum(g * d[hit], -1))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bound[hit] = np.where(slope > GRAZING_SLOPE * np.maximum(gn[:, 0], TINY), fx / slope, np.inf)
-    bound[from_outside] = 0  # the entry point is exact (the bounds are a plane of the box)
-    frame = Frame(depth=depth.reshape(H, W).astype(np.float32), status=status.reshape(H, W),
-                  normal=normal.reshape(H, W, 3).astype(np.float32),
-                  steps=np.zeros((H, W), np.int32),
-                  extra={"normal_face": nface.reshape(H, W, 3).astype(np.float32),
-                         "depth_error_bound": bound.reshape(H, W).astype(np.float32)})
-    timings = {**mesh.info["timings"], "bvh_build_s": caster.build_s, "ray_cast_s": cast_s,
-               "rays_per_s": W * H / cast_s if cast_s > 0 else None}
+    depth = np.where(hit, cert.depth, np.inf)
+    if not exact:  # the bracket holds the root of the rounded f: widen it by the rounding's reach
+        c1 = (cert.truth[hit] == certify.CERTIFIED) & (cert.bound[hit] > 0)
+        idx = np.flatnonzero(hit)[c1]
+        cert.bound[idx] += certify.rounding_margin(x[c1], np.sum(g[c1] * d[idx], -1))
+    frame = Frame(depth=depth.reshape(H, W), status=status.reshape(H, W),
+                  normal=normal.reshape(H, W, 3).astype(np.float32), steps=np.zeros((H, W), np.int32),
+                  extra={"normal_face": r["normal_face"].reshape(H, W, 3).astype(np.float32),
+                         "depth_mesh": t_mesh.reshape(H, W).astype(np.float32),
+                         "truth": cert.truth.reshape(H, W),
+                         "depth_error_bound": cert.bound.reshape(H, W).astype(np.float32)})
+    # float32 rounds: the stored bound must still hold for the stored float64 depth
+    b32 = frame.extra["depth_error_bound"]
+    low = b32 < cert.bound.reshape(H, W)
+    b32[low] = np.nextafter(b32[low], np.float32(np.inf))
+    counts = np.bincount(cert.truth, minlength=len(certify.TRUTH_NAMES))
+    ev = cert.evaluations[r["inbounds"]]
+    timings = {**mesh.info["timings"], "bvh_build_s": r["bvh_build_s"], "ray_cast_s": r["cast_s"],
+               "rays_per_s": W * H / r["cast_s"] if r["cast_s"] > 0 else None, "certify_s": certify_s}
     frame.meta = {"scene": scene.name, "scene_hash": scene.hash, "method": "mesh",
+                  "reference_algorithm": REFERENCE_ALGORITHM,
                   "params": {"res": res}, "size": [W, H], "voxel": mesh.grid.h,
                   "mesh": {k: v for k, v in mesh.info.items() if k != "timings"},
+                  "truth": {"counts": {n: int(c) for n, c in zip(certify.TRUTH_NAMES, counts)},
+                            "reasons": cert.reasons,
+                            "evaluations_per_ray": {"mean": float(ev.mean()) if ev.size else 0.0,
+                                                    "p99": float(np.percentile(ev, 99)) if ev.size else 0.0,
+                                                    "max": int(ev.max()) if ev.size else 0},
+                            "first_order_estimate": first_order},
                   "unsafe_bounds": scene.unsafe, "versions": library_versions(), "timings": timings}
     frame.meta["certificate"] = ({"kind": "exact_mesh", "smallest_feature_resolved": 0.0,
                                   "smallest_feature_in_scene": 0.0, "features_unresolved": False,
                                   "note": "Embree on the scene's own mesh: exact up to float32"}
-                                 if exact else certificate(scene, frame, res, size=size, convergence=convergence))
+                                 if exact else certificate(scene, frame, size=size))
     return frame
 
 
-def certificate(scene: Scene, frame: Frame, res: int, *, size=None, convergence=True) -> dict:
-    """How far the reference is from the truth: the closed form where the scene has one, else
-    the convergence between res and res/2 (error ~ h^2 on smooth parts: |t_N - t_N/2| ~ 3 e_N)."""
+# Bumped whenever the reference's algorithm changes what it stores: golden references and cached
+# ones built by another version are stale.
+REFERENCE_ALGORITHM = 2
+
+
+def _first_order_safety(scene, o, d, t_mesh, cert, h) -> dict:
+    """How the old first-order estimate |f| / |grad f . d| at the mesh hit fares as an error bar
+    of the mesh's depth: on certified pixels, the fraction where it covers |t_mesh - t_true|; on
+    mesh-only pixels, its statistics (the only error bar they have)."""
+    out = {}
+    for name, sel in (("certified", cert.truth == certify.CERTIFIED), ("mesh_only", (cert.truth == certify.MESH_ONLY)
+                                                                       & np.isfinite(t_mesh))):
+        if not sel.any():
+            continue
+        x = o[sel] + t_mesh[sel, None] * d[sel]
+        g = _gradient(scene, x, h * GRADIENT_STEP_VOXELS)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            est = np.abs(scene.f(x)) / np.abs(np.sum(g * d[sel], -1))
+        if name == "certified":
+            err = np.abs(t_mesh[sel] - cert.depth[sel])
+            out[name] = {"covers_fraction": float(np.mean(est >= err)), "pixels": int(sel.sum()),
+                         "estimate_over_error_median": float(np.median(est[err > 0] / err[err > 0])) if np.any(err > 0) else None}
+        else:
+            out[name] = {**_stats4(est), "pixels": int(sel.sum())}
+    return out
+
+
+def certificate(scene: Scene, frame: Frame, *, size=None) -> dict:
+    """How far the reference is from the truth: counts per truth class, and where the scene has a
+    closed form, the certified depth against it (relative error, and whether the bound holds)."""
     h = frame.meta["voxel"]
+    truth = frame.extra["truth"]
+    cert = {"kind": "certified", "smallest_feature_resolved": 2 * h,
+            "smallest_feature_in_scene": smallest_feature(scene),
+            "certified_fraction": float(np.mean(truth[frame.hit] == certify.CERTIFIED)) if frame.hit.any() else None}
+    cert["features_unresolved"] = bool(cert["smallest_feature_in_scene"] < cert["smallest_feature_resolved"])
     cam = scene.camera.with_size(size)
     o, d = cam.rays()
-    hit = frame.hit
-    cert = {"smallest_feature_resolved": 2 * h, "smallest_feature_in_scene": smallest_feature(scene)}
-    cert["features_unresolved"] = bool(cert["smallest_feature_in_scene"] < cert["smallest_feature_resolved"])
     t_cf = closed_form.first_hit(scene.shape, o, d)
-    bound = frame.extra["depth_error_bound"]
-    if t_cf is not None:
-        both = hit & np.isfinite(t_cf)
-        err = np.abs(frame.depth[both].astype(float) - t_cf[both])
-        b = bound[both].astype(float)
-        cert.update({"kind": "closed_form", "error": _stats4(err), "error_voxels": _stats4(err / h),
-                     "mask_mismatch": int(np.sum(hit != np.isfinite(t_cf))),
-                     "bound_covers_fraction": float(np.mean(b >= err)) if err.size else None,
-                     "bound_over_error_median": float(np.median(b[err > 0] / err[err > 0])) if np.any(err > 0) else None})
+    if t_cf is None:
         return cert
-    if not convergence or res // 2 < 16:
-        cert["kind"] = "none"
-        return cert
-    coarse = reference_frame(scene, res // 2, size=size, convergence=False)
-    both = hit & coarse.hit
-    diff = np.abs(frame.depth[both].astype(float) - coarse.depth[both]) / 3
-    cert.update({"kind": "convergence", "coarse_res": res // 2, "error_estimate": _stats4(diff),
-                 "error_estimate_voxels": _stats4(diff / h),
-                 "note": "error ~ h^2 assumed; at CSG creases and silhouettes it is not (first order)"})
+    ok = truth == certify.CERTIFIED
+    both = ok & np.isfinite(t_cf)
+    err = np.abs(frame.depth[both] - t_cf[both])
+    b = frame.extra["depth_error_bound"][both].astype(float)
+    mesh_err = np.abs(frame.extra["depth_mesh"][frame.hit & np.isfinite(t_cf)] - t_cf[frame.hit & np.isfinite(t_cf)])
+    cert.update({"kind": "closed_form", "error": _stats4(err), "relative_error_max": float((err / t_cf[both]).max()) if err.size else None,
+                 "mask_mismatch": int(np.sum((frame.hit & (truth != certify.DISAGREE)) != np.isfinite(t_cf))),
+                 "bound_covers_fraction": float(np.mean(b >= err)) if err.size else None,
+                 "mesh_error": _stats4(mesh_err), "mesh_error_voxels": _stats4(mesh_err / h)})
     return cert
 
 

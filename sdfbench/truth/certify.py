@@ -1,0 +1,282 @@
+"""Certified depth: the true first root of f on each ray, found in float64 from the mesh hit, with
+a bound (DESIGN.md, "mesh reference", the ``truth`` classes).
+
+Per ray, vectorised over all rays with numpy and the scene's float64 evaluator (never the OpenCL
+code), in three stages:
+
+1. **No earlier root.** A march on the scene's safe bound d (Lipschitz: no root within |d| of a
+   point) from the ray's entry into the bounds to the start ``a`` of a bracket around the mesh hit:
+   the balls it steps by cover [entry, a], so f has no root there.  A march that runs out of budget
+   (grazing rays crawl) certifies nothing.  Rays the mesh missed are marched to their exit.
+2. **A bracket.** ``[a, b]`` around the mesh hit, as wide as the hit triangle's measured distance
+   to the true surface (|f| / |grad f| at its vertices, centre and the hit point) divided by
+   |n . d|, grown by `SAFETY`; it is scanned at `SCAN_SAMPLES` points for the first sign change
+   (a sliver thinner than the scan's spacing inside the bracket is the one thing not ruled out).
+3. **A root.** Illinois regula falsi in float64 on the first sign change, to `ROOT_REL` relative;
+   the depth is the final bracket's midpoint and its bound the half-width, rounded up.
+
+A march that converges (d below `CONVERGED_REL` relative) before the bracket is probed just ahead
+at geometrically growing distances: a sign change there is f's first root (class 1 when it is
+within the bracket's width of the mesh hit, else class 3, a feature the mesh lost); none is a
+stall (class 2).  The cost is counted per ray in evaluations of f (`Certified.evaluations`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+NO_HIT, CERTIFIED, MESH_ONLY, DISAGREE, EXACT = range(5)  # the truth classes (DESIGN.md)
+TRUTH_NAMES = ("no_hit", "certified", "mesh_only", "disagree", "exact")
+
+SAFETY = 4.0           # the bracket is this many times the mesh's measured distance to the surface
+MIN_COS = 0.02         # |n . d| floor in the bracket width (about 89 degrees)
+WIDTH_FLOOR_REL = 1e-9  # bracket half-width floor, relative to max(1, t)
+SCAN_SAMPLES = 16      # samples of the bracket in the search for its first sign change
+MARCH_BUDGET = 4096    # ball steps before a march counts as stalled
+CONVERGED_REL = 1e-10  # a march whose ball radius falls below this (x max(1, t)) has converged
+PROBES = 40            # probes ahead of a converged march: CONVERGED_REL * 2^k (x max(1, t)), k < PROBES
+ROOT_REL = 1e-12       # Illinois stops at this bracket width (x max(1, t))
+ROOT_ITERS = 200
+REACH = 9              # a root found within this many bracket widths of the mesh hit is the mesh's
+#                        surface (the two scans reach 9 widths); farther, f's first hit is elsewhere
+
+
+EVAL_NOISE = 64 * np.finfo(float).eps  # float64 f's rounding, relative to max(1, |x|): a few dozen
+#                                       roundings of terms the size of the coordinates
+
+
+def rounding_margin(x: np.ndarray, slope: np.ndarray) -> np.ndarray:
+    """(n,) the depth uncertainty that float64 rounding of f leaves at root points x (n, 3):
+    the noise of f (`EVAL_NOISE` x max(1, |x|)) over the slope |grad f . d| there; added to a
+    bracket's half-width, the bound holds for the root of the exact f, not of its rounded value."""
+    with np.errstate(divide="ignore"):
+        return EVAL_NOISE * np.maximum(1.0, np.linalg.norm(x, axis=-1)) / np.abs(slope)
+
+
+@dataclass
+class Certified:
+    """The certified depth of n rays.
+
+    Attributes
+    ----------
+    depth : (n,) float64
+        f's first root where certified (class 1) or found elsewhere (class 3); +inf for no hit;
+        the mesh hit for class 2.
+    bound : (n,) float64
+        |depth - first root| <= bound for class 1; NaN for classes 2 and 3; 0 for class 0.
+    truth : (n,) uint8
+        The truth class (`NO_HIT` .. `EXACT`).
+    evaluations : (n,) int64
+        Evaluations of f (or of f and d together) spent on the ray.
+    reasons : dict of str -> int
+        Counts of why rays were not certified (``stalled``, ``no_bracket``, ``lost_feature``,
+        ``root_elsewhere``; ``unsafe_bound`` for scenes whose bound is wrong on purpose).
+    """
+
+    depth: np.ndarray
+    bound: np.ndarray
+    truth: np.ndarray
+    evaluations: np.ndarray
+    reasons: dict
+
+
+def _scale(t):
+    return np.maximum(1.0, np.abs(t))
+
+
+def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET):
+    """Sphere trace on the safe bound in float64 from `t` toward `t_stop` (rays (n, 3), t (n,)).
+
+    Returns
+    -------
+    t : (n,) float64
+        Where each march ended: `t_stop` when its balls reached it, else the last point evaluated.
+    outcome : (n,) int8
+        0 reached `t_stop` (no root on [t, t_stop]); 1 converged (the bound fell below
+        `CONVERGED_REL`); 2 out of budget (stalled); 3 met f <= 0 (at its start, or by rounding).
+    evals : (n,) int64
+    """
+    n = len(t)
+    t = np.array(t, float)
+    outcome = np.full(n, 2, np.int8)
+    evals = np.zeros(n, np.int64)
+    act = np.flatnonzero(t < t_stop)
+    outcome[t >= t_stop] = 0
+    for _ in range(budget):
+        if not act.size:
+            break
+        ta = t[act]
+        f, b = fd(o[act] + ta[:, None] * d[act])
+        evals[act] += 1
+        inside = ~(f > 0)  # NaN counts as inside: it certifies nothing
+        conv = ~inside & (b < CONVERGED_REL * _scale(ta))
+        tn = ta + np.where(inside | conv, 0.0, b)
+        reached = ~inside & ~conv & (tn >= t_stop[act])
+        t[act] = np.where(reached, t_stop[act], tn)
+        outcome[act[inside]] = 3
+        outcome[act[conv]] = 1
+        outcome[act[reached]] = 0
+        act = act[~(inside | conv | reached)]
+    return t, outcome, evals
+
+
+def first_sign_change(f, o, d, ts):
+    """The first pair of samples ``ts`` (n, k) along each ray with f > 0 then f <= 0.
+
+    Returns (lo, hi, f_lo, f_hi, found): (n,) each; ``found`` False where no sample has f <= 0
+    (then lo = hi = the last sample).  k evaluations per ray.
+    """
+    n, k = ts.shape
+    fs = f(o[:, None, :] + ts[..., None] * d[:, None, :])
+    neg = ~(fs > 0)
+    found = neg.any(1)
+    j = np.where(found, np.argmax(neg, 1), k - 1)
+    i = np.maximum(j - 1, 0)
+    r = np.arange(n)
+    return ts[r, i], ts[r, j], fs[r, i], fs[r, j], found
+
+
+def illinois(f, o, d, lo, hi, flo, fhi):
+    """Illinois regula falsi on brackets with f(lo) > 0 >= f(hi), in float64, until the width is
+    below `ROOT_REL` relative.  Returns (lo, hi, evals): the final brackets and evaluations per ray."""
+    lo, hi, flo, fhi = (np.array(a, float) for a in (lo, hi, flo, fhi))
+    side = np.zeros(len(lo), np.int8)
+    evals = np.zeros(len(lo), np.int64)
+    act = np.flatnonzero((hi - lo > ROOT_REL * _scale(hi)) & (fhi != 0))
+    for _ in range(ROOT_ITERS):
+        if not act.size:
+            break
+        a, b, fa, fb = lo[act], hi[act], flo[act], fhi[act]
+        c = (a * fb - b * fa) / (fb - fa)
+        c = np.where((c > a) & (c < b), c, 0.5 * (a + b))  # rounding or a flat f: bisect
+        fc = f(o[act] + c[:, None] * d[act])
+        evals[act] += 1
+        pos = fc > 0
+        s = side[act]
+        # Illinois: halve the stale end's value when the same end moves twice in a row
+        fhi[act] = np.where(pos, np.where(s == 1, fb / 2, fb), fc)
+        flo[act] = np.where(pos, fc, np.where(s == -1, fa / 2, fa))
+        lo[act] = np.where(pos, c, a)
+        hi[act] = np.where(pos, b, c)
+        side[act] = np.where(pos, 1, -1)
+        w = hi[act] - lo[act]
+        act = act[(w > ROOT_REL * _scale(hi[act])) & (fc != 0)]
+    zero = fhi == 0  # landed on the root itself
+    lo[zero] = hi[zero]
+    return lo, hi, evals
+
+
+def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
+    """Certified depth of rays (DESIGN.md truth classes 0-3; class 4 is the caller's).
+
+    Parameters
+    ----------
+    scene : Scene
+        Its float64 ``f`` and ``fd`` are used; a scene with an unsafe bound certifies nothing.
+    o, d : (n, 3) float64
+        Ray origins and unit directions.
+    t0, t1 : (n,) float64
+        The ray's entry into and exit from the bounds (t_max applied).
+    inbounds : (n,) bool
+        Rays that meet the bounds at all.
+    t_mesh : (n,) float64
+        Embree's hit on the mesh (+inf where it missed, or where the ray starts INSIDE).
+    n_face : (n, 3) float64
+        The hit triangle's unit normal (anything where it missed).
+    e_face : (n,) float64
+        The hit triangle's measured distance to the true surface (anything where it missed).
+    """
+    n = len(t0)
+    depth = np.where(np.isfinite(t_mesh), t_mesh, np.inf)
+    bound = np.full(n, np.nan)
+    truth = np.full(n, NO_HIT, np.uint8)
+    evals = np.zeros(n, np.int64)
+    reasons = {"stalled": 0, "no_bracket": 0, "lost_feature": 0, "root_elsewhere": 0}
+    bound[~inbounds & ~np.isfinite(t_mesh)] = 0.0
+    if scene.unsafe:  # the bound is wrong on purpose: the march would certify what is false
+        truth[np.isfinite(t_mesh)] = MESH_ONLY
+        reasons["unsafe_bound"] = int(np.isfinite(t_mesh).sum())
+        return Certified(depth, bound, truth, evals, reasons)
+    f, fd = scene.f, scene.fd
+    hit = np.isfinite(t_mesh) & inbounds
+    cos = np.abs(np.sum(n_face * d, -1))
+    tm_ = np.where(hit, t_mesh, 0.0)
+    w = SAFETY * np.where(hit, e_face, 0) / np.maximum(cos, MIN_COS) + WIDTH_FLOOR_REL * _scale(tm_)
+    a = np.where(hit, np.maximum(tm_ - w, t0), t1)
+    b = np.where(hit, np.minimum(tm_ + w, t1), t1)
+
+    # 1. the march from the entry: to the bracket's start (mesh hits) or to the exit (misses)
+    rays = np.flatnonzero(inbounds)
+    tm, out, ev = march(fd, o[rays], d[rays], t0[rays], a[rays])
+    evals[rays] += ev
+    reached = rays[out == 0]
+    conv = rays[out == 1]
+    stalled = rays[out == 2]
+    at_start = rays[out == 3]  # f <= 0 at the entry: a solid cut by the bounds, hit at the entry
+    miss_ok = reached[~hit[reached]]
+    truth[miss_ok] = NO_HIT
+    bound[miss_ok] = 0.0
+    depth[miss_ok] = np.inf
+    truth[stalled] = MESH_ONLY
+    reasons["stalled"] += len(stalled)
+    bound[stalled] = np.nan
+    depth[at_start] = tm[out == 3]
+    bound[at_start] = 0.0
+    near = hit[at_start] & (np.abs(tm[out == 3] - t_mesh[at_start]) <= w[at_start])
+    truth[at_start] = np.where(near, CERTIFIED, DISAGREE)
+    bound[at_start[~near]] = np.nan
+    reasons["lost_feature"] += int(np.sum(~near & ~hit[at_start]))
+    reasons["root_elsewhere"] += int(np.sum(~near & hit[at_start]))
+
+    # 2. the bracket, scanned for its first sign change (then once more behind it, 8x as wide)
+    brk = reached[hit[reached]]
+    k = np.linspace(0.0, 1.0, SCAN_SAMPLES + 1)
+    lo, hi, flo, fhi, found = first_sign_change(f, o[brk], d[brk], a[brk, None] + k * (b - a)[brk, None])
+    evals[brk] += SCAN_SAMPLES + 1
+    again = np.flatnonzero(~found)
+    if again.size:
+        r = brk[again]
+        b2 = np.minimum(b[r] + 8 * (b[r] - a[r]), t1[r])
+        l2, h2, fl2, fh2, found2 = first_sign_change(f, o[r], d[r], b[r, None] + k[1:] * (b2 - b[r])[:, None])
+        evals[r] += SCAN_SAMPLES
+        lo[again], hi[again], flo[again], fhi[again], found[again] = l2, h2, fl2, fh2, found2
+        lo[again[~found2]] = b[r[~found2]]  # no f <= 0 up to b2: nothing to bracket
+    nob = brk[~found]
+    truth[nob] = MESH_ONLY
+    reasons["no_bracket"] += len(nob)
+    brk, lo, hi, flo, fhi = brk[found], lo[found], hi[found], flo[found], fhi[found]
+
+    # a converged march: probe just ahead for the sign change of the root it converged to
+    if conv.size:
+        tc = tm[out == 1]
+        steps = CONVERGED_REL * np.exp2(np.arange(PROBES))
+        ts = np.minimum(tc[:, None] + steps * _scale(tc)[:, None], t1[conv, None])
+        pl, ph, pfl, pfh, pf = first_sign_change(f, o[conv], d[conv], np.concatenate([tc[:, None], ts], 1))
+        evals[conv] += PROBES + 1
+        truth[conv[~pf]] = MESH_ONLY
+        reasons["stalled"] += int(np.sum(~pf))
+        c = conv[pf]
+        brk = np.concatenate([brk, c])
+        lo, hi = np.concatenate([lo, pl[pf]]), np.concatenate([hi, ph[pf]])
+        flo, fhi = np.concatenate([flo, pfl[pf]]), np.concatenate([fhi, pfh[pf]])
+
+    # 3. the root in float64
+    if brk.size:
+        rl, rh, ev = illinois(f, o[brk], d[brk], lo, hi, flo, fhi)
+        evals[brk] += ev
+        t = 0.5 * (rl + rh)
+        depth[brk] = t
+        bound[brk] = np.nextafter(0.5 * (rh - rl) + np.spacing(t), np.inf)  # a bound: rounded up
+        ok = hit[brk] & (np.abs(t - t_mesh[brk]) <= REACH * np.maximum(w[brk], b[brk] - a[brk]))
+        truth[brk] = np.where(ok, CERTIFIED, DISAGREE)
+        lost = brk[~ok]
+        bound[lost] = np.nan
+        reasons["lost_feature"] += int(np.sum(~hit[lost]))
+        reasons["root_elsewhere"] += int(np.sum(hit[lost]))
+    # the mesh's depth where nothing is certified, and where the mesh missed a root f has
+    keep = (truth == MESH_ONLY) | ((truth == DISAGREE) & ~hit)
+    depth[keep] = t_mesh[keep]
+    bound[truth == MESH_ONLY] = np.nan
+    return Certified(depth, bound, truth, evals, reasons)
