@@ -17,8 +17,9 @@ from .versions import __version__
 
 # Bump when what an entry holds changes for the same inputs (a reference or metric algorithm, a
 # file format): the package version alone stays 0.1.0 between such changes, and an old entry
-# would be reused.  2: frames validated on load, the layout by stage.
-CACHE_FORMAT = 2
+# would be reused.  2: frames validated on load, the layout by stage; 3: certified references
+# (depth float64, truth classes) and the metrics judged on them.
+CACHE_FORMAT = 3
 
 
 def key(**parts) -> str:

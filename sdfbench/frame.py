@@ -14,6 +14,10 @@ from .errors import InputError
 FORMAT_VERSION = 1
 MISS, HIT, BUDGET, INSIDE, INVALID = range(5)
 STATUS_NAMES = ("MISS", "HIT", "BUDGET", "INSIDE", "INVALID")
+# A mesh reference's `truth` per pixel (DESIGN.md, mesh reference): no hit; certified depth; the
+# mesh's depth only (not certified); f's first hit and the mesh's disagree; the mesh is the surface.
+NO_HIT, CERTIFIED, MESH_ONLY, DISAGREE, EXACT = range(5)
+TRUTH_NAMES = ("no_hit", "certified", "mesh_only", "disagree", "exact")
 
 
 @dataclass

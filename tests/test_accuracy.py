@@ -3,18 +3,15 @@ rendered at the golden size and compared with the golden reference.  A user adds
 with an [expect] table and gets a checked test with no code."""
 
 import warnings
-from pathlib import Path
 
 import pytest
 
 import sdfbench
-from sdfbench.report import images
 from sdfbench.truth import golden
-from sdfbench.compare.metrics import compare, pixel_errors
+from sdfbench.compare.metrics import compare
 from sdfbench.compare.testing import check_bounds
 from conftest import SCENES
 
-OUT = Path(__file__).resolve().parent.parent / "test-output"
 
 
 # Declared expectations a method is known to miss: strict xfail, so the suite shows the failure
@@ -34,38 +31,24 @@ def _cases():
             yield pytest.param(p, method, id=f"{p.stem}-{method}", marks=marks)
 
 
-def _dump(name, test, ref):
-    OUT.mkdir(exist_ok=True)
-    images.write_frame_pngs(test, OUT, f"{name}.test")
-    images.write_frame_pngs(ref, OUT, f"{name}.reference")
-    err = pixel_errors(test, ref)[0] / ref.meta["voxel"]
-    (OUT / f"{name}.depth_error.png").write_bytes(images.error_png(err, "|t - t_ref| (voxels)", name))
-    return OUT
-
-
 @pytest.mark.parametrize("path,method", list(_cases()))
-def test_accuracy(path, method, render_cache):
+def test_accuracy(path, method, render_cache, sdf_reference, sdf_assert_close):
     sc = sdfbench.load(path)
-    try:
-        ref = golden.load_golden(sc)
-    except golden.StaleReference as e:
-        pytest.fail(str(e))  # never used, never silently skipped
-    cert = ref.meta["certificate"]
-    if cert.get("features_unresolved"):
-        pytest.skip(f"reference cannot judge: features of {cert['smallest_feature_in_scene']:.3g} "
-                    f"below its resolution {cert['smallest_feature_resolved']:.3g}")
+    ref = sdf_reference(sc, strict=True)  # the golden reference; stale or missing fails
+    # features below the mesh's resolution are no reason to skip: the depth is certified from f
+    # itself, pixels where the mesh lost the feature are left out (truth 3), and a reference
+    # certified on too few pixels makes the depth checks "cannot judge"
     exp = sc.expect[method]
     test = render_cache(sc, method, size=golden.golden_size(sc), **exp["params"])
     checks = check_bounds(compare(test, ref), exp["bounds"])
-    report = "\n".join(c.line() for c in checks)
-    print(report)
-    bad = [c for c in checks if c.outcome == "fail"]
-    if bad:
-        out = _dump(f"{sc.name}-{method}", test, ref)
-        pytest.fail(f"{sc.name} {method}:\n{report}\n(images in {out})")
-    for c in checks:
-        if c.slack:
+    print("\n".join(c.line() for c in checks))
+    if any(c.outcome == "fail" for c in checks):
+        sdf_assert_close(test, ref, {c.key: c.bound for c in checks if c.outcome == "fail"})
+    for c in checks:  # a slack bound warns unless the scene says why it is slack
+        if c.slack and c.key not in exp["slack"]:
             warnings.warn(SlackWarning(f"{sc.name} {method}: {c.line()}"))
+        elif c.slack:
+            print(f"slack, as declared: {exp['slack'][c.key]}")
     cannot = [c for c in checks if c.outcome in ("cannot judge", "no data")]
     if cannot:
         pytest.skip("; ".join(c.line() for c in cannot))

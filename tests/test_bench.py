@@ -34,7 +34,7 @@ def test_bench_json_contract(scenes, capsys, tmp_path):
     for i in front:
         a = d["results"][i]
         for b in d["results"]:
-            if b is a or b.get("self_reference") or b["metrics"]["mask"]["mismatch_fraction"] > bench.MASK_TARGET:
+            if b is a or b["metrics"]["mask"]["mismatch_fraction"] > bench.MASK_TARGET:
                 continue
             assert not (b["kernel_ms"] < a["kernel_ms"] and bench.error_of(b) < bench.error_of(a))
     assert (tmp_path / "b" / "results.json").exists() and (tmp_path / "b" / "results.csv").exists()

@@ -28,7 +28,7 @@ from ..trace import runtime as clrt
 from ..truth import golden
 from ..frame import BUDGET
 from ..compare.metrics import compare
-from ..truth.reference import Caster, build_mesh, clip_to_bounds, reference_frame
+from ..truth.reference import Caster, build_mesh, clip_to_bounds, mesh_method_frame
 from ..scene.model import Scene
 from ..methods import METHODS
 from ..versions import __version__, cpu_name, library_versions
@@ -94,9 +94,6 @@ def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5
         cell = {"kernel_ms": float(med), "kernel_iqr_ms": float(q3 - q1), "repeats": repeats,
                 "host_ms": host_ms, "preprocess_ms": pre_ms, "build_ms": tr.build_ms}
     m = compare(frame, ref).to_dict()
-    ref_res = (ref.meta.get("params") or {}).get("res")
-    # a mesh at the reference's own resolution is the reference: it cannot judge itself
-    cell["self_reference"] = bool(not METHODS[method].tracer and ref_res and params["res"] >= ref_res)
     cell.update({"scene": scene.name, "method": method, "params": params, "size": list(size),
                  "mrays": W * H / cell["kernel_ms"] / 1e3 if cell["kernel_ms"] > 0 else None,
                  "metrics": m, "budget": int(np.sum(frame.status == BUDGET)),
@@ -121,7 +118,7 @@ def _measure_mesh(scene: Scene, res: int, size, repeats: int):
         tc = time.perf_counter()
         caster.cast(start, d32, far)
         times.append((time.perf_counter() - tc) * 1e3)
-    frame = reference_frame(scene, res, size=size, mesh=mesh)
+    frame = mesh_method_frame(scene, mesh, size)  # judged by its own hits, not certified ones
     q1, med, q3 = np.percentile(times, [25, 50, 75])
     tm = mesh.info["timings"]
     pre = (tm["sampling_s"] + tm["marching_cubes_s"] + caster.build_s) * 1e3
@@ -218,8 +215,7 @@ def pareto(results: list[dict], scene: str) -> list[int]:
     """Indices (into results) of the non-dominated cells of a scene in (kernel_ms, error), among
     cells whose mask mismatch is at most MASK_TARGET."""
     idx = [i for i, r in enumerate(results) if r["scene"] == scene
-           and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET and np.isfinite(error_of(r))
-           and not r.get("self_reference")]
+           and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET and np.isfinite(error_of(r))]
     front = []
     for i in idx:
         ti, ei = results[i]["kernel_ms"], error_of(results[i])
@@ -230,15 +226,14 @@ def pareto(results: list[dict], scene: str) -> list[int]:
 
 
 def cheapest_meeting(results: list[dict], scene: str, target: float) -> dict | None:
-    ok = [r for r in results if r["scene"] == scene and error_of(r) <= target and not r.get("self_reference")
+    ok = [r for r in results if r["scene"] == scene and error_of(r) <= target
           and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET]
     return min(ok, key=lambda r: r["kernel_ms"]) if ok else None
 
 
 def plateau(results: list[dict], scene: str, method: str) -> float | None:
     """The error at which a method stops improving: its best error within 10% of its minimum."""
-    errs = sorted(error_of(r) for r in results if r["scene"] == scene and r["method"] == method
-                  and not r.get("self_reference"))
+    errs = sorted(error_of(r) for r in results if r["scene"] == scene and r["method"] == method)
     errs = [e for e in errs if np.isfinite(e)]
     return errs[0] if errs else None
 
@@ -266,7 +261,7 @@ def format_results(data: dict) -> str:
                 f"{r['preprocess_ms']:8.0f} {r['mrays'] or 0:8.2f} {r.get('vs_embree') or 0:9.2f} "
                 f"{error_of(r):7.3f} {m['mask']['mismatch_fraction']:7.2%} {m['stepped_through']:7.2%} "
                 f"{(m['steps']['mean'] or 0):6.1f} {(m['steps']['p99'] or 0):5.0f} {r['budget']:6d}"
-                + (" *" if i in front else "") + (" (the reference itself)" if r.get("self_reference") else ""))
+                + (" *" if i in front else ""))
         for target in (1.0, 0.1):
             c = cheapest_meeting(res, scene, target)
             lines.append(f"cheapest with error <= {target:g} voxel: "

@@ -2,7 +2,8 @@
 
 Formulas (all over pixels of one image, H x W):
 
-- ``depth``: statistics of |t_test - t_ref| over pixels HIT in both, scene units;
+- ``depth``: statistics of |t_test - t_ref| over pixels HIT in both where the reference's depth
+  is certified (it has a finite bound), scene units;
   ``depth_voxels``: the same divided by the reference voxel h;
 - ``depth_silhouette`` / ``depth_interior``: the same split by whether the pixel lies within one
   pixel (8-neighbourhood) of a reference depth discontinuity: a neighbour with a different hit
@@ -15,8 +16,13 @@ Formulas (all over pixels of one image, H x W):
   or it reports MISS where the reference hits (BUDGET is counted apart, as not converged);
 - ``steps``: mean, p50, p99, max of the test's evaluations per ray, over the rays that evaluated
   f at all (a ray that misses the bounds costs nothing and is left out; `render` prints the same);
-- ``reference_error``: p99 and max of the reference's depth_error_bound over pixels HIT in both
-  (non-finite, i.e. grazing, pixels counted in ``grazing``); ``status``: counts per status.
+- ``reference_error``: p99 and max of the reference's depth_error_bound over its certified pixels
+  HIT in both (a finite bound), ``certified_fraction`` of the pixels HIT in both, and the count of
+  ``uncertified`` ones (the depth metrics leave those out: nothing is known there);
+- ``mesh_error``: the statistics of ``depth`` for the reference's own mesh, |depth_mesh - depth|,
+  over the same certified pixels: what a mesh renderer at the reference's resolution would score;
+- pixels of truth class 3 (the mesh and f disagree on the first surface) are left out of every
+  metric, the mask included (``pixels.excluded``); ``status``: counts per status.
 """
 
 from __future__ import annotations
@@ -26,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
-from ..frame import BUDGET, MISS, Frame
+from ..frame import BUDGET, DISAGREE, MISS, Frame
 from ..stats import stats
 
 SILHOUETTE_JUMP_VOXELS = 4.0
@@ -84,6 +90,8 @@ class Metrics:
         lines.append(f"{'stepped_through':<18}{d['stepped_through']:.4%} ({d['stepped_through_count']} px)")
         row("steps", d["steps"])
         row("reference_error", {k: d["reference_error"][k] for k in ("p99", "max")}, "  (scene units)")
+        if d["mesh_error"] is not None:
+            row("mesh_error", {k: d["mesh_error"][k] for k in ("p50", "p99", "max")}, "  (the reference's own mesh)")
         st = d["status"]
         lines.append(f"{'status test':<18}" + "  ".join(f"{k} {v}" for k, v in st["test"].items() if v))
         lines.append(f"{'status reference':<18}" + "  ".join(f"{k} {v}" for k, v in st["reference"].items() if v))
@@ -143,7 +151,9 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
     (a foreign frame) has an unknown error: ``reference_error`` is None then, never 0."""
     check_pair(test, ref)
     h = reference_voxel(ref, voxel)
-    th, rh = test.hit, ref.hit
+    # a pixel where f's first hit and the mesh's disagree (truth 3) is left out of every metric
+    judged = ref.extra["truth"] != DISAGREE if "truth" in ref.extra else np.ones(ref.shape, bool)
+    th, rh = test.hit & judged, ref.hit & judged
     both = th & rh
     err, ang = pixel_errors(test, ref)
     with np.errstate(invalid="ignore"):  # inf - inf off the common hits, masked below
@@ -151,17 +161,21 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
     sil = silhouette_mask(ref, h)
     known = "depth_error_bound" in ref.extra
     bound = ref.extra["depth_error_bound"].astype(float) if known else np.zeros(ref.shape)
+    # depth is judged where the reference's depth has a bound (all pixels of a reference without one)
+    certified = both & np.isfinite(bound)
     beyond = both & (np.where(both, ahead, 0) > 2 * h + np.where(np.isfinite(bound), bound, 0))
     missed = rh & (test.status == MISS)
     n_ref = max(int(rh.sum()), 1)
     fh, fm = int(np.sum(th & ~rh)), int(np.sum(~th & rh))
     either = int(np.sum(th | rh))
-    rb = bound[both]
+    rb = bound[certified]
+    mesh = ref.extra.get("depth_mesh")
+    mesh_err = np.abs(mesh.astype(float) - ref.depth.astype(float))[certified] if mesh is not None else None
     data = {
-        "depth": stats(err[both]),
-        "depth_voxels": stats(err[both] / h),
-        "depth_interior": stats(err[both & ~sil]),
-        "depth_silhouette": stats(err[both & sil]),
+        "depth": stats(err[certified]),
+        "depth_voxels": stats(err[certified] / h),
+        "depth_interior": stats(err[certified & ~sil]),
+        "depth_silhouette": stats(err[certified & sil]),
         "normal_deg": stats(ang[both], ("p50", "p95", "p99", "max")),
         "mask": {"false_hit": fh, "false_miss": fm, "mismatch_fraction": (fh + fm) / th.size,
                  "iou": (int(both.sum()) / either) if either else None},
@@ -172,9 +186,13 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
         "steps": stats(test.steps[test.steps > 0] if np.any(test.steps > 0) else np.zeros(0),
                        ("mean", "p50", "p99", "max")),
         "reference_error": ({"p99": stats(rb, ("p99",))["p99"], "max": stats(rb, ("max",))["max"],
-                             "grazing": int(np.sum(~np.isfinite(rb)))} if known else
-                            {"p99": None, "max": None, "grazing": None, "unknown": True}),
+                             "certified_fraction": int(certified.sum()) / max(int(both.sum()), 1),
+                             "uncertified": int(np.sum(both & ~certified))} if known else
+                            {"p99": None, "max": None, "certified_fraction": None, "uncertified": None,
+                             "unknown": True}),
+        "mesh_error": stats(mesh_err) if mesh_err is not None else None,
         "voxel": h,
-        "pixels": {"both_hit": int(both.sum()), "silhouette": int(np.sum(both & sil))},
+        "pixels": {"both_hit": int(both.sum()), "silhouette": int(np.sum(both & sil)),
+                   "excluded": int(np.sum(~judged))},
     }
     return Metrics(data)

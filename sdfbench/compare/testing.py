@@ -11,6 +11,7 @@ from .metrics import Metrics, compare
 
 SLACK_FACTOR = 10.0  # a bound this many times above the measured value (and above the
 #                      reference's own error) is reported as slack
+MIN_CERTIFIED = 0.99  # a depth check judges only a reference certified on this much of the common hits
 
 
 @dataclass
@@ -40,6 +41,11 @@ def reference_error_for(key: str, m: Metrics) -> float | None:
     return None
 
 
+def _poorly_certified(m: Metrics) -> bool:
+    cf = m.get("reference_error").get("certified_fraction")
+    return cf is not None and cf < MIN_CERTIFIED
+
+
 def check_bounds(m: Metrics, bounds: dict[str, float]) -> list[Check]:
     out = []
     for key, bound in bounds.items():
@@ -51,6 +57,11 @@ def check_bounds(m: Metrics, bounds: dict[str, float]) -> list[Check]:
             out.append(Check(key, v, bound, "pass" if v <= bound else "fail",
                              "the reference's own error is unknown (a frame without depth_error_bound): "
                              "this judges against it as if it were exact"))
+        elif key.startswith("depth") and _poorly_certified(m):
+            re = m.get("reference_error")
+            out.append(Check(key, v, bound, "cannot judge",
+                             f"only {re['certified_fraction']:.2%} of the pixels hit in both have a certified "
+                             f"reference depth ({re['uncertified']} do not): the p99 may lie among them"))
         elif ref_err is not None and bound < ref_err:
             out.append(Check(key, v, bound, "cannot judge",
                              f"the bound is below the reference's own error {ref_err:.4g}"))

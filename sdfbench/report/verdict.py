@@ -18,7 +18,7 @@ MASK_TARGET = 0.001  # mask mismatch, fraction of the image
 def _meets(r: dict, target: float) -> bool:
     size = r.get("scene_size")
     err = r["metrics"]["depth"]["p99"]
-    return (size is not None and err is not None and not r.get("self_reference")
+    return (size is not None and err is not None
             and err <= target * size and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET)
 
 

@@ -230,9 +230,17 @@ def _expect(raw, src, scene: Scene) -> dict:
     out = {}
     for method, key, tab in _method_tables(raw, "expect", src):
         entry = {"params": params.check_params(tab.get("params", {}), method, f"{key}.params", src), "bounds": {},
-                 "known_limit": None}
+                 "known_limit": None, "slack": {}}
         for k, v in tab.items():
             if k == "params":
+                continue
+            if k == "slack":  # {metric: why its bound sits far above what is measured}
+                for mk, why in S.table(v, f"{key}.slack", src).items():
+                    if mk not in tab or mk in ("params", "slack", "known_limit"):
+                        raise InputError(src, f'{key}.slack."{mk}"', "names no bound of this table")
+                    entry["slack"][mk] = S.string(why, f'{key}.slack."{mk}"', src).strip()
+                    if not entry["slack"][mk]:
+                        raise InputError(src, f'{key}.slack."{mk}"', "give the reason the bound is slack")
                 continue
             if k == "known_limit":  # the method is known to miss these bounds here, and why
                 entry["known_limit"] = S.string(v, f"{key}.known_limit", src).strip() or None

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-NO_HIT, CERTIFIED, MESH_ONLY, DISAGREE, EXACT = range(5)  # the truth classes (DESIGN.md)
-TRUTH_NAMES = ("no_hit", "certified", "mesh_only", "disagree", "exact")
+from ..frame import CERTIFIED, DISAGREE, EXACT, MESH_ONLY, NO_HIT, TRUTH_NAMES  # noqa: F401 (re-exported)
+
 
 SAFETY = 4.0           # the bracket is this many times the mesh's measured distance to the surface
 MIN_COS = 0.02         # |n . d| floor in the bracket width (about 89 degrees)

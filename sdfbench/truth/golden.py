@@ -11,7 +11,7 @@ from pathlib import Path
 from .. import fileio, paths
 from ..errors import InputError
 from ..frame import Frame
-from .reference import build_mesh, default_res, exact_mesh, mesh_measures, reference_frame
+from .reference import REFERENCE_ALGORITHM, build_mesh, default_res, exact_mesh, mesh_measures, reference_frame
 from ..scene.model import Scene
 
 GOLDEN_WIDTH = 160
@@ -119,7 +119,7 @@ def best_reference(scene: Scene, size) -> tuple[Frame, str]:
             return load_golden(scene), "golden"
         except (FileNotFoundError, StaleReference):  # damaged too: a fresh one is built instead
             pass
-    k = cache.key(kind="reference", scene=scene.hash, size=list(size))
+    k = cache.key(kind="reference", scene=scene.hash, size=list(size), algorithm=REFERENCE_ALGORITHM)
     return cache.frame(k, lambda: reference_frame(scene, default_res(scene), size=size)), "fresh"
 
 
@@ -150,6 +150,10 @@ def load_golden(scene: Scene, folder: Path | None = None) -> Frame:
         fr = Frame.load(path)
     except InputError as e:
         raise DamagedReference(f"golden reference of {scene.name!r} is damaged ({e.line()}); {fix}") from None
+    if fr.meta.get("reference_algorithm") != REFERENCE_ALGORITHM:
+        raise StaleReference(f"golden reference of {scene.name!r} was built by reference algorithm "
+                             f"{fr.meta.get('reference_algorithm', 1)}, this sdfbench builds {REFERENCE_ALGORITHM} "
+                             f"(certified depth); {fix}")
     if fr.meta.get("scene_hash") != scene.hash:
         raise StaleReference(f"golden file {path} holds scene {fr.meta.get('scene')!r} ({fr.meta.get('scene_hash')}), "
                              f"not {scene.name!r} ({scene.hash}); {fix}")

@@ -245,14 +245,16 @@ def cast_mesh(scene: Scene, mesh: Mesh, size=None, t_max: float | None = None) -
             "cast_s": cast_s, "bvh_build_s": caster.build_s}
 
 
-def mesh_method_frame(ref: Frame) -> Frame:
+def mesh_method_frame(scene: Scene, mesh: Mesh, size=None) -> Frame:
     """The mesh as a renderer (bench's ``mesh`` method): Embree's hit on the marching-cubes mesh
-    (`depth_mesh`) and the triangle's normal, judged against a fixed certified reference rather
-    than against the truth it was itself refined into."""
-    hit = ref.status == HIT
-    return Frame(depth=np.where(hit, ref.extra["depth_mesh"], np.inf).astype(np.float32), status=ref.status.copy(),
-                 normal=ref.extra["normal_face"].copy(), steps=np.zeros(ref.shape, np.int32),
-                 meta={**ref.meta, "method": "mesh"})
+    and the triangle's normal, to be judged against a fixed certified reference (certifying its
+    own hits would make it judge itself)."""
+    r = cast_mesh(scene, mesh, size)
+    W, H = r["size"]
+    return Frame(depth=r["t_mesh"].reshape(H, W).astype(np.float32), status=r["status"].reshape(H, W),
+                 normal=r["normal_face"].reshape(H, W, 3).astype(np.float32), steps=np.zeros((H, W), np.int32),
+                 meta={"scene": scene.name, "scene_hash": scene.hash, "method": "mesh", "params": {"res": mesh.info["res"]},
+                       "size": [W, H], "voxel": mesh.grid.h})
 
 
 def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Mesh | None = None,
