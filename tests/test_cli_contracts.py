@@ -17,9 +17,13 @@ def test_reference_command(scenes, tmp_path, capsys):
     assert main(["reference", scenes["torus"].path, "--res", "48", "--size", "40x30", "--out", str(out)]) == 0
     z = np.load(out, allow_pickle=False)
     assert z["depth"].shape == (30, 40) and z["normal_face"].shape == (30, 40, 3)
-    assert z["depth_error_bound"].dtype == np.float32 and np.all(z["depth_error_bound"][~z["hit"]] == 0)
+    b, truth = z["depth_error_bound"], z["truth"]
+    assert z["depth"].dtype == np.float64 and b.dtype == np.float32
+    # certified misses are exact (0); not certified or disagreeing pixels have no bound (NaN)
+    assert np.all(b[~z["hit"] & (truth == 0)] == 0) and np.all(np.isnan(b[(truth == 2) | (truth == 3)]))
+    assert np.all(np.isfinite(b[truth == 1]))
     meta = json.loads(str(z["meta"][()]))
-    assert meta["method"] == "mesh" and meta["certificate"]["kind"] in ("closed_form", "convergence")
+    assert meta["method"] == "mesh" and meta["certificate"]["kind"] in ("closed_form", "certified")
     assert meta["mesh"]["watertight"] and "sampling_s" in meta["timings"]
     assert np.all(z["steps"] == 0)
 

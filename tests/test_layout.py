@@ -45,8 +45,8 @@ def _module(path: Path) -> str:
 
 
 def _stage(module: str) -> str:
-    if module == "sdfbench":  # the public API (load, render, Frame) on top of every stage
-        return "cli"
+    if module in ("sdfbench", "sdfbench.pytest_plugin"):  # the public API and the pytest plugin:
+        return "cli"                                      # entry points on top of every stage
     parts = module.split(".")
     return parts[1] if len(parts) > 1 and parts[1] in STAGES else "leaf"
 

@@ -176,7 +176,8 @@ def test_blob_cell_lists_give_the_same_field(scenes, rng, monkeypatch):
     f_all, d_all = sc.fd(p)
     steps_all = sdfbench.render(sc, "sphere", size=(48, 36)).steps.mean()
     assert np.array_equal(f_cells, f_all)
-    assert np.all(d_cells <= d_all)
+    # the cell lists sum the near blobs' slopes in another order: equal to float64 rounding
+    assert np.all(d_cells <= d_all + 1e-12 * np.abs(d_all))
     # at these points the median is 0.81 (the far term is shorter in empty space and outside the
     # box), but the rays step where the near blobs bound them: the same steps within 2%
     assert np.median(d_cells / d_all) > 0.5

@@ -10,7 +10,7 @@ import sdfbench
 from sdfbench import paths
 from sdfbench.truth import golden
 from sdfbench.scene import model as S
-from sdfbench.frame import INSIDE
+from sdfbench.frame import CERTIFIED, INSIDE
 from sdfbench.truth.reference import build_mesh, reference_frame
 from sdfbench.compare.testing import assert_frame_close
 from closed_form import ray_sphere
@@ -22,30 +22,34 @@ def sphere_refs(scenes):
     return {res: reference_frame(sc, res, size=(96, 72)) for res in (32, 64, 128)}
 
 
-def test_sphere_reference_converges_to_closed_form(scenes, sphere_refs):
+def test_certified_depth_is_the_closed_form_and_the_mesh_converges(scenes, sphere_refs):
+    """Certified depth against the closed form (not shared code): within 1e-9 relative at every
+    mesh resolution, every reference hit certified; the mesh's own depth (depth_mesh) converges
+    as h^2 (about 4x per halving of h; allow 2.5x)."""
     sc = scenes["sphere"]
     o, d = sc.camera.with_size((96, 72)).rays()
     t_true = ray_sphere(o, d, (0, 0, 0), 1.0)
-    errs = {}
+    mesh_errs = {}
     for res, fr in sphere_refs.items():
+        assert fr.depth.dtype == np.float64 and fr.meta["certificate"]["kind"] == "closed_form"
         m = fr.hit & np.isfinite(t_true)
-        errs[res] = np.mean(np.abs(fr.depth[m] - t_true[m]))
-        assert fr.meta["certificate"]["kind"] == "closed_form"
-    # marching cubes on a smooth surface: error ~ h^2, so about 4x per halving of h (allow 2.5x)
-    assert errs[32] > 2.5 * errs[64] > 2.5 * 2.5 * errs[128], errs
+        assert np.all(fr.extra["truth"][fr.hit] == CERTIFIED), res
+        assert np.max(np.abs(fr.depth[m] - t_true[m]) / t_true[m]) < 1e-9, res
+        mesh_errs[res] = np.mean(np.abs(fr.extra["depth_mesh"][m] - t_true[m]))
+    assert mesh_errs[32] > 2.5 * mesh_errs[64] > 2.5 * 2.5 * mesh_errs[128], mesh_errs
 
 
-def test_error_bound_tracks_the_true_error(scenes, sphere_refs):
+@pytest.mark.parametrize("res", [32, 64, 128])
+def test_depth_error_bound_is_a_bound(scenes, sphere_refs, res):
+    """On every certified pixel the stored bound covers the actual error against the closed form
+    (float64 closed form: its own rounding is ~1e-15, far below the bound's rounding margin)."""
     sc = scenes["sphere"]
-    fr = sphere_refs[128]
+    fr = sphere_refs[res]
     o, d = sc.camera.with_size((96, 72)).rays()
     t_true = ray_sphere(o, d, (0, 0, 0), 1.0)
-    m = fr.hit & np.isfinite(t_true)
+    m = (fr.extra["truth"] == CERTIFIED) & np.isfinite(t_true)
     err = np.abs(fr.depth[m] - t_true[m])
-    b = fr.extra["depth_error_bound"][m]
-    big = err > 1e-5  # above float32 noise of t
-    ratio = np.median(b[big] / err[big])
-    assert 0.5 < ratio < 2.0, ratio  # a first-order estimate: right on the median
+    assert m.sum() > 1000 and np.all(fr.extra["depth_error_bound"][m] >= err)
 
 
 def test_box_reference_closed_form():
@@ -53,9 +57,26 @@ def test_box_reference_closed_form():
                       "shape": {"type": "box", "half_size": [0.5, 0.4, 0.3]}})
     fr = reference_frame(sc, 96)
     c = fr.meta["certificate"]
-    assert c["kind"] == "closed_form"
+    assert c["kind"] == "closed_form" and c["bound_covers_fraction"] == 1.0
+    assert c["relative_error_max"] < 1e-9
     # flat faces are exact in marching cubes; edges are cut by up to a voxel
-    assert c["error_voxels"]["p50"] < 0.01 and c["error_voxels"]["max"] < 1.5
+    assert c["mesh_error_voxels"]["p50"] < 0.01 and c["mesh_error_voxels"]["max"] < 1.5
+
+
+def test_lost_features_are_class_3_and_left_out(scenes):
+    """A plate thinner than the mesh's voxel: where marching cubes loses it, the march on f still
+    finds it (truth 3), and the comparison leaves those pixels out, the mask included."""
+    from sdfbench.compare.metrics import compare
+    from sdfbench.frame import DISAGREE
+    sc = scenes["thin-plate"]
+    fr = reference_frame(sc, 64, size=(64, 48))
+    lost = fr.extra["truth"] == DISAGREE
+    assert lost.sum() > 50 and fr.meta["truth"]["reasons"]["lost_feature"] > 50
+    test = sdfbench.render(sc, "sphere", size=(64, 48))
+    assert np.sum(test.hit & lost) > 0.9 * lost.sum()  # the tracer sees the plate there
+    m = compare(test, fr)
+    assert m.get("pixels.excluded") == int(lost.sum())
+    assert m.get("mask.false_hit") < 0.1 * lost.sum()
 
 
 def test_meshes_closed_and_outward(scenes):
@@ -92,9 +113,10 @@ def test_embree_matches_trimesh_ray_caster(scenes):
     dist = np.linalg.norm(loc - o.reshape(-1, 3)[idx_ray], axis=-1)
     np.minimum.at(t_np, idx_ray, dist)  # unordered hits: keep the nearest
     t_np = t_np.reshape(30, 40)
-    both = fr.hit & np.isfinite(t_np)
-    assert np.sum(fr.hit != np.isfinite(t_np)) <= 2
-    assert np.abs(fr.depth[both] - t_np[both]).max() < 1e-4
+    mesh_hit = np.isfinite(fr.extra["depth_mesh"])
+    both = mesh_hit & np.isfinite(t_np)
+    assert np.sum(mesh_hit != np.isfinite(t_np)) <= 2
+    assert np.abs(fr.extra["depth_mesh"][both] - t_np[both]).max() < 1e-4
 
 
 def test_perturbed_frame_fails_the_checks(scenes):
@@ -113,7 +135,19 @@ def test_bound_below_reference_error_cannot_judge(scenes):
     sc = scenes["csg"]
     ref = golden.load_golden(sc)
     with pytest.raises(AssertionError, match="cannot judge"):
-        assert_frame_close(ref, ref, {"depth.p99": 1e-9})
+        assert_frame_close(ref, ref, {"depth.p99": 1e-15})  # certified to ~1e-12: 1e-15 is below it
+
+
+def test_uncertified_reference_cannot_judge_depth(scenes):
+    """A reference whose depth is certified on under 99% of the common hits cannot judge a depth
+    bound (the p99 may lie among the rest), whatever the measured value."""
+    ref = golden.load_golden(scenes["csg"])
+    worse = sdfbench.Frame(ref.depth, ref.status, ref.normal, ref.steps, dict(ref.meta), dict(ref.extra))
+    b = ref.extra["depth_error_bound"].copy()
+    b[::5] = np.nan  # a fifth of the pixels: mesh only
+    worse.extra["depth_error_bound"] = b
+    with pytest.raises(AssertionError, match="certified reference depth"):
+        assert_frame_close(ref, worse, {"depth.p99": 1.0})
 
 
 def test_golden_reproduces(scenes, tmp_path):

@@ -111,6 +111,7 @@ def scene_section(scene: Scene, img: _Images, device) -> dict:
             "unsafe": scene.unsafe, "size": list(size), "voxel": h, "ref_kind": ref_kind,
             "ref_res": ref.meta.get("params", {}).get("res"), "depth_range": [dmin, dmax], "steps_max": smax,
             "certificate": ref.meta.get("certificate", {}), "mesh": ref.meta.get("mesh", {}),
+            "truth": ref.meta.get("truth"),
             "mesh_measures": ref.meta.get("mesh_measures", {}),
             "ref_img": ref_imgs, "rows": rows}
 
