@@ -211,6 +211,10 @@ def error_of(r: dict) -> float:
     return float("inf") if v is None else v
 
 
+def _pct(v) -> str:
+    return "-" if v is None else f"{v:.2%}"
+
+
 def pareto(results: list[dict], scene: str) -> list[int]:
     """Indices (into results) of the non-dominated cells of a scene in (kernel_ms, error), among
     cells whose mask mismatch is at most MASK_TARGET."""
@@ -259,7 +263,7 @@ def format_results(data: dict) -> str:
             lines.append(
                 f"{r['method']:8} {params_text(r['params'])[:40]:40} {r['kernel_ms']:10.2f} {r['kernel_iqr_ms']:7.2f} "
                 f"{r['preprocess_ms']:8.0f} {r['mrays'] or 0:8.2f} {r.get('vs_embree') or 0:9.2f} "
-                f"{error_of(r):7.3f} {m['mask']['mismatch_fraction']:7.2%} {m['stepped_through']:7.2%} "
+                f"{error_of(r):7.3f} {m['mask']['mismatch_fraction']:7.2%} {_pct(m['stepped_through']):>7} "
                 f"{(m['steps']['mean'] or 0):6.1f} {(m['steps']['p99'] or 0):5.0f} {r['budget']:6d}"
                 + (" *" if i in front else ""))
         for target in (1.0, 0.1):

@@ -11,9 +11,13 @@ Formulas (all over pixels of one image, H x W):
 - ``normal_deg``: angle between the unit normals, degrees, over pixels HIT in both;
 - ``mask``: false_hit = test HIT, reference not; false_miss = reference HIT, test not;
   mismatch_fraction = (false_hit + false_miss) / (H W); iou = |both| / |either|;
-- ``stepped_through``: fraction of reference hits where the test went through the surface:
-  its hit lies beyond the reference hit by more than 2 h + the reference's own error bound,
-  or it reports MISS where the reference hits (BUDGET is counted apart, as not converged);
+- ``stepped_through``: fraction of reference hits where the test went through the surface: its
+  hit, or its ``t_end`` where it has no hit, lies beyond the reference's hit by more than the
+  larger of the test's eps / |n . d| (d from the camera in the reference's meta) and the
+  reference's bound (without that camera or the test's eps, a foreign frame: 2 h + the bound;
+  ``stepped_through_rule`` says which); ``stalled``: the fraction whose non-hit (MISS, BUDGET)
+  ended short of it.  A test without ``t_end`` has both null (its non-hits are unknown), never a
+  count; ``stepped_through_hits`` counts its hits past the reference all the same;
 - ``steps``: mean, p50, p99, max of the test's evaluations per ray, over the rays that evaluated
   f at all (a ray that misses the bounds costs nothing and is left out; `render` prints the same);
 - ``reference_error``: p99 and max of the reference's depth_error_bound over its certified pixels
@@ -32,6 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InputError
+from .. import pinhole
 from ..frame import BUDGET, DISAGREE, MISS, Frame
 from ..stats import stats
 
@@ -87,7 +92,12 @@ class Metrics:
         m = d["mask"]
         lines.append(f"{'mask':<18}false_hit {m['false_hit']}  false_miss {m['false_miss']}  "
                      f"mismatch {m['mismatch_fraction']:.4%}  iou {_fmt(m['iou'])}")
-        lines.append(f"{'stepped_through':<18}{d['stepped_through']:.4%} ({d['stepped_through_count']} px)")
+        if d["stepped_through"] is None:
+            lines.append(f"{'stepped_through':<18}{d['stepped_through_hits']} hits past the reference; "
+                         "non-hits unknown (the frame has no t_end)")
+        else:
+            lines.append(f"{'stepped_through':<18}{d['stepped_through']:.4%} ({d['stepped_through_count']} px)  "
+                         f"stalled {d['stalled']:.4%} ({d['stalled_count']} px)")
         row("steps", d["steps"])
         row("reference_error", {k: d["reference_error"][k] for k in ("p99", "max")}, "  (scene units)")
         if d["mesh_error"] is not None:
@@ -145,6 +155,39 @@ def check_pair(test: Frame, ref: Frame, test_src: str = "test", ref_src: str = "
                          "(rebuild the reference with `sdfbench reference SCENE`)")
 
 
+MIN_COS = 1e-3  # |n . d| floor in eps / |n . d| (a ray exactly along the surface)
+
+
+def _through_tolerance(test: Frame, ref: Frame, h: float, bound: np.ndarray) -> tuple[np.ndarray, str]:
+    """How far past the reference's hit a test may end and not have stepped through: the larger
+    of the test's eps / |n . d| (eps * t for eps_mode relative) and the reference's bound, with
+    d from the camera the reference records; without that camera or the test's eps (a foreign
+    frame), 2 h + the bound."""
+    cam, params = ref.meta.get("camera"), test.meta.get("params") or {}
+    eps = params.get("eps")
+    if not cam or not isinstance(eps, (int, float)) or isinstance(eps, bool):
+        return 2 * h + bound, "2 h + reference bound"
+    H, W = ref.shape
+    d = pinhole.directions(cam["eye"], cam["target"], cam["up"], cam["fov_y"], (W, H))
+    cos = np.abs(np.sum(ref.normal.astype(float) * d, -1))
+    with np.errstate(invalid="ignore"):
+        e = eps * np.where(np.isfinite(ref.depth), ref.depth, 0) if params.get("eps_mode") == "relative" else eps
+    return np.maximum(e / np.maximum(cos, MIN_COS), bound), "max(eps / |n.d|, reference bound)"
+
+
+def _through_and_stalled(test: Frame, ref: Frame, rh, th, ahead, tol):
+    """(stepped through, stalled) masks over the reference's hits (DESIGN.md, Metrics): a hit past
+    the reference's by more than `tol`, or a non-hit whose t_end is; a non-hit (MISS, BUDGET)
+    that ended short of it.  Without the test's t_end its non-hits are unknown: (None, None)."""
+    beyond_hit = rh & th & (np.where(rh & th, ahead, 0) > tol)
+    if "t_end" not in test.extra:
+        return None, None
+    non = rh & ~th & ((test.status == MISS) | (test.status == BUDGET))
+    with np.errstate(invalid="ignore"):
+        past = test.extra["t_end"].astype(float) - ref.depth.astype(float) > tol
+    return beyond_hit | (non & past), non & ~past
+
+
 def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
     """Metrics of `test` against `ref`: frames of one scene and size (`check_pair`), voxel size
     from `voxel` or the reference (`reference_voxel`).  A reference without `depth_error_bound`
@@ -163,14 +206,15 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
     bound = ref.extra["depth_error_bound"].astype(float) if known else np.zeros(ref.shape)
     # depth is judged where the reference's depth has a bound (all pixels of a reference without one)
     certified = both & np.isfinite(bound)
-    beyond = both & (np.where(both, ahead, 0) > 2 * h + np.where(np.isfinite(bound), bound, 0))
-    missed = rh & (test.status == MISS)
+    tol, rule = _through_tolerance(test, ref, h, np.where(np.isfinite(bound), bound, 0))
+    through, stalled = _through_and_stalled(test, ref, rh, th, ahead, tol)
     n_ref = max(int(rh.sum()), 1)
     fh, fm = int(np.sum(th & ~rh)), int(np.sum(~th & rh))
     either = int(np.sum(th | rh))
     rb = bound[certified]
     mesh = ref.extra.get("depth_mesh")
-    mesh_err = np.abs(mesh.astype(float) - ref.depth.astype(float))[certified] if mesh is not None else None
+    with np.errstate(invalid="ignore"):  # inf - inf off the hits, masked
+        mesh_err = np.abs(mesh.astype(float) - ref.depth.astype(float))[certified] if mesh is not None else None
     data = {
         "depth": stats(err[certified]),
         "depth_voxels": stats(err[certified] / h),
@@ -179,8 +223,12 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
         "normal_deg": stats(ang[both], ("p50", "p95", "p99", "max")),
         "mask": {"false_hit": fh, "false_miss": fm, "mismatch_fraction": (fh + fm) / th.size,
                  "iou": (int(both.sum()) / either) if either else None},
-        "stepped_through": int(beyond.sum() + missed.sum()) / n_ref,
-        "stepped_through_count": int(beyond.sum() + missed.sum()),
+        "stepped_through": None if through is None else int(through.sum()) / n_ref,
+        "stepped_through_count": None if through is None else int(through.sum()),
+        "stalled": None if stalled is None else int(stalled.sum()) / n_ref,
+        "stalled_count": None if stalled is None else int(stalled.sum()),
+        "stepped_through_hits": int(np.sum(both & (np.where(both, ahead, 0) > tol))),
+        "stepped_through_rule": rule,
         "budget_count": int(np.sum(test.status == BUDGET)),
         "status": {"test": test.status_counts(), "reference": ref.status_counts()},
         "steps": stats(test.steps[test.steps > 0] if np.any(test.steps > 0) else np.zeros(0),

@@ -9,10 +9,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-
-def _normalize(v):
-    v = np.asarray(v, float)
-    return v / np.linalg.norm(v)
+from .. import pinhole
 
 
 # The camera buffer of the kernels: name -> (offset, length).  One definition: `Camera.cl_args`
@@ -42,10 +39,8 @@ class Camera:
         return replace(self, size=tuple(int(s) for s in size)) if size else self
 
     def basis(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """fwd, right, up' (float64 (3,)): right-handed, as gluLookAt."""
-        fwd = _normalize(np.subtract(self.target, self.eye))
-        right = _normalize(np.cross(fwd, self.up))
-        return fwd, right, np.cross(right, fwd)
+        """fwd, right, up' (float64 (3,)): right-handed, as gluLookAt (`sdfbench.pinhole`)."""
+        return pinhole.basis(self.eye, self.target, self.up)
 
     def cl_args(self) -> np.ndarray:
         """(CL_SIZE,) float64: the kernels' camera buffer, laid out by `CL_LAYOUT`."""
@@ -60,13 +55,7 @@ class Camera:
 
     def rays(self, dtype=np.float64) -> tuple[np.ndarray, np.ndarray]:
         """origins, directions : (H, W, 3) arrays of `dtype`; directions are unit."""
-        W, H = self.size
-        fwd, right, up = self.basis()
-        t = math.tan(math.radians(self.fov_y) / 2)
-        sx = (2 * (np.arange(W) + 0.5) / W - 1) * t * (W / H)
-        sy = (1 - 2 * (np.arange(H) + 0.5) / H) * t
-        d = fwd + sx[None, :, None] * right + sy[:, None, None] * up
-        d /= np.linalg.norm(d, axis=-1, keepdims=True)
+        d = pinhole.directions(self.eye, self.target, self.up, self.fov_y, self.size)
         o = np.broadcast_to(np.asarray(self.eye, float), d.shape)
         return o.astype(dtype), d.astype(dtype)
 

@@ -66,6 +66,7 @@ _COMMON = (
     Arg("status", "__global uchar*", doc="output (H, W)"),
     Arg("normal", "__global float*", doc="output (H, W, 3)"),
     Arg("steps", "__global int*", doc="output (H, W)"),
+    Arg("t_end", "__global float*", doc="output (H, W): the last t known outside the surface"),
 )
 
 ARGS: dict[str, tuple[Arg, ...]] = {

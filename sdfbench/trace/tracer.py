@@ -65,14 +65,16 @@ class Trace:
         import pyopencl as cl
         W, H = self.size
         host = {"depth": np.empty((H, W), np.float32), "status": np.empty((H, W), np.uint8),
-                "normal": np.empty((H, W, 3), np.float32), "steps": np.empty((H, W), np.int32)}
+                "normal": np.empty((H, W, 3), np.float32), "steps": np.empty((H, W), np.int32),
+                "t_end": np.empty((H, W), np.float32)}
         for k, a in host.items():
             cl.enqueue_copy(self.rt.queue, a, self.outputs[k])
         self.rt.queue.finish()
         meta = frame_meta(self.scene, self.method.name, self.params, self.size, self.rt)
         if self.grid is not None:
             meta["grid"] = self.grid.describe()
-        return Frame(**host, meta=meta)
+        t_end = host.pop("t_end")
+        return Frame(**host, meta=meta, extra={"t_end": t_end})
 
 
 def frame_meta(scene: Scene, method: str, params: dict, size, rt: clrt.Runtime | None) -> dict:
@@ -86,7 +88,8 @@ def common_values(rt: clrt.Runtime, scene: Scene, p: dict, size, real) -> tuple[
     carries, by name, and the output buffers among them."""
     W, H = size
     n = W * H
-    out = {"depth": rt.empty(4 * n), "status": rt.empty(n), "normal": rt.empty(12 * n), "steps": rt.empty(4 * n)}
+    out = {"depth": rt.empty(4 * n), "status": rt.empty(n), "normal": rt.empty(12 * n), "steps": rt.empty(4 * n),
+           "t_end": rt.empty(4 * n)}
     prec = p.get("precision", "float")
     values = {
         "cam": rt.buffer(scene.camera.with_size(size).cl_args().astype(real)),

@@ -317,6 +317,7 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
     frame.meta = {"scene": scene.name, "scene_hash": scene.hash, "method": "mesh",
                   "reference_algorithm": REFERENCE_ALGORITHM,
                   "params": {"res": res}, "size": [W, H], "voxel": mesh.grid.h,
+                  "camera": {k: getattr(scene.camera, k) for k in ("eye", "target", "up", "fov_y")},
                   "mesh": {k: v for k, v in mesh.info.items() if k != "timings"},
                   "truth": {"counts": {n: int(c) for n, c in zip(certify.TRUTH_NAMES, counts)},
                             "reasons": cert.reasons,

@@ -112,12 +112,16 @@ SDF_INLINE real normal_step(const real eps_t, const real t, const real h_rel, co
     return fmax(fmax(eps_t, h_rel * t), h_min);
 }
 
-SDF_INLINE void write_result(const int idx, const uchar st, const real t, const real3 o,
+// t_known: the last ray parameter known to be outside the surface (DESIGN.md, Frame file `t_end`):
+// a hit's t, the end of the interval for a miss past it, the last certified point otherwise.
+SDF_INLINE void write_result(const int idx, const uchar st, const real t, const real t_known, const real3 o,
                          const real3 d, const int n, const real eps_t, const real h_rel,
                          const real h_min, __global const real* P, __global float* depth,
-                         __global uchar* status, __global float* normal, __global int* steps) {
+                         __global uchar* status, __global float* normal, __global int* steps,
+                         __global float* t_end) {
     status[idx] = st;
     steps[idx] = n;
+    t_end[idx] = (float)t_known;
     if (st == ST_HIT) {
         const real3 nr = normal_at(o + t * d, normal_step(eps_t, t, h_rel, h_min), d, P);
         depth[idx] = (float)t;

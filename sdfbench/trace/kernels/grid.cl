@@ -35,7 +35,9 @@ SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny
     uchar st;                                                                                   \
     int n = 0;                                                                                  \
     const float3 org = (float3)(ox, oy, oz);                                                    \
-    if (start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) {                            \
+    real t_known = 0;  /* t_end: the last probe with f > 0, not the first with f <= 0 */         \
+    if (!start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) t_known = t;                \
+    else {                                                                                      \
         /* the ray in grid coordinates (samples): no division in the loop */                    \
         const float3 u0 = (convert_float3(o) - org) / h, du = convert_float3(d) / h;            \
         for (int pass = 0; pass <= resumes; ++pass) {  /* a grazing ray marches again */        \
@@ -48,6 +50,7 @@ SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny
                 t += fmax(dist - corr * h, 0.0f);                                               \
                 if (t > tend) break;                                                            \
             }                                                                                   \
+            t_known = fmin(t, tend);                                                            \
             if (t > tend) { st = ST_MISS; break; }                                              \
             if (dist > (corr + 2.0f) * h) { st = ST_BUDGET; break; }  /* iterations ran out far away */\
             /* overshoot to a point inside: probes at k (corr + delta) h past t, k = 1..PROBES */\
@@ -59,6 +62,7 @@ SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny
                 f_in = scene_f(o + t_in * d, P);                                                \
                 n += 1;                                                                         \
             }                                                                                   \
+            t_known = f_in > 0 ? t_in : f_out > 0 ? t_out : t_known;                              \
             if (isnan(f_in) || isnan(f_out)) st = ST_INVALID;                                   \
             else if (f_in > 0) {  /* no inside point: the grid's surface is not confirmed */    \
                 st = ST_MISS;                                                                   \
@@ -67,12 +71,13 @@ SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny
             else if (f_out <= 0) st = ST_INVALID;  /* no point known outside: no bracket */     \
             else {                                                                              \
                 t = refine_root(o, d, t_out, f_out, t_in, f_in, refine_iters, eps, P, &n);      \
+                t_known = t;                                                                    \
                 st = ST_HIT;                                                                    \
             }                                                                                   \
             break;                                                                              \
         }                                                                                       \
     }                                                                                           \
-    write_result(y * W + x, st, t, o, d, n, eps, h_rel, h_min, P, depth, status, normal, steps);
+    write_result(y * W + x, st, t, t_known, o, d, n, eps, h_rel, h_min, P, depth, status, normal, steps, t_end);
 
 #define READ_BUFFER(u) grid_buffer(g, nx, ny, nz, u)
 __kernel void trace_grid_buffer(GRID_ARGS, GRID_BUFFER) { GRID_TRACE_BODY(READ_BUFFER) }

@@ -30,7 +30,9 @@ SDF_INLINE floatL scene_fL(const floatL x, const floatL y, const floatL z, __glo
     return f;
 }
 
-typedef struct { floatL dx, dy, dz, t, tend; intL active, st, n; } Packet;
+// tk: the last t known outside where a kernel knows better than the default rule (a hit's t, else
+// min(t, tend)); NaN elsewhere
+typedef struct { floatL dx, dy, dz, t, tend, tk; intL active, st, n; } Packet;
 
 // The packet's rays (camera_dir in lanes), clipped to the bounds, and the INSIDE test (one
 // scalar evaluation serves every lane: they share the eye).
@@ -55,6 +57,7 @@ SDF_INLINE Packet packet_start(__global const real* P, __global const real* cam,
     k.tend = fmin(t1, t_max);
     k.t = fmax(t0, 0.0f);
     k.active = (t1 >= k.t) & (k.t <= k.tend);
+    k.tk = select((floatL)(NAN), (floatL)(INFINITY), ~k.active);  // off the bounds: outside all along
     k.st = (intL)(ST_MISS);
     k.n = (intL)(0);
     const int eye_in_box = ox >= box[0] && ox <= box[3] && oy >= box[1] && oy <= box[4] && oz >= box[2] && oz <= box[5];
@@ -73,7 +76,7 @@ SDF_INLINE Packet packet_start(__global const real* P, __global const real* cam,
 SDF_INLINE void packet_finish(const Packet k, const floatL e, const float h_rel, const float h_min,
                           __global const real* P, __global const real* cam, const int x0, const int y0,
                           __global float* depth, __global uchar* status, __global float* normal,
-                          __global int* steps) {
+                          __global int* steps, __global float* t_end) {
     const int W = (int)cam[CAM_W];
     const intL hit = k.st == (intL)(ST_HIT);
     floatL nx = 0, ny = 0, nz = 0;
@@ -89,9 +92,10 @@ SDF_INLINE void packet_finish(const Packet k, const floatL e, const float h_rel,
         nx = select((floatL)(0), nx, hit); ny = select((floatL)(0), ny, hit); nz = select((floatL)(0), nz, hit);
     }
     const floatL dep = select((floatL)(INFINITY), k.t, hit);
-    float ad[LANES], anx[LANES], any_[LANES], anz[LANES];
+    const floatL tk = select(select(k.tk, fmin(k.t, k.tend), isnan(k.tk)), k.t, hit);
+    float ad[LANES], anx[LANES], any_[LANES], anz[LANES], ak[LANES];
     int as[LANES], an[LANES];
-    vstoreL(dep, 0, ad); vstoreL(nx, 0, anx); vstoreL(ny, 0, any_); vstoreL(nz, 0, anz);
+    vstoreL(dep, 0, ad); vstoreL(nx, 0, anx); vstoreL(ny, 0, any_); vstoreL(nz, 0, anz); vstoreL(tk, 0, ak);
     vstoreL(k.st, 0, as); vstoreL(k.n, 0, an);
     const int H = (int)cam[CAM_H];
     for (int j = 0; j < LANES; ++j) {
@@ -101,6 +105,7 @@ SDF_INLINE void packet_finish(const Packet k, const floatL e, const float h_rel,
         depth[idx] = ad[j];
         status[idx] = (uchar)as[j];
         steps[idx] = an[j];
+        t_end[idx] = ak[j];
         normal[3 * idx] = anx[j]; normal[3 * idx + 1] = any_[j]; normal[3 * idx + 2] = anz[j];
     }
 }
@@ -133,8 +138,8 @@ __kernel void trace_sphere_packet(TRACE_ARGS) {
         SPHERE_STEP(a, ea)
         SPHERE_STEP(b, eb)
     }
-    packet_finish(a, ea, h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps);
-    if (y1 < (int)cam[CAM_H]) packet_finish(b, eb, h_rel, h_min, P, cam, x0, y1, depth, status, normal, steps);
+    packet_finish(a, ea, h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps, t_end);
+    if (y1 < (int)cam[CAM_H]) packet_finish(b, eb, h_rel, h_min, P, cam, x0, y1, depth, status, normal, steps, t_end);
 }
 
 // Manual trilinear reads in lanes (a gather of the eight corners per lane).
@@ -182,6 +187,7 @@ SDF_INLINE void grid_probe(Packet* k, GridRays* s, const int pass, const int res
     k->st = select(k->st, (intL)(ST_MISS), gone);
     const intL far = s->todo & ~gone & (s->dist > (corr + 2.0f) * h);  // iterations ran out far away
     k->st = select(k->st, (intL)(ST_BUDGET), far);
+    k->tk = select(k->tk, (floatL)(NAN), gone | far);  // the default rule: min(t, tend)
     const intL near = s->todo & ~gone & ~far;
     s->todo = (intL)(0);
     if (!any(near)) return;
@@ -198,6 +204,8 @@ SDF_INLINE void grid_probe(Packet* k, GridRays* s, const int pass, const int res
         s->f_in = select(s->f_in, scene_fL(ex + s->t_in * k->dx, ey + s->t_in * k->dy, ez + s->t_in * k->dz, P, pa), pa);
         k->n = select(k->n, k->n + 1, pa);
     }
+    // t_end: the last probe with f > 0 (the first with f <= 0 is not outside)
+    k->tk = select(k->tk, select(select(k->t, s->t_out, s->f_out > 0), s->t_in, s->f_in > 0), near);
     const intL bad = near & (isnan(s->f_in) | isnan(s->f_out) | ((s->f_in <= 0) & (s->f_out <= 0)));
     const intL miss = near & ~bad & (s->f_in > 0);
     // no inside point past a near approach: a grazing ray, which marches on from the last probe
@@ -261,6 +269,6 @@ __kernel void trace_grid_packet(GRID_ARGS, GRID_BUFFER) {
     }
     grid_refine(&a, &sa, refine_iters, eps, P, cam);
     grid_refine(&b, &sb, refine_iters, eps, P, cam);
-    packet_finish(a, (floatL)(eps), h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps);
-    if (y1 < (int)cam[CAM_H]) packet_finish(b, (floatL)(eps), h_rel, h_min, P, cam, x0, y1, depth, status, normal, steps);
+    packet_finish(a, (floatL)(eps), h_rel, h_min, P, cam, x0, y0, depth, status, normal, steps, t_end);
+    if (y1 < (int)cam[CAM_H]) packet_finish(b, (floatL)(eps), h_rel, h_min, P, cam, x0, y1, depth, status, normal, steps, t_end);
 }

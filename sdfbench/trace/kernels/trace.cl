@@ -12,11 +12,12 @@ SDF_INLINE int start_ray(__global const real* P, __global const real* cam, __glo
     *d = camera_dir(cam, x, y);
     real t0, t1;
     *st = ST_MISS;
-    *t = 0;
+    *t = INFINITY;  // a ray that misses the bounds is outside all along (t_end = inf)
+    *tend = INFINITY;
     if (!clip_ray(*o, *d, box, &t0, &t1)) return 0;
     *t = fmax(t0, (real)0);
     *tend = fmin(t1, t_max);
-    if (*t > *tend) return 0;
+    if (*t > *tend) { *t = INFINITY; return 0; }
     if (t0 <= 0) {  // the eye is inside the bounds: is it inside the solid?
         const real f0 = scene_f(*o, P);
         *n += 1;
@@ -45,7 +46,7 @@ __kernel void trace_sphere(TRACE_ARGS) {
             if (t > tend) { st = ST_MISS; break; }
         }
     }
-    write_result(y * W + x, st, t, o, d, n, e, h_rel, h_min, P, depth, status, normal, steps);
+    write_result(y * W + x, st, t, fmin(t, tend), o, d, n, e, h_rel, h_min, P, depth, status, normal, steps, t_end);
 }
 
 // Over-relaxed sphere tracing (Keinert et al. 2014): step omega * d; when the unbounding spheres
@@ -59,7 +60,9 @@ __kernel void trace_relaxed(TRACE_ARGS, RELAXED_ARGS) {
     real t, tend, e = eps;
     uchar st;
     int n = 0;
-    if (start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) {
+    real t_known = 0;
+    if (!start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) t_known = t;
+    else {
         real w = omega, t_prev = t, r_prev = 0;
         for (int i = 0; i < max_steps; ++i) {
             const real dist = scene_d(o + t * d, P);
@@ -82,8 +85,11 @@ __kernel void trace_relaxed(TRACE_ARGS, RELAXED_ARGS) {
                 t = t_prev + r_prev;  // the relaxed step left the interval: take the plain one
             }
         }
+        // out of budget after a relaxed step: its point is not certified, the plain step's end is
+        if (st == ST_BUDGET && w > 1) t_known = t_prev + r_prev;
+        else t_known = fmin(t, tend);
     }
-    write_result(y * W + x, st, t, o, d, n, e, h_rel, h_min, P, depth, status, normal, steps);
+    write_result(y * W + x, st, t, t_known, o, d, n, e, h_rel, h_min, P, depth, status, normal, steps, t_end);
 }
 
 // Fixed-step linear search on the sign of the true f, then Illinois refinement.  A feature
@@ -117,5 +123,5 @@ __kernel void trace_linear(TRACE_ARGS, LINEAR_ARGS) {
             }
         }
     }
-    write_result(y * W + x, st, t, o, d, n, eps, h_rel, h_min, P, depth, status, normal, steps);
+    write_result(y * W + x, st, t, fmin(t, tend), o, d, n, eps, h_rel, h_min, P, depth, status, normal, steps, t_end);
 }
