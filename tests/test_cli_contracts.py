@@ -51,6 +51,11 @@ def test_rays_command(scenes, tmp_path):
     z = np.load(out, allow_pickle=False)
     o, d = scenes["sphere"].camera.with_size((16, 12)).rays(np.float32)
     assert np.array_equal(z["directions"], d) and np.array_equal(z["origins"], o)
+    # by default at the golden reference's size: a frame on these rays compares with it at once
+    assert main(["rays", scenes["sphere"].path, "--out", str(out)]) == 0
+    from sdfbench.truth.golden import golden_size
+    W, H = golden_size(scenes["sphere"])
+    assert np.load(out, allow_pickle=False)["directions"].shape == (H, W, 3)
 
 
 def test_report_from_existing_results(scenes, tmp_path, capsys, monkeypatch):

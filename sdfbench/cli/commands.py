@@ -44,7 +44,8 @@ def _rays(sub):
     y = sub.add_parser("rays", help="export the camera's rays for other renderers")
     y.add_argument("scene", help="scene file (.toml)")
     y.add_argument("--out", required=True, type=out_file("--out"), help="rays file (.npz): origins, directions, meta")
-    y.add_argument("--size", help="WxH (default: the scene's camera size)")
+    y.add_argument("--size", help="WxH (default: the size of the scene's golden reference, so that a frame "
+                   "rendered on these rays can be compared with the shipped reference at once)")
     y.set_defaults(func=cmd_rays)
 
 
@@ -74,8 +75,9 @@ def cmd_render(args) -> int:
 def cmd_rays(args) -> int:
     import numpy as np
     from .. import fileio
+    from ..truth.golden import golden_size
     scene = load_scene(args.scene)
-    cam = scene.camera.with_size(parse_size(args.size))
+    cam = scene.camera.with_size(parse_size(args.size) or golden_size(scene))
     o, d = cam.rays(np.float32)
     meta = {"scene": scene.name, "scene_hash": scene.hash, "size": list(cam.size),
             "camera": {k: v for k, v in cam.__dict__.items()}, "bounds": scene.bounds.tolist()}
