@@ -103,3 +103,31 @@ def test_a_dask_cluster_gives_the_serial_results(scenes, tmp_path, monkeypatch):
         clustered = bench.run_bench(chosen, executor=client, **kw)
     assert bench.results_without_timings(clustered) == bench.results_without_timings(serial)
     assert len(serial["results"]) > 5
+
+
+def test_tessellation_trade(scenes, monkeypatch):
+    """The mesh alone swept over resolutions, judged against the certified depth: its error falls
+    with the resolution (as h^2 on the sphere: allow 2.5x per doubling), triangles and memory grow,
+    and each tracer gets the first resolution whose error is at most its own; a resolution that
+    does not fit in memory is left out with the numbers, before anything is allocated."""
+    import warnings
+    from sdfbench.bench import tessellation
+    sc = scenes["sphere"]
+    data = bench.run_bench([sc], quick=True, repeats=1, progress=False,
+                           sweep={"mesh": {"res": [32, 64, 128]}, "sphere": {"eps": [1e-3]}})
+    t = tessellation.trade(data["results"], "sphere")
+    errs = [m["error"] for m in t["mesh"]]
+    assert [m["res"] for m in t["mesh"]] == [32, 64, 128]
+    assert errs[0] > 2.5 * errs[1] > 2.5 * 2.5 * errs[2]
+    assert t["mesh"][0]["triangles"] < t["mesh"][1]["triangles"] < t["mesh"][2]["triangles"]
+    (sphere,) = t["tracers"]
+    match = sphere["mesh"]
+    assert match is None or (match["error"] <= sphere["error"]
+                             and all(m["error"] > sphere["error"] for m in t["mesh"] if m["res"] < match["res"]))
+    assert tessellation.trade_png(t, "sphere")[:4] == b"\x89PNG"
+    monkeypatch.setattr(tessellation.sampling, "available_bytes", lambda: 2**30)
+    with warnings.catch_warnings(record=True) as w:
+        warnings.simplefilter("always")
+        cfg = bench.configurations(sc, True, {"mesh": {"res": [64, 512]}})
+    assert cfg == [("mesh", {"res": 64})]
+    assert any("mesh res 512" in str(x.message) and "GiB" in str(x.message) for x in w)

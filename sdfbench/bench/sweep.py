@@ -21,11 +21,13 @@ import itertools
 import platform
 import sys
 import time
+import warnings
 
 import numpy as np
 
 from ..trace import runtime as clrt
 from ..truth import golden
+from ..errors import SdfbenchWarning
 from ..frame import BUDGET
 from ..compare.metrics import compare
 from ..truth.reference import Caster, build_mesh, clip_to_bounds, mesh_method_frame
@@ -38,7 +40,7 @@ QUICK = {
     "relaxed": {"omega": [1.3, 1.6, 1.9]},
     "linear": {"dt": [0.05, 0.02, 0.005], "max_steps": [4096]},
     "grid": {"res": [64, 128], "iters": [20], "resumes": [0, 4], "lanes": [16]},
-    "mesh": {"res": [32, 64]},
+    "mesh": {"res": [32, 64, 128]},
 }
 FULL = {
     "sphere": {"eps": [1e-2, 1e-3, 1e-4, 1e-5], "max_steps": [64, 256, 1024], "lanes": [1, 8, 16]},
@@ -46,7 +48,7 @@ FULL = {
     "linear": {"dt": [0.1, 0.05, 0.02, 0.01, 0.005, 0.002], "max_steps": [8192]},
     "grid": {"res": [64, 128, 256], "iters": [5, 10, 15, 20], "sampler": ["buffer", "image"],
              "correction": [0.0, 1.0], "resumes": [0, 4], "lanes": [1]},
-    "mesh": {"res": [64, 128, 256]},
+    "mesh": {"res": [32, 64, 128, 256, 512]},  # memory permitting (bench.tessellation)
 }
 ERROR_KEY = "depth_voxels.p99"  # the error axis of the frontier
 MASK_TARGET = 0.01  # configurations with more mask mismatch than this are not on the frontier
@@ -63,7 +65,14 @@ def configurations(scene: Scene, quick: bool, sweep: dict | None = None) -> list
             continue
         keys = list(grid)
         for vals in itertools.product(*(grid[k] for k in keys)):
-            out.append((method, dict(zip(keys, vals))))
+            params = dict(zip(keys, vals))
+            if not METHODS[method].tracer:
+                from .tessellation import mesh_configuration_fits
+                refused = mesh_configuration_fits(scene, params["res"])
+                if refused:
+                    warnings.warn(SdfbenchWarning(refused), stacklevel=2)
+                    continue
+            out.append((method, params))
     return out
 
 
@@ -125,6 +134,8 @@ def _measure_mesh(scene: Scene, res: int, size, repeats: int):
     return ({"kernel_ms": float(med), "kernel_iqr_ms": float(q3 - q1), "repeats": repeats,
              "host_ms": float(med), "preprocess_ms": pre, "total_ms": pre + float(med),
              "sampling_ms": tm["sampling_s"] * 1e3, "marching_cubes_ms": tm["marching_cubes_s"] * 1e3,
+             "triangles": int(len(mesh.faces)), "grid_mib": mesh.grid.count * 8 / 2**20,
+             "mesh_mib": (len(mesh.vertices) * 3 * 4 + len(mesh.faces) * 3 * 4) / 2**20,
              "bvh_ms": caster.build_s * 1e3}, frame)
 
 
@@ -255,7 +266,7 @@ def format_results(data: dict) -> str:
         lines.append("")
         lines.append(f"== {scene}  (error = depth p99 in reference voxels; * = Pareto frontier)")
         lines.append(f"{'method':8} {'params':40} {'kernel ms':>10} {'iqr':>7} {'pre ms':>8} {'Mrays/s':>8} "
-                     f"{'vs Embree':>9} {'error':>7} {'mask':>7} {'thru':>7} {'steps':>6} {'p99':>5} {'budget':>6}")
+                     f"{'vs Embree':>9} {'error':>7} {'mask':>7} {'thru':>7} {'stalled':>7} {'steps':>6} {'p99':>5} {'budget':>6}")
         for i, r in enumerate(res):
             if r["scene"] != scene:
                 continue
@@ -263,7 +274,7 @@ def format_results(data: dict) -> str:
             lines.append(
                 f"{r['method']:8} {params_text(r['params'])[:40]:40} {r['kernel_ms']:10.2f} {r['kernel_iqr_ms']:7.2f} "
                 f"{r['preprocess_ms']:8.0f} {r['mrays'] or 0:8.2f} {r.get('vs_embree') or 0:9.2f} "
-                f"{error_of(r):7.3f} {m['mask']['mismatch_fraction']:7.2%} {_pct(m['stepped_through']):>7} "
+                f"{error_of(r):7.3f} {m['mask']['mismatch_fraction']:7.2%} {_pct(m['stepped_through']):>7} {_pct(m['stalled']):>7} "
                 f"{(m['steps']['mean'] or 0):6.1f} {(m['steps']['p99'] or 0):5.0f} {r['budget']:6d}"
                 + (" *" if i in front else ""))
         for target in (1.0, 0.1):
@@ -281,13 +292,13 @@ def to_csv(data: dict) -> str:
     w = csv.writer(buf)
     w.writerow(["scene", "method", "params", "kernel_ms", "kernel_iqr_ms", "repeats", "host_ms", "preprocess_ms",
                 "mrays", "vs_embree", "depth_voxels_p99", "depth_p99", "normal_p99_deg", "mismatch_fraction",
-                "stepped_through", "steps_mean", "steps_p99", "steps_max", "budget"])
+                "stepped_through", "stalled", "steps_mean", "steps_p99", "steps_max", "budget"])
     for r in data["results"]:
         m = r["metrics"]
         w.writerow([r["scene"], r["method"], params_text(r["params"]), r["kernel_ms"], r["kernel_iqr_ms"],
                     r["repeats"], r["host_ms"], r["preprocess_ms"], r["mrays"], r.get("vs_embree"),
                     m["depth_voxels"]["p99"], m["depth"]["p99"], m["normal_deg"]["p99"],
-                    m["mask"]["mismatch_fraction"], m["stepped_through"], m["steps"]["mean"], m["steps"]["p99"],
+                    m["mask"]["mismatch_fraction"], m["stepped_through"], m["stalled"], m["steps"]["mean"], m["steps"]["p99"],
                     m["steps"]["max"], r["budget"]])
     return buf.getvalue()
 

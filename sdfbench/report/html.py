@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bench import stress, sweep as bench
+from ..bench import stress, sweep as bench, tessellation
 from .. import cache, fileio
 from ..progress import bar as progress_bar
 from ..trace import runtime as clrt
@@ -186,9 +186,13 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
         bench_view = {"data": bres, "scenes": []}
         for name, front in bres["pareto"].items():
             rows = [dict(r, index=i, frontier=i in front) for i, r in enumerate(bres["results"]) if r["scene"] == name]
+            trade = tessellation.trade(bres["results"], name)
             bench_view["scenes"].append({
                 "name": name, "size": rows[0]["size"] if rows else None, "rows": rows,
-                "plot": img.put(f"pareto_{fileio.unique_name(name)}.png", bench.pareto_png(bres, name))})
+                "plot": img.put(f"pareto_{fileio.unique_name(name)}.png", bench.pareto_png(bres, name)),
+                "trade": trade,
+                "trade_plot": img.put(f"tessellation_{fileio.unique_name(name)}.png", tessellation.trade_png(trade, name))
+                if trade["mesh"] else None})
     bar.update(1)
     timings["bench_s"] = time.perf_counter() - t
 
