@@ -201,3 +201,27 @@ def test_assert_frame_close_fails_on_invalid_frames_and_on_no_data(scenes, rende
     nothing = dataclasses.replace(fr, status=np.zeros_like(fr.status), depth=np.full_like(fr.depth, np.inf))
     with pytest.raises(AssertionError, match="no data"):
         assert_frame_close(nothing, ref, bounds)
+
+
+@pytest.mark.parametrize("name,size", [("sphere", None), ("ellipsoid", None), ("thin-plate", None),
+                                       ("flat-faces", None), ("flat-faces", (640, 480))])
+def test_certified_depth_against_closed_forms(scenes, name, size):
+    """Certified depth against the closed forms (spheres, boxes, planes and their unions, clipped
+    to the bounds): within 1e-9 relative, the bound covering the error on every certified pixel,
+    the mask equal off the pixels where the mesh lost the surface, and >= 99% of the hits
+    certified.  At 640x480 flat-faces has rays that clip the box's bottom edge by a sliver thinner
+    than the bracket scan's spacing: the balls must stop there rather than certify the plane behind."""
+    from sdfbench.frame import DISAGREE
+    from sdfbench.truth.closed_form import first_hit
+    sc = scenes[name]
+    size = size or golden.golden_size(sc)
+    fr = golden.load_golden(sc) if size == golden.golden_size(sc) else reference_frame(sc, golden.golden_res(sc), size=size)
+    o, d = sc.camera.with_size(size).rays()
+    t_cf = first_hit(sc.shape, o, d, bounds=sc.bounds)
+    truth = fr.extra["truth"]
+    c = (truth == CERTIFIED) & np.isfinite(t_cf)
+    err = np.abs(fr.depth[c] - t_cf[c])
+    assert np.max(err / t_cf[c]) < 1e-9
+    assert np.all(fr.extra["depth_error_bound"][c] >= err)
+    assert np.sum((fr.hit != np.isfinite(t_cf)) & (truth != DISAGREE)) == 0
+    assert np.mean(truth[fr.hit] == CERTIFIED) >= 0.99

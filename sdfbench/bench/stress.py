@@ -39,7 +39,7 @@ def _scene(shape, eye, target, size=(48, 36), fov=30.0, bounds=None, render_=Non
 
 def _truth(sc):
     o, d = sc.camera.rays()
-    return first_hit(sc.shape, o, d, surface_only=True)
+    return first_hit(sc.shape, o, d, surface_only=True, bounds=sc.bounds)
 
 
 def _ulps(t, t_true):

@@ -13,12 +13,19 @@ code), in three stages:
    |n . d|, grown by `SAFETY`; it is scanned at `SCAN_SAMPLES` points for the first sign change
    (a sliver thinner than the scan's spacing inside the bracket is the one thing not ruled out).
 3. **A root.** Illinois regula falsi in float64 on the first sign change, to `ROOT_REL` relative;
-   the depth is the final bracket's midpoint and its bound the half-width, rounded up.
+   the depth is the final bracket's midpoint.
+4. **Nothing before it.** The scan's samples prove a sign change, not that none came earlier (a
+   sliver of the solid thinner than their spacing, as where a ray clips a box's edge, hides
+   between two samples with f > 0).  So the balls march on from the bracket's start until they
+   reach within `GAP_REL` of the root: the first root then lies in [root - GAP_REL, bracket end],
+   and the bound is that interval's reach from the depth, rounded up.  Balls that stall short of
+   it (the march converges on a sliver or a tangency) certify nothing: class 2.  Only a Lipschitz
+   bound is known, so each factor 10 of the gap costs about 2.3 / q ball steps, q = |grad f . d| / L.
 
 A march that converges (d below `CONVERGED_REL` relative) before the bracket is probed just ahead
-at geometrically growing distances: a sign change there is f's first root (class 1 when it is
-within the bracket's width of the mesh hit, else class 3, a feature the mesh lost); none is a
-stall (class 2).  The cost is counted per ray in evaluations of f (`Certified.evaluations`).
+at geometrically growing distances: a sign change within `GAP_REL` of where it converged is f's
+first root (class 1 when it is within the bracket's width of the mesh hit, else class 3, a
+feature the mesh lost); none is a stall or a sliver (class 2).  The cost is counted per ray in evaluations of f (`Certified.evaluations`).
 """
 
 from __future__ import annotations
@@ -38,6 +45,10 @@ MARCH_BUDGET = 4096    # ball steps before a march counts as stalled
 CONVERGED_REL = 1e-10  # a march whose ball radius falls below this (x max(1, t)) has converged
 PROBES = 40            # probes ahead of a converged march: CONVERGED_REL * 2^k (x max(1, t)), k < PROBES
 ROOT_REL = 1e-12       # Illinois stops at this bracket width (x max(1, t))
+GAP_STALL_REL = 1e-15  # the gap march's balls below this (x max(1, t)): stuck on a sliver or tangency
+GAP_REL = 1e-9         # the balls must reach this close (x max(1, t)) to the root's bracket: the
+#                        certified bound; closer costs log(1 / GAP_REL) / q more ball steps
+#                        (q = |grad f . d| / L), since only a Lipschitz bound is known
 ROOT_ITERS = 200
 REACH = 9              # a root found within this many bracket widths of the mesh hit is the mesh's
 #                        surface (the two scans reach 9 widths); farther, f's first hit is elsewhere
@@ -86,7 +97,7 @@ def _scale(t):
     return np.maximum(1.0, np.abs(t))
 
 
-def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET):
+def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET, converged=CONVERGED_REL):
     """Sphere trace on the safe bound in float64 from `t` toward `t_stop` (rays (n, 3), t (n,)).
 
     Returns
@@ -95,7 +106,7 @@ def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET):
         Where each march ended: `t_stop` when its balls reached it, else the last point evaluated.
     outcome : (n,) int8
         0 reached `t_stop` (no root on [t, t_stop]); 1 converged (the bound fell below
-        `CONVERGED_REL`); 2 out of budget (stalled); 3 met f <= 0 (at its start, or by rounding).
+        `converged` x max(1, t)); 2 out of budget (stalled); 3 met f <= 0 (at its start, or by rounding).
     evals : (n,) int64
     """
     n = len(t)
@@ -111,7 +122,7 @@ def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET):
         f, b = fd(o[act] + ta[:, None] * d[act])
         evals[act] += 1
         inside = ~(f > 0)  # NaN counts as inside: it certifies nothing
-        conv = ~inside & (b < CONVERGED_REL * _scale(ta))
+        conv = ~inside & (b < converged * _scale(ta))
         tn = ta + np.where(inside | conv, 0.0, b)
         reached = ~inside & ~conv & (tn >= t_stop[act])
         t[act] = np.where(reached, t_stop[act], tn)
@@ -193,7 +204,7 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
     bound = np.full(n, np.nan)
     truth = np.full(n, NO_HIT, np.uint8)
     evals = np.zeros(n, np.int64)
-    reasons = {"stalled": 0, "no_bracket": 0, "lost_feature": 0, "root_elsewhere": 0}
+    reasons = {"stalled": 0, "no_bracket": 0, "sliver_or_tangent": 0, "lost_feature": 0, "root_elsewhere": 0}
     bound[~inbounds & ~np.isfinite(t_mesh)] = 0.0
     if scene.unsafe:  # the bound is wrong on purpose: the march would certify what is false
         truth[np.isfinite(t_mesh)] = MESH_ONLY
@@ -247,6 +258,8 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
     truth[nob] = MESH_ONLY
     reasons["no_bracket"] += len(nob)
     brk, lo, hi, flo, fhi = brk[found], lo[found], hi[found], flo[found], fhi[found]
+    free = a[brk]  # [entry, free] is certified root-free; the gap to the root is marched below
+    gap_march = np.ones(len(brk), bool)
 
     # a converged march: probe just ahead for the sign change of the root it converged to
     if conv.size:
@@ -259,6 +272,8 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
         reasons["stalled"] += int(np.sum(~pf))
         c = conv[pf]
         brk = np.concatenate([brk, c])
+        free = np.concatenate([free, tc[pf]])  # converged: the balls reach no further
+        gap_march = np.concatenate([gap_march, np.zeros(len(c), bool)])
         lo, hi = np.concatenate([lo, pl[pf]]), np.concatenate([hi, ph[pf]])
         flo, fhi = np.concatenate([flo, pfl[pf]]), np.concatenate([fhi, pfh[pf]])
 
@@ -268,10 +283,26 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
         evals[brk] += ev
         t = 0.5 * (rl + rh)
         depth[brk] = t
-        bound[brk] = np.nextafter(0.5 * (rh - rl) + np.spacing(t), np.inf)  # a bound: rounded up
-        ok = hit[brk] & (np.abs(t - t_mesh[brk]) <= REACH * np.maximum(w[brk], b[brk] - a[brk]))
-        truth[brk] = np.where(ok, CERTIFIED, DISAGREE)
-        lost = brk[~ok]
+        # 4. no root before it: the balls must reach within GAP_REL of the bracket (a sliver the
+        # scan stepped over, or a tangency, stops them short: then nothing is certified)
+        g = rl - GAP_REL * _scale(rl)
+        todo = gap_march & (free < g)
+        covered = ~gap_march & (free >= g) | gap_march & ~todo
+        if todo.any():
+            # a ball shrinks to q x its distance to the root: stopping at CONVERGED_REL would end
+            # short of GAP_REL wherever q < 0.1; only a stall far below it is a sliver
+            _, gout, gev = march(fd, o[brk[todo]], d[brk[todo]], free[todo], g[todo], converged=GAP_STALL_REL)
+            evals[brk[todo]] += gev
+            covered[todo] = gout == 0
+        bound[brk] = np.nextafter(t - g + np.spacing(t), np.inf)  # the first root lies in [g, rh]: rounded up
+        near = np.abs(t - t_mesh[brk]) <= REACH * np.maximum(w[brk], b[brk] - a[brk])
+        ok = hit[brk] & near & covered
+        # not covered, the sign change still proves a root no later than t: where the mesh has
+        # none, or only after it, f's first hit is elsewhere all the same
+        surely_elsewhere = ~hit[brk] | (~near & (t < t_mesh[brk]))
+        truth[brk] = np.where(ok, CERTIFIED, np.where(covered | surely_elsewhere, DISAGREE, MESH_ONLY))
+        reasons["sliver_or_tangent"] += int(np.sum(~covered & ~surely_elsewhere))
+        lost = brk[~ok & (covered | surely_elsewhere)]
         bound[lost] = np.nan
         reasons["lost_feature"] += int(np.sum(~hit[lost]))
         reasons["root_elsewhere"] += int(np.sum(hit[lost]))

@@ -371,7 +371,7 @@ def certificate(scene: Scene, frame: Frame, *, size=None) -> dict:
     cert["features_unresolved"] = bool(cert["smallest_feature_in_scene"] < cert["smallest_feature_resolved"])
     cam = scene.camera.with_size(size)
     o, d = cam.rays()
-    t_cf = closed_form.first_hit(scene.shape, o, d)
+    t_cf = closed_form.first_hit(scene.shape, o, d, bounds=scene.bounds)
     if t_cf is None:
         return cert
     ok = truth == certify.CERTIFIED
@@ -380,7 +380,7 @@ def certificate(scene: Scene, frame: Frame, *, size=None) -> dict:
     b = frame.extra["depth_error_bound"][both].astype(float)
     mesh_err = np.abs(frame.extra["depth_mesh"][frame.hit & np.isfinite(t_cf)] - t_cf[frame.hit & np.isfinite(t_cf)])
     cert.update({"kind": "closed_form", "error": _stats4(err), "relative_error_max": float((err / t_cf[both]).max()) if err.size else None,
-                 "mask_mismatch": int(np.sum((frame.hit & (truth != certify.DISAGREE)) != np.isfinite(t_cf))),
+                 "mask_mismatch": int(np.sum((frame.hit != np.isfinite(t_cf)) & (truth != certify.DISAGREE))),
                  "bound_covers_fraction": float(np.mean(b >= err)) if err.size else None,
                  "mesh_error": _stats4(mesh_err), "mesh_error_voxels": _stats4(mesh_err / h)})
     return cert
