@@ -125,7 +125,7 @@ def test_tessellation_trade(scenes, monkeypatch):
     assert match is None or (match["error"] <= sphere["error"]
                              and all(m["error"] > sphere["error"] for m in t["mesh"] if m["res"] < match["res"]))
     assert tessellation.trade_png(t, "sphere")[:4] == b"\x89PNG"
-    monkeypatch.setattr(tessellation.sampling, "available_bytes", lambda: 2**30)
+    monkeypatch.setattr(bench.sampling, "available_bytes", lambda: 2**30)
     with warnings.catch_warnings(record=True) as w:
         warnings.simplefilter("always")
         cfg = bench.configurations(sc, True, {"mesh": {"res": [64, 512]}})

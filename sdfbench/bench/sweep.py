@@ -31,6 +31,7 @@ from ..errors import SdfbenchWarning
 from ..frame import BUDGET
 from ..compare.metrics import compare
 from ..truth.reference import Caster, build_mesh, clip_to_bounds, mesh_method_frame
+from ..scene import sampling
 from ..scene.model import Scene
 from ..methods import METHODS
 from ..versions import __version__, cpu_name, library_versions
@@ -67,13 +68,26 @@ def configurations(scene: Scene, quick: bool, sweep: dict | None = None) -> list
         for vals in itertools.product(*(grid[k] for k in keys)):
             params = dict(zip(keys, vals))
             if not METHODS[method].tracer:
-                from .tessellation import mesh_configuration_fits
                 refused = mesh_configuration_fits(scene, params["res"])
                 if refused:
                     warnings.warn(SdfbenchWarning(refused), stacklevel=2)
                     continue
             out.append((method, params))
     return out
+
+
+MESH_BYTES_PER_SAMPLE = 8 * 3  # the float64 sample grid and marching cubes' working copies
+
+
+def mesh_configuration_fits(scene, res: int) -> str | None:
+    """None if the mesh at `res` fits in memory, else the refusal with the numbers."""
+    grid = sampling.sampling_grid(scene.bounds, res)
+    need = grid.count * MESH_BYTES_PER_SAMPLE
+    avail = sampling.available_bytes()
+    if need > 0.7 * avail:
+        return (f"{scene.name}: mesh res {res} ({'x'.join(map(str, grid.shape))} samples) needs about "
+                f"{need / 2**30:.2f} GiB, more than 70% of the {avail / 2**30:.2f} GiB available: left out")
+    return None
 
 
 def environment(device=None) -> dict:

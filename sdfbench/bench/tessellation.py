@@ -15,22 +15,7 @@ import io
 import numpy as np
 
 from ..methods import METHODS
-from ..scene import sampling
 from . import sweep
-
-MESH_BYTES_PER_SAMPLE = 8 * 3  # the float64 sample grid and marching cubes' working copies
-
-
-def mesh_configuration_fits(scene, res: int) -> str | None:
-    """None if the mesh at `res` fits in memory, else the refusal with the numbers."""
-    grid = sampling.sampling_grid(scene.bounds, res)
-    need = grid.count * MESH_BYTES_PER_SAMPLE
-    avail = sampling.available_bytes()
-    if need > 0.7 * avail:
-        return (f"{scene.name}: mesh res {res} ({'x'.join(map(str, grid.shape))} samples) needs about "
-                f"{need / 2**30:.2f} GiB, more than 70% of the {avail / 2**30:.2f} GiB available: left out")
-    return None
-
 
 def _err(r: dict) -> float:
     v = r["metrics"]["depth"]["p99"]
