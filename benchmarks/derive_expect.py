@@ -15,6 +15,13 @@ pixel's error is below its bound, the p99 of the errors is below the p99 of the 
 - linear, grid: refined with regula falsi on the true f to a t-bracket narrower than eps: the
   error is at most eps, whatever the angle;
 - both: plus twice the reference's own p99 bound (~1e-12 now, certified).
+
+``normal_deg.p99``, per pixel (then 1.1 x the p99, as above): the angle between the true normal at
+the certified hit and (a) the normal where the method stops (eps R / |n . d| short along the ray
+for sphere and relaxed, eps for linear and grid), (b) its central difference with the kernels'
+step h = max(eps, 1e-4 t, 1e-5) (truncation), both in float64, plus (c) float32 rounding of the
+difference, NOISE_K u |x| / (h |grad f|) radians (u = 2^-24; NOISE_K = sqrt(3) x 4: four roundings
+of coordinate-sized terms per evaluation of f, in each of three components).
 """
 
 from __future__ import annotations
@@ -34,6 +41,8 @@ from sdfbench.truth import golden
 ROOT = Path(__file__).resolve().parent.parent
 FIRST_ORDER_MARGIN = 1.1  # the sphere-tracing rule is first order in eps (curvature adds)
 T_ULPS = 4  # float32 rounding of t: the refinement's last secant and the store
+NOISE_K = 3 ** 0.5 * 4
+U32 = 2.0 ** -24
 OFFSET = 1e-4  # how far outside the certified hit R is measured (f / d is 0 / 0 on the surface)
 
 
@@ -51,6 +60,26 @@ def _round_up(v: float, digits: int = 2) -> float:
     return float(np.ceil(v / e) * e)
 
 
+def _unit(g):
+    return g / np.linalg.norm(g, axis=-1, keepdims=True)
+
+
+def _grad(scene, x, h):
+    return np.stack([(scene.f(x + e) - scene.f(x - e)) / (2 * h) for e in np.eye(3) * h], -1)
+
+
+def normal_bound(scene, x, d, cos, t, shift, eps) -> np.ndarray:
+    """(n,) degrees: the per-pixel normal error model of the module docstring."""
+    n_true = _unit(_grad(scene, x, 1e-6))
+    at_stop = _unit(_grad(scene, x - shift[:, None] * d, 1e-6))
+    h = np.maximum(np.maximum(eps, 1e-4 * t), 1e-5)
+    g_h = np.stack([(scene.f(x + e[None] * h[:, None]) - scene.f(x - e[None] * h[:, None])) / (2 * h)
+                    for e in np.eye(3)], -1)
+    ang = lambda a, b: np.arccos(np.clip(np.sum(a * b, -1), -1, 1))
+    noise = NOISE_K * U32 * np.maximum(1.0, np.linalg.norm(x, axis=-1)) / (h * np.linalg.norm(g_h, axis=-1))
+    return np.degrees(ang(n_true, at_stop) + ang(n_true, _unit(g_h)) + noise)
+
+
 def derive(scene) -> dict:
     ref = golden.load_golden(scene)
     size = golden.golden_size(scene)
@@ -59,9 +88,17 @@ def derive(scene) -> dict:
     ref_p99 = float(np.percentile(ref.extra["depth_error_bound"][sel], 99))
     R = bound_ratio(scene, ref, o, d, sel)
     cos = np.abs(np.sum(ref.normal[sel].astype(float) * d[sel], -1))
+    allc = ref.extra["truth"] == CERTIFIED
+    R_all = bound_ratio(scene, ref, o, d, allc)
+    cos_all = np.abs(np.sum(ref.normal[allc].astype(float) * d[allc], -1))
     out = {}
     for method, exp in scene.expect.items():
         eps = exp["params"].get("eps", scene.render.get("eps", 1e-4))
+        # normal_deg is over every common hit, silhouettes included
+        x = o[allc] + ref.depth[allc][:, None] * d[allc]
+        t = ref.depth[allc]
+        shift = (eps * R_all / np.maximum(cos_all, 1e-3)) if method in ("sphere", "relaxed") else np.full(len(t), eps)
+        nb = _round_up(FIRST_ORDER_MARGIN * float(np.percentile(normal_bound(scene, x, d[allc], cos_all, t, shift, eps), 99)))
         if method in ("sphere", "relaxed"):  # first order in eps: FIRST_ORDER_MARGIN for the rest
             b = FIRST_ORDER_MARGIN * float(np.percentile(eps * R / np.maximum(cos, 1e-3), 99))
             why = f"{FIRST_ORDER_MARGIN} x p99 eps R / |n.d|"
@@ -71,19 +108,46 @@ def derive(scene) -> dict:
         fr = trace.render(scene, method, size=size, **exp["params"])
         m = compare(fr, ref)
         out[method] = {"derived": _round_up(b + 2 * ref_p99), "rule": why, "now": exp["bounds"].get("depth_interior.p99"),
-                       "measured": m.get("depth_interior.p99"), "R_p99": float(np.percentile(R, 99))}
+                       "measured": m.get("depth_interior.p99"), "R_p99": float(np.percentile(R, 99)),
+                       "normal": nb, "normal_now": exp["bounds"].get("normal_deg.p99"),
+                       "normal_measured": m.get("normal_deg.p99"),
+                       "all": {"normal_deg.p99": m.get("normal_deg.p99"), "mask.mismatch_fraction": m.get("mask.mismatch_fraction")}}
     return out
 
 
-def write(path: Path, derived: dict) -> None:
-    """Replace each [expect.M] table's depth_interior.p99 value in the file's text."""
+SLACK_REASONS = {  # why a derived or target bound sits far above what is measured, by key
+    "normal_deg.p99": "worst-case float32 rounding of the central difference; typical is ~10x less",
+    "mask.mismatch_fraction": "a target, not derived: methods that converge here miss far fewer pixels",
+}
+
+
+def write(path: Path, derived: dict, measured: dict) -> None:
+    """Put the derived depth_interior.p99 and normal_deg.p99 (where the model covers what is
+    measured) into each [expect.M] table of the file's text, and a `slack` line naming the reason
+    for each bound over SLACK_FACTOR x its measured value."""
+    from sdfbench.compare.testing import SLACK_FACTOR
     lines, method = path.read_text().splitlines(keepends=True), None
-    for i, line in enumerate(lines):
+    out = []
+    for line in lines:
         if line.startswith("[expect."):
             method = line.strip()[len("[expect."):-1]
+        elif method in derived and line.startswith("slack ="):
+            continue  # rewritten below
         elif line.startswith('"depth_interior.p99"') and method in derived:
-            lines[i] = f'"depth_interior.p99" = {derived[method]["derived"]:.3g}\n'
-    path.write_text("".join(lines))
+            line = f'"depth_interior.p99" = {derived[method]["derived"]:.3g}\n'
+        elif line.startswith('"normal_deg.p99"') and method in derived:
+            r = derived[method]
+            if r["normal"] >= r["normal_measured"]:
+                line = f'"normal_deg.p99" = {r["normal"]:.3g}\n'
+        out.append(line)
+        if method in derived and line.startswith('"mask.mismatch_fraction"'):
+            bounds = {k: float(line.split("=")[1]) for k in ("mask.mismatch_fraction",)}
+            bounds["normal_deg.p99"] = next(float(x.split("=")[1]) for x in out[::-1] if x.startswith('"normal_deg.p99"'))
+            slack = {k: SLACK_REASONS[k] for k, b in bounds.items()
+                     if b > SLACK_FACTOR * max(measured[method].get(k) or 0.0, 1e-300)}
+            if slack:
+                out.append("slack = { " + ", ".join(f'"{k}" = "{v}"' for k, v in slack.items()) + " }\n")
+    path.write_text("".join(out))
 
 
 def main(argv):
@@ -97,10 +161,11 @@ def main(argv):
             continue
         derived = derive(sc)
         if rewrite:
-            write(p, derived)
+            write(p, derived, {m: r["all"] for m, r in derived.items()})
         for method, r in derived.items():
             print(f"{sc.name:16s} {method:8s} derived {r['derived']:.3g} ({r['rule']}, R p99 {r['R_p99']:.3g})  "
-                  f"now {r['now']}  measured {r['measured']:.3g}")
+                  f"now {r['now']}  measured {r['measured']:.3g};  normal_deg.p99 derived {r['normal']:.3g} "
+                  f"now {r['normal_now']} measured {r['normal_measured']:.3g}")
 
 
 if __name__ == "__main__":

@@ -48,9 +48,10 @@ def sampling_grid(bounds: np.ndarray, res: int, *, cube: bool = False) -> Grid:
 def available_bytes() -> int:
     """Memory available to this process (MemAvailable), or a conservative 4 GiB if unknown."""
     try:
-        for line in open("/proc/meminfo"):
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) * 1024
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
     except OSError:
         pass
     try:
