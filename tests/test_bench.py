@@ -9,6 +9,7 @@ import pytest
 import sdfbench
 
 from sdfbench.bench import sweep as bench
+from sdfbench.truth import golden
 from sdfbench.cli.main import main
 
 
@@ -131,3 +132,14 @@ def test_tessellation_trade(scenes, monkeypatch):
         cfg = bench.configurations(sc, True, {"mesh": {"res": [64, 512]}})
     assert cfg == [("mesh", {"res": 64})]
     assert any("mesh res 512" in str(x.message) and "GiB" in str(x.message) for x in w)
+
+
+def test_speed_size_states_how_it_was_chosen(scenes):
+    """size="auto": a candidate frame of the camera's aspect, the launch's fixed cost measured, and
+    `met` true exactly when that cost is within the target share of the chosen frame's kernel time."""
+    sc = scenes["sphere"]
+    size, how = bench.speed_size(sc, repeats=3)
+    assert list(size) == how["tried"][-1]["size"] and how["overhead_ms"] > 0
+    assert [t["size"][0] for t in how["tried"]] == [golden.scaled_size(sc, w)[0] for w in bench.SPEED_WIDTHS][:len(how["tried"])]
+    assert how["met"] == (how["tried"][-1]["share"] <= bench.OVERHEAD_SHARE)
+    assert all(t["share"] > bench.OVERHEAD_SHARE for t in how["tried"][:-1])

@@ -192,14 +192,44 @@ def load_sweep(path) -> dict:
     return sweep
 
 
+OVERHEAD_SHARE = 0.10  # size="auto": launch overhead at most this share of the fastest kernel's time
+SPEED_WIDTHS = (160, 320, 640, 1280)  # the frame widths size="auto" tries, smallest first
+
+
+def speed_size(scene: Scene, device=None, repeats: int = 7) -> tuple[tuple[int, int], dict]:
+    """The smallest frame (the camera's, scaled to `SPEED_WIDTHS`) at which a launch's fixed cost
+    is at most `OVERHEAD_SHARE` of the fastest tracer's kernel time (the 16-lane sphere tracer, or
+    the first tracer the scene supports), so that speeds and ratios measure the tracing, not the
+    launch.  The fixed cost is the median kernel time of a 1x1 launch (profiling events)."""
+    from ..trace import prepare
+    method = next(m for m in ("sphere", "grid") if METHODS[m].needs in scene.supports)
+    kw = {"lanes": 16}
+    over = float(np.median(prepare(scene, method, size=(1, 1), device=device, **kw).time(repeats=repeats, warmup=2)))
+    tried = []
+    for w in SPEED_WIDTHS:
+        size = golden.scaled_size(scene, w)
+        k = float(np.median(prepare(scene, method, size=size, device=device, **kw).time(repeats=repeats, warmup=1)))
+        tried.append({"size": list(size), "kernel_ms": k, "share": over / k if k > 0 else None})
+        if over <= OVERHEAD_SHARE * k or size == golden.scaled_size(scene, SPEED_WIDTHS[-1]):
+            break
+    return size, {"method": method, "params": kw, "overhead_ms": over, "tried": tried, "share_target": OVERHEAD_SHARE,
+                  "met": bool(tried[-1]["share"] is not None and tried[-1]["share"] <= OVERHEAD_SHARE)}
+
+
 def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: int = 5,
               executor=None, progress: bool = True, sweep: dict | None = None, device=None) -> dict:
     """Every cell of the preset (or `sweep`) on every scene, through `executor` (default: one after
-    another here), the tracers on `device` (default PoCL's CPU device)."""
+    another here), the tracers on `device` (default PoCL's CPU device); `size` (W, H), None (each
+    scene's golden size) or "auto" (`speed_size`: launch overhead under 10%, recorded in
+    ``sizes``)."""
     executor = executor or _Serial()
     jobs = []
+    sizes = {}
     for sc in scenes:
-        sz = tuple(size) if size else golden.golden_size(sc)
+        if size == "auto":
+            sz, sizes[sc.name] = speed_size(sc, device)
+        else:
+            sz = tuple(size) if size else golden.golden_size(sc)
         for method, params in configurations(sc, quick, sweep):
             jobs.append((sc, method, params, sz))
     from ..progress import bar as progress_bar
@@ -213,7 +243,7 @@ def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: in
     bar.close()
     _add_ratios(results)
     return {"environment": environment(device), "preset": "sweep file" if sweep is not None else "quick" if quick else "full",
-            "results": results,
+            "results": results, "sizes": sizes,
             "pareto": {sc.name: pareto(results, sc.name) for sc in scenes},
             "sdfbench": __version__}
 

@@ -46,6 +46,20 @@ def out_folder(flag: str):
     return check
 
 
+def image_width(flag: str):
+    """argparse `type` for an image width in pixels, 1..MAX_SIDE."""
+    def check(text: str) -> int:
+        from ..scene.model import MAX_SIDE
+        try:
+            w = int(text)
+        except ValueError:
+            raise InputError(flag, "", f"expected a whole number of pixels, got {text!r}") from None
+        if not 1 <= w <= MAX_SIDE:
+            raise InputError(flag, "", f"{w}: expected 1..{MAX_SIDE}")
+        return w
+    return check
+
+
 def parse_size(text: str | None, flag="--size"):
     if text is None:
         return None

@@ -7,7 +7,8 @@ from __future__ import annotations
 import sys
 
 from .. import fileio
-from .args import add_param_flags, load_results, load_scene, out_file, out_folder, param_overrides, parse_size
+from .args import (add_param_flags, image_width, load_results, load_scene, out_file, out_folder, param_overrides,
+                   parse_size)
 from ..methods import METHODS, TRACERS
 from ..paths import bundled_scene, bundled_scenes
 from ..scene import params as P
@@ -276,7 +277,8 @@ def _bench(sub):
     p = sub.add_parser("bench", help="speed/accuracy sweep of every method, Embree side by side")
     p.add_argument("scenes", nargs="*", help="scene files (default: the bundled scenes)")
     p.add_argument("--quick", action="store_true", help="the quick preset (well under a minute on 2 cores for a few scenes)")
-    p.add_argument("--size", help="WxH (default: each scene's golden size)")
+    p.add_argument("--size", help="WxH, or 'auto': per scene the smallest frame where a launch's fixed cost is "
+                   "under 10%% of the fastest tracer's kernel time (default: each scene's golden size)")
     p.add_argument("--repeats", type=int, default=5, help="timed launches per cell (median and IQR reported)")
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.add_argument("--out", metavar="DIR", type=out_folder("--out"),
@@ -296,7 +298,7 @@ def cmd_bench(args) -> int:
         raise InputError("--repeats", "", "must be >= 1")
     old = load_results(args.baseline, bench.check_results, "results.json of `sdfbench bench`") if args.baseline else None
     sweep = bench.load_sweep(args.sweep) if args.sweep else None
-    size = parse_size(args.size)
+    size = "auto" if args.size == "auto" else parse_size(args.size)
     data = bench.run_bench(scenes, quick=args.quick, size=size, repeats=args.repeats,
                            progress=not args.json, sweep=sweep, device=args.device)
     if args.out:
@@ -325,6 +327,10 @@ def _report(sub):
                    help="report folder, new or one sdfbench wrote (default reports/latest)")
     p.add_argument("--from", dest="from_dir", metavar="DIR", help="read results.json / table.json from DIR instead of running")
     p.add_argument("--device", help=DEVICE_HELP)
+    p.add_argument("--width", type=image_width("--width"), default=320, metavar="W",
+                   help="width of the frames of the per-scene sections, pixels (the camera's if smaller; "
+                        "at a scene's golden width, 160, its shipped reference is used; other widths build "
+                        "and cache a certified reference)")
     p.set_defaults(func=cmd_report)
 
 
@@ -353,7 +359,8 @@ def cmd_report(args) -> int:
     check_device(args.device)
     with fileio.atomic_folder(out) as tmp:
         # scenes the user names all get their speed section; the bundled set gets BENCH_SCENES'
-        build_report(scenes, tmp, given=given, device=args.device, speed_scenes=scenes if args.scenes else None)
+        build_report(scenes, tmp, given=given, device=args.device, speed_scenes=scenes if args.scenes else None,
+                     width=args.width)
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     print(f"report: {out / 'index.html'} ({size / 1e6:.1f} MB)")
     return 0

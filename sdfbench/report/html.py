@@ -64,8 +64,11 @@ def _range(a):
     return (float(a.min()), float(a.max())) if a.size else (0.0, 1.0)
 
 
-def scene_section(scene: Scene, img: _Images, device) -> dict:
-    size = golden.golden_size(scene)
+REPORT_WIDTH = 320  # frames in the report are this wide (or the camera's width, if smaller)
+
+
+def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH) -> dict:
+    size = golden.scaled_size(scene, width)
     ref, ref_kind = golden.best_reference(scene, size)
     h = ref.meta["voxel"]
     name = fileio.unique_name(scene.name)
@@ -132,7 +135,7 @@ def _stress(device) -> dict:
 
 
 def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, device=None,
-                 progress: bool = True, speed_scenes: list[Scene] | None = None) -> Path:
+                 progress: bool = True, speed_scenes: list[Scene] | None = None, width: int = REPORT_WIDTH) -> Path:
     """Write the report into the folder `out`; `given`: results read instead of run
     ({"results.json": bench result, "table.json": Table 1 result}, as `report --from` reads them);
     `speed_scenes`: the scenes of the speed section (default: those of `BENCH_SCENES` present)."""
@@ -147,7 +150,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     t = time.perf_counter()
     for sc in scenes:
         bar.set_postfix_str(sc.name)
-        sections.append(scene_section(sc, img, device))
+        sections.append(scene_section(sc, img, device, width))
         bar.update(1)
     timings["scenes_s"] = time.perf_counter() - t
 
@@ -179,8 +182,8 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     bres = None
     if "results.json" in given or bscenes:
         bres = _given_or_cached(given, "results.json", device, lambda: bench.run_bench(
-            bscenes, quick=True, repeats=3, progress=False, device=device),
-            kind="bench", scenes=[s.hash for s in bscenes], preset="quick")
+            bscenes, quick=True, size="auto", repeats=3, progress=False, device=device),
+            kind="bench", scenes=[s.hash for s in bscenes], preset="quick", size="auto")
     bench_view = None
     if bres:
         bench_view = {"data": bres, "scenes": []}
@@ -189,6 +192,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
             trade = tessellation.trade(bres["results"], name)
             bench_view["scenes"].append({
                 "name": name, "size": rows[0]["size"] if rows else None, "rows": rows,
+                "sizing": bres.get("sizes", {}).get(name),
                 "plot": img.put(f"pareto_{fileio.unique_name(name)}.png", bench.pareto_png(bres, name)),
                 "trade": trade,
                 "trade_plot": img.put(f"tessellation_{fileio.unique_name(name)}.png", tessellation.trade_png(trade, name))

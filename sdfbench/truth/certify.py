@@ -42,6 +42,7 @@ MIN_COS = 0.02         # |n . d| floor in the bracket width (about 89 degrees)
 WIDTH_FLOOR_REL = 1e-9  # bracket half-width floor, relative to max(1, t)
 SCAN_SAMPLES = 16      # samples of the bracket in the search for its first sign change
 MARCH_BUDGET = 4096    # ball steps before a march counts as stalled
+OMEGA = 1.8            # over-relaxation of the marches (kept only where successive balls overlap)
 CONVERGED_REL = 1e-10  # a march whose ball radius falls below this (x max(1, t)) has converged
 PROBES = 40            # probes ahead of a converged march: CONVERGED_REL * 2^k (x max(1, t)), k < PROBES
 ROOT_REL = 1e-12       # Illinois stops at this bracket width (x max(1, t))
@@ -97,20 +98,31 @@ def _scale(t):
     return np.maximum(1.0, np.abs(t))
 
 
-def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET, converged=CONVERGED_REL):
+def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET, converged=CONVERGED_REL, omega=OMEGA):
     """Sphere trace on the safe bound in float64 from `t` toward `t_stop` (rays (n, 3), t (n,)).
+
+    Over-relaxed (Keinert et al. 2014) and still safe: a step of `omega` times the ball's radius is
+    kept only where the next point's ball overlaps the last one's (so their union covers the ray
+    between them) and f > 0 there; else the march goes back to the plain step and stays plain.
+    Where the bound is loose (q = |grad f . d| / L small: blobs, grazing rays) the balls shrink
+    slowly toward a root and nearly every relaxed step holds (about `omega` times fewer steps);
+    where it is tight the first overshoot costs one evaluation.
 
     Returns
     -------
     t : (n,) float64
-        Where each march ended: `t_stop` when its balls reached it, else the last point evaluated.
+        Where each march ended: `t_stop` when its balls reached it, else the last point it kept.
     outcome : (n,) int8
         0 reached `t_stop` (no root on [t, t_stop]); 1 converged (the bound fell below
         `converged` x max(1, t)); 2 out of budget (stalled); 3 met f <= 0 (at its start, or by rounding).
     evals : (n,) int64
     """
     n = len(t)
-    t = np.array(t, float)
+    t = np.array(t, float)     # each ray's next point
+    t_ok = t.copy()            # its last kept point: the balls cover [start, t_ok + r_ok]
+    r_ok = np.zeros(n)
+    relaxed = np.zeros(n, bool)  # the next point is an over-relaxed step from t_ok
+    w = np.full(n, float(omega))
     outcome = np.full(n, 2, np.int8)
     evals = np.zeros(n, np.int64)
     act = np.flatnonzero(t < t_stop)
@@ -118,14 +130,20 @@ def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET, converged=CONVERGED_REL):
     for _ in range(budget):
         if not act.size:
             break
-        ta = t[act]
+        ta, stop = t[act], t_stop[act]
         f, b = fd(o[act] + ta[:, None] * d[act])
         evals[act] += 1
-        inside = ~(f > 0)  # NaN counts as inside: it certifies nothing
-        conv = ~inside & (b < converged * _scale(ta))
-        tn = ta + np.where(inside | conv, 0.0, b)
-        reached = ~inside & ~conv & (tn >= t_stop[act])
-        t[act] = np.where(reached, t_stop[act], tn)
+        back = relaxed[act] & ~((f > 0) & (r_ok[act] + b >= ta - t_ok[act]))  # NaN fails too
+        inside = ~back & ~(f > 0)  # NaN counts as inside: it certifies nothing
+        conv = ~back & ~inside & (b < converged * _scale(ta))
+        keep = ~back & ~inside
+        t_ok[act[keep]], r_ok[act[keep]] = ta[keep], b[keep]
+        w[act[back]] = 1.0
+        plain = t_ok[act] + r_ok[act]
+        reached = (keep & ~conv & (ta + b >= stop)) | (back & (plain >= stop))
+        nxt = np.where(back, plain, ta + w[act] * b)
+        t[act] = np.where(reached, stop, np.where(inside | conv, ta, np.minimum(nxt, stop)))
+        relaxed[act] = keep & ~conv & (w[act] > 1)
         outcome[act[inside]] = 3
         outcome[act[conv]] = 1
         outcome[act[reached]] = 0

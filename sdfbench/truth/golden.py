@@ -27,10 +27,15 @@ class DamagedReference(StaleReference):
     its message names the command that rebuilds it.  A kind of StaleReference: not to be used."""
 
 
-def golden_size(scene: Scene) -> tuple[int, int]:
+def scaled_size(scene: Scene, width: int) -> tuple[int, int]:
+    """The scene's camera size scaled to `width` pixels across (never up)."""
     W, H = scene.camera.size
-    w = min(W, GOLDEN_WIDTH)
+    w = min(W, width)
     return (w, max(1, round(H * w / W)))
+
+
+def golden_size(scene: Scene) -> tuple[int, int]:
+    return scaled_size(scene, GOLDEN_WIDTH)
 
 
 def golden_res(scene: Scene) -> int:
@@ -110,8 +115,9 @@ def record_golden(scene: Scene, fr: Frame, folder: Path) -> Frame:
 
 def best_reference(scene: Scene, size) -> tuple[Frame, str]:
     """(frame, kind): the golden reference when `size` is its size and it is valid ("golden"),
-    else a mesh reference at the scene's default resolution, built once and kept in the result
-    cache ("fresh")."""
+    else a mesh reference at the golden resolution, built once and kept in the result cache
+    ("fresh").  The depth is certified from f itself, so the mesh only seeds the brackets (and
+    tells lost features apart): a finer one would cost more and certify no better."""
     from .. import cache
     size = tuple(size)
     if size == golden_size(scene):
@@ -120,7 +126,7 @@ def best_reference(scene: Scene, size) -> tuple[Frame, str]:
         except (FileNotFoundError, StaleReference):  # damaged too: a fresh one is built instead
             pass
     k = cache.key(kind="reference", scene=scene.hash, size=list(size), algorithm=REFERENCE_ALGORITHM)
-    return cache.frame(k, lambda: reference_frame(scene, default_res(scene), size=size)), "fresh"
+    return cache.frame(k, lambda: reference_frame(scene, golden_res(scene), size=size)), "fresh"
 
 
 def load_golden(scene: Scene, folder: Path | None = None) -> Frame:
