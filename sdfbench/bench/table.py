@@ -10,7 +10,8 @@ import numpy as np
 from ..trace.distance import distance_grid
 from ..trace import prepare
 from ..compare.metrics import compare
-from ..truth.reference import default_res, reference_frame
+from ..truth.golden import golden_res
+from ..truth.reference import reference_frame
 from ..scene.model import Scene
 
 # The method's published Table 1: G. Liktor, "Ray Tracing Implicit Surfaces on the GPU", Computer
@@ -28,13 +29,20 @@ PUBLISHED_FPS = {(64, 5): 146, (64, 10): 91, (64, 15): 62, (64, 20): 42,
 ADEQUATE = {"depth_voxels.p99": 1.0, "mask.mismatch_fraction": 0.01, "stepped_through": 0.01}
 
 
+ACCURACY_DIVISOR = 4  # accuracy is judged at 1/4 of the timed frame's width and height
+
+
 def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20), size=(1280, 1024),
               *, cube: bool = False, repeats: int = 5, adequate: dict | None = None, device=None,
-              progress: bool = True, lanes: int = 16, resumes: int = 0) -> dict:
+              progress: bool = True, lanes: int = 16, resumes: int = 0, accuracy_size=None) -> dict:
+    """Each cell timed at `size` and judged at `accuracy_size` (default `size` / `ACCURACY_DIVISOR`):
+    the same camera, grid and method, against a certified reference, which costs about 100-200
+    evaluations of f per ray on blobs (minutes at 1280x1024; seconds at 320x256)."""
     adequate = {**ADEQUATE, **(adequate or {})}
+    acc_size = tuple(accuracy_size) if accuracy_size else tuple(max(1, v // ACCURACY_DIVISOR) for v in size)
     t = time.perf_counter()
-    ref_res = default_res(scene)
-    ref = reference_frame(scene, ref_res, size=size)
+    ref_res = golden_res(scene)
+    ref = reference_frame(scene, ref_res, size=acc_size)
     ref_s = time.perf_counter() - t
     cells = []
     from ..progress import bar as progress_bar
@@ -47,7 +55,9 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
                          resumes=resumes)
             times = tr.time(repeats=repeats, warmup=1)
             q1, ms, q3 = (float(v) for v in np.percentile(times, [25, 50, 75]))
-            fr = tr.read()  # the last timed launch's outputs: no extra frame
+            fr = tr.read() if acc_size == tuple(size) else prepare(
+                scene, "grid", size=acc_size, device=device, grid=g, res=res, iters=iters, lanes=lanes,
+                resumes=resumes).run()
             m = compare(fr, ref)
             W, H = size
             pre = g.meta["timings"]
@@ -68,7 +78,8 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
             bar.update(1)
     bar.close()
     import datetime
-    return {"scene": scene.name, "size": list(size), "device": tr.rt.name, "cube": cube, "lanes": lanes,
+    return {"scene": scene.name, "size": list(size), "accuracy_size": list(acc_size), "device": tr.rt.name,
+            "cube": cube, "lanes": lanes,
             "measured": datetime.datetime.now().isoformat(timespec="seconds"),
             "resumes": resumes,
             "reference": {"method": "mesh", "res": ref_res, "voxel": ref.meta["voxel"], "build_s": ref_s},
@@ -82,7 +93,9 @@ def format_table(result: dict) -> str:
     by = {(c["res"], c["iters"]): c for c in result["cells"]}
     W, H = result["size"]
     resumed = f", grazing rays resumed up to {result['resumes']} times" if result.get("resumes") else ""
-    lines = [f"Table 1 of {PAPER}, reproduced: {result['scene']} at {W}x{H} on {result['device']}{resumed}",
+    acc = result.get("accuracy_size")
+    judged = f" (accuracy judged at {acc[0]}x{acc[1]})" if acc and list(acc) != [W, H] else ""
+    lines = [f"Table 1 of {PAPER}, reproduced: {result['scene']} at {W}x{H}{judged} on {result['device']}{resumed}",
              f"(fps = 1000 / median kernel ms of {result['repeats']} frames; published fps on a {PUBLISHED_DEVICE} at "
              "1280x1024 in brackets; "
              "depth p99 in reference voxels; * = adequate: "
