@@ -128,19 +128,9 @@ def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5
 def _measure_mesh(scene: Scene, res: int, size, repeats: int):
     mesh = build_mesh(scene, res)
     caster = Caster(mesh)
-    cam = scene.camera.with_size(size)
-    o, d = cam.rays()
-    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
-    t0, t1, ok = clip_to_bounds(scene.bounds, o, d)
-    start = (o + t0[:, None] * d).astype(np.float32)
-    d32 = d.astype(np.float32)
-    far = np.where(ok, np.maximum(t1 - t0, 0), 0).astype(np.float32)
-    caster.cast(start, d32, far)  # warm-up
-    times = []
-    for _ in range(repeats):
-        tc = time.perf_counter()
-        caster.cast(start, d32, far)
-        times.append((time.perf_counter() - tc) * 1e3)
+    rays = _frame_rays(scene, size)
+    _cast_ms(caster, *rays)  # warm-up
+    times = [_cast_ms(caster, *rays) for _ in range(repeats)]
     frame = mesh_method_frame(scene, mesh, size)  # judged by its own hits, not certified ones
     q1, med, q3 = np.percentile(times, [25, 50, 75])
     tm = mesh.info["timings"]
@@ -197,23 +187,46 @@ SPEED_WIDTHS = (160, 320, 640, 1280)  # the frame widths size="auto" tries, smal
 
 
 def speed_size(scene: Scene, device=None, repeats: int = 7) -> tuple[tuple[int, int], dict]:
-    """The smallest frame (the camera's, scaled to `SPEED_WIDTHS`) at which a launch's fixed cost
-    is at most `OVERHEAD_SHARE` of the fastest tracer's kernel time (the 16-lane sphere tracer, or
-    the first tracer the scene supports), so that speeds and ratios measure the tracing, not the
-    launch.  The fixed cost is the median kernel time of a 1x1 launch (profiling events)."""
+    """The smallest frame (the camera's, scaled to `SPEED_WIDTHS`) at which each side's fixed cost
+    is at most `OVERHEAD_SHARE` of its time, so that speeds and the ratio to Embree measure the
+    tracing, not the launch: ours, the median kernel time of a 1x1 launch against the fastest
+    tracer's (the 16-lane sphere tracer, or the first tracer the scene supports); Embree's, the
+    median time to cast one ray against its cast of the frame (two threads, on the quick preset's
+    finest mesh).  At 160x120 Embree's fixed cost (threads, the Python call) is most of its time."""
     from ..trace import prepare
     method = next(m for m in ("sphere", "grid") if METHODS[m].needs in scene.supports)
     kw = {"lanes": 16}
     over = float(np.median(prepare(scene, method, size=(1, 1), device=device, **kw).time(repeats=repeats, warmup=2)))
+    caster = Caster(build_mesh(scene, max(QUICK["mesh"]["res"])))
+    one = np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32), np.zeros(1, np.float32)
+    embree_over = float(np.median([_cast_ms(caster, *one) for _ in range(repeats)]))
     tried = []
     for w in SPEED_WIDTHS:
         size = golden.scaled_size(scene, w)
         k = float(np.median(prepare(scene, method, size=size, device=device, **kw).time(repeats=repeats, warmup=1)))
-        tried.append({"size": list(size), "kernel_ms": k, "share": over / k if k > 0 else None})
-        if over <= OVERHEAD_SHARE * k or size == golden.scaled_size(scene, SPEED_WIDTHS[-1]):
+        rays = _frame_rays(scene, size)
+        e = float(np.median([_cast_ms(caster, *rays) for _ in range(repeats)]))
+        share = max(over / k if k > 0 else 1.0, embree_over / e if e > 0 else 1.0)
+        tried.append({"size": list(size), "kernel_ms": k, "embree_ms": e, "share": share})
+        if share <= OVERHEAD_SHARE or size == golden.scaled_size(scene, SPEED_WIDTHS[-1]):
             break
-    return size, {"method": method, "params": kw, "overhead_ms": over, "tried": tried, "share_target": OVERHEAD_SHARE,
-                  "met": bool(tried[-1]["share"] is not None and tried[-1]["share"] <= OVERHEAD_SHARE)}
+    return size, {"method": method, "params": kw, "overhead_ms": over, "embree_overhead_ms": embree_over,
+                  "tried": tried, "share_target": OVERHEAD_SHARE, "met": bool(tried[-1]["share"] <= OVERHEAD_SHARE)}
+
+
+def _frame_rays(scene: Scene, size):
+    """(start, dir, far) float32 of the camera's rays at `size`, started at the bounds (as Embree gets them)."""
+    o, d = scene.camera.with_size(size).rays()
+    o, d = o.reshape(-1, 3), d.reshape(-1, 3)
+    t0, t1, ok = clip_to_bounds(scene.bounds, o, d)
+    far = np.where(ok, np.maximum(t1 - t0, 0), 0).astype(np.float32)
+    return (o + t0[:, None] * d).astype(np.float32), d.astype(np.float32), far
+
+
+def _cast_ms(caster, start, d, far) -> float:
+    t = time.perf_counter()
+    caster.cast(start, d, far)
+    return (time.perf_counter() - t) * 1e3
 
 
 def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: int = 5,

@@ -70,8 +70,8 @@ def _sentence(method: str, scenes: list[dict], results: list[dict]) -> str:
             finest[s["name"]] = min(met)
     parts = []
     if not METHODS[method].tracer:
-        parts.append("the Embree peer on its own marching-cubes mesh (judged against the golden reference, "
-                     "itself a mesh: a mesh at the reference's resolution is not judged)")
+        parts.append("the Embree peer on its own marching-cubes mesh (its hits and triangle normals judged "
+                     "against the certified depth)")
     if wins:
         parts.append("cheapest tracer for " + ", ".join(f"{t:g} on {n}" for n, t in wins))
     if finest:
