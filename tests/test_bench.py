@@ -65,8 +65,11 @@ def test_report_command(scenes, tmp_path, capsys, monkeypatch):
     assert main(["report", scenes["torus"].path, "--out", str(tmp_path / "r")]) == 0
     assert "report:" in capsys.readouterr().out and (tmp_path / "r" / "index.html").exists()
     html = (tmp_path / "r" / "index.html").read_text()
-    # a scene the user names gets its speed section, with its frame size
-    assert "No sweep results" not in html and "<h3>torus" in html and "at 160x120" in html
+    # a scene the user names gets its speed section, with its frame size and how it was chosen
+    import re
+    assert "No sweep results" not in html and "<h3>torus" in html
+    m = re.search(r"<h3>torus <span class=\"muted\">at (\d+)x(\d+)</span></h3>\s*<p class=\"muted\">Frame size chosen", html)
+    assert m and int(m.group(1)) in [golden.scaled_size(scenes["torus"], w)[0] for w in bench.SPEED_WIDTHS]
     # the verdict: generated from the measurements, one sentence per method measured
     verdict = html[html.index('id="verdict"'):html.index("<h2>Summary")]
     from sdfbench.methods import METHODS
