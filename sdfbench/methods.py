@@ -64,7 +64,8 @@ class Method:
 METHODS: dict[str, Method] = {m.name: m for m in (
     Method("sphere", "sphere tracing on the distance bound (Hart 1996)", _TRACE + ("lanes",),
            kernel="trace_sphere", packet_kernel="trace_sphere_packet"),
-    Method("relaxed", "over-relaxed sphere tracing (Keinert et al. 2014)", _TRACE + ("omega",),
+    Method("relaxed", "over-relaxed sphere tracing (Keinert et al. 2014; Balint and Valasek 2018)",
+           _TRACE + ("omega", "relax_rule"),
            kernel="trace_relaxed", args=("TRACE_ARGS", "RELAXED_ARGS")),
     Method("linear", "fixed steps on the sign of f, then Illinois regula falsi",
            ("dt", "max_steps", "t_max", "refine_iters", "eps", "precision"),

@@ -218,3 +218,22 @@ def test_packet_form_closed_form(scenes, render_cache):
     fr = render_cache(sc, "sphere", lanes=16)
     o, d = sc.camera.rays()
     _check_one_sided(fr, ray_sphere(o, d, (0, 0, 0), 1.0), ray_sphere(o, d, (0, 0, 0), 1.0 + eps), f"eps {eps}, packet")
+
+
+def test_planar_relaxation_never_takes_more_steps(scenes, render_cache):
+    """relax_rule planar (Balint and Valasek 2018): on every bundled scene with an analytic bound no
+    more steps per ray than plain sphere tracing, >= 30% fewer on flat-faces, and the same hit mask
+    except on rays where one of the two ran out of budget."""
+    from sdfbench.frame import BUDGET
+    for name, sc in scenes.items():
+        if "analytic" not in sc.supports:
+            continue
+        size = (80, 60)
+        base = render_cache(sc, "sphere", size=size)
+        fr = render_cache(sc, "relaxed", size=size, relax_rule="planar", omega=1.9)
+        mean = lambda f: f.steps[f.steps > 0].mean()
+        assert mean(fr) <= mean(base), name
+        diff = fr.hit != base.hit
+        assert not np.any(diff & (fr.status != BUDGET) & (base.status != BUDGET)), name
+        if name == "flat-faces":
+            assert mean(fr) <= 0.7 * mean(base)

@@ -35,7 +35,13 @@ PARAMS: dict[str, Param] = {
     "eps_mode": Param(S.choice("absolute", "relative"), "absolute", "absolute or relative eps", "--eps-mode"),
     "max_steps": Param(S.integer(1, 1_000_000), 256, "marching step budget per ray", "--max-steps"),
     "t_max": Param(S.positive, 100.0, "rays end (MISS) beyond this t", "--t-max"),
-    "omega": Param(S.in_range(1.0, 2.0, hi_open=True), 1.6, "over-relaxation factor (relaxed)", "--omega"),
+    "omega": Param(S.in_range(1.0, 2.0, hi_open=True), 1.6,
+                   "over-relaxation factor (relaxed; the largest one with relax_rule planar)", "--omega"),
+    "relax_rule": Param(S.choice("fixed", "planar"), "fixed",
+                        "relaxed: the step factor: fixed omega, back to 1 for good after a failed step (Keinert "
+                        "et al. 2014, the method as published), or planar: 2 / (1 + beta) x PLANAR_SAFETY, beta the "
+                        "rate d fell along the ray over the last step (Balint and Valasek 2018), at most omega",
+                        "--relax-rule"),
     "dt": Param(S.positive, 0.01, "fixed step of linear search (scene units)", "--dt"),
     "refine_iters": Param(S.integer(1, 200), 24, "root refinement iterations (Illinois)", "--refine-iters"),
     "precision": Param(S.choice("float", "double"), "float", "kernel arithmetic", "--precision"),

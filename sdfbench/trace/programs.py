@@ -40,6 +40,7 @@ class Arg:
     ctype: str
     param: str | None = None
     doc: str = ""
+    choices: tuple = ()  # a parameter with these values goes to the kernel as its index
 
     def declarator(self) -> str:
         return f"{self.ctype} {self.name}"
@@ -48,6 +49,8 @@ class Arg:
         """The value as the kernel wants it: scalars in their C type, buffers and images as they are."""
         if "*" in self.ctype or "image" in self.ctype:
             return value
+        if self.choices:
+            return np.int32(self.choices.index(value))
         kind = self.ctype.split()[-1]
         return {"real": real, "float": np.float32, "int": np.int32}[kind](value)
 
@@ -71,7 +74,8 @@ _COMMON = (
 
 ARGS: dict[str, tuple[Arg, ...]] = {
     "TRACE_ARGS": _COMMON,
-    "RELAXED_ARGS": (Arg("omega", "const real", "omega"),),
+    "RELAXED_ARGS": (Arg("omega", "const real", "omega"),
+                     Arg("planar", "const int", "relax_rule", "relax_rule == 'planar'", choices=("fixed", "planar"))),
     "LINEAR_ARGS": (Arg("dt", "const real", "dt"), Arg("refine_iters", "const int", "refine_iters")),
     "GRID_ARGS": _COMMON + (
         Arg("ox", "const float", doc="grid origin x"), Arg("oy", "const float", doc="grid origin y"),

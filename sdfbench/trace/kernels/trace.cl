@@ -52,7 +52,11 @@ __kernel void trace_sphere(TRACE_ARGS) {
 // Over-relaxed sphere tracing (Keinert et al. 2014): step omega * d; when the unbounding spheres
 // of two successive points stop overlapping, or the step crossed the surface, the space between
 // them is not certified: go back to the plain step from the last point and continue with
-// omega = 1.
+// omega = 1.  planar (Balint and Valasek 2018): model d along the ray as a plane's, falling at the
+// rate beta it fell over the last step; the next sphere still overlaps this one while the step is
+// below 2 d / (1 + beta), so step PLANAR_SAFETY times that (at least d, at most omega d), and
+// after a failed step go on with the rule (a failure is the model's, not the ray's).
+#define PLANAR_SAFETY 0.9f
 __kernel void trace_relaxed(TRACE_ARGS, RELAXED_ARGS) {
     const int x = get_global_id(0), y = get_global_id(1), W = (int)cam[CAM_W];
     if (x >= W || y >= (int)cam[CAM_H]) return;
@@ -63,30 +67,38 @@ __kernel void trace_relaxed(TRACE_ARGS, RELAXED_ARGS) {
     real t_known = 0;
     if (!start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) t_known = t;
     else {
-        real w = omega, t_prev = t, r_prev = 0;
+        real w = omega, t_prev = t, r_prev = 0, k = 1;  // k: the factor of the step into t
         for (int i = 0; i < max_steps; ++i) {
             const real dist = scene_d(o + t * d, P);
             n += 1;
             if (isnan(dist)) { st = ST_INVALID; break; }
             // dist < 0: the relaxed step crossed the surface (the spheres may still overlap
             // across it, so the overlap test alone would accept a point past the surface).
-            if (w > 1 && (dist < 0 || fabs(dist) + r_prev < t - t_prev)) {
+            if (k > 1 && (dist < 0 || fabs(dist) + r_prev < t - t_prev)) {
                 t = t_prev + r_prev;
-                w = 1;
+                if (!planar) w = 1;
+                k = 1;
                 continue;
             }
             e = eps_rel ? eps * t : eps;
             if (dist < e) { st = ST_HIT; break; }
+            if (planar) {  // the first step, with no rate to go on, is plain
+                const real beta = i > 0 && t > t_prev ? (r_prev - dist) / (t - t_prev) : (real)1;
+                k = clamp((real)(2 * PLANAR_SAFETY) / (1 + fmax(beta, (real)-0.9)), (real)1, omega);
+            } else {
+                k = w;
+            }
             t_prev = t;
             r_prev = dist;
-            t += w * dist;
+            t += k * dist;
             if (t > tend) {
                 if (t_prev + r_prev > tend) { st = ST_MISS; break; }
                 t = t_prev + r_prev;  // the relaxed step left the interval: take the plain one
+                k = 1;
             }
         }
         // out of budget after a relaxed step: its point is not certified, the plain step's end is
-        if (st == ST_BUDGET && w > 1) t_known = t_prev + r_prev;
+        if (st == ST_BUDGET && k > 1) t_known = t_prev + r_prev;
         else t_known = fmin(t, tend);
     }
     write_result(y * W + x, st, t, t_known, o, d, n, e, h_rel, h_min, P, depth, status, normal, steps, t_end);
