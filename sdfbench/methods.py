@@ -62,11 +62,11 @@ class Method:
 
 
 METHODS: dict[str, Method] = {m.name: m for m in (
-    Method("sphere", "sphere tracing on the distance bound (Hart 1996)", _TRACE + ("lanes",),
-           kernel="trace_sphere", packet_kernel="trace_sphere_packet"),
+    Method("sphere", "sphere tracing on the distance bound (Hart 1996)", _TRACE + ("landing", "lanes"),
+           kernel="trace_sphere", packet_kernel="trace_sphere_packet", args=("TRACE_ARGS", "LAND_ARGS")),
     Method("relaxed", "over-relaxed sphere tracing (Keinert et al. 2014; Balint and Valasek 2018)",
-           _TRACE + ("omega", "relax_rule"),
-           kernel="trace_relaxed", args=("TRACE_ARGS", "RELAXED_ARGS")),
+           _TRACE + ("omega", "relax_rule", "landing"),
+           kernel="trace_relaxed", args=("TRACE_ARGS", "RELAXED_ARGS", "LAND_ARGS")),
     Method("linear", "fixed steps on the sign of f, then Illinois regula falsi",
            ("dt", "max_steps", "t_max", "refine_iters", "eps", "precision"),
            kernel="trace_linear", args=("TRACE_ARGS", "LINEAR_ARGS")),

@@ -237,3 +237,31 @@ def test_planar_relaxation_never_takes_more_steps(scenes, render_cache):
         assert not np.any(diff & (fr.status != BUDGET) & (base.status != BUDGET)), name
         if name == "flat-faces":
             assert mean(fr) <= 0.7 * mean(base)
+
+
+@pytest.mark.parametrize("method", ["sphere", "relaxed"])
+def test_landing_makes_eps_a_distance(scenes, render_cache, method):
+    """landing = "secant" on blobs at eps 1e-4: the plain hit stops eps R / |n.d| short (R ~ 7-16,
+    p99 ~ 7e-3 here); landed, the depth is within 2 eps of the certified reference (p99), never
+    past it by more than the landing's tolerance, the mask and the stepped-through count
+    unchanged, and the fallbacks counted in meta (they keep the plain hit: t_end = depth)."""
+    from sdfbench.compare.metrics import compare
+    from sdfbench.truth import golden
+    sc = scenes["blobs"]
+    size, ref = golden.golden_size(sc), golden.load_golden(sc)
+    plain = render_cache(sc, method, size=size)
+    landed = render_cache(sc, method, size=size, landing="secant")
+    mp, ml = compare(plain, ref), compare(landed, ref)
+    eps = landed.meta["params"]["eps"]
+    assert mp.get("depth.p99") > 10 * eps  # what landing is for
+    assert ml.get("depth.p99") <= 2 * eps
+    assert np.array_equal(plain.hit, landed.hit) and ml.get("stepped_through") == mp.get("stepped_through")
+    land = landed.meta["landing"]
+    hit = landed.hit
+    assert land["landed"] + land["fallback"] == hit.sum() and land["fallback"] < 0.01 * hit.sum()
+    assert np.all(landed.extra["t_end"][hit] <= landed.depth[hit])
+
+
+def test_landing_refuses_the_packet_kernels(scenes):
+    with pytest.raises(sdfbench.InputError, match="scalar kernels only"):
+        sdfbench.render(scenes["sphere"], "sphere", size=(8, 6), landing="secant", lanes=16)

@@ -38,14 +38,14 @@ from ..versions import __version__, cpu_name, library_versions
 
 QUICK = {
     "sphere": {"eps": [1e-2, 1e-3, 1e-4], "lanes": [1, 16]},
-    "relaxed": {"omega": [1.3, 1.6, 1.9], "relax_rule": ["fixed", "planar"]},
+    "relaxed": {"omega": [1.6, 1.9], "relax_rule": ["fixed", "planar"], "landing": ["off", "secant"]},
     "linear": {"dt": [0.05, 0.02, 0.005], "max_steps": [4096]},
     "grid": {"res": [64, 128], "iters": [20], "resumes": [0, 4], "lanes": [16]},
     "mesh": {"res": [32, 64, 128]},
 }
 FULL = {
     "sphere": {"eps": [1e-2, 1e-3, 1e-4, 1e-5], "max_steps": [64, 256, 1024], "lanes": [1, 8, 16]},
-    "relaxed": {"omega": [1.2, 1.4, 1.6, 1.8, 1.95], "relax_rule": ["fixed", "planar"]},
+    "relaxed": {"omega": [1.2, 1.4, 1.6, 1.8, 1.95], "relax_rule": ["fixed", "planar"], "landing": ["off", "secant"]},
     "linear": {"dt": [0.1, 0.05, 0.02, 0.01, 0.005, 0.002], "max_steps": [8192]},
     "grid": {"res": [64, 128, 256], "iters": [5, 10, 15, 20], "sampler": ["buffer", "image"],
              "correction": [0.0, 1.0], "resumes": [0, 4], "lanes": [1]},
@@ -120,6 +120,7 @@ def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5
     cell.update({"scene": scene.name, "method": method, "params": params, "size": list(size),
                  "mrays": W * H / cell["kernel_ms"] / 1e3 if cell["kernel_ms"] > 0 else None,
                  "metrics": m, "budget": int(np.sum(frame.status == BUDGET)),
+                "landing": frame.meta.get("landing"),  # landed hits and fallbacks (landing = "secant")
                  "scene_size": float(np.max(scene.bounds[1] - scene.bounds[0])),  # for targets relative to it
                  "unsafe_bounds": scene.unsafe})
     return cell

@@ -42,6 +42,10 @@ PARAMS: dict[str, Param] = {
                         "et al. 2014, the method as published), or planar: 2 / (1 + beta) x PLANAR_SAFETY, beta the "
                         "rate d fell along the ray over the last step (Balint and Valasek 2018), at most omega",
                         "--relax-rule"),
+    "landing": Param(S.choice("off", "secant"), "off",
+                     "sphere, relaxed: after d < eps, land on the true surface: twice Newton's step on f along the "
+                     "ray, within 4 eps R / |n.d|, must change f's sign, then regula falsi to eps / 16 (else the "
+                     "plain hit is kept, a fallback); off: the method as published (scalar kernels only)", "--landing"),
     "dt": Param(S.positive, 0.01, "fixed step of linear search (scene units)", "--dt"),
     "refine_iters": Param(S.integer(1, 200), 24, "root refinement iterations (Illinois)", "--refine-iters"),
     "precision": Param(S.choice("float", "double"), "float", "kernel arithmetic", "--precision"),

@@ -24,12 +24,18 @@ def check_lanes(lanes: int, precision: str, method: Method) -> None:
         raise InputError("--lanes", "", f"method {method.name!r} has no packet form")
 
 
+def check_landing(p: dict) -> None:
+    if p.get("landing", "off") != "off" and p.get("lanes", 1) != 1:
+        raise InputError("--landing", "", "landing runs in the scalar kernels only: use --lanes 1")
+
+
 def prepare_analytic(scene: Scene, method: Method, *, size=None, device: str | None = None, **overrides) -> Trace:
     p = P.resolve(method.name, scene.render, overrides)
     size = tuple(size or scene.camera.size)
     rt = clrt.runtime(device)
     lanes = p.get("lanes", 1)
     check_lanes(lanes, p["precision"], method)
+    check_landing(p)
     check_precision(scene, p["precision"], method)
     t = time.perf_counter()
     prg, pbuf = scene_program(rt, scene, p["precision"], *kernel_files(method, lanes),

@@ -74,6 +74,7 @@ _COMMON = (
 
 ARGS: dict[str, tuple[Arg, ...]] = {
     "TRACE_ARGS": _COMMON,
+    "LAND_ARGS": (Arg("landing", "const int", "landing", "landing == 'secant'", choices=("off", "secant")),),
     "RELAXED_ARGS": (Arg("omega", "const real", "omega"),
                      Arg("planar", "const int", "relax_rule", "relax_rule == 'planar'", choices=("fixed", "planar"))),
     "LINEAR_ARGS": (Arg("dt", "const real", "dt"), Arg("refine_iters", "const int", "refine_iters")),

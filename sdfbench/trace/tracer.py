@@ -11,7 +11,7 @@ import numpy as np
 from . import runtime as clrt
 from .. import tolerances
 from ..errors import InputError
-from ..frame import Frame
+from ..frame import HIT, Frame
 from ..methods import Method
 from ..scene.model import Scene
 from ..versions import library_versions
@@ -74,6 +74,10 @@ class Trace:
         if self.grid is not None:
             meta["grid"] = self.grid.describe()
         t_end = host.pop("t_end")
+        if self.params.get("landing", "off") != "off":  # a landed hit's t_end is its bracket's outside end
+            hit = host["status"] == HIT
+            fallback = int(np.sum(hit & (t_end == host["depth"])))
+            meta["landing"] = {"landed": int(hit.sum()) - fallback, "fallback": fallback}
         return Frame(**host, meta=meta, extra={"t_end": t_end})
 
 

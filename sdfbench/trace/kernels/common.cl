@@ -86,7 +86,7 @@ SDF_INLINE real3 normal_at(const real3 p, const real h, const real3 d, __global 
 // Illinois regula falsi on the true f between ta (f = fa > 0) and tb (f = fb <= 0), at most
 // `iters` evaluations (each counted in *n); stops when the bracket is narrower than tol.
 SDF_INLINE real refine_root(const real3 o, const real3 d, real ta, real fa, real tb, real fb,
-                        const int iters, const real tol, __global const real* P, int* n) {
+                        const int iters, const real tol, __global const real* P, int* n, real* ta_out) {
     int side = 0;
     real tm = tb;
     for (int j = 0; j < iters && tb - ta > tol; ++j) {
@@ -105,7 +105,45 @@ SDF_INLINE real refine_root(const real3 o, const real3 d, real ta, real fa, real
             if (fm == 0) break;
         }
     }
-    return tb;  // the first point known inside (or on) the surface
+    *ta_out = ta;  // the last point known outside
+    return tb;     // the first point known inside (or on) the surface
+}
+
+// The `landing = "secant"` option of the analytic tracers: after d < eps at t, land on the true
+// surface.  f falls along the ray at the rate g (a forward difference over eps_t); twice Newton's
+// step, at most LAND_REACH eps_t (f / d) / |g| (that is LAND_REACH x eps R / |n . d|, R = L / |grad f|,
+// how far short of the surface a bound-based hit can stop), must reach f <= 0: then regula falsi
+// to eps_t / LAND_TOL_DIV on that bracket, and *t_known becomes its outside end.  No sign change,
+// or f not falling: the plain hit is kept (a fallback; its t_end is its t).  A hit already inside
+// (f <= 0 at t) is bracketed from t_out, the last point the march knew outside.
+#define LAND_REACH 4
+#define LAND_TOL_DIV 16
+#define LAND_ITERS 24  // regula falsi evaluations of the landing at most
+SDF_INLINE real land_hit(const real3 o, const real3 d, const real t, const real t_out, const real eps_t,
+                         const int refine_iters, __global const real* P, int* n, real* t_known) {
+    real f0, d0;
+    const real3 p = o + t * d;
+    scene_fd(p.x, p.y, p.z, P, &f0, &d0);
+    *n += 1;
+    real ta = t, fa = f0, tb, fb;
+    if (!(f0 > 0)) {
+        ta = t_out;
+        fa = scene_f(o + ta * d, P);
+        *n += 1;
+        if (!(fa > 0) || !(ta < t)) return t;
+        tb = t; fb = f0;
+    } else {
+        const real f1 = scene_f(o + (t + eps_t) * d, P);
+        *n += 1;
+        const real g = (f1 - f0) / eps_t;
+        if (!(g < 0) || !(d0 > 0)) return t;
+        tb = t + fmin(2 * f0 / -g, LAND_REACH * eps_t * (f0 / d0) / -g);
+        fb = scene_f(o + tb * d, P);
+        *n += 1;
+        if (!(fb <= 0)) return t;
+    }
+    real t_in = refine_root(o, d, ta, fa, tb, fb, refine_iters, eps_t / LAND_TOL_DIV, P, n, t_known);
+    return t_in;
 }
 
 SDF_INLINE real normal_step(const real eps_t, const real t, const real h_rel, const real h_min) {

@@ -70,7 +70,8 @@ SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny
             }                                                                                   \
             else if (f_out <= 0) st = ST_INVALID;  /* no point known outside: no bracket */     \
             else {                                                                              \
-                t = refine_root(o, d, t_out, f_out, t_in, f_in, refine_iters, eps, P, &n);      \
+                real ta_unused;                                                                 \
+                t = refine_root(o, d, t_out, f_out, t_in, f_in, refine_iters, eps, P, &n, &ta_unused); \
                 t_known = t;                                                                    \
                 st = ST_HIT;                                                                    \
             }                                                                                   \

@@ -127,7 +127,7 @@ SDF_INLINE void packet_finish(const Packet k, const floatL e, const float h_rel,
         k.active &= ~out;                                                                  \
     }
 
-__kernel void trace_sphere_packet(TRACE_ARGS) {
+__kernel void trace_sphere_packet(TRACE_ARGS, LAND_ARGS) {  // landing: scalar only (refused on the host)
     const int x0 = TILE_X * get_global_id(0), y0 = 2 * (LANES / TILE_X) * get_global_id(1);
     if (x0 >= (int)cam[CAM_W] || y0 >= (int)cam[CAM_H]) return;
     const int y1 = y0 + LANES / TILE_X;

@@ -28,25 +28,30 @@ SDF_INLINE int start_ray(__global const real* P, __global const real* cam, __glo
     return 1;
 }
 
-__kernel void trace_sphere(TRACE_ARGS) {
+__kernel void trace_sphere(TRACE_ARGS, LAND_ARGS) {
     const int x = get_global_id(0), y = get_global_id(1), W = (int)cam[CAM_W];
     if (x >= W || y >= (int)cam[CAM_H]) return;
     real3 o, d;
     real t, tend, e = eps;
     uchar st;
     int n = 0;
+    real t_known = 0, t_out = 0;
     if (start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) {
+        t_out = t;
         for (int i = 0; i < max_steps; ++i) {
             const real dist = scene_d(o + t * d, P);
             n += 1;
             if (isnan(dist)) { st = ST_INVALID; break; }
             e = eps_rel ? eps * t : eps;
             if (dist < e) { st = ST_HIT; break; }
+            t_out = t;
             t += dist;
             if (t > tend) { st = ST_MISS; break; }
         }
     }
-    write_result(y * W + x, st, t, fmin(t, tend), o, d, n, e, h_rel, h_min, P, depth, status, normal, steps, t_end);
+    t_known = fmin(t, tend);
+    if (st == ST_HIT && landing) t = land_hit(o, d, t, t_out, e, LAND_ITERS, P, &n, &t_known);
+    write_result(y * W + x, st, t, t_known, o, d, n, e, h_rel, h_min, P, depth, status, normal, steps, t_end);
 }
 
 // Over-relaxed sphere tracing (Keinert et al. 2014): step omega * d; when the unbounding spheres
@@ -57,7 +62,7 @@ __kernel void trace_sphere(TRACE_ARGS) {
 // below 2 d / (1 + beta), so step PLANAR_SAFETY times that (at least d, at most omega d), and
 // after a failed step go on with the rule (a failure is the model's, not the ray's).
 #define PLANAR_SAFETY 0.9f
-__kernel void trace_relaxed(TRACE_ARGS, RELAXED_ARGS) {
+__kernel void trace_relaxed(TRACE_ARGS, RELAXED_ARGS, LAND_ARGS) {
     const int x = get_global_id(0), y = get_global_id(1), W = (int)cam[CAM_W];
     if (x >= W || y >= (int)cam[CAM_H]) return;
     real3 o, d;
@@ -100,6 +105,7 @@ __kernel void trace_relaxed(TRACE_ARGS, RELAXED_ARGS) {
         // out of budget after a relaxed step: its point is not certified, the plain step's end is
         if (st == ST_BUDGET && k > 1) t_known = t_prev + r_prev;
         else t_known = fmin(t, tend);
+        if (st == ST_HIT && landing) t = land_hit(o, d, t, t_prev, e, LAND_ITERS, P, &n, &t_known);
     }
     write_result(y * W + x, st, t, t_known, o, d, n, e, h_rel, h_min, P, depth, status, normal, steps, t_end);
 }
@@ -113,6 +119,7 @@ __kernel void trace_linear(TRACE_ARGS, LINEAR_ARGS) {
     real t, tend;
     uchar st;
     int n = 0;
+    real ta_unused;  // linear: a hit's t_end is its t
     if (start_ray(P, cam, box, t_max, &o, &d, &t, &tend, &st, &n)) {
         real fa = scene_f(o + t * d, P);
         n += 1;
@@ -125,7 +132,7 @@ __kernel void trace_linear(TRACE_ARGS, LINEAR_ARGS) {
                 n += 1;
                 if (isnan(fb)) { st = ST_INVALID; break; }
                 if (fb <= 0) {
-                    t = refine_root(o, d, t, fa, tb, fb, refine_iters, eps, P, &n);
+                    t = refine_root(o, d, t, fa, tb, fb, refine_iters, eps, P, &n, &ta_unused);
                     st = ST_HIT;
                     break;
                 }
