@@ -42,6 +42,7 @@ ROOT = Path(__file__).resolve().parent.parent
 FIRST_ORDER_MARGIN = 1.1  # the sphere-tracing rule is first order in eps (curvature adds)
 T_ULPS = 4  # float32 rounding of t: the refinement's last secant and the store
 NOISE_K = 3 ** 0.5 * 4
+MODEL_MARGIN = 1.1  # a modelled normal bound replaces the scene's only this far above what is measured
 U32 = 2.0 ** -24
 OFFSET = 1e-4  # how far outside the certified hit R is measured (f / d is 0 / 0 on the surface)
 
@@ -122,8 +123,8 @@ SLACK_REASONS = {  # why a derived or target bound sits far above what is measur
 
 
 def write(path: Path, derived: dict, measured: dict) -> None:
-    """Put the derived depth_interior.p99 and normal_deg.p99 (where the model covers what is
-    measured) into each [expect.M] table of the file's text, and a `slack` line naming the reason
+    """Put the derived depth_interior.p99 and normal_deg.p99 (where the model is at least
+    MODEL_MARGIN above what is measured: machines round differently) into each [expect.M] table of the file's text, and a `slack` line naming the reason
     for each bound over SLACK_FACTOR x its measured value."""
     from sdfbench.compare.testing import SLACK_FACTOR
     lines, method = path.read_text().splitlines(keepends=True), None
@@ -137,7 +138,7 @@ def write(path: Path, derived: dict, measured: dict) -> None:
             line = f'"depth_interior.p99" = {derived[method]["derived"]:.3g}\n'
         elif line.startswith('"normal_deg.p99"') and method in derived:
             r = derived[method]
-            if r["normal"] >= r["normal_measured"]:
+            if r["normal"] >= MODEL_MARGIN * r["normal_measured"]:  # else the model is too close to call
                 line = f'"normal_deg.p99" = {r["normal"]:.3g}\n'
         out.append(line)
         if method in derived and line.startswith('"mask.mismatch_fraction"'):

@@ -47,7 +47,7 @@ def closed_form_rows(name: str, size) -> dict:
             "certified_of_hits": float(np.mean(truth[hit] == CERTIFIED)),
             "certified_off_silhouettes": float(np.mean(truth[hit & ~sil] == CERTIFIED)),
             "max_rel_error": float((err / t_cf[cert]).max()), "bound_covers": float(np.mean(b >= err)),
-            "mask_vs_closed_form": int(np.sum((hit != np.isfinite(t_cf)) & (truth != 3))),
+            "mask_vs_closed_form": int(np.sum((hit != np.isfinite(t_cf)) & (truth != 2) & (truth != 3))),  # as compare judges
             "first_order": fr.meta["truth"]["first_order_estimate"], "counts": fr.meta["truth"]["counts"],
             "reasons": fr.meta["truth"]["reasons"], "evals": fr.meta["truth"]["evaluations_per_ray"],
             "mesh_error_p99": fr.meta["certificate"]["mesh_error"]["p99"],

@@ -172,7 +172,8 @@ def test_kernel_args_refuse_a_missing_or_extra_value():
         programs.kernel_args(("RELAXED_ARGS",), {}, {}, np.float32)
     with pytest.raises(TypeError, match="not in the signature"):
         programs.kernel_args(("RELAXED_ARGS",), {"dt": 1}, {"omega": 1.5}, np.float32)
-    assert programs.kernel_args(("RELAXED_ARGS",), {}, {"omega": 1.5}, np.float32) == [np.float32(1.5)]
+    assert programs.kernel_args(("RELAXED_ARGS",), {}, {"omega": 1.5, "relax_rule": "planar"},
+                                np.float32) == [np.float32(1.5), np.int32(1)]  # a choice goes as its index
 
 
 # -- the wheel ---------------------------------------------------------------------------------

@@ -25,8 +25,9 @@ Formulas (all over pixels of one image, H x W):
   ``uncertified`` ones (the depth metrics leave those out: nothing is known there);
 - ``mesh_error``: the statistics of ``depth`` for the reference's own mesh, |depth_mesh - depth|,
   over the same certified pixels: what a mesh renderer at the reference's resolution would score;
-- pixels of truth class 3 (the mesh and f disagree on the first surface) are left out of every
-  metric, the mask included (``pixels.excluded``); ``status``: counts per status.
+- pixels of truth class 3 (the mesh and f disagree on the first surface: ``pixels.excluded``) and
+  class 2 (nothing certified, so not even the hit state is known: ``pixels.uncertain``) are left
+  out of every metric, the mask included; ``status``: counts per status.
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ import numpy as np
 
 from ..errors import InputError
 from .. import pinhole
-from ..frame import BUDGET, DISAGREE, MISS, Frame
+from ..frame import BUDGET, DISAGREE, MESH_ONLY, MISS, Frame
 from ..stats import stats
 
 SILHOUETTE_JUMP_VOXELS = 4.0
@@ -194,8 +195,10 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
     (a foreign frame) has an unknown error: ``reference_error`` is None then, never 0."""
     check_pair(test, ref)
     h = reference_voxel(ref, voxel)
-    # a pixel where f's first hit and the mesh's disagree (truth 3) is left out of every metric
-    judged = ref.extra["truth"] != DISAGREE if "truth" in ref.extra else np.ones(ref.shape, bool)
+    # a pixel where f's first hit and the mesh's disagree (truth 3), or where nothing is certified
+    # (truth 2: whether the reference hits there is not known either), is left out of every metric
+    truth = ref.extra.get("truth")
+    judged = ~np.isin(truth, (MESH_ONLY, DISAGREE)) if truth is not None else np.ones(ref.shape, bool)
     th, rh = test.hit & judged, ref.hit & judged
     both = th & rh
     err, ang = pixel_errors(test, ref)
@@ -241,6 +244,7 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
         "mesh_error": stats(mesh_err) if mesh_err is not None else None,
         "voxel": h,
         "pixels": {"both_hit": int(both.sum()), "silhouette": int(np.sum(both & sil)),
-                   "excluded": int(np.sum(~judged))},
+                   "excluded": int(np.sum(truth == DISAGREE)) if truth is not None else 0,
+                   "uncertain": int(np.sum(truth == MESH_ONLY)) if truth is not None else 0},
     }
     return Metrics(data)
