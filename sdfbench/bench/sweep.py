@@ -25,6 +25,7 @@ import warnings
 
 import numpy as np
 
+from .. import plots
 from ..trace import runtime as clrt
 from ..truth import golden
 from ..errors import SdfbenchWarning
@@ -363,9 +364,7 @@ def to_csv(data: dict) -> str:
 
 def pareto_png(data: dict, scene: str) -> bytes:
     """Error against kernel time, log-log, one series per method, frontier marked."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = plots.pyplot()
     res = data["results"]
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=100)
     for method in METHODS:
@@ -383,10 +382,7 @@ def pareto_png(data: dict, scene: str) -> bytes:
     ax.set_title(f"{scene}: speed / accuracy", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
+    return plots.png(fig)
 
 
 def check_results(data: dict) -> None:

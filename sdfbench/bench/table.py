@@ -7,6 +7,7 @@ import time
 
 import numpy as np
 
+from .. import plots
 from ..trace.distance import distance_grid
 from ..trace import prepare
 from ..compare.metrics import compare
@@ -122,10 +123,7 @@ def format_table(result: dict) -> str:
 def plot_table(result: dict) -> bytes:
     """PNG: depth error p99 (voxels) and mask mismatch against kernel ms (median, the bar its
     interquartile range), one series per resolution, labelled by iterations."""
-    import io
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = plots.pyplot()
     fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), dpi=100, gridspec_kw={"wspace": 0.35})
     for ax, key, label, floor in ((axes[0], "depth_p99_voxels", "depth error p99 (reference voxels)", 1e-4),
                                   (axes[1], "mismatch", "mask mismatch (fraction of pixels)", 1e-5)):
@@ -145,7 +143,4 @@ def plot_table(result: dict) -> bytes:
     axes[0].legend(fontsize=8)
     W, H = result["size"]
     fig.suptitle(f"{result['scene']} at {W}x{H}: error and mask against time (labels: iterations)", fontsize=9)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
+    return plots.png(fig)

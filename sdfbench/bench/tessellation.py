@@ -10,10 +10,10 @@ with mask mismatch <= `sweep.MASK_TARGET`.
 
 from __future__ import annotations
 
-import io
 
 import numpy as np
 
+from .. import plots
 from ..methods import METHODS
 from . import sweep
 
@@ -48,9 +48,7 @@ def trade(results: list[dict], scene: str) -> dict:
 
 def trade_png(t: dict, scene: str) -> bytes:
     """Mesh error against resolution (log-log), each tracer's best error as a line."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = plots.pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=100)
     rows = [r for r in t["mesh"] if np.isfinite(r["error"])]
     if rows:
@@ -67,7 +65,4 @@ def trade_png(t: dict, scene: str) -> bytes:
     ax.set_title(f"{scene}: the tessellation trade", fontsize=9)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=7)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
+    return plots.png(fig)

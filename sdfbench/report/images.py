@@ -7,16 +7,14 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import fileio
+from .. import fileio, plots
 from ..frame import BUDGET, INSIDE, INVALID, Frame
 
 STATUS_COLOURS = {BUDGET: (255, 170, 0), INSIDE: (160, 0, 255), INVALID: (255, 0, 80)}
 
 
 def _figure_png(img, *, cmap, label, vmin=None, vmax=None, log=False, title="") -> bytes:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = plots.pyplot()
     from matplotlib.colors import LogNorm
     H, W = img.shape[:2]
     fig, ax = plt.subplots(figsize=(max(3.0, W / 100 + 1.2), max(2.4, H / 100 + 0.4)), dpi=100)
@@ -28,10 +26,7 @@ def _figure_png(img, *, cmap, label, vmin=None, vmax=None, log=False, title="") 
     if title:
         ax.set_title(title, fontsize=9)
     fig.colorbar(im, ax=ax, fraction=0.046, pad=0.03).set_label(label, fontsize=8)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", bbox_inches="tight")
-    plt.close(fig)
-    return buf.getvalue()
+    return plots.png(fig)
 
 
 def depth_png(frame: Frame, title="depth") -> bytes:

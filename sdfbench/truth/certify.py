@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..frame import CERTIFIED, DISAGREE, EXACT, MESH_ONLY, NO_HIT, TRUTH_NAMES  # noqa: F401 (re-exported)
+from ..frame import CERTIFIED, DISAGREE, MESH_ONLY, NO_HIT
 
 
 SAFETY = 4.0           # the bracket is this many times the mesh's measured distance to the surface

@@ -16,7 +16,7 @@ import numpy as np
 from . import certify, closed_form
 from ..scene import sampling
 from ..errors import DeviceError, InputError
-from ..frame import HIT, INSIDE, MISS, Frame
+from ..frame import CERTIFIED, DISAGREE, EXACT, HIT, INSIDE, MESH_ONLY, MISS, NO_HIT, TRUTH_NAMES, Frame
 from ..scene.model import Scene
 from ..stats import stats
 from ..versions import library_versions
@@ -271,7 +271,7 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
     if exact:  # the mesh is the surface: Embree's hit is the truth, up to its float32
         hit = status == HIT
         cert = certify.Certified(np.where(hit, t_mesh, np.inf), np.zeros(W * H),
-                                 np.where(hit, certify.EXACT, certify.NO_HIT).astype(np.uint8),
+                                 np.where(hit, EXACT, NO_HIT).astype(np.uint8),
                                  np.zeros(W * H, np.int64), {})
         first_order = {}
     else:
@@ -288,7 +288,7 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
         first_order = _first_order_safety(scene, o, d, t_mesh, cert, mesh.grid.h)
     certify_s = time.perf_counter() - tc
     # the certified root's status: HIT where f's first hit is known or the mesh's is all there is
-    hit = (status == HIT) | ((cert.truth == certify.DISAGREE) & np.isfinite(cert.depth))
+    hit = (status == HIT) | ((cert.truth == DISAGREE) & np.isfinite(cert.depth))
     status = np.where(hit, HIT, np.where(status == HIT, MISS, status)).astype(np.uint8)
     x = o[hit] + cert.depth[hit, None] * d[hit]
     g = r["normal_face"][hit] if exact else _gradient(scene, x, mesh.grid.h * GRADIENT_STEP_VOXELS)
@@ -297,7 +297,7 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
     normal[hit] = np.where(gn > 0, g / np.maximum(gn, TINY), -d[hit])
     depth = np.where(hit, cert.depth, np.inf)
     if not exact:  # the bracket holds the root of the rounded f: widen it by the rounding's reach
-        c1 = (cert.truth[hit] == certify.CERTIFIED) & (cert.bound[hit] > 0)
+        c1 = (cert.truth[hit] == CERTIFIED) & (cert.bound[hit] > 0)
         idx = np.flatnonzero(hit)[c1]
         cert.bound[idx] += certify.rounding_margin(x[c1], np.sum(g[c1] * d[idx], -1))
     frame = Frame(depth=depth.reshape(H, W), status=status.reshape(H, W),
@@ -310,7 +310,7 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
     b32 = frame.extra["depth_error_bound"]
     low = b32 < cert.bound.reshape(H, W)
     b32[low] = np.nextafter(b32[low], np.float32(np.inf))
-    counts = np.bincount(cert.truth, minlength=len(certify.TRUTH_NAMES))
+    counts = np.bincount(cert.truth, minlength=len(TRUTH_NAMES))
     ev = cert.evaluations[r["inbounds"]]
     timings = {**mesh.info["timings"], "bvh_build_s": r["bvh_build_s"], "ray_cast_s": r["cast_s"],
                "rays_per_s": W * H / r["cast_s"] if r["cast_s"] > 0 else None, "certify_s": certify_s}
@@ -319,7 +319,7 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
                   "params": {"res": res}, "size": [W, H], "voxel": mesh.grid.h,
                   "camera": {k: getattr(scene.camera, k) for k in ("eye", "target", "up", "fov_y")},
                   "mesh": {k: v for k, v in mesh.info.items() if k != "timings"},
-                  "truth": {"counts": {n: int(c) for n, c in zip(certify.TRUTH_NAMES, counts)},
+                  "truth": {"counts": {n: int(c) for n, c in zip(TRUTH_NAMES, counts)},
                             "reasons": cert.reasons,
                             "evaluations_per_ray": {"mean": float(ev.mean()) if ev.size else 0.0,
                                                     "p99": float(np.percentile(ev, 99)) if ev.size else 0.0,
@@ -343,7 +343,7 @@ def _first_order_safety(scene, o, d, t_mesh, cert, h) -> dict:
     of the mesh's depth: on certified pixels, the fraction where it covers |t_mesh - t_true|; on
     mesh-only pixels, its statistics (the only error bar they have)."""
     out = {}
-    for name, sel in (("certified", cert.truth == certify.CERTIFIED), ("mesh_only", (cert.truth == certify.MESH_ONLY)
+    for name, sel in (("certified", cert.truth == CERTIFIED), ("mesh_only", (cert.truth == MESH_ONLY)
                                                                        & np.isfinite(t_mesh))):
         if not sel.any():
             continue
@@ -367,20 +367,20 @@ def certificate(scene: Scene, frame: Frame, *, size=None) -> dict:
     truth = frame.extra["truth"]
     cert = {"kind": "certified", "smallest_feature_resolved": 2 * h,
             "smallest_feature_in_scene": smallest_feature(scene),
-            "certified_fraction": float(np.mean(truth[frame.hit] == certify.CERTIFIED)) if frame.hit.any() else None}
+            "certified_fraction": float(np.mean(truth[frame.hit] == CERTIFIED)) if frame.hit.any() else None}
     cert["features_unresolved"] = bool(cert["smallest_feature_in_scene"] < cert["smallest_feature_resolved"])
     cam = scene.camera.with_size(size)
     o, d = cam.rays()
     t_cf = closed_form.first_hit(scene.shape, o, d, bounds=scene.bounds)
     if t_cf is None:
         return cert
-    ok = truth == certify.CERTIFIED
+    ok = truth == CERTIFIED
     both = ok & np.isfinite(t_cf)
     err = np.abs(frame.depth[both] - t_cf[both])
     b = frame.extra["depth_error_bound"][both].astype(float)
     mesh_err = np.abs(frame.extra["depth_mesh"][frame.hit & np.isfinite(t_cf)] - t_cf[frame.hit & np.isfinite(t_cf)])
     cert.update({"kind": "closed_form", "error": _stats4(err), "relative_error_max": float((err / t_cf[both]).max()) if err.size else None,
-                 "mask_mismatch": int(np.sum((frame.hit != np.isfinite(t_cf)) & (truth != certify.DISAGREE))),
+                 "mask_mismatch": int(np.sum((frame.hit != np.isfinite(t_cf)) & (truth != DISAGREE))),
                  "bound_covers_fraction": float(np.mean(b >= err)) if err.size else None,
                  "mesh_error": _stats4(mesh_err), "mesh_error_voxels": _stats4(mesh_err / h)})
     return cert
