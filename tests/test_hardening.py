@@ -277,7 +277,7 @@ def test_killed_report_leaves_the_old_set(tmp_path):
     out = tmp_path / "r"
     env = dict(os.environ, SDFBENCH_CACHE=str(tmp_path / "cache"))
     cmd = [sys.executable, "-c", "import sys; from sdfbench.cli import main; sys.exit(main(sys.argv[1:]))",
-           "report", SPHERE, "--out", str(out)]
+           "report", SPHERE, "--out", str(out), "--from", str(ROOT / "tests" / "data" / "report"), "--width", "160"]
     assert subprocess.run(cmd, env=env, capture_output=True).returncode == 0
     old = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     interrupted = 0
@@ -328,7 +328,9 @@ def test_an_unwritable_cache_is_skipped_with_one_warning(tmp_path, capsys, monke
     blocker = tmp_path / "blocker"
     blocker.write_text("a file where the cache folder should be")
     monkeypatch.setenv("SDFBENCH_CACHE", str(blocker / "cache"))
-    rc, _, err = _run(capsys, "report", ROOT / "scenes" / "torus.toml", "--out", tmp_path / "r")
+    # the scene's frames go through the cache; the sweeps are read (--from) to keep this quick
+    rc, _, err = _run(capsys, "report", ROOT / "scenes" / "torus.toml", "--out", tmp_path / "r",
+                      "--from", ROOT / "tests" / "data" / "report", "--width", "160")
     assert rc == 0, err
     warnings = [l for l in err.splitlines() if "cache" in l and "warning" in l]
     assert len(warnings) == 1, err
