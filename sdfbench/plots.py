@@ -1,5 +1,6 @@
 """matplotlib without a display, one way for every plot: `pyplot()` gives pyplot on the Agg
-backend, `png(fig)` the figure as PNG bytes (and closes it)."""
+backend, `log_axes` the look of the log-log plots, `png(fig)` the figure as PNG bytes (and
+closes it)."""
 
 from __future__ import annotations
 
@@ -19,3 +20,14 @@ def png(fig) -> bytes:
     fig.savefig(buf, format="png", bbox_inches="tight")
     plt.close(fig)
     return buf.getvalue()
+
+
+def log_axes(ax, xlabel: str, ylabel: str, title: str, *, xbase: int = 10) -> None:
+    """Log x (base `xbase`) and log y, labels, a small title, a light grid on both tick sets, a legend."""
+    ax.set_xscale("log", base=xbase)
+    ax.set_yscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=9)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=7)

@@ -133,7 +133,7 @@ def _measure_mesh(scene: Scene, res: int, size, repeats: int):
     rays = _frame_rays(scene, size)
     _cast_ms(caster, *rays)  # warm-up
     times = [_cast_ms(caster, *rays) for _ in range(repeats)]
-    frame = mesh_method_frame(scene, mesh, size)  # judged by its own hits, not certified ones
+    frame = mesh_method_frame(scene, mesh, size, caster)  # judged by its own hits, not certified ones
     q1, med, q3 = np.percentile(times, [25, 50, 75])
     tm = mesh.info["timings"]
     pre = (tm["sampling_s"] + tm["marching_cubes_s"] + caster.build_s) * 1e3
@@ -375,13 +375,8 @@ def pareto_png(data: dict, scene: str) -> bytes:
     if front:
         ax.plot([r["kernel_ms"] for r in front], [max(error_of(r), 1e-5) for r in front], "k--", lw=1,
                 label="Pareto frontier")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("kernel ms per frame (Embree: ray cast ms)")
-    ax.set_ylabel("depth error p99 (reference voxels)")
-    ax.set_title(f"{scene}: speed / accuracy", fontsize=9)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
+    plots.log_axes(ax, "kernel ms per frame (Embree: ray cast ms)", "depth error p99 (reference voxels)",
+                   f"{scene}: speed / accuracy")
     return plots.png(fig)
 
 

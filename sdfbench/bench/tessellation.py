@@ -58,11 +58,6 @@ def trade_png(t: dict, scene: str) -> bytes:
                         textcoords="offset points", xytext=(4, 4))
     for i, tr in enumerate(t["tracers"]):
         ax.axhline(max(tr["error"], 1e-9), ls="--", lw=1, color=f"C{i}", label=f"{tr['method']} (best, {tr['kernel_ms']:.1f} ms)")
-    ax.set_xscale("log", base=2)
-    ax.set_yscale("log")
-    ax.set_xlabel("marching-cubes resolution (samples along the longest axis)")
-    ax.set_ylabel("depth error p99 against certified depth (scene units)")
-    ax.set_title(f"{scene}: the tessellation trade", fontsize=9)
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=7)
+    plots.log_axes(ax, "marching-cubes resolution (samples along the longest axis)",
+                   "depth error p99 against certified depth (scene units)", f"{scene}: the tessellation trade", xbase=2)
     return plots.png(fig)

@@ -207,7 +207,7 @@ def _surface_distance(scene: Scene, p: np.ndarray, h: float) -> np.ndarray:
     return np.abs(scene.f(p)) / np.maximum(np.linalg.norm(g, axis=-1), TINY)
 
 
-def cast_mesh(scene: Scene, mesh: Mesh, size=None, t_max: float | None = None) -> dict:
+def cast_mesh(scene: Scene, mesh: Mesh, size=None, t_max: float | None = None, caster: "Caster | None" = None) -> dict:
     """Embree on the mesh for the camera's rays at `size`, without the true f: what a mesh
     renderer sees.  Returns arrays (H*W,) / (H*W, 3): ``o``, ``d`` float64, ``t0``, ``t1``,
     ``inbounds``, ``t_mesh`` (inf on a miss or INSIDE), ``status``, ``prim``, ``normal_face``,
@@ -219,7 +219,7 @@ def cast_mesh(scene: Scene, mesh: Mesh, size=None, t_max: float | None = None) -
     o, d = o.reshape(-1, 3), d.reshape(-1, 3)
     t0, t1, ok = clip_to_bounds(scene.bounds, o, d)
     t1 = np.minimum(t1, t_max or scene.render.get("t_max", 100.0))
-    caster = Caster(mesh)
+    caster = caster or Caster(mesh)  # one built for `mesh` already: its BVH is reused
     start = o + t0[:, None] * d  # Embree has no tnear: start the rays at the bounds
     tc = time.perf_counter()
     t, prim = caster.cast(start.astype(np.float32), d.astype(np.float32),
@@ -245,11 +245,11 @@ def cast_mesh(scene: Scene, mesh: Mesh, size=None, t_max: float | None = None) -
             "cast_s": cast_s, "bvh_build_s": caster.build_s}
 
 
-def mesh_method_frame(scene: Scene, mesh: Mesh, size=None) -> Frame:
+def mesh_method_frame(scene: Scene, mesh: Mesh, size=None, caster: "Caster | None" = None) -> Frame:
     """The mesh as a renderer (bench's ``mesh`` method): Embree's hit on the marching-cubes mesh
     and the triangle's normal, to be judged against a fixed certified reference (certifying its
     own hits would make it judge itself)."""
-    r = cast_mesh(scene, mesh, size)
+    r = cast_mesh(scene, mesh, size, caster=caster)
     W, H = r["size"]
     return Frame(depth=r["t_mesh"].reshape(H, W).astype(np.float32), status=r["status"].reshape(H, W),
                  normal=r["normal_face"].reshape(H, W, 3).astype(np.float32), steps=np.zeros((H, W), np.int32),
