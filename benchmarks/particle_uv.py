@@ -1,62 +1,93 @@
-"""The particle-based projection precomputed into the grid's channels (the method) against the
-exact flow per pixel (float64, the reference's), at channel resolutions 64, 128 and 256: the angle
-between the two helper points seen from the helper's centre, and the same in texels of the test
-card (64 x 32 over 2 pi x pi: 5.6 degrees a texel), p50 and p99, over the reference's hits where
-the exact flow reached the helper, and those where it fell back; the channels' own fallbacks.
+"""The particle-based projection precomputed into channels (the method) against the exact flow per
+pixel (float64, the reference's), at channel resolutions 64, 128 and 256, on the bundled
+textured-particle scene at its golden size: the tracers' uv (sphere tracing, the texture pass
+reading the channels) against the reference's, in texels of the test card (64 x 32), p50 and p99,
+over the pixels hit in both where neither fell back; the per-pixel flow in the texture pass
+(precompute = false, float32) beside them; the channels' build time on the device and how many of
+their samples fell back; and where the worst pixels (above each row's p99) lie: on the u seam
+(within a texel of u = 0), at a pole (within two texels of v = 0 or 1), where the projection
+stretches (the reference's uv moves by more than 2 texels to the next pixel: the blends between
+blobs), or elsewhere.
 
-    python benchmarks/particle_uv.py [--res 64 128 256]
+    python benchmarks/particle_uv.py [--res 64 128 256] [--scene scenes/textured-particle.toml]
 """
 
 import argparse
-import copy
 import time
+import tomllib
+from pathlib import Path
 
 import numpy as np
 
+import sdfbench
+from sdfbench.compare.metrics import uv_metrics
 from sdfbench.scene import model as S
-from sdfbench.scene.evaluate import NumpyMath
-from sdfbench.scene.textures import particle_flow
-from sdfbench.truth.reference import reference_frame
+from sdfbench.trace import particle, runtime
+from sdfbench.truth.golden import load_golden
 
-SCENE = {"camera": {"eye": [0.0, 1.2, -2.6], "target": [0, 0.1, 0], "size": [160, 120], "fov_y": 40.0},
-         "shape": {"type": "blobs", "threshold": 0.3, "radius": 0.45,
-                   "centers": [[-0.5, 0.0, 0.0], [0.0, 0.25, 0.1], [0.5, 0.0, 0.0], [0.0, -0.3, -0.2], [0.2, 0.5, 0.3]]},
-         "light": [{"type": "directional", "to_light": [0.3, 1.0, -0.5]}],
-         "texture": {"type": "particle", "image": "textures/test-card.png",
-                     "helper": {"type": "sphere", "center": [0, 0.1, 0], "radius": 0.45}}}
-TEXEL_DEG = 360.0 / 64
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def where_worst(fr, ref, m):
+    """Fractions of the pixels above the p99 texel error: seam, pole, stretched, elsewhere."""
+    w, h = ref.meta["uv_texels"]
+    a, b = fr.extra["uv"].astype(float), ref.extra["uv"].astype(float)
+    d = np.abs(a - b)
+    d[..., 0] = np.minimum(d[..., 0], 1 - d[..., 0])
+    err = np.maximum(d[..., 0] * w, d[..., 1] * h)
+    worst = m & (err > np.percentile(err[m], 99))
+    u, v = b[..., 0], b[..., 1]
+    seam = np.minimum(u, 1 - u) * w < 1
+    pole = np.minimum(v, 1 - v) * h < 2
+    du = np.zeros(u.shape)
+    for axis in (0, 1):
+        g = np.abs(np.diff(b, axis=axis))
+        g[..., 0] = np.minimum(g[..., 0], 1 - g[..., 0])
+        g = np.maximum(g[..., 0] * w, g[..., 1] * h)
+        pad = [(0, 1) if i == axis else (0, 0) for i in range(2)]
+        du = np.maximum(du, np.pad(g, pad))
+    stretched = du > 2
+    n = max(int(worst.sum()), 1)
+    groups = {"seam": seam, "pole": pole & ~seam, "stretched": stretched & ~seam & ~pole}
+    out = {k: np.sum(worst & g) / n for k, g in groups.items()}
+    out["elsewhere"] = 1 - sum(out.values())
+    return out
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--res", type=int, nargs="+", default=[64, 128, 256])
+    ap.add_argument("--scene", default=str(ROOT / "scenes" / "textured-particle.toml"))
     a = ap.parse_args()
-    print("| res | channels build s | flowed samples (fallback) | angle p50 / p99 (deg), flowed pixels | texels p50 / p99 | fallback pixels: angle p50 / p99 |")
-    print("|---|---|---|---|---|---|")
-    exact = None
-    for res in a.res:
-        raw = copy.deepcopy(SCENE)
-        raw["texture"]["res"] = res
-        t = time.perf_counter()
-        sc = S.from_dict(raw, source="particle", base_dir="scenes")
-        build = time.perf_counter() - t
-        if exact is None:
-            ref = reference_frame(sc, 128)
-            o, d = sc.camera.rays()
-            p = (o + np.where(ref.hit, ref.depth, 0)[..., None] * d)[ref.hit]
-            q_exact, fb = particle_flow(sc.f, p, *sc.texture.helper)
-            exact = (p, q_exact, fb)
-        p, q_exact, fb = exact
-        ch = sc.texture.channels
-        q = np.stack([NumpyMath.grid_lookup(ch.values[..., k], ch.origin, ch.h, *p.T) for k in range(3)], -1)
-        c = np.asarray(sc.texture.helper[0])
-        e1, e2 = q - c, q_exact - c
-        cos = np.sum(e1 * e2, -1) / (np.linalg.norm(e1, axis=-1) * np.linalg.norm(e2, axis=-1))
-        ang = np.degrees(np.arccos(np.clip(cos, -1, 1)))
-        good, bad = ang[~fb], ang[fb]
-        pc = lambda v: " / ".join(f"{x:.3g}" for x in np.percentile(v, [50, 99])) if v.size else "-"
-        print(f"| {res} | {build:.0f} | {ch.flowed} ({ch.fallback}) | {pc(good)} ({good.size}) | "
-              f"{pc(good / TEXEL_DEG)} | {pc(bad)} ({bad.size}) |", flush=True)
+    path = Path(a.scene)
+    raw = tomllib.loads(path.read_text())
+    raw.pop("expect", None)
+    base = sdfbench.load(path)
+    ref = load_golden(base)
+    size = tuple(ref.meta["size"])
+    rt = runtime.runtime()
+    print(f"{base.name} at {size[0]}x{size[1]} on {rt.name}; the reference's flow fell back at "
+          f"{int(ref.extra['uv_fallback'][ref.hit].sum())} of {int(ref.hit.sum())} hits\n")
+    print("| channels | build s (device) | flowed samples (fallback) | pixels compared | test fallback pixels | "
+          "texels p50 / p99 / max | worst 1%: seam / pole / stretched / elsewhere |")
+    print("|---|---|---|---|---|---|---|")
+    for res in a.res + [None]:
+        r = {**raw, "texture": {**raw["texture"], **({"res": res} if res else {"precompute": False})}}
+        sc = S.from_dict(r, source=str(path), base_dir=str(path.parent))
+        build, ch = "-", None
+        if res:
+            t = time.perf_counter()
+            ch = particle.with_channels(sc, rt).texture.channels
+            build = f"{time.perf_counter() - t:.2f}"
+        fr = sdfbench.render(sc, "sphere", size=size)
+        both = fr.hit & ref.hit
+        m = uv_metrics(fr, ref, both)
+        mask = both & ~fr.extra["uv_fallback"] & ~ref.extra["uv_fallback"]
+        ww = where_worst(fr, ref, mask)
+        t = m["texels"]
+        print(f"| {res or 'none: the flow per pixel'} | {build} | {f'{ch.flowed} ({ch.fallback})' if ch else '-'} | "
+              f"{m['pixels']} | {m['fallback_test']} | {t['p50']:.3g} / {t['p99']:.3g} / {t['max']:.3g} | "
+              + " / ".join(f"{100 * ww[k]:.0f}%" for k in ("seam", "pole", "stretched", "elsewhere")) + " |", flush=True)
 
 
 if __name__ == "__main__":

@@ -8,5 +8,6 @@ UPPER_BOUNDED = frozenset(
     + [f"normal_deg.{s}" for s in ("p50", "p95", "p99", "max")]
     + ["mask.false_hit", "mask.false_miss", "mask.mismatch_fraction", "stepped_through"]
     + [f"steps.{s}" for s in ("mean", "p50", "p99", "max")]
+    + [f"uv.texels.{s}" for s in ("p50", "p99", "max")]
 )
 ALL = UPPER_BOUNDED | {"mask.iou", "color.psnr", "color.ssim", "shadow.agreement", "shadow.acne"}

@@ -252,7 +252,7 @@ def test_image_texture_is_not_mirrored():
 
 @pytest.mark.parametrize("texture,key", [({"type": "mosaic", "checker": {"scale": 2}}, "texture.type"),
                                          ({"type": "particle", "checker": {"scale": 2}}, "texture.helper"),
-                                         ({"type": "particle", "checker": {"scale": 2}, "precompute": False,
+                                         ({"type": "particle", "checker": {"scale": 2}, "precompute": "yes",
                                            "helper": {"type": "sphere", "radius": 1.0}}, "texture.precompute"),
                                          ({"type": "perlin", "octaves": 40}, "texture.octaves"),
                                          ({"type": "perlin", "checker": {"scale": 2}}, "texture.checker"),
@@ -353,28 +353,82 @@ def test_particle_flow_is_radial_on_a_sphere():
     assert not fb.any() and np.abs(q - want).max() < 1e-6
 
 
+def test_device_flow_matches_the_numpy_flow():
+    """particle.cl's flow (double on this device) takes numpy's steps: the same fallbacks, and helper
+    points to 1e-9 (measured 2e-11) from points inside and outside the helper; where the field goes
+    flat (outside every blob's support) the last position, and so the nearest helper point, may be
+    one rounding of the threshold test apart (measured 5e-6)."""
+    from sdfbench.scene.textures import particle_flow
+    from sdfbench.trace import particle, runtime
+    sc = S.from_dict(copy.deepcopy(PARTICLE), source="particle.toml", base_dir=str(ROOT / "scenes"))
+    rng = np.random.default_rng(5)
+    p = rng.uniform(-0.7, 0.7, (600, 3))
+    rt = runtime.runtime()
+    qd, fd = particle.device_flow(sc, p, rt)
+    qn, fn = particle_flow(sc.f, p, *sc.texture.helper)
+    assert 50 < fn.sum() < 550 and np.array_equal(fd, fn)
+    err = np.abs(qd - qn).max(-1)
+    assert err[~fn].max() < 1e-9 and err[fn].max() < 1e-4
+
+
 def test_particle_texture_channels_against_the_exact_flow():
     """The method's channels (the helper point, trilinear) against the exact flow at the
-    reference's hits: the shaded comparison improves with the channels' resolution; the texture
-    pass (OpenCL) reads the channels as numpy does; fallbacks are flagged."""
+    reference's hits: the tracers' uv error in texels falls and the shaded comparison improves with
+    the channels' resolution; the texture pass reads the channels as numpy does; fallbacks are
+    flagged where a sample read fell back."""
     from sdfbench.scene.evaluate import NumpyMath
-    from sdfbench.trace import prepare
+    from sdfbench.trace import particle, prepare
     raw = copy.deepcopy(PARTICLE)
     scores = []
     for res in (16, 40):
         raw["texture"]["res"] = res
         sc = S.from_dict(raw, source="particle.toml", base_dir=str(ROOT / "scenes"))
         ref = reference_frame(sc, 64)
-        assert 0 < ref.extra["uv_fallback"].sum() < ref.hit.sum() and "uv" in ref.extra
+        assert 0 < ref.extra["uv_fallback"].sum() < ref.hit.sum() and ref.meta["uv_texels"] == [64, 32]
         tr = prepare(sc, "sphere")
         fr = tr.run()
-        scores.append(compare(fr, ref).to_dict()["color"]["psnr"])
-    assert scores[1] > scores[0] + 1.0, scores
+        m = compare(fr, ref).to_dict()
+        assert m["uv"]["pixels"] > 40 and m["uv"]["fallback_test"] >= m["uv"]["fallback_reference"] > 0
+        scores.append((m["color"]["psnr"], m["uv"]["texels"]["p50"]))
+    assert scores[1][0] > scores[0][0] + 1.0 and scores[1][1] < 0.5 * scores[0][1], scores
     got = tr.passes["texture"].read(tr.rt)["albedo"][fr.hit]
     o, d = sc.camera.rays()
     p = (o + np.where(fr.hit, fr.depth, 0)[..., None] * d)[fr.hit]
-    want = np.stack(np.broadcast_arrays(*sc.texture.albedo(NumpyMath, *sc.bounds, *p.T, 0, 0, 0, 1.0)), -1)
+    tex = particle.with_channels(sc, tr.rt).texture
+    want = np.stack(np.broadcast_arrays(*tex.albedo(NumpyMath, *sc.bounds, *p.T, 0, 0, 0, 1.0)), -1)
     assert np.mean(np.abs(got - want).max(-1) < 2e-3) > 0.99
+
+
+def test_particle_flow_per_pixel_in_the_tracers():
+    """precompute = false: the texture pass follows the flow itself at each hit (float32 here), so
+    its uv meets the reference's exact flow within a quarter texel at p99 (measured 0.1: the flow
+    starts from the tracer's own hit, not the certified point), far closer than res-16 channels,
+    and its fallbacks are the reference's own (up to the pixels whose hit differs)."""
+    raw = copy.deepcopy(PARTICLE)
+    raw["texture"].update(res=16, precompute=False)
+    sc = S.from_dict(raw, source="particle.toml", base_dir=str(ROOT / "scenes"))
+    ref = reference_frame(sc, 64)
+    fr = sdfbench.render(sc, "sphere")
+    m = compare(fr, ref).to_dict()["uv"]
+    assert m["texels"]["p99"] < 0.25, m
+    both = fr.hit & ref.hit
+    assert np.mean(fr.extra["uv_fallback"][both] == ref.extra["uv_fallback"][both]) > 0.99
+    raw["texture"]["precompute"] = True
+    fr = sdfbench.render(S.from_dict(raw, source="particle.toml", base_dir=str(ROOT / "scenes")), "sphere")
+    ref.meta["scene_hash"] = fr.meta["scene_hash"]  # the same exact flow: the reference has no channels
+    pre = compare(fr, ref).to_dict()["uv"]
+    assert pre["texels"]["p50"] > 5 * m["texels"]["p50"], (pre, m)
+
+
+def test_planar_uv_from_the_tracers():
+    """A planar texture's uv: the tracers' (float32, at their hits) against the closed form at the
+    reference's certified points, to a small fraction of a texel; no uv_fallback (no flow)."""
+    raw = copy.deepcopy(BASE)
+    raw["texture"] = {"type": "planar", "axis": "z", "image": "textures/test-card.png"}
+    sc = S.from_dict(raw, source="lit.toml", base_dir=str(ROOT / "scenes"))
+    fr, ref = sdfbench.render(sc, "sphere"), reference_frame(sc, 64)
+    m = compare(fr, ref).to_dict()["uv"]
+    assert m["pixels"] > 500 and m["texels"]["p99"] < 0.05 and "uv_fallback" not in fr.extra
 
 
 def test_shadow_pass_in_double_and_with_the_image_sampler():
@@ -392,7 +446,8 @@ def test_shadow_pass_in_double_and_with_the_image_sampler():
 
 def test_grid_file_holds_the_particle_channels(tmp_path):
     """A particle-textured scene's distance grid file carries the method's channels: the helper
-    point (float32 (nx, ny, nz, 3)), named in meta; each lies on the helper sphere."""
+    point and the fallback flag (float32 (nx, ny, nz, 4)), named in meta; each point lies on the
+    helper sphere, and the flag is 0 or 1 and set for some samples (outside every blob's support)."""
     import json
     from sdfbench.cli.main import main
     p = tmp_path / "particle.toml"
@@ -404,8 +459,9 @@ def test_grid_file_holds_the_particle_channels(tmp_path):
     assert main(["grid", str(p), "--res", "20", "--out", str(out)]) == 0
     z = np.load(out, allow_pickle=False)
     meta = json.loads(str(z["meta"][()]))
-    assert meta["channels"] == ["helper_x", "helper_y", "helper_z"]
+    assert meta["channels"] == ["helper_x", "helper_y", "helper_z", "fallback"]
     ch = z["channels"]
-    assert ch.dtype == np.float32 and ch.shape == z["distance"].shape + (3,)
-    r = np.linalg.norm(ch.astype(float) - [0, 0.1, 0], axis=-1)
+    assert ch.dtype == np.float32 and ch.shape == z["distance"].shape + (4,)
+    r = np.linalg.norm(ch[..., :3].astype(float) - [0, 0.1, 0], axis=-1)
     assert np.allclose(r, 0.45, atol=1e-5)
+    assert np.isin(ch[..., 3], (0, 1)).all() and 0 < ch[..., 3].sum() < ch[..., 3].size

@@ -156,6 +156,19 @@ class CLWriter:
         self.lines.append(f"image_bilinear(P + {off}, {w}, {h}, {self.operand(u)}, {self.operand(v)}, &ir{i}, &ig{i}, &ib{i});")
         return Sym(f"ir{i}", self), Sym(f"ig{i}", self), Sym(f"ib{i}", self)
 
+    def particle_flow(self, center, radius, x, y, z):
+        """(qx, qy, qz, fallback): particle.cl's flow from (x, y, z) to the sphere helper (scalar
+        code: the texture pass of a particle texture with precompute = false)."""
+        from ..scene.textures import particle_grad_h
+        i = self._n
+        self._n += 1
+        L = self.literal
+        args = ", ".join([self.operand(v) for v in (x, y, z)] + [L(c) for c in center]
+                         + [L(radius), L(particle_grad_h(self.double, radius))])
+        self.lines.append(f"real qx{i}, qy{i}, qz{i};")
+        self.lines.append(f"const int qf{i} = particle_flow({args}, P, &qx{i}, &qy{i}, &qz{i});")
+        return tuple(Sym(f"{c}{i}", self) for c in ("qx", "qy", "qz", "qf"))
+
     def sin(self, a):
         return self.call("sin", a)
 

@@ -207,6 +207,25 @@ def shadow_metrics(test: Frame, ref: Frame, both: np.ndarray) -> dict | None:
             "undecided": int(np.sum(both[..., None] & (a == 2)))}
 
 
+def uv_metrics(test: Frame, ref: Frame, both: np.ndarray) -> dict | None:
+    """The test's texture coordinates against the reference's over the pixels hit in both where
+    neither fell back (`uv_fallback`): each pixel's error is the larger of |du| (the shorter way
+    round: u wraps) and |dv|, in uv units and in texels of the reference's texture (meta
+    ``uv_texels``, its image's width and height or the checker's squares); and the fallback counts
+    over the pixels hit in both.  None unless both frames carry uv."""
+    a, b = test.extra.get("uv"), ref.extra.get("uv")
+    if a is None or b is None:
+        return None
+    fa = test.extra.get("uv_fallback", np.zeros(test.shape, bool))
+    fb = ref.extra.get("uv_fallback", np.zeros(ref.shape, bool))
+    m = both & ~fa & ~fb
+    d = np.abs(a[m].astype(np.float64) - b[m])
+    d[:, 0] = np.minimum(d[:, 0], 1.0 - d[:, 0])
+    w, h = ref.meta.get("uv_texels") or (1, 1)
+    return {"uv": stats(d.max(-1), ("p50", "p99", "max")), "texels": stats(np.maximum(d[:, 0] * w, d[:, 1] * h), ("p50", "p99", "max")),
+            "pixels": int(m.sum()), "fallback_test": int(np.sum(both & fa)), "fallback_reference": int(np.sum(both & fb))}
+
+
 def color_metrics(test: Frame, ref: Frame, both: np.ndarray) -> dict | None:
     """PSNR and SSIM (scikit-image, linear RGB, data_range 1) of the test's `color` against the
     reference's over the pixels hit in both; None unless both frames are shaded.  SSIM is the mean
@@ -277,6 +296,7 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
         "mesh_error": stats(mesh_err) if mesh_err is not None else None,
         "color": color_metrics(test, ref, both),
         "shadow": shadow_metrics(test, ref, both),
+        "uv": uv_metrics(test, ref, both),
         "voxel": h,
         "pixels": {"both_hit": int(both.sum()), "silhouette": int(np.sum(both & sil)),
                    "excluded": int(np.sum(truth == DISAGREE)) if truth is not None else 0,

@@ -158,8 +158,6 @@ def from_dict(raw: dict, *, source: str = "<scene>", stem: str = "scene", base_d
                   base_dir=base_dir, lights=lights, material=material, texture=texture)
     if any(n.texture is not None and n.texture.type == "particle" for n in shape.walk()):
         raise InputError(src, "shape", "a particle texture is the scene's [texture] only (its channels cover the scene)")
-    if texture is not None and texture.type == "particle":  # the method's precomputed channels
-        scene = replace(scene, texture=textures.with_channels(texture, scene.hash, scene.f, scene.bounds))
     expect = _expect(raw.get("expect", {}), src, scene)
     sweep = _sweep(raw.get("sweep", {}), src)
     return replace(scene, expect=expect, sweep=sweep)

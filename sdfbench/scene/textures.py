@@ -48,6 +48,7 @@ CHECKER_TONES = ((1.0, 1.0, 1.0), (0.15, 0.15, 0.15))  # linear albedo of the tw
 AXES = {"x": 0, "y": 1, "z": 2}
 IMAGE_MAX_SIDE = 4096
 MAX_OCTAVES = 12  # perlin: each octave is 8 gradient lookups at every hit
+UV_TYPES = ("planar", "particle")  # the textures with (u, v) (a frame's `uv` where the scene's texture is one)
 
 
 @dataclass(frozen=True)
@@ -67,6 +68,7 @@ class Texture:
     seed: int = 0
     helper: tuple | None = None  # particle: (centre (3,), radius) of the sphere helper
     res: int = 64  # particle: samples along the longest axis of the channels' grid
+    precompute: bool = True  # particle: read the helper point from channels (the method), else flow per pixel
     channels: object = field(default=None, repr=False, compare=False)  # particle: Channels, built for the scene
 
     def to_data(self) -> dict:
@@ -76,8 +78,13 @@ class Texture:
                    "until_pixel": self.until_pixel, "seed": self.seed}
         if self.type == "particle":
             out = {"type": "particle", "checker": self.checker, "image": self.image_hash,
-                   "helper": [list(self.helper[0]), self.helper[1]], "res": self.res}
+                   "helper": [list(self.helper[0]), self.helper[1]], "res": self.res, "precompute": self.precompute}
         return out
+
+    @property
+    def texels(self) -> list:
+        """[width, height] of the pattern in texels: the image's, or the checker's squares."""
+        return [self.checker] * 2 if self.checker is not None else [int(self.image.shape[1]), int(self.image.shape[0])]
 
     def octave_weights(self, m, footprint):
         """The amplitude of each octave o: 0.5^o, times, with until_pixel, clamp(o_max + 1 - o, 0, 1)
@@ -99,6 +106,29 @@ class Texture:
         (a0, a1, a2), (b0, b1, b2) = CHECKER_TONES
         return tuple(k * (b - a) + a for a, b in zip((a0, a1, a2), (b0, b1, b2)))
 
+    def uv(self, m, lo, hi, x, y, z):
+        """(u, v, fallback) of a texture that has them (`UV_TYPES`): planar's two bounds-normalised
+        coordinates (fallback 0); particle's from the helper point (`helper_point`)."""
+        if self.type == "planar":
+            a, b = ((c - l) * (1.0 / (h - l)) for i, (c, l, h) in enumerate(zip((x, y, z), lo, hi)) if i != AXES[self.axis])
+            return a, b, 0.0
+        qx, qy, qz, fb = self.helper_point(m, x, y, z)
+        u, v = helper_uv(m, self.helper[0], self.helper[1], qx, qy, qz)
+        return u, v, fb
+
+    def helper_point(self, m, x, y, z):
+        """(qx, qy, qz, fallback): the particle projection's helper point.  precompute (the method):
+        read back from the channels by trilinear interpolation, fallback 1 where one of the samples
+        read fell back (its channel is above 0); else the flow itself per point (`m.particle_flow`,
+        the OpenCL form of `particle_flow`; the numpy reference calls `particle_flow` directly)."""
+        if not self.precompute:
+            return m.particle_flow(self.helper[0], self.helper[1], x, y, z)
+        ch = self.channels
+        if ch is None:
+            raise ValueError("a precomputed particle texture has no channels yet (trace.particle.with_channels builds them)")
+        q = [m.grid_lookup(ch.values[..., k], ch.origin, ch.h, x, y, z) for k in range(4)]
+        return q[0], q[1], q[2], m.less(0.0, q[3])
+
     def pattern(self, m, u, v):
         """(r, g, b) of the pattern at (u, v)."""
         if self.checker is not None:
@@ -113,14 +143,10 @@ class Texture:
         footprint: a pixel's width at the hit (perlin's until_pixel)."""
         if self.type == "perlin":
             return self.perlin(m, x, y, z, footprint)
-        if self.type == "particle":  # the method: the helper point read back from the channels
-            ch = self.channels
-            q = [m.grid_lookup(ch.values[..., k], ch.origin, ch.h, x, y, z) for k in range(3)]
-            return self.pattern(m, *helper_uv(m, self.helper[0], self.helper[1], *q))
+        if self.type in UV_TYPES:
+            u, v, _ = self.uv(m, lo, hi, x, y, z)
+            return self.pattern(m, u, v)
         s = [(c - l) * (1.0 / (h - l)) for c, l, h in zip((x, y, z), lo, hi)]
-        if self.type == "planar":
-            a, b = (s[i] for i in range(3) if i != AXES[self.axis])
-            return self.pattern(m, a, b)
         w = [m.abs(nx), m.abs(ny), m.abs(nz)]
         total = w[0] + w[1] + w[2]
         out = [0.0, 0.0, 0.0]
@@ -137,6 +163,12 @@ class Texture:
 # hash value as three tables (no modulo in the kernels either).
 _GRADIENTS = np.array([[1, 1, 0], [-1, 1, 0], [1, -1, 0], [-1, -1, 0], [1, 0, 1], [-1, 0, 1],
                        [1, 0, -1], [-1, 0, -1], [0, 1, 1], [0, -1, 1], [0, 1, -1], [0, -1, -1]], float)
+
+
+def uv_texture(root, texture) -> bool:
+    """Whether a frame of a scene (its tree `root`, its [texture]) has `uv`: the scene's texture
+    has (u, v) (`UV_TYPES`) and no node has a texture of its own."""
+    return texture is not None and texture.type in UV_TYPES and not root.textured
 
 
 def noise_tables(seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -197,7 +229,7 @@ def _texture(raw, src: str, base_dir, key: str) -> Texture:
     kind = raw.get("type")
     if kind not in ("planar", "triplanar", "perlin", "particle"):
         raise InputError(src, f"{key}.type", f"must be planar, triplanar, perlin or particle, got {kind!r}")
-    helper, res = None, 64
+    helper, res, precompute = None, 64, True
     if kind == "particle":
         raw = dict(raw)
         hraw = S.check_table(S.table(raw.pop("helper", None) if "helper" in raw else _missing(src, f"{key}.helper"),
@@ -206,8 +238,7 @@ def _texture(raw, src: str, base_dir, key: str) -> Texture:
                               "radius": Field(S.positive)}, f"{key}.helper", src)
         helper = (tuple(hraw["center"]), float(hraw["radius"]))
         res = S.integer(8, 256)(raw.pop("res"), f"{key}.res", src) if "res" in raw else 64
-        if raw.pop("precompute", True) is not True:
-            raise InputError(src, f"{key}.precompute", "only true is built: the tracers read the helper point from the grid's channels")
+        precompute = S.boolean(raw.pop("precompute"), f"{key}.precompute", src) if "precompute" in raw else True
     if kind == "perlin":
         v = S.check_table(raw, {"type": Field(S.string), "base_frequency": Field(S.positive, 4.0),
                                 "octaves": Field(S.integer(1, MAX_OCTAVES), 6), "until_pixel": Field(S.boolean, False),
@@ -222,7 +253,7 @@ def _texture(raw, src: str, base_dir, key: str) -> Texture:
         raise InputError(src, f"{key}.axis", "only planar drops an axis")
     if v["checker"] is not None:
         c = S.check_table(v["checker"], {"scale": Field(S.integer(1, 4096))}, f"{key}.checker", src)
-        return Texture(type=kind, axis=v["axis"], checker=c["scale"], helper=helper, res=res)
+        return Texture(type=kind, axis=v["axis"], checker=c["scale"], helper=helper, res=res, precompute=precompute)
     path = (Path(base_dir) / v["image"]).resolve()
     try:
         content = path.read_bytes()
@@ -239,23 +270,25 @@ def _texture(raw, src: str, base_dir, key: str) -> Texture:
         raise InputError(src, f"{key}.image", f"{img.size[0]}x{img.size[1]} is larger than {IMAGE_MAX_SIDE} on a side")
     rgb = _srgb_to_linear(np.asarray(img.convert("RGB"), np.float64) / 255.0)
     return Texture(type=kind, axis=v["axis"], image_file=str(path),
-                   image_hash="sha256:" + hashlib.sha256(content).hexdigest(), image=rgb, helper=helper, res=res)
+                   image_hash="sha256:" + hashlib.sha256(content).hexdigest(), image=rgb, helper=helper, res=res,
+                   precompute=precompute)
 
 
 def _missing(src, key):
     raise InputError(src, key, "required key is missing")
 
 
-CHANNEL_NAMES = ("helper_x", "helper_y", "helper_z")  # a grid file's `channels`, named in its meta
+CHANNEL_NAMES = ("helper_x", "helper_y", "helper_z", "fallback")  # a grid file's `channels`, named in its meta
 
 
 @dataclass(frozen=True)
 class Channels:
-    """The particle projection precomputed into a grid (the method's extra texture channels): the
-    helper point q (values (nx, ny, nz, 3) float64) at samples origin + h * i, read back by trilinear
-    interpolation (it interpolates without the u seam that u and v would have).  Computed by the
-    exact flow for the samples of the cells that hold the surface; the others hold their own
-    nearest helper point.  fallback: how many of the flowed samples fell back."""
+    """The particle projection precomputed into a grid (the method's extra texture channels, its
+    float4 texture): values (nx, ny, nz, 4) float64 at samples origin + h * i, read back by trilinear
+    interpolation: the helper point q (it interpolates without the u seam that u and v would have)
+    and 1 where the sample's flow fell back, else 0.  Computed by the flow for the samples of the
+    cells that hold the surface; the others hold their own nearest helper point (and 0).
+    flowed: how many samples were flowed; fallback: how many of them fell back."""
 
     values: np.ndarray
     origin: np.ndarray
@@ -264,9 +297,11 @@ class Channels:
     fallback: int
 
 
-def build_channels(texture: Texture, f, bounds, grid=None) -> Channels:
+def build_channels(texture: Texture, f, bounds, grid=None, flow=None) -> Channels:
     """The channels of a particle texture over the scene bounds (on `grid`, a `sampling.Grid`, or
-    one of the texture's ``res``), `f` the scene's float64 function."""
+    one of the texture's ``res``), `f` the scene's float64 function.  flow: points (n, 3) ->
+    (q (n, 3), fallback (n,) bool), by default the numpy `particle_flow` (the OpenCL one:
+    `sdfbench.trace.particle.device_flow`)."""
     from .sampling import sampling_grid
     g = grid or sampling_grid(np.asarray(bounds), texture.res)
     pts = np.stack(np.meshgrid(*g.axes(), indexing="ij"), -1)
@@ -285,15 +320,25 @@ def build_channels(texture: Texture, f, bounds, grid=None) -> Channels:
     c, r = np.asarray(texture.helper[0], float), texture.helper[1]
     v = pts - c
     q = c + r * v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
-    fl, fb = particle_flow(f, pts[band], c, r)
+    fl, fb = (flow or (lambda p: particle_flow(f, p, c, r)))(pts[band])
     q[band] = fl
-    return Channels(q, g.origin, g.h, int(band.sum()), int(fb.sum()))
+    fallback = np.zeros(g.shape)
+    fallback[band] = fb
+    return Channels(np.concatenate([q, fallback[..., None]], -1), g.origin, g.h, int(band.sum()), int(fb.sum()))
 
 
 # ------------------------------------------------------------------------- particle-based projection
 PARTICLE_STEPS = 400  # the exact flow's step budget per point
 PARTICLE_GRAD_H = 1e-6  # central-difference step of grad f (float64)
 PARTICLE_TINY_GRAD = 1e-9  # |grad f| below this: the field is flat here (outside every blob's support)
+PARTICLE_MIN_STEP = 1e-4  # the shortest step, in helper radii
+PARTICLE_CL = {"STEPS": PARTICLE_STEPS, "TINY_GRAD": PARTICLE_TINY_GRAD, "MIN_STEP": PARTICLE_MIN_STEP}  # particle.cl's
+
+
+def particle_grad_h(double: bool, radius: float) -> float:
+    """grad f's central-difference step of the OpenCL flow: `PARTICLE_GRAD_H` in double; in float,
+    2^-10 of the helper radius (1e-6 would be below float32's resolution of f)."""
+    return PARTICLE_GRAD_H if double else radius * 2.0 ** -10
 
 
 def helper_uv(m, c, r, qx, qy, qz):
@@ -331,7 +376,7 @@ def particle_flow(f, p: np.ndarray, c, r: float, steps: int = PARTICLE_STEPS) ->
             break
         y = x[act]
         gap = np.abs(np.linalg.norm(y - c, axis=-1) - r)
-        h = np.maximum(0.1 * gap, r * 1e-4)
+        h = np.maximum(0.1 * gap, r * PARTICLE_MIN_STEP)
         d1, n1 = direction(y)
         d2, n2 = direction(y + (0.5 * h * sign[act])[:, None] * d1)
         flat = (n1 < PARTICLE_TINY_GRAD) | (n2 < PARTICLE_TINY_GRAD)
@@ -361,14 +406,3 @@ def exact_albedo(texture: Texture, f, p: np.ndarray):
     u, v = helper_uv(NumpyMath, texture.helper[0], texture.helper[1], *q.T)
     rgb = texture.pattern(NumpyMath, u, v)
     return np.stack(np.broadcast_arrays(*rgb), -1), np.stack([u, v], -1), fb
-
-
-_CHANNELS: dict = {}
-
-
-def with_channels(texture: Texture, scene_hash: str, f, bounds) -> Texture:
-    """A particle texture with its channels built for the scene (cached per scene hash)."""
-    if scene_hash not in _CHANNELS:
-        _CHANNELS[scene_hash] = build_channels(texture, f, bounds)
-    from dataclasses import replace
-    return replace(texture, channels=_CHANNELS[scene_hash])

@@ -9,6 +9,7 @@ import time
 import numpy as np
 
 from . import runtime as clrt
+from .particle import with_channels
 from .programs import kernel_args, scene_program
 from .tracer import Trace, check_precision, common_values, kernel_files, pixel_passes
 from ..errors import InputError
@@ -37,6 +38,7 @@ def prepare_analytic(scene: Scene, method: Method, *, size=None, device: str | N
     check_lanes(lanes, p["precision"], method)
     check_landing(p)
     check_precision(scene, p["precision"], method)
+    scene = with_channels(scene, rt)  # a particle texture's precomputed channels (the method)
     t = time.perf_counter()
     prg, pbuf = scene_program(rt, scene, p["precision"], *kernel_files(method, lanes, scene),
                               packet=lanes if lanes != 1 else 0, need=method.needs)

@@ -207,8 +207,9 @@ def distance_grid(scene: Scene, res: int, *, method: str = "danielsson", variant
     t2 = time.perf_counter()
     channels = None
     if scene.texture is not None and scene.texture.type == "particle":  # the method's extra channels
-        from ..scene.textures import CHANNEL_NAMES, build_channels
-        channels = build_channels(scene.texture, scene.f, scene.bounds, grid).values
+        from ..scene.textures import CHANNEL_NAMES
+        from .particle import build_channels
+        channels = build_channels(scene, rt, grid).values
     meta = {"method": method, "variant": variant if method == "danielsson" else None, "res": res,
             "cube": cube, "shape": list(grid.shape), "scene": scene.name, "scene_hash": scene.hash,
             "device": rt.name, "timings": {"build_s": t0 - tb, "sampling_s": t1 - t0, "transform_s": t2 - t1,

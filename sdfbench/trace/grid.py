@@ -21,6 +21,7 @@ import numpy as np
 from . import runtime as clrt
 from .analytic import check_lanes
 from .distance import distance_grid
+from .particle import with_channels
 from .programs import kernel_args, scene_program
 from .tracer import Trace, check_precision, common_values, kernel_files, pixel_passes
 from ..errors import InputError
@@ -60,6 +61,7 @@ def prepare_grid(scene: Scene, method: Method, *, size=None, device=None, grid=N
     size = tuple(size or scene.camera.size)
     rt = clrt.runtime(device)
     g = grid or cached_grid(scene, p["res"], p["transform"], device)
+    scene = with_channels(scene, rt)  # a particle texture's precomputed channels (the method)
     t = time.perf_counter()
     lanes = p["lanes"]
     check_lanes(lanes, p["precision"], method)

@@ -8,6 +8,7 @@ the method's kernel files.  The header defines, from their one Python definition
 - ``ST_MISS`` ... ``ST_INVALID``: `sdfbench.frame`'s status codes;
 - ``CAM_*``: the offsets of the camera buffer (`sdfbench.scene.camera.CL_LAYOUT`);
 - ``NORMAL_H_ULPS``: `sdfbench.tolerances`' floor of the normals' difference step;
+- ``PARTICLE_*``: the particle flow's budget and thresholds (`sdfbench.scene.textures.PARTICLE_CL`);
 - ``TRACE_ARGS``, ``GRID_ARGS``, ...: the argument groups of `ARGS`, which the kernels' signatures
   name (``__kernel void trace_relaxed(TRACE_ARGS, RELAXED_ARGS)``).
 
@@ -25,6 +26,7 @@ from .. import frame, paths, tolerances
 from ..codegen.emit import SceneCode, emit_scene
 from ..errors import InputError
 from ..scene.camera import CL_LAYOUT
+from ..scene import textures
 from ..scene.model import Scene
 
 
@@ -116,7 +118,17 @@ ARGS["SHADOW_ARGS"] = _PASS_IN + (
     Arg("shadow_steps", "__global int*", doc="output (H, W): the shadow rays' evaluations"),
 )
 ARGS["TEXTURE_ARGS"] = _PASS_IN + (
-    Arg("albedo", "__global float*", doc="output (H, W, 3): the texture's linear RGB (0 off the hits)"),)
+    Arg("albedo", "__global float*", doc="output (H, W, 3): the texture's linear RGB (0 off the hits)"),
+    Arg("uv", "__global float*", doc="output (H, W, 2) where the scene's texture has (u, v) (SCENE_UV)"),
+    Arg("uv_fallback", "__global uchar*", doc="output (H, W) with uv: the particle flow fell back"),)
+ARGS["PARTICLE_ARGS"] = (
+    Arg("P", "__global const real*", doc="the scene's parameter buffer"),
+    Arg("pts", "__global const real*", doc="(n, 3) points to flow from"),
+    Arg("n", "const int", doc="how many"),
+    Arg("helper", "__global const real*", doc="the sphere helper: centre[3], radius"),
+    Arg("h", "const real", doc="the central-difference step of grad f"),
+    Arg("q", "__global real*", doc="output (n, 3): the helper point each flow reaches"),
+    Arg("fallback", "__global uchar*", doc="output (n,): 1 where the flow fell back (textures.particle_flow)"),)
 ARGS["SHADE_ARGS"] = _PASS_IN + (
     Arg("n_lights", "const int", doc="how many"),
     Arg("shadow", "__global const uchar*", doc="the shadow pass's mask (H, W, n_lights)"),
@@ -129,6 +141,7 @@ def program_header() -> str:
     lines = [f"#define ST_{name} {code}" for code, name in enumerate(frame.STATUS_NAMES)]
     lines += [f"#define CAM_{name.upper()} {off}" for name, (off, _) in CL_LAYOUT.items()]
     lines += [f"#define NORMAL_H_ULPS {tolerances.NORMAL_H_ULPS}"]
+    lines += [f"#define PARTICLE_{k} {v!r}" for k, v in textures.PARTICLE_CL.items()]
     lines += [f"#define {group} {', '.join(a.declarator() for a in args)}" for group, args in ARGS.items()]
     return "\n".join(lines) + "\n"
 
@@ -153,7 +166,8 @@ PACKET_EPILOGUE = "#undef SEL\n#undef ANY\n#define SEL(c, a, b) ((c) ? (a) : (b)
 def scene_program(rt, scene: Scene, precision: str, *files: str, packet: int = 0,
                   need: str | None = "analytic"):
     """(program, params buffer) for a scene: the generated scene code plus the kernel files.
-    `need`: the path the scene must support (``analytic`` for the tracers, ``grid``)."""
+    `need`: the path the scene must support (``analytic`` for the tracers, ``grid``).  A particle
+    texture's channels must be built (`sdfbench.trace.particle.with_channels`)."""
     double = precision == "double"
     if double and not rt.has_double:
         raise InputError("--precision", "", f"double needs cl_khr_fp64, which {rt.name} lacks")

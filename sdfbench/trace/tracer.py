@@ -15,6 +15,7 @@ from ..errors import InputError
 from ..frame import HIT, Frame
 from ..methods import Method
 from ..scene.model import Scene
+from ..scene.textures import uv_texture
 from ..versions import library_versions
 
 # Pixels (x, y) one work-item traces, by lanes: packet.cl's two packets of TILE_X x LANES / TILE_X
@@ -98,6 +99,13 @@ class Trace:
             frame.meta["shadows"] = {"lit": int(counts[0]), "shadow": int(counts[1]), "undecided": int(counts[2]),
                                      "steps_mean": float(steps[host["status"] == HIT].mean()) if frame.hit.any() else 0.0,
                                      "steps_total": int(steps.sum())}
+        for k in ("uv", "uv_fallback"):  # the texture pass, where the scene's texture has (u, v)
+            if k in got:
+                frame.extra[k] = got[k]
+        if "uv" in got:
+            frame.meta["uv_texels"] = self.scene.texture.texels
+        if "uv_fallback" in got:
+            frame.meta["uv_fallback"] = int(got["uv_fallback"][frame.hit].sum())
         if "color" in got:  # the shading pass: lighting.shade_point in OpenCL
             frame.extra["color"] = got["color"]
         return frame
@@ -159,8 +167,15 @@ def pixel_passes(rt, prg, scene: Scene, method: Method, p: dict, values: dict, o
                            {"shadow": (sh, (H, W, n), np.uint8), "shadow_steps": (st, (H, W), np.int32)})}
     alb = rt.empty(12 * W * H if scene.textured else 4)
     if scene.textured:
-        out["texture"] = _pass(rt, prg, "texture_pass", ("TEXTURE_ARGS",), {**pool, "albedo": alb}, p, real,
-                               {"albedo": (alb, (H, W, 3), np.float32)})
+        uv = uv_texture(scene.shape, scene.texture)
+        uvb, fbb = rt.empty(8 * W * H if uv else 4), rt.empty(W * H if uv else 4)
+        read = {"albedo": (alb, (H, W, 3), np.float32)}
+        if uv:  # the frame's uv (and uv_fallback for the particle flow)
+            read["uv"] = (uvb, (H, W, 2), np.float32)
+            if scene.texture.type == "particle":
+                read["uv_fallback"] = (fbb, (H, W), np.bool_)
+        out["texture"] = _pass(rt, prg, "texture_pass", ("TEXTURE_ARGS",),
+                               {**pool, "albedo": alb, "uv": uvb, "uv_fallback": fbb}, p, real, read)
     col = rt.empty(12 * W * H)
     out["shade"] = _pass(rt, prg, "shade_pass", ("SHADE_ARGS",), {**pool, "albedo": alb, "color": col}, p, real,
                          {"color": (col, (H, W, 3), np.float32)})
@@ -234,5 +249,7 @@ def kernel_files(method: Method, lanes: int, scene: Scene | None = None) -> tupl
     scene the passes' (after trace.cl: grid.cl's shadow kernel needs shadow.cl)."""
     files = method.files + (("grid.cl", "packet.cl") if lanes != 1 else ())
     if scene is not None and scene.lights:
-        files = ("trace.cl", "shadow.cl") + (("texture.cl",) if scene.textured else ()) + ("shade.cl",) + files
+        flow = scene.texture is not None and scene.texture.type == "particle" and not scene.texture.precompute
+        files = (("trace.cl", "shadow.cl") + (("particle.cl",) if flow else ()) + (("texture.cl",) if scene.textured else ())
+                 + ("shade.cl",) + files)
     return tuple(dict.fromkeys(files))

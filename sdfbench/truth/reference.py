@@ -353,17 +353,21 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
         if scene.textured:  # the textures' numpy float64 form at the certified points, true normals
             from ..scene.evaluate import NumpyMath
             xh = np.where(hit[:, None], o + np.where(hit, cert.depth, 0.0)[:, None] * d, 0.0)
-            with np.errstate(invalid="ignore", divide="ignore"):  # off the hits the normal is 0 (masked below)
-                alb = scene.shape.albedo(NumpyMath, tuple(xh.T), tuple(xh.T), tuple(normal.T),
-                                         footprint(scene, cert.depth, H), tuple(scene.bounds), scene.texture)
-            albedo = np.where(hit[:, None], np.stack(np.broadcast_arrays(*alb), -1), 0.0)
+            albedo = np.zeros((W * H, 3))
             if scene.texture is not None and scene.texture.type == "particle":  # the exact flow, not the channels
-                rgb, uv, fb = textures.exact_albedo(scene.texture, scene.f, xh[hit])
-                albedo[hit] = rgb
-                frame.extra["uv"] = np.zeros((H, W, 2), np.float32)
-                frame.extra["uv"].reshape(-1, 2)[hit] = uv
+                albedo[hit], uv, fb = textures.exact_albedo(scene.texture, scene.f, xh[hit])
                 frame.extra["uv_fallback"] = np.zeros((H, W), bool)
                 frame.extra["uv_fallback"].reshape(-1)[hit] = fb
+            else:
+                with np.errstate(invalid="ignore", divide="ignore"):  # off the hits the normal is 0 (masked below)
+                    alb = scene.shape.albedo(NumpyMath, tuple(xh.T), tuple(xh.T), tuple(normal.T),
+                                             footprint(scene, cert.depth, H), tuple(scene.bounds), scene.texture)
+                albedo[hit] = np.stack(np.broadcast_arrays(*alb), -1)[hit]
+                if textures.uv_texture(scene.shape, scene.texture):  # planar: its (u, v) at the certified points
+                    uv = np.stack(np.broadcast_arrays(*scene.texture.uv(NumpyMath, *scene.bounds, *xh.T)[:2]), -1)[hit]
+            if textures.uv_texture(scene.shape, scene.texture):
+                frame.extra["uv"] = np.zeros((H, W, 2), np.float32)
+                frame.extra["uv"].reshape(-1, 2)[hit] = uv
             albedo = albedo.reshape(H, W, 3)
         frame.extra["color"] = lighting.shade_frame(scene, frame, albedo)
     # float32 rounds: the stored bound must still hold for the stored float64 depth
@@ -390,6 +394,8 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
                                   "smallest_feature_in_scene": 0.0, "features_unresolved": False,
                                   "note": "Embree on the scene's own mesh: exact up to float32"}
                                  if exact else certificate(scene, frame, size=size))
+    if "uv" in frame.extra:
+        frame.meta["uv_texels"] = scene.texture.texels
     return frame
 
 

@@ -19,6 +19,10 @@ typedef float3 real3;
 
 SDF_INLINE void scene_fd(const real x, const real y, const real z, __global const real* P,
                      real* f_out, real* d_out);
+// particle.cl's (a particle texture's generated scene_uv calls it where precompute = false)
+SDF_INLINE int particle_flow(const real x, const real y, const real z, const real cx, const real cy,
+                             const real cz, const real r, const real h, __global const real* P,
+                             real* qx, real* qy, real* qz);
 
 // Trilinear read of a sampled field g (nx, ny, nz, C order) with sample i at o + h * i, clamped
 // to the grid: a mesh node's sampled signed distance lives in the parameter buffer like this.
