@@ -1,7 +1,8 @@
 """Frame rates of the method's textured figures at their size, 1280x1024, beside the published ones
 (G. Liktor 2008, a GeForce 8600GTS; ours: PoCL on this CPU): the primary kernel, the shadow, texture
 and shading passes (kernel medians of 7 launches after warm-up, OpenCL profiling events), and the
-cost of shadows, texture and shading as a fraction of the primary frame.
+cost of the shadows as a fraction of the frame without them, and of the texture as a fraction of the
+untextured frame (the paper's figure 7: 24 fps textured against 70 untextured, +190%).
 
     python benchmarks/figures.py [--size 1280x1024] [--repeats 7]
 """
@@ -26,8 +27,9 @@ FIGURES = [
      [("segment", {"lanes": 16}), ("grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})]),
     ("7", "textured-morph", "metamorphosis of two textured objects (70 fps untextured)", 24.0,
      [("sphere", {"lanes": 16}), ("grid", {"lanes": 16, "res": 128, "iters": 20})]),
+    ("6", "textured-particle", "particle-based texture on a blob model", 37.0,
+     [("segment", {"lanes": 16}), ("grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})]),
 ]
-NOT_BUILT = [("6", "particle-based texture on the blob model", 37.0)]
 
 
 def median_ms(times):
@@ -42,8 +44,8 @@ def main():
     warnings.simplefilter("ignore")
     size = tuple(int(v) for v in a.size.split("x"))
     print(f"| figure | scene | method | primary ms | shadow ms | texture ms | shading ms | fps, all passes "
-          f"(primary only) | passes' cost | paper fps (8600GTS) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          f"(primary only) | shadows' cost | texture's cost | paper fps (8600GTS) |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     for fig, name, what, paper, configs in FIGURES:
         sc = sdfbench.load(HERE.parent / "scenes" / f"{name}.toml")
         for m, kw in configs:
@@ -54,10 +56,8 @@ def main():
             shade = median_ms(tr.time_pass("shade", repeats=a.repeats))
             full = primary + shadow + texture + shade
             print(f"| {fig} | {name} | {m} {kw} | {primary:.1f} | {shadow:.1f} | {texture:.1f} | {shade:.1f} | "
-                  f"{1e3 / full:.1f} ({1e3 / primary:.1f}) | +{(full - primary) / primary:.0%} | {paper:g} ({what}) |",
-                  flush=True)
-    for fig, what, paper in NOT_BUILT:
-        print(f"| {fig} | - | not built yet | | | | | | | {paper:g} ({what}) |")
+                  f"{1e3 / full:.1f} ({1e3 / primary:.1f}) | +{shadow / (full - shadow):.0%} | "
+                  f"+{texture / (full - texture):.0%} | {paper:g} ({what}) |", flush=True)
 
 
 if __name__ == "__main__":

@@ -47,7 +47,9 @@ class Method:
         Parameters for small frames (stress cases, tests): what keeps it cheap but meaningful.
     shadow_kernel : str or None
         The shadow pass of a lit scene (``kernels/shadow.cl``): its kernel, marching by the method's
-        rule; ``shadow_args`` its argument groups.
+        rule; ``shadow_args`` its argument groups.  The packet forms trace shadow rays with their
+        primary packet kernel instead where ``shadow_rays`` (kernel, argument groups) names the
+        kernel that writes the rays (None: the scalar pass serves the packet form too).
     """
 
     name: str
@@ -64,6 +66,7 @@ class Method:
     small: dict = field(default_factory=dict)
     shadow_kernel: str | None = None
     shadow_args: tuple = ("SHADOW_ARGS",)
+    shadow_rays: tuple | None = ("shadow_rays", ("SHADOW_ARGS", "SHADOW_RAYS_ARGS"))
 
 
 METHODS: dict[str, Method] = {m.name: m for m in (
@@ -89,7 +92,10 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            files=("trace.cl", "grid.cl"),
            needs="grid", preparation="grid", records=("preprocess_ms", "upload_ms"),
            small={"res": 32, "iters": 20},
-           shadow_kernel="shadow_grid_buffer", shadow_args=("SHADOW_ARGS", "GRID_PARAMS", "GRID_BUFFER")),
+           # its packet form keeps the scalar shadow pass: the packet kernel on shadow rays left 3x more of
+           # them undecided on the plate (iters 20) and saved 15% of the pass on textured-blobs
+           shadow_kernel="shadow_grid_buffer", shadow_args=("SHADOW_ARGS", "GRID_PARAMS", "GRID_BUFFER"),
+           shadow_rays=None),
     Method("mesh", "marching cubes + Embree (the reference, measured as a method)", ("res",),
            args=(), files=(), tracer=False, needs="numpy"),
 )}

@@ -156,10 +156,12 @@ def closed_form_shadows(sc, fr):
 
 
 @pytest.mark.parametrize("method,kw", [("sphere", {}), ("sphere", {"lanes": 16}), ("segment", {}),
-                                       ("linear", {}), ("grid", {"res": 64, "iters": 20})])
+                                       ("segment", {"lanes": 16}), ("linear", {}), ("grid", {"res": 64, "iters": 20}),
+                                       ("grid", {"res": 64, "iters": 20, "lanes": 16})])
 def test_shadows_against_the_closed_form(method, kw):
-    """The shadow of a sphere on a plate: every tracer's mask (scalar pass after the packet forms
-    too) against the closed-form ray-sphere test from its own hits, off the boundary."""
+    """The shadow of a sphere on a plate: every tracer's mask (the packet forms' shadow rays traced
+    by their packet kernels; the grid's packet form by the scalar pass) against the closed-form
+    ray-sphere test from its own hits, off the boundary."""
     sc = S.from_dict(copy.deepcopy(PLATE), source="plate.toml")
     fr = sdfbench.render(sc, method, **kw)
     sel, want = closed_form_shadows(sc, fr)
@@ -429,6 +431,22 @@ def test_planar_uv_from_the_tracers():
     fr, ref = sdfbench.render(sc, "sphere"), reference_frame(sc, 64)
     m = compare(fr, ref).to_dict()["uv"]
     assert m["pixels"] > 500 and m["texels"]["p99"] < 0.05 and "uv_fallback" not in fr.extra
+
+
+@pytest.mark.parametrize("method,kw", [("sphere", {}), ("segment", {})])
+def test_packet_shadows_match_the_scalar_pass(method, kw):
+    """On blobs lit by a directional and a point light, the packet forms' shadow rays (their
+    primary packet kernel on a ray buffer of shadow rays) give the scalar pass's mask; sphere and
+    segment tracing count the same evaluations (the packet kernel does not count its normals)."""
+    raw = copy.deepcopy(PARTICLE)
+    del raw["texture"]
+    raw["light"].append({"type": "point", "position": [-1.5, 1.5, -1.0]})
+    sc = S.from_dict(raw, source="blobs.toml")
+    a, b = sdfbench.render(sc, method, size=(96, 72), **kw), sdfbench.render(sc, method, size=(96, 72), lanes=16, **kw)
+    both = a.hit & b.hit
+    assert both.sum() > 1500 and np.mean(a.extra["shadow"][both] == b.extra["shadow"][both]) > 0.995
+    assert 0 < b.meta["shadows"]["shadow"] and b.meta["shadows"]["lit"] > 0
+    assert abs(a.meta["shadows"]["steps_mean"] - b.meta["shadows"]["steps_mean"]) < 0.02 * a.meta["shadows"]["steps_mean"]
 
 
 def test_shadow_pass_in_double_and_with_the_image_sampler():

@@ -49,5 +49,5 @@ def prepare_analytic(scene: Scene, method: Method, *, size=None, device: str | N
     import pyopencl as cl
     kernel = cl.Kernel(prg, method.kernel if lanes == 1 else method.packet_kernel)  # fresh: its arguments are ours
     args = kernel_args(method.args, values, p, real)
-    passes = pixel_passes(rt, prg, scene, method, p, values, out, size, real)
+    passes = pixel_passes(rt, prg, scene, method, p, values, out, size, real, lanes)
     return Trace(scene, method, p, rt, size, kernel, args, out, build_ms, lanes, passes=passes)

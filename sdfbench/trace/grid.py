@@ -90,7 +90,7 @@ def prepare_grid(scene: Scene, method: Method, *, size=None, device=None, grid=N
     gbuf = source.get("g")
     if scene.lights and gbuf is None:  # the shadow pass reads the grid from a buffer, whichever the sampler
         gbuf = rt.buffer(np.ascontiguousarray(g.distance, np.float32))
-    passes = pixel_passes(rt, prg, scene, method, p, {**values, "g": gbuf}, out, size, np.float32)
+    passes = pixel_passes(rt, prg, scene, method, p, {**values, "g": gbuf}, out, size, np.float32, lanes)
     pre = g.meta["timings"]
     prep = {"upload_ms": upload_ms,  # sampling + transform + upload
             "preprocess_ms": (pre["sampling_s"] + pre["transform_s"]) * 1e3 + upload_ms}

@@ -117,6 +117,17 @@ ARGS["SHADOW_ARGS"] = _PASS_IN + (
     Arg("shadow", "__global uchar*", doc="output (H, W, n_lights): 0 lit, 1 shadow, 2 undecided"),
     Arg("shadow_steps", "__global int*", doc="output (H, W): the shadow rays' evaluations"),
 )
+ARGS["SHADOW_RAYS_ARGS"] = (
+    Arg("light", "const int", doc="which light"),
+    Arg("shadow_rays", "__global real*", doc="output: the light's shadow rays, rays.ray_buffer's layout"),)
+ARGS["SHADOW_RESOLVE_ARGS"] = (
+    Arg("cam", "__global const real*", doc="Camera.cl_args (W and H)"),
+    Arg("light", "const int", doc="which light"),
+    Arg("n_lights", "const int", doc="how many"),
+    Arg("sh_status", "__global const uchar*", doc="the shadow rays' status from the packet kernel"),
+    Arg("sh_steps", "__global const int*", doc="their evaluations"),
+    Arg("shadow", "__global uchar*", doc="the mask (H, W, n_lights), SH_TRACED where the ray was traced"),
+    Arg("shadow_steps", "__global int*", doc="(H, W): the shadow rays' evaluations, summed"),)
 ARGS["TEXTURE_ARGS"] = _PASS_IN + (
     Arg("albedo", "__global float*", doc="output (H, W, 3): the texture's linear RGB (0 off the hits)"),
     Arg("uv", "__global float*", doc="output (H, W, 2) where the scene's texture has (u, v) (SCENE_UV)"),

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import runtime as clrt
-from .rays import ray_buffer
+from .rays import RAY_STRIDE, ray_buffer
 from .. import tolerances
 from ..errors import InputError
 from ..frame import HIT, Frame
@@ -61,13 +61,13 @@ class Trace:
         self.launch().wait()
         ps = self.passes[name]
         for _ in range(warmup):
-            ps.launch(self.rt, self.size).wait()
-        return [clrt.event_ms(ps.launch(self.rt, self.size)) for _ in range(repeats)]
+            ps.time_ms(self.rt, self.size)
+        return [ps.time_ms(self.rt, self.size) for _ in range(repeats)]
 
     def run(self) -> Frame:
         t = time.perf_counter()
         kernel_ms = clrt.event_ms(self.launch())
-        pass_ms = {f"{name}_ms": clrt.event_ms(ps.launch(self.rt, self.size)) for name, ps in self.passes.items()}
+        pass_ms = {f"{name}_ms": ps.time_ms(self.rt, self.size) for name, ps in self.passes.items()}
         frame = self.read()
         frame.meta["timings"] = {"kernel_ms": kernel_ms, "build_ms": self.build_ms,
                                  "host_ms": (time.perf_counter() - t) * 1e3, **self.prep, **pass_ms}
@@ -113,15 +113,20 @@ class Trace:
 
 @dataclass
 class PixelPass:
-    """A kernel after the primary one (the shadow rays, the texture): one scalar work-item per
-    pixel in every form, reading the primary kernel's status, normals and t_hit."""
+    """Kernels after the primary one (the shadow rays, the texture, the shading), launched in order,
+    reading the primary kernel's status, normals and t_hit: `launches` holds (kernel, args, global
+    size, local size), a global size of None being one work-item per pixel."""
 
-    kernel: object
-    args: list
+    launches: list
     outputs: dict  # name -> (buffer, host shape, dtype)
 
-    def launch(self, rt, size):
-        return self.kernel(rt.queue, tuple(size), None, *self.args)
+    def launch(self, rt, size) -> list:
+        """Enqueue every kernel of the pass; their events."""
+        return [k(rt.queue, g or tuple(size), local, *args) for k, args, g, local in self.launches]
+
+    def time_ms(self, rt, size) -> float:
+        """Kernel milliseconds of one run of the pass (its kernels' profiling events, summed)."""
+        return sum(clrt.event_ms(e) for e in self.launch(rt, size))
 
     def read(self, rt) -> dict:
         import pyopencl as cl
@@ -132,14 +137,40 @@ class PixelPass:
         return out
 
 
-def _pass(rt, prg, kernel: str, groups: tuple, pool: dict, p: dict, real, outputs: dict) -> PixelPass:
+def _kernel(rt, prg, kernel: str, groups: tuple, pool: dict, p: dict, real, size=None, local=None) -> tuple:
+    """(kernel, args, global size, local size) of one launch, its arguments taken by name from `pool`."""
     import pyopencl as cl
     from .programs import ARGS, kernel_args
     names = {a.name for g in groups for a in ARGS[g]}
-    args = kernel_args(groups, {k: v for k, v in pool.items() if k in names}, p, real)
-    return PixelPass(cl.Kernel(prg, kernel), args, outputs)
+    return cl.Kernel(prg, kernel), kernel_args(groups, {k: v for k, v in pool.items() if k in names}, p, real), size, local
 
 
+def _pass(rt, prg, kernel: str, groups: tuple, pool: dict, p: dict, real, outputs: dict) -> PixelPass:
+    return PixelPass([_kernel(rt, prg, kernel, groups, pool, p, real)], outputs)
+
+
+def _packet_shadow(rt, prg, method: Method, pool: dict, values: dict, p: dict, size, lanes: int, real, outputs: dict) -> PixelPass:
+    """The shadow pass of a packet form: for each light, its shadow rays (``method.shadow_rays``),
+    traced by the method's primary packet kernel into scratch outputs, then resolved into the mask
+    (kernels/shadow.cl)."""
+    W, H = size
+    n = W * H
+    scratch = {"rays": rt.empty(RAY_STRIDE_BYTES[real] * n), "depth": rt.empty(4 * n), "status": rt.empty(n),
+               "normal": rt.empty(12 * n), "steps": rt.empty(4 * n), "t_end": rt.empty(4 * n), "t_hit": rt.empty(4 * n)}
+    tx, ty = PACKET_TILE[lanes]
+    grid = (-(-W // tx), -(-H // ty))
+    kernel, groups = method.shadow_rays
+    launches = []
+    for i in range(pool["n_lights"]):
+        launches.append(_kernel(rt, prg, kernel, groups, {**pool, "light": i, "shadow_rays": scratch["rays"]}, p, real))
+        launches.append(_kernel(rt, prg, method.packet_kernel, method.args, {**values, **scratch}, p, real,
+                                grid, rt.packet_local_size))
+        launches.append(_kernel(rt, prg, "shadow_resolve", ("SHADOW_RESOLVE_ARGS",),
+                                {**pool, "light": i, "sh_status": scratch["status"], "sh_steps": scratch["steps"]}, p, real))
+    return PixelPass(launches, outputs)
+
+
+RAY_STRIDE_BYTES = {np.float32: 4 * RAY_STRIDE, np.float64: 8 * RAY_STRIDE}
 LIGHT_STRIDE = 4  # kernels/shadow.cl: type (0 directional, 1 point), then to_light or position
 
 
@@ -149,9 +180,11 @@ def light_rows(scene: Scene) -> np.ndarray:
                      for l in scene.lights], np.float64).reshape(-1, LIGHT_STRIDE)
 
 
-def pixel_passes(rt, prg, scene: Scene, method: Method, p: dict, values: dict, outputs: dict, size, real) -> dict:
+def pixel_passes(rt, prg, scene: Scene, method: Method, p: dict, values: dict, outputs: dict, size, real,
+                 lanes: int = 1) -> dict:
     """The passes of a lit scene after the primary kernel (none for an unlit one), in order:
-    ``shadow`` (kernels/shadow.cl), for a textured scene ``texture`` (kernels/texture.cl), then
+    ``shadow`` (kernels/shadow.cl; a packet form's with its packet kernel, `_packet_shadow`), for a
+    textured scene ``texture`` (kernels/texture.cl), then
     ``shade`` (kernels/shade.cl), their arguments from the primary kernel's `values` and `outputs`
     and the method parameters `p`."""
     if not scene.lights:
@@ -163,8 +196,10 @@ def pixel_passes(rt, prg, scene: Scene, method: Method, p: dict, values: dict, o
             "n_lights": n, "status": outputs["status"], "normal": outputs["normal"], "t_hit": outputs["t_hit"],
             "shadow": sh, "shadow_steps": st, "shadow_offset": p.get("shadow_offset", 0.0),
             "shadow_fixed": p.get("shadow_rule", "doubling")}
-    out = {"shadow": _pass(rt, prg, method.shadow_kernel, method.shadow_args, pool, p, real,
-                           {"shadow": (sh, (H, W, n), np.uint8), "shadow_steps": (st, (H, W), np.int32)})}
+    read = {"shadow": (sh, (H, W, n), np.uint8), "shadow_steps": (st, (H, W), np.int32)}
+    packet = lanes != 1 and method.shadow_rays is not None
+    out = {"shadow": (_packet_shadow(rt, prg, method, pool, values, p, size, lanes, real, read) if packet else
+                      _pass(rt, prg, method.shadow_kernel, method.shadow_args, pool, p, real, read))}
     alb = rt.empty(12 * W * H if scene.textured else 4)
     if scene.textured:
         uv = uv_texture(scene.shape, scene.texture)

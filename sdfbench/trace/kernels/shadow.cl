@@ -84,6 +84,49 @@ SDF_INLINE real3 bound_start(const real3 p, const real3 nr, const real eps, cons
     }                                                                                             \
     shadow_steps[idx] = n;
 
+// The packet forms (tracer.py, pixel_passes): per light, shadow_rays writes each hit's shadow ray
+// into a ray buffer (trace/rays.py's layout: the start q, the direction l, t0 the hit's t from the
+// eye, the reach as its length), the method's primary packet kernel traces it, and shadow_resolve
+// maps its status to the mask (HIT: shadow, MISS: lit, else undecided), so a shadow ray is marched
+// by the method's own packet code; its count then includes the refinement and normal of a ray that
+// meets the surface.  START sets q by the method's rule (bound_start).  The grid keeps the scalar
+// pass (methods.py says why).
+#define SH_TRACED 3
+#define SHADOW_RAYS_BODY(START)                                                                 \
+    const int x = get_global_id(0), y = get_global_id(1), W = (int)cam[CAM_W];                    \
+    if (x >= W || y >= (int)cam[CAM_H]) return;                                                   \
+    const int idx = y * W + x;                                                                    \
+    int n = 0;                                                                                    \
+    real3 d, q = (real3)(0, 0, 0), l = (real3)(0, 0, 0);                                         \
+    real t_eye, len = -1;                                                                         \
+    uchar s = SH_LIT;                                                                             \
+    if (status[idx] == ST_HIT) {                                                                  \
+        const real3 p = pass_hit(rays, t_hit, idx, &d, &t_eye);                                   \
+        const real3 nr = (real3)(normal[3 * idx], normal[3 * idx + 1], normal[3 * idx + 2]);     \
+        l = light_dir(lights, light, p);                                                          \
+        if (!(dot(nr, l) > 0)) s = SH_DARK;                                                       \
+        else { START; len = light_reach(lights, light, box, q, l); s = SH_TRACED; }              \
+    }                                                                                             \
+    __global real* r = shadow_rays + RAY_STRIDE * idx;                                            \
+    r[0] = q.x; r[1] = q.y; r[2] = q.z; r[3] = l.x; r[4] = l.y; r[5] = l.z;                       \
+    r[6] = s == SH_TRACED ? t_eye : (real)1;  /* > 0: not the eye's own entry (packet_start) */   \
+    r[7] = len;                                                                                   \
+    shadow[idx * n_lights + light] = s;                                                           \
+    shadow_steps[idx] = (light == 0 ? 0 : shadow_steps[idx]) + n;
+
+#define BOUND_START q = bound_start(p, nr, eps, shadow_offset, shadow_fixed, P, &n)
+__kernel void shadow_rays(SHADOW_ARGS, SHADOW_RAYS_ARGS) { SHADOW_RAYS_BODY(BOUND_START) }
+
+__kernel void shadow_resolve(SHADOW_RESOLVE_ARGS) {
+    const int x = get_global_id(0), y = get_global_id(1), W = (int)cam[CAM_W];
+    if (x >= W || y >= (int)cam[CAM_H]) return;
+    const int idx = y * W + x;
+    const int i = idx * n_lights + light;
+    if (shadow[i] != SH_TRACED) return;
+    shadow[i] = sh_status[idx] == ST_HIT ? SH_DARK : sh_status[idx] == ST_MISS ? SH_LIT : SH_UNDECIDED;
+    shadow_steps[idx] += sh_steps[idx];
+}
+
 // sphere tracing on the bound (sphere; relaxed too: its step rule changes the cost, not the answer)
 #define MARCH_SPHERE                                                                             \
     const real3 q = bound_start(p, nr, eps, shadow_offset, shadow_fixed, P, &n);                                \
