@@ -87,14 +87,14 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            shadow_kernel="shadow_linear", shadow_args=("SHADOW_ARGS", "LINEAR_ARGS")),
     Method("grid", "the method's distance grid: Danielsson transform, fixed iterations, regula falsi",
            ("res", "iters", "sampler", "correction", "delta", "grid_eps", "resumes", "transform",
-            "refine_iters", "eps", "t_max", "precision", "lanes"),
+            "refine_iters", "eps", "t_max", "precision", "lanes", "shadow_resumes"),
            kernel="trace_grid_buffer", packet_kernel="trace_grid_packet", args=("GRID_ARGS", "GRID_BUFFER"),
            files=("trace.cl", "grid.cl"),
            needs="grid", preparation="grid", records=("preprocess_ms", "upload_ms"),
            small={"res": 32, "iters": 20},
            # its packet form keeps the scalar shadow pass: the packet kernel on shadow rays left 3x more of
            # them undecided on the plate (iters 20) and saved 15% of the pass on textured-blobs
-           shadow_kernel="shadow_grid_buffer", shadow_args=("SHADOW_ARGS", "GRID_PARAMS", "GRID_BUFFER"),
+           shadow_kernel="shadow_grid_buffer", shadow_args=("SHADOW_ARGS", "GRID_PARAMS", "GRID_BUFFER", "GRID_SHADOW"),
            shadow_rays=None),
     Method("mesh", "marching cubes + Embree (the reference, measured as a method)", ("res",),
            args=(), files=(), tracer=False, needs="numpy"),

@@ -70,6 +70,9 @@ PARAMS: dict[str, Param] = {
     "resumes": Param(S.integer(0, 64), 0,
                      "grid tracer: when the overshoot finds no inside point (a grazing ray), march again from the "
                      "last probe, up to this many times (0: the method's MISS)", "--resumes"),
+    "shadow_resumes": Param(S.integer(0, 64), 4,
+                            "grid tracer, lit scenes: a shadow ray whose iterations end without a decision marches "
+                            "again from where it stopped, up to this many times (then: undecided)", "--shadow-resumes"),
     "lanes": Param(_lanes, 1,
                    "rays per work-item: 1 (scalar), 8 or 16 (packet form in floatN lanes; sphere, segment and grid, float)", "--lanes"),
     "transform": Param(S.choice("danielsson", "exact", "sampled"), "danielsson", "distance transform of the grid", "--transform"),

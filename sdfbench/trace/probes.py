@@ -15,7 +15,7 @@ def eval_cl(scene: Scene, points: np.ndarray, *, precision: str = "float", devic
     import pyopencl as cl
     rt = clrt.runtime(device)
     rtype = np.float64 if precision == "double" else np.float32
-    prg, pbuf = scene_program(rt, scene, precision, need=None)
+    prg, pbuf = scene_program(rt, scene, precision, need=None, shading=False)
     pts = np.ascontiguousarray(points, dtype=rtype)
     n = len(pts)
     fb, db = rt.empty(n * pts.itemsize), rt.empty(n * pts.itemsize)
@@ -32,7 +32,7 @@ def segment_cl(scene: Scene, segments: np.ndarray, *, ball: bool = False, precis
     import pyopencl as cl
     rt = clrt.runtime(device)
     rtype = np.float64 if precision == "double" else np.float32
-    prg, pbuf = scene_program(rt, scene, precision, "trace.cl", need=None)
+    prg, pbuf = scene_program(rt, scene, precision, "trace.cl", need=None, shading=False)
     seg = np.ascontiguousarray(segments, dtype=rtype)
     n = len(seg)
     out = rt.empty(n * seg.itemsize)

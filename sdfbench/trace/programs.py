@@ -117,6 +117,7 @@ ARGS["SHADOW_ARGS"] = _PASS_IN + (
     Arg("shadow", "__global uchar*", doc="output (H, W, n_lights): 0 lit, 1 shadow, 2 undecided"),
     Arg("shadow_steps", "__global int*", doc="output (H, W): the shadow rays' evaluations"),
 )
+ARGS["GRID_SHADOW"] = (Arg("shadow_resumes", "const int", "shadow_resumes", "passes after the first"),)
 ARGS["SHADOW_RAYS_ARGS"] = (
     Arg("light", "const int", doc="which light"),
     Arg("shadow_rays", "__global real*", doc="output: the light's shadow rays, rays.ray_buffer's layout"),)
@@ -175,18 +176,19 @@ PACKET_EPILOGUE = "#undef SEL\n#undef ANY\n#define SEL(c, a, b) ((c) ? (a) : (b)
 
 
 def scene_program(rt, scene: Scene, precision: str, *files: str, packet: int = 0,
-                  need: str | None = "analytic"):
+                  need: str | None = "analytic", shading: bool = True):
     """(program, params buffer) for a scene: the generated scene code plus the kernel files.
     `need`: the path the scene must support (``analytic`` for the tracers, ``grid``).  A particle
-    texture's channels must be built (`sdfbench.trace.particle.with_channels`)."""
+    texture's channels must be built (`sdfbench.trace.particle.with_channels`).  `shading`: emit the
+    lit scene's texture and shading code (not for programs of f alone, `sdfbench.trace.probes`)."""
     double = precision == "double"
     if double and not rt.has_double:
         raise InputError("--precision", "", f"double needs cl_khr_fp64, which {rt.name} lacks")
     if need and need not in scene.supports:
         raise InputError(scene.path, "shape", f"has a node that the {need} path cannot render (mesh: method grid only)")
     code = emit_scene(scene.shape, double=double, packet=packet,
-                      texture=(scene.texture, *scene.bounds) if scene.textured else None,
-                      shading=(scene.lights, scene.material) if scene.lights else None)
+                      texture=(scene.texture, *scene.bounds) if shading and scene.textured else None,
+                      shading=(scene.lights, scene.material) if shading and scene.lights else None)
     opts = (("-D", "SDF_DOUBLE") if double else ()) + (("-D", f"LANES={packet}") if packet else ())
     prg = rt.build(program_source(code, *files), opts)
     return prg, rt.buffer(code.params.astype(np.float64 if double else np.float32))

@@ -92,15 +92,19 @@ __kernel void trace_grid_image(GRID_ARGS, GRID_IMAGE) {
 #ifdef SHADOW_BODY  // shadow.cl is in the program (a lit scene)
 // Shadow rays on the grid: its steps from p + (correction + 1) h along n (a start nearer the
 // grid's own surface would stall there), `iters` per pass; near a surface a sign change of the
-// true f within the probes confirms the shadow, else the ray marches on from the last probe (up to
-// `resumes` times).  Iterations that end far from any surface, or passes that run out: undecided.
+// true f within the probes confirms the shadow, else the ray marches on from the last probe; a
+// pass whose iterations end far from any surface marches on from there.  Up to `shadow_resumes`
+// passes after the first (a shadow ray has to get all the way out of the bounds, often along the
+// surface near the terminator, where the primary ray only has to get in: the primary's `resumes`
+// would leave 10-20 of ~5,000 judged rays undecided on textured-spheres and textured-blobs at
+// res 128); passes that run out: undecided.
 #define MARCH_GRID                                                                               \
     const real3 q = p + fmax((corr + 1) * h, (float)spacing_floor(p)) * nr;                       \
     const real reach = light_reach(lights, i, box, q, l);                                        \
     const float3 u0 = (convert_float3(q) - (float3)(ox, oy, oz)) / h, du = convert_float3(l) / h; \
     real t = 0;                                                                                   \
     s = SH_UNDECIDED;                                                                             \
-    for (int pass = 0; pass <= resumes; ++pass) {                                                 \
+    for (int pass = 0; pass <= shadow_resumes; ++pass) {                                          \
         float dist = INFINITY;                                                                    \
         for (int k = 0; k < iters && t <= reach; ++k) {                                           \
             dist = grid_buffer(g, nx, ny, nz, u0 + (float)t * du);                                \
@@ -108,7 +112,7 @@ __kernel void trace_grid_image(GRID_ARGS, GRID_IMAGE) {
             t += fmax(dist - corr * h, 0.0f);                                                     \
         }                                                                                         \
         if (t > reach) { s = SH_LIT; break; }                                                     \
-        if (dist > (corr + 2.0f) * h) break;  /* the iterations ran out far from a surface */     \
+        if (dist > (corr + 2.0f) * h) continue;  /* the iterations ran out far from a surface */  \
         int found = 0;                                                                            \
         for (int k = 1; k <= GRID_PROBES; ++k) {                                                  \
             const real tp = fmin(t + k * (corr + delta) * h, reach);                              \
@@ -124,5 +128,5 @@ __kernel void trace_grid_image(GRID_ARGS, GRID_IMAGE) {
         if (found != 0) break;                                                                    \
     }
 
-__kernel void shadow_grid_buffer(SHADOW_ARGS, GRID_PARAMS, GRID_BUFFER) { SHADOW_BODY(MARCH_GRID) }
+__kernel void shadow_grid_buffer(SHADOW_ARGS, GRID_PARAMS, GRID_BUFFER, GRID_SHADOW) { SHADOW_BODY(MARCH_GRID) }
 #endif
