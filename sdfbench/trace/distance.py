@@ -144,7 +144,7 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full")
         events.append(k["dt_load"](q, (m2, ny + 2, nx + 2), None, occ, *xyz, i32(nx), i32(ny), i32(nz), i32(m2)))
         passes(vx, vy, vz, cls, nx, ny, m2, (ny + 2) * m2, m2)  # along x, rows y, lanes z
         passes(vy, vx, vz, cls, ny, nx, m2, m2, (ny + 2) * m2)  # along y, rows x, lanes z
-        events.append(k["dt_swap"](q, (nz + 2, k2, nx + 2), None, *xyz, *xzy, i32(ny), i32(nz), i32(m2), i32(k2)))
+        events.append(k["dt_swap"](q, (k2, nz + 2, nx + 2), None, *xyz, *xzy, i32(ny), i32(nz), i32(m2), i32(k2)))
         vx, vy, vz, cls = xzy
         passes(vz, vx, vy, cls, nz, nx, k2, k2, (nz + 2) * k2)  # along z, rows x, lanes y
         events.append(k["dt_finish"](q, (ny, nz, nx), None, *xzy, i32(ny), i32(nz), i32(k2), np.float32(h), out))

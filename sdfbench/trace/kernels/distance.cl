@@ -130,11 +130,12 @@ __kernel void dt_load(__global const uchar* occ, __global short* vx, __global sh
 }
 
 // Swap the last two axes: padded (n0 + 2, n1 + 2, m2) -> padded (n0 + 2, n2 + 2, k2).
-// Global size (n2 + 2, k2, n0 + 2) over the destination's (a, c, b).
+// Global size (k2, n2 + 2, n0 + 2) over the destination's (c, b, a): consecutive work-items write
+// consecutive voxels (PoCL vectorises dimension 0: the stores are vector stores, the loads gathers).
 __kernel void dt_swap(__global const short* ax, __global const short* ay, __global const short* az,
                       __global const char* ac, __global short* bx, __global short* by, __global short* bz,
                       __global char* bc, const int n1, const int n2, const int m2, const int k2) {
-    const int b = get_global_id(0), c = get_global_id(1), a = get_global_id(2);
+    const int c = get_global_id(0), b = get_global_id(1), a = get_global_id(2);
     const int j = pad_index(a, b, c, n2, k2);
     const int pad = b == 0 || b > n2 || c == 0 || c > n1;
     const int i = pad_index(a, c, b, n1, m2);
