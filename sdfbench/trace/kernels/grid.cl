@@ -90,16 +90,19 @@ __kernel void trace_grid_image(GRID_ARGS, GRID_IMAGE) {
 }
 
 #ifdef SHADOW_BODY  // shadow.cl is in the program (a lit scene)
-// Shadow rays on the grid: its steps from p + (correction + 1) h along n (a start nearer the
-// grid's own surface would stall there), `iters` per pass; near a surface a sign change of the
-// true f within the probes confirms the shadow, else the ray marches on from the last probe; a
-// pass whose iterations end far from any surface marches on from there.  Up to `shadow_resumes`
-// passes after the first (a shadow ray has to get all the way out of the bounds, often along the
-// surface near the terminator, where the primary ray only has to get in: the primary's `resumes`
-// would leave 10-20 of ~5,000 judged rays undecided on textured-spheres and textured-blobs at
-// res 128); passes that run out: undecided.
+// Shadow rays on the grid: from the start of linear search (p + 2 eps n, doubled until the true
+// f > 0), `iters` grid steps per pass; near a surface a sign change of the true f within the
+// probes confirms the shadow, else the ray marches on from the last probe; a pass whose iterations
+// end far from any surface marches on from there.  Up to `shadow_resumes` passes after the first;
+// passes that run out: undecided.  The start is the true surface's, not the grid's: the first pass
+// stalls on the grid's own surface and its probes carry the ray off it.  The offset (correction +
+// 1) h, which clears the grid's surface, crossed creases into neighbouring blobs at res 64 (f < 0
+// at the start) or under their overhangs: on textured-blobs, res 64, 10 iterations, it reported
+// 62 lit pixels in shadow and 29 shadowed ones lit of 7,209 judged (98.7% agreement), this start
+// 0 and 2 (99.97%).  A budget of the primary's `resumes` alone left 10-20 of ~5,000 judged rays
+// undecided on textured-spheres and textured-blobs at res 128.
 #define MARCH_GRID                                                                               \
-    const real3 q = p + fmax((corr + 1) * h, (float)spacing_floor(p)) * nr;                       \
+    const real3 q = sign_start(p, nr, eps, P, &n);                                                \
     const real reach = light_reach(lights, i, box, q, l);                                        \
     const float3 u0 = (convert_float3(q) - (float3)(ox, oy, oz)) / h, du = convert_float3(l) / h; \
     real t = 0;                                                                                   \
@@ -109,7 +112,8 @@ __kernel void trace_grid_image(GRID_ARGS, GRID_IMAGE) {
         for (int k = 0; k < iters && t <= reach; ++k) {                                           \
             dist = grid_buffer(g, nx, ny, nz, u0 + (float)t * du);                                \
             n += 1;                                                                               \
-            t += fmax(dist - corr * h, 0.0f);                                                     \
+            if (!(dist > corr * h)) break;  /* stalled on a surface: the probes decide */          \
+            t += dist - corr * h;                                                                 \
         }                                                                                         \
         if (t > reach) { s = SH_LIT; break; }                                                     \
         if (dist > (corr + 2.0f) * h) continue;  /* the iterations ran out far from a surface */  \

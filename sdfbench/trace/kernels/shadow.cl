@@ -9,8 +9,7 @@
 // least SHADOW_ULPS float spacings of |p|), doubled until d(q) >= 2 eps (the bound, not the
 // distance, must clear the hit test: the blobs' bound is 7-16 times the distance); shadow_offset 0
 // is no offset at all, and shadow_rule "fixed" keeps shadow_offset x eps without doubling (both for
-// the acne stress case).  linear: doubled until f(q) > 0.
-// grid: off = (correction + 1) h, the least that does not start stalled on the grid's own surface.
+// the acne stress case).  linear and grid: 2 eps doubled until f(q) > 0 (sign_start).
 
 // lights: n_lights rows of LIGHT_STRIDE: type (0 directional, 1 point), then to_light or position
 #define LIGHT_STRIDE 4
@@ -54,6 +53,20 @@ SDF_INLINE real3 bound_start(const real3 p, const real3 nr, const real eps, cons
     real off = fmax(shadow_offset * eps, spacing_floor(p));
     real3 q = p + off * nr;
     for (int k = 0; k < (shadow_fixed ? 0 : SHADOW_DOUBLINGS) && !(scene_d(q, P) >= 2 * eps); ++k) {
+        *n += 1;
+        off *= 2;
+        q = p + off * nr;
+    }
+    *n += 1;
+    return q;
+}
+
+// The start q of a ray marched on the sign of the true f: p + off n, off = 2 eps (at least the
+// float-spacing floor) doubled until f(q) > 0 (linear search; the grid's probes).
+SDF_INLINE real3 sign_start(const real3 p, const real3 nr, const real eps, __global const real* P, int* n) {
+    real off = fmax(2 * eps, spacing_floor(p));
+    real3 q = p + off * nr;
+    for (int k = 0; k < SHADOW_DOUBLINGS && !(scene_f(q, P) > 0); ++k) {
         *n += 1;
         off *= 2;
         q = p + off * nr;
@@ -172,14 +185,7 @@ __kernel void shadow_segment(SHADOW_ARGS, SEGMENT_ARGS) { SHADOW_BODY(MARCH_SEGM
 
 // linear search: fixed steps dt on the sign of the true f
 #define MARCH_LINEAR                                                                             \
-    real off = fmax(2 * eps, spacing_floor(p));                                                   \
-    real3 q = p + off * nr;                                                                       \
-    for (int k = 0; k < SHADOW_DOUBLINGS && !(scene_f(q, P) > 0); ++k) {                          \
-        n += 1;                                                                                   \
-        off *= 2;                                                                                 \
-        q = p + off * nr;                                                                         \
-    }                                                                                             \
-    n += 1;                                                                                       \
+    const real3 q = sign_start(p, nr, eps, P, &n);                                                \
     const real reach = light_reach(lights, i, box, q, l);                                        \
     real t = 0;                                                                                   \
     s = SH_UNDECIDED;                                                                             \
