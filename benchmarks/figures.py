@@ -23,6 +23,8 @@ HERE = Path(__file__).resolve().parent
 FIGURES = [
     ("5", "textured-spheres", "procedurally textured spheres", 53.0,
      [("sphere", {"lanes": 16}), ("grid", {"lanes": 16, "res": 128, "iters": 20})]),
+    ("6", "textured-planar", "planar / tri-planar texture on a blob model", 55.0,
+     [("segment", {"lanes": 16}), ("grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})]),
     ("6", "textured-blobs", "planar / tri-planar texture on a blob model", 55.0,
      [("segment", {"lanes": 16}), ("grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})]),
     ("7", "textured-morph", "metamorphosis of two textured objects (70 fps untextured)", 24.0,

@@ -483,3 +483,29 @@ def test_grid_file_holds_the_particle_channels(tmp_path):
     r = np.linalg.norm(ch[..., :3].astype(float) - [0, 0.1, 0], axis=-1)
     assert np.allclose(r, 0.45, atol=1e-5)
     assert np.isin(ch[..., 3], (0, 1)).all() and 0 < ch[..., 3].sum() < ch[..., 3].size
+
+
+def test_report_shows_uv_error_and_fallbacks():
+    """The report's uv images: the error heatmap is dark at zero error, bright at the top of its
+    scale, cyan where either frame fell back, grey off the common hits; the reference's fallback
+    mask is cyan exactly at its fallbacks."""
+    from sdfbench.frame import Frame
+    from sdfbench.report.images import FALLBACK_COLOUR, fallback_rgb, uv_error_rgb
+    H, W = 2, 3
+    def frame(uv, fb, hit):
+        f = Frame(depth=np.where(hit, 1.0, np.inf).astype(np.float32), status=np.where(hit, 1, 0).astype(np.uint8),
+                  normal=np.zeros((H, W, 3), np.float32), steps=np.ones((H, W), np.int32),
+                  extra={"uv": np.asarray(uv, np.float32), "uv_fallback": np.asarray(fb)}, meta={"uv_texels": [10, 10]})
+        return f
+    hit = np.array([[1, 1, 1], [1, 1, 0]], bool)
+    ref = frame(np.zeros((H, W, 2)), np.zeros((H, W), bool), hit)
+    uv = np.zeros((H, W, 2))
+    uv[0, 1] = (0.95, 0.0)  # 0.05 the short way round u's seam: half a texel
+    uv[0, 2] = (0.0, 0.5)   # 5 texels: above the scale's top
+    fb = np.zeros((H, W), bool)
+    fb[1, 0] = True
+    rgb = uv_error_rgb(frame(uv, fb, hit), ref, 1.0)
+    assert rgb[0, 0].sum() < 30 and 30 < rgb[0, 1].sum() < rgb[0, 2].sum()
+    assert tuple(rgb[1, 0]) == FALLBACK_COLOUR and tuple(rgb[1, 2]) == (32, 32, 32)
+    mask = fallback_rgb(frame(uv, fb, hit))
+    assert tuple(mask[1, 0]) == FALLBACK_COLOUR and tuple(mask[0, 0]) != FALLBACK_COLOUR

@@ -86,6 +86,8 @@ def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH)
         "normal": img.put(f"{name}.ref.normal.png", images.rgb_png(images.normal_rgb(ref)))}
     if "color" in ref.extra:  # a lit scene: its shaded reference (sRGB-encoded for the page)
         ref_imgs["color"] = img.put(f"{name}.ref.color.png", images.rgb_png(images.srgb8(ref.extra["color"])))
+    if "uv_fallback" in ref.extra:  # where the reference's exact particle flow fell back
+        ref_imgs["uv_fallback"] = img.put(f"{name}.ref.uvfb.png", images.rgb_png(images.fallback_rgb(ref)))
     for m, (fr, p) in frames.items():
         met = compare(fr, ref)
         err, ang = pixel_errors(fr, ref)
@@ -120,7 +122,8 @@ def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH)
             "certificate": ref.meta.get("certificate", {}), "mesh": ref.meta.get("mesh", {}),
             "truth": ref.meta.get("truth"),
             "mesh_measures": ref.meta.get("mesh_measures", {}),
-            "ref_img": ref_imgs, "rows": rows, "lit": "color" in ref.extra, "shading_err_vmax": SHADING_ERR_VMAX}
+            "ref_img": ref_imgs, "rows": rows, "lit": "color" in ref.extra, "shading_err_vmax": SHADING_ERR_VMAX,
+            "uv_err_vmax": UV_ERR_VMAX_TEXELS}
 
 
 SHADING_ERR_VMAX = 0.25  # the colour-difference heatmap's top (linear RGB, largest channel)
@@ -131,8 +134,14 @@ def _shading_images(img, name: str, m: str, fr, ref) -> dict:
     channel's |difference| in linear RGB, on the pixels hit in both)."""
     both = fr.hit & ref.hit
     diff = np.where(both, np.abs(fr.extra["color"] - ref.extra["color"]).max(-1), np.nan)
-    return {"color": img.put(f"{name}.{m}.color.png", images.rgb_png(images.srgb8(fr.extra["color"]))),
-            "color_err": img.put(f"{name}.{m}.cerr.png", images.colormap_png(diff, "inferno", 0, SHADING_ERR_VMAX))}
+    out = {"color": img.put(f"{name}.{m}.color.png", images.rgb_png(images.srgb8(fr.extra["color"]))),
+           "color_err": img.put(f"{name}.{m}.cerr.png", images.colormap_png(diff, "inferno", 0, SHADING_ERR_VMAX))}
+    if "uv" in fr.extra and "uv" in ref.extra:
+        out["uv_err"] = img.put(f"{name}.{m}.uverr.png", images.rgb_png(images.uv_error_rgb(fr, ref, UV_ERR_VMAX_TEXELS)))
+    return out
+
+
+UV_ERR_VMAX_TEXELS = 1.0  # the uv error heatmap's top, in texels
 
 
 def _given_or_cached(given: dict, name: str, device, compute, **key):

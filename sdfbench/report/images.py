@@ -100,6 +100,36 @@ def colormap_png(values: np.ndarray, cmap: str, vmin: float, vmax: float, *, log
     return rgb_png(rgb)
 
 
+FALLBACK_COLOUR = (0, 220, 220)  # uv from the nearest helper point: the particle flow fell back
+
+
+def fallback_rgb(frame: Frame) -> np.ndarray:
+    """(H, W, 3) uint8: the frame's hits grey, its uv_fallback pixels cyan."""
+    rgb = np.full(frame.shape + (3,), 24, np.uint8)
+    rgb[frame.hit] = (110, 110, 110)
+    rgb[frame.hit & frame.extra["uv_fallback"]] = FALLBACK_COLOUR
+    return rgb
+
+
+def uv_error_rgb(test: Frame, ref: Frame, vmax: float) -> np.ndarray:
+    """(H, W, 3) uint8: the uv error in texels of the reference's texture (meta uv_texels; u the
+    shorter way round) on the pixels hit in both, inferno from 0 to vmax; cyan where either frame
+    fell back (`uv_fallback`), dark grey off the common hits."""
+    import matplotlib
+    both = test.hit & ref.hit
+    d = np.abs(test.extra["uv"].astype(np.float64) - ref.extra["uv"])
+    d[..., 0] = np.minimum(d[..., 0], 1.0 - d[..., 0])
+    w, h = ref.meta.get("uv_texels") or (1, 1)
+    err = np.maximum(d[..., 0] * w, d[..., 1] * h)
+    rgb = (matplotlib.colormaps["inferno"](np.clip(err / vmax, 0, 1))[..., :3] * 255).astype(np.uint8)
+    rgb[~both] = (32, 32, 32)
+    fb = np.zeros(test.shape, bool)
+    for f in (test, ref):
+        fb |= f.extra.get("uv_fallback", np.zeros(test.shape, bool))
+    rgb[both & fb] = FALLBACK_COLOUR
+    return rgb
+
+
 MASK_COLOURS = {"both": (150, 150, 150), "false_hit": (230, 40, 40), "false_miss": (40, 110, 240)}
 
 
