@@ -106,6 +106,20 @@ def test_frames_are_shaded_like_the_closed_form(method):
     assert np.all(got[~fr.hit] == 0)
 
 
+@pytest.mark.parametrize("shininess", [1.0, 23.0, 7.5, 200.0])
+def test_specular_exponents(shininess):
+    """The kernels' pow of a whole shininess is a chain of squarings, other exponents call pow:
+    both against the closed form's numpy power, to float rounding."""
+    raw = copy.deepcopy(BASE)
+    raw["material"]["shininess"] = shininess
+    sc = S.from_dict(raw, source="lit.toml")
+    fr = sdfbench.render(sc, "sphere")
+    hit, want = closed_form_color(sc)
+    from scipy.ndimage import binary_erosion
+    inner = hit & fr.hit & binary_erosion(hit, iterations=2)
+    assert np.abs(fr.extra["color"][inner] - want[inner]).max() < 0.01
+
+
 def test_shaded_comparison_scores_psnr_and_ssim():
     """The reference is shaded by the same code from its certified depth and true normals; PSNR and
     SSIM against it are high for a good tracer and drop for wrong normals."""

@@ -48,6 +48,9 @@ class Sym:
         return self.code
 
 
+POW_CHAIN_MAX = 1024  # pow by squaring up to this exponent (at most 2 log2 of it products)
+
+
 class CLWriter:
     """OpenCL C backend: records one statement per operation into `lines`.
 
@@ -130,6 +133,18 @@ class CLWriter:
         return self.call("acos", a)
 
     def pow(self, a, b):
+        """a^b; for a whole constant b in 1..POW_CHAIN_MAX (Blinn-Phong's shininess) a chain of
+        squarings and products (PoCL's pow is a library call: the shading pass of textured-spheres,
+        shininess 24, at 1280x1024 took 28 ms with it)."""
+        if isinstance(b, (int, float)) and float(b).is_integer() and 1 <= b <= POW_CHAIN_MAX:
+            k, out, sq = int(b), None, a
+            while k:
+                if k & 1:
+                    out = sq if out is None else self.let(f"{self.operand(out)} * {self.operand(sq)}")
+                k >>= 1
+                if k:
+                    sq = self.let(f"{self.operand(sq)} * {self.operand(sq)}")
+            return out
         return self.call("pow", a, b)
 
     def less(self, a, b):
