@@ -11,6 +11,7 @@ import sdfbench
 from sdfbench.bench import sweep as bench
 from sdfbench.truth import golden
 from sdfbench.cli.main import main
+from conftest import ROOT
 
 
 def _run(scene, capsys, tmp_path, *extra):
@@ -62,7 +63,10 @@ def test_cells_run_through_an_executor(scenes):
 
 def test_report_command(scenes, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
-    assert main(["report", scenes["torus"].path, "--out", str(tmp_path / "r")]) == 0
+    canned = tmp_path / "canned"  # the stability section from canned cases (test_stress runs them live)
+    canned.mkdir()
+    shutil.copy(ROOT / "tests" / "data" / "report" / "stress.json", canned)
+    assert main(["report", scenes["torus"].path, "--from", str(canned), "--out", str(tmp_path / "r")]) == 0
     assert "report:" in capsys.readouterr().out and (tmp_path / "r" / "index.html").exists()
     html = (tmp_path / "r" / "index.html").read_text()
     # a scene the user names gets its speed section, with its frame size and how it was chosen

@@ -3,6 +3,7 @@ and the README's accuracy-check snippet."""
 
 import json
 import re
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -62,6 +63,7 @@ def test_report_from_existing_results(scenes, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
     res = tmp_path / "results"
     assert main(["bench", scenes["sphere"].path, "--quick", "--size", "32x24", "--repeats", "1", "--out", str(res)]) == 0
+    shutil.copy(ROOT / "tests" / "data" / "report" / "stress.json", res)  # canned: test_stress runs the cases live
     assert main(["table", scenes["blobs"].path, "--res", "32", "--iters", "5", "--size", "48x36", "--repeats", "1",
                  "--json"]) == 0
     (res / "table.json").write_text(capsys.readouterr().out.strip().splitlines()[-1])

@@ -1,5 +1,6 @@
 """The HTML report: user text escaped, and opened in a real (headless) browser."""
 
+import json
 import os
 import re
 import shutil
@@ -10,6 +11,7 @@ import pytest
 
 from sdfbench.scene import model as S
 from sdfbench.report.html import build_report
+from conftest import ROOT
 
 EVIL = '<script>window.sdfbenchErrors = 99</script><b>bold</b> & "quotes"'
 
@@ -23,7 +25,8 @@ def report(tmp_path_factory, scenes):
         evil = S.from_dict({"name": "evil <i>name</i>", "description": EVIL,
                             "camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [64, 48]},
                             "shape": {"type": "torus", "major": 0.6, "minor": 0.2}}, source="evil.toml")
-        index = build_report([scenes["sphere"], evil], tmp / "out", progress=False)
+        canned = json.loads((ROOT / "tests" / "data" / "report" / "stress.json").read_text())  # test_stress runs them live
+        index = build_report([scenes["sphere"], evil], tmp / "out", progress=False, given={"stress.json": canned})
     finally:
         if old is None:
             del os.environ["SDFBENCH_CACHE"]
