@@ -71,3 +71,23 @@ def test_report_in_a_real_browser(report, tmp_path):
     from PIL import Image
     px = np.asarray(Image.open(shot).convert("L"), float)
     assert px.std() > 10, "the screenshot is blank"
+
+
+def test_lit_and_uv_sections(tmp_path, monkeypatch):
+    """A lit scene's shading section, with and without a uv texture: the uv error maps and the
+    reference's fallback mask appear for the particle texture only (a lit scene without uv once
+    broke the template)."""
+    import copy
+    from test_shading import PARTICLE, PLATE
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
+    plate = S.from_dict(copy.deepcopy(PLATE), source="plate.toml", stem="plate")
+    raw = copy.deepcopy(PARTICLE)
+    raw["texture"]["res"] = 16
+    particle = S.from_dict(raw, source="particle.toml", stem="particle", base_dir=str(ROOT / "scenes"))
+    canned = json.loads((ROOT / "tests" / "data" / "report" / "stress.json").read_text())
+    index = build_report([plate, particle], tmp_path / "out", progress=False, given={"stress.json": canned},
+                         speed_scenes=[], width=48)
+    html = index.read_text()
+    assert html.count("<h4>Shading") == 2 and html.count("uv fallback (cyan)") == 1
+    assert "particle.sphere.uverr.png" in html and "plate.sphere.uverr.png" not in html
+    assert "uv error p50 / p99 (texels)" in html
