@@ -137,7 +137,7 @@ class PixelPass:
         return out
 
 
-def _kernel(rt, prg, kernel: str, groups: tuple, pool: dict, p: dict, real, size=None, local=None) -> tuple:
+def _kernel(prg, kernel: str, groups: tuple, pool: dict, p: dict, real, size=None, local=None) -> tuple:
     """(kernel, args, global size, local size) of one launch, its arguments taken by name from `pool`."""
     import pyopencl as cl
     from .programs import ARGS, kernel_args
@@ -145,8 +145,8 @@ def _kernel(rt, prg, kernel: str, groups: tuple, pool: dict, p: dict, real, size
     return cl.Kernel(prg, kernel), kernel_args(groups, {k: v for k, v in pool.items() if k in names}, p, real), size, local
 
 
-def _pass(rt, prg, kernel: str, groups: tuple, pool: dict, p: dict, real, outputs: dict) -> PixelPass:
-    return PixelPass([_kernel(rt, prg, kernel, groups, pool, p, real)], outputs)
+def _pass(prg, kernel: str, groups: tuple, pool: dict, p: dict, real, outputs: dict) -> PixelPass:
+    return PixelPass([_kernel(prg, kernel, groups, pool, p, real)], outputs)
 
 
 def _packet_shadow(rt, prg, method: Method, pool: dict, values: dict, p: dict, size, lanes: int, real, outputs: dict) -> PixelPass:
@@ -162,10 +162,10 @@ def _packet_shadow(rt, prg, method: Method, pool: dict, values: dict, p: dict, s
     kernel, groups = method.shadow_rays
     launches = []
     for i in range(pool["n_lights"]):
-        launches.append(_kernel(rt, prg, kernel, groups, {**pool, "light": i, "shadow_rays": scratch["rays"]}, p, real))
-        launches.append(_kernel(rt, prg, method.packet_kernel, method.args, {**values, **scratch}, p, real,
+        launches.append(_kernel(prg, kernel, groups, {**pool, "light": i, "shadow_rays": scratch["rays"]}, p, real))
+        launches.append(_kernel(prg, method.packet_kernel, method.args, {**values, **scratch}, p, real,
                                 grid, rt.packet_local_size))
-        launches.append(_kernel(rt, prg, "shadow_resolve", ("SHADOW_RESOLVE_ARGS",),
+        launches.append(_kernel(prg, "shadow_resolve", ("SHADOW_RESOLVE_ARGS",),
                                 {**pool, "light": i, "sh_status": scratch["status"], "sh_steps": scratch["steps"]}, p, real))
     return PixelPass(launches, outputs)
 
@@ -199,7 +199,7 @@ def pixel_passes(rt, prg, scene: Scene, method: Method, p: dict, values: dict, o
     read = {"shadow": (sh, (H, W, n), np.uint8), "shadow_steps": (st, (H, W), np.int32)}
     packet = lanes != 1 and method.shadow_rays is not None
     out = {"shadow": (_packet_shadow(rt, prg, method, pool, values, p, size, lanes, real, read) if packet else
-                      _pass(rt, prg, method.shadow_kernel, method.shadow_args, pool, p, real, read))}
+                      _pass(prg, method.shadow_kernel, method.shadow_args, pool, p, real, read))}
     alb = rt.empty(12 * W * H if scene.textured else 4)
     if scene.textured:
         uv = uv_texture(scene.shape, scene.texture)
@@ -209,10 +209,10 @@ def pixel_passes(rt, prg, scene: Scene, method: Method, p: dict, values: dict, o
             read["uv"] = (uvb, (H, W, 2), np.float32)
             if scene.texture.type == "particle":
                 read["uv_fallback"] = (fbb, (H, W), np.bool_)
-        out["texture"] = _pass(rt, prg, "texture_pass", ("TEXTURE_ARGS",),
+        out["texture"] = _pass(prg, "texture_pass", ("TEXTURE_ARGS",),
                                {**pool, "albedo": alb, "uv": uvb, "uv_fallback": fbb}, p, real, read)
     col = rt.empty(12 * W * H)
-    out["shade"] = _pass(rt, prg, "shade_pass", ("SHADE_ARGS",), {**pool, "albedo": alb, "color": col}, p, real,
+    out["shade"] = _pass(prg, "shade_pass", ("SHADE_ARGS",), {**pool, "albedo": alb, "color": col}, p, real,
                          {"color": (col, (H, W, 3), np.float32)})
     return out
 
