@@ -200,8 +200,10 @@ def test_packet_form_matches_scalar(scenes, render_cache, name, lanes):
     """Eight rays per work-item in float8 lanes: the same tree, the same results (the packet's
     camera rounds differently by an ulp, so a step may land eps apart)."""
     sc = scenes[name]
-    a = render_cache(sc, "sphere", size=(100, 60))  # 100: not a multiple of 8, the tail is handled
-    b = render_cache(sc, "sphere", size=(100, 60), lanes=lanes)
+    # 101 x 62: tiles (4 x 2 or 4 x 4 pixels) inside the image read and write whole rows, the
+    # right column and (16 lanes) the bottom row of tiles lane by lane; both paths are compared
+    a = render_cache(sc, "sphere", size=(101, 62))
+    b = render_cache(sc, "sphere", size=(101, 62), lanes=lanes)
     assert (a.hit != b.hit).sum() <= 2
     m = a.hit & b.hit
     eps = sc.render.get("eps", 1e-4)

@@ -110,9 +110,12 @@ SDF_SELECT(int16, int16)
     SDF_OVL void sdf_vstore##N(const T##N v, const size_t o, T* p) { *(sdf_##T##N##_u*)(p + N * o) = v; } \
     SDF_OVL T##N sdf_vload##N(const size_t o, __global const T* p) { return *(__global const sdf_##T##N##_u*)(p + N * o); } \
     SDF_OVL void sdf_vstore##N(const T##N v, const size_t o, __global T* p) { *(__global sdf_##T##N##_u*)(p + N * o) = v; }
+SDF_VLOAD(float, 4)
 SDF_VLOAD(float, 8)
 SDF_VLOAD(float, 16)
+SDF_VLOAD(int, 4)
 SDF_VLOAD(int, 8)
+SDF_VLOAD(uchar, 4)
 SDF_VLOAD(int, 16)
 
 SDF_OVL float sdf_dot(const float3 a, const float3 b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
@@ -180,6 +183,10 @@ SDF_OVL double3 sdf_sin(const double3 a) { return sin(a); }
 #define select sdf_select
 #undef dot
 #define dot sdf_dot
+#undef vload4
+#define vload4 sdf_vload4
+#undef vstore4
+#define vstore4 sdf_vstore4
 #undef vload8
 #define vload8 sdf_vload8
 #undef vload16

@@ -8,7 +8,25 @@
 // masks are intN (-1 true), as OpenCL vector comparisons give them.
 
 // lanes.cl (pasted before the scene's packet code) defines floatL, intL and the lane helpers.
-#define TILE_X 4  // a packet is a TILE_X x (LANES / TILE_X) tile of pixels
+#define TILE_X 4  // a packet is a TILE_X x TILE_ROWS tile of pixels
+#define TILE_ROWS (LANES / TILE_X)
+
+// A tile wholly inside the image reads its rays as whole rows: a row's TILE_X rays are 32
+// consecutive floats (RAY_STRIDE 8), two float16 loads, and each field is a shuffle of them
+// (the 16-lane sphere tracer at 1024x1024 spent half its time gathering and scattering lanes
+// one float at a time through private arrays).  a<r>, b<r>: row r's first and second two rays;
+// TILE_FIELD(s08) takes field 0 of each ray (.s0 and .s8 of both), s19 field 1, and so on.
+#if RAY_STRIDE != 8 || TILE_X != 4
+#error "the tile's row loads assume 8 floats per ray and 4 rays per row"
+#endif
+#define TILE_ROW(r, p, pitch) const float16 a##r = vload16(0, (p) + (r) * (pitch)), b##r = vload16(1, (p) + (r) * (pitch));
+#if LANES == 16
+#define TILE_LOAD(p, pitch) TILE_ROW(0, p, pitch) TILE_ROW(1, p, pitch) TILE_ROW(2, p, pitch) TILE_ROW(3, p, pitch)
+#define TILE_FIELD(sw) (floatL)(a0.sw, b0.sw, a1.sw, b1.sw, a2.sw, b2.sw, a3.sw, b3.sw)
+#else
+#define TILE_LOAD(p, pitch) TILE_ROW(0, p, pitch) TILE_ROW(1, p, pitch)
+#define TILE_FIELD(sw) (floatL)(a0.sw, b0.sw, a1.sw, b1.sw)
+#endif
 
 // m: the lanes whose value is wanted (the others may come back as anything)
 SDF_INLINE floatL scene_dL(const floatL x, const floatL y, const floatL z, __global const real* P, const intL m) {
@@ -34,16 +52,23 @@ SDF_INLINE Packet packet_start(__global const real* P, __global const real* cam,
                            const int x0, const int y0) {
     Packet k;
     const int W = (int)cam[CAM_W], H = (int)cam[CAM_H];
-    float v[RAY_STRIDE][LANES];  // [field][lane]
-    for (int j = 0; j < LANES; ++j) {  // lanes off the image trace its last pixel (not stored)
-        const int x = min(x0 + j % TILE_X, W - 1), y = min(y0 + j / TILE_X, H - 1);
-        __global const real* r = rays + RAY_STRIDE * (y * W + x);
-        for (int c = 0; c < RAY_STRIDE; ++c) v[c][j] = r[c];
+    floatL len;
+    if (x0 + TILE_X <= W && y0 + TILE_ROWS <= H) {  // the whole tile inside the image
+        TILE_LOAD(rays + RAY_STRIDE * (y0 * W + x0), RAY_STRIDE * W)
+        k.ex = TILE_FIELD(s08); k.ey = TILE_FIELD(s19); k.ez = TILE_FIELD(s2a);
+        k.dx = TILE_FIELD(s3b); k.dy = TILE_FIELD(s4c); k.dz = TILE_FIELD(s5d);
+        k.t0 = TILE_FIELD(s6e); len = TILE_FIELD(s7f);
+    } else {
+        float v[RAY_STRIDE][LANES];  // [field][lane]
+        for (int j = 0; j < LANES; ++j) {  // lanes off the image trace its last pixel (not stored)
+            const int x = min(x0 + j % TILE_X, W - 1), y = min(y0 + j / TILE_X, H - 1);
+            __global const real* r = rays + RAY_STRIDE * (y * W + x);
+            for (int c = 0; c < RAY_STRIDE; ++c) v[c][j] = r[c];
+        }
+        k.ex = vloadL(0, v[0]); k.ey = vloadL(0, v[1]); k.ez = vloadL(0, v[2]);
+        k.dx = vloadL(0, v[3]); k.dy = vloadL(0, v[4]); k.dz = vloadL(0, v[5]);
+        k.t0 = vloadL(0, v[6]); len = vloadL(0, v[7]);
     }
-    k.ex = vloadL(0, v[0]); k.ey = vloadL(0, v[1]); k.ez = vloadL(0, v[2]);
-    k.dx = vloadL(0, v[3]); k.dy = vloadL(0, v[4]); k.dz = vloadL(0, v[5]);
-    k.t0 = vloadL(0, v[6]);
-    const floatL len = vloadL(0, v[7]);
     k.active = len >= 0;
     k.t = select((floatL)(INFINITY), (floatL)(0), k.active);
     k.tend = select((floatL)(INFINITY), len, k.active);
@@ -60,6 +85,28 @@ SDF_INLINE Packet packet_start(__global const real* P, __global const real* cam,
     k.st = select(k.st, (intL)(ST_BUDGET), k.active);
     return k;
 }
+
+// Row r of the tile (lanes i0..i3) to the outputs: a vector store per row and output, the
+// normals' 12 interleaved floats as three.
+#define TILE_STORE_ROW(r, i0, i1, i2, i3)                                                   \
+    {                                                                                      \
+        const int o = (y0 + (r)) * W + x0;                                                 \
+        vstore4(dep.s##i0##i1##i2##i3, 0, depth + o);                                      \
+        vstore4(k.n.s##i0##i1##i2##i3, 0, steps + o);                                      \
+        vstore4(tk.s##i0##i1##i2##i3, 0, t_end + o);                                       \
+        vstore4(th.s##i0##i1##i2##i3, 0, t_hit + o);                                       \
+        const int4 s4 = k.st.s##i0##i1##i2##i3;                                            \
+        vstore4((uchar4)((uchar)s4.x, (uchar)s4.y, (uchar)s4.z, (uchar)s4.w), 0, status + o); \
+        vstore4((float4)(nx.s##i0, ny.s##i0, nz.s##i0, nx.s##i1), 0, normal + 3 * o);      \
+        vstore4((float4)(ny.s##i1, nz.s##i1, nx.s##i2, ny.s##i2), 1, normal + 3 * o);      \
+        vstore4((float4)(nz.s##i2, nx.s##i3, ny.s##i3, nz.s##i3), 2, normal + 3 * o);      \
+    }
+#if LANES == 16
+#define TILE_STORE TILE_STORE_ROW(0, 0, 1, 2, 3) TILE_STORE_ROW(1, 4, 5, 6, 7) \
+                   TILE_STORE_ROW(2, 8, 9, a, b) TILE_STORE_ROW(3, c, d, e, f)
+#else
+#define TILE_STORE TILE_STORE_ROW(0, 0, 1, 2, 3) TILE_STORE_ROW(1, 4, 5, 6, 7)
+#endif
 
 // Normals of the lanes that hit (central differences in lanes, the scalar formula), then the
 // stores of every lane inside the image.
@@ -84,11 +131,15 @@ SDF_INLINE void packet_finish(const Packet k, const float h_normal,
     const floatL dep = select((floatL)(INFINITY), k.t0 + k.t, hit);
     const floatL th = select((floatL)(INFINITY), k.t, hit);
     const floatL tk = k.t0 + select(select(k.tk, fmin(k.t, k.tend), isnan(k.tk)), k.t, hit);
+    const int H = (int)cam[CAM_H];
+    if (x0 + TILE_X <= W && y0 + TILE_ROWS <= H) {  // the whole tile inside the image: row stores
+        TILE_STORE
+        return;
+    }
     float ad[LANES], anx[LANES], any_[LANES], anz[LANES], ak[LANES], ah[LANES];
     int as[LANES], an[LANES];
     vstoreL(dep, 0, ad); vstoreL(nx, 0, anx); vstoreL(ny, 0, any_); vstoreL(nz, 0, anz); vstoreL(tk, 0, ak); vstoreL(th, 0, ah);
     vstoreL(k.st, 0, as); vstoreL(k.n, 0, an);
-    const int H = (int)cam[CAM_H];
     for (int j = 0; j < LANES; ++j) {
         const int x = x0 + j % TILE_X, y = y0 + j / TILE_X;
         if (x >= W || y >= H) continue;
