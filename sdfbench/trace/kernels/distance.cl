@@ -75,43 +75,66 @@ typedef char16 __attribute__((aligned(1))) char16_u;
 #define LOAD_S(p) (*(__global const short16_u*)(p))
 #define LOAD_C(p) (*(__global const char16_u*)(p))
 
+// |v|^2 of 16 voxels, and a mask over those squares back to 16 short lanes.  On PoCL with AVX2,
+// vpunpck{l,h}wd interleaves two components within each 128-bit half and vpmaddwd squares and
+// adds each pair: 4 shuffles and 4 multiply-adds where sign-extending every component and vpmulld
+// take 9 conversions and 6 multiplies.  The squares then come in unpack order (lanes 0-3, 8-11 in
+// the first int8, 4-7, 12-15 in the second); packssdw, in-lane too, restores the lane order of a
+// mask.  Only comparisons between such squares are made, so the order is never seen.
+#if defined(SDF_INLINE_BUILTINS) && defined(__AVX2__)
+#define UNPACK_LO(a, b) __builtin_shufflevector(a, b, 0, 16, 1, 17, 2, 18, 3, 19, 8, 24, 9, 25, 10, 26, 11, 27)
+#define UNPACK_HI(a, b) __builtin_shufflevector(a, b, 4, 20, 5, 21, 6, 22, 7, 23, 12, 28, 13, 29, 14, 30, 15, 31)
+#define MADD(a) __builtin_ia32_pmaddwd256(a, a)
+SDF_INLINE int16 len2_16(const short16 a, const short16 b, const short16 c) {
+    const short16 z = (short16)(0);
+    const short16 ablo = UNPACK_LO(a, b), abhi = UNPACK_HI(a, b), clo = UNPACK_LO(c, z), chi = UNPACK_HI(c, z);
+    return (int16)(MADD(ablo) + MADD(clo), MADD(abhi) + MADD(chi));
+}
+SDF_INLINE short16 lane_mask(const int16 m) { return __builtin_ia32_packssdw256(m.lo, m.hi); }
+#else
 SDF_INLINE int16 len2_16(const short16 a, const short16 b, const short16 c) {
     const int16 x = convert_int16(a), y = convert_int16(b), z = convert_int16(c);
     return x * x + y * y + z * z;
 }
+SDF_INLINE short16 lane_mask(const int16 m) { return convert_short16(m); }
+#endif
 
 // One slice s of a pass in direction dir.  vp, vr, vl: the vector components along the pass axis,
 // the row axis and the lane axis; sa, sr: strides of slice and row (lane stride 1), padded
-// coordinates.  Global size (lanes / 16, rows).
+// coordinates.  Global size (lanes / 16, rows).  A neighbour q is a feature when its class is the
+// other one of 0 and 1 (class xor mine is 1; PADC, 2, never is); lanes of PADC voxels (the lane
+// axis' tail) are left as they were.
 __kernel void dt_pass(__global short* vp, __global short* vr, __global short* vl, __global const char* cls,
                       const int sa, const int sr, const int s, const int dir) {
     const int i = s * sa + (get_global_id(1) + 1) * sr + 1 + get_global_id(0) * W;
     const char16 me = LOAD_C(cls + i);
-    const short16 writable = convert_short16(me != (char16)PADC);
-    short16 cp = LOAD_S(vp + i), cr = LOAD_S(vr + i), cl = LOAD_S(vl + i);
+    const short16 p0 = LOAD_S(vp + i), r0 = LOAD_S(vr + i), l0 = LOAD_S(vl + i);
+    short16 cp = p0, cr = r0, cl = l0;
     int16 best = len2_16(cp, cr, cl);
     const int prev = i - dir * sa;
+#pragma unroll
     for (int d1 = -1; d1 <= 1; ++d1) {
+#pragma unroll
         for (int d2 = -1; d2 <= 1; ++d2) {
             // step = here - q = (dir, -d1, -d2); candidate = (q's vector or 0) - step
             const int j = prev + d1 * sr + d2;
-            const char16 cq = LOAD_C(cls + j);
-            const short16 feature = convert_short16((cq != me) & (cq != (char16)PADC));
+            const short16 feature = convert_short16((LOAD_C(cls + j) ^ me) == (char16)(1));
             const short16 qp = (feature ? (short16)0 : LOAD_S(vp + j)) - (short16)(dir);
             const short16 qr = (feature ? (short16)0 : LOAD_S(vr + j)) + (short16)(d1);
             const short16 ql = (feature ? (short16)0 : LOAD_S(vl + j)) + (short16)(d2);
             const int16 c2 = len2_16(qp, qr, ql);
             const int16 better = c2 < best;
             best = better ? c2 : best;
-            const short16 take = convert_short16(better) & writable;
+            const short16 take = lane_mask(better);
             cp = take ? qp : cp;
             cr = take ? qr : cr;
             cl = take ? ql : cl;
         }
     }
-    *(__global short16_u*)(vp + i) = cp;
-    *(__global short16_u*)(vr + i) = cr;
-    *(__global short16_u*)(vl + i) = cl;
+    const short16 pad = convert_short16(me == (char16)(PADC));
+    *(__global short16_u*)(vp + i) = pad ? p0 : cp;
+    *(__global short16_u*)(vr + i) = pad ? r0 : cr;
+    *(__global short16_u*)(vl + i) = pad ? l0 : cl;
 }
 
 SDF_INLINE int pad_index(const int a, const int b, const int c, const int n1, const int m2) {
