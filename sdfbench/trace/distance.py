@@ -104,8 +104,8 @@ def padded_voxels(shape) -> int:
 def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full") -> tuple[np.ndarray, float]:
     """Signed Danielsson distance (float32, inside's shape) and its kernel time in ms.
 
-    inside : (nx, ny, nz) bool.  ``full``: raster passes +-x, +-y (layout x, y, z), then +-z
-    (layout x, z, y), each slice from the 3 x 3 voxels of the previous one (distance.cl).
+    inside : (nx, ny, nz) bool.  ``full``: raster passes +-x, +-z (layout x, z, y), then +-y
+    (layout x, y, z), each slice from the 3 x 3 voxels of the previous one (distance.cl).
     """
     import pyopencl as cl
     prg = rt.build(cl_source())
@@ -115,10 +115,10 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full")
     n = inside.size
     q, i32 = rt.queue, np.int32
     occ = rt.buffer(inside.astype(np.uint8))
-    out = rt.empty(4 * n)
+    host = np.empty(inside.shape, np.float32)
     events = []
     if variant == "paper":
-        vout, vin = rt.empty(8 * n), rt.empty(8 * n)
+        out, vout, vin = rt.empty(4 * n), rt.empty(8 * n), rt.empty(8 * n)
         for v, feature in ((vout, 1), (vin, 0)):
             events.append(k["dt_init"](q, (n,), None, occ, np.int32(feature), v))
             for direction in (1, -1):
@@ -127,10 +127,9 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full")
                     events.append(k["dt_paper_plane"](q, (nx, ny), None, v, i32(nx), i32(ny), i32(nz),
                                                       i32(kk), i32(direction)))
         events.append(k["dt_signed"](q, (n,), None, occ, vout, vin, np.float32(h), out))
+        cl.enqueue_copy(q, host, out)
     else:
         cap = padded_voxels(inside.shape)
-        xyz = [rt.empty(2 * cap) for _ in range(3)] + [rt.empty(cap)]  # vx, vy, vz, class
-        xzy = [rt.empty(2 * cap) for _ in range(3)] + [rt.empty(cap)]
         m2, k2 = _lane_pitch(nz), _lane_pitch(ny)
 
         def passes(vp, vr, vl, cls, n_pass, n_rows, pitch, sa, sr):
@@ -140,16 +139,18 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full")
                     events.append(k["dt_pass"](q, ((pitch - 2) // LANES, n_rows), None, vp, vr, vl, cls,
                                                i32(sa), i32(sr), i32(s), i32(direction)))
 
-        vx, vy, vz, cls = xyz
-        events.append(k["dt_load"](q, (m2, ny + 2, nx + 2), None, occ, *xyz, i32(nx), i32(ny), i32(nz), i32(m2)))
-        passes(vx, vy, vz, cls, nx, ny, m2, (ny + 2) * m2, m2)  # along x, rows y, lanes z
-        passes(vy, vx, vz, cls, ny, nx, m2, m2, (ny + 2) * m2)  # along y, rows x, lanes z
-        events.append(k["dt_swap"](q, (k2, nz + 2, nx + 2), None, *xyz, *xzy, i32(ny), i32(nz), i32(m2), i32(k2)))
-        vx, vy, vz, cls = xzy
-        passes(vz, vx, vy, cls, nz, nx, k2, k2, (nz + 2) * k2)  # along z, rows x, lanes y
-        events.append(k["dt_finish"](q, (ny, nz, nx), None, *xzy, i32(ny), i32(nz), i32(k2), np.float32(h), out))
-    host = np.empty(inside.shape, np.float32)
-    cl.enqueue_copy(q, host, out)
+        # per layout vx, vy, vz (short) and the class (char), then the result
+        with rt.scratch(*(2 * [2 * cap, 2 * cap, 2 * cap, cap]), 4 * n) as bufs:
+            xzy, xyz, out = bufs[:4], bufs[4:8], bufs[8]
+            vx, vy, vz, cls = xzy
+            events.append(k["dt_load"](q, (nz + 2, nx + 2), None, occ, *xzy, i32(nx), i32(ny), i32(nz), i32(k2)))
+            passes(vx, vz, vy, cls, nx, nz, k2, (nz + 2) * k2, k2)  # along x, rows z, lanes y
+            passes(vz, vx, vy, cls, nz, nx, k2, k2, (nz + 2) * k2)  # along z, rows x, lanes y
+            events.append(k["dt_swap"](q, (m2, ny + 2, nx + 2), None, *xzy, *xyz, i32(nz), i32(ny), i32(k2), i32(m2)))
+            vx, vy, vz, cls = xyz
+            passes(vy, vx, vz, cls, ny, nx, m2, m2, (ny + 2) * m2)  # along y, rows x, lanes z
+            events.append(k["dt_finish"](q, (nz, ny, nx), None, *xyz, i32(ny), i32(nz), i32(m2), np.float32(h), out))
+            cl.enqueue_copy(q, host, out)
     q.finish()
     return host, sum(clrt.event_ms(e) for e in events)
 

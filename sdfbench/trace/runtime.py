@@ -6,6 +6,7 @@ from __future__ import annotations
 import hashlib
 import os
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -72,6 +73,7 @@ class Runtime:
     ctx: object
     queue: object
     programs: dict = field(default_factory=dict)
+    kept: dict = field(default_factory=dict)  # scratch buffers between calls (`scratch`)
 
     @property
     def name(self) -> str:
@@ -159,6 +161,20 @@ class Runtime:
     def empty(self, nbytes: int):
         cl = _cl()
         return cl.Buffer(self.ctx, cl.mem_flags.READ_WRITE, max(1, int(nbytes)))
+
+    @contextmanager
+    def scratch(self, *sizes: int):
+        """Device buffers of these byte sizes for one computation, kept afterwards for the next
+        one of the same sizes (one set is kept; a call that finds none, or runs beside another,
+        allocates its own).  Why: fresh memory on PoCL's CPU device is paged in at first touch,
+        4 KiB at a time; the 256^3 distance transform's 310 MB took it 100 ms more when fresh."""
+        key = tuple(int(n) for n in sizes)
+        bufs = self.kept.pop(key, None) or [self.empty(n) for n in key]
+        try:
+            yield bufs
+        finally:
+            self.kept.clear()
+            self.kept[key] = bufs
 
 
 def runtime(spec: str | None = None) -> Runtime:

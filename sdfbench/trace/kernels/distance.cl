@@ -56,7 +56,7 @@ __kernel void dt_signed(__global const uchar* inside, __global const short4* vou
 // three short arrays (one per grid axis), the class (0 outside, 1 inside) in a char array.  A
 // raster pass along one axis takes slice s from slice s - dir, whose 3 x 3 neighbours are final in
 // this pass: a neighbour q of the voxel's own class offers q's feature (q's vector minus the step
-// from q to here), a q of the other class is itself a feature.  The passes +-x, +-y, +-z in turn
+// from q to here), a q of the other class is itself a feature.  The passes +-x, +-z, +-y in turn
 // carry every feature across the volume.
 //
 // Why this layout: PoCL runs a work-item's code as written, so the kernel does its own SIMD.
@@ -64,9 +64,13 @@ __kernel void dt_signed(__global const uchar* inside, __global const short4* vou
 // axis) and the 3 x 3 window is 9 unaligned 16-wide loads from the previous slice.  The volume is
 // padded by one voxel on every side (and the lane axis up to a multiple of 16) with voxels of class
 // PADC, which are never a feature and never change, so the kernel needs no bounds checks.  The x
-// and y passes run in layout (x, y, z) with lanes along z; the z pass runs in layout (x, z, y) with
-// lanes along y, one transpose away.  Loads and stores go through typedefs of alignment 1 and 2:
-// PoCL leaves vload16/select as calls, which halve the speed (measured).
+// and z passes run in layout (x, z, y) with lanes along y, the y pass in layout (x, y, z) with
+// lanes along z, one transpose away.  That order puts the transposes where they are cheap: the
+// occupancy (one byte a voxel) is read transposed as it is loaded, and the result, in the grid's
+// own layout, is written in order (x, y, z, then +-y last, measured 2-3x faster at 256^3 in load and
+// finish than x, y then z, which wrote the result through a transpose of all seven bytes).  Loads
+// and stores go through typedefs of alignment 1 and 2: PoCL leaves vload16/select as calls, which
+// halve the speed (measured).
 
 #define W 16
 #define PADC 2
@@ -141,15 +145,17 @@ SDF_INLINE int pad_index(const int a, const int b, const int c, const int n1, co
     return (a * (n1 + 2) + b) * m2 + c;
 }
 
-// occupancy (nx, ny, nz) -> the padded layout (x, y, z): dims (nx + 2, ny + 2, m2), every voxel far.
-// Global size (m2, ny + 2, nx + 2), over padded coordinates.
+// occupancy (nx, ny, nz) -> the padded layout (x, z, y): dims (nx + 2, nz + 2, k2), every voxel far.
+// Global size (nz + 2, nx + 2): one padded row (a, b) = (x + 1, z + 1) per work-item, its lanes in
+// loops (a work-item per voxel cost PoCL 3 ns each at 256^3).
 __kernel void dt_load(__global const uchar* occ, __global short* vx, __global short* vy, __global short* vz,
-                      __global char* cls, const int nx, const int ny, const int nz, const int m2) {
-    const int c = get_global_id(0), b = get_global_id(1), a = get_global_id(2);
-    const int j = pad_index(a, b, c, ny, m2);
-    const int pad = a == 0 || a > nx || b == 0 || b > ny || c == 0 || c > nz;
-    vx[j] = FAR; vy[j] = FAR; vz[j] = FAR;
-    cls[j] = pad ? PADC : occ[((a - 1) * ny + b - 1) * nz + c - 1];
+                      __global char* cls, const int nx, const int ny, const int nz, const int k2) {
+    const int b = get_global_id(0), a = get_global_id(1);
+    const int j0 = pad_index(a, b, 0, nz, k2);
+    for (int c = 0; c < k2; ++c) { vx[j0 + c] = FAR; vy[j0 + c] = FAR; vz[j0 + c] = FAR; cls[j0 + c] = PADC; }
+    if (a == 0 || a > nx || b == 0 || b > nz) return;
+    __global const uchar* o = occ + (a - 1) * ny * nz + b - 1;  // voxel (x, 0, z); y has stride nz
+    for (int c = 1; c <= ny; ++c) cls[j0 + c] = o[(c - 1) * nz];
 }
 
 // Swap the last two axes: padded (n0 + 2, n1 + 2, m2) -> padded (n0 + 2, n2 + 2, k2).
@@ -168,13 +174,13 @@ __kernel void dt_swap(__global const short* ax, __global const short* ay, __glob
     bc[j] = pad ? PADC : ac[i];
 }
 
-// Signed distance (nx, ny, nz) from the padded layout (x, z, y): outside +|v| h, inside -|v| h.
-// Global size (ny, nz, nx).
+// Signed distance (nx, ny, nz) from the padded layout (x, y, z): outside +|v| h, inside -|v| h.
+// Global size (nz, ny, nx).
 __kernel void dt_finish(__global const short* vx, __global const short* vy, __global const short* vz,
-                        __global const char* cls, const int ny, const int nz, const int k2, const float h,
+                        __global const char* cls, const int ny, const int nz, const int m2, const float h,
                         __global float* dist) {
-    const int y = get_global_id(0), z = get_global_id(1), x = get_global_id(2);
-    const int j = pad_index(x + 1, z + 1, y + 1, nz, k2);
+    const int z = get_global_id(0), y = get_global_id(1), x = get_global_id(2);
+    const int j = pad_index(x + 1, y + 1, z + 1, ny, m2);
     const float l = sqrt((float)((int)vx[j] * vx[j] + (int)vy[j] * vy[j] + (int)vz[j] * vz[j])) * h;
     dist[(x * ny + y) * nz + z] = cls[j] ? -l : l;
 }
