@@ -6,9 +6,9 @@ IQR, peers in the same process on the same rays:
 2. blobs 640x512: the grid tracer (16 lanes) at configurations whose hit mask is within 0.2% of the
    analytic one (segment tracing with a budget no ray exhausts), against Embree on the 256^3 mesh;
 3. Danielsson's transform (distance.cl kernel time) against `edt` (two threads) at 128^3 and 256^3;
-4. the fraction of this CPU's peak that the sphere tracer reaches: the step rate of
-   benchmarks/peak.cl (the sphere step alone, every lane busy, no memory) against the tracer's
-   (rays x mean steps / kernel time).
+4. the fraction of this CPU's peak that the sphere tracer reaches: the best step rate of
+   benchmarks/peak.cl (the sphere step alone, every lane busy, no memory, 1 to 8 independent
+   chains in flight) against the tracer's (rays x mean steps / kernel time).
 
     python benchmarks/speed_goals.py [--repeats 12] [--only sphere|blobs|danielsson]
 """
@@ -109,23 +109,23 @@ def goal_danielsson(repeats):
 
 
 def goal_peak(n_rays, sphere, repeats):
+    """The peak: the best rate of peak.cl over 1, 2, 4 and 8 independent chains per work-item (one
+    chain measures a step's latency, not the core's throughput)."""
     import pyopencl as cl
     rt = clrt.runtime(None)
-    prg = rt.build((HERE / "peak.cl").read_text())
-    k = cl.Kernel(prg, "sphere_steps")
     items, steps = 2 * 65536, 256  # 2M rays x 256 steps
     out = rt.empty(items * 16 * 4)
-
-    def launch():
-        return clrt.event_ms(k(rt.queue, (items,), None, out, np.int32(steps)))
-    (ms, iqr), = interleaved([launch], repeats)
-    peak_steps = items * 16 * steps / ms / 1e3  # M steps/s
-    gflops = peak_steps * 13 / 1e3
+    launches = []
+    for chains in (1, 2, 4, 8):
+        k = cl.Kernel(rt.build((HERE / "peak.cl").read_text(), ("-D", f"CHAINS={chains}")), "sphere_steps")
+        launches.append(lambda k=k: clrt.event_ms(k(rt.queue, (items,), None, out, np.int32(steps))))
+    rates = [(items * 16 * steps / ms / 1e3, ms, iqr) for ms, iqr in interleaved(launches, repeats)]  # M steps/s
+    peak_steps, ms, iqr = max(rates)
     t_ms, t_steps = sphere
     ours = n_rays * t_steps / t_ms / 1e3
-    print(f"\npeak (benchmarks/peak.cl): {peak_steps:.0f} M sphere steps/s ({gflops:.0f} GFLOP/s at 13 per step), "
-          f"median {ms:.1f} ms (IQR {iqr:.1f}); the 16-lane sphere tracer on the sphere scene: {ours:.0f} M steps/s, "
-          f"{ours / peak_steps:.1%} of it")
+    print(f"\npeak (benchmarks/peak.cl, 1 / 2 / 4 / 8 chains): {' / '.join(f'{r:.0f}' for r, _, _ in rates)} M sphere steps/s; "
+          f"peak {peak_steps:.0f} ({peak_steps * 13 / 1e3:.0f} GFLOP/s at 13 per step), median {ms:.1f} ms (IQR {iqr:.1f}); "
+          f"the 16-lane sphere tracer on the sphere scene: {ours:.0f} M steps/s, {ours / peak_steps:.1%} of the peak")
 
 
 def main():
