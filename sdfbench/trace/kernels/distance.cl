@@ -116,6 +116,14 @@ __kernel void dt_pass(__global short* vp, __global short* vr, __global short* vl
     short16 cp = p0, cr = r0, cl = l0;
     int16 best = len2_16(cp, cr, cl);
     const int prev = i - dir * sa;
+#ifdef SDF_INLINE_BUILTINS
+    {   // the next launch's voxels: a CPU's next-line prefetch helps the passes that walk up in
+        // memory, not those that walk down (the -z and -y passes took 1.7x the +z and +y at 256^3)
+        const int next = i + dir * sa;
+        __builtin_prefetch(vp + next); __builtin_prefetch(vr + next); __builtin_prefetch(vl + next);
+        __builtin_prefetch(cls + next);
+    }
+#endif
 #pragma unroll
     for (int d1 = -1; d1 <= 1; ++d1) {
 #pragma unroll
