@@ -53,6 +53,22 @@ def test_danielsson_on_odd_shapes(shape):
     assert np.abs(d - exact_transform(inside, 0.5)).max() <= HALF_VOXEL * 0.5
 
 
+def test_portable_kernels_give_the_same_transform(monkeypatch):
+    """Devices other than PoCL's CPU build distance.cl without builtins.cl (squares by widening
+    and multiplying, not vpmaddwd; no prefetch): with SDFBENCH_INLINE_BUILTINS=0 PoCL builds that
+    form, and its integer vectors must give the same distances bit for bit, on a shape off the
+    16 lanes in every axis."""
+    rng = np.random.default_rng(7)
+    inside = rng.random((37, 23, 50)) < 0.05
+    rt = clrt.runtime()
+    assert rt.inline_builtins
+    fast, _ = vector_transform(inside, 0.5, rt)
+    monkeypatch.setenv("SDFBENCH_INLINE_BUILTINS", "0")
+    assert not rt.inline_builtins
+    portable, _ = vector_transform(inside, 0.5, rt)
+    assert np.array_equal(fast, portable)
+
+
 def test_single_inside_voxel():
     rt = clrt.runtime()
     inside = np.zeros((9, 11, 7), bool)

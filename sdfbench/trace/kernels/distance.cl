@@ -95,12 +95,18 @@ SDF_INLINE int16 len2_16(const short16 a, const short16 b, const short16 c) {
     return (int16)(MADD(ablo) + MADD(clo), MADD(abhi) + MADD(chi));
 }
 SDF_INLINE short16 lane_mask(const int16 m) { return __builtin_ia32_packssdw256(m.lo, m.hi); }
+#define char_mask16(m) convert_short16(m)
 #else
+// Conversions in 8-lane halves: PoCL's library takes 16-lane vectors in a 512-bit register, an ABI
+// that AVX2 builds break (the results come back wrong), so this form runs there too and the tests
+// compare it with the one above (SDFBENCH_INLINE_BUILTINS=0).
+SDF_INLINE int16 widen16(const short16 a) { return (int16)(convert_int8(a.lo), convert_int8(a.hi)); }
 SDF_INLINE int16 len2_16(const short16 a, const short16 b, const short16 c) {
-    const int16 x = convert_int16(a), y = convert_int16(b), z = convert_int16(c);
+    const int16 x = widen16(a), y = widen16(b), z = widen16(c);
     return x * x + y * y + z * z;
 }
-SDF_INLINE short16 lane_mask(const int16 m) { return convert_short16(m); }
+SDF_INLINE short16 lane_mask(const int16 m) { return (short16)(convert_short8(m.lo), convert_short8(m.hi)); }
+SDF_INLINE short16 char_mask16(const char16 m) { return (short16)(convert_short8(m.lo), convert_short8(m.hi)); }
 #endif
 
 // One slice s of a pass in direction dir.  vp, vr, vl: the vector components along the pass axis,
@@ -130,7 +136,7 @@ __kernel void dt_pass(__global short* vp, __global short* vr, __global short* vl
         for (int d2 = -1; d2 <= 1; ++d2) {
             // step = here - q = (dir, -d1, -d2); candidate = (q's vector or 0) - step
             const int j = prev + d1 * sr + d2;
-            const short16 feature = convert_short16((LOAD_C(cls + j) ^ me) == (char16)(1));
+            const short16 feature = char_mask16((LOAD_C(cls + j) ^ me) == (char16)(1));
             const short16 qp = (feature ? (short16)0 : LOAD_S(vp + j)) - (short16)(dir);
             const short16 qr = (feature ? (short16)0 : LOAD_S(vr + j)) + (short16)(d1);
             const short16 ql = (feature ? (short16)0 : LOAD_S(vl + j)) + (short16)(d2);
@@ -143,7 +149,7 @@ __kernel void dt_pass(__global short* vp, __global short* vr, __global short* vl
             cl = take ? ql : cl;
         }
     }
-    const short16 pad = convert_short16(me == (char16)(PADC));
+    const short16 pad = char_mask16(me == (char16)(PADC));
     *(__global short16_u*)(vp + i) = pad ? p0 : cp;
     *(__global short16_u*)(vr + i) = pad ? r0 : cr;
     *(__global short16_u*)(vl + i) = pad ? l0 : cl;
