@@ -214,6 +214,19 @@ def test_packet_form_matches_scalar(scenes, render_cache, name, lanes):
     assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 1.0
 
 
+def test_portable_packet_form_matches(scenes, render_cache, monkeypatch):
+    """The packet kernels as other devices build them (OpenCL builtins, not builtins.cl's inline
+    forms: SDFBENCH_INLINE_BUILTINS=0), in 8 lanes (PoCL's 16-lane library calls do not build on
+    AVX2), give the frame of the inline form: the row loads and stores, and the lane-by-lane edge."""
+    sc = scenes["torus"]
+    a = render_cache(sc, "sphere", size=(101, 62), lanes=8)
+    monkeypatch.setenv("SDFBENCH_INLINE_BUILTINS", "0")
+    b = sdfbench.render(sc, "sphere", size=(101, 62), lanes=8)
+    assert np.array_equal(a.hit, b.hit) and np.array_equal(a.status, b.status)
+    assert np.abs(a.depth[a.hit] - b.depth[a.hit]).max() <= f32_slack(a.depth[a.hit]).max()
+    assert abs(int(a.steps.sum()) - int(b.steps.sum())) <= 2
+
+
 def test_packet_form_closed_form(scenes, render_cache):
     sc = scenes["sphere"]
     eps = sc.render["eps"]

@@ -19,7 +19,9 @@
 #if RAY_STRIDE != 8 || TILE_X != 4
 #error "the tile's row loads assume 8 floats per ray and 4 rays per row"
 #endif
-#define TILE_ROW(r, p, pitch) const float16 a##r = vload16(0, (p) + (r) * (pitch)), b##r = vload16(1, (p) + (r) * (pitch));
+// (8-wide loads: PoCL's library vload16 takes a 512-bit register, an ABI that AVX2 builds break)
+#define TILE_HALF(p, k) (float16)(vload8(2 * (k), p), vload8(2 * (k) + 1, p))
+#define TILE_ROW(r, p, pitch) const float16 a##r = TILE_HALF((p) + (r) * (pitch), 0), b##r = TILE_HALF((p) + (r) * (pitch), 1);
 #if LANES == 16
 #define TILE_LOAD(p, pitch) TILE_ROW(0, p, pitch) TILE_ROW(1, p, pitch) TILE_ROW(2, p, pitch) TILE_ROW(3, p, pitch)
 #define TILE_FIELD(sw) (floatL)(a0.sw, b0.sw, a1.sw, b1.sw, a2.sw, b2.sw, a3.sw, b3.sw)
