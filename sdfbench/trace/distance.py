@@ -61,7 +61,9 @@ def grid_bytes(shape, method: str) -> int:
     n = int(np.prod(shape))
     per = 4 + 1 + 4  # samples (float32), occupancy, distance
     if method == "danielsson":
-        per += 2 * 7 * padded_voxels(shape) / n  # two padded layouts of 3 shorts + a class byte
+        # two padded layouts of 3 shorts + a class byte, and the device's result (kept by the
+        # runtime for the next transform of this size: Runtime.scratch)
+        per += 2 * 7 * padded_voxels(shape) / n + 4
     elif method == "exact":
         per += 2 * 8 + 8  # scipy's float64 outputs and its index workspace
     return int(n * per)
@@ -133,11 +135,15 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full")
         m2, k2 = _lane_pitch(nz), _lane_pitch(ny)
 
         def passes(vp, vr, vl, cls, n_pass, n_rows, pitch, sa, sr):
+            # one launch a slice, each taking only its slice index anew: pyopencl's kernel call sets
+            # every argument and costs 40-60 us, longer than a 128^3 slice's kernel (measured)
+            kp, size = k["dt_pass"], ((pitch - 2) // LANES, n_rows)
             for direction in (1, -1):
+                kp.set_args(vp, vr, vl, cls, i32(sa), i32(sr), i32(0), i32(direction))
                 slices = range(2, n_pass + 1) if direction > 0 else range(n_pass - 1, 0, -1)
                 for s in slices:  # padded slice index; the first slice of each pass has no predecessor
-                    events.append(k["dt_pass"](q, ((pitch - 2) // LANES, n_rows), None, vp, vr, vl, cls,
-                                               i32(sa), i32(sr), i32(s), i32(direction)))
+                    kp.set_arg(6, i32(s))
+                    events.append(cl.enqueue_nd_range_kernel(q, kp, size, None))
 
         # per layout vx, vy, vz (short) and the class (char), then the result
         with rt.scratch(*(2 * [2 * cap, 2 * cap, 2 * cap, cap]), 4 * n) as bufs:

@@ -169,7 +169,10 @@ class Runtime:
         allocates its own).  Why: fresh memory on PoCL's CPU device is paged in at first touch,
         4 KiB at a time; the 256^3 distance transform's 310 MB took it 100 ms more when fresh."""
         key = tuple(int(n) for n in sizes)
-        bufs = self.kept.pop(key, None) or [self.empty(n) for n in key]
+        bufs = self.kept.pop(key, None)
+        if bufs is None:
+            self.kept.clear()  # a set of another size goes first: the peak is one set, as estimated
+            bufs = [self.empty(n) for n in key]
         try:
             yield bufs
         finally:
