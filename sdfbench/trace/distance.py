@@ -2,8 +2,8 @@
 occupancy f < 0, and a signed sample-to-sample distance by one of three methods.
 
 - ``danielsson``: vector propagation (Danielsson 1980) on the device: every voxel carries the
-  integer vector to its nearest voxel of the other class, passed slice by slice along +-x, +-y
-  and +-z, each voxel taking the best of the 3 x 3 voxels of the previous slice;
+  integer vector to its nearest voxel of the other class, passed slice by slice along +-x, +-z
+  and +-y, each voxel taking the best of the 3 x 3 voxels of the previous slice;
 - ``exact``: the same quantity exactly (scipy's EDT, two calls);
 - ``sampled``: the scene's own distance bound d at the samples.
 
