@@ -38,10 +38,18 @@ def stats(v):
 
 
 def interleaved(fns, repeats):
-    """Each function once as warm-up, then all of them in turn `repeats` times: (median, IQR) each."""
+    """Each function once as warm-up, then all of them in turn `repeats` times, the order rotated
+    by one each round so that none always runs right after the same one (in a fixed order the
+    tracer after Embree measured 10% slower than the same loop run next; rotated, 4%, within the
+    IQR): (median, IQR) each."""
     for f in fns:
         f()
-    runs = [[f() for f in fns] for _ in range(repeats)]
+    n = len(fns)
+    runs = [[None] * n for _ in range(repeats)]
+    for r in range(repeats):
+        for k in range(n):
+            j = (k + r) % n
+            runs[r][j] = fns[j]()
     return [stats(col) for col in zip(*runs)]
 
 
