@@ -39,9 +39,8 @@ def stats(v):
 
 def interleaved(fns, repeats):
     """Each function once as warm-up, then all of them in turn `repeats` times, the order rotated
-    by one each round so that none always runs right after the same one (in a fixed order the
-    tracer after Embree measured 10% slower than the same loop run next; rotated, 4%, within the
-    IQR): (median, IQR) each."""
+    by one each round so that none always runs right after the same one (Embree leaves two busy
+    threads and cold caches behind it): (median, IQR) each."""
     for f in fns:
         f()
     n = len(fns)
