@@ -50,11 +50,19 @@ def main() -> None:
     runs = {"old": [], "new": []}
     for _ in range(args.rounds):
         for which in ("old", "new"):
-            env = dict(os.environ, PYTHONPATH=str(Path(getattr(args, which)).resolve()))
-            code = f"import json, sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); " \
-                   f"from kernel_ab import measure; from pathlib import Path; print(json.dumps(measure(Path({str(scenes)!r}))))"
-            r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
-            runs[which].append(json.loads(r.stdout.strip().splitlines()[-1]))
+            checkout = Path(getattr(args, which)).resolve()
+            env = dict(os.environ, PYTHONPATH=str(checkout))
+            code = f"import json, sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import sdfbench; " \
+                   f"from kernel_ab import measure; from pathlib import Path; " \
+                   f"print(sdfbench.__file__); print(json.dumps(measure(Path({str(scenes)!r}))))"
+            # run in the checkout: `python -c` puts the working directory first on sys.path, so from
+            # another checkout's root that one's package would be imported instead (it was)
+            r = subprocess.run([sys.executable, "-c", code], env=env, cwd=checkout, capture_output=True, text=True,
+                               check=True)
+            lines = r.stdout.strip().splitlines()
+            if not Path(lines[-2]).resolve().is_relative_to(checkout):
+                raise SystemExit(f"{which}: imported {lines[-2]}, not the checkout {checkout}")
+            runs[which].append(json.loads(lines[-1]))
     for key in runs["old"][0]:
         o = [r[key][0] for r in runs["old"]]
         n = [r[key][0] for r in runs["new"]]
