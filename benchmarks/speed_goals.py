@@ -104,15 +104,24 @@ def goal_danielsson(repeats):
     for res in (128, 256):
         grid = sampling.sampling_grid(sc.bounds, res, cube=True)
         inside = distance.sample_on_device(sc, grid, rt) < 0
-        ours = lambda: distance.vector_transform(inside, grid.h, rt)[1]
+        walls = []
+
+        def ours():  # kernel ms (the passes' events); its wall ms kept beside
+            t = time.perf_counter()
+            ms = distance.vector_transform(inside, grid.h, rt)[1]
+            walls.append((time.perf_counter() - t) * 1e3)
+            return ms
 
         def peer():
             t = time.perf_counter()
             distance.edt_signed(inside, grid.h, threads=2)
             return (time.perf_counter() - t) * 1e3
         (ms, iqr), (p_ms, p_iqr) = interleaved([ours, peer], max(repeats // 2, 5))
-        row(f"Danielsson {'x'.join(map(str, grid.shape))}", ms, iqr, p_ms, p_iqr, ">= 1.5x edt",
-            "kernel time (sum of the passes' events) against edt's wall time, 2 threads")
+        name = f"Danielsson {'x'.join(map(str, grid.shape))}"
+        row(name, ms, iqr, p_ms, p_iqr, ">= 1.5x edt", "kernel time (sum of the passes' events) against edt's wall time, 2 threads")
+        w_ms, w_iqr = stats(walls[1:])
+        row(f"{name}, wall", w_ms, w_iqr, p_ms, p_iqr, ">= 1.5x edt",
+            "wall time of the call (occupancy upload, launches from Python, result copy) against edt's")
 
 
 def goal_peak(n_rays, sphere, repeats):
