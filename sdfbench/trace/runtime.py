@@ -194,6 +194,10 @@ def runtime(spec: str | None = None) -> Runtime:
 
 
 def event_ms(ev) -> float:
-    """Kernel time of a finished event from OpenCL profiling counters, in milliseconds."""
+    """Kernel time of a finished event from OpenCL profiling counters, in milliseconds (through
+    get_profiling_info: pyopencl's ``ev.profile`` attributes cost 2.4 us an event, 2 ms of a
+    128^3 distance transform's 765)."""
+    cl = _cl()
     ev.wait()
-    return (ev.profile.end - ev.profile.start) * 1e-6
+    info = cl.profiling_info
+    return (ev.get_profiling_info(info.END) - ev.get_profiling_info(info.START)) * 1e-6
