@@ -4,10 +4,12 @@ and the accuracy of ours and of the paper's two-pass window against exact.
 
 Times are wall-clock medians of 5 runs (scipy: 3) after one warm-up, each from the boolean
 occupancy to the signed float32 distances on the host; ours also gives the median of its kernel
-time from OpenCL profiling events.
+time from OpenCL profiling events.  ``--breakdown``: ours stage by stage instead (kernel ms of
+the load, each pass, the swap and the finish, and the idle gaps between launches; medians of 5).
 
-    python benchmarks/transform.py
+    python benchmarks/transform.py [--breakdown]
 """
+import argparse
 import statistics
 import time
 
@@ -40,12 +42,29 @@ def ours(inside, rt, repeats=5):
     return wall, d, statistics.median(kernel_ms[1:])
 
 
+def breakdown(inside, rt, repeats=5):
+    """Median kernel ms of each stage of our transform, and of the gaps between its launches."""
+    vector_transform(inside, 1.0, rt)  # warm-up
+    runs = []
+    for _ in range(repeats):
+        b = {}
+        vector_transform(inside, 1.0, rt, breakdown=b)
+        runs.append(b)
+    return {k: statistics.median(r[k] for r in runs) for k in runs[0]}
+
+
 def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--breakdown", action="store_true", help="ours stage by stage")
+    args = ap.parse_args()
     rt = clrt.runtime()
     print(f"device: {rt.name}")
     for n in (128, 256):
         x, y, z = np.meshgrid(*[np.arange(n) - n / 2 + 0.3] * 3, indexing="ij")
         inside = x * x + y * y + z * z < (n / 3) ** 2  # a sphere, off the sample centres
+        if args.breakdown:
+            print(f"{n}^3: " + ", ".join(f"{k} {v:.1f}" for k, v in breakdown(inside, rt).items()) + " (ms)")
+            continue
         ours_s, mine, kernel_ms = ours(inside, rt)
         edt_s, peer = median_s(lambda: edt_signed(inside, 1.0), 5)
         scipy_s, exact = median_s(lambda: exact_transform(inside, 1.0), 3)

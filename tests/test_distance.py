@@ -69,6 +69,17 @@ def test_portable_kernels_give_the_same_transform(monkeypatch):
     assert np.array_equal(fast, portable)
 
 
+def test_breakdown_adds_up_to_the_kernel_time():
+    inside = np.zeros((20, 17, 40), bool)
+    inside[5:9, 4:12, 10:30] = True
+    b = {}
+    _, ms = vector_transform(inside, 1.0, clrt.runtime(), breakdown=b)
+    stages = {"dt_load", "dt_swap", "dt_finish"} | {f"pass {s}{a}" for s in "+-" for a in "xyz"}
+    assert set(b) == stages | {"gaps"}
+    assert sum(v for k, v in b.items() if k != "gaps") == pytest.approx(ms)
+    assert b["gaps"] >= 0
+
+
 def test_single_inside_voxel():
     rt = clrt.runtime()
     inside = np.zeros((9, 11, 7), bool)

@@ -103,11 +103,14 @@ def padded_voxels(shape) -> int:
     return max((nx + 2) * (ny + 2) * _lane_pitch(nz), (nx + 2) * (nz + 2) * _lane_pitch(ny))
 
 
-def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full") -> tuple[np.ndarray, float]:
+def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full",
+                     breakdown: dict | None = None) -> tuple[np.ndarray, float]:
     """Signed Danielsson distance (float32, inside's shape) and its kernel time in ms.
 
     inside : (nx, ny, nz) bool.  ``full``: raster passes +-x, +-z (layout x, z, y), then +-y
     (layout x, y, z), each slice from the 3 x 3 voxels of the previous one (distance.cl).
+    breakdown : if given, filled with the kernel ms of each stage (``dt_load``, ``pass +x``, ...)
+    and ``gaps``, the idle time between consecutive launches (benchmarks/transform.py --breakdown).
     """
     import pyopencl as cl
     prg = rt.build(cl_source())
@@ -118,47 +121,59 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full")
     q, i32 = rt.queue, np.int32
     occ = rt.buffer(inside.astype(np.uint8))
     host = np.empty(inside.shape, np.float32)
-    events = []
+    events = []  # (stage, event), in launch order
     if variant == "paper":
         out, vout, vin = rt.empty(4 * n), rt.empty(8 * n), rt.empty(8 * n)
         for v, feature in ((vout, 1), (vin, 0)):
-            events.append(k["dt_init"](q, (n,), None, occ, np.int32(feature), v))
+            events.append(("dt_init", k["dt_init"](q, (n,), None, occ, np.int32(feature), v)))
             for direction in (1, -1):
                 planes = range(0, nx + ny + nz - 2) if direction > 0 else range(nx + ny + nz - 3, -1, -1)
                 for kk in planes:
-                    events.append(k["dt_paper_plane"](q, (nx, ny), None, v, i32(nx), i32(ny), i32(nz),
-                                                      i32(kk), i32(direction)))
-        events.append(k["dt_signed"](q, (n,), None, occ, vout, vin, np.float32(h), out))
+                    events.append(("dt_paper_plane", k["dt_paper_plane"](q, (nx, ny), None, v, i32(nx), i32(ny),
+                                                                         i32(nz), i32(kk), i32(direction))))
+        events.append(("dt_signed", k["dt_signed"](q, (n,), None, occ, vout, vin, np.float32(h), out)))
         cl.enqueue_copy(q, host, out)
     else:
         cap = padded_voxels(inside.shape)
         m2, k2 = _lane_pitch(nz), _lane_pitch(ny)
 
-        def passes(vp, vr, vl, cls, n_pass, n_rows, pitch, sa, sr):
+        def passes(axis, vp, vr, vl, cls, n_pass, n_rows, pitch, sa, sr):
             # one launch a slice, each taking only its slice index anew: pyopencl's kernel call sets
             # every argument and costs 40-60 us, longer than a 128^3 slice's kernel (measured)
             kp, size = k["dt_pass"], ((pitch - 2) // LANES, n_rows)
             for direction in (1, -1):
+                stage = f"pass {'+' if direction > 0 else '-'}{axis}"
                 kp.set_args(vp, vr, vl, cls, i32(sa), i32(sr), i32(0), i32(direction))
                 slices = range(2, n_pass + 1) if direction > 0 else range(n_pass - 1, 0, -1)
                 for s in slices:  # padded slice index; the first slice of each pass has no predecessor
                     kp.set_arg(6, i32(s))
-                    events.append(cl.enqueue_nd_range_kernel(q, kp, size, None))
+                    events.append((stage, cl.enqueue_nd_range_kernel(q, kp, size, None)))
 
         # per layout vx, vy, vz (short) and the class (char), then the result
         with rt.scratch(*(2 * [2 * cap, 2 * cap, 2 * cap, cap]), 4 * n) as bufs:
             xzy, xyz, out = bufs[:4], bufs[4:8], bufs[8]
             vx, vy, vz, cls = xzy
-            events.append(k["dt_load"](q, (nz + 2, nx + 2), None, occ, *xzy, i32(nx), i32(ny), i32(nz), i32(k2)))
-            passes(vx, vz, vy, cls, nx, nz, k2, (nz + 2) * k2, k2)  # along x, rows z, lanes y
-            passes(vz, vx, vy, cls, nz, nx, k2, k2, (nz + 2) * k2)  # along z, rows x, lanes y
-            events.append(k["dt_swap"](q, (m2, ny + 2, nx + 2), None, *xzy, *xyz, i32(nz), i32(ny), i32(k2), i32(m2)))
+            events.append(("dt_load", k["dt_load"](q, (nz + 2, nx + 2), None, occ, *xzy, i32(nx), i32(ny), i32(nz),
+                                                   i32(k2))))
+            passes("x", vx, vz, vy, cls, nx, nz, k2, (nz + 2) * k2, k2)  # along x, rows z, lanes y
+            passes("z", vz, vx, vy, cls, nz, nx, k2, k2, (nz + 2) * k2)  # along z, rows x, lanes y
+            events.append(("dt_swap", k["dt_swap"](q, (m2, ny + 2, nx + 2), None, *xzy, *xyz, i32(nz), i32(ny),
+                                                   i32(k2), i32(m2))))
             vx, vy, vz, cls = xyz
-            passes(vy, vx, vz, cls, ny, nx, m2, m2, (ny + 2) * m2)  # along y, rows x, lanes z
-            events.append(k["dt_finish"](q, (nz, ny, nx), None, *xyz, i32(ny), i32(nz), i32(m2), np.float32(h), out))
+            passes("y", vy, vx, vz, cls, ny, nx, m2, m2, (ny + 2) * m2)  # along y, rows x, lanes z
+            events.append(("dt_finish", k["dt_finish"](q, (nz, ny, nx), None, *xyz, i32(ny), i32(nz), i32(m2),
+                                                       np.float32(h), out)))
             cl.enqueue_copy(q, host, out)
     q.finish()
-    return host, sum(clrt.event_ms(e) for e in events)
+    times = [(stage, clrt.event_ms(e)) for stage, e in events]
+    if breakdown is not None:
+        for stage, ms in times:
+            breakdown[stage] = breakdown.get(stage, 0.0) + ms
+        info = cl.profiling_info
+        ends = [e.get_profiling_info(info.END) for _, e in events]
+        starts = [e.get_profiling_info(info.START) for _, e in events]
+        breakdown["gaps"] = sum(max(b - a, 0) for a, b in zip(ends[:-1], starts[1:])) * 1e-6
+    return host, sum(ms for _, ms in times)
 
 
 def cl_source() -> str:
