@@ -12,14 +12,15 @@
 #define TILE_ROWS (LANES / TILE_X)
 
 // A tile wholly inside the image reads its rays as whole rows: a row's TILE_X rays are 32
-// consecutive floats (RAY_STRIDE 8), two float16 loads, and each field is a shuffle of them
-// (the 16-lane sphere tracer at 1024x1024 spent half its time gathering and scattering lanes
+// consecutive floats (RAY_STRIDE 8), read as four 8-wide loads, and each field is a shuffle of
+// them (the 16-lane sphere tracer at 1024x1024 spent half its time gathering and scattering lanes
 // one float at a time through private arrays).  a<r>, b<r>: row r's first and second two rays;
 // TILE_FIELD(s08) takes field 0 of each ray (.s0 and .s8 of both), s19 field 1, and so on.
+// 8-wide, not vload16: PoCL's library vload16 takes a 512-bit register, an ABI that AVX2 builds
+// break (the portable build read wrong rays).
 #if RAY_STRIDE != 8 || TILE_X != 4
 #error "the tile's row loads assume 8 floats per ray and 4 rays per row"
 #endif
-// (8-wide loads: PoCL's library vload16 takes a 512-bit register, an ABI that AVX2 builds break)
 #define TILE_HALF(p, k) (float16)(vload8(2 * (k), p), vload8(2 * (k) + 1, p))
 #define TILE_ROW(r, p, pitch) const float16 a##r = TILE_HALF((p) + (r) * (pitch), 0), b##r = TILE_HALF((p) + (r) * (pitch), 1);
 #if LANES == 16
