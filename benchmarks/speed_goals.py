@@ -5,7 +5,8 @@ IQR, peers in the same process on the same rays:
    marching-cubes mesh, two threads;
 2. blobs 640x512: the grid tracer (16 lanes) at configurations whose hit mask is within 0.2% of the
    analytic one (segment tracing with a budget no ray exhausts), against Embree on the 256^3 mesh;
-3. Danielsson's transform (distance.cl kernel time) against `edt` (two threads) at 128^3 and 256^3;
+3. Danielsson's transform (distance.cl kernel time, and the call's wall time) against `edt` (two
+   threads, wall time) at 128^3 and 256^3;
 4. the fraction of this CPU's peak that the sphere tracer reaches: the best step rate of
    benchmarks/peak.cl (the sphere step alone, every lane busy, no memory, 1 to 8 independent
    chains in flight) against the tracer's (rays x mean steps / kernel time).
@@ -46,8 +47,7 @@ def interleaved(fns, repeats):
     n = len(fns)
     runs = [[None] * n for _ in range(repeats)]
     for r in range(repeats):
-        for k in range(n):
-            j = (k + r) % n
+        for j in [(k + r) % n for k in range(n)]:
             runs[r][j] = fns[j]()
     return [stats(col) for col in zip(*runs)]
 
@@ -118,7 +118,8 @@ def goal_danielsson(repeats):
             return (time.perf_counter() - t) * 1e3
         (ms, iqr), (p_ms, p_iqr) = interleaved([ours, peer], max(repeats // 2, 5))
         name = f"Danielsson {'x'.join(map(str, grid.shape))}"
-        row(name, ms, iqr, p_ms, p_iqr, ">= 1.5x edt", "kernel time (sum of the passes' events) against edt's wall time, 2 threads")
+        row(name, ms, iqr, p_ms, p_iqr, ">= 1.5x edt",
+            "kernel time (sum of the passes' events) against edt's wall time, 2 threads")
         w_ms, w_iqr = stats(walls[1:])
         row(f"{name}, wall", w_ms, w_iqr, p_ms, p_iqr, ">= 1.5x edt",
             "wall time of the call (occupancy upload, launches from Python, result copy) against edt's")

@@ -197,7 +197,7 @@ def test_frame_file_contract(scenes, render_cache, tmp_path):
 @pytest.mark.parametrize("lanes", [8, 16])
 @pytest.mark.parametrize("name", ["sphere", "csg", "torus", "morph", "blobs", "flat-faces", "smooth-displace", "ellipsoid"])
 def test_packet_form_matches_scalar(scenes, render_cache, name, lanes):
-    """Eight rays per work-item in float8 lanes: the same tree, the same results (the packet's
+    """Rays in float8 or float16 lanes: the same tree, the same results (the packet's
     camera rounds differently by an ulp, so a step may land eps apart)."""
     sc = scenes[name]
     # 101 x 62: tiles (4 x 2 or 4 x 4 pixels) inside the image read and write whole rows, the

@@ -65,12 +65,12 @@ __kernel void dt_signed(__global const uchar* inside, __global const short4* vou
 // padded by one voxel on every side (and the lane axis up to a multiple of 16) with voxels of class
 // PADC, which are never a feature and never change, so the kernel needs no bounds checks.  The x
 // and z passes run in layout (x, z, y) with lanes along y, the y pass in layout (x, y, z) with
-// lanes along z, one transpose away.  That order puts the transposes where they are cheap: the
-// occupancy (one byte a voxel) is read transposed as it is loaded, and the result, in the grid's
-// own layout, is written in order (x, y, z, then +-y last, measured 2-3x faster at 256^3 in load and
-// finish than x, y then z, which wrote the result through a transpose of all seven bytes).  Loads
-// and stores go through typedefs of alignment 1 and 2: PoCL leaves vload16/select as calls, which
-// halve the speed (measured).
+// lanes along z, one transpose away.  The order x, z, then y puts the other transposes where they
+// are cheap: the occupancy (one byte a voxel) is read transposed as it loads, and the result is
+// written in the grid's own layout (load and finish 2-3x faster at 256^3 than with the order x, y,
+// z, whose result went through a transpose of all seven bytes).  Loads and stores go through
+// typedefs of alignment 1 and 2: PoCL leaves vload16/select as calls, which halve the speed
+// (measured).
 
 #define W 16
 #define PADC 2
@@ -79,7 +79,8 @@ typedef char16 __attribute__((aligned(1))) char16_u;
 #define LOAD_S(p) (*(__global const short16_u*)(p))
 #define LOAD_C(p) (*(__global const char16_u*)(p))
 
-// |v|^2 of 16 voxels, and a mask over those squares back to 16 short lanes.  On PoCL with AVX2,
+// |v|^2 of 16 voxels, a mask over those squares back to 16 short lanes (lane_mask), and a mask of
+// 16 chars to 16 short lanes (char_mask16).  On PoCL with AVX2,
 // vpunpck{l,h}wd interleaves two components within each 128-bit half and vpmaddwd squares and
 // adds each pair: 4 shuffles and 4 multiply-adds where sign-extending every component and vpmulld
 // take 9 conversions and 6 multiplies.  The squares then come in unpack order (lanes 0-3, 8-11 in
@@ -95,7 +96,7 @@ SDF_INLINE int16 len2_16(const short16 a, const short16 b, const short16 c) {
     return (int16)(MADD(ablo) + MADD(clo), MADD(abhi) + MADD(chi));
 }
 SDF_INLINE short16 lane_mask(const int16 m) { return __builtin_ia32_packssdw256(m.lo, m.hi); }
-#define char_mask16(m) convert_short16(m)
+SDF_INLINE short16 char_mask16(const char16 m) { return convert_short16(m); }
 #else
 // Conversions in 8-lane halves: PoCL's library takes 16-lane vectors in a 512-bit register, an ABI
 // that AVX2 builds break (the results come back wrong), so this form runs there too and the tests
