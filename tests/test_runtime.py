@@ -1,7 +1,10 @@
 """OpenCL runtime: explicit device selection (never the interactive prompt) and build failures
 that show the numbered source and the build log."""
 
+import numpy as np
 import pytest
+
+from sdfbench import trace as tracers
 
 from sdfbench.trace import runtime as clrt
 from sdfbench.errors import DeviceError, InputError
@@ -93,3 +96,45 @@ def test_inline_builtins_match_the_opencl_builtins(lanes):
     inline, library = outs
     assert np.array_equal(inline.view(np.uint32), library.view(np.uint32)) or np.array_equal(
         inline, library, equal_nan=True), np.flatnonzero(~((inline == library) | (np.isnan(inline) & np.isnan(library))))
+
+
+
+def _outputs_on_poisoned_buffers(monkeypatch, scene, pattern: int) -> dict:
+    """The transforms' and tracers' outputs with every buffer the runtime allocates filled with
+    the byte `pattern` first."""
+    import pyopencl as cl
+    from sdfbench.trace.distance import vector_transform
+
+    rt = clrt.runtime()
+    fresh = clrt.Runtime.empty
+
+    def poisoned(self, nbytes):
+        buf = fresh(self, nbytes)
+        cl.enqueue_fill_buffer(self.queue, buf, np.uint8(pattern), 0, buf.size).wait()
+        return buf
+
+    monkeypatch.setattr(clrt.Runtime, "empty", poisoned)
+    rt.kept.clear()  # scratch buffers kept from earlier transforms hold another pattern
+    inside = np.zeros((9, 20, 13), bool)
+    inside[2:7, 3:15, 4:10] = True
+    inside[4, 8, 6] = False
+    out = {v: vector_transform(inside, 0.5, rt, variant=v)[0] for v in ("full", "paper")}
+    for method, lanes in (("sphere", 1), ("sphere", 16), ("grid", 1), ("grid", 8), ("segment", 16)):
+        f = tracers.render(scene, method, size=(13, 7), lanes=lanes, **({"res": 24} if method == "grid" else {}))
+        out.update({(method, lanes, k): v for k, v in f.arrays().items() if k != "meta"})
+    rt.kept.clear()
+    monkeypatch.undo()
+    return out
+
+
+def test_no_kernel_reads_memory_no_kernel_wrote(monkeypatch, scenes):
+    """Fresh device buffers hold anything on a GPU (PoCL happens to hand out zeroed pages): the
+    transforms (both variants), the tracers (scalar and packet) and the shadow, texture and
+    shading passes of a lit scene give the same bits whether every buffer starts as 0x00 or 0xFF.
+    Oclgrind's uninitialised-value mode cannot judge this: it reports dt_pass and dt_paper_plane
+    even where the host wrote every buffer first (tests/test_oclgrind.py)."""
+    zero = _outputs_on_poisoned_buffers(monkeypatch, scenes["textured-blobs"], 0x00)
+    ones = _outputs_on_poisoned_buffers(monkeypatch, scenes["textured-blobs"], 0xFF)
+    assert zero.keys() == ones.keys() and ("sphere", 16, "shadow") in zero
+    for k in zero:
+        np.testing.assert_array_equal(zero[k], ones[k], err_msg=str(k))

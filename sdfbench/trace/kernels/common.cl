@@ -26,12 +26,14 @@ SDF_INLINE int particle_flow(const real x, const real y, const real z, const rea
 
 // Trilinear read of a sampled field g (nx, ny, nz, C order) with sample i at o + h * i, clamped
 // to the grid: a mesh node's sampled signed distance lives in the parameter buffer like this.
+// fmax/fmin return the other operand for a NaN, so a NaN point (a finished packet lane's) reads
+// the grid's corner; clamp's result and a NaN's conversion to int are undefined.
 SDF_INLINE real grid_trilinear(__global const real* g, const int nx, const int ny, const int nz,
                            const real ox, const real oy, const real oz, const real h,
                            const real x, const real y, const real z) {
-    const real ux = clamp((x - ox) / h, (real)0, (real)(nx - 1));
-    const real uy = clamp((y - oy) / h, (real)0, (real)(ny - 1));
-    const real uz = clamp((z - oz) / h, (real)0, (real)(nz - 1));
+    const real ux = fmin(fmax((x - ox) / h, (real)0), (real)(nx - 1));
+    const real uy = fmin(fmax((y - oy) / h, (real)0), (real)(ny - 1));
+    const real uz = fmin(fmax((z - oz) / h, (real)0), (real)(nz - 1));
     const int ix = min((int)ux, nx - 2), iy = min((int)uy, ny - 2), iz = min((int)uz, nz - 2);
     const real fx = ux - ix, fy = uy - iy, fz = uz - iz;
     const int b = (ix * ny + iy) * nz + iz, sy = nz, sx = ny * nz;

@@ -30,13 +30,13 @@ __kernel void dt_paper_plane(__global short4* v, const int nx, const int ny, con
     const int i = idx3(x, y, z, ny, nz);
     short4 cur = v[i];
     int best = len2(cur);
-    const int nb[3][3] = {{dir, 0, 0}, {0, dir, 0}, {0, 0, dir}};
-    for (int j = 0; j < 3; ++j) {
-        const int px = x - nb[j][0], py = y - nb[j][1], pz = z - nb[j][2];
+    for (int j = 0; j < 3; ++j) {  // the neighbour one step back along axis j
+        const int sx = j == 0 ? dir : 0, sy = j == 1 ? dir : 0, sz = j == 2 ? dir : 0;
+        const int px = x - sx, py = y - sy, pz = z - sz;
         if (px < 0 || py < 0 || pz < 0 || px >= nx || py >= ny || pz >= nz) continue;
         const short4 pv = v[idx3(px, py, pz, ny, nz)];
         if (pv.x >= FAR) continue;
-        const short4 cand = pv - (short4)(nb[j][0], nb[j][1], nb[j][2], 0);
+        const short4 cand = pv - (short4)(sx, sy, sz, 0);
         const int c2 = len2(cand);
         if (c2 < best) { best = c2; cur = cand; }
     }

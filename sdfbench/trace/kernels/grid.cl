@@ -10,9 +10,10 @@ __kernel void sample_grid(__global const real* P, const float ox, const float oy
     out[(x * ny + y) * nz + z] = (float)scene_f(p, P);
 }
 
-// Manual trilinear interpolation from a buffer, in float (the precise path).
+// Manual trilinear interpolation from a buffer, in float (the precise path).  Clamped by
+// fmax/fmin, not clamp: a NaN coordinate then reads the grid's corner, never outside it.
 SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny, const int nz, const float3 u) {
-    const float3 c = clamp(u, (float3)(0), (float3)(nx - 1, ny - 1, nz - 1) - 1e-4f);
+    const float3 c = fmin(fmax(u, (float3)(0)), (float3)(nx - 1, ny - 1, nz - 1) - 1e-4f);
     const int3 i = min(convert_int3(floor(c)), (int3)(nx - 2, ny - 2, nz - 2));
     const float3 f = c - convert_float3(i);
     const int b = (i.x * ny + i.y) * nz + i.z, sy = nz, sx = ny * nz;

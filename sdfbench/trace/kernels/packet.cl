@@ -239,13 +239,21 @@ __kernel void trace_segment_packet(TRACE_ARGS, SEGMENT_ARGS) {
     if (y1 < (int)cam[CAM_H]) packet_finish(b, h_normal, P, cam, x0, y1, depth, status, normal, steps, t_end, t_hit);
 }
 
-// Manual trilinear reads in lanes (a gather of the eight corners per lane).
+// Manual trilinear reads in lanes (a gather of the eight corners per lane); m: the lanes whose
+// value is wanted.  Every lane gathers, so every lane's index must be in bounds: a finished lane's
+// t is +inf (its point inf or NaN), a lane of a tile over the image's edge traces a copy, a NaN
+// ray gives NaN.  The coordinates are clamped in float by fmax/fmin, which return the other
+// operand for a NaN (clamp's result for a NaN is undefined, and so is a NaN or an infinity
+// converted to int: Oclgrind counted 236 to over 1000 reads outside the grid a frame), and
+// the lanes outside m read sample 0.
 SDF_INLINE floatL grid_bufferL(__global const float* g, const int nx, const int ny, const int nz,
-                           floatL ux, floatL uy, floatL uz) {
-    ux = clamp(ux, 0.0f, nx - 1 - 1e-4f); uy = clamp(uy, 0.0f, ny - 1 - 1e-4f); uz = clamp(uz, 0.0f, nz - 1 - 1e-4f);
-    const intL ix = min(convert_intL(floor(ux)), nx - 2), iy = min(convert_intL(floor(uy)), ny - 2), iz = min(convert_intL(floor(uz)), nz - 2);
+                           floatL ux, floatL uy, floatL uz, const intL m) {
+    ux = fmin(fmax(ux, 0.0f), nx - 1 - 1e-4f); uy = fmin(fmax(uy, 0.0f), ny - 1 - 1e-4f); uz = fmin(fmax(uz, 0.0f), nz - 1 - 1e-4f);
+    // the bounds broadcast to intL: Oclgrind 21.10 computes min(intN, int) wrongly (garbage lanes)
+    const intL ix = min(convert_intL(floor(ux)), (intL)(nx - 2)), iy = min(convert_intL(floor(uy)), (intL)(ny - 2)),
+               iz = min(convert_intL(floor(uz)), (intL)(nz - 2));
     const floatL fx = ux - convert_floatL(ix), fy = uy - convert_floatL(iy), fz = uz - convert_floatL(iz);
-    const intL b = (ix * ny + iy) * nz + iz;
+    const intL b = select((intL)(0), (ix * ny + iy) * nz + iz, m);
     const int sy = nz, sx = ny * nz;
     int bb[LANES];
     vstoreL(b, 0, bb);
@@ -268,7 +276,7 @@ typedef struct { floatL ux, uy, uz, dux, duy, duz, dist, t_out, f_out, t_in, f_i
 
 #define GRID_STEP(k, s)                                                                      \
     if (any(s.march)) {                                                                      \
-        const floatL dl = grid_bufferL(g, nx, ny, nz, s.ux + k.t * s.dux, s.uy + k.t * s.duy, s.uz + k.t * s.duz); \
+        const floatL dl = grid_bufferL(g, nx, ny, nz, s.ux + k.t * s.dux, s.uy + k.t * s.duy, s.uz + k.t * s.duz, s.march); \
         s.dist = select(s.dist, dl, s.march);                                               \
         k.n = select(k.n, k.n + 1, s.march);                                                \
         if (grid_eps > 0) s.march &= ~(s.dist < grid_eps * h);                              \
