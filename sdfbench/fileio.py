@@ -72,37 +72,118 @@ def atomic_path(path: str | os.PathLike, what: str = "output") -> Iterator[Path]
     """
     path = check_file_target(path, what)
     path.parent.mkdir(parents=True, exist_ok=True)
-    _remove_stale_temps(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmp")
-    os.close(fd)
-    tmp = Path(tmp)
-    try:
+    remove_stale_temps(path)
+    with _owned_temp(path, ".tmp") as tmp:
+        tmp.touch()
         os.chmod(tmp, 0o666 & ~_umask())
         yield tmp
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         check_file_target(path, what)  # nothing has put a link or a device there meanwhile
         os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
-def _remove_stale_temps(path: Path) -> None:
-    """Temp files of `path` left by a writer that was killed (its pid no longer runs)."""
-    for t in path.parent.glob(f".{path.name}.*.tmp"):
-        _remove_if_dead(t, path.name, lambda p: p.unlink(missing_ok=True))
+# ---- temp files and folders: recognised by a token and an owner record, never by a name alone --
+#
+# A temp beside the output `name` is ``.<name>.sdfbench-<token>.<kind>`` (kind ``tmp``, ``tmpdir``),
+# and before it is made sdfbench writes its owner record ``.<name>.sdfbench-<token>.owner``: JSON
+# naming the tool, the token, the target's name, the process id and that process's start time
+# (so a reused pid is not taken for the owner).  A temp is removed only when a record that
+# sdfbench wrote for exactly this target names it and its owner no longer runs.  A file that
+# merely looks like a temp (a user's ``.r.9.1234.tmpdir``, another target's temps) is never
+# touched: the names are matched exactly, token and all, against the record.
+
+OWNER_MAX_BYTES = 4096  # an owner record is a few hundred bytes; a larger file is not one of ours
 
 
-def _remove_if_dead(temp: Path, name: str, remove) -> None:
-    """Remove `temp` (``.<name>.<pid>.<...>``) if the process that made it no longer runs."""
+def _process_start(pid: int) -> str | None:
+    """The start time of process `pid` (Linux /proc, field 22 of its stat), None elsewhere."""
     try:
-        pid = int(temp.name[len(name) + 2 :].split(".")[0])
+        with open(f"/proc/{pid}/stat", "rb") as fh:
+            stat = fh.read().decode(errors="replace")
+        return stat.rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def _alive(owner: dict) -> bool:
+    pid = owner.get("pid")
+    if not isinstance(pid, int) or pid <= 0:
+        return False
+    try:
         os.kill(pid, 0)
     except ProcessLookupError:
-        remove(temp)
-    except (ValueError, PermissionError, OSError):
-        pass
+        return False
+    except OSError:  # another user's process: alive
+        return True
+    start = _process_start(pid)
+    return start is None or owner.get("start") is None or start == owner.get("start")
+
+
+@contextlib.contextmanager
+def _owned_temp(path: Path, kind: str) -> Iterator[Path]:
+    """A temp path beside `path` (``.<name>.sdfbench-<token><kind>``, not yet created) whose owner
+    record is written first; the record and anything left at the temp path go afterwards."""
+    import secrets
+    token = secrets.token_hex(8)
+    stem = path.parent / f".{path.name}.sdfbench-{token}"
+    owner = Path(f"{stem}.owner")
+    record = {"tool": "sdfbench", "token": token, "target": path.name, "kind": kind, "pid": os.getpid(),
+              "start": _process_start(os.getpid())}
+    owner.write_text(json.dumps(record))
+    tmp = Path(f"{stem}{kind}")
+    try:
+        yield tmp
+    finally:
+        _remove_path(tmp)
+        owner.unlink(missing_ok=True)
+
+
+def _remove_path(p: Path) -> None:
+    import shutil
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p, ignore_errors=True)
+    elif p.exists() or p.is_symlink():
+        p.unlink(missing_ok=True)
+
+
+def _stale_owners(path: Path) -> list[tuple[Path, dict]]:
+    """Owner records of temps of `path` whose owner no longer runs: (record's path, record)."""
+    import re
+    pattern = re.compile(rf"^\.{re.escape(path.name)}\.sdfbench-([0-9a-f]{{16}})\.owner$")
+    out = []
+    try:
+        entries = list(os.scandir(path.parent))
+    except OSError:
+        return out
+    for e in entries:
+        m = pattern.match(e.name)
+        if not m or not e.is_file(follow_symlinks=False):
+            continue
+        try:
+            if e.stat(follow_symlinks=False).st_size > OWNER_MAX_BYTES:
+                continue
+            rec = json.loads(Path(e.path).read_text())
+        except (OSError, ValueError, UnicodeDecodeError):
+            continue
+        if (isinstance(rec, dict) and rec.get("tool") == "sdfbench" and rec.get("token") == m.group(1)
+                and rec.get("target") == path.name and not _alive(rec)):
+            out.append((Path(e.path), rec))
+    return out
+
+
+def remove_stale_temps(path: Path) -> None:
+    """Remove the temps of `path` left by a writer that was killed (its owner record says so).  A
+    folder swap interrupted between its two renames (no ``RENAME_EXCHANGE``) left the old set
+    aside and nothing at `path`: it is put back first."""
+    for owner, rec in _stale_owners(path):
+        stem = str(owner)[: -len(".owner")]
+        old = Path(stem + ".old")
+        if old.is_dir() and not old.is_symlink() and not (path.exists() or path.is_symlink()):
+            os.rename(old, path)  # the old set back where it was
+        for kind in (".tmp", ".tmpdir", ".old"):
+            _remove_path(Path(stem + kind))
+        owner.unlink(missing_ok=True)
 
 
 MARKER = ".sdfbench-output"  # in every folder sdfbench writes as a whole (report, bench --out, --png)
@@ -110,17 +191,22 @@ MARKER = ".sdfbench-output"  # in every folder sdfbench writes as a whole (repor
 
 def check_folder_target(path: str | os.PathLike, what: str = "--out") -> Path:
     """`path` as an output folder, or `InputError` naming `what`: it must be new, empty, or one
-    that sdfbench wrote (holding `MARKER`), never a symlink or a file; so no user's own files are
-    ever replaced.  Checked before any work."""
+    that sdfbench wrote (holding `MARKER`), never a symlink or a file.  Checked before any work.
+    ``.`` and ``..`` name the folder they are (the swap then works on its real name)."""
     text = os.fspath(path)
     if not text.strip():
         raise InputError(what, "", "an empty path is not an output folder")
     path = Path(text)
+    if path.name in ("", ".", ".."):
+        path = Path(os.path.realpath(path))
     if path.is_symlink():
         raise InputError(what, "", f"{text} is a symbolic link; refusing to write through it")
     if path.exists():
         if not path.is_dir():
             raise InputError(what, "", f"{text} exists and is not a folder; refusing to replace it")
+        if path == Path(os.getcwd()).resolve() or Path(os.getcwd()).resolve().is_relative_to(path.resolve()):
+            raise InputError(what, "", f"{text} is the working folder (or holds it): a folder output is "
+                             "swapped in whole, which the working folder cannot be; give a folder inside it")
         if any(path.iterdir()) and not (path / MARKER).is_file():
             raise InputError(what, "", f"{text} holds files that sdfbench did not write (no {MARKER}); "
                              "give a new or empty folder")
@@ -129,35 +215,91 @@ def check_folder_target(path: str | os.PathLike, what: str = "--out") -> Path:
     return path
 
 
+def _written(folder: Path) -> set[str] | None:
+    """The files (relative paths) sdfbench wrote into `folder` last time, from its marker; None
+    where the marker lists none (a folder written before markers held the list)."""
+    try:
+        m = folder / MARKER
+        if m.is_file() and not m.is_symlink() and m.stat().st_size < (16 << 20):
+            rec = json.loads(m.read_text())
+            if isinstance(rec, dict) and isinstance(rec.get("written"), list):
+                return {str(f) for f in rec["written"] if isinstance(f, str)}
+    except (OSError, ValueError, UnicodeDecodeError):
+        pass
+    return None
+
+
+def _files(folder: Path) -> list[str]:
+    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file() or p.is_symlink())
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap the two paths in one step (Linux renameat2 with RENAME_EXCHANGE): True, or False
+    where the system or the filesystem cannot (the caller then renames twice, with recovery)."""
+    import ctypes
+    import errno
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        fn = libc.renameat2
+    except (OSError, AttributeError):
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    err = ctypes.get_errno()
+    if err in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP, errno.EXDEV, getattr(errno, "EOPNOTSUPP", errno.ENOTSUP)):
+        return False
+    raise OSError(err, os.strerror(err), str(a))
+
+
 @contextlib.contextmanager
 def atomic_folder(path: str | os.PathLike, *, keep: bool = False, what: str = "--out") -> Iterator[Path]:
-    """Build a folder's new contents in a sibling temp folder, then swap it in by renames (the old
-    set renamed aside, the new one into place, the old one removed): a reader sees the old set or
-    the new one, never a mix; an interrupted run leaves the old set.  ``keep``: start the new set
-    from a copy of the old one's files (outputs that add files to a folder, as ``--png``)."""
+    """Build a folder's new contents in a sibling temp folder, then swap it in: a reader sees the
+    old set or the new one at every instant, never a mix and never nothing (``RENAME_EXCHANGE``;
+    where the filesystem lacks it, two renames, and the next run puts back an old set that a kill
+    between them left aside).
+
+    Files in the old folder that sdfbench did not write there (its marker lists what it wrote) are
+    carried into the new set, the command's own inputs among them: a user's notes or scene file in
+    a report folder are never lost.  ``keep``: carry every old file the new set does not replace
+    (outputs that add files to a folder, as ``--png``)."""
     import shutil
     path = check_folder_target(path, what)
     path.parent.mkdir(parents=True, exist_ok=True)
-    for stale in path.parent.glob(f".{path.name}.*.tmpdir"):  # left by a killed run
-        _remove_if_dead(stale, path.name, shutil.rmtree)
-    tmp = Path(tempfile.mkdtemp(dir=path.parent, prefix=f".{path.name}.{os.getpid()}.", suffix=".tmpdir"))
-    try:
+    remove_stale_temps(path)
+    with _owned_temp(path, ".tmpdir") as tmp:
+        tmp.mkdir()
         os.chmod(tmp, 0o777 & ~_umask())
-        if keep and path.is_dir():
-            shutil.copytree(path, tmp, dirs_exist_ok=True)
         yield tmp
-        (tmp / MARKER).write_text("written by sdfbench: this folder is replaced as a whole by the next run\n")
+        written = set(_files(tmp))
+        if path.is_dir():
+            ours = _written(path)
+            for rel in _files(path):
+                if rel == MARKER or rel in written:
+                    continue
+                # a folder whose marker lists nothing (written before markers did): nothing counts as
+                # sdfbench's, so nothing is dropped
+                mine = ours is not None and rel in ours
+                if mine and not keep:
+                    continue
+                dst = tmp / rel
+                dst.parent.mkdir(parents=True, exist_ok=True)
+                shutil.copy2(path / rel, dst, follow_symlinks=False)
+                if mine:
+                    written.add(rel)  # kept (--png), still sdfbench's
+        (tmp / MARKER).write_text(json.dumps({"tool": "sdfbench", "note": "written by sdfbench: the next run "
+                                              "replaces the files listed here and keeps every other",
+                                              "written": sorted(written)}, indent=0) + "\n")
         check_folder_target(path, what)  # still ours (nothing put a link or a user's folder there meanwhile)
-        old = None
-        if path.exists():
-            old = path.parent / f".{path.name}.{os.getpid()}.old.tmpdir"
-            os.rename(path, old)
-        os.rename(tmp, path)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        if not path.exists():
+            os.rename(tmp, path)
+        elif not _exchange(tmp, path):
+            old = Path(str(tmp)[: -len(".tmpdir")] + ".old")
+            os.rename(path, old)  # a kill here leaves the old set at `old`: remove_stale_temps restores it
+            os.rename(tmp, path)
+            _remove_path(old)
+        # after the exchange the old set sits at `tmp`, removed with the owner record
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> None:

@@ -252,10 +252,14 @@ def test_folder_outputs_replace_their_own_set_whole(tmp_path, capsys):
     out = tmp_path / "res"
     args = ["bench", SPHERE, "--sweep", ROOT / "benchmarks" / "speed-1024.toml", "--size", "8x6", "--repeats", "1"]
     assert cli(*args, "--out", out) == 0
-    (out / "stale.png").write_text("from an older run")
+    (out / "stale.png").write_text("from an older run")  # as if an earlier run had written it: listed
+    marker = json.loads((out / ".sdfbench-output").read_text())
+    (out / ".sdfbench-output").write_text(json.dumps({**marker, "written": marker["written"] + ["stale.png"]}))
+    (out / "NOTES.txt").write_text("the user's own")
     first = json.loads((out / "results.json").read_text())
     assert cli(*args, "--out", out) == 0
-    assert not (out / "stale.png").exists(), "the new set is the new run's files only"
+    assert not (out / "stale.png").exists(), "what sdfbench wrote is replaced by the new run's files"
+    assert (out / "NOTES.txt").read_text() == "the user's own", "a file sdfbench did not write is kept"
     assert json.loads((out / "results.json").read_text())["results"][0]["scene"] == first["results"][0]["scene"]
     assert [p.name for p in tmp_path.iterdir()] == ["res"], "no temp folder left beside it"
     capsys.readouterr()
@@ -285,7 +289,7 @@ def test_killed_report_leaves_the_old_set(tmp_path):
         proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         t = time.monotonic()
         while proc.poll() is None and time.monotonic() - t < 120:
-            if any(tmp_path.glob(".r.*.tmpdir/img/*.png")):  # the new set is half written
+            if any(tmp_path.glob(".r.sdfbench-*.tmpdir/img/*.png")):  # the new set is half written
                 proc.kill()
                 interrupted += 1
                 break
@@ -296,9 +300,9 @@ def test_killed_report_leaves_the_old_set(tmp_path):
         if interrupted:
             break
     assert interrupted, "the kill came too late to interrupt the report: the test tested nothing"
-    assert list(tmp_path.glob(".r.*.tmpdir"))  # the dead run's temp folder is there...
+    assert list(tmp_path.glob(".r.sdfbench-*.tmpdir"))  # the dead run's temp folder is there...
     assert subprocess.run(cmd, env=env, capture_output=True).returncode == 0
-    assert not list(tmp_path.glob(".r.*.tmpdir"))  # ...until the next run clears it
+    assert not list(tmp_path.glob(".r.*"))  # ...until the next run clears it, with its owner record
 
 
 # -- the rest of the families ------------------------------------------------------------------

@@ -44,6 +44,16 @@ def test_user_text_is_escaped(report):
         assert src.startswith("img/") and ".." not in src and "<" not in src
 
 
+def test_environment_names_the_build(report):
+    """The environment says whether inline builtins were used and PoCL's target (the devices
+    matrix in docs/performance.md)."""
+    from sdfbench.trace import runtime as clrt
+    rt = clrt.runtime()
+    html = report.read_text()
+    assert f"inline builtins {'on' if rt.inline_builtins else 'off'}" in html
+    assert f"PoCL compiles for {rt.pocl_target}" in html
+
+
 def _chromium():
     for name in ("chromium", "chromium-browser", "google-chrome"):
         if shutil.which(name):

@@ -125,9 +125,9 @@ def test_killed_writer_leaves_the_old_file(tmp_path):
     interrupted = 0
     for trial in range(6):
         p = subprocess.Popen([sys.executable, "-c", SCRIPT, str(target), "2"], env=env)
-        # signal the writer while it writes: once its own temp file (named by its pid) exists
+        # signal the writer while it writes: once its temp file exists (the only writer here)
         deadline = time.monotonic() + 60
-        while (not list(tmp_path.glob(f".result.npz.{p.pid}.*.tmp")) and p.poll() is None
+        while (not list(tmp_path.glob(".result.npz.sdfbench-*.tmp")) and p.poll() is None
                and time.monotonic() < deadline):
             time.sleep(0.002)
         time.sleep(float(rng.uniform(0, 0.05)))
@@ -142,4 +142,4 @@ def test_killed_writer_leaves_the_old_file(tmp_path):
     assert interrupted >= 2, "the kills came too late to interrupt any write: the test tested nothing"
     # the next run clears temp files left by killed writers
     subprocess.run([sys.executable, "-c", SCRIPT, str(target), "1"], check=True, env=env)
-    assert not list(tmp_path.glob(".result.npz.*.tmp"))
+    assert not list(tmp_path.glob(".result.npz.*"))  # temps and their owner records

@@ -40,9 +40,38 @@ def main(argv=None) -> int:
     return rc
 
 
+# the arguments that name a command's inputs and its file outputs (folder outputs keep every
+# file in them that sdfbench did not write: fileio.atomic_folder)
+INPUT_ARGS = ("scene", "scenes", "test", "ref", "sweep", "baseline")
+FILE_OUTPUT_ARGS = {"out": "--out", "plot": "--plot"}
+
+
+def check_outputs_are_not_inputs(args) -> None:
+    """`InputError` before any work where an output file is one of the command's own inputs
+    (``render in.toml --out in.toml`` would replace the scene with a frame)."""
+    import os
+    inputs = []
+    for name in INPUT_ARGS:
+        v = getattr(args, name, None)
+        inputs += [str(x) for x in (v if isinstance(v, list) else [v]) if x]
+    for name, flag in FILE_OUTPUT_ARGS.items():
+        out = getattr(args, name, None)
+        if not out or not os.path.isfile(out):
+            continue
+        for given in inputs:
+            try:
+                same = os.path.samefile(out, given)
+            except OSError:
+                continue
+            if same:
+                raise InputError(flag, "", f"{out} is also this command's input ({given}); "
+                                 "writing there would replace it: give another output path")
+
+
 def _run(argv, debug: bool) -> int:
     try:
         args = build_parser().parse_args(argv)
+        check_outputs_are_not_inputs(args)
         return int(args.func(args) or 0)
     except InputError as e:
         if debug:

@@ -103,9 +103,22 @@ class Scene:
 
 
 # ----------------------------------------------------------------------------------- loading
+def resolve(path: str | Path) -> Path:
+    """A scene argument as a path: the file itself, or for a bare name with no such file (``sphere``)
+    the bundled scene of that name, from any folder."""
+    p = Path(path)
+    if not p.exists() and p.suffix == "" and len(p.parts) == 1:
+        from .. import paths
+        bundled = paths.bundled_scene(p.name)
+        if bundled.is_file():
+            return bundled
+    return p
+
+
 def load(path: str | Path) -> Scene:
-    """Read and validate a scene file; raises `InputError` naming the file and key on any fault."""
-    path = Path(path)
+    """Read and validate a scene file (or a bundled scene by name: `resolve`); raises `InputError`
+    naming the file and key on any fault."""
+    path = resolve(path)
     raw = S.read_toml(path, "scene file")
     return from_dict(raw, source=str(path), stem=path.stem, base_dir=str(path.parent))
 
