@@ -91,6 +91,15 @@ class Frame:
             raise InputError(src, "normal", f"expected shape {(H, W, 3)}, got {self.normal.shape}")
         if not np.isfinite(self.normal[hit]).all():
             raise InputError(src, "normal", "non-finite normal on a HIT pixel")
+        from .tolerances import NORMAL_UNIT_TOL
+        length = np.linalg.norm(self.normal[hit].astype(np.float64), axis=-1)
+        off = np.abs(length - 1) > NORMAL_UNIT_TOL
+        if off.any():
+            y, x = np.argwhere(hit)[np.argmax(off)]
+            raise InputError(src, "normal", f"{int(off.sum())} HIT pixels have normals that are not unit within "
+                             f"{NORMAL_UNIT_TOL:g} (lengths {length[off].min():.6g}..{length[off].max():.6g}; first at "
+                             f"row {y}, column {x}: {np.linalg.norm(self.normal[y, x]):.6g}): store unit normals, "
+                             "n / np.linalg.norm(n, axis=-1, keepdims=True), in float32")
         if self.steps.shape != (H, W):
             raise InputError(src, "steps", f"expected shape {(H, W)}, got {self.steps.shape}")
         if (self.steps < 0).any():
@@ -137,16 +146,33 @@ class Frame:
             depth = read("depth", "fiu", 2)
             if depth.size == 0:
                 raise InputError(src, "depth", "empty frame")
+            if depth.dtype.itemsize < 4:
+                raise InputError(src, "depth", f"dtype {depth.dtype}: a {8 * depth.dtype.itemsize}-bit depth is "
+                                 "quantised coarser than the errors being judged (float16: 1e-3 relative); store "
+                                 "float32 or float64 t")
+            if "status" in z and z["status"].dtype == np.bool_:
+                raise InputError(src, "status", "a bool array: status holds the codes 0..4 "
+                                 f"({', '.join(f'{i} {n}' for i, n in enumerate(STATUS_NAMES))}); give a bool "
+                                 "mask as `hit` instead")
             if "status" in z:
                 status = read("status", "iu", 2)
                 if status.size and (status.min() < 0 or status.max() > INVALID):
                     raise InputError(src, "status", f"values {status.min()}..{status.max()}; expected 0..4 "
                                      f"({', '.join(f'{i} {n}' for i, n in enumerate(STATUS_NAMES))})")
-            elif "hit" in z:  # a foreign frame with a mask only
-                status = np.where(read("hit", "b", 2), HIT, MISS)
+            elif "hit" in z:  # a foreign frame with a mask only (bool, or integers 0 and 1)
+                hit = read("hit", "biu", 2)
+                if hit.dtype.kind != "b" and hit.size and not np.isin(hit, (0, 1)).all():
+                    raise InputError(src, "hit", f"integer values {hit.min()}..{hit.max()}; a hit mask holds 0 and 1 "
+                                     "(or booleans)")
+                status = np.where(hit.astype(bool), HIT, MISS)
             else:
                 raise InputError(src, "status", "required array is missing (or give a bool `hit` mask)")
             normal = read("normal", "fiu", 3)
+            if normal.dtype.kind in "iu" or normal.dtype.itemsize < 4:
+                raise InputError(src, "normal", f"dtype {normal.dtype}: an {'8-bit' if normal.dtype.itemsize == 1 else 'integer or half-float'} "
+                                 "dump of normals is not unit to 1e-3; decode it (8-bit: n / 127.5 - 1), renormalise "
+                                 "(n / np.linalg.norm(n, axis=-1, keepdims=True)) and store float32: sdfbench never "
+                                 "renormalises silently")
             steps = read("steps", "iu", 2) if "steps" in z else np.zeros(depth.shape, np.int32)
             meta = {}
             if "meta" in z:
@@ -186,4 +212,5 @@ def _depth_dtype(depth: np.ndarray):
     return np.float64 if depth.dtype == np.float64 else np.float32
 
 
-_KIND_WORDS = {"fiu": "real numbers", "iu": "integers", "b": "booleans", "US": "a JSON string"}
+_KIND_WORDS = {"fiu": "real numbers", "iu": "integers", "b": "booleans", "biu": "booleans or 0 and 1",
+               "US": "a JSON string"}

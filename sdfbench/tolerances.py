@@ -39,3 +39,7 @@ EVAL_F32_RTOL = 2e-5
 # Relaxed versus plain sphere tracing: hit masks may differ on silhouette pixels only, at most
 # this fraction of the image (a grazing ray may converge on either side of eps).
 RELAXED_MASK_FRACTION = 0.002
+
+# A frame's normals on its hits must be unit within this (DESIGN.md, Frame file): compare's angle
+# is arccos of a clipped dot product, so a normal of length 2 turned 10 degrees would score 0.
+NORMAL_UNIT_TOL = 1e-3

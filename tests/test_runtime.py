@@ -138,3 +138,20 @@ def test_no_kernel_reads_memory_no_kernel_wrote(monkeypatch, scenes):
     assert zero.keys() == ones.keys() and ("sphere", 16, "shadow") in zero
     for k in zero:
         np.testing.assert_array_equal(zero[k], ones[k], err_msg=str(k))
+
+
+def test_gpu_run_exits_at_once_without_its_device(tmp_path):
+    """benchmarks/gpu_run.py (the prepared GPU run) on a machine without the device it asks for:
+    status 3 and a JSON saying so, within seconds (it runs fully on PoCL with --device pocl)."""
+    import json
+    import subprocess
+    import sys
+    import time
+    from conftest import ROOT
+    out = tmp_path / "gpu.json"
+    t = time.monotonic()
+    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "gpu_run.py"), str(out), "--device", "no-such-gpu"],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 3, r.stderr
+    assert time.monotonic() - t < 30
+    assert "no OpenCL device matches" in json.loads(out.read_text())["error"]

@@ -47,6 +47,15 @@ def _poorly_certified(m: Metrics) -> bool:
 
 
 def check_bounds(m: Metrics, bounds: dict[str, float]) -> list[Check]:
+    """Each bound judged against the metrics; `InputError` (key ``bounds``) for a key that takes
+    no upper bound (a misspelling, with the nearest valid key; a group; a higher-is-better metric)."""
+    from ..metric_keys import bound_key_error
+    for key, bound in bounds.items():
+        why = bound_key_error(key)
+        if why:
+            raise InputError("bounds", key, why)
+        if isinstance(bound, bool) or not isinstance(bound, (int, float)) or not bound >= 0:
+            raise InputError("bounds", key, f"a bound is a number >= 0, got {bound!r}")
     out = []
     for key, bound in bounds.items():
         v = m.get(key)

@@ -277,9 +277,9 @@ def _expect(raw, src, scene: Scene) -> dict:
                 if entry["known_limit"] is None:
                     raise InputError(src, f"{key}.known_limit", "give the reason the method misses these bounds")
                 continue
-            if k not in metrics_keys.UPPER_BOUNDED:
-                hint = " (higher is better; bound mask.mismatch_fraction instead)" if k in metrics_keys.ALL else ""
-                raise InputError(src, f'{key}."{k}"', f"not a metric that takes an upper bound{hint}")
+            why = metrics_keys.bound_key_error(k)
+            if why:
+                raise InputError(src, f'{key}."{k}"', why)
             entry["bounds"][k] = S.nonnegative(v, f'{key}."{k}"', src)
         out[method] = entry
     return out
