@@ -115,7 +115,7 @@ def derive(scene) -> dict:
                        "measured": m.get("depth_interior.p99"), "R_p99": float(np.percentile(R, 99)),
                        "normal": nb, "normal_now": exp["bounds"].get("normal_deg.p99"),
                        "normal_measured": m.get("normal_deg.p99"),
-                       "all": {k: m.get(k) for k in ("normal_deg.p99", "mask.mismatch_fraction", "depth_interior.p99")}}
+                       "all": {k: m.get(k) for k in ("normal_deg.p99", "mask.mismatch_fraction", "depth_interior.p99", "shadow.disagreement", "shadow.false_lit")}}
     return out
 
 
@@ -123,6 +123,8 @@ SLACK_REASONS = {  # why a derived or target bound sits far above what is measur
     "depth_interior.p99": "a hard bound (the refinement's t-bracket eps); Illinois ends far inside it",
     "normal_deg.p99": "worst-case float32 rounding of the central difference; typical is ~10x less",
     "mask.mismatch_fraction": "a target, not derived: methods that converge here miss far fewer pixels",
+    "shadow.disagreement": "a target, not derived: off shadow boundaries a right march agrees exactly; this lets one judged pixel in a thousand round the other way",
+    "shadow.false_lit": "a target, not derived: off shadow boundaries a right march agrees exactly; this lets one judged pixel in a thousand round the other way",
 }
 
 
@@ -153,6 +155,9 @@ def write(path: Path, derived: dict, measured: dict) -> None:
             if method not in STOP_ON_BOUND:
                 bounds["depth_interior.p99"] = derived[method]["derived"]
             bounds["normal_deg.p99"] = next(float(x.split("=")[1]) for x in out[::-1] if x.startswith('"normal_deg.p99"'))
+            table = out[max(i for i, x in enumerate(out) if x.startswith("[expect.")):]
+            bounds.update({x.split("=")[0].strip().strip('"'): float(x.split("=")[1]) for x in table
+                           if x.startswith('"shadow.')})  # the lit scenes' shadow targets
             slack = {k: SLACK_REASONS[k] for k, b in bounds.items()
                      if b > SLACK_FACTOR * max(measured[method].get(k) or 0.0, 1e-300)}
             if slack:

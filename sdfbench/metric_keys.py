@@ -9,6 +9,7 @@ UPPER_BOUNDED = frozenset(
     + ["mask.false_hit", "mask.false_miss", "mask.mismatch_fraction", "stepped_through"]
     + [f"steps.{s}" for s in ("mean", "p50", "p99", "max")]
     + [f"uv.texels.{s}" for s in ("p50", "p99", "max")]
+    + ["shadow.disagreement", "shadow.false_lit"]
 )
 ALL = UPPER_BOUNDED | {"mask.iou", "color.psnr", "color.ssim", "shadow.agreement", "shadow.acne"}
 

@@ -523,3 +523,41 @@ def test_report_shows_uv_error_and_fallbacks():
     assert tuple(rgb[1, 0]) == FALLBACK_COLOUR and tuple(rgb[1, 2]) == (32, 32, 32)
     mask = fallback_rgb(frame(uv, fb, hit))
     assert tuple(mask[1, 0]) == FALLBACK_COLOUR and tuple(mask[0, 0]) != FALLBACK_COLOUR
+
+
+SPHERE_ON_PLANE = {
+    "name": "sphere-on-plane",
+    "camera": {"eye": [0.0, 3.0, -4.0], "target": [0.0, -0.4, 0.0], "size": [120, 90]},
+    "bounds": {"min": [-4.0, -0.8, -4.0], "max": [4.0, 1.0, 4.0]},
+    "shape": {"type": "union", "children": [{"type": "sphere", "radius": 0.6},
+                                            {"type": "plane", "normal": [0.0, 1.0, 0.0], "offset": -0.6}]},
+    "light": [{"type": "directional", "to_light": [0.819, 0.574, 0.0]}],  # 35 degrees up
+    "material": {"diffuse": [0.8, 0.8, 0.8], "ambient": 0.1},
+}
+
+
+@pytest.fixture(scope="module")
+def sphere_on_plane():
+    sc = S.from_dict(copy.deepcopy(SPHERE_ON_PLANE), source="sphere-on-plane.toml")
+    return sc, reference_frame(sc, 96, size=(120, 90))
+
+
+@pytest.mark.parametrize("method,kw", [("grid", {"res": 64}), ("grid", {"res": 64, "lanes": 16}),
+                                       ("grid", {"res": 64, "iters": 60}), ("sphere", {}), ("segment", {"lanes": 16}),
+                                       ("linear", {"max_steps": 1024}), ("linear", {})])
+def test_a_shadow_ray_that_gives_up_is_never_lit(sphere_on_plane, method, kw):
+    """A sphere resting on a plane, the light 35 degrees up, the grid at res 64 (h 0.14): the far
+    part of the cast shadow is 9 voxels and more from the sphere along the shadow rays.  Before,
+    the grid's shadow probes were spaced from the previous probe (1.5, 3, 4.5, 6 h), stepped over
+    the sphere and called 34 of 8,455 judged plane pixels lit here (at 42 degrees and 200x150, 25
+    of 23,946; --iters 60 changed nothing).  A shadow ray is lit only where it reached the light
+    or left the bounds; every method here must call no shadowed pixel lit."""
+    sc, ref = sphere_on_plane
+    fr = sdfbench.render(sc, method, **kw)
+    sh = compare(fr, ref).get("shadow")
+    assert sh["judged"] > 4000
+    assert sh["false_lit"] == 0, sh
+    if kw or method != "linear":
+        assert sh["disagreement"] <= 0.001, sh
+    else:  # linear's 256 steps of 0.01 end short of the bounds: it gives up, and says so
+        assert sh["undecided"] > 1000 and sh["disagreement"] > 0.1, sh

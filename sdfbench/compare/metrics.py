@@ -76,6 +76,8 @@ class Metrics:
         """A metric by its dotted key path, e.g. ``"depth_voxels.p99"``."""
         v = self.data
         for part in path.split("."):
+            if v is None:  # a group the frames do not have (shadows of an unlit scene): no data
+                return None
             v = v[part]
         return v
 
@@ -202,7 +204,12 @@ def shadow_metrics(test: Frame, ref: Frame, both: np.ndarray) -> dict | None:
     m = j & both[..., None]
     n = int(m.sum())
     lit = m & (b == 0)
-    return {"agreement": float(np.mean(a[m] == b[m])) if n else None, "judged": n,
+    # the upper-bounded forms ([expect] bounds): disagreement = 1 - agreement (undecided counts),
+    # false_lit = lit in the test where the reference is in shadow (a march that stepped over an
+    # occluder: the wrong answer, not a missing one), both over the judged pixels
+    return {"disagreement": float(np.mean(a[m] != b[m])) if n else None,
+            "false_lit": float(np.sum(m & (b == 1) & (a == 0)) / n) if n else None,
+            "agreement": float(np.mean(a[m] == b[m])) if n else None, "judged": n,
             "acne": float(np.sum(lit & (a == 1)) / max(int(lit.sum()), 1)) if lit.any() else None,
             "undecided": int(np.sum(both[..., None] & (a == 2)))}
 

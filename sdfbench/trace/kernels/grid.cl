@@ -101,7 +101,9 @@ __kernel void trace_grid_image(GRID_ARGS, GRID_IMAGE) {
 // at the start) or under their overhangs: on textured-blobs, res 64, 10 iterations, it reported
 // 62 lit pixels in shadow and 29 shadowed ones lit of 7,209 judged (98.7% agreement), this start
 // 0 and 2 (99.97%).  A budget of the primary's `resumes` alone left 10-20 of ~5,000 judged rays
-// undecided on textured-spheres and textured-blobs at res 128.
+// undecided on textured-spheres and textured-blobs at res 128.  The probes are spaced evenly from
+// where the steps stalled, as the primary kernel's: probes from the previous probe (spacings 1.5,
+// 3, 4.5, 6 h) stepped over a sphere 9 voxels up a shadow ray and called the plane below it lit.
 #define MARCH_GRID                                                                               \
     const real3 q = sign_start(p, nr, eps, P, &n);                                                \
     const real reach = light_reach(lights, i, box, q, l);                                        \
@@ -119,8 +121,9 @@ __kernel void trace_grid_image(GRID_ARGS, GRID_IMAGE) {
         if (t > reach) { s = SH_LIT; break; }                                                     \
         if (dist > (corr + 2.0f) * h) continue;  /* the iterations ran out far from a surface */  \
         int found = 0;                                                                            \
+        const real t_probe = t;  /* probes at k (corr + delta) h past where the steps stalled */   \
         for (int k = 1; k <= GRID_PROBES; ++k) {                                                  \
-            const real tp = fmin(t + k * (corr + delta) * h, reach);                              \
+            const real tp = fmin(t_probe + k * (corr + delta) * h, reach);                        \
             const real f = scene_f(q + tp * l, P);                                                \
             n += 1;                                                                               \
             if (isnan(f)) { found = -1; break; }                                                  \
