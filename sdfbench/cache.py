@@ -66,8 +66,8 @@ def data(k: str, compute):
     p = paths.cache_dir() / f"{k}.json"
     if p.exists():
         try:
-            return json.loads(p.read_text())
-        except (ValueError, OSError):
+            return fileio.loads_json(fileio.read_input(p, "results file"), str(p))
+        except InputError:  # damaged, nested too deeply, not a file: recomputed
             _drop(p)
     d = compute()
     _store(p, lambda path: fileio.write_json(path, d))

@@ -370,3 +370,110 @@ def safe_name(name: str) -> str:
     import re
     s = re.sub(r"\.{2,}", ".", re.sub(r"[^A-Za-z0-9_.-]+", "_", name)).strip("._") or "scene"
     return s[:100]
+
+
+# ---- inputs: regular files of bounded size, checked before they are read ----------------------
+#
+# Every file sdfbench reads for a user (a scene, a sweep, a results or table file, a texture image,
+# a mesh, a frame) is checked first: it must be a regular file (a FIFO would hang the read, a
+# device such as /dev/zero would never end), and no larger than its kind's limit, counted while
+# reading as well (a procfs file says size 0 and can be any length).  JSON nesting is bounded by
+# Python's recursion (a deeper document is refused, never a RecursionError).
+
+MiB = 1 << 20
+MAX_PIXELS = 64 * 1024 * 1024  # a frame's pixels at most (a camera size, --size, a frame file's arrays)
+MAX_SIDE = 16384               # and on a side
+INPUT_LIMITS = {  # bytes, by kind of input
+    "scene file": 16 * MiB,       # a 100,000-blob scene written out is about 5 MB
+    "sweep file": 1 * MiB,
+    "results file": 256 * MiB,    # results.json / table.json / stress.json of a large bench
+    "texture image": 64 * MiB,    # the compressed file; its decoded size is checked apart
+    "mesh file": 256 * MiB,
+    "frame file": 4096 * MiB,     # an 8192x8192 float64 frame with its optional arrays, inflated
+}
+
+
+def check_input_file(path: str | os.PathLike, what: str, key: str = "") -> Path:
+    """`path` as an input of kind `what` (a key of `INPUT_LIMITS`), or `InputError` naming it:
+    missing, a folder, not a regular file, or over the kind's limit."""
+    import stat
+    src = os.fspath(path)
+    try:
+        st = os.stat(src)
+    except FileNotFoundError:
+        raise InputError(src, key, f"no such {what}") from None
+    except OSError as e:
+        raise InputError(src, key, f"cannot read: {e.strerror or e}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(src, key, f"is a folder, not a {what}")
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(src, key, f"not a regular file (a device, FIFO or socket): refusing to read it as a {what}")
+    limit = INPUT_LIMITS[what]
+    if st.st_size > limit:
+        raise InputError(src, key, f"is {st.st_size / MiB:.1f} MiB; a {what} may be at most {limit / MiB:.0f} MiB")
+    return Path(src)
+
+
+def read_input(path: str | os.PathLike, what: str, key: str = "") -> bytes:
+    """The bytes of an input file of kind `what`, checked first (`check_input_file`) and read no
+    further than its limit."""
+    p = check_input_file(path, what, key)
+    limit = INPUT_LIMITS[what]
+    try:
+        with open(p, "rb") as fh:
+            data = fh.read(limit + 1)
+    except OSError as e:
+        raise InputError(str(path), key, f"cannot read: {e.strerror or e}") from None
+    if len(data) > limit:
+        raise InputError(str(path), key, f"holds more than {limit / MiB:.0f} MiB; a {what} may be at most that")
+    return data
+
+
+def loads_json(text: str | bytes, src: str, key: str = ""):
+    """JSON from user or cache data: `InputError` for text that is not JSON or nests too deeply."""
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise InputError(src, key, "JSON nested too deeply to read") from None
+    except UnicodeDecodeError:
+        raise InputError(src, key, "not UTF-8 text") from None
+    except ValueError as e:
+        raise InputError(src, key, f"not JSON ({e})") from None
+
+
+def npz_headers(path: str | os.PathLike, what: str = "frame file", *, max_pixels: int | None = None) -> dict:
+    """{array name: (shape, dtype)} of an ``.npz`` read from the members' headers alone, nothing
+    inflated; `InputError` for a file that is not a bounded regular file, not a zip of ``.npy``
+    members, holds an object (pickled) array, declares an image of more than `max_pixels` pixels,
+    or declares more bytes in all than the kind's limit (`INPUT_LIMITS`): an npz bomb (a 1.5 MB
+    file declaring 20000x20000 float32) is refused before any allocation."""
+    import zipfile
+    src = os.fspath(path)
+    check_input_file(path, what)
+    out, total = {}, 0
+    try:
+        with zipfile.ZipFile(src) as z:
+            for info in z.infolist():
+                if not info.filename.endswith(".npy"):
+                    continue
+                with z.open(info) as fh:
+                    fmt = np.lib.format
+                    version = fmt.read_magic(fh)
+                    read = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+                    shape, fortran, dtype = read(fh, max_header_size=10000)
+                name = info.filename[:-4]
+                if dtype.hasobject:
+                    raise InputError(src, name, "holds pickled (object) data, which is never loaded")
+                if max_pixels is not None and len(shape) >= 2 and shape[0] * shape[1] > max_pixels:
+                    raise InputError(src, name, f"declares {shape[1]}x{shape[0]} pixels, more than {max_pixels}")
+                total += int(np.prod(shape, dtype=object)) * dtype.itemsize
+                out[name] = (tuple(shape), dtype)
+    except InputError:
+        raise
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as e:
+        raise InputError(src, "", f"not a readable .npz {what} ({type(e).__name__}: {e})") from None
+    limit = INPUT_LIMITS[what]
+    if total > limit:
+        raise InputError(src, "", f"its arrays declare {total / MiB:.0f} MiB in all; a {what} may hold at most "
+                         f"{limit / MiB:.0f} MiB")
+    return out

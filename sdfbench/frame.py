@@ -65,7 +65,8 @@ class Frame:
         out = {"depth": self.depth.astype(_depth_dtype(self.depth)), "hit": self.hit,
                "status": self.status.astype(np.uint8), "normal": self.normal.astype(np.float32),
                "steps": self.steps.astype(np.int32), "meta": np.array(fileio.dumps(meta))}
-        out.update({k: np.asarray(v).astype(OPTIONAL[k][2]) if k in OPTIONAL else v for k, v in self.extra.items()})
+        out.update({k: np.asarray(v).astype(_kept_dtype(k, np.asarray(v))) if k in OPTIONAL else v
+                    for k, v in self.extra.items()})
         return out
 
     def save(self, path: str | Path) -> None:
@@ -118,12 +119,11 @@ class Frame:
         """Read a Frame file (ours or another renderer's), checking keys, dtypes, shapes and value
         ranges (`check`); a frame with ``hit`` and no ``status`` gets its status from ``hit``."""
         src = str(path)
+        # the members' headers first: a regular file of bounded size, no object arrays, no image
+        # over MAX_PIXELS, the declared bytes bounded, before anything is inflated
+        fileio.npz_headers(path, "frame file", max_pixels=fileio.MAX_PIXELS)
         try:
             z = np.load(path, allow_pickle=False)
-        except FileNotFoundError:
-            raise InputError(src, "", "no such frame file") from None
-        except IsADirectoryError:
-            raise InputError(src, "", "is a folder, not a frame file") from None
         except Exception as e:  # noqa: BLE001
             raise InputError(src, "", f"not a readable .npz frame file ({type(e).__name__}: {e})") from None
         if not isinstance(z, np.lib.npyio.NpzFile):
@@ -177,13 +177,10 @@ class Frame:
             meta = {}
             if "meta" in z:
                 m = read("meta", "US")
-                try:
-                    meta = json.loads(str(m[()] if m.ndim == 0 else m))
-                except (ValueError, TypeError):
-                    raise InputError(src, "meta", "not JSON") from None
+                meta = fileio.loads_json(str(m[()] if m.ndim == 0 else m), src, "meta")  # bounded nesting
                 if not isinstance(meta, dict):
                     raise InputError(src, "meta", f"expected a JSON object, got {type(meta).__name__}")
-            extra = {k: read(k, kinds).astype(dtype) for k, (_, kinds, dtype) in OPTIONAL.items() if k in z}
+            extra = {k: (a := read(k, kinds)).astype(_kept_dtype(k, a)) for k, (_, kinds, _) in OPTIONAL.items() if k in z}
         with np.errstate(invalid="ignore"):
             fr = cls(depth=depth.astype(_depth_dtype(depth)), status=status.astype(np.uint8), normal=normal.astype(np.float32),
                      steps=steps.astype(np.int32), meta=meta, extra=extra)
@@ -207,6 +204,12 @@ OPTIONAL = {
     "truth": ((), "iu", np.uint8),                   # mesh references: certification class
     "depth_error_bound": ((), "fiu", np.float32),    # mesh references: the depth's error bound
 }
+def _kept_dtype(key: str, a: np.ndarray):
+    """The dtype an optional array is kept in: the table's, except that t_end, like depth, stays
+    float64 where it is float64 (a double trace)."""
+    return _depth_dtype(a) if key == "t_end" else OPTIONAL[key][2]
+
+
 def _depth_dtype(depth: np.ndarray):
     """float64 stays float64 (certified references); every other depth is kept as float32."""
     return np.float64 if depth.dtype == np.float64 else np.float32

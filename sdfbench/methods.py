@@ -40,7 +40,10 @@ class Method:
     preparation : str or None
         ``"grid"``: a distance grid is built before tracing (its time is reported apart).
     tracer : bool
-        False for the mesh reference (bench measures it as a method; it never renders a tracer frame).
+        False for the peers (bench measures them as methods; they never render a tracer frame).
+    peer : str or None
+        What a peer is, read wherever peers appear (bench, verdict, tessellation, Table 1):
+        ``"embree"`` (Embree on the marching-cubes mesh), ``"mitsuba"`` (Mitsuba 3's sdfgrid).
     records : tuple of str
         What it adds to ``meta["timings"]`` beyond kernel, build and host time.
     small : dict
@@ -67,6 +70,7 @@ class Method:
     shadow_kernel: str | None = None
     shadow_args: tuple = ("SHADOW_ARGS",)
     shadow_rays: tuple | None = ("shadow_rays", ("SHADOW_ARGS", "SHADOW_RAYS_ARGS"))
+    peer: str | None = None  # a method that is not ours: "embree" (the mesh path), "mitsuba" (trace/mitsuba.py)
 
 
 METHODS: dict[str, Method] = {m.name: m for m in (
@@ -97,8 +101,12 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            shadow_kernel="shadow_grid_buffer", shadow_args=("SHADOW_ARGS", "GRID_PARAMS", "GRID_BUFFER", "GRID_SHADOW"),
            shadow_rays=None),
     Method("mesh", "marching cubes + Embree (the reference, measured as a method)", ("res",),
-           args=(), files=(), tracer=False, needs="numpy"),
+           args=(), files=(), tracer=False, needs="numpy", peer="embree"),
+    Method("mitsuba", "Mitsuba 3's sdfgrid on a grid of the scene (Dr.Jit LLVM, this process; a peer)",
+           ("res", "mitsuba_field"), args=(), files=(), tracer=False, needs="numpy", peer="mitsuba"),
 )}
+
+PEERS = tuple(name for name, m in METHODS.items() if m.peer)
 
 TRACERS = tuple(name for name, m in METHODS.items() if m.tracer)
 

@@ -95,4 +95,7 @@ def _write_failure(folder: Path, test, reference) -> bool:
     images.write_frame_pngs(test, folder, "test")
     images.write_frame_pngs(reference, folder, "reference")
     (folder / "depth_error.png").write_bytes(images.error_png(err, "|t - t_ref| (voxels)", folder.name))
+    # the hit masks' difference, which the depth error cannot show (it is NaN off the common hits):
+    # false hits red, false misses blue, the test's BUDGET / INSIDE / INVALID in their colours
+    (folder / "mask_difference.png").write_bytes(images.rgb_png(images.mask_overlay(test, reference)))
     return True

@@ -24,10 +24,10 @@ def _run(scene, capsys, tmp_path, *extra):
 def test_bench_json_contract(scenes, capsys, tmp_path):
     d, _ = _run(scenes["sphere"].path, capsys, tmp_path, "--out", str(tmp_path / "b"))
     assert {"environment", "results", "pareto"} <= set(d)
-    assert {r["method"] for r in d["results"]} == {"sphere", "relaxed", "segment", "linear", "grid", "mesh"}
+    assert {r["method"] for r in d["results"]} == {"sphere", "relaxed", "segment", "linear", "grid", "mesh", "mitsuba"}
     for r in d["results"]:
         for k in ("scene", "method", "params", "kernel_ms", "kernel_iqr_ms", "repeats", "host_ms",
-                  "preprocess_ms", "mrays", "metrics", "vs_embree"):
+                  "preprocess_ms", "mrays", "metrics", "vs_embree", "vs_mitsuba"):
             assert k in r
         assert r["repeats"] == 2 and r["kernel_ms"] > 0
     front = d["pareto"]["sphere"]
@@ -88,7 +88,7 @@ def test_quick_preset_runs_the_mesh_scene(scenes, capsys, tmp_path):
     cells = bench.configurations(scenes["icosahedron"], True)
     assert any(p.get("lanes") == 16 for m, p in cells if m == "grid")
     d, _ = _run(scenes["icosahedron"].path, capsys, tmp_path)
-    assert {r["method"] for r in d["results"]} == {"grid", "mesh"}
+    assert {r["method"] for r in d["results"]} == {"grid", "mesh", "mitsuba"}
 
 
 def test_a_dask_cluster_gives_the_serial_results(scenes, tmp_path, monkeypatch):

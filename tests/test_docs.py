@@ -39,11 +39,9 @@ def test_every_method_parameter_is_documented_with_flag_and_default():
 def test_the_foreign_frame_walkthrough_runs_as_written(tmp_path, monkeypatch):
     """docs/foreign-frames.md: its shell step through the CLI, its Python blocks as they are."""
     import re
-    import shutil
     from sdfbench.cli.main import main
     text = (ROOT / "docs" / "foreign-frames.md").read_text()
-    monkeypatch.chdir(tmp_path)
-    shutil.copytree(ROOT / "scenes", tmp_path / "scenes", ignore=shutil.ignore_patterns("__pycache__"))
+    monkeypatch.chdir(tmp_path)  # an empty folder: the bundled scene resolves by name
     sh = re.search(r"```sh\n(.*?)```", text, re.S).group(1).split()
     assert sh[0] == "sdfbench" and main(sh[1:]) == 0
     blocks = re.findall(r"```python\n(.*?)```", text, re.S)

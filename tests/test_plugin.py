@@ -44,7 +44,9 @@ def test_plugin_in_a_users_suite(pytester, scenes, tmp_path):
     r.assert_outcomes(passed=1, failed=1)
     r.stdout.fnmatch_lines(["*depth.p99 = 0.01* (bound 0.001): fail*", f"*images in {failures}*"])
     folder = failures / "test_user.py_test_bad"
-    assert {p.name for p in folder.iterdir()} >= {"depth_error.png", "test.depth.png", "reference.depth.png"}
+    names = {p.name for p in folder.iterdir()}
+    assert names >= {"depth_error.png", "mask_difference.png", "test.depth.png", "reference.depth.png"}
+    assert "test.steps.png" not in names and "reference.steps.png" not in names, "no blank steps images"
 
 
 def test_strict_reference_refuses_another_size(sdf_reference, scenes):

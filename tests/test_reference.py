@@ -63,20 +63,25 @@ def test_box_reference_closed_form():
     assert c["mesh_error_voxels"]["p50"] < 0.01 and c["mesh_error_voxels"]["max"] < 1.5
 
 
-def test_lost_features_are_class_3_and_left_out(scenes):
+def test_lost_features_are_certified_from_f(scenes):
     """A plate thinner than the mesh's voxel: where marching cubes loses it, the march on f still
-    finds it (truth 3), and the comparison leaves those pixels out, the mask included."""
+    brackets it, and f defines the surface: those pixels are certified hits (class 1, counted as
+    `recovered`), never left out.  Before, they were class 3 and excluded from every metric, the mask
+    included, so a frame that missed all of them passed the mask check."""
     from sdfbench.compare.metrics import compare
-    from sdfbench.frame import DISAGREE
+    from sdfbench.frame import CERTIFIED, DISAGREE
     sc = scenes["thin-plate"]
     fr = reference_frame(sc, 64, size=(64, 48))
-    lost = fr.extra["truth"] == DISAGREE
-    assert lost.sum() > 50 and fr.meta["truth"]["reasons"]["lost_feature"] > 50
+    lost = fr.hit & ~np.isfinite(fr.extra["depth_mesh"])  # f hits where the mesh has nothing
+    assert lost.sum() > 50 and fr.meta["truth"]["reasons"]["recovered"] >= lost.sum()
+    assert (fr.extra["truth"][lost] == CERTIFIED).all() and not (fr.extra["truth"] == DISAGREE).any()
     test = sdfbench.render(sc, "sphere", size=(64, 48))
     assert np.sum(test.hit & lost) > 0.9 * lost.sum()  # the tracer sees the plate there
     m = compare(test, fr)
-    assert m.get("pixels.excluded") == int(lost.sum())
-    assert m.get("mask.false_hit") < 0.1 * lost.sum()
+    assert m.get("pixels.excluded") == 0 and m.get("reference_error.certified_fraction") > 0.99
+    blind = sdfbench.Frame(test.depth.copy(), test.status.copy(), test.normal.copy(), test.steps, dict(test.meta))
+    blind.status[lost], blind.depth[lost], blind.normal[lost] = 0, np.inf, 0  # misses every lost pixel
+    assert compare(blind, fr).get("mask.false_miss") >= lost.sum()
 
 
 def test_meshes_closed_and_outward(scenes):
@@ -146,8 +151,11 @@ def test_uncertified_reference_cannot_judge_depth(scenes):
     b = ref.extra["depth_error_bound"].copy()
     b[::5] = np.nan  # a fifth of the pixels: mesh only
     worse.extra["depth_error_bound"] = b
-    with pytest.raises(AssertionError, match="certified reference depth"):
+    with pytest.raises(AssertionError, match="of the reference's hits .* are certified"):
         assert_frame_close(ref, worse, {"depth.p99": 1.0})
+    for key in ("normal_deg.p99", "mask.mismatch_fraction"):  # what the uncertified pixels can hide, too
+        with pytest.raises(AssertionError, match="cannot judge"):
+            assert_frame_close(ref, worse, {key: 10.0})
 
 
 def test_golden_reproduces(scenes, tmp_path):
@@ -175,7 +183,7 @@ def test_compare_cli_json(scenes, tmp_path, capsys):
     from sdfbench.cli.main import main
     sc = scenes["sphere"]
     t = tmp_path / "t.npz"
-    assert main(["render", sc.path, "--out", str(t), "--size", "160x120"]) == 0
+    assert main(["render", sc.path, "--out", str(t)]) == 0  # the camera's size: the golden reference's
     capsys.readouterr()
     assert main(["compare", str(t), str(paths.packaged_references() / "sphere.npz"), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
@@ -211,7 +219,7 @@ def test_certified_depth_against_closed_forms(scenes, name, size):
     the mask equal off the pixels where the mesh lost the surface, and >= 99% of the hits
     certified.  At 640x480 flat-faces has rays that clip the box's bottom edge by a sliver thinner
     than the bracket scan's spacing: the balls must stop there rather than certify the plane behind."""
-    from sdfbench.frame import DISAGREE
+    from sdfbench.frame import DISAGREE, MESH_ONLY
     from sdfbench.truth.closed_form import first_hit
     sc = scenes[name]
     size = size or golden.golden_size(sc)
@@ -223,5 +231,5 @@ def test_certified_depth_against_closed_forms(scenes, name, size):
     err = np.abs(fr.depth[c] - t_cf[c])
     assert np.max(err / t_cf[c]) < 1e-9
     assert np.all(fr.extra["depth_error_bound"][c] >= err)
-    assert np.sum((fr.hit != np.isfinite(t_cf)) & (truth != DISAGREE)) == 0
+    assert np.sum((fr.hit != np.isfinite(t_cf)) & ~np.isin(truth, (MESH_ONLY, DISAGREE))) == 0  # off the left-out pixels
     assert np.mean(truth[fr.hit] == CERTIFIED) >= 0.99

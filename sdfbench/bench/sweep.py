@@ -45,6 +45,7 @@ QUICK = {
     "linear": {"dt": [0.05, 0.02, 0.005], "max_steps": [4096]},
     "grid": {"res": [64, 128], "iters": [20], "resumes": [0, 4], "lanes": [16]},
     "mesh": {"res": [32, 64, 128]},
+    "mitsuba": {"res": [64, 128]},  # the peer people pick for SDFs, on the grid tracer's resolutions
 }
 FULL = {
     "sphere": {"eps": [1e-2, 1e-3, 1e-4, 1e-5], "max_steps": [64, 256, 1024], "lanes": [1, 8, 16]},
@@ -54,6 +55,7 @@ FULL = {
     "grid": {"res": [64, 128, 256], "iters": [5, 10, 15, 20], "sampler": ["buffer", "image"],
              "correction": [0.0, 1.0], "resumes": [0, 4], "lanes": [1]},
     "mesh": {"res": [32, 64, 128, 256, 512]},  # memory permitting (bench.tessellation)
+    "mitsuba": {"res": [64, 128, 256], "mitsuba_field": ["sampled", "danielsson"]},
 }
 ERROR_KEY = "depth_voxels.p99"  # the error axis of the frontier
 MASK_TARGET = 0.01  # configurations with more mask mismatch than this are not on the frontier
@@ -68,10 +70,16 @@ def configurations(scene: Scene, quick: bool, sweep: dict | None = None) -> list
         grid = {**grid, **(scene.sweep.get(method, {}) if sweep is None else {})}
         if METHODS[method].needs not in scene.supports:
             continue
+        if METHODS[method].peer == "mitsuba":
+            from ..trace.mitsuba import available
+            ok, why = available()
+            if not ok:  # one line, the method left out: never a crash
+                warnings.warn(SdfbenchWarning(why), stacklevel=2)
+                continue
         keys = list(grid)
         for vals in itertools.product(*(grid[k] for k in keys)):
             params = dict(zip(keys, vals))
-            if not METHODS[method].tracer:
+            if METHODS[method].peer == "embree":
                 refused = mesh_configuration_fits(scene, params["res"])
                 if refused:
                     warnings.warn(SdfbenchWarning(refused), stacklevel=2)
@@ -105,8 +113,15 @@ def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5
     """One configuration: timings and metrics (JSON-able), the tracers on `device`."""
     ref, _ = golden.best_reference(scene, size)
     W, H = size
-    if not METHODS[method].tracer:  # the mesh reference, measured as a method
+    if METHODS[method].peer == "embree":  # the mesh reference, measured as a method
         cell, frame = _measure_mesh(scene, params["res"], size, repeats)
+    elif METHODS[method].peer == "mitsuba":
+        from ..trace.mitsuba import render_mitsuba
+        frame = render_mitsuba(scene, size=size, repeats=repeats, **params)
+        t = frame.meta["timings"]
+        cell = {"kernel_ms": t["kernel_ms"], "kernel_iqr_ms": t["kernel_iqr_ms"], "repeats": repeats, "host_ms": 0.0,
+                "preprocess_ms": t["grid_ms"], "build_ms": t["first_call_ms"], "jit_first_ms": t["first_call_ms"],
+                "jit_second_ms": t["second_call_ms"], "peer": frame.meta["peer"]}
     else:
         from ..trace import prepare
         t = time.perf_counter()
@@ -154,7 +169,8 @@ def _measure_mesh(scene: Scene, res: int, size, repeats: int):
 # run elsewhere (a cluster worker) must reproduce exactly.
 TIMING_KEYS = frozenset({"kernel_ms", "kernel_iqr_ms", "host_ms", "preprocess_ms", "build_ms", "total_ms",
                          "shadow_ms", "texture_ms",
-                         "sampling_ms", "marching_cubes_ms", "bvh_ms", "mrays", "vs_embree", "embree_peer"})
+                         "sampling_ms", "marching_cubes_ms", "bvh_ms", "mrays", "vs_embree", "embree_peer",
+                         "vs_mitsuba", "mitsuba_peer", "jit_first_ms", "jit_second_ms"})
 
 
 def results_without_timings(data: dict) -> list[dict]:
@@ -270,16 +286,22 @@ def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: in
 
 
 def _add_ratios(results: list[dict]) -> None:
-    """vs_embree: Embree's ray-cast ms (its finest mesh in the sweep, same scene and rays) / ours."""
+    """vs_embree: Embree's ray-cast ms (its finest mesh in the sweep, same scene and rays) / ours;
+    vs_mitsuba: Mitsuba's ray-cast ms (its sampled grid at the cell's res where the cell has one, a
+    grid tracer; else its finest) / ours."""
     for name in {r["scene"] for r in results}:
-        mesh = [r for r in results if r["scene"] == name and not METHODS[r["method"]].tracer]
-        if not mesh:
-            continue
-        peer = max(mesh, key=lambda r: r["params"]["res"])
-        for r in results:
-            if r["scene"] == name:
-                r["vs_embree"] = peer["kernel_ms"] / r["kernel_ms"] if r["kernel_ms"] else None
-                r["embree_peer"] = {"res": peer["params"]["res"], "ms": peer["kernel_ms"]}
+        for kind in ("embree", "mitsuba"):
+            rows = [r for r in results if r["scene"] == name and METHODS[r["method"]].peer == kind
+                    and r["params"].get("mitsuba_field", "sampled") == "sampled"]
+            if not rows:
+                continue
+            finest = max(rows, key=lambda r: r["params"]["res"])
+            by_res = {r["params"]["res"]: r for r in rows}
+            for r in results:
+                if r["scene"] == name:
+                    peer = by_res.get(r["params"].get("res"), finest) if kind == "mitsuba" and r["method"] == "grid" else finest
+                    r[f"vs_{kind}"] = peer["kernel_ms"] / r["kernel_ms"] if r["kernel_ms"] else None
+                    r[f"{kind}_peer"] = {"res": peer["params"]["res"], "ms": peer["kernel_ms"]}
 
 
 def error_of(r: dict) -> float:
@@ -331,14 +353,14 @@ def format_results(data: dict) -> str:
         lines.append("")
         lines.append(f"== {scene}  (error = depth p99 in reference voxels; * = Pareto frontier)")
         lines.append(f"{'method':8} {'params':40} {'kernel ms':>10} {'iqr':>7} {'pre ms':>8} {'Mrays/s':>8} "
-                     f"{'vs Embree':>9} {'error':>7} {'mask':>7} {'thru':>7} {'stalled':>7} {'steps':>6} {'p99':>5} {'budget':>6}")
+                     f"{'vs Embree':>9} {'vs Mitsuba':>10} {'error':>7} {'mask':>7} {'thru':>7} {'stalled':>7} {'steps':>6} {'p99':>5} {'budget':>6}")
         for i, r in enumerate(res):
             if r["scene"] != scene:
                 continue
             m = r["metrics"]
             lines.append(
                 f"{r['method']:8} {params_text(r['params'])[:40]:40} {r['kernel_ms']:10.2f} {r['kernel_iqr_ms']:7.2f} "
-                f"{r['preprocess_ms']:8.0f} {r['mrays'] or 0:8.2f} {r.get('vs_embree') or 0:9.2f} "
+                f"{r['preprocess_ms']:8.0f} {r['mrays'] or 0:8.2f} {r.get('vs_embree') or 0:9.2f} {r.get('vs_mitsuba') or 0:10.2f} "
                 f"{error_of(r):7.3f} {m['mask']['mismatch_fraction']:7.2%} {_pct(m['stepped_through']):>7} {_pct(m['stalled']):>7} "
                 f"{(m['steps']['mean'] or 0):6.1f} {(m['steps']['p99'] or 0):5.0f} {r['budget']:6d}"
                 + (" *" if i in front else ""))
@@ -356,12 +378,12 @@ def to_csv(data: dict) -> str:
     buf = io.StringIO()
     w = csv.writer(buf)
     w.writerow(["scene", "method", "params", "kernel_ms", "kernel_iqr_ms", "repeats", "host_ms", "preprocess_ms",
-                "mrays", "vs_embree", "depth_voxels_p99", "depth_p99", "normal_p99_deg", "mismatch_fraction",
+                "mrays", "vs_embree", "vs_mitsuba", "depth_voxels_p99", "depth_p99", "normal_p99_deg", "mismatch_fraction",
                 "stepped_through", "stalled", "steps_mean", "steps_p99", "steps_max", "budget"])
     for r in data["results"]:
         m = r["metrics"]
         w.writerow([r["scene"], r["method"], params_text(r["params"]), r["kernel_ms"], r["kernel_iqr_ms"],
-                    r["repeats"], r["host_ms"], r["preprocess_ms"], r["mrays"], r.get("vs_embree"),
+                    r["repeats"], r["host_ms"], r["preprocess_ms"], r["mrays"], r.get("vs_embree"), r.get("vs_mitsuba"),
                     m["depth_voxels"]["p99"], m["depth"]["p99"], m["normal_deg"]["p99"],
                     m["mask"]["mismatch_fraction"], m["stepped_through"], m["stalled"], m["steps"]["mean"], m["steps"]["p99"],
                     m["steps"]["max"], r["budget"]])

@@ -78,13 +78,41 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
             cells.append(cell)
             bar.update(1)
     bar.close()
+    mitsuba, mitsuba_note = table_mitsuba(scene, res_list, size, acc_size, ref, repeats, adequate)
     import datetime
     return {"scene": scene.name, "size": list(size), "accuracy_size": list(acc_size), "device": tr.rt.name,
             "cube": cube, "lanes": lanes,
             "measured": datetime.datetime.now().isoformat(timespec="seconds"),
             "resumes": resumes,
             "reference": {"method": "mesh", "res": ref_res, "voxel": ref.meta["voxel"], "build_s": ref_s},
-            "adequate_when": adequate, "repeats": repeats, "cells": cells}
+            "adequate_when": adequate, "repeats": repeats, "cells": cells,
+            "mitsuba": mitsuba, "mitsuba_note": mitsuba_note}
+
+
+def table_mitsuba(scene, res_list, size, acc_size, ref, repeats: int, adequate: dict) -> tuple[list, str]:
+    """The Mitsuba peer beside Table 1: one cell per resolution (it has no iteration axis), its
+    sdfgrid over the scene's sampled f at that res, timed at `size` and judged at `acc_size`
+    against the same certified reference; ([], why) where Mitsuba cannot run here."""
+    from ..trace.mitsuba import available, render_mitsuba
+    ok, why = available()
+    if not ok:
+        return [], why
+    out = []
+    for res in res_list:
+        fr = render_mitsuba(scene, size=size, res=res, repeats=repeats)
+        t = fr.meta["timings"]
+        judged = fr if tuple(acc_size) == tuple(size) else render_mitsuba(scene, size=acc_size, res=res, repeats=1)
+        m = compare(judged, ref)
+        W, H = size
+        cell = {"res": res, "ms": t["kernel_ms"], "ms_iqr": t["kernel_iqr_ms"], "fps": 1e3 / t["kernel_ms"],
+                "mrays": W * H / t["kernel_ms"] / 1e3, "first_call_ms": t["first_call_ms"], "grid_ms": t["grid_ms"],
+                "depth_p99_voxels": m.get("depth_voxels.p99"), "depth_p99": m.get("depth.p99"),
+                "normal_p99_deg": m.get("normal_deg.p99"), "mismatch": m.get("mask.mismatch_fraction"),
+                "stepped_through": m.get("stepped_through")}
+        cell["adequate"] = all(m.get(k) is not None and m.get(k) <= v for k, v in adequate.items()
+                               if k != "stepped_through")  # a foreign frame: no t_end, stepped-through unknown
+        out.append(cell)
+    return out, fr.meta["peer"]["about"]
 
 
 def format_table(result: dict) -> str:
@@ -111,6 +139,15 @@ def format_table(result: dict) -> str:
             dv = "-" if c["depth_p99_voxels"] is None else f"{c['depth_p99_voxels']:.2f}"
             cells.append(f"{c['fps']:6.1f} ({pub:>4}) {dv:>5}v {c['mismatch']:6.2%}{'*' if c['adequate'] else ' '}")
         lines.append(f"{r:>5} | " + " | ".join(f"{s:^30}" for s in cells))
+    if result.get("mitsuba"):
+        lines.append("")
+        lines.append(f"beside it, the Mitsuba 3 peer (sdfgrid over the sampled f, no iteration axis; {result.get('mitsuba_note')}):")
+        for c in result["mitsuba"]:
+            dv = "-" if c["depth_p99_voxels"] is None else f"{c['depth_p99_voxels']:.2f}"
+            lines.append(f"{c['res']:>5} | {c['fps']:6.1f} fps {dv:>5}v {c['mismatch']:6.2%}{'*' if c['adequate'] else ' '}"
+                         f"  (first call {c['first_call_ms']:.0f} ms: the JIT)")
+    elif result.get("mitsuba_note"):
+        lines += ["", result["mitsuba_note"]]
     lines.append("")
     lines.append("cell: fps (published) depth-p99 mask-mismatch; preprocessing per resolution (sampling + "
                  "transform + upload; OpenCL builds apart): "

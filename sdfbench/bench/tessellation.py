@@ -26,14 +26,14 @@ def trade(results: list[dict], scene: str) -> dict:
     """{"mesh": rows by resolution, "tracers": per method its best error and the mesh that
     matches it}.  Mesh rows: res, error, triangles, mesh and grid MiB, meshing + BVH ms, ray-cast
     ms and Mrays/s."""
-    mesh = sorted((r for r in results if r["scene"] == scene and not METHODS[r["method"]].tracer),
+    mesh = sorted((r for r in results if r["scene"] == scene and METHODS[r["method"]].peer == "embree"),
                   key=lambda r: r["params"]["res"])
     rows = [{"res": r["params"]["res"], "error": _err(r), "triangles": r.get("triangles"),
              "mesh_mib": r.get("mesh_mib"), "grid_mib": r.get("grid_mib"),
              "meshing_bvh_ms": r["preprocess_ms"], "cast_ms": r["kernel_ms"], "mrays": r["mrays"]} for r in mesh]
     tracers = []
     for method in METHODS:
-        if not METHODS[method].tracer:
+        if METHODS[method].peer == "embree":
             continue
         cells = [r for r in results if r["scene"] == scene and r["method"] == method
                  and r["metrics"]["mask"]["mismatch_fraction"] <= sweep.MASK_TARGET and np.isfinite(_err(r))]

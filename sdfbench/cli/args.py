@@ -109,17 +109,9 @@ def load_results(path, use, what: str) -> dict:
     """A JSON results file (bench's results.json, table's table.json) read for `use`, a function
     that consumes it (its formatter): `InputError` naming the file if it is unreadable, not UTF-8,
     not a JSON object, or lacks what `use` needs (incomplete, damaged, another tool's file)."""
-    import json
-    from pathlib import Path
+    from ..fileio import loads_json, read_input
     src = str(path)
-    try:
-        data = json.loads(Path(path).read_text(encoding="utf-8"))
-    except OSError as e:
-        raise InputError(src, "", f"cannot read: {e.strerror or e}") from None
-    except UnicodeDecodeError:
-        raise InputError(src, "", "not UTF-8 text") from None
-    except ValueError as e:
-        raise InputError(src, "", f"not JSON ({e})") from None
+    data = loads_json(read_input(path, "results file"), src)  # a regular file of bounded size, bounded nesting
     if not isinstance(data, dict):
         raise InputError(src, "", f"expected a JSON object ({what}), got {type(data).__name__}")
     try:

@@ -31,7 +31,8 @@ DEVICE_HELP = ("OpenCL device: 'p:d' indices or a name substring such as 'pocl' 
 def _render(sub):
     r = sub.add_parser("render", help="trace one frame")
     r.add_argument("scene", help="scene file (.toml)")
-    r.add_argument("--method", default="sphere", choices=TRACERS, help="the tracer (sdfbench/methods.py)")
+    r.add_argument("--method", default="sphere", choices=TRACERS + ("mitsuba",),
+                   help="the tracer (sdfbench/methods.py), or the Mitsuba 3 peer (the mesh peer is `sdfbench reference`)")
     r.add_argument("--out", required=True, type=out_file("--out"), help="Frame file (.npz)")
     r.add_argument("--png", metavar="DIR", type=out_folder("--png"),
                    help="also write depth, normal and steps PNGs into this folder (new, or one sdfbench wrote)")
@@ -45,8 +46,11 @@ def _rays(sub):
     y = sub.add_parser("rays", help="export the camera's rays for other renderers")
     y.add_argument("scene", help="scene file (.toml)")
     y.add_argument("--out", required=True, type=out_file("--out"), help="rays file (.npz): origins, directions, meta")
-    y.add_argument("--size", help="WxH (default: the size of the scene's golden reference, so that a frame "
-                   "rendered on these rays can be compared with the shipped reference at once)")
+    y.add_argument("--size", help="WxH (default: the scene's camera size, that of its golden reference, so "
+                   "that a frame rendered on these rays compares with the shipped reference at once)")
+    y.add_argument("--dtype", choices=("float32", "float64"), default="float32",
+                   help="the rays' precision (float64 for a double renderer: float32 rays floor its error at "
+                        "about 1e-7 of the scene's distance)")
     y.set_defaults(func=cmd_rays)
 
 
@@ -58,7 +62,11 @@ def cmd_render(args) -> int:
     unknown = [k for k in over if k not in METHODS[args.method].params]
     if unknown:
         raise InputError(P.PARAMS[unknown[0]].flag, "", f"not a parameter of method {args.method!r}")
-    frame = render(scene, args.method, size=parse_size(args.size), device=args.device, **over)
+    if METHODS[args.method].peer == "mitsuba":
+        from ..trace.mitsuba import render_mitsuba
+        frame = render_mitsuba(scene, size=parse_size(args.size), device=args.device, **over)
+    else:
+        frame = render(scene, args.method, size=parse_size(args.size), device=args.device, **over)
     if args.png:  # the folder's other PNGs are kept: the new set is the old one plus these
         with fileio.atomic_folder(args.png, keep=True, what="--png") as tmp:
             write_frame_pngs(frame, tmp, f"{fileio.unique_name(scene.name)}.{args.method}")
@@ -79,8 +87,8 @@ def cmd_rays(args) -> int:
     from ..truth.golden import golden_size
     scene = load_scene(args.scene)
     cam = scene.camera.with_size(parse_size(args.size) or golden_size(scene))
-    o, d = cam.rays(np.float32)
-    meta = {"scene": scene.name, "scene_hash": scene.hash, "size": list(cam.size),
+    o, d = cam.rays(np.dtype(args.dtype).type)
+    meta = {"scene": scene.name, "scene_hash": scene.hash, "size": list(cam.size), "dtype": args.dtype,
             "camera": {k: v for k, v in cam.__dict__.items()}, "bounds": scene.bounds.tolist()}
     fileio.write_npz(args.out, {"origins": o, "directions": d, "meta": np.array(fileio.dumps(meta))})
     print(f"{cam.width}x{cam.height} rays -> {args.out}")
@@ -90,18 +98,27 @@ def cmd_rays(args) -> int:
 def _reference(sub):
     p = sub.add_parser("reference", help="marching cubes + Embree reference frame with error bounds")
     p.add_argument("scene", help="scene file (.toml)")
-    p.add_argument("--res", help="samples along the longest axis (default: from the scene's smallest feature)")
+    p.add_argument("--res", help="samples along the longest axis (default: from the scene's smallest feature; "
+                   "without --res the shipped golden reference is used where it is of this size, and a built one is cached)")
     p.add_argument("--size", help="WxH (default: the scene's camera size)")
     p.add_argument("--out", required=True, type=out_file("--out"), help="reference Frame file (.npz)")
     p.set_defaults(func=cmd_reference)
 
 
 def cmd_reference(args) -> int:
+    from ..paths import cache_dir
+    from ..truth.golden import best_reference, golden_size
     from ..truth.reference import reference_frame
     scene = load_scene(args.scene)
-    res = _res(args.res) if args.res else None
-    fr = reference_frame(scene, res, size=parse_size(args.size))
+    size = parse_size(args.size) or golden_size(scene)
+    if args.res:
+        fr, kind = reference_frame(scene, _res(args.res), size=size), "built"
+    else:  # the shipped golden reference where there is one at this size, else built once and cached
+        fr, kind = best_reference(scene, size)
     fr.save(args.out)
+    print({"golden": f"{scene.name}: the golden reference at {size[0]}x{size[1]} (shipped with sdfbench)",
+           "fresh": f"{scene.name}: a reference at {size[0]}x{size[1]}, kept in the cache ({cache_dir()}) for next time",
+           "built": f"{scene.name}: a reference at res {args.res}"}[kind])
     m, t, c = fr.meta["mesh"], fr.meta["timings"], fr.meta["certificate"]
     print(f"{scene.name} reference: res {fr.meta['params']['res']} (h {fr.meta['voxel']:.4g}), "
           f"{m['faces']} faces, watertight {m['watertight']}, outward {m['outward']}")

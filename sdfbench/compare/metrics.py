@@ -21,8 +21,10 @@ Formulas (all over pixels of one image, H x W):
 - ``steps``: mean, p50, p99, max of the test's evaluations per ray, over the rays that evaluated
   f at all (a ray that misses the bounds costs nothing and is left out; `render` prints the same);
 - ``reference_error``: p99 and max of the reference's depth_error_bound over its certified pixels
-  HIT in both (a finite bound), ``certified_fraction`` of the pixels HIT in both, and the count of
-  ``uncertified`` ones (the depth metrics leave those out: nothing is known there);
+  HIT in both (a finite bound), ``certified_fraction``: the reference's certified hits over all
+  its hits and the pixels it leaves out (truth 2 and 3: whether it hits there is not known), and
+  the count of ``uncertified`` ones (every metric leaves those out: nothing is known there); the
+  checks of depth, normals, mask and stepped-through say "cannot judge" below 99%;
 - ``mesh_error``: the statistics of ``depth`` for the reference's own mesh, |depth_mesh - depth|,
   over the same certified pixels: what a mesh renderer at the reference's resolution would score;
 - pixels of truth class 3 (the mesh and f disagree on the first surface: ``pixels.excluded``) and
@@ -151,7 +153,8 @@ def check_pair(test: Frame, ref: Frame, test_src: str = "test", ref_src: str = "
     if test.shape != ref.shape:
         (h, w), (rh, rw) = test.shape, ref.shape
         raise InputError(test_src, "depth", f"frame is {w}x{h}, the reference {rw}x{rh}: render the test with "
-                         f"--size {rw}x{rh} (or build the reference with --size {w}x{h})")
+                         f"--size {rw}x{rh} (in Python: size=({rw}, {rh})), or build the reference with --size {w}x{h} "
+                         f"(sdf_reference(scene, size=({w}, {h})))")
     a, b = test.meta.get("scene_hash"), ref.meta.get("scene_hash")
     if a and b and a != b:
         raise InputError(test_src, "meta.scene_hash", f"frame of scene {test.meta.get('scene', '?')!r} ({a}), "
@@ -169,14 +172,22 @@ def _through_tolerance(test: Frame, ref: Frame, h: float, bound: np.ndarray) -> 
     frame), 2 h + the bound."""
     cam, params = ref.meta.get("camera"), test.meta.get("params") or {}
     eps = params.get("eps")
+    # the test frame's own depth quantisation: one spacing of its depth's dtype (and its t_end's) at
+    # the reference's t: a unit sphere 1e4 away stored in float32 is quantised to about 1e-3, far
+    # above eps, and the closed form rounded to float32 was flagged on 1284 pixels without it
+    t_ref = np.where(np.isfinite(ref.depth), np.abs(ref.depth.astype(float)), 0.0)
+    t_end = test.extra.get("t_end")
+    coarsest = max((np.dtype(a.dtype) for a in (test.depth, t_end) if a is not None and a.dtype.kind == "f"),
+                   key=lambda dt: np.finfo(dt).eps, default=np.dtype(np.float64))
+    bound = bound + np.spacing(t_ref.astype(coarsest)).astype(float)
     if not cam or not isinstance(eps, (int, float)) or isinstance(eps, bool):
-        return 2 * h + bound, "2 h + reference bound"
+        return 2 * h + bound, "2 h + reference bound + the test's depth quantisation"
     H, W = ref.shape
     d = pinhole.directions(cam["eye"], cam["target"], cam["up"], cam["fov_y"], (W, H))
     cos = np.abs(np.sum(ref.normal.astype(float) * d, -1))
     with np.errstate(invalid="ignore"):
         e = eps * np.where(np.isfinite(ref.depth), ref.depth, 0) if params.get("eps_mode") == "relative" else eps
-    return np.maximum(e / np.maximum(cos, MIN_COS), bound), "max(eps / |n.d|, reference bound)"
+    return np.maximum(e / np.maximum(cos, MIN_COS), bound), "max(eps / |n.d|, reference bound + the test's depth quantisation)"
 
 
 def _through_and_stalled(test: Frame, ref: Frame, rh, th, ahead, tol):
@@ -268,6 +279,9 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
     bound = ref.extra["depth_error_bound"].astype(float) if known else np.zeros(ref.shape)
     # depth is judged where the reference's depth has a bound (all pixels of a reference without one)
     certified = both & np.isfinite(bound)
+    # the reference's hits, the pixels left out (classes 2 and 3) among them: what could be judged
+    ref_all = ref.hit | (~judged)
+    ref_certified = ref.hit & judged & np.isfinite(bound)
     tol, rule = _through_tolerance(test, ref, h, np.where(np.isfinite(bound), bound, 0))
     through, stalled = _through_and_stalled(test, ref, rh, th, ahead, tol)
     n_ref = max(int(rh.sum()), 1)
@@ -296,8 +310,8 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
         "steps": stats(test.steps[test.steps > 0] if np.any(test.steps > 0) else np.zeros(0),
                        ("mean", "p50", "p99", "max")),
         "reference_error": ({"p99": stats(rb, ("p99",))["p99"], "max": stats(rb, ("max",))["max"],
-                             "certified_fraction": int(certified.sum()) / max(int(both.sum()), 1),
-                             "uncertified": int(np.sum(both & ~certified))} if known else
+                             "certified_fraction": int(ref_certified.sum()) / max(int(ref_all.sum()), 1),
+                             "uncertified": int(np.sum(ref_all & ~ref_certified))} if known else
                             {"p99": None, "max": None, "certified_fraction": None, "uncertified": None,
                              "unknown": True}),
         "mesh_error": stats(mesh_err) if mesh_err is not None else None,

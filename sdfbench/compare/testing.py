@@ -11,7 +11,9 @@ from .metrics import Metrics, compare
 
 SLACK_FACTOR = 10.0  # a bound this many times above the measured value (and above the
 #                      reference's own error) is reported as slack
-MIN_CERTIFIED = 0.99  # a depth check judges only a reference certified on this much of the common hits
+MIN_CERTIFIED = 0.99  # a check judges only a reference certified on this much of its hits (and the pixels it leaves out)
+# the checks that the uncertified pixels can hide a fault from (every metric leaves them out)
+JUDGED_ON_CERTIFIED = ("depth", "normal_deg", "mask", "stepped_through")
 
 
 @dataclass
@@ -66,11 +68,11 @@ def check_bounds(m: Metrics, bounds: dict[str, float]) -> list[Check]:
             out.append(Check(key, v, bound, "pass" if v <= bound else "fail",
                              "the reference's own error is unknown (a frame without depth_error_bound): "
                              "this judges against it as if it were exact"))
-        elif key.startswith("depth") and _poorly_certified(m):
+        elif key.startswith(JUDGED_ON_CERTIFIED) and _poorly_certified(m):
             re = m.get("reference_error")
             out.append(Check(key, v, bound, "cannot judge",
-                             f"only {re['certified_fraction']:.2%} of the pixels hit in both have a certified "
-                             f"reference depth ({re['uncertified']} do not): the p99 may lie among them"))
+                             f"only {re['certified_fraction']:.2%} of the reference's hits (and the pixels it "
+                             f"leaves out) are certified ({re['uncertified']} are not): a fault may lie among them"))
         elif ref_err is not None and bound < ref_err:
             out.append(Check(key, v, bound, "cannot judge",
                              f"the bound is below the reference's own error {ref_err:.4g}"))

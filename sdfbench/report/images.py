@@ -76,8 +76,9 @@ def write_frame_pngs(frame: Frame, folder: str | Path, stem: str) -> list[Path]:
     (sRGB-encoded from linear) for a shaded frame."""
     folder = Path(folder)
     out = []
-    kinds = [("depth", depth_png(frame, f"{stem}: depth")), ("normal", rgb_png(normal_rgb(frame))),
-             ("steps", steps_png(frame, f"{stem}: steps"))]
+    kinds = [("depth", depth_png(frame, f"{stem}: depth")), ("normal", rgb_png(normal_rgb(frame)))]
+    if frame.steps.any():  # a frame without step counts (a mesh reference, a foreign frame) gets none
+        kinds.append(("steps", steps_png(frame, f"{stem}: steps")))
     if "color" in frame.extra:
         kinds.append(("color", rgb_png(srgb8(frame.extra["color"]))))
     for kind, data in kinds:

@@ -30,7 +30,7 @@ def cheapest(results: list[dict], scene: str, method: str, target: float) -> dic
 def _cell(r: dict | None) -> dict | None:
     if r is None:
         return None
-    return {"params": r["params"], "ms": r["kernel_ms"], "vs_embree": r.get("vs_embree")}
+    return {"params": r["params"], "ms": r["kernel_ms"], "vs_embree": r.get("vs_embree"), "vs_mitsuba": r.get("vs_mitsuba")}
 
 
 def verdict(bench: dict | None) -> dict | None:
@@ -69,9 +69,12 @@ def _sentence(method: str, scenes: list[dict], results: list[dict]) -> str:
         if met:
             finest[s["name"]] = min(met)
     parts = []
-    if not METHODS[method].tracer:
+    if METHODS[method].peer == "embree":
         parts.append("the Embree peer on its own marching-cubes mesh (its hits and triangle normals judged "
                      "against the certified depth)")
+    elif METHODS[method].peer == "mitsuba":
+        parts.append("the Mitsuba 3 peer: its sdfgrid shape on a grid of the scene, on the same rays (the root "
+                     "of the grid's trilinear interpolant, not refined on f)")
     if wins:
         parts.append("cheapest tracer for " + ", ".join(f"{t:g} on {n}" for n, t in wins))
     if finest:

@@ -26,8 +26,7 @@ MAX_DEPTH = 64          # nesting of shape tables
 # nodes) builds its scalar program in 2.1 s and its 16-lane one in 24 s (256: 0.9 s / 11.5 s);
 # 1024 children took 38 s and 9010 nodes over 300 s.  512 keeps a build under half a minute.
 MAX_NODES = 512
-MAX_PIXELS = 64 * 1024 * 1024
-MAX_SIDE = 16384
+from ..fileio import MAX_PIXELS, MAX_SIDE  # noqa: E402 (the limits live with the other input rules)
 # Derived bounds (a node's size plus its offset) may reach a few times schema.NUMBER_LIMIT; three
 # squares of 4e18 stay well inside float32's 3.4e38.
 COORD_LIMIT = 4 * S.NUMBER_LIMIT

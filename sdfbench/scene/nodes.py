@@ -814,11 +814,13 @@ class MeshNode(Node):
     @classmethod
     def load_values(cls, values: dict, key: str, src: str, base_dir) -> dict:
         """`file` resolved against the scene file's folder, and read: it must hold triangles."""
+        from ..fileio import read_input
         path = (Path(base_dir) / values["file"]).resolve()
-        if not path.is_file():
-            raise InputError(src, f"{key}.file", f"no such mesh file: {path}")
         try:
-            content = path.read_bytes()
+            content = read_input(path, "mesh file")  # a regular file of bounded size, or the reason why not
+        except InputError as e:
+            raise InputError(src, f"{key}.file", f"{path}: {e.message}") from None
+        try:
             m = _read_mesh(content, path.suffix)
             if len(m.faces) == 0:
                 raise ValueError("no triangles")

@@ -76,6 +76,9 @@ PARAMS: dict[str, Param] = {
     "lanes": Param(_lanes, 1,
                    "rays per work-item: 1 (scalar), 8 or 16 (packet form in floatN lanes; sphere, segment and grid, float)", "--lanes"),
     "transform": Param(S.choice("danielsson", "exact", "sampled"), "danielsson", "distance transform of the grid", "--transform"),
+    "mitsuba_field": Param(S.choice("sampled", "danielsson"), "sampled",
+                           "the Mitsuba peer's grid: the scene's f at the samples, or the Danielsson distance the grid method reads",
+                           "--mitsuba-field"),
 }
 
 def resolve(method: str, *layers: dict) -> dict:

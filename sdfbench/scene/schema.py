@@ -37,15 +37,9 @@ def read_toml(path, what: str = "file") -> dict:
     Python's 4300-digit conversion limit).  A UTF-8 byte-order mark is accepted."""
     import tomllib
     from pathlib import Path
+    from ..fileio import INPUT_LIMITS, read_input
     src = str(path)
-    try:
-        data = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise InputError(src, "", f"no such {what}") from None
-    except IsADirectoryError:
-        raise InputError(src, "", f"is a folder, not a {what}") from None
-    except OSError as e:
-        raise InputError(src, "", f"cannot read: {e.strerror or e}") from None
+    data = read_input(path, what if what in INPUT_LIMITS else "scene file")  # a regular file, bounded
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:

@@ -255,19 +255,23 @@ def _texture(raw, src: str, base_dir, key: str) -> Texture:
         c = S.check_table(v["checker"], {"scale": Field(S.integer(1, 4096))}, f"{key}.checker", src)
         return Texture(type=kind, axis=v["axis"], checker=c["scale"], helper=helper, res=res, precompute=precompute)
     path = (Path(base_dir) / v["image"]).resolve()
+    from ..fileio import read_input
     try:
-        content = path.read_bytes()
-    except OSError as e:
-        raise InputError(src, f"{key}.image", f"cannot read {path}: {e.strerror or e}") from None
+        content = read_input(path, "texture image")  # a regular file of bounded size
+    except InputError as e:
+        raise InputError(src, f"{key}.image", f"{path}: {e.message}") from None
     try:
         import io
         from PIL import Image
-        img = Image.open(io.BytesIO(content))
+        img = Image.open(io.BytesIO(content))  # reads the header only: the declared size comes first
+        if max(img.size) > IMAGE_MAX_SIDE:  # a decompression bomb is refused before it is decoded
+            raise InputError(src, f"{key}.image", f"{path.name} declares {img.size[0]}x{img.size[1]}, larger than "
+                             f"{IMAGE_MAX_SIDE} on a side")
         img.load()
+    except InputError:
+        raise
     except Exception as e:  # noqa: BLE001 (any decoder failure is bad input here)
         raise InputError(src, f"{key}.image", f"{path.name} is not an image PIL can read: {e}") from None
-    if max(img.size) > IMAGE_MAX_SIDE:
-        raise InputError(src, f"{key}.image", f"{img.size[0]}x{img.size[1]} is larger than {IMAGE_MAX_SIDE} on a side")
     rgb = _srgb_to_linear(np.asarray(img.convert("RGB"), np.float64) / 255.0)
     return Texture(type=kind, axis=v["axis"], image_file=str(path),
                    image_hash="sha256:" + hashlib.sha256(content).hexdigest(), image=rgb, helper=helper, res=res,

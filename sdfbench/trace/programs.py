@@ -66,11 +66,11 @@ _COMMON = (
     Arg("eps_rel", "const int", doc="eps_mode == 'relative'"),
     Arg("max_steps", "const int", "max_steps", "the grid tracer passes iters"),
     Arg("h_normal", "const real", doc="tolerances.normal_step: the central-difference step of the scene"),
-    Arg("depth", "__global float*", doc="output (H, W)"),
+    Arg("depth", "__global real*", doc="output (H, W): float64 in a double trace (a far scene's t keeps its precision)"),
     Arg("status", "__global uchar*", doc="output (H, W)"),
     Arg("normal", "__global float*", doc="output (H, W, 3)"),
     Arg("steps", "__global int*", doc="output (H, W)"),
-    Arg("t_end", "__global float*", doc="output (H, W): the last t known outside the surface"),
+    Arg("t_end", "__global real*", doc="output (H, W): the last t known outside the surface, in the trace's precision"),
     Arg("t_hit", "__global float*", doc="output (H, W): a hit's t from its entry (the shadow pass starts there)"),
 )
 

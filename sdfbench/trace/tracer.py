@@ -76,9 +76,10 @@ class Trace:
     def read(self) -> Frame:
         import pyopencl as cl
         W, H = self.size
-        host = {"depth": np.empty((H, W), np.float32), "status": np.empty((H, W), np.uint8),
+        real = np.float64 if self.params.get("precision") == "double" else np.float32
+        host = {"depth": np.empty((H, W), real), "status": np.empty((H, W), np.uint8),
                 "normal": np.empty((H, W, 3), np.float32), "steps": np.empty((H, W), np.int32),
-                "t_end": np.empty((H, W), np.float32)}
+                "t_end": np.empty((H, W), real)}
         for k, a in host.items():
             cl.enqueue_copy(self.rt.queue, a, self.outputs[k])
         self.rt.queue.finish()
@@ -228,8 +229,9 @@ def common_values(rt: clrt.Runtime, scene: Scene, p: dict, size, real) -> tuple[
     carries, by name, and the output buffers among them."""
     W, H = size
     n = W * H
-    out = {"depth": rt.empty(4 * n), "status": rt.empty(n), "normal": rt.empty(12 * n), "steps": rt.empty(4 * n),
-           "t_end": rt.empty(4 * n), "t_hit": rt.empty(4 * n)}
+    b = np.dtype(real).itemsize  # depth and t_end in the trace's precision
+    out = {"depth": rt.empty(b * n), "status": rt.empty(n), "normal": rt.empty(12 * n), "steps": rt.empty(4 * n),
+           "t_end": rt.empty(b * n), "t_hit": rt.empty(4 * n)}
     values = {
         "cam": rt.buffer(scene.camera.with_size(size).cl_args().astype(real)),
         "rays": rt.buffer(ray_buffer(scene, size, p["t_max"], real)),

@@ -24,8 +24,10 @@ code), in three stages:
 
 A march that converges (d below `CONVERGED_REL` relative) before the bracket is probed just ahead
 at geometrically growing distances: a sign change within `GAP_REL` of where it converged is f's
-first root (class 1 when it is within the bracket's width of the mesh hit, else class 3, a
-feature the mesh lost); none is a stall or a sliver (class 2).  The cost is counted per ray in evaluations of f (`Certified.evaluations`).
+first root (class 1, wherever the mesh put its hit: a feature the mesh lost is still f's);
+none is a stall or a sliver (class 2).  Class 3 is left only where a sign change proves a root
+before the mesh's hit (or where the mesh has none) but the balls could not rule out an earlier
+one.  The cost is counted per ray in evaluations of f (`Certified.evaluations`).
 """
 
 from __future__ import annotations
@@ -222,7 +224,8 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
     bound = np.full(n, np.nan)
     truth = np.full(n, NO_HIT, np.uint8)
     evals = np.zeros(n, np.int64)
-    reasons = {"stalled": 0, "no_bracket": 0, "sliver_or_tangent": 0, "lost_feature": 0, "root_elsewhere": 0}
+    reasons = {"stalled": 0, "no_bracket": 0, "sliver_or_tangent": 0, "lost_feature": 0, "root_elsewhere": 0,
+               "recovered": 0}
     bound[~inbounds & ~np.isfinite(t_mesh)] = 0.0
     if scene.unsafe:  # the bound is wrong on purpose: the march would certify what is false
         truth[np.isfinite(t_mesh)] = MESH_ONLY
@@ -251,13 +254,13 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
     truth[stalled] = MESH_ONLY
     reasons["stalled"] += len(stalled)
     bound[stalled] = np.nan
+    # f <= 0 at the entry in float64: the ray hits there, whatever the mesh says (f defines the
+    # surface; the mesh only seeds the search); `recovered` counts where the mesh disagreed
     depth[at_start] = tm[out == 3]
     bound[at_start] = 0.0
     near = hit[at_start] & (np.abs(tm[out == 3] - t_mesh[at_start]) <= w[at_start])
-    truth[at_start] = np.where(near, CERTIFIED, DISAGREE)
-    bound[at_start[~near]] = np.nan
-    reasons["lost_feature"] += int(np.sum(~near & ~hit[at_start]))
-    reasons["root_elsewhere"] += int(np.sum(~near & hit[at_start]))
+    truth[at_start] = CERTIFIED
+    reasons["recovered"] = int(np.sum(~near))
 
     # 2. the bracket, scanned for its first sign change (then once more behind it, 8x as wide)
     brk = reached[hit[reached]]
@@ -314,13 +317,17 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
             covered[todo] = gout == 0
         bound[brk] = np.nextafter(t - g + np.spacing(t), np.inf)  # the first root lies in [g, rh]: rounded up
         near = np.abs(t - t_mesh[brk]) <= REACH * np.maximum(w[brk], b[brk] - a[brk])
-        ok = hit[brk] & near & covered
+        # covered: the balls rule out any root before the bracket, which holds a sign change: t is
+        # f's first root, certified whether or not the mesh put its hit there (a thin feature the
+        # marching cubes lost, a root the mesh placed elsewhere): f defines the surface
+        ok = covered
+        reasons["recovered"] += int(np.sum(covered & ~(hit[brk] & near)))
         # not covered, the sign change still proves a root no later than t: where the mesh has
-        # none, or only after it, f's first hit is elsewhere all the same
+        # none, or only after it, f's first hit is elsewhere all the same (class 3)
         surely_elsewhere = ~hit[brk] | (~near & (t < t_mesh[brk]))
-        truth[brk] = np.where(ok, CERTIFIED, np.where(covered | surely_elsewhere, DISAGREE, MESH_ONLY))
+        truth[brk] = np.where(ok, CERTIFIED, np.where(surely_elsewhere, DISAGREE, MESH_ONLY))
         reasons["sliver_or_tangent"] += int(np.sum(~covered & ~surely_elsewhere))
-        lost = brk[~ok & (covered | surely_elsewhere)]
+        lost = brk[~ok & surely_elsewhere]
         bound[lost] = np.nan
         reasons["lost_feature"] += int(np.sum(~hit[lost]))
         reasons["root_elsewhere"] += int(np.sum(hit[lost]))

@@ -14,7 +14,6 @@ from ..frame import Frame
 from .reference import REFERENCE_ALGORITHM, build_mesh, default_res, exact_mesh, mesh_measures, reference_frame
 from ..scene.model import Scene
 
-GOLDEN_WIDTH = 160
 GOLDEN_MAX_RES = 256
 
 
@@ -35,7 +34,9 @@ def scaled_size(scene: Scene, width: int) -> tuple[int, int]:
 
 
 def golden_size(scene: Scene) -> tuple[int, int]:
-    return scaled_size(scene, GOLDEN_WIDTH)
+    """The size of a scene's golden reference: its camera's (what the user wrote), the one default
+    size of render, rays, reference and sdf_reference, so their outputs compare as they are."""
+    return tuple(scene.camera.size)
 
 
 def golden_res(scene: Scene) -> int:
@@ -52,10 +53,12 @@ def read_manifest(folder: Path) -> dict:
     if not p.exists():
         return {}
     try:
-        man = json.loads(p.read_text(encoding="utf-8"))
+        man = fileio.loads_json(fileio.read_input(p, "results file"), str(p))
         if not isinstance(man, dict):
             raise ValueError("not a JSON object")
         return man
+    except InputError as e:
+        raise DamagedReference(f"{p}: {e.message}; rebuild it with `sdfbench golden`") from None
     except (ValueError, UnicodeDecodeError) as e:
         raise DamagedReference(f"{p} is damaged ({e}); `sdfbench golden` rebuilds it") from None
 

@@ -328,7 +328,7 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
         first_order = _first_order_safety(scene, o, d, t_mesh, cert, mesh.grid.h)
     certify_s = time.perf_counter() - tc
     # the certified root's status: HIT where f's first hit is known or the mesh's is all there is
-    hit = (status == HIT) | ((cert.truth == DISAGREE) & np.isfinite(cert.depth))
+    hit = (status == HIT) | (np.isin(cert.truth, (CERTIFIED, DISAGREE)) & np.isfinite(cert.depth))
     status = np.where(hit, HIT, np.where(status == HIT, MISS, status)).astype(np.uint8)
     x = o[hit] + cert.depth[hit, None] * d[hit]
     g = r["normal_face"][hit] if exact else _gradient(scene, x, mesh.grid.h * GRADIENT_STEP_VOXELS)
@@ -401,7 +401,7 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
 
 # Bumped whenever the reference's algorithm changes what it stores: golden references and cached
 # ones built by another version are stale.
-REFERENCE_ALGORITHM = 2
+REFERENCE_ALGORITHM = 3  # 3: a root f brackets is certified wherever the mesh hit (lost features)
 
 
 def _first_order_safety(scene, o, d, t_mesh, cert, h) -> dict:

@@ -183,20 +183,21 @@ SDF_INLINE real normal_step(const real3 p, const real h_normal) {
 // miss past it, the last certified point otherwise.
 SDF_INLINE void write_result(const int idx, const uchar st, const real t, const real t_known, const real3 o,
                          const real3 d, const real t0, const int n, const real h_normal,
-                         __global const real* P, __global float* depth,
+                         __global const real* P, __global real* depth,
                          __global uchar* status, __global float* normal, __global int* steps,
-                         __global float* t_end, __global float* t_hit) {
+                         __global real* t_end, __global float* t_hit) {
     status[idx] = st;
     t_hit[idx] = st == ST_HIT ? (float)t : INFINITY;  // from the entry: where shadow rays start
     steps[idx] = n;
-    float te = (float)(t0 + t_known);
+    // depth and t_end in the trace's precision (a double trace of a far scene keeps its t)
+    real te = t0 + t_known;
     if (st == ST_HIT) {
         const real3 p = o + t * d;
         const real3 nr = normal_at(p, normal_step(p, h_normal), d, P);
-        const float dep = (float)(t0 + t);
+        const real dep = t0 + t;
         // a landed hit's bracket end stays below its depth after t0 is added (the host tells
         // landed hits from fallbacks by t_end < depth); every t before t_known is outside too
-        if (t_known < t && te >= dep) te = nextafter(dep, 0.0f);
+        if (t_known < t && te >= dep) te = nextafter(dep, (real)0);
         depth[idx] = dep;
         normal[3 * idx] = (float)nr.x;
         normal[3 * idx + 1] = (float)nr.y;

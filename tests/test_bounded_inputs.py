@@ -1,0 +1,136 @@
+"""Nothing unbounded (docs/bad-input.md): every input is a regular file of bounded size, checked
+before it is read; an npz's arrays are checked from their headers before any is inflated; JSON
+nesting is bounded.  Each family with cases beyond the reported ones: devices, FIFOs, procfs
+files, folders, decompression bombs, nesting."""
+
+from __future__ import annotations
+
+import io
+import os
+import struct
+import zlib
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sdfbench.cli.main import main as cli_main
+from conftest import ROOT
+
+SPHERE = ROOT / "scenes" / "sphere.toml"
+
+
+def _bad(capsys, *argv, words=""):
+    rc = cli_main([str(a) for a in argv])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2, (argv, rc, err)
+    assert len(err) == 1 and err[0].startswith("sdfbench: error: ") and words in err[0], err
+    return err[0]
+
+
+@pytest.fixture
+def specials(tmp_path):
+    """Inputs that are not bounded regular files: a device, a FIFO, a procfs file (size 0, any
+    length), a folder, and a symbolic link to a device."""
+    fifo = tmp_path / "fifo"
+    os.mkfifo(fifo)
+    (tmp_path / "folder").mkdir()
+    (tmp_path / "zero-link").symlink_to("/dev/zero")
+    return {"/dev/zero": "not a regular file", "/dev/urandom": "not a regular file", str(fifo): "not a regular file",
+            str(tmp_path / "folder"): "is a folder", str(tmp_path / "zero-link"): "not a regular file"}
+
+
+def test_scene_sweep_baseline_and_frames_are_regular_files(tmp_path, specials, capsys):
+    out = tmp_path / "o.npz"
+    for path, words in specials.items():
+        _bad(capsys, "render", path, "--out", out, words=words)
+        _bad(capsys, "bench", SPHERE, "--sweep", path, "--size", "8x6", words=words)
+        _bad(capsys, "bench", SPHERE, "--baseline", path, "--size", "8x6", words=words)
+        _bad(capsys, "compare", path, path, words=words)
+    # procfs: a regular file that says size 0; read as TOML it is bad input, never a hang
+    _bad(capsys, "render", "/proc/self/status", "--out", out, words="/proc/self/status")
+    _bad(capsys, "compare", "/proc/self/status", "/proc/self/status", words="not a readable .npz frame file")
+    assert not out.exists()
+
+
+def _scene_with(tmp_path, extra_shape: str = "", texture: str = "") -> Path:
+    p = tmp_path / "s.toml"
+    shape = extra_shape or 'type = "sphere"\nradius = 1.0'
+    p.write_text(f"[camera]\neye = [0, 0, -3]\ntarget = [0, 0, 0]\nsize = [16, 12]\n[shape]\n{shape}\n{texture}")
+    return p
+
+
+def test_texture_and_mesh_files_are_regular_files(tmp_path, specials, capsys):
+    light = '[[light]]\ntype = "directional"\nto_light = [0, 1, 0]\n'
+    for path, words in specials.items():
+        sc = _scene_with(tmp_path, texture=f'{light}[texture]\ntype = "planar"\naxis = "y"\nimage = "{path}"\n')
+        _bad(capsys, "render", sc, "--out", tmp_path / "o.npz", words=words)
+        sc = _scene_with(tmp_path, extra_shape=f'type = "mesh"\nfile = "{path}"')
+        line = _bad(capsys, "render", sc, "--method", "grid", "--out", tmp_path / "o.npz", words=words)
+        assert "no such mesh file" not in line
+
+
+def _png(width: int, height: int) -> bytes:
+    """A PNG whose header declares width x height and whose data is one tiny (wrong) block."""
+    def chunk(kind, data):
+        return struct.pack(">I", len(data)) + kind + data + struct.pack(">I", zlib.crc32(kind + data) & 0xFFFFFFFF)
+    ihdr = struct.pack(">IIBBBBB", width, height, 8, 2, 0, 0, 0)
+    return b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", ihdr) + chunk(b"IDAT", zlib.compress(b"\0" * 64)) + chunk(b"IEND", b"")
+
+
+@pytest.mark.parametrize("w,h", [(100000, 100000), (20000, 8), (8, 70000)])
+def test_a_texture_that_declares_a_huge_image_is_refused_before_decoding(tmp_path, capsys, w, h):
+    (tmp_path / "bomb.png").write_bytes(_png(w, h))
+    light = '[[light]]\ntype = "directional"\nto_light = [0, 1, 0]\n'
+    sc = _scene_with(tmp_path, texture=f'{light}[texture]\ntype = "planar"\naxis = "y"\nimage = "bomb.png"\n')
+    line = _bad(capsys, "render", sc, "--out", tmp_path / "o.npz")
+    assert f"declares {w}x{h}" in line or "decompression bomb" in line, line  # PIL refuses the largest itself
+
+
+def _npz_declaring(path: Path, arrays: dict) -> None:
+    """An .npz whose members carry headers declaring `arrays` ({name: (shape, descr)}) and almost
+    no data: a bomb when inflated."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as z:
+        for name, (shape, descr) in arrays.items():
+            buf = io.BytesIO()
+            np.lib.format.write_array_header_1_0(buf, {"descr": descr, "fortran_order": False, "shape": shape})
+            z.writestr(f"{name}.npy", b"\x93NUMPY\x01\x00" + buf.getvalue()[8:] + b"\0" * 64)
+
+
+@pytest.mark.parametrize("arrays,words", [
+    ({"depth": ((20000, 20000), "<f4"), "normal": ((20000, 20000, 3), "<f4")}, "declares 20000x20000 pixels"),
+    ({"depth": ((8000, 8000), "<f8"), "normal": ((8000, 8000, 3), "<f8"), "color": ((8000, 8000, 3), "<f8"),
+      "uv": ((8000, 8000, 2), "<f8"), "t_end": ((8000, 8000), "<f8"), "x": ((8000, 8000, 2), "<f8")}, "MiB in all"),
+    ({"depth": ((4, 4), "|O"), "normal": ((4, 4, 3), "<f4")}, "pickled"),
+])
+def test_npz_bombs_are_refused_from_their_headers(tmp_path, capsys, arrays, words):
+    import resource
+    bomb = tmp_path / "bomb.npz"
+    _npz_declaring(bomb, arrays)
+    assert bomb.stat().st_size < 100_000
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    _bad(capsys, "compare", bomb, bomb, words=words)
+    grown_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before) / 1024
+    assert grown_mb < 200, f"peak memory grew {grown_mb:.0f} MB while refusing a bomb"
+
+
+def _nested(depth: int) -> str:
+    """JSON text nested `depth` lists deep (json.dumps itself cannot write it)."""
+    return "[" * depth + "1" + "]" * depth
+
+
+def test_deeply_nested_json_is_bad_input_not_a_crash(tmp_path, capsys):
+    deep = '{"results": ' + _nested(100_000) + "}"
+    (tmp_path / "from").mkdir()
+    (tmp_path / "from" / "results.json").write_text(deep)
+    _bad(capsys, "report", SPHERE, "--from", tmp_path / "from", "--out", tmp_path / "rep", words="nested too deeply")
+    (tmp_path / "old.json").write_text(deep)
+    _bad(capsys, "bench", SPHERE, "--baseline", tmp_path / "old.json", "--size", "8x6", words="nested too deeply")
+    # a frame whose meta nests too deeply
+    fr = tmp_path / "f.npz"
+    assert cli_main(["rays", str(SPHERE), "--size", "8x6", "--out", str(tmp_path / "r.npz")]) == 0
+    capsys.readouterr()
+    np.savez(fr, depth=np.full((6, 8), np.inf, np.float32), hit=np.zeros((6, 8), bool),
+             normal=np.zeros((6, 8, 3), np.float32), meta=np.array(_nested(100_000)))
+    _bad(capsys, "compare", fr, fr, words="nested too deeply")
