@@ -102,7 +102,7 @@ METHODS: dict[str, Method] = {m.name: m for m in (
            shadow_rays=None),
     Method("mesh", "marching cubes + Embree (the reference, measured as a method)", ("res",),
            args=(), files=(), tracer=False, needs="numpy", peer="embree"),
-    Method("mitsuba", "Mitsuba 3's sdfgrid on a grid of the scene (Dr.Jit LLVM, this process; a peer)",
+    Method("mitsuba", "Mitsuba 3's sdfgrid on a grid of the scene (Dr.Jit LLVM, in a worker process; a peer)",
            ("res", "mitsuba_field"), args=(), files=(), tracer=False, needs="numpy", peer="mitsuba"),
 )}
 

@@ -15,6 +15,12 @@ Dr.Jit needs libLLVM 16 or later (14 and 15 abort: "Cannot select ... fminimum")
 takes ``DRJIT_LIBLLVM_PATH``, else the newest libLLVM >= 16 on the system (Debian: ``libllvm19``),
 set before the first ``set_variant``.  Where Mitsuba or such a libLLVM is missing, `available`
 says what to install in one line and the method is skipped, never a crash.
+
+Mitsuba runs in one worker process, started on first use and kept for the process's life (a
+``spawn`` pool of one): with Dr.Jit loaded beside PoCL in the test suite's process, a later,
+unrelated test died of a segmentation fault; the worker keeps Dr.Jit's libLLVM 19 out of the
+process that builds OpenCL programs.  The rays, the grid and every timing are the worker's, on
+the same machine, side by side with the other methods, and its first call's JIT is reported apart.
 """
 
 from __future__ import annotations
@@ -33,7 +39,8 @@ from ..scene import sampling
 VARIANT = "llvm_ad_rgb"
 MIN_LLVM = 16
 INSTALL = 'pip install "sdfbench[peers]" and a libLLVM >= 16 (Debian: apt-get install libllvm19)'
-_STATE: dict = {}
+_STATE: dict = {}  # this process's: the worker pool, and the worker's answer to `available`
+_HERE: dict = {}   # the worker's own: whether the variant is set
 
 
 def find_libllvm() -> str | None:
@@ -52,11 +59,45 @@ def find_libllvm() -> str | None:
     return max(found)[1] if found else None
 
 
+def _in_worker(fn, *args, **kw):
+    """fn(*args, **kw) in the worker process (module docstring); here, inside a daemonic process
+    (a dask or multiprocessing worker, which may have no children: it is a process apart already)."""
+    import multiprocessing as mp
+    if mp.current_process().daemon:
+        return fn(*args, **kw)
+    return _worker().apply(fn, args, kw)
+
+
+def _worker():
+    """The process that runs Mitsuba: a spawn pool of one, made once."""
+    pool = _STATE.get("pool")
+    if pool is None:
+        import atexit
+        import multiprocessing as mp
+        pool = _STATE["pool"] = mp.get_context("spawn").Pool(1)
+        atexit.register(pool.terminate)  # before the interpreter tears its modules down
+    return pool
+
+
 def available() -> tuple[bool, str]:
     """(True, versions) where Mitsuba's LLVM variant runs here, else (False, one line: why, and
-    what to install).  Sets the variant once per process."""
-    if "ok" in _STATE:
-        return _STATE["ok"], _STATE["why"]
+    what to install); asked of the worker once per process."""
+    if "ok" not in _STATE:
+        ok, why = (_in_worker(_available_here) if _mitsuba_installed() else
+                   (False, f"the Mitsuba peer is skipped: the mitsuba package is not installed; install it with {INSTALL}"))
+        _STATE.update(ok=ok, why=why)
+    return _STATE["ok"], _STATE["why"]
+
+
+def _mitsuba_installed() -> bool:
+    import importlib.util
+    return importlib.util.find_spec("mitsuba") is not None
+
+
+def _available_here() -> tuple[bool, str]:
+    """`available`, in the worker: sets the variant."""
+    if "ok" in _HERE:
+        return _HERE["ok"], _HERE["why"]
     lib = find_libllvm()
     try:
         import importlib.util
@@ -71,7 +112,7 @@ def available() -> tuple[bool, str]:
         ok, why = True, f"mitsuba {mi.__version__}, drjit {dr.__version__}, {VARIANT}, {os.path.basename(lib)}"
     except Exception as e:  # noqa: BLE001 (any failure: the peer is skipped with the reason)
         ok, why = False, f"the Mitsuba peer is skipped: {e}; install it with {INSTALL}"
-    _STATE.update(ok=ok, why=why)
+    _HERE.update(ok=ok, why=why)
     return ok, why
 
 
@@ -107,8 +148,18 @@ def render_mitsuba(scene, *, size=None, res: int = 64, mitsuba_field: str = "sam
     """The peer's frame: Mitsuba's ``sdfgrid`` of the scene on the camera's rays (float32, from the
     eye), its hits' t as depth and its shading normals; timed as the median of `repeats` warm
     calls (``dr.eval`` and ``dr.sync_thread``: Dr.Jit launches asynchronously), the first call
-    (JIT compile, or Dr.Jit's disk cache) reported apart.  No steps and no ``t_end``."""
+    (JIT compile, or Dr.Jit's disk cache) reported apart.  No steps and no ``t_end``.  Runs in the
+    worker process (module docstring); `InputError` where Mitsuba cannot run here."""
     ok, why = available()
+    if not ok:
+        raise InputError("--method", "mitsuba", why)
+    return _in_worker(_render_here, scene, size=size, res=res, mitsuba_field=mitsuba_field, repeats=repeats,
+                      t_max=t_max, device=device)
+
+
+def _render_here(scene, *, size, res, mitsuba_field, repeats, t_max, device) -> Frame:
+    """`render_mitsuba`, in the worker."""
+    ok, why = _available_here()
     if not ok:
         raise InputError("--method", "mitsuba", why)
     import drjit as dr
@@ -150,7 +201,7 @@ def render_mitsuba(scene, *, size=None, res: int = 64, mitsuba_field: str = "sam
     q1, med, q3 = np.percentile(times, [25, 50, 75])
     meta = {"scene": scene.name, "scene_hash": scene.hash, "method": "mitsuba", "size": [W, H],
             "params": {"res": res, "mitsuba_field": mitsuba_field},
-            "peer": {"kind": "mitsuba", "about": available()[1], "field": mitsuba_field,
+            "peer": {"kind": "mitsuba", "about": why, "field": mitsuba_field,
                      "grid_shape": list(vals.shape), "spacing": h},
             "device": {"device": f"Dr.Jit {VARIANT} (CPU)"}, "versions": library_versions(),
             "timings": {"kernel_ms": float(med), "kernel_iqr_ms": float(q3 - q1), "first_call_ms": first_ms,
