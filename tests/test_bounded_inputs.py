@@ -134,3 +134,19 @@ def test_deeply_nested_json_is_bad_input_not_a_crash(tmp_path, capsys):
     np.savez(fr, depth=np.full((6, 8), np.inf, np.float32), hit=np.zeros((6, 8), bool),
              normal=np.zeros((6, 8, 3), np.float32), meta=np.array(_nested(100_000)))
     _bad(capsys, "compare", fr, fr, words="nested too deeply")
+
+
+@pytest.mark.parametrize("argv", [["bench", SPHERE, "--size", "8x6", "--out", "{t}/b"], ["report", SPHERE, "--out", "{t}/r"],
+                                  ["table", SPHERE, "--size", "8x6", "--plot", "{t}/p.png"],
+                                  ["render", SPHERE, "--out", "{t}/f.npz"], ["grid", SPHERE, "--res", "16", "--out", "{t}/g.npz"]])
+def test_a_bad_device_is_refused_before_any_work(tmp_path, monkeypatch, capsys, argv):
+    """Before: SDFBENCH_DEVICE=garbage failed after work had started (a cache entry written, an
+    empty parent folder left), `table --device nonexistent` printed a progress line first."""
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("SDFBENCH_DEVICE", "garbage")
+    (tmp_path / "t").mkdir()
+    args = [str(a).format(t=tmp_path / "t") for a in argv]
+    rc = cli_main(args)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 2 and len(err) == 1 and "no OpenCL device matches 'garbage'" in err[0], err
+    assert not list((tmp_path / "t").iterdir()) and not (tmp_path / "cache").exists()

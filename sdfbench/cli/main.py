@@ -72,6 +72,9 @@ def _run(argv, debug: bool) -> int:
     try:
         args = build_parser().parse_args(argv)
         check_outputs_are_not_inputs(args)
+        if hasattr(args, "device"):  # every command that runs kernels: the device is found before any work
+            from ..trace.runtime import select_device
+            select_device(args.device)
         return int(args.func(args) or 0)
     except InputError as e:
         if debug:
