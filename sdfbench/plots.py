@@ -1,6 +1,6 @@
 """matplotlib without a display, one way for every plot: `pyplot()` gives pyplot on the Agg
-backend, `log_axes` the look of the log-log plots, `png(fig)` the figure as PNG bytes (and
-closes it)."""
+backend with plain-text titles (no mathtext, no TeX: DESIGN.md, user text), `log_axes` the look of
+the log-log plots, `png(fig)` the figure as PNG bytes (and closes it)."""
 
 from __future__ import annotations
 
@@ -10,6 +10,10 @@ import io
 def pyplot():
     import matplotlib
     matplotlib.use("Agg")
+    # user text (scene names) is plain text in every title and label: a `$` is a dollar, never
+    # mathtext (a name with one ended `report` and `bench` in a ValueError after all the work)
+    matplotlib.rcParams["text.parse_math"] = False
+    matplotlib.rcParams["text.usetex"] = False
     import matplotlib.pyplot as plt
     return plt
 

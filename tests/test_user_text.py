@@ -87,3 +87,23 @@ def test_hostile_name_through_the_cli(tmp_path):
     a, b = Frame.load(out_clean), Frame.load(out_bad)
     np.testing.assert_array_equal(a.status, b.status)
     np.testing.assert_array_equal(a.depth, b.depth)
+
+
+@pytest.mark.parametrize("name", ["$$", "cost $5 a $\\frac{1}{0}$ b $\\sqrt{"])  # "$$": the ValueError before
+def test_dollars_in_scene_names_are_plain_text_in_plots(tmp_path, name, capsys):
+    """Before: a `$` in a scene name was parsed as mathtext by the plot titles, and `report` and
+    `bench` ended in `internal error: ValueError` after all the work, writing nothing."""
+    from sdfbench.cli.main import main
+    import json as _json
+    scene = tmp_path / "s.toml"
+    scene.write_text(f'name = {_json.dumps(name)}\n[camera]\neye = [0, 0, -3]\ntarget = [0, 0, 0]\nsize = [16, 12]\n'
+                     '[shape]\ntype = "sphere"\nradius = 1.0\n')
+    out = tmp_path / "b"
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text('sphere = { eps = [1e-3] }\nmesh = { res = [32] }\n')
+    assert main(["bench", str(scene), "--sweep", str(sweep), "--repeats", "1", "--out", str(out)]) == 0, capsys.readouterr().err
+    assert any(out.glob("*.png")), "the Pareto plot with the name in its title"
+    table_png = tmp_path / "t.png"
+    assert main(["table", str(scene), "--res", "16", "--iters", "5", "--size", "16x12", "--plot", str(table_png)]) == 0
+    assert table_png.stat().st_size > 1000
+    capsys.readouterr()
