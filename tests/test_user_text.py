@@ -107,3 +107,27 @@ def test_dollars_in_scene_names_are_plain_text_in_plots(tmp_path, name, capsys):
     assert main(["table", str(scene), "--res", "16", "--iters", "5", "--size", "16x12", "--plot", str(table_png)]) == 0
     assert table_png.stat().st_size > 1000
     capsys.readouterr()
+
+
+TERMINAL_HOSTILE = "evil\u001b]0;owned\u0007\u001b[2J\u202e name"
+
+
+def test_control_characters_never_reach_the_terminal(tmp_path, capsys):
+    """Before: a scene name with an OSC title sequence and a clear-screen reached the terminal raw
+    (the render line, the progress lines), and so did unknown keys echoed in error lines."""
+    import json as _json
+    from sdfbench.cli.main import main
+    scene = tmp_path / "s.toml"
+    body = '[camera]\neye = [0, 0, -3]\ntarget = [0, 0, 0]\nsize = [16, 12]\n[shape]\ntype = "sphere"\nradius = 1.0\n'
+    scene.write_text(f"name = {_json.dumps(TERMINAL_HOSTILE)}\n" + body)
+    assert main(["render", str(scene), "--out", str(tmp_path / "f.npz")]) == 0
+    sweep = tmp_path / "sweep.toml"
+    sweep.write_text("sphere = { eps = [1e-3] }\n")
+    assert main(["bench", str(scene), "--sweep", str(sweep), "--repeats", "1", "--size", "8x6"]) == 0
+    bad = tmp_path / "bad.toml"
+    bad.write_text(body + f"{_json.dumps(TERMINAL_HOSTILE)} = 1\n")  # an unknown key, echoed in the error line
+    assert main(["render", str(bad), "--out", str(tmp_path / "g.npz")]) == 2
+    cap = capsys.readouterr()
+    for text in (cap.out, cap.err):
+        assert not any(c in text for c in "\u001b\u0007\u202e"), repr(text[:300])
+    assert "evil\\x1b]0;owned\\x07" in cap.out and "evil\\x1b" in cap.err  # escaped, still readable

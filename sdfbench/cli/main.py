@@ -11,7 +11,7 @@ import warnings
 
 from .args import Parser
 from .commands import COMMANDS
-from ..errors import DeviceError, InputError, SdfbenchWarning
+from ..errors import DeviceError, InputError, SdfbenchWarning, printable
 from ..versions import __version__
 
 
@@ -25,8 +25,31 @@ def build_parser() -> Parser:
     return ap
 
 
+class _Printable:
+    """A text stream that writes user text with its terminal control characters escaped
+    (`errors.printable`): what a command prints cannot retitle or clear the user's terminal."""
+
+    def __init__(self, raw):
+        self._raw = raw
+
+    def write(self, text: str) -> int:
+        return self._raw.write(printable(text))
+
+    def __getattr__(self, name):  # flush, isatty, fileno, encoding: the stream's own
+        return getattr(self._raw, name)
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
+    out, err = sys.stdout, sys.stderr
+    sys.stdout, sys.stderr = _Printable(out), _Printable(err)
+    try:
+        return _main(argv)
+    finally:
+        sys.stdout, sys.stderr = out, err
+
+
+def _main(argv) -> int:
     debug = "--debug" in argv
     with warnings.catch_warnings(record=True) as caught:
         # our own warnings are shown once each, after the output; the libraries' (PoCL's compiler
