@@ -93,8 +93,6 @@ def atomic_path(path: str | os.PathLike, what: str = "output") -> Iterator[Path]
 # merely looks like a temp (a user's ``.r.9.1234.tmpdir``, another target's temps) is never
 # touched: the names are matched exactly, token and all, against the record.
 
-OWNER_MAX_BYTES = 4096  # an owner record is a few hundred bytes; a larger file is not one of ours
-
 
 def _process_start(pid: int) -> str | None:
     """The start time of process `pid` (Linux /proc, field 22 of its stat), None elsewhere."""
@@ -161,10 +159,8 @@ def _stale_owners(path: Path) -> list[tuple[Path, dict]]:
         if not m or not e.is_file(follow_symlinks=False):
             continue
         try:
-            if e.stat(follow_symlinks=False).st_size > OWNER_MAX_BYTES:
-                continue
-            rec = json.loads(Path(e.path).read_text())
-        except (OSError, ValueError, UnicodeDecodeError):
+            rec = loads_json(read_input(e.path, "owner record"), e.path)
+        except InputError:  # not one of ours: too large, not JSON, not a regular file
             continue
         if (isinstance(rec, dict) and rec.get("tool") == "sdfbench" and rec.get("token") == m.group(1)
                 and rec.get("target") == path.name and not _alive(rec)):
@@ -218,14 +214,13 @@ def check_folder_target(path: str | os.PathLike, what: str = "--out") -> Path:
 def _written(folder: Path) -> set[str] | None:
     """The files (relative paths) sdfbench wrote into `folder` last time, from its marker; None
     where the marker lists none (a folder written before markers held the list)."""
+    m = folder / MARKER
     try:
-        m = folder / MARKER
-        if m.is_file() and not m.is_symlink() and m.stat().st_size < (16 << 20):
-            rec = json.loads(m.read_text())
-            if isinstance(rec, dict) and isinstance(rec.get("written"), list):
-                return {str(f) for f in rec["written"] if isinstance(f, str)}
-    except (OSError, ValueError, UnicodeDecodeError):
-        pass
+        rec = loads_json(read_input(m, "output marker"), str(m)) if not m.is_symlink() else None
+    except InputError:  # missing, damaged or not a file: nothing is taken for sdfbench's
+        return None
+    if isinstance(rec, dict) and isinstance(rec.get("written"), list):
+        return {str(f) for f in rec["written"] if isinstance(f, str)}
     return None
 
 
@@ -390,6 +385,8 @@ INPUT_LIMITS = {  # bytes, by kind of input
     "texture image": 64 * MiB,    # the compressed file; its decoded size is checked apart
     "mesh file": 256 * MiB,
     "frame file": 4096 * MiB,     # an 8192x8192 float64 frame with its optional arrays, inflated
+    "owner record": 4096,         # a temp's owner record is a few hundred bytes; a larger file is not one
+    "output marker": 16 * MiB,    # a folder output's list of the files sdfbench wrote
 }
 
 

@@ -121,7 +121,7 @@ class Frame:
         src = str(path)
         # the members' headers first: a regular file of bounded size, no object arrays, no image
         # over MAX_PIXELS, the declared bytes bounded, before anything is inflated
-        fileio.npz_headers(path, "frame file", max_pixels=fileio.MAX_PIXELS)
+        headers = fileio.npz_headers(path, "frame file", max_pixels=fileio.MAX_PIXELS)
         try:
             z = np.load(path, allow_pickle=False)
         except Exception as e:  # noqa: BLE001
@@ -150,7 +150,7 @@ class Frame:
                 raise InputError(src, "depth", f"dtype {depth.dtype}: a {8 * depth.dtype.itemsize}-bit depth is "
                                  "quantised coarser than the errors being judged (float16: 1e-3 relative); store "
                                  "float32 or float64 t")
-            if "status" in z and z["status"].dtype == np.bool_:
+            if "status" in headers and headers["status"][1] == np.bool_:  # from the header: nothing read twice
                 raise InputError(src, "status", "a bool array: status holds the codes 0..4 "
                                  f"({', '.join(f'{i} {n}' for i, n in enumerate(STATUS_NAMES))}); give a bool "
                                  "mask as `hit` instead")
