@@ -31,6 +31,7 @@ def check_file_target(path: str | os.PathLike, what: str = "--out") -> Path:
     text = os.fspath(path)
     if not text.strip():
         raise InputError(what, "", "an empty path is not an output file")
+    check_path_length(text, what)
     path = Path(text)
     if text.endswith(("/", os.sep)) or path.name in ("", ".", ".."):
         raise InputError(what, "", f"{text!r} names a folder, not an output file")
@@ -192,6 +193,7 @@ def check_folder_target(path: str | os.PathLike, what: str = "--out") -> Path:
     text = os.fspath(path)
     if not text.strip():
         raise InputError(what, "", "an empty path is not an output folder")
+    check_path_length(text, what)
     path = Path(text)
     if path.name in ("", ".", ".."):
         path = Path(os.path.realpath(path))
@@ -339,7 +341,13 @@ def locked(path: str | os.PathLike) -> Iterator[None]:
     import fcntl
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path.with_name(path.name + ".lock"), "a") as fh:
+    lock = path.with_name(path.name + ".lock")
+    try:
+        fh = open(lock, "a")
+    except OSError as e:  # a folder or an unwritable file where the lock should be
+        raise InputError(str(lock), "", f"cannot be opened as a lock file ({e.strerror or e}); it is sdfbench's "
+                         "and holds nothing: remove it") from None
+    with fh:
         fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
         try:
             yield
@@ -352,10 +360,53 @@ def unique_name(name: str) -> str:
     already safe, else its `safe_name` plus ``~`` and a hash of the exact name ('ball 1' and
     'ball_1' get different files; ``~`` never occurs in a safe name, so no safe name matches)."""
     safe = safe_name(name)
-    if safe == name:
+    if safe == name and len(name) <= NAME_STEM_MAX:
         return name
     import hashlib
-    return f"{safe}~{hashlib.sha256(name.encode()).hexdigest()[:8]}"
+    return f"{safe[:NAME_STEM_MAX]}~{hashlib.sha256(name.encode()).hexdigest()[:8]}"
+
+
+# A file-name stem made from a scene name is at most this long (plus ``~`` and 8 hex digits): the
+# files named after it (``<stem>.<method>.depth.png``) and their temps (`TEMP_EXTRA` more) stay
+# within NAME_MAX, 255 bytes on Linux filesystems.
+NAME_STEM_MAX = 120
+# What sdfbench adds to an output's name for its temp and owner files (`_temp_path`):
+# ``.<name>.sdfbench-<16 hex>.tmpdir``.
+TEMP_EXTRA = len(".") + len(".sdfbench-") + 16 + len(".tmpdir")
+
+
+def check_path_length(text: str, what: str) -> None:
+    """`InputError` naming `what` where `text`, or the temp sdfbench writes beside it, would be a
+    path the system refuses as too long: a component over NAME_MAX bytes (255 on Linux
+    filesystems) or the whole over PATH_MAX (4096), rather than an OSError after the work."""
+    name_max, path_max = 255, 4096
+    try:
+        name_max = os.pathconf(_existing_ancestor(Path(text)), "PC_NAME_MAX")
+    except (OSError, ValueError):
+        pass
+    parts = Path(text).parts
+    long = [p for p in parts if len(os.fsencode(p)) > name_max]
+    if long:
+        raise InputError(what, "", f"a path component is {len(os.fsencode(long[0]))} bytes ({long[0][:40]}...); "
+                         f"this filesystem allows {name_max}")
+    if parts and len(os.fsencode(parts[-1])) + TEMP_EXTRA > name_max:
+        raise InputError(what, "", f"the name {parts[-1][:40]}... is {len(os.fsencode(parts[-1]))} bytes: sdfbench "
+                         f"writes it through a temp {TEMP_EXTRA} bytes longer, and this filesystem allows "
+                         f"{name_max}; give a name of at most {name_max - TEMP_EXTRA} bytes")
+    full = len(os.fsencode(os.path.abspath(text))) + TEMP_EXTRA
+    if full > path_max:
+        raise InputError(what, "", f"the path is {full - TEMP_EXTRA} bytes (with its temp, {full}); the system "
+                         f"allows {path_max}")
+
+
+def _existing_ancestor(path: Path) -> Path:
+    for p in [path, *path.parents]:
+        try:
+            if p.is_dir():
+                return p
+        except OSError:
+            continue
+    return Path(".")
 
 
 def safe_name(name: str) -> str:

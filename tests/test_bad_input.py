@@ -129,3 +129,60 @@ def test_good_scene_renders(tmp_path, capsys):
     rc, _, _, out = _render(tmp_path, capsys, CAMERA + SPHERE, "--png", str(tmp_path / "png"))
     assert rc == 0
     assert out.exists() and len(list((tmp_path / "png").glob("*.png"))) == 3
+
+
+# -- the right words (the hardening issue, items 15 and 19) ------------------------------------
+BOUNDS = '[bounds]\nmin = [-1.0, -1.0, -1.0]\nmax = [1.0, 1.0, 1.0]\n'
+TWO = '[[shape.children]]\ntype = "sphere"\nradius = 1.0\ncenter = [-0.3, 0.0, 0.0]\n' \
+      '[[shape.children]]\ntype = "sphere"\nradius = 1.0\ncenter = [0.3, 0.0, 0.0]\n'
+TINY = "below float32's smallest normal number"
+SHORT = "too short to give a direction"
+WORDS = [
+    # before: "union takes at least 1 children, got 1025"
+    ("1025 children", CAMERA + '[shape]\ntype = "union"\n' + '[[shape.children]]\ntype = "sphere"\nradius = 1.0\n' * 1025,
+     "shape.children", "union takes 1 to 1024 children, got 1025"),
+    # before: "the shape is unbounded (a plane)" (|axis|^2 underflowed to 0, the rotation NaN)
+    ("denormal rotate axis", CAMERA + SPHERE + 'rotate = { axis = [1e-320, 0.0, 0.0], degrees = 30.0 }\n', "shape.rotate.axis", SHORT),
+    ("denormal plane normal", CAMERA + BOUNDS + '[shape]\ntype = "plane"\nnormal = [0.0, 1e-320, 0.0]\n', "shape.normal", SHORT),
+    ("denormal camera up", '[camera]\neye = [0.0, 0.0, -3.0]\ntarget = [0.0, 0.0, 0.0]\nup = [1e-320, 0.0, 0.0]\n' + SPHERE, "camera.up", SHORT),
+    # before: k 1e-300 rendered 0 hits and every pixel INVALID (0/0 in float32); eps 1e-300 left
+    # every hit BUDGET; a radius of 1e-300 is a sphere of radius 0 in float32
+    ("tiny smooth k", CAMERA + '[shape]\ntype = "smooth_union"\nk = 1e-300\n' + TWO, "shape.k", TINY),
+    ("tiny eps", CAMERA + SPHERE + '[render]\neps = 1e-300\n', "render.eps", TINY),
+    ("tiny dt", CAMERA + SPHERE + '[render]\ndt = 1e-46\n', "render.dt", TINY),
+    ("tiny sweep eps", CAMERA + SPHERE + '[sweep]\nsphere = { eps = [1e-3, 1e-300] }\n', "sweep.sphere.eps[1]", TINY),
+    ("tiny radius", CAMERA + '[shape]\ntype = "sphere"\nradius = 1e-300\n', "shape.radius", TINY),
+    ("tiny scale", CAMERA + SPHERE + 'scale = [1.0, 1e-300, 1.0]\n', "shape.scale[1]", TINY),
+    ("tiny blob radius", CAMERA + '[shape]\ntype = "blobs"\ncenters = [[0.0, 0.0, 0.0]]\nradius = 1e-40\n', "shape.radius", TINY),
+]
+
+
+@pytest.mark.parametrize("label,text,key,words", WORDS, ids=[c[0] for c in WORDS])
+def test_scene_error_says_what_is_wrong(tmp_path, capsys, label, text, key, words):
+    rc, err, scene, out = _render(tmp_path, capsys, text, "--size", "8x6")
+    _assert_bad_input(rc, err, out, key)
+    assert words in err, err
+
+
+def test_a_tiny_flag_is_refused_with_the_limit(tmp_path, capsys):
+    rc, err, _, out = _render(tmp_path, capsys, CAMERA + SPHERE, "--eps", "1e-300", "--precision", "double")
+    _assert_bad_input(rc, err, out, "--eps")
+    assert TINY in err and "1.1754944e-38" in err
+
+
+@pytest.mark.parametrize("shape,flags,same_as", [
+    (SPHERE, ["--eps", "1e-20"], SPHERE), (SPHERE, ["--eps", "1e-37"], SPHERE),
+    ('[shape]\ntype = "smooth_union"\nk = 1e-30\n' + TWO, [], '[shape]\ntype = "union"\n' + TWO)])
+def test_small_values_above_the_limit_render_right(tmp_path, capsys, shape, flags, same_as):
+    """The limit is float32's smallest normal, not an arbitrary floor: measured, eps 1e-20 and
+    1e-37 give the default eps's hits (d reaches 0 in float32), and a smooth_union of k 1e-30
+    the plain union's."""
+    import numpy as np
+    from sdfbench.frame import Frame
+    rc, err, _, out = _render(tmp_path, capsys, CAMERA + shape, "--size", "24x18", *flags)
+    assert rc == 0, err
+    small = Frame.load(out)
+    rc, err, _, out = _render(tmp_path, capsys, CAMERA + same_as, "--size", "24x18")
+    default = Frame.load(out)
+    assert small.status_counts()["BUDGET"] == 0 and small.status_counts()["INVALID"] == 0
+    assert np.array_equal(small.hit, default.hit)

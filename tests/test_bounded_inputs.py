@@ -150,3 +150,38 @@ def test_a_bad_device_is_refused_before_any_work(tmp_path, monkeypatch, capsys, 
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "no OpenCL device matches 'garbage'" in err[0], err
     assert not list((tmp_path / "t").iterdir()) and not (tmp_path / "cache").exists()
+
+
+# -- over-long paths (item 16): refused by the flag before any work, never an OSError ----------
+LONG = "n" * 256  # one component over NAME_MAX
+NEAR = "n" * 240  # a legal name whose temp (.<name>.sdfbench-<token>.tmpdir) would not be
+
+
+@pytest.mark.parametrize("argv,flag", [
+    (["render", SPHERE, "--size", "8x6", "--out", "{d}/" + LONG + ".npz"], "--out"),
+    (["render", SPHERE, "--size", "8x6", "--out", "{d}/" + NEAR], "--out"),
+    (["render", SPHERE, "--size", "8x6", "--out", "{d}/o.npz", "--png", "{d}/" + LONG], "--png"),
+    (["render", SPHERE, "--size", "8x6", "--out", "{d}/" + "/".join(["d" * 200] * 21) + "/o.npz"], "--out"),
+    (["table", ROOT / "scenes" / "blobs.toml", "--res", "16", "--iters", "5", "--plot", "{d}/" + LONG + ".png"], "--plot"),
+    (["report", SPHERE, "--from", "{d}/" + LONG, "--out", "{d}/r"], "--from"),
+    (["report", SPHERE, "--from", ROOT / "tests" / "data" / "report", "--out", "{d}/" + NEAR], "--out"),
+    (["bench", SPHERE, "--quick", "--out", "{d}/" + LONG], "--out"),
+])
+def test_over_long_paths_are_refused_by_their_flag(tmp_path, capsys, argv, flag):
+    """Before: each ended `internal error: OSError` (exit 1), some after all the work."""
+    line = _bad(capsys, *[str(a).replace("{d}", str(tmp_path)) for a in argv], words=flag)
+    assert "bytes" in line and "OSError" not in line
+
+
+def test_a_long_scene_name_gets_file_names_the_system_takes(tmp_path, capsys):
+    """A scene name is user text of any length: the files named after it (the --png images, the
+    report's images, the golden file) keep a stem of at most NAME_STEM_MAX characters and a hash."""
+    from sdfbench import fileio
+    name = "a" * 300
+    stems = {fileio.unique_name(name), fileio.unique_name(name + "b"), fileio.unique_name("a" * 120)}
+    assert len(stems) == 3 and all(len(s) <= fileio.NAME_STEM_MAX + 9 for s in stems)
+    scene = tmp_path / "long.toml"
+    scene.write_text(SPHERE.read_text().replace('name = "sphere"', f'name = "{name}"'))
+    assert cli_main(["render", str(scene), "--size", "8x6", "--out", str(tmp_path / "o.npz"),
+                     "--png", str(tmp_path / "png")]) == 0, capsys.readouterr().err
+    assert len(list((tmp_path / "png").glob("*.png"))) == 3

@@ -90,3 +90,67 @@ def test_concurrent_writers_lose_no_entry(tmp_path, ref_of):
     with mp.get_context("spawn").Pool(4) as pool:
         pool.map(_writer, jobs)
     assert len(golden.read_manifest(tmp_path / "gold")) == 24
+
+
+@pytest.mark.parametrize("damage", ['{"a": "a.npz"}', '{"a": ["a.npz"]}', '{"a": {"file": 3, "scene_hash": "x"}}',
+                                    "[" * 5000 + "]" * 5000, "null"])
+def test_a_manifest_of_the_wrong_shape_is_damage_and_golden_repairs_it(tmp_path, ref_of, damage):
+    """Before: an entry that is a string or a list crashed (AttributeError) every reader, and
+    `sdfbench golden` could not repair it."""
+    a, b = _scene("a"), _scene("b", radius=0.5)
+    golden.record_golden(a, ref_of(a), tmp_path)
+    (tmp_path / "manifest.json").write_text(damage)
+    with pytest.raises(golden.DamagedReference, match="sdfbench golden"):
+        golden.load_golden(a, tmp_path)
+    golden.record_golden(b, ref_of(b), tmp_path)  # the manifest is made anew from the files
+    assert set(golden.read_manifest(tmp_path)) == {"a", "b"}
+    assert golden.load_golden(a, tmp_path).meta["scene"] == "a"
+
+
+def test_a_folder_or_fifo_where_golden_files_belong_is_refused_not_hung(tmp_path, ref_of):
+    import os
+    from sdfbench.errors import InputError
+    a = _scene("a")
+    golden.record_golden(a, ref_of(a), tmp_path)
+    (tmp_path / "a.npz").unlink()
+    os.mkfifo(tmp_path / "a.npz")  # a reader that opened it would wait forever
+    with pytest.raises(golden.DamagedReference, match="not a regular file"):
+        golden.load_golden(a, tmp_path)
+    (tmp_path / "a.npz").unlink()
+    golden.record_golden(a, ref_of(a), tmp_path)
+    (tmp_path / "manifest.json").unlink()
+    (tmp_path / "manifest.json").mkdir()
+    with pytest.raises(golden.DamagedReference, match="is a folder"):
+        golden.load_golden(a, tmp_path)
+    with pytest.raises(InputError, match="manifest.json: is not a regular file.*move it away"):
+        golden.record_golden(a, ref_of(a), tmp_path)
+    (tmp_path / "manifest.json").rmdir()
+    (tmp_path / "manifest.json.lock").unlink()
+    (tmp_path / "manifest.json.lock").mkdir()
+    with pytest.raises(InputError, match="manifest.json.lock: cannot be opened as a lock file"):
+        golden.record_golden(a, ref_of(a), tmp_path)
+
+
+def test_a_changed_reference_file_is_not_used(tmp_path, ref_of, capsys):
+    """Before: a golden file replaced by another valid frame of the same scene (a 'better' depth,
+    a hand edit) was used as truth silently; the manifest now records each file's SHA-256."""
+    a = _scene("a")
+    fr = golden.record_golden(a, ref_of(a), tmp_path)
+    golden.load_golden(a, tmp_path)  # as written: used
+    tampered = Frame(fr.depth * 1.01, fr.status, fr.normal, fr.steps, meta=dict(fr.meta), extra=dict(fr.extra))
+    tampered.save(tmp_path / "a.npz")
+    with pytest.raises(golden.DamagedReference, match="SHA-256 differs.*sdfbench golden a.toml"):
+        golden.load_golden(a, tmp_path)
+
+
+def test_a_damaged_golden_is_replaced_with_a_word(tmp_path, ref_of, capsys, monkeypatch):
+    """Before: best_reference built a fresh reference in a damaged golden's place and said nothing."""
+    a = _scene("a")
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(golden.paths, "reference_dirs", lambda: [tmp_path])
+    golden.record_golden(a, ref_of(a), tmp_path)
+    (tmp_path / "a.npz").write_bytes(b"PK\x03\x04 not a zip")
+    frame, kind = golden.best_reference(a, golden.golden_size(a))
+    assert kind == "fresh" and frame.hit.any()
+    err = capsys.readouterr().err
+    assert "warning: golden reference of 'a' is damaged" in err and "building a fresh reference" in err

@@ -224,6 +224,53 @@ def test_bad_report_from_folders(tmp_path, capsys, case):
     assert not (tmp_path / "r").exists()
 
 
+def _crafted(name, change):
+    data = json.loads((ROOT / "tests" / "data" / "report" / name).read_text())
+    change(data)
+    return data
+
+
+def _set(path, value):
+    def change(d):
+        for k in path[:-1]:
+            d = d[k]
+        d[path[-1]] = value
+    return change
+
+
+# Valid JSON of the right outline that the formatters read without complaint but the page could
+# not show (before: exit 1 after the scene sections): one per kind of field the page reads
+CRAFTED_FROM = {
+    "unknown method": ("results.json", _set(("results", 0, "method"), "teleport")),
+    "Pareto index out of range": ("results.json", _set(("pareto", "torus"), [10 ** 6])),
+    "Pareto index negative": ("results.json", _set(("pareto", "torus"), [-1])),
+    "Pareto index of another scene": ("results.json", lambda d: (d["results"].__setitem__(0, dict(d["results"][0], scene="x")),
+                                                                 d["pareto"].__setitem__("torus", [0]))),
+    "sizes not a table": ("results.json", _set(("sizes",), "big")),
+    "scene_size a string": ("results.json", _set(("results", 0, "scene_size"), "big")),
+    "size of one side": ("results.json", _set(("results", 0, "size"), [24])),
+    "a metric a string": ("results.json", _set(("results", 0, "metrics", "stalled"), "lots")),
+    "table size a string": ("table.json", _set(("size",), "x")),
+    "table cell fps a list": ("table.json", _set(("cells", 0, "fps"), [1])),
+    "table adequate_when a list": ("table.json", _set(("adequate_when",), [1])),
+    "stress expectation without a case": ("stress.json", lambda d: d["expectations"][0].pop("case")),
+}
+
+
+@pytest.mark.parametrize("case", list(CRAFTED_FROM))
+def test_crafted_report_from_files_are_refused_before_any_work(tmp_path, capsys, monkeypatch, case):
+    """Each is refused (exit 2, the file named) before a scene is rendered: the file is made into
+    its part of the page alone first (`check_given`)."""
+    import sdfbench.report.html as html
+    monkeypatch.setattr(html, "scene_section", lambda *a, **k: pytest.fail("a scene section ran before the check"))
+    name, change = CRAFTED_FROM[case]
+    src = tmp_path / "from"
+    src.mkdir()
+    (src / name).write_text(json.dumps(_crafted(name, change)))
+    _bad(capsys, "report", SPHERE, "--from", src, "--out", tmp_path / "r", names=name)
+    assert not (tmp_path / "r").exists()
+
+
 # -- folder outputs ------------------------------------------------------------------------------
 def _user_folder(tmp_path):
     d = tmp_path / "mine"

@@ -411,12 +411,28 @@ def pareto_png(data: dict, scene: str) -> bytes:
 def check_results(data: dict) -> None:
     """Raise (KeyError, TypeError, ValueError) unless `data` is a complete `run_bench` result:
     what the formatter, the frontier plots and `baseline_diff` read."""
-    if not isinstance(data["results"], list) or not data["results"]:
+    res = data["results"]
+    if not isinstance(res, list) or not res:
         raise ValueError("no results")
-    format_results(data)
-    baseline_diff(data, data)
     if not isinstance(data["pareto"], dict):
         raise TypeError("pareto is not a table")
+    for i, r in enumerate(res):  # what the page links and looks up, beyond what the formatter reads
+        if r["method"] not in METHODS:
+            raise ValueError(f"results[{i}].method {r['method']!r} is not a method ({', '.join(METHODS)})")
+        v = r["size"]
+        if not (isinstance(v, list) and len(v) == 2 and all(type(n) is int and n > 0 for n in v)):
+            raise TypeError(f"results[{i}].size is not [W, H] in pixels: {v!r}")
+        v = r.get("scene_size", 1.0)
+        if type(v) not in (int, float) or not 0 < v < float("inf"):
+            raise TypeError(f"results[{i}].scene_size is not a length in scene units: {v!r}")
+    for scene, front in data["pareto"].items():
+        if not isinstance(front, list) or any(type(j) is not int or not 0 <= j < len(res) or res[j]["scene"] != scene
+                                              for j in front):
+            raise ValueError(f"pareto[{scene!r}] is not a list of indices into results of that scene")
+    if not isinstance(data.get("sizes", {}), dict):
+        raise TypeError("sizes is not a table")
+    format_results(data)
+    baseline_diff(data, data)
 
 
 def baseline_diff(new: dict, old: dict, *, rel: float = 0.10) -> list[str]:

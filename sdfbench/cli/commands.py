@@ -357,10 +357,11 @@ def cmd_report(args) -> int:
     from ..bench.stress import check_stress
     from ..bench.table import format_table
     from ..paths import default_report_dir
-    from ..report.html import build_report
+    from ..report.html import build_report, check_given
     out = Path(args.out) if args.out else fileio.check_folder_target(default_report_dir(), "--out")
     given = {}
     if args.from_dir:
+        fileio.check_path_length(args.from_dir, "--from")
         src = Path(args.from_dir)
         if not src.is_dir():
             raise InputError("--from", "", f"no such folder: {args.from_dir}")
@@ -371,6 +372,7 @@ def cmd_report(args) -> int:
                 given[name] = load_results(src / name, use, what)
         if not given:
             raise InputError("--from", "", f"{args.from_dir} holds none of results.json, table.json, stress.json")
+        check_given(given, {name: src / name for name in given})
     scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
     unique_scene_names(scenes)
     check_device(args.device)

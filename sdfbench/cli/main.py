@@ -6,6 +6,7 @@ on stderr, no traceback unless --debug, no output written), 1 on anything else.
 
 from __future__ import annotations
 
+import errno
 import sys
 import warnings
 
@@ -67,6 +68,9 @@ def _main(argv) -> int:
 # file in them that sdfbench did not write: fileio.atomic_folder)
 INPUT_ARGS = ("scene", "scenes", "test", "ref", "sweep", "baseline")
 FILE_OUTPUT_ARGS = {"out": "--out", "plot": "--plot"}
+# OSErrors that say a path the user gave cannot be used as written (too long, a loop of links):
+# bad input (exit 2), not an internal error
+BAD_PATH_ERRNOS = {errno.ENAMETOOLONG, errno.ELOOP}
 
 
 def check_outputs_are_not_inputs(args) -> None:
@@ -115,6 +119,10 @@ def _run(argv, debug: bool) -> int:
     except Exception as e:  # noqa: BLE001
         if debug:
             raise
+        if isinstance(e, OSError) and e.errno in BAD_PATH_ERRNOS:
+            # a path the user gave that the system refuses (too long, a loop of links): bad input
+            print(f"sdfbench: error: {e.filename or ''}: {e.strerror}", file=sys.stderr)
+            return 2
         print(f"sdfbench: internal error: {type(e).__name__}: {e} (run with --debug for the traceback)", file=sys.stderr)
         return 1
 

@@ -10,7 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from ..bench import stress, sweep as bench, tessellation
-from .. import cache, fileio
+from .. import cache, fileio, plots
+from ..errors import InputError
 from ..progress import bar as progress_bar
 from ..trace import runtime as clrt
 from ..truth import golden
@@ -47,7 +48,7 @@ class _Images:
 def _frame_for(scene: Scene, method: str, size, device):
     p = P.resolve(method, scene.render, scene.expect.get(method, {}).get("params", {}))
     dev = clrt.runtime(device).name
-    k = cache.key(kind="frame", scene=scene.hash, method=method, params=p, size=list(size), device=dev)
+    k = cache.key("frame", [scene], method=method, params=p, size=list(size), device=dev)
     from ..trace import render
     return cache.frame(k, lambda: render(scene, method, size=size, device=device,
                                          **scene.expect.get(method, {}).get("params", {}))), p
@@ -144,12 +145,30 @@ def _shading_images(img, name: str, m: str, fr, ref) -> dict:
 UV_ERR_VMAX_TEXELS = 1.0  # the uv error heatmap's top, in texels
 
 
-def _given_or_cached(given: dict, name: str, device, compute, **key):
+def _given_or_cached(given: dict, name: str, device, compute, kind: str, scenes=(), **key):
     """A section's results: the file `report --from` gave, else computed once per cache key (the
     key's parts plus the device's name) and kept in the result cache."""
     if name in given:
         return given[name]
-    return cache.data(cache.key(device=clrt.runtime(device).name, **key), compute)
+    return cache.data(cache.key(kind, scenes, device=clrt.runtime(device).name, **key), compute)
+
+
+def check_given(given: dict, sources: dict) -> None:
+    """Each `report --from` file (`given`: name -> data, `sources`: name -> path) made into its
+    part of the page alone, in a scratch folder, before any work: a file that its own format
+    check passes but the page cannot show (an unknown method, a Pareto index out of range, a size
+    of the wrong type) is `InputError` naming the file, not a crash after the scene sections."""
+    import tempfile
+    import jinja2
+    for name, data in given.items():
+        with tempfile.TemporaryDirectory(prefix="sdfbench-check-") as tmp:
+            try:
+                build_report([], Path(tmp), given={name: data}, progress=False, speed_scenes=[], compute=False)
+            except (KeyError, TypeError, ValueError, IndexError, AttributeError, ZeroDivisionError,
+                    OverflowError, jinja2.TemplateError) as e:
+                plots.pyplot().close("all")  # the figures a failed plot left open
+                raise InputError(str(sources[name]), "", f"not a {name} the report can show ({type(e).__name__}: "
+                                 f"{e})") from None
 
 
 def _stress(device) -> dict:
@@ -160,10 +179,12 @@ def _stress(device) -> dict:
 
 
 def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, device=None,
-                 progress: bool = True, speed_scenes: list[Scene] | None = None, width: int = REPORT_WIDTH) -> Path:
+                 progress: bool = True, speed_scenes: list[Scene] | None = None, width: int = REPORT_WIDTH,
+                 compute: bool = True) -> Path:
     """Write the report into the folder `out`; `given`: results read instead of run
     ({"results.json": bench result, "table.json": Table 1 result}, as `report --from` reads them);
-    `speed_scenes`: the scenes of the speed section (default: those of `BENCH_SCENES` present)."""
+    `speed_scenes`: the scenes of the speed section (default: those of `BENCH_SCENES` present);
+    `compute`: False to run nothing that is not given (`check_given`)."""
     given = given or {}
     import jinja2
     t_all = time.perf_counter()
@@ -187,7 +208,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     if "table.json" in given or blobs is not None:
         table = _given_or_cached(given, "table.json", device, lambda: run_table(
             blobs, QUICK_TABLE["res"], QUICK_TABLE["iters"], QUICK_TABLE["size"], repeats=QUICK_TABLE["repeats"],
-            device=device, progress=False), kind="table", scene=blobs and blobs.hash,
+            device=device, progress=False), kind="table", scenes=[blobs] if blobs else [],
             **{k: list(v) if isinstance(v, tuple) else v for k, v in QUICK_TABLE.items()})
     table_view = None
     if table:
@@ -208,7 +229,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     if "results.json" in given or bscenes:
         bres = _given_or_cached(given, "results.json", device, lambda: bench.run_bench(
             bscenes, quick=True, size="auto", repeats=3, progress=False, device=device),
-            kind="bench", scenes=[s.hash for s in bscenes], preset="quick", size="auto")
+            kind="bench", scenes=bscenes, preset="quick", size="auto")
     bench_view = None
     if bres:
         bench_view = {"data": bres, "scenes": []}
@@ -228,8 +249,9 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     # stability: the stress cases, each expectation's outcome (or stress.json from --from)
     bar.set_postfix_str("stability")
     t = time.perf_counter()
-    stress_data = _given_or_cached(given, "stress.json", device, lambda: _stress(device), kind="stress",
-                                   expectations=[e.shows for e in stress.EXPECT])
+    stress_data = (_given_or_cached(given, "stress.json", device, lambda: _stress(device), kind="stress",
+                                    expectations=[e.shows for e in stress.EXPECT])
+                   if compute or "stress.json" in given else {"rows": [], "expectations": []})
     bar.update(1)
     timings["stress_s"] = time.perf_counter() - t
     bar.close()

@@ -187,9 +187,8 @@ def _camera(raw: dict, src: str) -> Camera:
     fwd = np.subtract(c["target"], c["eye"])
     if np.linalg.norm(fwd) == 0:
         raise InputError(src, "camera.target", "equals camera.eye: no view direction")
+    S.vec3_nonzero(list(c["up"]), "camera.up", src)
     up = np.asarray(c["up"])
-    if np.linalg.norm(up) == 0:
-        raise InputError(src, "camera.up", "must not be the zero vector")
     cr = np.linalg.norm(np.cross(fwd / np.linalg.norm(fwd), up / np.linalg.norm(up)))
     if cr < UP_PARALLEL_SINE:
         raise InputError(src, "camera.up", "is parallel to the view direction (target - eye)")
@@ -237,7 +236,7 @@ def _node(raw: dict, key: str, src: str, depth: int, counter: list, base_dir: Pa
         if not isinstance(ch, list) or not all(isinstance(c, dict) for c in ch):
             raise InputError(src, f"{key}.children", "expected a list of tables ([[...children]])")
         if not lo <= len(ch) <= hi:
-            want = f"exactly {lo}" if lo == hi else f"at least {lo}" if hi >= 1024 else f"{lo} to {hi}"
+            want = f"exactly {lo}" if lo == hi else f"{lo} to {hi}"
             raise InputError(src, f"{key}.children", f"{t} takes {want} children, got {len(ch)}")
         kw["children"] = tuple(_node(c, f"{key}.children[{i}]", src, depth + 1, counter, base_dir, lights)
                                for i, c in enumerate(ch))

@@ -7,6 +7,8 @@ import math
 from dataclasses import dataclass
 from typing import Any, Callable
 
+import numpy as np
+
 from ..errors import InputError
 
 MISSING = object()
@@ -29,6 +31,12 @@ def _type_name(v) -> str:
 # the arithmetic on it (a squared distance of 1.8e19 overflows float32's 3.4e38).  Coordinates and
 # lengths far beyond the scene's own scale are caught by the precision check of the tracers.
 NUMBER_LIMIT = 1e18
+# ... and a positive number must stay positive there: below float32's smallest normal number a
+# float32 kernel holds a denormal, which OpenCL lets a device flush to 0, and below 1.4e-45 it is 0
+# on every device (measured on PoCL: eps 1e-44 renders as eps 1e-4 does, eps 1e-46 leaves every hit
+# BUDGET; a smooth_union k of 1e-46 makes every pixel INVALID, 0/0; the float32 grid of it is
+# empty).  Double kernels resolve such values, but the grid and the shading passes are float32.
+POSITIVE_MIN = float(np.finfo(np.float32).tiny)  # 1.1754944e-38
 
 
 def read_toml(path, what: str = "file") -> dict:
@@ -74,7 +82,13 @@ def positive(v, key, src):
     v = number(v, key, src)
     if v <= 0:
         raise InputError(src, key, f"must be > 0, got {v:g}")
+    if v < POSITIVE_MIN:
+        raise InputError(src, key, _TINY.format(v=v))
     return v
+
+
+_TINY = (f"{{v:g}} is below float32's smallest normal number, {POSITIVE_MIN:.8g}: the float32 kernels and the "
+         "float32 grid would see 0 or a denormal (which devices may flush to 0), not this value")
 
 
 def nonnegative(v, key, src):
@@ -143,13 +157,21 @@ def vec3_positive(v, key, src):
     for i, x in enumerate(out):
         if x <= 0:
             raise InputError(src, f"{key}[{i}]", f"must be > 0, got {x:g}")
+        if x < POSITIVE_MIN:
+            raise InputError(src, f"{key}[{i}]", _TINY.format(v=x))
     return out
 
 
 def vec3_nonzero(v, key, src):
+    """A direction: a vec3 whose length (math.hypot, which does not underflow) is at least
+    POSITIVE_MIN, so that normalising it in float64 is exact enough (|v|^2 stays a normal double)."""
     out = vec3(v, key, src)
-    if math.hypot(*out) == 0:
+    n = math.hypot(*out)
+    if n == 0:
         raise InputError(src, key, "must not be the zero vector")
+    if n < POSITIVE_MIN:
+        raise InputError(src, key, f"has length {n:g}, below {POSITIVE_MIN:.8g}: too short to give a direction "
+                         "(scale it up: only its direction is used)")
     return out
 
 

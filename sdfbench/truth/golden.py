@@ -5,6 +5,8 @@ package.  Written only by `sdfbench golden` (`build_golden`)."""
 from __future__ import annotations
 
 import json
+import os
+import sys
 from pathlib import Path
 
 
@@ -50,12 +52,16 @@ def _manifest_path(folder: Path) -> Path:
 def read_manifest(folder: Path) -> dict:
     """The manifest of `folder` ({} if there is none); `DamagedReference` if it is not readable JSON."""
     p = _manifest_path(folder)
-    if not p.exists():
+    if not os.path.lexists(p):
         return {}
     try:
         man = fileio.loads_json(fileio.read_input(p, "results file"), str(p))
         if not isinstance(man, dict):
             raise ValueError("not a JSON object")
+        for name, entry in man.items():
+            if not (isinstance(entry, dict) and isinstance(entry.get("file"), str)
+                    and isinstance(entry.get("scene_hash"), str)):
+                raise ValueError(f"the entry of {name!r} is not an object with a file and a scene_hash")
         return man
     except InputError as e:
         raise DamagedReference(f"{p}: {e.message}; rebuild it with `sdfbench golden`") from None
@@ -63,8 +69,8 @@ def read_manifest(folder: Path) -> dict:
         raise DamagedReference(f"{p} is damaged ({e}); `sdfbench golden` rebuilds it") from None
 
 
-def _manifest_entry(scene: Scene, fr: Frame, file: str) -> dict:
-    return {"file": file, "scene_hash": scene.hash, "res": fr.meta["params"]["res"],
+def _manifest_entry(scene: Scene, fr: Frame, file: str, sha256: str) -> dict:
+    return {"file": file, "sha256": sha256, "scene_hash": scene.hash, "res": fr.meta["params"]["res"],
             "size": fr.meta["size"], "voxel": fr.meta["voxel"], "versions": fr.meta["versions"],
             "mesh": fr.meta["mesh"], "certificate": fr.meta["certificate"],
             "mesh_measures": fr.meta.get("mesh_measures", {})}
@@ -77,7 +83,7 @@ def _rebuilt_manifest(folder: Path) -> dict:
     for f in sorted(folder.glob("*.npz")):
         try:
             fr = Frame.load(f)
-            man[fr.meta["scene"]] = {"file": f.name, "scene_hash": fr.meta["scene_hash"],
+            man[fr.meta["scene"]] = {"file": f.name, "sha256": _sha256(f), "scene_hash": fr.meta["scene_hash"],
                                      **{k: fr.meta.get(k) for k in ("size", "voxel", "versions", "mesh", "certificate")},
                                      "res": fr.meta.get("params", {}).get("res"),
                                      "mesh_measures": fr.meta.get("mesh_measures", {})}
@@ -104,13 +110,18 @@ def record_golden(scene: Scene, fr: Frame, folder: Path) -> Frame:
     """Write `fr` as the golden reference of `scene` in `folder` (its file named by
     `fileio.unique_name`) and enter it in the manifest under the manifest's lock."""
     path = folder / f"{fileio.unique_name(scene.name)}.npz"
+    mp = _manifest_path(folder)
+    if os.path.lexists(mp) and not os.path.isfile(mp) or os.path.islink(mp):
+        raise InputError(str(mp), "", "is not a regular file; the golden manifest is a file that `sdfbench golden` "
+                         "writes: move it away and run `sdfbench golden` again (it rebuilds the manifest from the "
+                         "reference files)")
     fileio.write_npz(path, fr.arrays(), compressed=True)
-    with fileio.locked(_manifest_path(folder)):
+    with fileio.locked(mp):
         try:
             man = read_manifest(folder)
         except DamagedReference:
             man = _rebuilt_manifest(folder)
-        man[scene.name] = _manifest_entry(scene, fr, path.name)
+        man[scene.name] = _manifest_entry(scene, fr, path.name, _sha256(path))
         fileio.write_json(_manifest_path(folder), dict(sorted(man.items())))
     fr.meta["golden_file"] = str(path)
     return fr
@@ -126,9 +137,11 @@ def best_reference(scene: Scene, size) -> tuple[Frame, str]:
     if size == golden_size(scene):
         try:
             return load_golden(scene), "golden"
-        except (FileNotFoundError, StaleReference):  # damaged too: a fresh one is built instead
+        except DamagedReference as e:  # said, then a fresh one is built instead
+            print(f"sdfbench: warning: {e}; building a fresh reference instead", file=sys.stderr)
+        except (FileNotFoundError, StaleReference):  # none for this scene, or for another version of it
             pass
-    k = cache.key(kind="reference", scene=scene.hash, size=list(size), algorithm=REFERENCE_ALGORITHM)
+    k = cache.key("reference", [scene], size=list(size), algorithm=REFERENCE_ALGORITHM)
     return cache.frame(k, lambda: reference_frame(scene, golden_res(scene), size=size)), "fresh"
 
 
@@ -154,11 +167,15 @@ def load_golden(scene: Scene, folder: Path | None = None) -> Frame:
     if entry.get("scene_hash") != scene.hash:
         raise StaleReference(f"golden reference of {scene.name!r} is stale (scene hash {scene.hash}, "
                              f"reference built for {entry.get('scene_hash')}); {fix}")
-    path = folder / Path(str(entry.get("file"))).name  # a file of this folder, whatever the manifest says
+    path = folder / Path(entry["file"]).name  # a file of this folder, whatever the manifest says
     try:
         fr = Frame.load(path)
     except InputError as e:
         raise DamagedReference(f"golden reference of {scene.name!r} is damaged ({e.line()}); {fix}") from None
+    if entry.get("sha256") != _sha256(path):
+        raise DamagedReference(f"golden reference {path} is not the file its manifest recorded (its SHA-256 "
+                               f"differs{'' if entry.get('sha256') else ': the manifest records none'}): changed "
+                               f"or damaged since `sdfbench golden` wrote it; {fix}")
     if fr.meta.get("reference_algorithm") != REFERENCE_ALGORITHM:
         raise StaleReference(f"golden reference of {scene.name!r} was built by reference algorithm "
                              f"{fr.meta.get('reference_algorithm', 1)}, this sdfbench builds {REFERENCE_ALGORITHM} "
@@ -167,3 +184,13 @@ def load_golden(scene: Scene, folder: Path | None = None) -> Frame:
         raise StaleReference(f"golden file {path} holds scene {fr.meta.get('scene')!r} ({fr.meta.get('scene_hash')}), "
                              f"not {scene.name!r} ({scene.hash}); {fix}")
     return fr
+
+
+def _sha256(path: Path) -> str:
+    """The SHA-256 of a reference file, read in blocks (an input already checked by Frame.load)."""
+    import hashlib
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
