@@ -185,3 +185,23 @@ def test_a_long_scene_name_gets_file_names_the_system_takes(tmp_path, capsys):
     assert cli_main(["render", str(scene), "--size", "8x6", "--out", str(tmp_path / "o.npz"),
                      "--png", str(tmp_path / "png")]) == 0, capsys.readouterr().err
     assert len(list((tmp_path / "png").glob("*.png"))) == 3
+
+
+# -- memory estimated before the allocation (item 7) ------------------------------------------
+@pytest.mark.parametrize("argv,words", [
+    (["reference", SPHERE, "--size", "8192x8192", "--out", "{d}/r.npz"], "a 8192x8192 certified reference needs about 68.75 GiB"),
+    (["render", SPHERE, "--size", "8192x8192", "--out", "{d}/r.npz"], "a 8192x8192 frame needs about 13.75 GiB"),
+    (["render", "{d}/mesh.toml", "--size", "8x6", "--method", "grid", "--out", "{d}/r.npz"],
+     "the mesh's 512x512x512 float64 signed-distance grid needs about 1.00 GiB"),
+])
+def test_what_will_not_fit_is_refused_with_the_numbers(tmp_path, capsys, monkeypatch, argv, words):
+    """Before: `reference --size 8192x8192` reached 12.7 GB and MemoryError (about 60 GB needed),
+    a mesh's sdf_res 512 std::bad_alloc under 12 GB.  With 1 GiB available (as the estimate reads
+    it) each is refused before anything is allocated, with what it needs and what there is."""
+    from sdfbench.scene import sampling
+    monkeypatch.setattr(sampling, "available_bytes", lambda: 1 << 30)
+    scene = (ROOT / "scenes" / "icosahedron.toml").read_text().replace("sdf_res = 96", "sdf_res = 512")
+    (tmp_path / "mesh.toml").write_text(scene.replace('file = "meshes/', f'file = "{ROOT}/scenes/meshes/'))
+    line = _bad(capsys, *[str(a).replace("{d}", str(tmp_path)) for a in argv], words=words)
+    assert "of the 1.00 GiB available" in line
+    assert not (tmp_path / "r.npz").exists()

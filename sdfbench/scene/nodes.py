@@ -844,13 +844,18 @@ class MeshNode(Node):
     def sdf(self):
         """(values (nx, ny, nz) float64, origin (3,), h): the sampled signed distance."""
         import igl
-        from .sampling import sampling_grid
+        from .sampling import check_memory, sample, sampling_grid
         v, f = self.mesh
         lo, hi = v.min(0), v.max(0)
         g = sampling_grid(np.stack([lo, hi]), self.sdf_res)
-        pts = np.stack(np.meshgrid(*g.axes(), indexing="ij"), -1).reshape(-1, 3)
-        dist = igl.signed_distance(pts, v, f, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)[0]
-        return dist.reshape(g.shape), g.origin, g.h
+        check_memory(g.count * 8, f"the mesh's {'x'.join(map(str, g.shape))} float64 signed-distance grid",
+                     flag=f"{self.file}: sdf_res", fix="give the mesh node a lower sdf_res")
+
+        def dist(p):  # in slabs: libigl's outputs (distance, face, closest point, normal) are 64 bytes a point
+            d = igl.signed_distance(p.reshape(-1, 3), v, f, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)[0]
+            return d.reshape(p.shape[:-1])
+
+        return sample(dist, g, block_bytes=256 << 20), g.origin, g.h
 
     def params(self) -> dict:
         """The file's content hash, not its path: the scene hash must not depend on the checkout."""

@@ -60,12 +60,13 @@ def available_bytes() -> int:
         return 4 << 30
 
 
-def check_memory(nbytes: int, what: str, flag: str = "--res", fraction: float = 0.7) -> None:
+def check_memory(nbytes: int, what: str, flag: str = "--res", fraction: float = 0.7,
+                 fix: str = "use a lower resolution") -> None:
     """Refuse, before allocating, a request that will not fit in `fraction` of available memory."""
     avail = available_bytes()
     if nbytes > fraction * avail:
         raise InputError(flag, "", f"{what} needs about {nbytes / 2**30:.2f} GiB, more than "
-                                   f"{fraction:.0%} of the {avail / 2**30:.2f} GiB available; use a lower resolution")
+                                   f"{fraction:.0%} of the {avail / 2**30:.2f} GiB available; {fix}")
 
 
 def sample(f, grid: Grid, *, dtype=np.float64, block_bytes: int = 64 << 20, progress=None) -> np.ndarray:

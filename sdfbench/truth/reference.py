@@ -198,6 +198,12 @@ def _surface_distance(scene: Scene, p: np.ndarray, h: float) -> np.ndarray:
     return np.abs(scene.f(p)) / np.maximum(np.linalg.norm(g, axis=-1), TINY)
 
 
+# Peak host memory of a mesh reference per pixel, measured (/usr/bin/time's maximum RSS of
+# `reference` at two sizes, the difference over the pixels): 898 bytes on the sphere, 990 on blobs
+# (the rays, Embree's hits and the certification's float64 brackets); rounded up.
+REFERENCE_BYTES_PER_PIXEL = 1100
+
+
 def cast_mesh(scene: Scene, mesh: Mesh, size=None, t_max: float | None = None, caster: "Caster | None" = None) -> dict:
     """Embree on the mesh for the camera's rays at `size`, without the true f: what a mesh
     renderer sees.  Returns arrays (H*W,) / (H*W, 3): ``o``, ``d`` float64, ``t0``, ``t1``,
@@ -301,6 +307,9 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
                     t_max: float | None = None) -> Frame:
     """Render the mesh reference frame with certified depth (DESIGN.md: depth float64,
     depth_mesh, normal_face, truth, depth_error_bound; `certify`)."""
+    W, H = size or scene.camera.size
+    sampling.check_memory(W * H * REFERENCE_BYTES_PER_PIXEL, f"a {W}x{H} certified reference", flag="--size",
+                          fix="give a smaller --size (the reference is certified per pixel)")
     res = res or default_res(scene)
     mesh = mesh or exact_mesh(scene) or build_mesh(scene, res)
     exact = bool(mesh.info.get("exact"))
