@@ -79,9 +79,39 @@ def test_no_request_leaves_the_page_and_no_console_error(opened):
     assert not broken, broken
 
 
+def test_the_matrix_is_above_the_fold_and_opens_its_scene(opened):
+    """The accuracy matrix (scene x method, each cell its worst check's outcome) is on the first
+    screen at 1400x900; a scene's section starts folded to its headline and a click on a cell
+    opens it and brings it into view."""
+    page, errors, _ = opened
+    page.set_viewport_size({"width": 1400, "height": 900})
+    matrix = page.locator("table.matrix")
+    box = matrix.bounding_box()
+    assert matrix.is_visible() and box["y"] + box["height"] < 900, box
+    outcomes = page.eval_on_selector_all("table.matrix td[data-outcome]", "tds => tds.map(t => t.dataset.outcome)")
+    assert outcomes and set(outcomes) <= {"pass", "fail", "known limit", "cannot judge", "not judged"}, outcomes
+    section = page.locator("details.scene#torus")
+    assert section.get_attribute("open") is None and not page.locator("#grid-torus").is_visible()
+    page.locator("table.matrix td[data-outcome] a").first.click()
+    assert section.get_attribute("open") is not None and page.locator("#grid-torus").is_visible()
+    assert section.bounding_box()["y"] < 900 and not errors
+
+
+def test_the_page_folded_fits_in_twelve_screens(opened):
+    page, _, _ = opened
+    page.set_viewport_size({"width": 1400, "height": 900})
+    page.evaluate("document.querySelectorAll('details').forEach(d => d.open = false)")
+    assert page.evaluate("document.documentElement.scrollHeight") <= 12 * 900
+
+
+def _open(page, scene="torus"):
+    page.evaluate(f"document.getElementById('{scene}').open = true")
+
+
 def test_clicking_a_thumbnail_enlarges_it(opened):
     page, errors, _ = opened
     page.set_viewport_size({"width": 1400, "height": 900})
+    _open(page)
     thumb = page.locator(".grid img").nth(3)
     thumb.scroll_into_view_if_needed()
     small = thumb.bounding_box()["width"]
@@ -97,6 +127,7 @@ def test_clicking_a_thumbnail_enlarges_it(opened):
 
 def test_the_flip_shows_the_reference_and_back(opened):
     page, errors, _ = opened
+    _open(page)
     button = page.locator("button.flip").first
     img = page.locator("img.flippable").first
     own, ref = img.get_attribute("data-test"), img.get_attribute("data-ref")

@@ -101,3 +101,25 @@ def test_lit_and_uv_sections(tmp_path, monkeypatch):
     assert html.count("<h4>Shading") == 2 and html.count("uv fallback (cyan)") == 1
     assert "particle.sphere.uverr.png" in html and "plate.sphere.uverr.png" not in html
     assert "uv error p50 / p99 (texels)" in html
+
+
+def test_report_images_are_exact_where_they_can_be_indexed():
+    """Heatmaps, masks and status maps (<= 256 colours) are indexed PNGs that decode to exactly
+    their pixels; images of more colours stay RGB and exact unless asked to be lossy (the report's
+    normals and shading), which keeps 256 colours (measured on a 2D ramp: within 13 levels, 2.7 on
+    average)."""
+    import io
+    from PIL import Image
+    from sdfbench.report import images
+    rng = np.random.default_rng(3)
+    few = rng.choice(np.arange(200 * 3, dtype=np.uint8).reshape(200, 3), (40, 50))  # 200 colours
+    many = rng.integers(0, 256, (40, 50, 3), dtype=np.uint8)
+    smooth = np.stack([*np.meshgrid(np.linspace(0, 255, 50), np.linspace(0, 255, 40)), np.full((40, 50), 128.0)],
+                      -1).astype(np.uint8)
+    decode = lambda b: Image.open(io.BytesIO(b))
+    assert decode(images.rgb_png(few)).mode == "P"
+    assert np.array_equal(np.asarray(decode(images.rgb_png(few)).convert("RGB")), few)
+    assert np.array_equal(np.asarray(decode(images.rgb_png(many)).convert("RGB")), many)
+    lossy = decode(images.rgb_png(smooth, lossy=True))
+    err = np.abs(np.asarray(lossy.convert("RGB"), int) - smooth)  # 2000 colours of a 2D ramp into 256
+    assert lossy.mode == "P" and err.max() <= 16 and err.mean() <= 4

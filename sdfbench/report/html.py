@@ -84,9 +84,9 @@ def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH)
     rows = []
     ref_imgs = {"depth": img.put(f"{name}.ref.depth.png", images.colormap_png(
         np.where(ref.hit, ref.depth, np.nan), "viridis_r", dmin, dmax)),
-        "normal": img.put(f"{name}.ref.normal.png", images.rgb_png(images.normal_rgb(ref)))}
+        "normal": img.put(f"{name}.ref.normal.png", images.rgb_png(images.normal_rgb(ref), lossy=True))}
     if "color" in ref.extra:  # a lit scene: its shaded reference (sRGB-encoded for the page)
-        ref_imgs["color"] = img.put(f"{name}.ref.color.png", images.rgb_png(images.srgb8(ref.extra["color"])))
+        ref_imgs["color"] = img.put(f"{name}.ref.color.png", images.rgb_png(images.srgb8(ref.extra["color"]), lossy=True))
     if "uv_fallback" in ref.extra:  # where the reference's exact particle flow fell back
         ref_imgs["uv_fallback"] = img.put(f"{name}.ref.uvfb.png", images.rgb_png(images.fallback_rgb(ref)))
     for m, (fr, p) in frames.items():
@@ -108,7 +108,7 @@ def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH)
             "known_limit": known, "steps_range": list(srange),
             "img": {"depth": img.put(f"{name}.{m}.depth.png", images.colormap_png(
                         np.where(fr.hit, fr.depth, np.nan), "viridis_r", dmin, dmax)),
-                    "normal": img.put(f"{name}.{m}.normal.png", images.rgb_png(images.normal_rgb(fr))),
+                    "normal": img.put(f"{name}.{m}.normal.png", images.rgb_png(images.normal_rgb(fr), lossy=True)),
                     # each method's steps on its own scale (a shared one hid a 14-33 range under 512)
                     "steps": img.put(f"{name}.{m}.steps.png", images.colormap_png(
                         np.where(fr.steps > 0, fr.steps, np.nan), "magma", srange[0], max(srange[1], srange[0] + 1), log=True)),
@@ -118,6 +118,7 @@ def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH)
                     **(_shading_images(img, name, m, fr, ref) if "color" in ref.extra else {})},
             "timings": fr.meta.get("timings", {})})
     return {"name": scene.name, "anchor": name, "description": scene.description, "path": scene.path,
+            "judged": {r["method"]: judgement(r["checks"]) for r in rows},
             "unsafe": scene.unsafe, "size": list(size), "voxel": h, "ref_kind": ref_kind,
             "ref_res": ref.meta.get("params", {}).get("res"), "depth_range": [dmin, dmax], "steps_max": smax,
             "certificate": ref.meta.get("certificate", {}), "mesh": ref.meta.get("mesh", {}),
@@ -129,13 +130,43 @@ def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH)
 
 SHADING_ERR_VMAX = 0.25  # the colour-difference heatmap's top (linear RGB, largest channel)
 
+# A row's checks, worst first: the outcome of its worst check is the matrix cell's colour
+WORST_FIRST = ("fail", "known limit", "cannot judge", "no data", "pass")
+
+
+def judgement(checks: list[dict]) -> dict:
+    """The matrix cell of one scene and method from its checks (rows' "checks"): {"outcome": fail,
+    known limit, cannot judge, pass or not judged, "worst": the worst check's short line, "line":
+    its full line}.  A row with no declared check is "not judged", never a pass."""
+    if not checks:
+        return {"outcome": "not judged", "worst": "no check declared", "line": "the scene declares no [expect] bound"}
+    worst = min(checks, key=lambda c: (WORST_FIRST.index(c["outcome"]), not c["slack"]))
+    outcome = "cannot judge" if worst["outcome"] == "no data" else worst["outcome"]
+    return {"outcome": outcome, "worst": worst["short"], "line": worst["line"],
+            "count": f"{sum(c['outcome'] == 'pass' for c in checks)} of {len(checks)} pass"}
+
+
+def matrix(sections: list[dict]) -> dict:
+    """{"methods": the tracers any section has, "rows": [{name, anchor, cells: {method: judgement
+    or None (the method does not take the scene)}, "headline"}]}: the report's first table."""
+    methods = [m for m in TRACERS if any(m in s["judged"] for s in sections)]
+    rows = []
+    for s in sections:
+        counts = {}
+        for j in s["judged"].values():
+            counts[j["outcome"]] = counts.get(j["outcome"], 0) + 1
+        headline = ", ".join(f"{n} {o}" for o in (*WORST_FIRST[:3], "pass", "not judged") if (n := counts.get(o)))
+        rows.append({"name": s["name"], "anchor": s["anchor"], "cells": {m: s["judged"].get(m) for m in methods},
+                     "headline": f"{len(s['judged'])} methods: {headline}"})
+    return {"methods": methods, "rows": rows}
+
 
 def _shading_images(img, name: str, m: str, fr, ref) -> dict:
     """A lit frame's colour (sRGB) and its difference from the shaded reference (the largest
     channel's |difference| in linear RGB, on the pixels hit in both)."""
     both = fr.hit & ref.hit
     diff = np.where(both, np.abs(fr.extra["color"] - ref.extra["color"]).max(-1), np.nan)
-    out = {"color": img.put(f"{name}.{m}.color.png", images.rgb_png(images.srgb8(fr.extra["color"]))),
+    out = {"color": img.put(f"{name}.{m}.color.png", images.rgb_png(images.srgb8(fr.extra["color"]), lossy=True)),
            "color_err": img.put(f"{name}.{m}.cerr.png", images.colormap_png(diff, "inferno", 0, SHADING_ERR_VMAX))}
     if "uv" in fr.extra and "uv" in ref.extra:
         out["uv_err"] = img.put(f"{name}.{m}.uverr.png", images.rgb_png(images.uv_error_rgb(fr, ref, UV_ERR_VMAX_TEXELS)))
@@ -276,7 +307,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     envj.filters["g"] = lambda v, f="{:.3g}": "-" if v is None else f.format(v)
     envj.filters["pct"] = lambda v: "-" if v is None else f"{v:.2%}"
     html = envj.get_template("report.html").render(
-        sections=sections, table=table_view, bench=bench_view, stress=stress_data, env=env, timings=timings,
+        sections=sections, matrix=matrix(sections), table=table_view, bench=bench_view, stress=stress_data, env=env, timings=timings,
         verdict=verdict(bres),
         version=__version__, status_names=STATUS_NAMES, mask_colours=images.MASK_COLOURS,
         status_colours={STATUS_NAMES[k]: v for k, v in images.STATUS_COLOURS.items()},

@@ -56,10 +56,24 @@ def normal_rgb(frame: Frame) -> np.ndarray:
     return rgb
 
 
-def rgb_png(rgb: np.ndarray) -> bytes:
+def rgb_png(rgb: np.ndarray, *, lossy: bool = False) -> bytes:
+    """PNG of (H, W, 3) uint8 `rgb`: an indexed (palette) PNG, exact, where it holds at most 256
+    colours (the heatmaps, masks and status maps: half the bytes of RGB); else RGB, or with `lossy`
+    (the report's normal and shaded images) the 256 colours of median cut, undithered (a third of
+    the bytes; the report's numbers come from the frames, never from its images)."""
     from PIL import Image
     buf = io.BytesIO()
-    Image.fromarray(rgb).save(buf, format="PNG")
+    rgb = np.ascontiguousarray(rgb, np.uint8)
+    packed = (rgb[..., 0].astype(np.uint32) << 16) | (rgb[..., 1].astype(np.uint32) << 8) | rgb[..., 2]
+    colours, index = np.unique(packed, return_inverse=True)
+    if len(colours) <= 256:
+        im = Image.fromarray(index.reshape(packed.shape).astype(np.uint8), "P")
+        im.putpalette(np.stack([colours >> 16, colours >> 8, colours], -1).astype(np.uint8).ravel().tobytes())
+    elif lossy:
+        im = Image.fromarray(rgb).quantize(256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
+    else:
+        im = Image.fromarray(rgb)
+    im.save(buf, format="PNG", optimize=True)
     return buf.getvalue()
 
 
