@@ -38,7 +38,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from oclgrind_cases import CASES, all_kernels  # noqa: E402
 
-pytestmark = pytest.mark.oclgrind
+pytestmark = [pytest.mark.oclgrind, pytest.mark.xdist_group("oclgrind")]  # one worker: the fixture runs once
 
 # the cases Oclgrind 21.10's uninitialised-value mode runs without crashing and without its
 # 16-wide false positive (the module docstring): the scalar tracers, the grids without Danielsson
