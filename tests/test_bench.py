@@ -75,7 +75,7 @@ def test_report_command(scenes, tmp_path, capsys, monkeypatch):
     m = re.search(r"<h3>torus <span class=\"muted\">at (\d+)x(\d+)</span></h3>\s*<p class=\"muted\">Frame size chosen", html)
     assert m and int(m.group(1)) in [golden.scaled_size(scenes["torus"], w)[0] for w in bench.SPEED_WIDTHS]
     # the verdict: generated from the measurements, one sentence per method measured
-    verdict = html[html.index('id="verdict"'):html.index("<h2>Summary")]
+    verdict = html[html.index('id="verdict"'):html.index('id="matrix"')]
     from sdfbench.methods import METHODS
     assert "<td class=\"l\">torus</td>" in verdict
     for m in METHODS:
