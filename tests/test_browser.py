@@ -10,8 +10,6 @@ from sdfbench.cli.main import main
 
 from conftest import ROOT
 
-# one worker runs the module (pytest-xdist): its module fixture is built once
-pytestmark = pytest.mark.xdist_group("browser")
 
 pytest.importorskip("playwright", reason="pytest-playwright is not installed (the test extra has it)")
 CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)

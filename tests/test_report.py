@@ -13,8 +13,6 @@ from sdfbench.scene import model as S
 from sdfbench.report.html import build_report
 from conftest import ROOT
 
-# one worker runs the module (pytest-xdist): its module fixture is built once
-pytestmark = pytest.mark.xdist_group("report")
 
 EVIL = '<script>window.sdfbenchErrors = 99</script><b>bold</b> & "quotes"'
 

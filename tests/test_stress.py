@@ -6,8 +6,6 @@ import pytest
 from sdfbench.bench import stress
 from sdfbench.cli.main import main
 
-# one worker runs the module (pytest-xdist): its module fixture is built once
-pytestmark = pytest.mark.xdist_group("stress")
 
 
 @pytest.fixture(scope="module")
