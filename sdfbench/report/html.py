@@ -139,11 +139,14 @@ def judgement(checks: list[dict]) -> dict:
     known limit, cannot judge, pass or not judged, "worst": the worst check's short line, "line":
     its full line}.  A row with no declared check is "not judged", never a pass."""
     if not checks:
-        return {"outcome": "not judged", "worst": "no check declared", "line": "the scene declares no [expect] bound"}
+        return {"outcome": "not judged", "label": "no check", "worst": "no check declared",
+                "line": "the scene declares no [expect] bound for this method"}
     worst = min(checks, key=lambda c: (WORST_FIRST.index(c["outcome"]), not c["slack"]))
     outcome = "cannot judge" if worst["outcome"] == "no data" else worst["outcome"]
-    return {"outcome": outcome, "worst": worst["short"], "line": worst["line"],
-            "count": f"{sum(c['outcome'] == 'pass' for c in checks)} of {len(checks)} pass"}
+    n_pass = sum(c["outcome"] == "pass" for c in checks)
+    label = {"pass": f"ok {n_pass}/{len(checks)}", "fail": "FAIL", "known limit": "known limit",
+             "cannot judge": "cannot judge"}[outcome]
+    return {"outcome": outcome, "label": label, "worst": worst["short"], "line": worst["line"]}
 
 
 def matrix(sections: list[dict]) -> dict:
