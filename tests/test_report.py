@@ -124,3 +124,16 @@ def test_report_images_are_exact_where_they_can_be_indexed():
     lossy = decode(images.rgb_png(smooth, lossy=True))
     err = np.abs(np.asarray(lossy.convert("RGB"), int) - smooth)  # 2000 colours of a 2D ramp into 256
     assert lossy.mode == "P" and err.max() <= 16 and err.mean() <= 4
+
+
+def test_the_matrix_cell_is_the_worst_check_and_no_check_is_never_a_pass():
+    from sdfbench.report.html import judgement
+    c = lambda outcome, key="depth.p99", slack=False: {"outcome": outcome, "slack": slack, "short": f"{key} 1 <= 2: x",
+                                                       "line": f"{key}: {outcome}"}
+    assert judgement([])["outcome"] == "not judged"
+    both = judgement([c("pass"), c("pass")])
+    assert both["outcome"] == "pass" and both["label"] == "ok 2/2"
+    assert judgement([c("pass"), c("known limit", "mask.mismatch_fraction")])["outcome"] == "known limit"
+    worst = judgement([c("known limit"), c("fail", "normal_deg.p99"), c("no data")])
+    assert worst["outcome"] == "fail" and worst["worst"].startswith("normal_deg.p99")
+    assert judgement([c("pass"), c("no data")])["outcome"] == "cannot judge"
