@@ -107,7 +107,7 @@ def test_lit_and_uv_sections(tmp_path, monkeypatch):
 def test_report_images_are_exact_where_they_can_be_indexed():
     """Heatmaps, masks and status maps (<= 256 colours) are indexed PNGs that decode to exactly
     their pixels; images of more colours stay RGB and exact unless asked to be lossy (the report's
-    normals and shading), which keeps 256 colours (measured on a 2D ramp: within 13 levels, 2.7 on
+    normals and shading), which keeps 256 colours (measured on a 2D ramp: within 8 levels, 2.6 on
     average)."""
     import io
     from PIL import Image
@@ -123,7 +123,7 @@ def test_report_images_are_exact_where_they_can_be_indexed():
     assert np.array_equal(np.asarray(decode(images.rgb_png(many)).convert("RGB")), many)
     lossy = decode(images.rgb_png(smooth, lossy=True))
     err = np.abs(np.asarray(lossy.convert("RGB"), int) - smooth)  # 2000 colours of a 2D ramp into 256
-    assert lossy.mode == "P" and err.max() <= 16 and err.mean() <= 4
+    assert lossy.mode == "P" and err.max() <= 12 and err.mean() <= 4
 
 
 def test_the_matrix_cell_is_the_worst_check_and_no_check_is_never_a_pass():

@@ -59,21 +59,31 @@ def normal_rgb(frame: Frame) -> np.ndarray:
 def rgb_png(rgb: np.ndarray, *, lossy: bool = False) -> bytes:
     """PNG of (H, W, 3) uint8 `rgb`: an indexed (palette) PNG, exact, where it holds at most 256
     colours (the heatmaps, masks and status maps: half the bytes of RGB); else RGB, or with `lossy`
-    (the report's normal and shaded images) the 256 colours of median cut, undithered (a third of
-    the bytes; the report's numbers come from the frames, never from its images)."""
+    (the report's normal and shaded images) 256 colours by Pillow's fast octree, undithered (a
+    third of the bytes at 5 ms a frame, where median cut took 100; the report's numbers come from
+    the frames, never from its images)."""
     from PIL import Image
-    buf = io.BytesIO()
     rgb = np.ascontiguousarray(rgb, np.uint8)
     packed = (rgb[..., 0].astype(np.uint32) << 16) | (rgb[..., 1].astype(np.uint32) << 8) | rgb[..., 2]
     colours, index = np.unique(packed, return_inverse=True)
     if len(colours) <= 256:
-        im = Image.fromarray(index.reshape(packed.shape).astype(np.uint8), "P")
-        im.putpalette(np.stack([colours >> 16, colours >> 8, colours], -1).astype(np.uint8).ravel().tobytes())
-    elif lossy:
-        im = Image.fromarray(rgb).quantize(256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE)
-    else:
-        im = Image.fromarray(rgb)
+        palette = np.stack([colours >> 16, colours >> 8, colours], -1).astype(np.uint8)
+        return indexed_png(index.reshape(packed.shape), palette)
+    im = Image.fromarray(rgb)
+    if lossy:
+        im = im.quantize(256, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+    buf = io.BytesIO()
     im.save(buf, format="PNG", optimize=True)
+    return buf.getvalue()
+
+
+def indexed_png(index: np.ndarray, palette: np.ndarray) -> bytes:
+    """PNG of (H, W) integer `index` into `palette` ((n <= 256, 3) uint8): an indexed PNG."""
+    from PIL import Image
+    im = Image.fromarray(np.asarray(index, np.uint8), "P")
+    im.putpalette(np.asarray(palette, np.uint8).ravel().tobytes())
+    buf = io.BytesIO()
+    im.save(buf, format="PNG", optimize=True)  # zlib's level 9: 10% smaller, few ms a frame
     return buf.getvalue()
 
 
@@ -112,7 +122,8 @@ def colormap_png(values: np.ndarray, cmap: str, vmin: float, vmax: float, *, log
     t = np.clip((v - vmin) / max(vmax - vmin, 1e-300), 0, 1)
     rgb = (matplotlib.colormaps[cmap](np.nan_to_num(t))[..., :3] * 255).astype(np.uint8)
     rgb[~np.isfinite(v)] = (32, 32, 32)
-    return rgb_png(rgb)
+    return rgb_png(rgb)  # indexed: at most 257 colours, and fewer are used (a colour-ordered
+    # palette compressed the error heatmaps a third better than one in level order)
 
 
 FALLBACK_COLOUR = (0, 220, 220)  # uv from the nearest helper point: the particle flow fell back
