@@ -187,6 +187,14 @@ def _given_or_cached(given: dict, name: str, device, compute, kind: str, scenes=
     return cache.data(cache.key(kind, scenes, device=clrt.runtime(device).name, **key), compute)
 
 
+def _mitsuba_column(given: dict) -> bool:
+    """Whether Table 1 gets the Mitsuba peer's column here (part of its cache key)."""
+    if "table.json" in given:
+        return False  # not computed: the key is not used
+    from ..trace.mitsuba import available
+    return available()[0]
+
+
 def check_given(given: dict, sources: dict) -> None:
     """Each `report --from` file (`given`: name -> data, `sources`: name -> path) made into its
     part of the page alone, in a scratch folder, before any work: a file that its own format
@@ -243,6 +251,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
         table = _given_or_cached(given, "table.json", device, lambda: run_table(
             blobs, QUICK_TABLE["res"], QUICK_TABLE["iters"], QUICK_TABLE["size"], repeats=QUICK_TABLE["repeats"],
             device=device, progress=False), kind="table", scenes=[blobs] if blobs else [],
+            mitsuba=_mitsuba_column(given),  # a table without the peer's column is not one with it
             **{k: list(v) if isinstance(v, tuple) else v for k, v in QUICK_TABLE.items()})
     table_view = None
     if table:
