@@ -3,7 +3,8 @@
 Oclgrind is an OpenCL simulator that checks every memory access: an invalid read or write, a data
 race (``OCLGRIND_DATA_RACES=1``) or a use of an uninitialised value (``OCLGRIND_UNINITIALIZED=1``)
 is printed on stderr.  Each case below runs twice in this process, on Oclgrind and on PoCL's CPU
-device with the same portable source (the test sets ``SDFBENCH_INLINE_BUILTINS=0``): Oclgrind's
+device with the same portable source (the test sets ``SDFBENCH_INLINE_BUILTINS=0``; 16 lanes
+without AVX-512: PoCL's default build, `portable_on_pocl`): Oclgrind's
 stderr is captured per case (file descriptor 2, where its C++ library writes), and the outputs of
 the two devices are compared, statuses exactly and depths within eps.  The kernels each case
 launched are recorded (pyopencl's launch calls are wrapped), so the test can fail on a kernel in
@@ -23,6 +24,7 @@ named by its absence).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import re
@@ -237,6 +239,31 @@ def _oclgrind_run(fn):
     return res, err, text
 
 
+def portable_on_pocl(name: str) -> bool:
+    """Whether PoCL can build case `name` from the portable source too.  A 16-lane case cannot
+    where PoCL's target has no AVX-512 (tests/test_runtime.py: its float16 library calls change
+    the ABI, and LLVM 14 aborts the process: "Cannot emit physreg copy instruction"); PoCL then
+    runs its default build, builtins.cl's inline forms, compared by the same tolerances."""
+    from sdfbench.trace import runtime
+    return "-x16" not in name or runtime.runtime("pocl").pocl_avx512
+
+
+@contextlib.contextmanager
+def _inline_builtins(on: bool):
+    """SDFBENCH_INLINE_BUILTINS=1 inside (read when a program is built: the two builds are two
+    programs), as it was after."""
+    old = os.environ.get("SDFBENCH_INLINE_BUILTINS")
+    if on:
+        os.environ["SDFBENCH_INLINE_BUILTINS"] = "1"
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop("SDFBENCH_INLINE_BUILTINS", None)
+        else:
+            os.environ["SDFBENCH_INLINE_BUILTINS"] = old
+
+
 def run_case(name: str, launches: _Launches, oclgrind_only: bool) -> dict:
     fn, tol = CASES[name]
     launches.names.clear()
@@ -246,8 +273,10 @@ def run_case(name: str, launches: _Launches, oclgrind_only: bool) -> dict:
            "error_kinds": sorted({re.sub(r"\s*(of size \d+\s*)?(at|to) .*$", "", m) for m in messages}),
            "excerpt": text[:1500] if messages else "", "exception": err, "differ": None}
     if got is not None and not oclgrind_only:
+        rec["pocl_build"] = "portable" if portable_on_pocl(name) else "inline"
         try:
-            ref = fn("pocl")
+            with _inline_builtins(rec["pocl_build"] == "inline"):
+                ref = fn("pocl")
         except Exception as e:
             rec["exception"] = f"on PoCL: {type(e).__name__}: {e}"
         else:

@@ -3,7 +3,9 @@ access (tests/oclgrind_cases.py holds the cases and says how they run).
 
 Each case must show zero Oclgrind errors (invalid reads and writes, and data races: the checked
 run sets ``OCLGRIND_DATA_RACES=1``) and PoCL's statuses exactly, depth within eps, where PoCL runs
-the same portable source (``SDFBENCH_INLINE_BUILTINS=0``).  Oclgrind sees only that portable
+the same portable source (``SDFBENCH_INLINE_BUILTINS=0``; a 16-lane case on a PoCL target without
+AVX-512, which cannot build it, against PoCL's default build: ``oclgrind_cases.portable_on_pocl``).
+Oclgrind sees only that portable
 source: the inline-builtins code PoCL runs by default (``builtins.cl``, the AVX2 forms in
 ``distance.cl``) stays guarded by the bit-for-bit tests against the portable form on PoCL.
 
