@@ -84,6 +84,29 @@ def test_lost_features_are_certified_from_f(scenes):
     assert compare(blind, fr).get("mask.false_miss") >= lost.sum()
 
 
+@pytest.mark.parametrize("name", ["blobs", "blob-field"])
+def test_segment_bound_certifies_the_same_depths_for_less(scenes, monkeypatch, name):
+    """The certifying march on the blobs' segment bound as well as their ball: the same depth on
+    every pixel both certify (to float64 rounding of the probe brackets), no fewer pixels certified,
+    and fewer than half the evaluations of f a ray (a lambda counted as one)."""
+    import functools
+    from sdfbench.truth import certify
+    sc = scenes[name]
+    size, mesh = (64, 48), build_mesh(sc, 64)
+    plain = certify.certify
+    frames = {}
+    for segment in (False, True):
+        monkeypatch.setattr(certify, "certify", functools.partial(plain, segment=segment))
+        frames[segment] = reference_frame(sc, size=size, mesh=mesh)
+    ball, seg = frames[False], frames[True]
+    both = (ball.extra["truth"] == CERTIFIED) & (seg.extra["truth"] == CERTIFIED) & ball.hit
+    assert both.sum() > 0.3 * ball.hit.sum()
+    assert np.allclose(ball.depth[both], seg.depth[both], rtol=1e-13, atol=0)
+    assert np.sum(seg.extra["truth"] == CERTIFIED) >= np.sum(ball.extra["truth"] == CERTIFIED)
+    ev = [f.meta["truth"]["evaluations_per_ray"]["mean"] for f in (ball, seg)]
+    assert ev[1] < 0.5 * ev[0], f"evaluations a ray: ball {ev[0]:.1f}, segment {ev[1]:.1f}"
+
+
 def test_meshes_closed_and_outward(scenes):
     for name, sc in scenes.items():
         if name in ("blob-field", "flat-faces"):

@@ -2,6 +2,8 @@
 sampled densely along the segment (float64), the OpenCL bound against numpy, and the tracer
 against sphere tracing (the same hit test: identical where L = 1, fewer evaluations on blobs)."""
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -64,6 +66,50 @@ def test_segment_bound_holds_along_the_segment(name, rng):
         return  # an operator's other child can hold f constant where the blobs' bound is not 0
     live = (seg > 0) & (s > 1e-3)
     assert np.median(slope[live] / seg[live]) > 0.2, "the bound is many times the slope it bounds"
+
+
+BOUNDED = [p.stem for p in sorted((Path(__file__).resolve().parent.parent / "scenes").glob("*.toml"))
+           if S.load(p).shape.segment_bounded]
+
+
+def test_the_bundled_scenes_with_a_segment_bound():
+    assert {"blobs", "blob-field", "textured-blobs"} <= set(BOUNDED)
+
+
+@pytest.mark.parametrize("name", BOUNDED)
+def test_segment_bound_holds_on_the_bundled_scenes(scenes, name, rng):
+    """The certifying march's bound (certify.py: no root in [0, min(s, f / lambda)) ahead) against
+    the slope of f sampled at 513 points of 600 random segments of each bundled scene that has one,
+    as long as the march asks (up to `segment_reach`), from points in and about its bounds."""
+    sc = scenes[name]
+    p, v, s = _segments(sc, rng, 600)
+    s = np.minimum(s, sc.shape.segment_reach)
+    u = np.linspace(0.0, 1.0, 513)
+    q = p[:, None, :] + (u[None, :, None] * s[:, None, None]) * v[:, None, :]
+    f = sc.f(q.reshape(-1, 3)).reshape(q.shape[:2])
+    slope = np.abs(np.diff(f, axis=1)).max(1) / np.maximum(s / 512, 1e-300)
+    lam = _lam(sc, p, v, s, False)
+    over = slope > lam * (1 + 1e-9) + 1e-12
+    assert not over.any(), f"{over.sum()} segments steeper than their bound (worst {np.max(slope / lam):.6g}x)"
+    assert np.any(slope > 0.2 * lam), "the bound is vacuous on every segment"
+
+
+def test_cell_lists_sum_what_every_blob_sums(rng):
+    """blobs.segment_lipschitz sums a point's cell list where the segment fits in it: the same
+    bound as the sum over every blob (the blobs the list leaves out add exactly 0), to rounding."""
+    from sdfbench.scene import blobs
+    sc = tree("field-cells")
+    c, r = sc.shape.centers_array, sc.shape.radii_array
+    assert blobs.blob_cells(c, r) is not None
+    p, v, s = _segments(sc, rng, 2000)
+    s = np.minimum(s, float(r.max()))
+    for ball in (False, True):
+        got = blobs.segment_lipschitz(c, r, *p.T, *v.T, s, ball)
+        vv = np.sum(v * v, 1)[:, None]
+        every = blobs._segment_terms(c[None], r[None], p, [v[:, i:i + 1] for i in range(3)], s[:, None], vv,
+                                     ball).sum(-1) * np.sqrt(vv[:, 0])
+        assert np.allclose(got, every, rtol=1e-12, atol=0), np.max(np.abs(got - every) / every)
+        assert np.count_nonzero(every) > len(every) // 4
 
 
 @pytest.mark.parametrize("name", ["blobs", "field-cells", "field-transformed", "smooth_union"])

@@ -185,32 +185,54 @@ def segment_lipschitz(centers, radii, x, y, z, vx, vy, vz, s, ball):
     Per blob, |d C(|q - c| / R) / du| <= |C'(r / R)| / R |v|, with r over the distances from c that
     the segment spans: [distance from c to the segment, the farther end's].  With `ball`, r spans
     [r0 - s |v|, r0 + s |v|] instead: the ball of radius s |v| about p, which holds the segment.
-    Every blob is summed here (float64, the truth); the kernels sum the point's cell list, which
-    holds every blob that can reach a segment no longer than `Node.segment_reach`.
+    A blob whose support the segment (or ball) does not reach adds exactly 0, so where the set has
+    cell lists and s |v| <= rcap, the sum runs over p's cell list (every blob within R + rcap of
+    p); elsewhere over every blob (float64, the truth the kernels' cell-list sums are tested against).
 
     x, y, z, vx, vy, vz, s : arrays of one shape (or numbers), float64; ball : bool.
     Returns lambda, float64 of their broadcast shape.
     """
     shape = np.broadcast(x, y, z, vx, vy, vz, s).shape
     flat = [np.broadcast_to(np.asarray(a, float), shape).reshape(-1, 1) for a in (x, y, z, vx, vy, vz, s)]
-    px, py, pz, ux, uy, uz, sl = flat
-    vv = ux * ux + uy * uy + uz * uz  # (n, 1)
-    lam = np.zeros(px.shape[0])
+    pts = np.hstack(flat[:3])
+    vv = flat[3] ** 2 + flat[4] ** 2 + flat[5] ** 2  # (n, 1)
+    lam = np.zeros(pts.shape[0])
+    cells = blob_cells(centers, radii)
+    short = np.zeros(len(lam), bool) if cells is None else (flat[6][:, 0] * np.sqrt(vv[:, 0]) <= cells.rcap)
+    if short.any():  # through each point's cell list: (n, longest list) terms instead of (n, blobs)
+        rows = np.flatnonzero(short)
+        cell, _ = cells.locate(pts[rows])
+        pad = cells.padded
+        chunk = max(1, 4_000_000 // pad.shape[1])
+        for a in range(0, len(rows), chunk):
+            r = rows[a : a + chunk]
+            ids = pad[cell[a : a + chunk]]  # cell -1 (outside the box: no support within rcap) reads the empty row
+            k = np.maximum(ids, 0)
+            term = _segment_terms(centers[k], radii[k], pts[r], [f[r] for f in flat[3:6]], flat[6][r], vv[r], ball)
+            lam[r] = np.where(ids >= 0, term, 0.0).sum(-1)
+    rows = np.flatnonzero(~short)
     chunk = max(1, 4_000_000 // max(1, len(centers)))
-    for a in range(0, px.shape[0], chunk):
-        b = slice(a, a + chunk)
-        wx, wy, wz = px[b] - centers[:, 0], py[b] - centers[:, 1], pz[b] - centers[:, 2]  # (n, blobs)
-        r0 = np.sqrt(wx * wx + wy * wy + wz * wz)
-        if ball:
-            reach = sl[b] * np.sqrt(vv[b])
-            rmin, rmax = np.maximum(r0 - reach, 0.0), r0 + reach
-        else:
-            wv = wx * ux[b] + wy * uy[b] + wz * uz[b]
-            u = np.clip(-wv / np.where(vv[b] > 0, vv[b], 1.0), 0.0, sl[b])  # the segment's closest point to c
-            rmin = np.sqrt(np.maximum(r0 * r0 + u * (2 * wv + u * vv[b]), 0.0))
-            rmax = np.maximum(r0, np.sqrt(np.maximum(r0 * r0 + sl[b] * (2 * wv + sl[b] * vv[b]), 0.0)))
-        lam[b] = (peak_slope(rmin / radii, rmax / radii) / radii).sum(-1) * np.sqrt(vv[b][:, 0])
-    return lam.reshape(shape)
+    for a in range(0, len(rows), chunk):
+        r = rows[a : a + chunk]
+        lam[r] = _segment_terms(centers[None], radii[None], pts[r], [f[r] for f in flat[3:6]], flat[6][r], vv[r],
+                                ball).sum(-1)
+    return (lam * np.sqrt(vv[:, 0])).reshape(shape)
+
+
+def _segment_terms(c, radii, p, v, sl, vv, ball):
+    """(n, k) max |C'(r / R)| / R per blob over the distances r the segment (or ball) spans:
+    c (n or 1, k, 3) centres, radii (n or 1, k), p (n, 3), v three (n, 1), sl and vv (n, 1)."""
+    wx, wy, wz = p[:, 0:1] - c[..., 0], p[:, 1:2] - c[..., 1], p[:, 2:3] - c[..., 2]  # (n, k)
+    r0 = np.sqrt(wx * wx + wy * wy + wz * wz)
+    if ball:
+        reach = sl * np.sqrt(vv)
+        rmin, rmax = np.maximum(r0 - reach, 0.0), r0 + reach
+    else:
+        wv = wx * v[0] + wy * v[1] + wz * v[2]
+        u = np.clip(-wv / np.where(vv > 0, vv, 1.0), 0.0, sl)  # the segment's closest point to c
+        rmin = np.sqrt(np.maximum(r0 * r0 + u * (2 * wv + u * vv), 0.0))
+        rmax = np.maximum(r0, np.sqrt(np.maximum(r0 * r0 + sl * (2 * wv + sl * vv), 0.0)))
+    return peak_slope(rmin / radii, rmax / radii) / radii
 
 
 def _blob_bound(f, lip, dnear, rcap):

@@ -8,6 +8,9 @@ code), in three stages:
    point) from the ray's entry into the bounds to the start ``a`` of a bracket around the mesh hit:
    the balls it steps by cover [entry, a], so f has no root there.  A march that runs out of budget
    (grazing rays crawl) certifies nothing.  Rays the mesh missed are marched to their exit.
+   Where the scene has a segment bound (blobs: lambda >= |df/du| on the segment ahead), each
+   point covers min(s, f / lambda) ahead when that is longer than its ball (`march`'s `seg`):
+   about 2.5x fewer evaluations on the bundled blobs, the same depths (docs/truth.md).
 2. **A bracket.** ``[a, b]`` around the mesh hit, as wide as the hit triangle's measured distance
    to the true surface (|f| / |grad f| at its vertices, centre and the hit point) divided by
    |n . d|, grown by `SAFETY`; it is scanned at `SCAN_SAMPLES` points for the first sign change
@@ -45,6 +48,7 @@ WIDTH_FLOOR_REL = 1e-9  # bracket half-width floor, relative to max(1, t)
 SCAN_SAMPLES = 16      # samples of the bracket in the search for its first sign change
 MARCH_BUDGET = 4096    # ball steps before a march counts as stalled
 OMEGA = 1.8            # over-relaxation of the marches (kept only where successive balls overlap)
+KAPPA = 2.0            # segment marches: the next segment is this many times the last step (Galin et al. 2020)
 CONVERGED_REL = 1e-10  # a march whose ball radius falls below this (x max(1, t)) has converged
 PROBES = 40            # probes ahead of a converged march: CONVERGED_REL * 2^k (x max(1, t)), k < PROBES
 ROOT_REL = 1e-12       # Illinois stops at this bracket width (x max(1, t))
@@ -100,8 +104,18 @@ def _scale(t):
     return np.maximum(1.0, np.abs(t))
 
 
-def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET, converged=CONVERGED_REL, omega=OMEGA):
+def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET, converged=CONVERGED_REL, omega=OMEGA, seg=None,
+          seg_reach=np.inf):
     """Sphere trace on the safe bound in float64 from `t` toward `t_stop` (rays (n, 3), t (n,)).
+
+    With `seg` (a callable: points (n, 3), unit directions (n, 3), lengths s (n,) -> lambda (n,),
+    a bound on |d f / du| over the segment p + u d, u in [0, s]), each point also covers the
+    segment ahead up to min(s, f / lambda) (Galin et al. 2020: f > 0 there since f falls no faster
+    than lambda), when that is longer than its ball; the next segment is `KAPPA` times the step,
+    and never longer than `seg_reach` (blob cell lists: `Node.segment_reach`).
+    Near a root a short segment's lambda is close to the slope |grad f . d| itself, so the gap to
+    the root shrinks by about 1 - |grad f . d| / lambda a step where the ball shrinks it by only
+    1 - q.  Each lambda counts as an evaluation.
 
     Over-relaxed (Keinert et al. 2014) and still safe: a step of `omega` times the ball's radius is
     kept only where the next point's ball overlaps the last one's (so their union covers the ray
@@ -127,15 +141,24 @@ def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET, converged=CONVERGED_REL, ome
     w = np.full(n, float(omega))
     outcome = np.full(n, 2, np.int8)
     evals = np.zeros(n, np.int64)
+    seg_len = np.minimum(np.maximum(t_stop - t, 0.0), seg_reach)
     act = np.flatnonzero(t < t_stop)
     outcome[t >= t_stop] = 0
     for _ in range(budget):
         if not act.size:
             break
         ta, stop = t[act], t_stop[act]
-        f, b = fd(o[act] + ta[:, None] * d[act])
+        p = o[act] + ta[:, None] * d[act]
+        f, ball = fd(p)
         evals[act] += 1
-        back = relaxed[act] & ~((f > 0) & (r_ok[act] + b >= ta - t_ok[act]))  # NaN fails too
+        b = ball  # the point's reach ahead: its ball, or the segment's step where that is longer
+        if seg is not None:
+            lam = seg(p, d[act], seg_len[act])
+            evals[act] += 1
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ahead = np.where((lam >= 0) & (f > 0), np.minimum(seg_len[act], f / lam), 0.0)  # NaN: none
+            b = np.maximum(ball, ahead)
+        back = relaxed[act] & ~((f > 0) & (r_ok[act] + ball >= ta - t_ok[act]))  # NaN fails too
         inside = ~back & ~(f > 0)  # NaN counts as inside: it certifies nothing
         conv = ~back & ~inside & (b < converged * _scale(ta))
         keep = ~back & ~inside
@@ -146,6 +169,9 @@ def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET, converged=CONVERGED_REL, ome
         nxt = np.where(back, plain, ta + w[act] * b)
         t[act] = np.where(reached, stop, np.where(inside | conv, ta, np.minimum(nxt, stop)))
         relaxed[act] = keep & ~conv & (w[act] > 1)
+        if seg is not None:  # the next segment: KAPPA times this step, no farther than the stop
+            seg_len[act] = np.minimum(np.minimum(KAPPA * np.where(back, r_ok[act], b), np.maximum(stop - t[act], 0.0)),
+                                      seg_reach)
         outcome[act[inside]] = 3
         outcome[act[conv]] = 1
         outcome[act[reached]] = 0
@@ -199,7 +225,7 @@ def illinois(f, o, d, lo, hi, flo, fhi):
     return lo, hi, evals
 
 
-def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
+def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face, segment=None):
     """Certified depth of rays (DESIGN.md truth classes 0-3; class 4 is the caller's).
 
     Parameters
@@ -218,6 +244,9 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
         The hit triangle's unit normal (anything where it missed).
     e_face : (n,) float64
         The hit triangle's measured distance to the true surface (anything where it missed).
+    segment : bool, optional
+        March on the scene's segment bound as well as its ball (`march`'s `seg`); the default:
+        where the scene has one (blobs: `Node.segment_bounded`).  False gives the ball-only march.
     """
     n = len(t0)
     depth = np.where(np.isfinite(t_mesh), t_mesh, np.inf)
@@ -232,6 +261,13 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
         reasons["unsafe_bound"] = int(np.isfinite(t_mesh).sum())
         return Certified(depth, bound, truth, evals, reasons)
     f, fd = scene.f, scene.fd
+    seg, reach = None, scene.shape.segment_reach
+    if scene.shape.segment_bounded if segment is None else segment:
+        from ..scene.evaluate import NumpyMath
+        seg = lambda p, v, s: scene.shape.segment_lipschitz(NumpyMath, *p.T, *v.T, s, False)  # noqa: E731
+    # over-relaxing the segment's step saves nothing (blobs: 46.7 evaluations a ray with OMEGA,
+    # 44.7 without; benchmarks/certify_cost.py): the segment bound is tight where balls are not
+    omega = OMEGA if seg is None else 1.0
     hit = np.isfinite(t_mesh) & inbounds
     cos = np.abs(np.sum(n_face * d, -1))
     tm_ = np.where(hit, t_mesh, 0.0)
@@ -241,7 +277,7 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
 
     # 1. the march from the entry: to the bracket's start (mesh hits) or to the exit (misses)
     rays = np.flatnonzero(inbounds)
-    tm, out, ev = march(fd, o[rays], d[rays], t0[rays], a[rays])
+    tm, out, ev = march(fd, o[rays], d[rays], t0[rays], a[rays], omega=omega, seg=seg, seg_reach=reach)
     evals[rays] += ev
     reached = rays[out == 0]
     conv = rays[out == 1]
@@ -312,7 +348,9 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face):
         if todo.any():
             # a ball shrinks to q x its distance to the root: stopping at CONVERGED_REL would end
             # short of GAP_REL wherever q < 0.1; only a stall far below it is a sliver
-            _, gout, gev = march(fd, o[brk[todo]], d[brk[todo]], free[todo], g[todo], converged=GAP_STALL_REL)
+            _, gout, gev = march(fd, o[brk[todo]], d[brk[todo]], free[todo], g[todo],
+                                   converged=GAP_STALL_REL, omega=omega, seg=seg,
+                                   seg_reach=reach)
             evals[brk[todo]] += gev
             covered[todo] = gout == 0
         bound[brk] = np.nextafter(t - g + np.spacing(t), np.inf)  # the first root lies in [g, rh]: rounded up

@@ -410,7 +410,8 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
 
 # Bumped whenever the reference's algorithm changes what it stores: golden references and cached
 # ones built by another version are stale.
-REFERENCE_ALGORITHM = 3  # 3: a root f brackets is certified wherever the mesh hit (lost features)
+REFERENCE_ALGORITHM = 4  # 3: a root f brackets is certified wherever the mesh hit (lost features);
+#                           4: the marches cover the ray by segments too (segment-bounded scenes)
 
 
 def _first_order_safety(scene, o, d, t_mesh, cert, h) -> dict:
@@ -418,8 +419,8 @@ def _first_order_safety(scene, o, d, t_mesh, cert, h) -> dict:
     of the mesh's depth: on certified pixels, the fraction where it covers |t_mesh - t_true|; on
     mesh-only pixels, its statistics (the only error bar they have)."""
     out = {}
-    for name, sel in (("certified", cert.truth == CERTIFIED), ("mesh_only", (cert.truth == MESH_ONLY)
-                                                                       & np.isfinite(t_mesh))):
+    meshed = np.isfinite(t_mesh)  # a lost feature's pixel is certified with no mesh hit to estimate
+    for name, sel in (("certified", (cert.truth == CERTIFIED) & meshed), ("mesh_only", (cert.truth == MESH_ONLY) & meshed)):
         if not sel.any():
             continue
         x = o[sel] + t_mesh[sel, None] * d[sel]
