@@ -55,6 +55,19 @@ def test_environment_names_the_build(report):
     assert f"PoCL compiles for {rt.pocl_target}" in html
 
 
+def test_the_matrix_as_a_picture(report):
+    """verdict.png beside index.html: the matrix's rows and columns (one scene x method cell each),
+    its cells in the page's outcome colours (README shows docs/verdict.png, taken from a report)."""
+    from PIL import Image
+    from sdfbench.report.verdict import MATRIX_COLOURS
+    img = Image.open(report.parent / "verdict.png").convert("RGB")
+    assert 300 < img.width < 2000 and 80 < img.height < 1200
+    html = report.read_text()
+    outcomes = set(re.findall(r'data-outcome="([a-z ]+)"', html))  # the page's cells
+    seen = {"#%02x%02x%02x" % px for _, px in img.getcolors(1 << 20)}
+    assert outcomes and all(MATRIX_COLOURS[o] in seen for o in outcomes), (outcomes, len(seen))
+
+
 def _chromium():
     for name in ("chromium", "chromium-browser", "google-chrome"):
         if shutil.which(name):

@@ -11,8 +11,7 @@ from .. import plots
 from ..trace.distance import distance_grid
 from ..trace import prepare
 from ..compare.metrics import compare
-from ..truth.golden import golden_res
-from ..truth.reference import reference_frame
+from ..truth.golden import best_reference, golden_res
 from ..scene.model import Scene
 
 # The method's published Table 1: G. Liktor, "Ray Tracing Implicit Surfaces on the GPU", Computer
@@ -42,8 +41,7 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
     adequate = {**ADEQUATE, **(adequate or {})}
     acc_size = tuple(accuracy_size) if accuracy_size else tuple(max(1, v // ACCURACY_DIVISOR) for v in size)
     t = time.perf_counter()
-    ref_res = golden_res(scene)
-    ref = reference_frame(scene, ref_res, size=acc_size)
+    ref, ref_kind = best_reference(scene, acc_size)  # the golden at its size; else built once and cached
     ref_s = time.perf_counter() - t
     cells = []
     from ..progress import bar as progress_bar
@@ -84,7 +82,8 @@ def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20),
             "cube": cube, "lanes": lanes,
             "measured": datetime.datetime.now().isoformat(timespec="seconds"),
             "resumes": resumes,
-            "reference": {"method": "mesh", "res": ref_res, "voxel": ref.meta["voxel"], "build_s": ref_s},
+            "reference": {"method": "mesh", "res": golden_res(scene), "voxel": ref.meta["voxel"], "kind": ref_kind,
+                          "build_s": ref_s},
             "adequate_when": adequate, "repeats": repeats, "cells": cells,
             "mitsuba": mitsuba, "mitsuba_note": mitsuba_note}
 

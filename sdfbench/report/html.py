@@ -16,7 +16,7 @@ from ..progress import bar as progress_bar
 from ..trace import runtime as clrt
 from ..truth import golden
 from . import images
-from .verdict import verdict
+from .verdict import matrix_png, verdict
 from ..scene import params as P
 from ..frame import STATUS_NAMES
 from ..methods import METHODS, TRACERS
@@ -318,8 +318,12 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
                               autoescape=jinja2.select_autoescape(["html"]), undefined=jinja2.StrictUndefined)
     envj.filters["g"] = lambda v, f="{:.3g}": "-" if v is None else f.format(v)
     envj.filters["pct"] = lambda v: "-" if v is None else f"{v:.2%}"
+    mat = matrix(sections)
+    if mat["rows"]:  # the matrix as a picture too (README's, kept in docs/)
+        fileio.write_bytes(out / "verdict.png", matrix_png(mat, f"sdfbench {__version__} on {rt.name}: worst check "
+                                                          "of each scene and method against its [expect] bounds"))
     html = envj.get_template("report.html").render(
-        sections=sections, matrix=matrix(sections), table=table_view, bench=bench_view, stress=stress_data, env=env, timings=timings,
+        sections=sections, matrix=mat, table=table_view, bench=bench_view, stress=stress_data, env=env, timings=timings,
         verdict=verdict(bres),
         version=__version__, status_names=STATUS_NAMES, mask_colours=images.MASK_COLOURS,
         status_colours={STATUS_NAMES[k]: v for k, v in images.STATUS_COLOURS.items()},

@@ -82,3 +82,31 @@ def _sentence(method: str, scenes: list[dict], results: list[dict]) -> str:
     if broke:
         parts.append(f"misses even {t0:g} (or the {MASK_TARGET:.1%} mask) on " + ", ".join(broke))
     return f"{method}: " + ("; ".join(parts) if parts else "no configuration was measured") + "."
+
+
+# the matrix cells' colours, as the page's stylesheet has them (templates/report.html, .m-*)
+MATRIX_COLOURS = {"pass": "#cdeccd", "fail": "#f6c4c4", "known limit": "#d3def2", "cannot judge": "#e2e2e2",
+                  "not judged": "#ffffff"}
+
+
+def matrix_png(mat: dict, title: str) -> bytes:
+    """The accuracy matrix (`html.matrix`) as a PNG: a row a scene, a column a method, each cell
+    coloured by its outcome and labelled as on the page ("-": the method does not take the
+    scene).  The report writes it beside index.html (verdict.png): the picture README shows."""
+    from .. import plots
+    plt = plots.pyplot()
+    methods, rows = mat["methods"], mat["rows"]
+    fig, ax = plt.subplots(figsize=(1.0 + 1.05 * len(methods), 0.6 + 0.26 * len(rows)), dpi=110)
+    ax.set_axis_off()
+    text = [[(r["cells"][m] or {}).get("label", "-") for m in methods] for r in rows]
+    colours = [[MATRIX_COLOURS[c["outcome"]] if (c := r["cells"][m]) else "#f7f7f7" for m in methods] for r in rows]
+    tab = ax.table(cellText=text, cellColours=colours, rowLabels=[r["name"] for r in rows], colLabels=methods,
+                   loc="center", cellLoc="center")
+    tab.auto_set_font_size(False)
+    tab.set_fontsize(7)
+    tab.scale(1.0, 1.25)
+    handles = [plt.Rectangle((0, 0), 1, 1, facecolor=c, edgecolor="#999") for c in MATRIX_COLOURS.values()]
+    ax.legend(handles, list(MATRIX_COLOURS), loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=len(MATRIX_COLOURS),
+              fontsize=7, frameon=False)
+    ax.set_title(title, fontsize=8)
+    return plots.png(fig)
