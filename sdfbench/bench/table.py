@@ -29,17 +29,15 @@ PUBLISHED_FPS = {(64, 5): 146, (64, 10): 91, (64, 15): 62, (64, 20): 42,
 ADEQUATE = {"depth_voxels.p99": 1.0, "mask.mismatch_fraction": 0.01, "stepped_through": 0.01}
 
 
-ACCURACY_DIVISOR = 4  # accuracy is judged at 1/4 of the timed frame's width and height
-
-
 def run_table(scene: Scene, res_list=(64, 128, 256), iters_list=(5, 10, 15, 20), size=(1280, 1024),
               *, cube: bool = False, repeats: int = 5, adequate: dict | None = None, device=None,
               progress: bool = True, lanes: int = 16, resumes: int = 0, accuracy_size=None) -> dict:
-    """Each cell timed at `size` and judged at `accuracy_size` (default `size` / `ACCURACY_DIVISOR`):
-    the same camera, grid and method, against a certified reference, which costs about 100-200
-    evaluations of f per ray on blobs (minutes at 1280x1024; seconds at 320x256)."""
+    """Each cell timed at `size` and judged at `accuracy_size` (default: `size` itself, the timed
+    frame) with the same camera, grid and method, against a certified reference
+    (`golden.best_reference`: the golden at the scene's camera size; any other size is certified
+    once and cached: about 45 evaluations of f a ray on blobs, 2 min 44 s at 1280x1024 on 2 cores)."""
     adequate = {**ADEQUATE, **(adequate or {})}
-    acc_size = tuple(accuracy_size) if accuracy_size else tuple(max(1, v // ACCURACY_DIVISOR) for v in size)
+    acc_size = tuple(accuracy_size) if accuracy_size else tuple(size)
     t = time.perf_counter()
     ref, ref_kind = best_reference(scene, acc_size)  # the golden at its size; else built once and cached
     ref_s = time.perf_counter() - t

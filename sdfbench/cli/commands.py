@@ -259,6 +259,10 @@ def _table(sub):
     p.add_argument("--res", default="64,128,256", help="grid resolutions, comma-separated (the table's rows)")
     p.add_argument("--iters", default="5,10,15,20", help="fixed iteration counts, comma-separated (its columns)")
     p.add_argument("--size", default="1280x1024", help="frame WxH (the method measured 1280x1024)")
+    p.add_argument("--judge-size", metavar="WxH",
+                   help="judge accuracy at this size (default: --size; each size's certified reference is "
+                        "built once and cached, 2-3 minutes for the blobs at 1280x1024; the scene's camera "
+                        "size uses its golden reference)")
     p.add_argument("--cube", action="store_true", help="N^3 cube grids around the bounds, as the method used")
     p.add_argument("--repeats", type=int, default=5, help="timed launches per cell (median reported)")
     p.add_argument("--lanes", type=int, default=16, choices=(1, 8, 16),
@@ -283,7 +287,8 @@ def cmd_table(args) -> int:
     resumes = PARAMS["resumes"].check(args.resumes, "", "--resumes")
     result = run_table(scene, res, iters, parse_size(args.size), cube=args.cube, repeats=args.repeats,
                        adequate=_bounds_arg(args.adequate), device=args.device, progress=not args.json,
-                       lanes=args.lanes, resumes=resumes)
+                       lanes=args.lanes, resumes=resumes,
+                       accuracy_size=parse_size(args.judge_size, "--judge-size"))
     if args.plot:
         fileio.write_bytes(args.plot, plot_table(result))
     print(fileio.dumps(result) if args.json else format_table(result))

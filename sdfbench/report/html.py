@@ -26,7 +26,9 @@ from ..bench.table import PAPER, PUBLISHED_DEVICE, PUBLISHED_FPS, format_table, 
 from ..compare.testing import check_bounds
 from ..versions import __version__, cpu_name, library_versions, source_revision
 
-# Table 1 as the method measured it: its resolutions and iterations at 1280x1024 (17 s on 2 cores here)
+# Table 1 as the method measured it: its resolutions and iterations at 1280x1024, its accuracy
+# judged at the blobs' camera size, where the golden reference is shipped (`sdfbench table` judges
+# at 1280x1024: a reference of 1.3 million rays certified once, 2-3 minutes on 2 cores, then cached)
 QUICK_TABLE = {"res": (64, 128, 256), "iters": (5, 10, 15, 20), "size": (1280, 1024), "repeats": 5}
 # The speed/accuracy section of a report on the bundled scenes: three that span the methods' range
 # (an exact primitive, blobs, long grazing planes); a report on scenes the user names covers them all.
@@ -250,8 +252,10 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     if "table.json" in given or blobs is not None:
         table = _given_or_cached(given, "table.json", device, lambda: run_table(
             blobs, QUICK_TABLE["res"], QUICK_TABLE["iters"], QUICK_TABLE["size"], repeats=QUICK_TABLE["repeats"],
-            device=device, progress=False), kind="table", scenes=[blobs] if blobs else [],
+            device=device, progress=False, accuracy_size=golden.golden_size(blobs)), kind="table",
+            scenes=[blobs] if blobs else [],
             mitsuba=_mitsuba_column(given),  # a table without the peer's column is not one with it
+            judged_at="golden",
             **{k: list(v) if isinstance(v, tuple) else v for k, v in QUICK_TABLE.items()})
     table_view = None
     if table:
