@@ -23,6 +23,20 @@ def library_versions() -> dict[str, str]:
     return out
 
 
+@lru_cache(maxsize=1)
+def code_hash() -> str:
+    """SHA-256 (24 hex digits) of the package's own source (Python, OpenCL, templates): part of
+    the key of what the report caches from its inputs (sections, plots), so that editing how a
+    page is drawn redraws it, where the version stays 0.1.0 between such changes."""
+    import hashlib
+    from pathlib import Path
+    root = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted(p for ext in ("py", "cl", "html") for p in root.rglob(f"*.{ext}")):
+        h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:24]
+
+
 def cpu_name() -> str:
     try:
         for line in open("/proc/cpuinfo"):

@@ -150,3 +150,42 @@ def test_the_matrix_cell_is_the_worst_check_and_no_check_is_never_a_pass():
     worst = judgement([c("known limit"), c("fail", "normal_deg.p99"), c("no data")])
     assert worst["outcome"] == "fail" and worst["worst"].startswith("normal_deg.p99")
     assert judgement([c("pass"), c("no data")])["outcome"] == "cannot judge"
+
+
+def test_a_rerun_encodes_nothing_and_twins_share_their_images(tmp_path, monkeypatch):
+    """Two scenes that differ only in name make byte-identical images, written once and shared
+    by both sections; a re-run with the same inputs takes each section and plot from the cache
+    (no image encoded: the encoders are made to fail) and writes the same page and images; a
+    changed [expect] bound is a new section, judged again."""
+    import copy
+    from sdfbench.report import images
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
+    raw = {"camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [64, 48]},
+           "shape": {"type": "torus", "major": 0.6, "minor": 0.2},
+           "expect": {"sphere": {"mask.mismatch_fraction": 0.01}}}
+    twins = [S.from_dict({**copy.deepcopy(raw), "name": n}, source=f"{n}.toml", stem=n) for n in ("first", "second")]
+    canned = json.loads((ROOT / "tests" / "data" / "report" / "stress.json").read_text())
+    build = lambda scenes, out: build_report(scenes, tmp_path / out, progress=False, given={"stress.json": canned},
+                                             speed_scenes=[], width=64)
+    html = build(twins, "one").read_text()
+    srcs = re.findall(r'src="(img/[^"]+)"', html)
+    assert html.count('id="second"') == 1 and "img/first.sphere.normal.png" in srcs
+    assert not any(s.startswith("img/second.") for s in srcs)
+    files = {p.name: p.read_bytes() for p in (tmp_path / "one" / "img").iterdir()}
+    assert len(set(files.values())) == len(files)  # no two image files hold the same bytes
+
+    def no_encoding(*a, **k):
+        raise AssertionError("an image was encoded on a re-run with the same inputs")
+    monkeypatch.setattr(images, "rgb_png", no_encoding)
+    monkeypatch.setattr(images, "indexed_png", no_encoding)
+    again = build(twins, "two").read_text()
+    # the page's date and the time it took are the only things that differ
+    strip = lambda h: re.sub(r"\d{4}-\d\d-\d\dT[\d:]+|<tr><th class=\"l\">time taken</th>.*?</tr>", "", h)
+    assert strip(again) == strip(html)
+    assert {p.name: p.read_bytes() for p in (tmp_path / "two" / "img").iterdir() if p.name in files} == files
+
+    stricter = copy.deepcopy(raw)
+    stricter["expect"]["sphere"]["mask.mismatch_fraction"] = 0.001
+    changed = S.from_dict({**stricter, "name": "first"}, source="first.toml", stem="first")
+    with pytest.raises(AssertionError, match="encoded on a re-run"):
+        build([changed], "three")

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import base64
 import datetime
+import hashlib
 import sys
 import time
 from pathlib import Path
@@ -24,7 +26,7 @@ from ..compare.metrics import compare, pixel_errors
 from ..scene.model import Scene
 from ..bench.table import PAPER, PUBLISHED_DEVICE, PUBLISHED_FPS, format_table, plot_table, run_table
 from ..compare.testing import check_bounds
-from ..versions import __version__, cpu_name, library_versions, source_revision
+from ..versions import __version__, code_hash, cpu_name, library_versions, source_revision
 
 # Table 1 as the method measured it: its resolutions and iterations at 1280x1024, its accuracy
 # judged at the blobs' camera size, where the golden reference is shipped (`sdfbench table` judges
@@ -37,20 +39,76 @@ DEPTH_ERR_VMAX_VOXELS = 1.0
 
 
 class _Images:
-    """Writes PNGs into the report's img/ folder and hands back their relative paths."""
+    """Writes PNGs into the report's img/ folder and hands back their relative paths; an image
+    whose bytes were already written (a textured scene's depth is its plain twin's) is written
+    once and shared."""
 
     def __init__(self, folder: Path):
         self.folder = folder
+        self._paths: dict[str, str] = {}  # SHA-256 of the bytes -> their path
 
     def put(self, name: str, png: bytes) -> str:
-        fileio.write_bytes(self.folder / "img" / name, png)
+        h = hashlib.sha256(png).hexdigest()
+        if h not in self._paths:
+            fileio.write_bytes(self.folder / "img" / name, png)
+            self._paths[h] = f"img/{name}"
+        return self._paths[h]
+
+
+class _Recorder:
+    """An `_Images` stand-in that keeps the PNGs (name -> bytes) instead of writing them, so that
+    what a section or plot made can be cached and written into any report by `_replay`."""
+
+    def __init__(self):
+        self.images: dict[str, bytes] = {}
+
+    def put(self, name: str, png: bytes) -> str:
+        self.images[name] = png
         return f"img/{name}"
 
 
-def _frame_for(scene: Scene, method: str, size, device):
+def _cached_images(k: str, img: _Images, make):
+    """``make(recorder)``'s value with the images it put, cached under key `k` (JSON, the PNGs in
+    base64) and written through `img`; the value's image paths are the ones `img` gave (a shared
+    image's path is the first writer's)."""
+    def record():
+        rec = _Recorder()
+        value = make(rec)
+        return {"value": value, "images": {n: base64.b64encode(b).decode("ascii") for n, b in rec.images.items()}}
+
+    entry = cache.data(k, record)
+    moved = {f"img/{n}": img.put(n, base64.b64decode(b)) for n, b in entry["images"].items()}
+    return _repath(entry["value"], {a: b for a, b in moved.items() if a != b})
+
+
+def _repath(v, moved: dict):
+    if isinstance(v, dict):
+        return {k: _repath(x, moved) for k, x in v.items()}
+    if isinstance(v, list):
+        return [_repath(x, moved) for x in v]
+    return moved.get(v, v) if isinstance(v, str) and moved else v
+
+
+def _drawn(name: str, data, draw) -> bytes:
+    """The PNG ``draw()`` makes of the JSON-able `data` (a plot named `name`), drawn once per data
+    and code (`versions.code_hash`) and kept in the result cache."""
+    k = cache.key("plot", name=name, data=hashlib.sha256(fileio.dumps(data).encode()).hexdigest(), code=code_hash())
+    return base64.b64decode(cache.data(k, lambda: base64.b64encode(draw()).decode("ascii")))
+
+
+def _plot(img: _Images, name: str, data, draw) -> str:
+    """The report path of plot `name` (`_drawn`), written through `img`."""
+    return img.put(name, _drawn(name, data, draw))
+
+
+def _frame_key(scene: Scene, method: str, size, device) -> tuple[str, dict]:
+    """(cache key, resolved parameters) of the report's frame of `scene` by `method`."""
     p = P.resolve(method, scene.render, scene.expect.get(method, {}).get("params", {}))
-    dev = clrt.runtime(device).name
-    k = cache.key("frame", [scene], method=method, params=p, size=list(size), device=dev)
+    return cache.key("frame", [scene], method=method, params=p, size=list(size), device=clrt.runtime(device).name), p
+
+
+def _frame_for(scene: Scene, method: str, size, device):
+    k, p = _frame_key(scene, method, size, device)
     from ..trace import render
     return cache.frame(k, lambda: render(scene, method, size=size, device=device,
                                          **scene.expect.get(method, {}).get("params", {}))), p
@@ -70,17 +128,32 @@ def _range(a):
 REPORT_WIDTH = 320  # frames in the report are this wide (or the camera's width, if smaller)
 
 
+def scene_methods(scene: Scene) -> list[str]:
+    """The tracers a scene's section shows: those whose input the scene supports."""
+    return [m for m in TRACERS if METHODS[m].needs in scene.supports]
+
+
 def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH) -> dict:
+    """The template's data of one scene's section, its images written through `img`.
+
+    Cached as a whole: it is a function of its reference (the golden's SHA-256, or the fresh
+    reference's cache entry), its frames' cache entries, the scene's bounds and the code, so a
+    re-run with the same inputs encodes no image and computes no metric again."""
     size = golden.scaled_size(scene, width)
     ref, ref_kind = golden.best_reference(scene, size)
+    k = cache.key("section", [scene], size=list(size), width=width, expect=scene.expect, code=code_hash(),
+                  reference=ref.meta.get("golden_sha256") or ref.meta.get("cache_entry"),
+                  frames=[_frame_key(scene, m, size, device)[0] for m in scene_methods(scene)])
+    return _cached_images(k, img, lambda rec: _make_section(scene, rec, device, size, ref, ref_kind))
+
+
+def _make_section(scene: Scene, img, device, size, ref, ref_kind) -> dict:
     h = ref.meta["voxel"]
     name = fileio.unique_name(scene.name)
     dmin, dmax = _range(np.where(ref.hit, ref.depth, np.nan))
     smax = 1
     frames = {}
-    for m in TRACERS:
-        if METHODS[m].needs not in scene.supports:
-            continue
+    for m in scene_methods(scene):
         frames[m] = _frame_for(scene, m, size, device)
         smax = max(smax, int(frames[m][0].steps.max()))
     rows = []
@@ -264,7 +337,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
                       "iters": sorted({c["iters"] for c in table["cells"]}), "by": by,
                       "published": PUBLISHED_FPS, "paper": PAPER, "published_device": PUBLISHED_DEVICE,
                       "text": format_table(table),
-                      "plot": img.put("table1.png", plot_table(table))}
+                      "plot": _plot(img, "table1.png", table, lambda: plot_table(table))}
     bar.update(1)
     timings["table_s"] = time.perf_counter() - t
 
@@ -286,9 +359,11 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
             bench_view["scenes"].append({
                 "name": name, "size": rows[0]["size"] if rows else None, "rows": rows,
                 "sizing": bres.get("sizes", {}).get(name),
-                "plot": img.put(f"pareto_{fileio.unique_name(name)}.png", bench.pareto_png(bres, name)),
+                "plot": _plot(img, f"pareto_{fileio.unique_name(name)}.png", [bres, name],
+                              lambda: bench.pareto_png(bres, name)),
                 "trade": trade,
-                "trade_plot": img.put(f"tessellation_{fileio.unique_name(name)}.png", tessellation.trade_png(trade, name))
+                "trade_plot": _plot(img, f"tessellation_{fileio.unique_name(name)}.png", [trade, name],
+                                    lambda: tessellation.trade_png(trade, name))
                 if trade["mesh"] else None})
     bar.update(1)
     timings["bench_s"] = time.perf_counter() - t
@@ -303,7 +378,8 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     timings["stress_s"] = time.perf_counter() - t
     bar.close()
 
-    cbars = {c: img.put(f"cbar_{c}.png", images.colormap_png(np.tile(np.linspace(0, 1, 256), (10, 1)), c, 0, 1))
+    cbars = {c: _plot(img, f"cbar_{c}.png", c, lambda: images.colormap_png(np.tile(np.linspace(0, 1, 256), (10, 1)),
+                                                                            c, 0, 1))
              for c in ("viridis_r", "inferno", "magma")}
     rt = clrt.runtime(device)
     env = {**rt.info(), "cpu": cpu_name(), "versions": library_versions(),
@@ -324,8 +400,8 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     envj.filters["pct"] = lambda v: "-" if v is None else f"{v:.2%}"
     mat = matrix(sections)
     if mat["rows"]:  # the matrix as a picture too (README's, kept in docs/)
-        fileio.write_bytes(out / "verdict.png", matrix_png(mat, f"sdfbench {__version__} on {rt.name}: worst check "
-                                                          "of each scene and method against its [expect] bounds"))
+        title = f"sdfbench {__version__} on {rt.name}: worst check of each scene and method against its [expect] bounds"
+        fileio.write_bytes(out / "verdict.png", _drawn("verdict.png", [mat, title], lambda: matrix_png(mat, title)))
     html = envj.get_template("report.html").render(
         sections=sections, matrix=mat, table=table_view, bench=bench_view, stress=stress_data, env=env, timings=timings,
         verdict=verdict(bres),

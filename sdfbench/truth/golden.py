@@ -183,6 +183,7 @@ def load_golden(scene: Scene, folder: Path | None = None) -> Frame:
     if fr.meta.get("scene_hash") != scene.hash:
         raise StaleReference(f"golden file {path} holds scene {fr.meta.get('scene')!r} ({fr.meta.get('scene_hash')}), "
                              f"not {scene.name!r} ({scene.hash}); {fix}")
+    fr.meta["golden_sha256"] = entry["sha256"]  # which golden: what a report section cached from it names
     return fr
 
 
