@@ -59,6 +59,11 @@ def _drop(p) -> None:
         pass
 
 
+def has(k: str) -> bool:
+    """Whether an entry is stored under key `k` (whether it is still valid is checked on use)."""
+    return any((paths.cache_dir() / f"{k}{ext}").is_file() for ext in (".npz", ".json"))
+
+
 def frame(k: str, compute) -> Frame:
     """The Frame cached under key `k`, else ``compute()``'s, stored with ``meta["cache_entry"] = k``.
     An entry that cannot be read, or that holds another key (a file copied or renamed into this

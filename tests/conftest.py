@@ -15,6 +15,9 @@ from sdfbench import trace as tracers
 ROOT = Path(__file__).resolve().parent.parent
 # the tests' result cache: the checkout's (ignored by git), unless the caller names one
 os.environ.setdefault("SDFBENCH_CACHE", str(ROOT / ".sdfbench-cache"))
+# untimed work in this process: pytest-xdist's workers already keep the cores busy (the worker
+# pool itself: tests/test_report.py::test_untimed_work_in_worker_processes)
+os.environ.setdefault("SDFBENCH_JOBS", "1")
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))
 SCENE_IDS = [p.stem for p in SCENES]
 

@@ -189,3 +189,36 @@ def test_a_rerun_encodes_nothing_and_twins_share_their_images(tmp_path, monkeypa
     changed = S.from_dict({**stricter, "name": "first"}, source="first.toml", stem="first")
     with pytest.raises(AssertionError, match="encoded on a re-run"):
         build([changed], "three")
+
+
+def test_untimed_work_in_worker_processes(tmp_path, monkeypatch, capsys):
+    """`report --jobs 2` runs the stability cases and the first compiles in two spawned processes
+    before anything is timed: the cases' rows are those that one process gives (the canned set's
+    cases, each expectation judged the same), and a bad process count is refused by name."""
+    from sdfbench import fileio, workers
+    from sdfbench.bench import stress
+    from sdfbench.cli.main import main
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
+    calls = []
+    real = workers.run
+    monkeypatch.setattr(workers, "run", lambda c, jobs, done=None: calls.append((len(c), jobs)) or real(c, jobs, done))
+    monkeypatch.setattr(stress, "CASES", {n: stress.CASES[n] for n in ("far", "eps")})  # two quick cases
+    monkeypatch.setattr(stress, "ORDER", ["eps", "far"])
+    scene = tmp_path / "torus.toml"
+    scene.write_text('name = "torus"\n[camera]\neye = [0, 0, -3]\ntarget = [0, 0, 0]\nsize = [48, 36]\n'
+                     '[shape]\ntype = "torus"\nmajor = 0.6\nminor = 0.2\n')
+    (tmp_path / "given").mkdir()  # the speed section canned: only the untimed work is run here
+    shutil.copy(ROOT / "tests" / "data" / "report" / "results.json", tmp_path / "given")
+    assert main(["report", str(scene), "--out", str(tmp_path / "r"), "--jobs", "2", "--width", "48",
+                 "--from", str(tmp_path / "given")]) == 0
+    assert calls[0] == (2 + 1, 2)  # two cases and one scene's warm-up, in two processes
+    got = json.loads((tmp_path / "r" / "stress.json").read_text())
+    alone = stress.run_cases(progress=False)
+    assert got["rows"] == json.loads(fileio.dumps([r for rs in alone.values() for r in rs]))
+    assert [e["outcome"] for e in got["expectations"]] == [e["outcome"] for e in stress.judge(alone)]
+    capsys.readouterr()
+    for bad in ("0", "two", "1000"):
+        assert main(["report", str(scene), "--jobs", bad]) == 2
+        assert "--jobs" in capsys.readouterr().err
+    monkeypatch.setenv("SDFBENCH_JOBS", "-1")
+    assert main(["stress"]) == 2 and "SDFBENCH_JOBS" in capsys.readouterr().err

@@ -31,7 +31,7 @@ def test_every_case_has_an_expectation_beyond_valid_outputs():
 
 def test_a_surprise_fails_the_command(rows, monkeypatch, capsys):
     """An expected break that does not happen is a surprise too: exit 1, named in the summary."""
-    monkeypatch.setattr(stress, "run_cases", lambda progress=True: rows)
+    monkeypatch.setattr(stress, "run_cases", lambda progress=True, jobs=1: rows)
     assert main(["stress"]) == 0
     out = capsys.readouterr().out
     assert "0 surprises" in out and "known break" in out

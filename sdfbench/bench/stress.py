@@ -358,17 +358,24 @@ CASES = {"far": case_far, "far-normals": case_far_normals, "far-from-origin": ca
          "shadows": case_shadows}
 
 
-def run_cases(progress=True) -> dict[str, list[dict]]:
-    """Every case of `CASES`: name -> its rows."""
+# The cases that take longest first (10, 8 and 5 s on 2 cores), so that worker processes end together
+LONGEST_FIRST = ("shadows", "thin", "bounds")
+ORDER = [*LONGEST_FIRST, *(n for n in CASES if n not in LONGEST_FIRST)]  # the order cases are started in
+
+
+def run_case(name: str) -> list[dict]:
+    """The rows of case `name` of `CASES` (a module-level call: `workers.run` sends it by name)."""
+    return CASES[name]()
+
+
+def run_cases(progress=True, jobs: int = 1) -> dict[str, list[dict]]:
+    """Every case of `CASES`: name -> its rows; in `jobs` processes (`workers.run`: none is timed)."""
     from ..progress import bar as progress_bar
+    from .. import workers
     bar = progress_bar(len(CASES), "stress", progress)
-    out = {}
-    for name, fn in CASES.items():
-        bar.set_postfix_str(name)
-        out[name] = fn()
-        bar.update(1)
+    rows = dict(zip(ORDER, workers.run([(run_case, n) for n in ORDER], jobs, done=lambda: bar.update(1))))
     bar.close()
-    return out
+    return {n: rows[n] for n in CASES}
 
 
 def run_stress(progress=True) -> list[dict]:

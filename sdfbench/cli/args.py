@@ -60,6 +60,14 @@ def image_width(flag: str):
     return check
 
 
+def job_count(flag: str):
+    """argparse `type` for a number of worker processes (`workers.check_jobs`)."""
+    def check(text: str) -> int:
+        from ..workers import check_jobs
+        return check_jobs(text, flag)
+    return check
+
+
 def parse_size(text: str | None, flag="--size"):
     if text is None:
         return None

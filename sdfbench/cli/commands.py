@@ -7,12 +7,13 @@ from __future__ import annotations
 import sys
 
 from .. import fileio
-from .args import (add_param_flags, image_width, load_results, load_scene, out_file, out_folder, param_overrides,
+from .args import (add_param_flags, image_width, job_count, load_results, load_scene, out_file, out_folder, param_overrides,
                    parse_size)
 from ..methods import METHODS, TRACERS
 from ..paths import bundled_scene, bundled_scenes
 from ..scene import params as P
 from ..errors import InputError
+from ..workers import default_jobs
 
 
 def _res(text, flag="--res"):
@@ -353,6 +354,9 @@ def _report(sub):
                    help="width of the frames of the per-scene sections, pixels (the camera's if smaller; "
                         "at a scene's golden width, 160, its shipped reference is used; other widths build "
                         "and cache a certified reference)")
+    p.add_argument("--jobs", type=job_count("--jobs"), metavar="N",
+                   help="processes for the untimed work (PoCL's first compiles, the stability cases), run "
+                        "before anything is timed (default: $SDFBENCH_JOBS, else the cores this process may use)")
     p.set_defaults(func=cmd_report)
 
 
@@ -384,7 +388,7 @@ def cmd_report(args) -> int:
     with fileio.atomic_folder(out) as tmp:
         # scenes the user names all get their speed section; the bundled set gets BENCH_SCENES'
         build_report(scenes, tmp, given=given, device=args.device, speed_scenes=scenes if args.scenes else None,
-                     width=args.width)
+                     width=args.width, jobs=args.jobs or default_jobs())
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     print(f"report: {out / 'index.html'} ({size / 1e6:.1f} MB)")
     return 0
@@ -393,6 +397,9 @@ def cmd_report(args) -> int:
 def _stress(sub):
     p = sub.add_parser("stress", help="the stability cases x methods, measured against closed forms")
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    p.add_argument("--jobs", type=job_count("--jobs"), metavar="N",
+                   help="processes the cases run in (none is timed; default: $SDFBENCH_JOBS, else the cores "
+                        "this process may use)")
     p.set_defaults(func=cmd_stress)
 
 
@@ -400,7 +407,7 @@ def cmd_stress(args) -> int:
     """The cases, their rows, then each declared expectation's outcome; exit 1 on a surprise (an
     expected break that did not happen, or an unexpected one), 0 otherwise."""
     from ..bench.stress import format_judgement, format_rows, judge, run_cases
-    cases = run_cases(progress=not args.json)
+    cases = run_cases(progress=not args.json, jobs=args.jobs or default_jobs())
     results = judge(cases)
     rows = [r for rs in cases.values() for r in rs]
     if args.json:

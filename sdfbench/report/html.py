@@ -254,12 +254,17 @@ def _shading_images(img, name: str, m: str, fr, ref) -> dict:
 UV_ERR_VMAX_TEXELS = 1.0  # the uv error heatmap's top, in texels
 
 
+def _result_key(kind: str, device, scenes=(), **key) -> str:
+    """The cache key of a section's results: the key's parts plus the device's name."""
+    return cache.key(kind, scenes, device=clrt.runtime(device).name, **key)
+
+
 def _given_or_cached(given: dict, name: str, device, compute, kind: str, scenes=(), **key):
-    """A section's results: the file `report --from` gave, else computed once per cache key (the
-    key's parts plus the device's name) and kept in the result cache."""
+    """A section's results: the file `report --from` gave, else computed once per cache key
+    (`_result_key`) and kept in the result cache."""
     if name in given:
         return given[name]
-    return cache.data(cache.key(kind, scenes, device=clrt.runtime(device).name, **key), compute)
+    return cache.data(_result_key(kind, device, scenes, **key), compute)
 
 
 def _mitsuba_column(given: dict) -> bool:
@@ -288,20 +293,51 @@ def check_given(given: dict, sources: dict) -> None:
                                  f"{e})") from None
 
 
-def _stress(device) -> dict:
-    """The stress cases on `device` (PoCL's CPU device when None: the cases pick their methods),
-    as `sdfbench stress --json` gives them."""
-    cases = stress.run_cases(progress=False)
+def _stress(cases: dict) -> dict:
+    """The stress cases' rows (`stress.run_cases`) as `sdfbench stress --json` gives them, each
+    expectation judged."""
     return {"rows": [r for rs in cases.values() for r in rs], "expectations": stress.judge(cases)}
+
+
+def _warm(scene: Scene, methods: list[str], size, device) -> None:
+    """Render the report's frames of `scene` by `methods` and drop them: PoCL compiles their
+    kernels into its cache, so the frames rendered after, alone, find them there.  A failure is
+    left for that render to report."""
+    from ..trace import render
+    for m in methods:
+        try:
+            render(scene, m, size=size, device=device, **scene.expect.get(m, {}).get("params", {}))
+        except Exception:  # noqa: BLE001 - the timed render says what went wrong
+            pass
+
+
+def _untimed_first(scenes: list[Scene], stress_key: str | None, device, width: int, jobs: int):
+    """The untimed work, in `jobs` processes, before anything is timed: with more than one, PoCL's
+    first compile of the kernels of every frame not yet cached (`_warm`); the stability cases when
+    `stress_key` names an entry not cached yet.  Returns those cases' rows, or None."""
+    from .. import workers
+    cases = [(stress.run_case, n) for n in stress.ORDER] if stress_key and not cache.has(stress_key) else []
+    warm = []
+    for sc in scenes if jobs > 1 else ():  # in one process a warm-up would only render twice
+        size = golden.scaled_size(sc, width)
+        missing = [m for m in scene_methods(sc) if not cache.has(_frame_key(sc, m, size, device)[0])]
+        if missing:
+            warm.append((_warm, sc, missing, size, device))
+    out = workers.run(cases + warm, jobs)  # the longest (the cases) first
+    if not cases:
+        return None
+    rows = dict(zip(stress.ORDER, out))
+    return {n: rows[n] for n in stress.CASES}
 
 
 def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, device=None,
                  progress: bool = True, speed_scenes: list[Scene] | None = None, width: int = REPORT_WIDTH,
-                 compute: bool = True) -> Path:
+                 compute: bool = True, jobs: int = 1) -> Path:
     """Write the report into the folder `out`; `given`: results read instead of run
     ({"results.json": bench result, "table.json": Table 1 result}, as `report --from` reads them);
     `speed_scenes`: the scenes of the speed section (default: those of `BENCH_SCENES` present);
-    `compute`: False to run nothing that is not given (`check_given`)."""
+    `compute`: False to run nothing that is not given (`check_given`); `jobs`: processes for the
+    untimed work (`_untimed_first`)."""
     given = given or {}
     import jinja2
     t_all = time.perf_counter()
@@ -309,7 +345,15 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     img = _Images(out)
     timings = {}
     sections = []
-    bar = progress_bar(len(scenes) + 3, "report", progress)
+    bar = progress_bar(len(scenes) + 4, "report", progress)
+    # untimed work first, on every core, alone: nothing timed shares the cores with it
+    bar.set_postfix_str(f"compiling, stability cases ({jobs} processes)" if jobs > 1 else "stability cases")
+    t = time.perf_counter()
+    stress_parts = {"kind": "stress", "expectations": [e.shows for e in stress.EXPECT]}
+    stress_key = _result_key(device=device, **stress_parts) if compute and "stress.json" not in given else None
+    stress_cases = _untimed_first(scenes, stress_key, device, width, jobs) if compute else None
+    bar.update(1)
+    timings["untimed_s"] = time.perf_counter() - t
     t = time.perf_counter()
     for sc in scenes:
         bar.set_postfix_str(sc.name)
@@ -371,8 +415,9 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     # stability: the stress cases, each expectation's outcome (or stress.json from --from)
     bar.set_postfix_str("stability")
     t = time.perf_counter()
-    stress_data = (_given_or_cached(given, "stress.json", device, lambda: _stress(device), kind="stress",
-                                    expectations=[e.shows for e in stress.EXPECT])
+    stress_data = (_given_or_cached(given, "stress.json", device,
+                                    lambda: _stress(stress_cases or stress.run_cases(progress=False)),
+                                    **stress_parts)
                    if compute or "stress.json" in given else {"rows": [], "expectations": []})
     bar.update(1)
     timings["stress_s"] = time.perf_counter() - t
