@@ -29,8 +29,8 @@ def code_hash() -> str:
     the key of what the report caches from its inputs (sections, plots), so that editing how a
     page is drawn redraws it, where the version stays 0.1.0 between such changes."""
     import hashlib
-    from pathlib import Path
-    root = Path(__file__).resolve().parent
+    from .paths import _package_dir
+    root = _package_dir("sdfbench")
     h = hashlib.sha256()
     for f in sorted(p for ext in ("py", "cl", "html") for p in root.rglob(f"*.{ext}")):
         h.update(str(f.relative_to(root)).encode() + b"\0" + f.read_bytes())
