@@ -8,19 +8,26 @@ from sdfbench.cli.main import main
 
 
 
-@pytest.fixture(scope="module")
-def rows():
-    return stress.run_cases(progress=False)
+_ROWS: dict = {}  # case -> its rows, computed once in each worker that runs the case's tests
 
 
-@pytest.fixture(scope="module")
-def judged(rows):
-    return {(r["case"], r["method"], r["shows"]): r for r in stress.judge(rows)}
+def rows_of(case: str) -> list[dict]:
+    if case not in _ROWS:
+        _ROWS[case] = stress.run_case(case)
+    return _ROWS[case]
 
 
-@pytest.mark.parametrize("e", stress.EXPECT, ids=lambda e: f"{e.case}-{e.method}-{e.shows[:40]}")
-def test_expectation(judged, e):
-    r = judged[(e.case, e.method, e.shows)]
+def _on_its_case(e):
+    """A test of case `e.case`, on the worker that runs that case (pytest-xdist's loadgroup): each
+    case is computed once in the suite, and the cases are spread over the workers."""
+    return pytest.param(e, marks=pytest.mark.xdist_group(f"stress-{e.case}"),
+                        id=f"{e.case}-{e.method}-{e.shows[:40]}")
+
+
+@pytest.mark.parametrize("e", [_on_its_case(e) for e in stress.EXPECT])
+def test_expectation(e):
+    judged = stress.judge({e.case: rows_of(e.case)})
+    r = next(r for r in judged if (r["case"], r["method"], r["shows"]) == (e.case, e.method, e.shows))
     assert r["outcome"] == "as expected", (e.case, e.method, e.shows)
 
 
@@ -29,13 +36,16 @@ def test_every_case_has_an_expectation_beyond_valid_outputs():
     assert cases == set(stress.CASES), set(stress.CASES) - cases
 
 
-def test_a_surprise_fails_the_command(rows, monkeypatch, capsys):
-    """An expected break that does not happen is a surprise too: exit 1, named in the summary."""
-    monkeypatch.setattr(stress, "run_cases", lambda progress=True, jobs=1: rows)
+@pytest.mark.xdist_group("stress-bounds")
+def test_a_surprise_fails_the_command(monkeypatch, capsys):
+    """An expected break that does not happen is a surprise too: exit 1, named in the summary
+    (on the bounds case, whose expectations hold four known breaks)."""
+    monkeypatch.setattr(stress, "run_cases", lambda progress=True, jobs=1: {"bounds": rows_of("bounds")})
+    monkeypatch.setattr(stress, "EXPECT", [e for e in stress.EXPECT if e.case == "bounds"])
     assert main(["stress"]) == 0
     out = capsys.readouterr().out
     assert "0 surprises" in out and "known break" in out
-    broken = [stress.Expect("thin", "linear", "finds every plate (wrongly declared)", lambda rs: False)]
+    broken = [stress.Expect("bounds", "sphere", "misses the sphere (wrongly declared)", lambda rs: False)]
     monkeypatch.setattr(stress, "EXPECT", stress.EXPECT + broken)
     assert main(["stress"]) == 1
     assert "1 surprise" in capsys.readouterr().out
