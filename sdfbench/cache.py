@@ -83,17 +83,20 @@ def frame(k: str, compute) -> Frame:
     return fr
 
 
-def data(k: str, compute):
+def data(k: str, compute, check=None):
     """The JSON-able result cached under key `k`, else ``compute()``'s, stored as
-    ``{"entry": k, "value": ...}``.  An entry that cannot be read, is of another shape or holds
-    another key is recomputed."""
+    ``{"entry": k, "value": ...}``.  An entry that cannot be read, is of another shape, holds
+    another key or whose value ``check(value)`` refuses (raises KeyError, TypeError or
+    ValueError) is recomputed."""
     p = paths.cache_dir() / f"{k}.json"
     if p.exists():
         try:
             d = fileio.loads_json(fileio.read_input(p, "results file"), str(p))
             if isinstance(d, dict) and d.get("entry") == k and "value" in d:
+                if check:
+                    check(d["value"])
                 return d["value"]
-        except InputError:  # damaged, nested too deeply, not a file: recomputed
+        except (InputError, KeyError, TypeError, ValueError):  # damaged, nested too deeply, not a file: recomputed
             pass
         _drop(p)
     d = compute()

@@ -222,3 +222,23 @@ def test_untimed_work_in_worker_processes(tmp_path, monkeypatch, capsys):
         assert "--jobs" in capsys.readouterr().err
     monkeypatch.setenv("SDFBENCH_JOBS", "-1")
     assert main(["stress"]) == 2 and "SDFBENCH_JOBS" in capsys.readouterr().err
+
+
+def test_a_damaged_section_entry_is_recomputed(tmp_path, monkeypatch):
+    """A cached section or plot that holds its key but not a section (a value of another shape,
+    images that are not base64) is made again, not a crash."""
+    from sdfbench import paths
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
+    scene = S.from_dict({"name": "torus", "camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [32, 24]},
+                         "shape": {"type": "torus", "major": 0.6, "minor": 0.2}}, source="torus.toml")
+    canned = json.loads((ROOT / "tests" / "data" / "report" / "stress.json").read_text())
+    build = lambda out: build_report([scene], tmp_path / out, progress=False, given={"stress.json": canned},
+                                     speed_scenes=[], width=32).read_text()
+    first = build("one")
+    entries = [p for p in paths.cache_dir().glob("*.json") if p.name.startswith(("section-", "plot-"))]
+    assert any(p.name.startswith("section-") for p in entries)
+    for i, p in enumerate(entries):
+        key = json.loads(p.read_text())["entry"]
+        p.write_text(json.dumps({"entry": key, "value": [{"images": {"a.png": "not base64 !"}, "value": 1}, "x", 3][i % 3]}))
+    strip = lambda h: re.sub(r"\d{4}-\d\d-\d\dT[\d:]+|<tr><th class=\"l\">time taken</th>.*?</tr>", "", h)
+    assert strip(build("two")) == strip(first)

@@ -57,7 +57,7 @@ class _Images:
 
 class _Recorder:
     """An `_Images` stand-in that keeps the PNGs (name -> bytes) instead of writing them, so that
-    what a section or plot made can be cached and written into any report by `_replay`."""
+    what a section made can be cached and written into any report (`_cached_images`)."""
 
     def __init__(self):
         self.images: dict[str, bytes] = {}
@@ -76,8 +76,13 @@ def _cached_images(k: str, img: _Images, make):
         value = make(rec)
         return {"value": value, "images": {n: base64.b64encode(b).decode("ascii") for n, b in rec.images.items()}}
 
-    entry = cache.data(k, record)
-    moved = {f"img/{n}": img.put(n, base64.b64decode(b)) for n, b in entry["images"].items()}
+    def pngs(entry) -> dict:  # raises on an entry of another shape (binascii.Error is a ValueError)
+        if not isinstance(entry, dict) or "value" not in entry:
+            raise TypeError("not a cached section")
+        return {n: base64.b64decode(b, validate=True) for n, b in entry["images"].items()}
+
+    entry = cache.data(k, record, pngs)
+    moved = {f"img/{n}": img.put(n, png) for n, png in pngs(entry).items()}
     return _repath(entry["value"], {a: b for a, b in moved.items() if a != b})
 
 
@@ -93,7 +98,8 @@ def _drawn(name: str, data, draw) -> bytes:
     """The PNG ``draw()`` makes of the JSON-able `data` (a plot named `name`), drawn once per data
     and code (`versions.code_hash`) and kept in the result cache."""
     k = cache.key("plot", name=name, data=hashlib.sha256(fileio.dumps(data).encode()).hexdigest(), code=code_hash())
-    return base64.b64decode(cache.data(k, lambda: base64.b64encode(draw()).decode("ascii")))
+    return base64.b64decode(cache.data(k, lambda: base64.b64encode(draw()).decode("ascii"),
+                                       lambda v: base64.b64decode(v, validate=True)))
 
 
 def _plot(img: _Images, name: str, data, draw) -> str:
@@ -142,6 +148,7 @@ def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH)
     size = golden.scaled_size(scene, width)
     ref, ref_kind = golden.best_reference(scene, size)
     k = cache.key("section", [scene], size=list(size), width=width, expect=scene.expect, code=code_hash(),
+                  shown=[scene.description, scene.path],  # shown in the section, not in the scene hash
                   reference=ref.meta.get("golden_sha256") or ref.meta.get("cache_entry"),
                   frames=[_frame_key(scene, m, size, device)[0] for m in scene_methods(scene)])
     return _cached_images(k, img, lambda rec: _make_section(scene, rec, device, size, ref, ref_kind))
