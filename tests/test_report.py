@@ -17,6 +17,10 @@ from conftest import ROOT
 EVIL = '<script>window.sdfbenchErrors = 99</script><b>bold</b> & "quotes"'
 
 
+# the tests of the one built report, on one xdist worker: the module fixture is built once
+ON_THE_REPORT = pytest.mark.xdist_group("report-fixture")
+
+
 @pytest.fixture(scope="module")
 def report(tmp_path_factory, scenes):
     tmp = tmp_path_factory.mktemp("report")
@@ -36,6 +40,7 @@ def report(tmp_path_factory, scenes):
     return index
 
 
+@ON_THE_REPORT
 def test_user_text_is_escaped(report):
     html = report.read_text()
     assert "&lt;script&gt;window.sdfbenchErrors = 99&lt;/script&gt;" in html
@@ -45,6 +50,7 @@ def test_user_text_is_escaped(report):
         assert src.startswith("img/") and ".." not in src and "<" not in src
 
 
+@ON_THE_REPORT
 def test_environment_names_the_build(report):
     """The environment says whether inline builtins were used and PoCL's target (the devices
     matrix in docs/performance.md)."""
@@ -55,6 +61,7 @@ def test_environment_names_the_build(report):
     assert f"PoCL compiles for {rt.pocl_target}" in html
 
 
+@ON_THE_REPORT
 def test_the_matrix_as_a_picture(report):
     """verdict.png beside index.html: the matrix's rows and columns (one scene x method cell each),
     its cells in the page's outcome colours (README shows docs/verdict.png, taken from a report)."""
@@ -75,6 +82,7 @@ def _chromium():
     return None
 
 
+@ON_THE_REPORT
 def test_report_in_a_real_browser(report, tmp_path):
     exe = _chromium()
     if exe is None:
