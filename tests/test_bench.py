@@ -103,7 +103,10 @@ def test_a_dask_cluster_gives_the_serial_results(scenes, tmp_path, monkeypatch):
     mesh_scene = sdfbench.load(tmp_path / "scenes" / "icosahedron.toml")
     shutil.rmtree(tmp_path / "scenes" / "meshes")
     chosen = [scenes["torus"], mesh_scene]
-    kw = dict(quick=True, size=(24, 18), repeats=1, progress=False)
+    # a cell of each kind of preparation (analytic at both lane counts, the grid, the mesh), not
+    # the whole quick preset: each worker compiles what it runs, cold
+    sweep = {"sphere": {"eps": [1e-3], "lanes": [1, 16]}, "grid": {"res": [32], "iters": [10]}, "mesh": {"res": [32]}}
+    kw = dict(quick=True, size=(24, 18), repeats=1, progress=False, sweep=sweep)
     serial = bench.run_bench(chosen, **kw)
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                                   worker_dashboard_address=None) as cluster, distributed.Client(cluster) as client:
