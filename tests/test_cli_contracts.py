@@ -62,7 +62,10 @@ def test_rays_command(scenes, tmp_path):
 def test_report_from_existing_results(scenes, tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
     res = tmp_path / "results"
-    assert main(["bench", scenes["sphere"].path, "--quick", "--size", "32x24", "--repeats", "1", "--out", str(res)]) == 0
+    sweep = tmp_path / "sweep.toml"  # a few cells: the contract here is --from, not the preset
+    sweep.write_text('[sphere]\neps = [1e-2, 1e-3]\n[grid]\nres = [32]\n[mesh]\nres = [32]\n')
+    assert main(["bench", scenes["sphere"].path, "--sweep", str(sweep), "--size", "32x24", "--repeats", "1",
+                 "--out", str(res)]) == 0
     shutil.copy(ROOT / "tests" / "data" / "report" / "stress.json", res)  # canned: test_stress runs the cases live
     assert main(["table", scenes["blobs"].path, "--res", "32", "--iters", "5", "--size", "48x36", "--repeats", "1",
                  "--json"]) == 0
