@@ -368,14 +368,25 @@ def run_case(name: str) -> list[dict]:
     return CASES[name]()
 
 
+def case_calls() -> list[tuple]:
+    """Every case as a `workers.run` call, in `ORDER`."""
+    return [(run_case, n) for n in ORDER]
+
+
+def cases_from(results: list) -> dict[str, list[dict]]:
+    """The results of `case_calls()` as name -> rows, in the order of `CASES`."""
+    rows = dict(zip(ORDER, results))
+    return {n: rows[n] for n in CASES}
+
+
 def run_cases(progress=True, jobs: int = 1) -> dict[str, list[dict]]:
     """Every case of `CASES`: name -> its rows; in `jobs` processes (`workers.run`: none is timed)."""
     from ..progress import bar as progress_bar
     from .. import workers
     bar = progress_bar(len(CASES), "stress", progress)
-    rows = dict(zip(ORDER, workers.run([(run_case, n) for n in ORDER], jobs, done=lambda: bar.update(1))))
+    rows = cases_from(workers.run(case_calls(), jobs, done=lambda: bar.update(1)))
     bar.close()
-    return {n: rows[n] for n in CASES}
+    return rows
 
 
 def run_stress(progress=True) -> list[dict]:

@@ -83,15 +83,17 @@ def _cached_images(k: str, img: _Images, make):
 
     entry = cache.data(k, record, pngs)
     moved = {f"img/{n}": img.put(n, png) for n, png in pngs(entry).items()}
-    return _repath(entry["value"], {a: b for a, b in moved.items() if a != b})
+    moved = {a: b for a, b in moved.items() if a != b}
+    return _repath(entry["value"], moved) if moved else entry["value"]
 
 
 def _repath(v, moved: dict):
+    """`v` with every string that is a key of `moved` replaced by its value (nested dicts, lists)."""
     if isinstance(v, dict):
         return {k: _repath(x, moved) for k, x in v.items()}
     if isinstance(v, list):
         return [_repath(x, moved) for x in v]
-    return moved.get(v, v) if isinstance(v, str) and moved else v
+    return moved.get(v, v) if isinstance(v, str) else v
 
 
 def _drawn(name: str, data, draw) -> bytes:
@@ -323,7 +325,7 @@ def _untimed_first(scenes: list[Scene], stress_key: str | None, device, width: i
     first compile of the kernels of every frame not yet cached (`_warm`); the stability cases when
     `stress_key` names an entry not cached yet.  Returns those cases' rows, or None."""
     from .. import workers
-    cases = [(stress.run_case, n) for n in stress.ORDER] if stress_key and not cache.has(stress_key) else []
+    cases = stress.case_calls() if stress_key and not cache.has(stress_key) else []
     warm = []
     for sc in scenes if jobs > 1 else ():  # in one process a warm-up would only render twice
         size = golden.scaled_size(sc, width)
@@ -331,10 +333,7 @@ def _untimed_first(scenes: list[Scene], stress_key: str | None, device, width: i
         if missing:
             warm.append((_warm, sc, missing, size, device))
     out = workers.run(cases + warm, jobs)  # the longest (the cases) first
-    if not cases:
-        return None
-    rows = dict(zip(stress.ORDER, out))
-    return {n: rows[n] for n in stress.CASES}
+    return stress.cases_from(out[:len(cases)]) if cases else None
 
 
 def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, device=None,
