@@ -177,6 +177,11 @@ def test_kernel_args_refuse_a_missing_or_extra_value():
 
 
 # -- the wheel ---------------------------------------------------------------------------------
+# the wheel's tests on one xdist worker: the fixture builds in the checkout's build/ folder, and
+# two workers building there at once removed each other's files ("No such file or directory")
+ON_THE_WHEEL = pytest.mark.xdist_group("wheel")
+
+
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
     out = tmp_path_factory.mktemp("wheel")
@@ -187,6 +192,7 @@ def wheel(tmp_path_factory):
     return next(out.glob("sdfbench-*.whl"))
 
 
+@ON_THE_WHEEL
 def test_wheel_holds_the_data_and_every_subpackage(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
     for sc in paths.bundled_scenes():
@@ -201,6 +207,7 @@ def test_wheel_holds_the_data_and_every_subpackage(wheel):
         assert init.relative_to(ROOT).as_posix() in names, "a sub-package does not ship"
 
 
+@ON_THE_WHEEL
 def test_installed_wheel_finds_its_data_outside_the_checkout(wheel, tmp_path):
     """Unpacked alone (no checkout on sys.path), from another folder: every location resolves
     inside the installed package, and the bundled scenes load."""
