@@ -116,6 +116,28 @@ def test_meshes_closed_and_outward(scenes):
         assert m.info["watertight"], (name, m.info)
 
 
+def test_mesh_measures_with_and_without_pymeshlab(scenes, monkeypatch):
+    """The Hausdorff distance of the sphere's meshes at res and res/2 is within the coarse mesh's
+    voxel (marching cubes puts vertices on the grid's edges, within one voxel of the surface);
+    without pymeshlab (the `measures` extra) the measure says how to install it and the rest stays."""
+    import builtins
+    from sdfbench.truth.reference import mesh_measures
+    sc = scenes["sphere"]
+    fine, coarse = build_mesh(sc, 32), build_mesh(sc, 16)
+    got = mesh_measures(sc, fine, coarse, samples=2000)
+    assert 0 < got["hausdorff"]["max"] < coarse.grid.h, got["hausdorff"]
+    real_import = builtins.__import__
+
+    def no_pymeshlab(name, *a, **kw):
+        if name == "pymeshlab":
+            raise ImportError("no pymeshlab")
+        return real_import(name, *a, **kw)
+    monkeypatch.setattr(builtins, "__import__", no_pymeshlab)
+    got = mesh_measures(sc, fine, coarse, samples=2000)
+    assert "sdfbench[measures]" in got["hausdorff"]["unavailable"]
+    assert got["surface_to_mesh"]["max"] < fine.grid.h
+
+
 def test_open_boundary_reported(scenes):
     m = build_mesh(scenes["flat-faces"], 48)
     assert not m.info["watertight"] and m.info["open_boundary_edges"] > 0

@@ -462,6 +462,26 @@ def certificate(scene: Scene, frame: Frame, *, size=None) -> dict:
     return cert
 
 
+def _hausdorff(mesh: Mesh, coarse: Mesh, samples: int) -> dict:
+    """`mesh_measures`' two-sided Hausdorff distance, or {"unavailable": why}."""
+    try:
+        import pymeshlab
+    except ImportError:
+        return {"unavailable": 'pymeshlab is not installed (pip install "sdfbench[measures]")'}
+    try:
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(mesh.vertices, mesh.faces))
+        ms.add_mesh(pymeshlab.Mesh(coarse.vertices, coarse.faces))
+        kw = dict(savesample=False, samplevert=True, sampleedge=True, samplefauxedge=False,
+                  sampleface=True, samplenum=samples, maxdist=pymeshlab.PercentageValue(100))
+        a = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, **kw)
+        b = ms.get_hausdorff_distance(sampledmesh=1, targetmesh=0, **kw)
+    except Exception as e:  # noqa: BLE001 (a library failure: say which, go on)
+        return {"unavailable": f"pymeshlab: {type(e).__name__}: {e}"}
+    return {"max": max(a["max"], b["max"]), "mean": (a["mean"] + b["mean"]) / 2,
+            "coarse_res": coarse.info["res"], "samples": samples}
+
+
 def mesh_measures(scene: Scene, mesh: Mesh, coarse: Mesh, *, samples: int = 20000, seed: int = 0) -> dict:
     """Mesh-level error bars, each from a library that shares no code with the ray cast:
 
@@ -471,22 +491,11 @@ def mesh_measures(scene: Scene, mesh: Mesh, coarse: Mesh, *, samples: int = 2000
     - ``surface_to_mesh``: libigl's signed distance (pseudonormal sign) from points on the true
       surface (mesh vertices projected onto f = 0 by two Newton steps on the float64 f) to the mesh.
 
-    A library that cannot be imported is named with the reason, and its measure left out.
+    A library that cannot be imported is named with the reason, and its measure left out
+    (pymeshlab is the ``measures`` extra: it is 280 MB, and the bundled scenes' goldens carry
+    their measures).
     """
-    out: dict = {}
-    try:
-        import pymeshlab
-        ms = pymeshlab.MeshSet()
-        ms.add_mesh(pymeshlab.Mesh(mesh.vertices, mesh.faces))
-        ms.add_mesh(pymeshlab.Mesh(coarse.vertices, coarse.faces))
-        kw = dict(savesample=False, samplevert=True, sampleedge=True, samplefauxedge=False,
-                  sampleface=True, samplenum=samples, maxdist=pymeshlab.PercentageValue(100))
-        a = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, **kw)
-        b = ms.get_hausdorff_distance(sampledmesh=1, targetmesh=0, **kw)
-        out["hausdorff"] = {"max": max(a["max"], b["max"]), "mean": (a["mean"] + b["mean"]) / 2,
-                            "coarse_res": coarse.info["res"], "samples": samples}
-    except Exception as e:  # noqa: BLE001 (import or library failure: say which, go on)
-        out["hausdorff"] = {"unavailable": f"pymeshlab: {type(e).__name__}: {e}"}
+    out: dict = {"hausdorff": _hausdorff(mesh, coarse, samples)}
     try:
         import igl
         rng = np.random.default_rng(seed)
