@@ -9,9 +9,12 @@ IQR, peers in the same process on the same rays:
    threads, wall time) at 128^3 and 256^3;
 4. the fraction of this CPU's peak that the sphere tracer reaches: the best step rate of
    benchmarks/peak.cl (the sphere step alone, every lane busy, no memory, 1 to 8 independent
-   chains in flight) against the tracer's (rays x mean steps / kernel time).
+   chains in flight) against the tracer's (rays x mean steps / kernel time);
+5. the roofline of each 16-lane kernel (`goal_roofline`): its frame's bytes over the device's
+   copy bandwidth, and its evaluations over the peak rate of its own step, each kernel's time
+   beside the larger of the two bounds.
 
-    python benchmarks/speed_goals.py [--repeats 12] [--only sphere|blobs|danielsson]
+    python benchmarks/speed_goals.py [--repeats 12] [--only sphere|blobs|danielsson|roofline]
 """
 
 from __future__ import annotations
@@ -145,10 +148,113 @@ def goal_peak(n_rays, sphere, repeats):
           f"the 16-lane sphere tracer on the sphere scene: {ours:.0f} M steps/s, {ours / peak_steps:.1%} of the peak")
 
 
+_PEAK_PROGRAMS: dict = {}
+
+
+def _peak_program(rt, scene, chains):
+    """The 16-lane grid tracer's program of `scene` (its generated code, then trace.cl, grid.cl and
+    packet.cl) with benchmarks/roofline.cl appended, CHAINS=`chains`: (program, its parameter buffer)."""
+    from sdfbench.codegen.emit import emit_scene
+    from sdfbench.methods import METHODS
+    from sdfbench.trace.programs import program_source
+    from sdfbench.trace.tracer import kernel_files
+    key = (scene.hash, chains)
+    if key not in _PEAK_PROGRAMS:
+        code = emit_scene(scene.shape, packet=16)
+        src = (program_source(code, *kernel_files(METHODS["grid"], 16)) + "\n"
+               + (HERE / "roofline.cl").read_text())
+        _PEAK_PROGRAMS[key] = (rt.build(src, ("-D", "LANES=16", "-D", f"CHAINS={chains}")),
+                               rt.buffer(code.params.astype(np.float32)))
+    return _PEAK_PROGRAMS[key]
+
+
+def copy_bandwidth(rt, scene, repeats, mib=64):
+    """(GB/s, ms, IQR) of roofline.cl's copy kernel: bytes read + bytes written over its kernel
+    time, `mib` MiB each way (64: about the 1024^2 frame's 61 bytes a pixel, far past the caches)."""
+    import pyopencl as cl
+    n = mib * 2**20 // 16
+    a, b = rt.buffer(np.ones(n * 4, np.float32)), rt.empty(n * 16)
+    k = cl.Kernel(_peak_program(rt, scene, 1)[0], "copy")
+    (ms, iqr), = interleaved([lambda: clrt.event_ms(k(rt.queue, (n,), None, a, b))], repeats)
+    return 2 * n * 16 / ms / 1e6, ms, iqr
+
+
+def step_peak(rt, trace, repeats, kind, steps=256):
+    """The peak rate (G steps/s) of a kernel's own step at `trace`'s scene and rays: roofline.cl's
+    scene_steps (`kind` "scene": the scene's packet step) or grid_steps ("grid": the trilinear read
+    of `trace`'s grid), every lane busy for `steps` steps, the best of 1, 2 and 4 chains a work-item."""
+    import pyopencl as cl
+    from sdfbench.trace.programs import ARGS
+    W, H = trace.size
+    items = (W // 4, H // 4)  # one 4x4 tile a work-item
+    out = rt.empty(items[0] * items[1] * 16 * 4)
+    common = dict(zip((a.name for a in ARGS["TRACE_ARGS"]), trace.args))
+    launches = []
+    for chains in (1, 2, 4):
+        prg, pbuf = _peak_program(rt, trace.scene, chains)
+        if kind == "scene":
+            k = cl.Kernel(prg, "scene_steps")
+            args = (pbuf, common["cam"], common["rays"], out, np.int32(steps))
+        else:
+            g = trace.grid
+            nx, ny, nz = g.distance.shape
+            k = cl.Kernel(prg, "grid_steps")
+            args = (pbuf, common["cam"], common["rays"], trace.args[-1], *np.float32(g.origin), np.float32(g.spacing),
+                    np.int32(nx), np.int32(ny), np.int32(nz), out, np.int32(steps))
+        launches.append(lambda k=k, args=args: clrt.event_ms(k(rt.queue, items, rt.packet_local_size, *args)))
+    return max(items[0] * items[1] * 16 * steps / ms / 1e6 for ms, _ in interleaved(launches, repeats))
+
+
+def frame_bytes(trace) -> int:
+    """Bytes a launch of `trace` must move at least: its ray buffer read, its outputs written, and
+    a grid tracer's grid read once."""
+    from sdfbench.trace.programs import ARGS
+    common = dict(zip((a.name for a in ARGS["TRACE_ARGS"]), trace.args))
+    n = common["rays"].size + sum(b.size for b in trace.outputs.values())
+    return n + (trace.args[-1].size if trace.grid is not None else 0)
+
+
+def goal_roofline(repeats):
+    """Each 16-lane kernel's time beside its two bounds: its frame's bytes (`frame_bytes`) over the
+    copy bandwidth, and its evaluations over its own step's peak (`step_peak`): the march's
+    evaluations (the frame's steps) plus six a hit for the normals.  The grid tracer's steps are
+    trilinear reads but for its probes and regula falsi (true f, counted at the trilinear rate: its
+    compute bound is low by their share); its normals are true f, at the scene step's peak."""
+    rt = clrt.runtime(None)
+    scenes = {n: sdfbench.load(HERE.parent / "scenes" / f"{n}.toml") for n in ("sphere", "blobs")}
+    cases = [("sphere", (1024, 1024), "sphere", {"lanes": 16}), ("sphere", (1024, 1024), "segment", {"lanes": 16}),
+             ("blobs", (640, 512), "sphere", {"lanes": 16}), ("blobs", (640, 512), "segment", {"lanes": 16}),
+             ("blobs", (640, 512), "grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})]
+    traces = [prepare(scenes[n], m, size=size, **kw) for n, size, m, kw in cases]
+    times = interleaved([lambda t=t: t.time(repeats=1, warmup=0)[0] for t in traces], repeats)
+    bw, bw_ms, _ = copy_bandwidth(rt, scenes["sphere"], repeats)
+    print(f"\nroofline: copy bandwidth {bw:.1f} GB/s (roofline.cl's copy, 64 MiB each way, {bw_ms:.2f} ms); "
+          "step peaks: roofline.cl, every lane busy, best of 1/2/4 chains\n")
+    print("| kernel | ms (IQR) | MB a frame | memory bound ms | M evaluations | step peak G/s | compute bound ms | time / larger bound |")
+    print("|---|---|---|---|---|---|---|---|")
+    peaks = {}
+    for (name, size, m, kw), (ms, iqr), t in zip(cases, times, traces):
+        fr = t.run()
+        hits = int(fr.hit.sum())
+        march = float(fr.steps.sum())
+        if (name, "scene") not in peaks:
+            peaks[name, "scene"] = step_peak(rt, t, repeats, "scene")
+        mem = frame_bytes(t) / bw / 1e6
+        if m == "grid":
+            peaks[name, "grid"] = step_peak(rt, t, repeats, "grid")
+            comp = march / peaks[name, "grid"] / 1e6 + 6 * hits / peaks[name, "scene"] / 1e6
+            peak = f"{peaks[name, 'grid']:.2f} (trilinear), {peaks[name, 'scene']:.2f} (f)"
+        else:
+            comp = (march + 6 * hits) / peaks[name, "scene"] / 1e6
+            peak = f"{peaks[name, 'scene']:.2f}"
+        print(f"| {name} {'x'.join(map(str, size))}, {m} x16 | {ms:.2f} ({iqr:.2f}) | {frame_bytes(t) / 1e6:.1f} | "
+              f"{mem:.2f} | {(march + 6 * hits) / 1e6:.2f} | {peak} | {comp:.2f} | {ms / max(mem, comp):.2f}x |")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=12)
-    ap.add_argument("--only", choices=("sphere", "blobs", "danielsson"), help="one goal (the peak comes with sphere)")
+    ap.add_argument("--only", choices=("sphere", "blobs", "danielsson", "roofline"), help="one goal (the peak comes with sphere)")
     a = ap.parse_args()
     warnings.simplefilter("ignore")
     rt = clrt.runtime(None)
@@ -163,6 +269,8 @@ def main():
         goal_danielsson(a.repeats)
     if a.only in (None, "sphere"):
         goal_peak(n, sphere, a.repeats)
+    if a.only in (None, "roofline"):
+        goal_roofline(a.repeats)
 
 
 if __name__ == "__main__":

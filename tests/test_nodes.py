@@ -182,3 +182,34 @@ def test_blob_cell_lists_give_the_same_field(scenes, rng, monkeypatch):
     # box), but the rays step where the near blobs bound them: the same steps within 2%
     assert np.median(d_cells / d_all) > 0.5
     assert abs(steps_cells / steps_all - 1) < 0.02, (steps_cells, steps_all)
+
+
+GRADIENT_TREE = {"type": "union", "rotate": {"axis": [1, 2, 0.5], "degrees": 40}, "scale": [1.0, 0.7, 1.3],
+                 "translate": [0.1, 0, 0], "children": [
+                     SAMPLES["blobs"],
+                     {"type": "intersection", "children": [
+                         {"type": "sphere", "radius": 0.5, "center": [0.6, 0.2, 0]},
+                         {"type": "sphere", "radius": 0.45, "center": [0.8, 0.2, 0], "scale": [1, 1.5, 1]}]}]}
+
+
+@pytest.mark.parametrize("kw, tol", [({"precision": "double"}, 1e-6), ({}, 2e-5), ({"lanes": 16}, 2e-5)],
+                         ids=["double", "float", "lanes16"])
+def test_analytic_normals_are_the_gradient(kw, tol):
+    """Where every node of a tree has a closed-form gradient (`Node.has_gradient`: blobs, spheres,
+    union, intersection, under rotation and non-uniform scale), the kernels' normals are it: the
+    unit gradient of numpy's float64 f by central differences at each hit (independent of the
+    emitted code), to float32's rounding (`tol`, radians).  A missing rotation, scale or sign
+    would be off by far more."""
+    from sdfbench.trace import render
+    sc = S.from_dict({"camera": {"eye": [0, 0.5, -3], "target": [0, 0, 0], "size": [40, 30]}, "shape": GRADIENT_TREE})
+    assert sc.shape.has_gradient and not S.from_dict(
+        {"camera": CAM, "shape": SAMPLES["smooth_union"]}).shape.has_gradient  # the others: six evaluations of f
+    fr = render(sc, "sphere", **kw)
+    o, d = sc.camera.rays()
+    p = (o + fr.depth[..., None].astype(float) * d)[fr.hit]
+    h = 1e-6
+    g = np.stack([(sc.f(p + h * e) - sc.f(p - h * e)) / (2 * h) for e in np.eye(3)], -1)
+    g /= np.linalg.norm(g, axis=-1, keepdims=True)
+    assert fr.hit.sum() > 200
+    err = np.linalg.norm(fr.normal[fr.hit] - g, axis=-1)  # the chord: the angle in radians
+    assert err.max() < tol, f"normal error max {err.max():.3g} rad"

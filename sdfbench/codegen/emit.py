@@ -32,6 +32,9 @@ class SceneCode:
         The node types the code contains (and nothing else).
     packet_lanes : int
         N of the packet form's ``floatN`` (0: none).
+    gradient : bool
+        Whether the sources also define ``scene_fg`` (and ``scene_fg_packet``): f and its gradient
+        in one evaluation (`Node.fgrad`), which the kernels' normals use (SCENE_GRADIENT).
     """
 
     source: str
@@ -39,6 +42,7 @@ class SceneCode:
     params: np.ndarray
     node_types: tuple
     packet_lanes: int = 0
+    gradient: bool = False
 
 
 def _lane_macros(lane: str) -> tuple[str, str]:
@@ -54,7 +58,8 @@ def _lane_macros(lane: str) -> tuple[str, str]:
 
 
 def _function(root: Node, name: str, lane: str, double: bool, texture=None, shading=None) -> tuple[str, list]:
-    """``name`` (f and d at a point) and, for a segment-bounded tree, ``name`` + ``_seg`` (the
+    """``name`` (f and d at a point), where the tree has an analytic gradient (`Node.has_gradient`)
+    ``scene_fg`` + the rest of ``name`` (f and grad f), for a segment-bounded tree, ``name`` + ``_seg`` (the
     segment bound, `Node.segment_lipschitz`), and with `texture` = (the scene's Texture or None, lo,
     hi) ``scene_albedo`` (`Node.albedo`: the nodes' textures over the scene's)
     (the texture pass's, scalar only), sharing one parameter buffer."""
@@ -70,6 +75,15 @@ def _function(root: Node, name: str, lane: str, double: bool, texture=None, shad
            f"    *f_out = {w.operand(f)};\n"
            f"    *d_out = {w.operand(d)};\n"
            f"}}\n")
+    if root.has_gradient:  # the normals' gradient in one evaluation (`Node.fgrad`), else 6 of f
+        w.lines = []
+        fg, g = root.fgrad(w, w.var("x"), w.var("y"), w.var("z"))
+        body = "\n    ".join(w.lines)
+        out += (f"SDF_INLINE void {name.replace('scene_fd', 'scene_fg')}(const T x, const T y, const T z, __global const real* P, {mask}\n"
+                f"                     T* f_out, T* gx, T* gy, T* gz) {{\n"
+                f"    {body}\n"
+                f"    *f_out = {w.operand(fg)};\n"
+                + "".join(f"    *{c} = {w.operand(v)};\n" for c, v in zip(("gx", "gy", "gz"), g)) + "}\n")
     if root.segment_bounded:
         w.lines = []
         lam = root.segment_lipschitz(w, *(w.var(v) for v in ("x", "y", "z", "vx", "vy", "vz", "s", "ball")))
@@ -158,4 +172,4 @@ def emit_scene(root: Node, *, double: bool = False, lane: str = "real", packet: 
         packet_src, _ = _function(root, "scene_fd_packet", f"float{int(packet)}", False)
     params = np.asarray(params, dtype=np.float64)
     return SceneCode(source=src, packet_source=packet_src, params=params, node_types=types,
-                     packet_lanes=int(packet))
+                     packet_lanes=int(packet), gradient=root.has_gradient)

@@ -148,11 +148,12 @@ class CLWriter:
         return self.call("pow", a, b)
 
     def less(self, a, b):
-        """a < b as 1 or 0 (scalar code: the texture pass)."""
-        return self.let(f"({self.operand(a)} < {self.operand(b)}) ? 1 : 0")
+        """a < b as 1 or 0, in the lane type (SEL: a lane mask in the packet form)."""
+        return self.let(f"SEL({self.operand(a)} < {self.operand(b)}, 1, 0)")
 
     def select(self, c, a, b):
-        return self.let(f"({self.operand(c)} != 0) ? {self.operand(a)} : {self.operand(b)}")
+        """a where c is not 0, else b (c from `less`), lane by lane in the packet form."""
+        return self.let(f"SEL({self.operand(c)} != 0, {self.operand(a)}, {self.operand(b)})")
 
     def table(self, values, index):
         """values[index]: the table in the parameter buffer, read at a whole-number index (scalar
@@ -295,6 +296,43 @@ class CLWriter:
         local = self.let(f"fmin({L(rcap)}, fabs({f}) / fmax({lip}, {L(tolerances.TINY_LIPSCHITZ)}))")
         d = self.let(f"SEL({f} > 0, fmax({dn2}, {local}), -{local})")
         return f, d
+
+    def blob_fgrad(self, centers, radii, threshold, x, y, z):
+        """(f, (df/dx, df/dy, df/dz)) of `blobs` in one pass over the same blobs (the point's
+        cell list holds every blob whose support reaches its cell): f = threshold - sum_i C(u_i^2)
+        with u_i^2 = |p - c_i|^2 / R_i^2, so grad f = -2 sum_i C'(u_i^2) (p - c_i) / R_i^2, with
+        C'(u^2) = a + u^2 (2b + 3c u^2).  f adds the same terms in the same order as `blobs`."""
+        tab = blob_table(centers, radii)
+        cells = blob_cells(centers, radii)
+        i = self._n
+        self._n += 1
+        s, gx, gy, gz, cf = f"gs{i}", f"gx{i}", f"gy{i}", f"gz{i}", f"gc{i}"
+        L = self.literal
+        a, b, c = WYVILL
+        xo, yo, zo = (self.operand(v) for v in (x, y, z))
+        T = self.lane
+
+        def terms(mask):
+            m = f"{mask} & " if mask else ""
+            return [
+                f"        const {T} dx = {xo} - q[0], dy = {yo} - q[1], dz = {zo} - q[2];",
+                f"        const {T} u2 = (dx * dx + dy * dy + dz * dz) * q[6];",
+                f"        const TI on = {m}(u2 < 1);",
+                "        if (ANY(on)) {",
+                f"            {s} += SEL(on, 1 + u2 * ({L(a)} + u2 * ({L(b)} + u2 * {L(c)})), 0);",
+                f"            const {T} k = SEL(on, ({L(a)} + u2 * ({L(2 * b)} + u2 * {L(3 * c)})) * q[6], 0);",
+                f"            {gx} += k * dx; {gy} += k * dy; {gz} += k * dz;",
+                "        }",
+            ]
+        self.lines.append(f"{T} {s} = 0, {gx} = 0, {gy} = 0, {gz} = 0, {cf} = INFINITY;")
+        if cells is None:
+            off = self.put(tab)
+            self.lines += [f"for (int k = 0; k < {len(centers)}; ++k) {{",
+                           f"    __global const real* q = P + {off} + 8 * k;", *terms(""), "}"]
+        else:
+            self.lines += self._blob_cell_loop(cells, tab, cf, xo, yo, zo, L, terms("in"), i)
+        f = self.let(f"{L(threshold)} - {s}")
+        return f, tuple(self.let(f"-2 * {g}") for g in (gx, gy, gz))
 
     def blob_segment(self, centers, radii, x, y, z, vx, vy, vz, s, ball):
         """The segment bound of a blob set (`sdfbench.scene.blobs.segment_lipschitz`, the same

@@ -111,6 +111,23 @@ class Transform:
                 out.append(acc)
         return tuple(o / s if s != 1 else o for o, s in zip(out, self.scale))
 
+    def grad_to_world(self, gx, gy, gz):
+        """A local gradient -> the world gradient of `Node.fd`'s f, min_scale * f(q(p)):
+        min_scale * R (g / s) (q = R^T (p - t) / s), skipping zero terms in emitted code."""
+        k = self.min_scale
+        v = [g * (k / s) if k != s else g for g, s in zip((gx, gy, gz), self.scale)]
+        if not self.degrees % 360:
+            return tuple(v)
+        R = self.matrix
+        out = []
+        for i in range(3):  # row i of R
+            terms = [(R[i, j], g) for j, g in enumerate(v) if abs(R[i, j]) > ROUNDING]
+            acc = terms[0][1] * terms[0][0]
+            for c, g in terms[1:]:
+                acc = acc + g * c
+            out.append(acc)
+        return tuple(out)
+
     def box_to_world(self, lo, hi):
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             return np.full(3, -INF), np.full(3, INF)
@@ -191,6 +208,31 @@ class Node:
         if self.unsafe_bound_scale != 1:
             d = d * self.unsafe_bound_scale
         return f, d
+
+    # -- the analytic gradient (the normals) -------------------------------------------------
+    def local_fgrad(self, m, x, y, z):
+        """(f, (df/dx, df/dy, df/dz)) in local units, for the types that have it in closed form
+        (`has_gradient`); the kernels take the others' normals by central differences of f."""
+        raise NotImplementedError
+
+    @cached_property
+    def has_gradient(self) -> bool:
+        """Whether the tree below has `fgrad`: this type defines `local_fgrad`, and so does every
+        node below it."""
+        own = type(self).local_fgrad is not Node.local_fgrad
+        return own and all(c.has_gradient for c in self.children)
+
+    def fgrad(self, m, x, y, z):
+        """(f, grad f) at world points, f as `fd` gives it, the transform applied."""
+        tr = self.transform
+        if tr is not None:
+            x, y, z = tr.to_local(m, x, y, z)
+        f, g = self.local_fgrad(m, x, y, z)
+        if tr is not None:
+            g = tr.grad_to_world(*g)
+            if tr.min_scale != 1:
+                f = f * tr.min_scale
+        return f, g
 
     # -- segment tracing (Galin et al. 2020) --------------------------------------------------
     @cached_property
@@ -311,6 +353,11 @@ class Sphere(Node):
     def local_fd(self, m, x, y, z):
         f = _sphere_sdf(m, *_shift(x, y, z, self.center), self.radius)
         return f, f
+
+    def local_fgrad(self, m, x, y, z):
+        q = _shift(x, y, z, self.center)
+        r = m.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2])
+        return r - self.radius, tuple(v / r for v in q)
 
     def feature_sizes(self):
         return (2 * self.radius,)
@@ -513,6 +560,9 @@ class Blobs(Node):
     def local_fd(self, m, x, y, z):
         return m.blobs(self.centers_array, self.radii_array, self.threshold, x, y, z)
 
+    def local_fgrad(self, m, x, y, z):
+        return m.blob_fgrad(self.centers_array, self.radii_array, self.threshold, x, y, z)
+
     def local_segment_lipschitz(self, m, x, y, z, vx, vy, vz, s, ball):
         return m.blob_segment(self.centers_array, self.radii_array, x, y, z, vx, vy, vz, s, ball)
 
@@ -589,8 +639,8 @@ def _largest(m, values):
     return m.max(*syms, max(consts)) if consts else m.max(*syms)
 
 
-def _pick_albedo(m, fs, rgbs, smaller: bool):
-    """The albedo of the child with the smallest (or largest) f."""
+def _pick(m, fs, rgbs, smaller: bool):
+    """The tuple (an albedo, a gradient) of the child with the smallest (or largest) f."""
     best_f, best = fs[0], rgbs[0]
     for f, rgb in zip(fs[1:], rgbs[1:]):
         take = m.less(f, best_f) if smaller else m.less(best_f, f)
@@ -621,8 +671,12 @@ class Union(Operator):
     def local_fd(self, m, x, y, z):
         return _combine(m.min, self.child_fds(m, x, y, z))
 
+    def local_fgrad(self, m, x, y, z):
+        fgs = [c.fgrad(m, x, y, z) for c in self.children]
+        return m.min(*[f for f, _ in fgs]), _pick(m, [f for f, _ in fgs], [g for _, g in fgs], smaller=True)
+
     def combine_albedo(self, m, q, rgbs):
-        return _pick_albedo(m, [f for f, _ in self.child_fds(m, *q)], rgbs, smaller=True)
+        return _pick(m, [f for f, _ in self.child_fds(m, *q)], rgbs, smaller=True)
 
     def local_bounds(self):
         bs = [c.bounds() for c in self.children]
@@ -637,8 +691,12 @@ class Intersection(Operator):
     def local_fd(self, m, x, y, z):
         return _combine(m.max, self.child_fds(m, x, y, z))
 
+    def local_fgrad(self, m, x, y, z):
+        fgs = [c.fgrad(m, x, y, z) for c in self.children]
+        return m.max(*[f for f, _ in fgs]), _pick(m, [f for f, _ in fgs], [g for _, g in fgs], smaller=False)
+
     def combine_albedo(self, m, q, rgbs):
-        return _pick_albedo(m, [f for f, _ in self.child_fds(m, *q)], rgbs, smaller=False)
+        return _pick(m, [f for f, _ in self.child_fds(m, *q)], rgbs, smaller=False)
 
     def local_bounds(self):
         bs = [c.bounds() for c in self.children]
@@ -659,7 +717,7 @@ class Difference(Operator):
 
     def combine_albedo(self, m, q, rgbs):
         fs = [f for f, _ in self.child_fds(m, *q)]
-        return _pick_albedo(m, [fs[0]] + [-f for f in fs[1:]], rgbs, smaller=False)
+        return _pick(m, [fs[0]] + [-f for f in fs[1:]], rgbs, smaller=False)
 
     def local_bounds(self):
         return self.children[0].bounds()

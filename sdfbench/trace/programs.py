@@ -8,6 +8,8 @@ the method's kernel files.  The header defines, from their one Python definition
 - ``ST_MISS`` ... ``ST_INVALID``: `sdfbench.frame`'s status codes;
 - ``CAM_*``: the offsets of the camera buffer (`sdfbench.scene.camera.CL_LAYOUT`);
 - ``NORMAL_H_ULPS``: `sdfbench.tolerances`' floor of the normals' difference step;
+- ``SCENE_GRADIENT`` (from the scene's code): 1 where the normals are the analytic gradient
+  (``scene_fg``, `Node.fgrad`), 0 where they are central differences of f;
 - ``PARTICLE_*``: the particle flow's budget and thresholds (`sdfbench.scene.textures.PARTICLE_CL`);
 - ``TRACE_ARGS``, ``GRID_ARGS``, ...: the argument groups of `ARGS`, which the kernels' signatures
   name (``__kernel void trace_relaxed(TRACE_ARGS, RELAXED_ARGS)``).
@@ -161,7 +163,8 @@ def program_header() -> str:
 def program_source(code: SceneCode, *files: str) -> str:
     """The header, common.cl, the generated scene code (its packet form after lanes.cl), then the
     named kernel files."""
-    parts = [program_header(), paths.kernel_text("common.cl"), code.source]
+    parts = [program_header(), f"#define SCENE_GRADIENT {int(code.gradient)}\n", paths.kernel_text("common.cl"),
+             code.source]
     if code.packet_source:
         parts += [PACKET_PRELUDE.format(lanes=code.packet_lanes), paths.kernel_text("lanes.cl"),
                   code.packet_source, PACKET_EPILOGUE]

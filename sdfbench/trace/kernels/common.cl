@@ -19,6 +19,10 @@ typedef float3 real3;
 
 SDF_INLINE void scene_fd(const real x, const real y, const real z, __global const real* P,
                      real* f_out, real* d_out);
+#if SCENE_GRADIENT
+SDF_INLINE void scene_fg(const real x, const real y, const real z, __global const real* P,
+                         real* f_out, real* gx, real* gy, real* gz);
+#endif
 // particle.cl's (a particle texture's generated scene_uv calls it where precompute = false)
 SDF_INLINE int particle_flow(const real x, const real y, const real z, const real cx, const real cy,
                              const real cz, const real r, const real h, __global const real* P,
@@ -91,13 +95,20 @@ SDF_INLINE real3 pass_hit(__global const real* rays, __global const float* t_hit
     return o + (real)t_hit[idx] * *d;
 }
 
-// Unit outward normal from central differences of f; -d (facing the eye) where the gradient
-// vanishes or is not finite, so a normal is always finite and unit.
+// Unit outward normal: the analytic gradient where the scene's nodes all have one (SCENE_GRADIENT:
+// one evaluation, Node.fgrad), else central differences of f at step h (six); -d (facing the eye)
+// where the gradient vanishes or is not finite, so a normal is always finite and unit.
 SDF_INLINE real3 normal_at(const real3 p, const real h, const real3 d, __global const real* P) {
+#if SCENE_GRADIENT
+    real f, gx, gy, gz;
+    scene_fg(p.x, p.y, p.z, P, &f, &gx, &gy, &gz);
+    const real3 g = (real3)(gx, gy, gz);
+#else
     const real3 ex = (real3)(h, 0, 0), ey = (real3)(0, h, 0), ez = (real3)(0, 0, h);
     const real3 g = (real3)(scene_f(p + ex, P) - scene_f(p - ex, P),
                             scene_f(p + ey, P) - scene_f(p - ey, P),
                             scene_f(p + ez, P) - scene_f(p - ez, P));
+#endif
     const real len = sqrt(dot(g, g));
     if (!(len > 0) || !isfinite(len)) return -d;
     return g / len;

@@ -122,10 +122,15 @@ SDF_INLINE void packet_finish(const Packet k, const float h_normal,
     floatL nx = 0, ny = 0, nz = 0;
     if (any(hit)) {
         const floatL qx = k.ex + k.t * k.dx, qy = k.ey + k.t * k.dy, qz = k.ez + k.t * k.dz;
+#if SCENE_GRADIENT  // common.cl's normal_at in lanes
+        floatL f;
+        scene_fg_packet(qx, qy, qz, P, hit, &f, &nx, &ny, &nz);
+#else
         const floatL h = fmax((floatL)(h_normal), NORMAL_H_ULPS * FLT_EPSILON * fmax(fmax(fabs(qx), fabs(qy)), fabs(qz)));
         nx = scene_fL(qx + h, qy, qz, P, hit) - scene_fL(qx - h, qy, qz, P, hit);
         ny = scene_fL(qx, qy + h, qz, P, hit) - scene_fL(qx, qy - h, qz, P, hit);
         nz = scene_fL(qx, qy, qz + h, P, hit) - scene_fL(qx, qy, qz - h, P, hit);
+#endif
         const floatL len = sqrt(nx * nx + ny * ny + nz * nz);
         const intL ok = (len > 0) & isfinite(len);
         nx = select(-k.dx, nx / len, ok); ny = select(-k.dy, ny / len, ok); nz = select(-k.dz, nz / len, ok);
