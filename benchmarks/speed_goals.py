@@ -217,7 +217,8 @@ def frame_bytes(trace) -> int:
 def goal_roofline(repeats):
     """Each 16-lane kernel's time beside its two bounds: its frame's bytes (`frame_bytes`) over the
     copy bandwidth, and its evaluations over its own step's peak (`step_peak`): the march's
-    evaluations (the frame's steps) plus six a hit for the normals.  The grid tracer's steps are
+    evaluations (the frame's steps) plus, a hit, the normal's: one where the scene has an analytic
+    gradient (`Node.has_gradient`, counted as one f), else six.  The grid tracer's steps are
     trilinear reads but for its probes and regula falsi (true f, counted at the trilinear rate: its
     compute bound is low by their share); its normals are true f, at the scene step's peak."""
     rt = clrt.runtime(None)
@@ -235,20 +236,20 @@ def goal_roofline(repeats):
     peaks = {}
     for (name, size, m, kw), (ms, iqr), t in zip(cases, times, traces):
         fr = t.run()
-        hits = int(fr.hit.sum())
+        normal_evals = int(fr.hit.sum()) * (1 if t.scene.shape.has_gradient else 6)
         march = float(fr.steps.sum())
         if (name, "scene") not in peaks:
             peaks[name, "scene"] = step_peak(rt, t, repeats, "scene")
         mem = frame_bytes(t) / bw / 1e6
         if m == "grid":
             peaks[name, "grid"] = step_peak(rt, t, repeats, "grid")
-            comp = march / peaks[name, "grid"] / 1e6 + 6 * hits / peaks[name, "scene"] / 1e6
+            comp = march / peaks[name, "grid"] / 1e6 + normal_evals / peaks[name, "scene"] / 1e6
             peak = f"{peaks[name, 'grid']:.2f} (trilinear), {peaks[name, 'scene']:.2f} (f)"
         else:
-            comp = (march + 6 * hits) / peaks[name, "scene"] / 1e6
+            comp = (march + normal_evals) / peaks[name, "scene"] / 1e6
             peak = f"{peaks[name, 'scene']:.2f}"
         print(f"| {name} {'x'.join(map(str, size))}, {m} x16 | {ms:.2f} ({iqr:.2f}) | {frame_bytes(t) / 1e6:.1f} | "
-              f"{mem:.2f} | {(march + 6 * hits) / 1e6:.2f} | {peak} | {comp:.2f} | {ms / max(mem, comp):.2f}x |")
+              f"{mem:.2f} | {(march + normal_evals) / 1e6:.2f} | {peak} | {comp:.2f} | {ms / max(mem, comp):.2f}x |")
 
 
 def main():

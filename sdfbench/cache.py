@@ -19,8 +19,8 @@ from .versions import __version__
 # file format): the package version alone stays 0.1.0 between such changes, and an old entry
 # would be reused.  2: frames validated on load, the layout by stage; 3: certified references
 # (depth float64, truth classes) and the metrics judged on them; 4: scene names in the key, each
-# entry holding its key.
-CACHE_FORMAT = 4
+# entry holding its key; 5: frames' normals from the analytic gradient where the scene has one.
+CACHE_FORMAT = 5
 
 
 def key(kind: str, scenes=(), **parts) -> str:
