@@ -26,7 +26,7 @@ SDF_INLINE floatL first_of(const intL m, const floatL v) {
 // neighbour's ray (the first lane that meets them) so that it is busy too.
 SDF_INLINE Packet peak_packet(__global const real* P, __global const real* cam, __global const real* rays,
                               const int x0, const int y0, floatL* len) {
-    Packet k = packet_start(P, cam, rays, x0, y0);
+    Packet k = packet_start(P, cam, rays, 1, x0, y0);  // rays made from the camera (its buffer has the bounds)
     const intL in = k.active;
     k.ex = select(first_of(in, k.ex), k.ex, in); k.ey = select(first_of(in, k.ey), k.ey, in);
     k.ez = select(first_of(in, k.ez), k.ez, in); k.dx = select(first_of(in, k.dx), k.dx, in);

@@ -280,3 +280,54 @@ def test_landing_makes_eps_a_distance(scenes, render_cache, method):
 def test_landing_refuses_the_packet_kernels(scenes):
     with pytest.raises(sdfbench.InputError, match="scalar kernels only"):
         sdfbench.render(scenes["sphere"], "sphere", size=(8, 6), landing="secant", lanes=16)
+
+
+INSIDE_EYE = {"camera": {"eye": [0.2, 0.1, -0.3], "target": [0, 0, 1], "size": [37, 23], "fov_y": 120},
+              "shape": {"type": "box", "half_size": [1, 1, 1]}, "bounds": {"min": [-1.5, -1.5, -0.5], "max": [1.5, 1.5, 1.5]}}
+
+
+@pytest.mark.parametrize("name", ["sphere", "torus", "flat-faces", "eye-inside"])
+@pytest.mark.parametrize("precision, lanes", [("float", 1), ("float", 16), ("float", 8), ("double", 1)])
+def test_kernel_rays_match_the_host_rays(scenes, name, precision, lanes):
+    """The camera rays the kernels make (ray_mode 1: make_ray, packet_make_rays) are the host's
+    float64 rays (rays.ray_buffer) to a few roundings of the largest coordinate (the eye's or the
+    bounds'): the entries, directions and t0 within RAY_ROUNDINGS of them, the length (a
+    difference of two of them) within twice that; the same rays miss the bounds.  Also where the
+    eye is inside the bounds (t0 = 0) and the image is not a whole number of tiles."""
+    from sdfbench.trace.rays import kernel_rays, ray_buffer
+    from sdfbench.trace.tracer import RAY_ROUNDINGS
+    sc = S.from_dict(INSIDE_EYE) if name == "eye-inside" else scenes[name]
+    size, t_max = (37, 23), 50.0
+    got = kernel_rays(sc, size, t_max, precision, lanes).reshape(-1, 8)
+    ref = ray_buffer(sc, size, t_max, np.float64).reshape(-1, 8)
+    inside = ref[:, 7] >= 0
+    assert np.array_equal(got[:, 7] >= 0, inside) and inside.sum() > 100
+    reach = max(np.abs(sc.camera.eye).max(), np.abs(sc.bounds).max())
+    u = 2.0 ** (-24 if precision == "float" else -53) * RAY_ROUNDINGS
+    bound = np.array([reach] * 3 + [1] * 3 + [reach, 2 * reach]) * u
+    err = np.abs(got - ref)[inside]
+    assert (err <= bound).all(), f"worst field errors {err.max(0) / (bound / RAY_ROUNDINGS)} roundings"
+    if name == "eye-inside":
+        assert (ref[inside, 6] == 0).all() and (got[inside, 6] == 0).all()
+
+
+def test_rays_are_made_in_the_kernel_where_the_scene_is_near(scenes, monkeypatch):
+    """A near scene's kernels make their rays (meta "rays": "kernel"), and the frame is the one
+    traced on the host's rays but for where the march stops within eps (a step lands eps apart);
+    a far scene's (a unit sphere 1e4 away) read the host's float64 entries ("host")."""
+    from sdfbench.trace import tracer
+    sc = scenes["torus"]
+    for kw in ({}, {"lanes": 16}):
+        made = sdfbench.render(sc, "sphere", size=(64, 48), **kw)
+        with monkeypatch.context() as m:
+            m.setattr(tracer, "ray_mode", lambda scene, p: 0)
+            host = sdfbench.render(sc, "sphere", size=(64, 48), **kw)
+        assert made.meta["rays"] == "kernel" and host.meta["rays"] == "host"
+        assert np.array_equal(made.status, host.status)
+        both = made.hit
+        eps = made.meta["params"]["eps"]
+        assert np.abs(made.depth[both] - host.depth[both]).max() <= 2 * eps + f32_slack(host.depth[both]).max()
+    far = S.from_dict({"camera": {"eye": [0, 0, -1e4], "target": [0, 0, 0], "size": [16, 16], "fov_y": 0.02},
+                       "shape": {"type": "sphere", "radius": 1.0}})
+    assert tracer.ray_mode(far, {"eps": 1e-3, "precision": "float"}) == 0
+    assert tracer.ray_mode(far, {"eps": 1e-3, "precision": "double"}) == 1

@@ -14,8 +14,10 @@ from .. import pinhole
 
 # The camera buffer of the kernels: name -> (offset, length).  One definition: `Camera.cl_args`
 # fills it, and the program assembly writes it as ``#define CAM_<NAME> <offset>``.
+# lo, hi, t_max: the scene bounds and the ray length, for the kernels that make their camera rays
+# (common.cl's make_ray, `sdfbench.trace.rays.ray_mode`).
 CL_LAYOUT = {"eye": (0, 3), "fwd": (3, 3), "right": (6, 3), "up": (9, 3), "tan_half_fov": (12, 1),
-             "aspect": (13, 1), "w": (14, 1), "h": (15, 1)}
+             "aspect": (13, 1), "w": (14, 1), "h": (15, 1), "lo": (16, 3), "hi": (19, 3), "t_max": (22, 1)}
 CL_SIZE = sum(n for _, n in CL_LAYOUT.values())
 
 
@@ -42,12 +44,15 @@ class Camera:
         """fwd, right, up' (float64 (3,)): right-handed, as gluLookAt (`sdfbench.pinhole`)."""
         return pinhole.basis(self.eye, self.target, self.up)
 
-    def cl_args(self) -> np.ndarray:
-        """(CL_SIZE,) float64: the kernels' camera buffer, laid out by `CL_LAYOUT`."""
+    def cl_args(self, bounds=None, t_max: float = math.inf) -> np.ndarray:
+        """(CL_SIZE,) float64: the kernels' camera buffer, laid out by `CL_LAYOUT`, with the scene
+        `bounds` ((2, 3): lo, hi; default: all space) and `t_max` the kernels clip their rays to."""
         fwd, right, up = self.basis()
+        lo, hi = (np.full(3, -math.inf), np.full(3, math.inf)) if bounds is None else bounds
         values = {"eye": self.eye, "fwd": fwd, "right": right, "up": up,
                   "tan_half_fov": math.tan(math.radians(self.fov_y) / 2),
-                  "aspect": self.width / self.height, "w": self.width, "h": self.height}
+                  "aspect": self.width / self.height, "w": self.width, "h": self.height,
+                  "lo": lo, "hi": hi, "t_max": t_max}
         out = np.empty(CL_SIZE)
         for name, (off, n) in CL_LAYOUT.items():
             out[off : off + n] = values[name]

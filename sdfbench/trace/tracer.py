@@ -84,6 +84,7 @@ class Trace:
             cl.enqueue_copy(self.rt.queue, a, self.outputs[k])
         self.rt.queue.finish()
         meta = frame_meta(self.scene, self.method.name, self.params, self.size, self.rt)
+        meta["rays"] = "kernel" if ray_mode(self.scene, self.params) else "host"  # made in the kernel, or read
         if self.grid is not None:
             meta["grid"] = self.grid.describe()
         t_end = host.pop("t_end")
@@ -164,8 +165,8 @@ def _packet_shadow(rt, prg, method: Method, pool: dict, values: dict, p: dict, s
     launches = []
     for i in range(pool["n_lights"]):
         launches.append(_kernel(prg, kernel, groups, {**pool, "light": i, "shadow_rays": scratch["rays"]}, p, real))
-        launches.append(_kernel(prg, method.packet_kernel, method.args, {**values, **scratch}, p, real,
-                                grid, rt.packet_local_size))
+        launches.append(_kernel(prg, method.packet_kernel, method.args, {**values, **scratch, "ray_mode": 0}, p, real,
+                                grid, rt.packet_local_size))  # the shadow rays: read from the scratch buffer
         launches.append(_kernel(prg, "shadow_resolve", ("SHADOW_RESOLVE_ARGS",),
                                 {**pool, "light": i, "sh_status": scratch["status"], "sh_steps": scratch["steps"]}, p, real))
     return PixelPass(launches, outputs)
@@ -232,12 +233,35 @@ def common_values(rt: clrt.Runtime, scene: Scene, p: dict, size, real) -> tuple[
     b = np.dtype(real).itemsize  # depth and t_end in the trace's precision
     out = {"depth": rt.empty(b * n), "status": rt.empty(n), "normal": rt.empty(12 * n), "steps": rt.empty(4 * n),
            "t_end": rt.empty(b * n), "t_hit": rt.empty(4 * n)}
+    mode = ray_mode(scene, p)
     values = {
-        "cam": rt.buffer(scene.camera.with_size(size).cl_args().astype(real)),
-        "rays": rt.buffer(ray_buffer(scene, size, p["t_max"], real)),
+        "cam": rt.buffer(scene.camera.with_size(size).cl_args(scene.bounds, p["t_max"]).astype(real)),
+        "rays": rt.empty(4) if mode else rt.buffer(ray_buffer(scene, size, p["t_max"], real)), "ray_mode": mode,
         "eps_rel": p.get("eps_mode") == "relative",
         "h_normal": normal_step(scene, p.get("precision", "float")), **out}
     return values, out
+
+
+# The kernels make their camera rays (common.cl's make_ray: no ray buffer read) where the entries'
+# rounding is far below what the trace resolves: RAY_ROUNDINGS roundings of the largest coordinate
+# (the eye's or the bounds'), at most 1/RAY_EPS_SHARE of eps and 2^-RAY_FEATURE_BITS of the smallest
+# feature.  Elsewhere (a far scene) the host's float64 entries, rounded once, are read.
+RAY_ROUNDINGS = 8  # measured: entries and t0 within 4.7 of the kernels (tests/test_tracers.py)
+RAY_EPS_SHARE = 16
+RAY_FEATURE_BITS = 16
+
+
+def ray_mode(scene: Scene, p: dict) -> int:
+    """1 where the kernels make the camera rays of `scene` with parameters `p` themselves, 0 where
+    they read the host's (`RAY_ROUNDINGS`); a frame's ``meta["rays"]`` says which."""
+    spacing = (FLOAT64_EPS if p.get("precision") == "double" else FLOAT32_EPS) / 2  # the unit roundoff
+    reach = max(float(np.abs(scene.camera.eye).max()), float(np.abs(scene.bounds).max()))
+    err = RAY_ROUNDINGS * spacing * reach
+    eps = p.get("eps", np.inf)
+    if p.get("eps_mode") == "relative":  # eps t: at the bounds' nearest point, the smallest t
+        eps *= float(np.linalg.norm(np.maximum(np.maximum(scene.bounds[0] - scene.camera.eye,
+                                                          scene.camera.eye - scene.bounds[1]), 0)))
+    return int(err <= eps / RAY_EPS_SHARE and err <= feature_size(scene) * 2.0 ** -RAY_FEATURE_BITS)
 
 
 def feature_size(scene: Scene) -> float:

@@ -74,10 +74,46 @@ SDF_INLINE real scene_d(const real3 p, __global const real* P) {
     return d;
 }
 
-// The ray of pixel idx from the host's ray buffer (trace/rays.py: entry, direction, t0, length;
-// computed in float64): *o the entry into the bounds, *len its length there (< 0: it misses them).
+// One slab of make_ray's clip: a NaN end (0 / 0) leaves the interval as it is (numpy's minimum
+// keeps the NaN, which nanmax skips); fmax / fmin of NaN and a number give the number.
+SDF_INLINE void slab(const real ta, const real tb, real* t_in, real* t_out) {
+    if (isnan(ta) || isnan(tb)) return;
+    *t_in = fmax(*t_in, fmin(ta, tb));
+    *t_out = fmin(*t_out, fmax(ta, tb));
+}
+
+// The camera ray of pixel (x, y), made here in the trace's precision (ray_mode 1): pinhole.directions,
+// pinhole.clip_to_bounds and rays.ray_buffer's formulas in their order, from the camera buffer (its
+// basis, the bounds lo / hi and t_max).  *o the entry, *d the unit direction, *t0 the entry's t,
+// *len the length inside the bounds (< 0: it misses them, and *o is the eye, *t0 0).
+SDF_INLINE void make_ray(__global const real* cam, const real x, const real y, real3* o, real3* d, real* t0, real* len) {
+    const real th = cam[CAM_TAN_HALF_FOV];
+    const real sx = (2 * (x + (real)0.5) / cam[CAM_W] - 1) * th * cam[CAM_ASPECT];
+    const real sy = (1 - 2 * (y + (real)0.5) / cam[CAM_H]) * th;
+    const real3 eye = vload3(0, cam + CAM_EYE);
+    const real3 dd = vload3(0, cam + CAM_FWD) + sx * vload3(0, cam + CAM_RIGHT) + sy * vload3(0, cam + CAM_UP);
+    *d = dd / sqrt(dot(dd, dd));
+    const real3 ta = (vload3(0, cam + CAM_LO) - eye) / *d, tb = (vload3(0, cam + CAM_HI) - eye) / *d;
+    real t_in = NAN, t_out = NAN;
+    slab(ta.x, tb.x, &t_in, &t_out); slab(ta.y, tb.y, &t_in, &t_out); slab(ta.z, tb.z, &t_in, &t_out);
+    const real t_lo = fmax(t_in, (real)0), t_hi = fmin(t_out, cam[CAM_T_MAX]);
+    const int ok = t_out >= t_lo && t_hi >= t_lo;
+    *len = ok ? t_hi - t_lo : (real)-1;
+    *t0 = ok ? t_lo : (real)0;
+    *o = ok ? eye + t_lo * *d : eye;
+}
+
+// The ray of pixel idx: made from the camera (ray_mode 1, make_ray), or read from the host's ray
+// buffer (ray_mode 0: trace/rays.py, computed in float64, or a pass's shadow rays): *o the entry
+// into the bounds, *len its length there (< 0: it misses them).
 #define RAY_STRIDE 8
-SDF_INLINE void read_ray(__global const real* rays, const int idx, real3* o, real3* d, real* t0, real* len) {
+SDF_INLINE void read_ray(__global const real* cam, __global const real* rays, const int ray_mode, const int idx,
+                         real3* o, real3* d, real* t0, real* len) {
+    if (ray_mode) {
+        const int W = (int)cam[CAM_W];
+        make_ray(cam, (real)(idx % W), (real)(idx / W), o, d, t0, len);
+        return;
+    }
     __global const real* r = rays + RAY_STRIDE * idx;
     *o = (real3)(r[0], r[1], r[2]);
     *d = (real3)(r[3], r[4], r[5]);
@@ -87,10 +123,11 @@ SDF_INLINE void read_ray(__global const real* rays, const int idx, real3* o, rea
 
 // The passes after the primary kernel (shadow.cl, texture.cl, shade.cl): the hit point of pixel idx,
 // entry + t_hit d, its ray's direction in *d and its t from the eye in *t.
-SDF_INLINE real3 pass_hit(__global const real* rays, __global const float* t_hit, const int idx, real3* d, real* t) {
+SDF_INLINE real3 pass_hit(__global const real* cam, __global const real* rays, const int ray_mode,
+                          __global const float* t_hit, const int idx, real3* d, real* t) {
     real3 o;
     real t0, len_unused;
-    read_ray(rays, idx, &o, d, &t0, &len_unused);
+    read_ray(cam, rays, ray_mode, idx, &o, d, &t0, &len_unused);
     *t = t0 + (real)t_hit[idx];
     return o + (real)t_hit[idx] * *d;
 }

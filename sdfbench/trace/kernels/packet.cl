@@ -49,14 +49,58 @@ SDF_INLINE floatL scene_fL(const floatL x, const floatL y, const floatL z, __glo
 // min(t, tend)); NaN elsewhere
 typedef struct { floatL ex, ey, ez, dx, dy, dz, t0, t, tend, tk; intL active, st, n; } Packet;
 
-// The packet's rays, gathered from the host's ray buffer (trace/rays.py), and the INSIDE test
-// where the eye is inside the bounds (one scalar evaluation serves every lane: they share the eye).
+#if LANES == 16
+#define LANE_IDS (intL)(0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14, 15)
+#else
+#define LANE_IDS (intL)(0, 1, 2, 3, 4, 5, 6, 7)
+#endif
+
+// common.cl's make_ray in lanes (ray_mode 1), the same formulas in the same order: lane j's pixel
+// is (x0 + j % TILE_X, y0 + j / TILE_X), a lane off the image tracing its last pixel.
+SDF_INLINE void packet_make_rays(__global const real* cam, const int x0, const int y0, Packet* k, floatL* len) {
+    const intL j = LANE_IDS;
+    // the bounds broadcast to intL: Oclgrind 21.10 computes min(intN, int) wrongly (garbage lanes)
+    const floatL x = convert_floatL(min(x0 + (j % TILE_X), (intL)((int)cam[CAM_W] - 1)));
+    const floatL y = convert_floatL(min(y0 + j / TILE_X, (intL)((int)cam[CAM_H] - 1)));
+    const float th = cam[CAM_TAN_HALF_FOV];
+    const floatL sx = (2 * (x + 0.5f) / cam[CAM_W] - 1) * th * cam[CAM_ASPECT];
+    const floatL sy = (1 - 2 * (y + 0.5f) / cam[CAM_H]) * th;
+    floatL dx = cam[CAM_FWD] + sx * cam[CAM_RIGHT] + sy * cam[CAM_UP];
+    floatL dy = cam[CAM_FWD + 1] + sx * cam[CAM_RIGHT + 1] + sy * cam[CAM_UP + 1];
+    floatL dz = cam[CAM_FWD + 2] + sx * cam[CAM_RIGHT + 2] + sy * cam[CAM_UP + 2];
+    const floatL n = sqrt(dx * dx + dy * dy + dz * dz);
+    dx /= n; dy /= n; dz /= n;
+    const float ex = cam[CAM_EYE], ey = cam[CAM_EYE + 1], ez = cam[CAM_EYE + 2];
+    floatL t_in = (floatL)(NAN), t_out = (floatL)(NAN);
+#define PACKET_SLAB(d, e, c)                                                                   \
+    {                                                                                      \
+        const floatL ta = (cam[CAM_LO + c] - e) / d, tb = (cam[CAM_HI + c] - e) / d;       \
+        const intL nan_ = isnan(ta) | isnan(tb);  /* numpy's minimum keeps it; nanmax skips it */ \
+        t_in = select(fmax(t_in, fmin(ta, tb)), t_in, nan_);                               \
+        t_out = select(fmin(t_out, fmax(ta, tb)), t_out, nan_);                            \
+    }
+    PACKET_SLAB(dx, ex, 0) PACKET_SLAB(dy, ey, 1) PACKET_SLAB(dz, ez, 2)
+#undef PACKET_SLAB
+    const floatL t_lo = fmax(t_in, 0.0f), t_hi = fmin(t_out, (floatL)(cam[CAM_T_MAX]));
+    const intL ok = (t_out >= t_lo) & (t_hi >= t_lo);
+    *len = select((floatL)(-1), t_hi - t_lo, ok);
+    k->t0 = select((floatL)(0), t_lo, ok);
+    k->ex = select((floatL)(ex), ex + t_lo * dx, ok); k->ey = select((floatL)(ey), ey + t_lo * dy, ok);
+    k->ez = select((floatL)(ez), ez + t_lo * dz, ok);
+    k->dx = dx; k->dy = dy; k->dz = dz;
+}
+
+// The packet's rays, made from the camera (ray_mode 1) or gathered from a ray buffer (the host's,
+// trace/rays.py, or a pass's shadow rays), and the INSIDE test where the eye is inside the bounds
+// (one scalar evaluation serves every lane: they share the eye).
 SDF_INLINE Packet packet_start(__global const real* P, __global const real* cam, __global const real* rays,
-                           const int x0, const int y0) {
+                               const int ray_mode, const int x0, const int y0) {
     Packet k;
     const int W = (int)cam[CAM_W], H = (int)cam[CAM_H];
     floatL len;
-    if (x0 + TILE_X <= W && y0 + TILE_ROWS <= H) {  // the whole tile inside the image
+    if (ray_mode) {
+        packet_make_rays(cam, x0, y0, &k, &len);
+    } else if (x0 + TILE_X <= W && y0 + TILE_ROWS <= H) {  // the whole tile inside the image
         TILE_LOAD(rays + RAY_STRIDE * (y0 * W + x0), RAY_STRIDE * W)
         k.ex = TILE_FIELD(s08); k.ey = TILE_FIELD(s19); k.ez = TILE_FIELD(s2a);
         k.dx = TILE_FIELD(s3b); k.dy = TILE_FIELD(s4c); k.dz = TILE_FIELD(s5d);
@@ -182,7 +226,7 @@ __kernel void trace_sphere_packet(TRACE_ARGS, LAND_ARGS) {  // landing: scalar o
     const int x0 = TILE_X * get_global_id(0), y0 = 2 * (LANES / TILE_X) * get_global_id(1);
     if (x0 >= (int)cam[CAM_W] || y0 >= (int)cam[CAM_H]) return;
     const int y1 = y0 + LANES / TILE_X;
-    Packet a = packet_start(P, cam, rays, x0, y0), b = packet_start(P, cam, rays, x0, y1);
+    Packet a = packet_start(P, cam, rays, ray_mode, x0, y0), b = packet_start(P, cam, rays, ray_mode, x0, y1);
     floatL ea = (floatL)(eps), eb = (floatL)(eps);
     for (int i = 0; i < max_steps && (any(a.active) || any(b.active)); ++i) {
         SPHERE_STEP(a, ea)
@@ -225,7 +269,7 @@ __kernel void trace_segment_packet(TRACE_ARGS, SEGMENT_ARGS) {
     const int x0 = TILE_X * get_global_id(0), y0 = 2 * (LANES / TILE_X) * get_global_id(1);
     if (x0 >= (int)cam[CAM_W] || y0 >= (int)cam[CAM_H]) return;
     const int y1 = y0 + LANES / TILE_X;
-    Packet a = packet_start(P, cam, rays, x0, y0), b = packet_start(P, cam, rays, x0, y1);
+    Packet a = packet_start(P, cam, rays, ray_mode, x0, y0), b = packet_start(P, cam, rays, ray_mode, x0, y1);
     floatL ea = (floatL)(eps), eb = (floatL)(eps);
 #if SCENE_SEGMENT
     floatL sa = fmin((floatL)(SCENE_SEG_REACH), a.tend - a.t), sb = fmin((floatL)(SCENE_SEG_REACH), b.tend - b.t);
@@ -363,7 +407,7 @@ __kernel void trace_grid_packet(GRID_ARGS, GRID_BUFFER) {
     const int x0 = TILE_X * get_global_id(0), y0 = 2 * (LANES / TILE_X) * get_global_id(1);
     if (x0 >= (int)cam[CAM_W] || y0 >= (int)cam[CAM_H]) return;
     const int y1 = y0 + LANES / TILE_X;
-    Packet a = packet_start(P, cam, rays, x0, y0), b = packet_start(P, cam, rays, x0, y1);
+    Packet a = packet_start(P, cam, rays, ray_mode, x0, y0), b = packet_start(P, cam, rays, ray_mode, x0, y1);
     GridRays sa = grid_rays(a, ox, oy, oz, h), sb = grid_rays(b, ox, oy, oz, h);
     for (int pass = 0; pass <= resumes && (any(sa.todo) || any(sb.todo)); ++pass) {  // grazing rays march again
         sa.march = sa.todo; sb.march = sb.todo;
