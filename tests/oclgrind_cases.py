@@ -102,6 +102,27 @@ def _probes(scene: str, precision: str = "float"):
     return run
 
 
+def _host_rays(scene: str, method: str, size, **params):
+    """`_frame` with the rays read from the host's buffer (ray_mode 0, a far scene's path): the
+    bundled scenes are near, so their kernels make their rays."""
+    def run(device):
+        from sdfbench.trace import tracer
+        made = tracer.ray_mode
+        tracer.ray_mode = lambda scene, p: 0
+        try:
+            return _frame(scene, method, size, **params)(device)
+        finally:
+            tracer.ray_mode = made
+    return run
+
+
+def _made_rays(scene: str, size, lanes: int = 1):
+    def run(device):
+        from sdfbench.trace.rays import kernel_rays
+        return {"rays": kernel_rays(_scene(scene), size, 50.0, lanes=lanes, device=device)}
+    return run
+
+
 GRID = {"res": 16, "iters": 20}
 ODD, ODD2 = (13, 7), (17, 11)
 EPS = 1e-4  # the bundled scenes' eps
@@ -154,12 +175,18 @@ CASES = {
     "morph-texture": (_lit("textured-morph", "sphere", ODD), EPS),
     # the scene code outside a tracer
     "probes": (_probes("blobs"), 0.0),
+    # the camera rays: made in the kernels (every case above), read from the host's buffer (a far
+    # scene's path), and as the kernels make them (the test against the host's rays)
+    "host-rays": (_host_rays("sphere", "sphere", ODD), EPS),
+    "host-rays-x16": (_host_rays("blobs", "grid", ODD2, lanes=16, **GRID), EPS),
+    "made-rays": (_made_rays("torus", ODD), 0.0),
+    "made-rays-x16": (_made_rays("torus", ODD2, lanes=16), 0.0),
 }
 
 EXACT = {"status", "inside", "shadow", "uv_fallback"}  # compared exactly; depth within eps
 # float outputs: the two devices round differently (contraction, library functions); colours to
 # 1/255 (a display level), uv modulo 1 (u = 0 and 1 are one seam), None: depth's rule
-CLOSE = {"distance": 1e-5, "f": 1e-5, "d": 1e-5, "segment": 1e-4, "ball": 1e-4, "normal": 2e-3,
+CLOSE = {"rays": 1e-6, "distance": 1e-5, "f": 1e-5, "d": 1e-5, "segment": 1e-4, "ball": 1e-4, "normal": 2e-3,
          "t_end": None, "color": 1 / 255, "uv": 2e-3, "channels": 2e-3}
 
 

@@ -47,8 +47,8 @@ def kernel_rays(scene: Scene, size, t_max: float, precision: str = "float", lane
                            shading=False)
     W, H = size
     cam = rt.buffer(scene.camera.with_size(size).cl_args(scene.bounds, t_max).astype(real))
-    out = np.full(W * H * RAY_STRIDE, np.nan, real)
-    buf = rt.buffer(out)
+    out = np.empty(W * H * RAY_STRIDE, real)
+    buf = rt.empty(out.nbytes)  # every pixel is written
     if lanes == 1:
         cl.Kernel(prg, "camera_rays")(rt.queue, (W, H), None, cam, buf)
     else:

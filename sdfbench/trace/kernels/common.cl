@@ -107,14 +107,13 @@ SDF_INLINE void make_ray(__global const real* cam, const real x, const real y, r
 // buffer (ray_mode 0: trace/rays.py, computed in float64, or a pass's shadow rays): *o the entry
 // into the bounds, *len its length there (< 0: it misses them).
 #define RAY_STRIDE 8
-SDF_INLINE void read_ray(__global const real* cam, __global const real* rays, const int ray_mode, const int idx,
-                         real3* o, real3* d, real* t0, real* len) {
-    if (ray_mode) {
-        const int W = (int)cam[CAM_W];
-        make_ray(cam, (real)(idx % W), (real)(idx / W), o, d, t0, len);
+SDF_INLINE void read_ray(__global const real* cam, __global const real* rays, const int ray_mode, const int x,
+                         const int y, real3* o, real3* d, real* t0, real* len) {
+    if (ray_mode) {  // pixel (x, y), not idx: its / and % made LLVM emit a `freeze`, which Oclgrind cannot check
+        make_ray(cam, (real)x, (real)y, o, d, t0, len);
         return;
     }
-    __global const real* r = rays + RAY_STRIDE * idx;
+    __global const real* r = rays + RAY_STRIDE * (y * (int)cam[CAM_W] + x);
     *o = (real3)(r[0], r[1], r[2]);
     *d = (real3)(r[3], r[4], r[5]);
     *t0 = r[6];
@@ -122,12 +121,12 @@ SDF_INLINE void read_ray(__global const real* cam, __global const real* rays, co
 }
 
 // The passes after the primary kernel (shadow.cl, texture.cl, shade.cl): the hit point of pixel idx,
-// entry + t_hit d, its ray's direction in *d and its t from the eye in *t.
+// (x, y) of index idx, entry + t_hit d, its ray's direction in *d and its t from the eye in *t.
 SDF_INLINE real3 pass_hit(__global const real* cam, __global const real* rays, const int ray_mode,
-                          __global const float* t_hit, const int idx, real3* d, real* t) {
+                          __global const float* t_hit, const int x, const int y, const int idx, real3* d, real* t) {
     real3 o;
     real t0, len_unused;
-    read_ray(cam, rays, ray_mode, idx, &o, d, &t0, &len_unused);
+    read_ray(cam, rays, ray_mode, x, y, &o, d, &t0, &len_unused);
     *t = t0 + (real)t_hit[idx];
     return o + (real)t_hit[idx] * *d;
 }

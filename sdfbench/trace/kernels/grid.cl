@@ -37,7 +37,7 @@ SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny
     int n = 0;                                                                                  \
     const float3 org = (float3)(ox, oy, oz);                                                    \
     real t_known = 0;  /* t_end: the last probe with f > 0, not the first with f <= 0 */         \
-    if (!start_ray(P, cam, rays, ray_mode, y * W + x, &o, &d, &t0, &t, &tend, &st, &n)) t_known = t;            \
+    if (!start_ray(P, cam, rays, ray_mode, x, y, &o, &d, &t0, &t, &tend, &st, &n)) t_known = t;            \
     else {                                                                                      \
         /* the ray in grid coordinates (samples): no division in the loop */                    \
         const float3 u0 = (convert_float3(o) - org) / h, du = convert_float3(d) / h;            \

@@ -9,7 +9,7 @@ __kernel void shade_pass(SHADE_ARGS) {
     if (status[idx] == ST_HIT) {
         real3 d;
         real t_unused;
-        const real3 p = pass_hit(cam, rays, ray_mode, t_hit, idx, &d, &t_unused);
+        const real3 p = pass_hit(cam, rays, ray_mode, t_hit, x, y, idx, &d, &t_unused);
         real ar = 1, ag = 1, ab = 1;
 #if SCENE_TEXTURED
         ar = albedo[3 * idx]; ag = albedo[3 * idx + 1]; ab = albedo[3 * idx + 2];

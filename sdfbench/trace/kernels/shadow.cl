@@ -84,7 +84,7 @@ SDF_INLINE real3 sign_start(const real3 p, const real3 nr, const real eps, __glo
     const int hit = status[idx] == ST_HIT;                                                        \
     real3 d;                                                                                      \
     real t_unused;                                                                                \
-    const real3 p = pass_hit(cam, rays, ray_mode, t_hit, idx, &d, &t_unused);                                    \
+    const real3 p = pass_hit(cam, rays, ray_mode, t_hit, x, y, idx, &d, &t_unused);                                    \
     const real3 nr = (real3)(normal[3 * idx], normal[3 * idx + 1], normal[3 * idx + 2]);         \
     for (int i = 0; i < n_lights; ++i) {                                                          \
         uchar s = SH_LIT;                                                                         \
@@ -114,7 +114,7 @@ SDF_INLINE real3 sign_start(const real3 p, const real3 nr, const real eps, __glo
     real t_eye, len = -1;                                                                         \
     uchar s = SH_LIT;                                                                             \
     if (status[idx] == ST_HIT) {                                                                  \
-        const real3 p = pass_hit(cam, rays, ray_mode, t_hit, idx, &d, &t_eye);                                   \
+        const real3 p = pass_hit(cam, rays, ray_mode, t_hit, x, y, idx, &d, &t_eye);                                   \
         const real3 nr = (real3)(normal[3 * idx], normal[3 * idx + 1], normal[3 * idx + 2]);     \
         l = light_dir(lights, light, p);                                                          \
         if (!(dot(nr, l) > 0)) s = SH_DARK;                                                       \

@@ -15,7 +15,7 @@ __kernel void texture_pass(TEXTURE_ARGS) {
     if (status[idx] == ST_HIT) {
         real3 d;
         real t;
-        const real3 p = pass_hit(cam, rays, ray_mode, t_hit, idx, &d, &t);
+        const real3 p = pass_hit(cam, rays, ray_mode, t_hit, x, y, idx, &d, &t);
 #if SCENE_UV
         fb = scene_uv(p.x, p.y, p.z, P, &u, &v);
         scene_pattern(u, v, P, &r, &g, &b);

@@ -6,8 +6,8 @@
 // Common start: the ray from its entry o into the bounds (t0 from the eye), its interval [*t,
 // *tend] = [0, length], and INSIDE / MISS decided early.  Returns 1 when marching should go on.
 SDF_INLINE int start_ray(__global const real* P, __global const real* cam, __global const real* rays, const int ray_mode,
-                         const int idx, real3* o, real3* d, real* t0, real* t, real* tend, uchar* st, int* n) {
-    read_ray(cam, rays, ray_mode, idx, o, d, t0, tend);
+                         const int x, const int y, real3* o, real3* d, real* t0, real* t, real* tend, uchar* st, int* n) {
+    read_ray(cam, rays, ray_mode, x, y, o, d, t0, tend);
     *st = ST_MISS;
     *t = 0;
     if (!(*tend >= 0)) {  // off the bounds: outside all along (t_end = inf)
@@ -32,7 +32,7 @@ __kernel void trace_sphere(TRACE_ARGS, LAND_ARGS) {
     uchar st;
     int n = 0;
     real t_known = 0, t_out = 0;
-    if (start_ray(P, cam, rays, ray_mode, y * W + x, &o, &d, &t0, &t, &tend, &st, &n)) {
+    if (start_ray(P, cam, rays, ray_mode, x, y, &o, &d, &t0, &t, &tend, &st, &n)) {
         t_out = t;
         for (int i = 0; i < max_steps; ++i) {
             const real dist = scene_d(o + t * d, P);
@@ -63,7 +63,7 @@ __kernel void trace_segment(TRACE_ARGS, SEGMENT_ARGS) {
     real t, tend, t0, e = eps;
     uchar st;
     int n = 0;
-    if (start_ray(P, cam, rays, ray_mode, y * W + x, &o, &d, &t0, &t, &tend, &st, &n)) {
+    if (start_ray(P, cam, rays, ray_mode, x, y, &o, &d, &t0, &t, &tend, &st, &n)) {
         real s = fmin((real)SCENE_SEG_REACH, tend - t);
         for (int i = 0; i < max_steps; ++i) {
             const real3 p = o + t * d;
@@ -103,7 +103,7 @@ __kernel void trace_relaxed(TRACE_ARGS, RELAXED_ARGS, LAND_ARGS) {
     uchar st;
     int n = 0;
     real t_known = 0;
-    if (!start_ray(P, cam, rays, ray_mode, y * W + x, &o, &d, &t0, &t, &tend, &st, &n)) t_known = t;
+    if (!start_ray(P, cam, rays, ray_mode, x, y, &o, &d, &t0, &t, &tend, &st, &n)) t_known = t;
     else {
         real w = omega, t_prev = t, r_prev = 0, k = 1;  // k: the factor of the step into t
         for (int i = 0; i < max_steps; ++i) {
@@ -153,7 +153,7 @@ __kernel void trace_linear(TRACE_ARGS, LINEAR_ARGS) {
     uchar st;
     int n = 0;
     real ta_unused;  // linear: a hit's t_end is its t
-    if (start_ray(P, cam, rays, ray_mode, y * W + x, &o, &d, &t0, &t, &tend, &st, &n)) {
+    if (start_ray(P, cam, rays, ray_mode, x, y, &o, &d, &t0, &t, &tend, &st, &n)) {
         real fa = scene_f(o + t * d, P);
         n += 1;
         if (isnan(fa)) st = ST_INVALID;
