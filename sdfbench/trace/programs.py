@@ -63,7 +63,7 @@ class Arg:
 _COMMON = (
     Arg("P", "__global const real*", doc="the scene's parameter buffer (blob tables, sampled fields)"),
     Arg("cam", "__global const real*", doc="Camera.cl_args, laid out by CL_LAYOUT (the kernels read W and H)"),
-    Arg("rays", "__global const real*", doc="rays.ray_buffer: per pixel the entry into the bounds (float64 on the host), t_max applied"),
+    Arg("rays", "__global const real*", doc="rays.ray_buffer: per pixel the entry into the bounds (float64 on the host), t_max applied; read where ray_mode is 0"),
     Arg("ray_mode", "const int", doc="rays.ray_mode: 1 the kernel makes its camera rays (common.cl's make_ray), 0 it reads `rays`"),
     Arg("eps", "const real", "eps"),
     Arg("eps_rel", "const int", doc="eps_mode == 'relative'"),
