@@ -40,27 +40,31 @@ __kernel void copy(__global const float4* a, __global float4* b) {
     b[get_global_id(0)] = a[get_global_id(0)];
 }
 
+// The peak loop of both kernels: CHAINS walks along each lane's ray, each step DIST(t) (a distance
+// in world units at the ray's point t), then the walks' ends stored so that nothing is dead code.
+#define CHAIN_WALK(DIST)                                                                    \
+    floatL t[CHAINS];                                                                       \
+    _Pragma("unroll") for (int c = 0; c < CHAINS; ++c) t[c] = len * (c / (float)CHAINS);   \
+    for (int i = 0; i < steps / CHAINS; ++i) {                                              \
+        _Pragma("unroll") for (int c = 0; c < CHAINS; ++c) {                                \
+            const floatL d = DIST(t[c]);                                                    \
+            t[c] += fabs(d) + 0.01f * len;                                                  \
+            t[c] = select(t[c], t[c] - len, t[c] > len);                                    \
+        }                                                                                   \
+    }                                                                                       \
+    floatL s = (floatL)(0);                                                                 \
+    _Pragma("unroll") for (int c = 0; c < CHAINS; ++c) s += t[c];                           \
+    vstoreL(s, get_global_id(1) * get_global_size(0) + get_global_id(0), out);
+
 __kernel void scene_steps(__global const real* P, __global const real* cam, __global const real* rays,
                           __global float* out, const int steps) {
     const int x0 = TILE_X * get_global_id(0), y0 = TILE_ROWS * get_global_id(1);
     floatL len;
     const Packet k = peak_packet(P, cam, rays, x0, y0, &len);
     const intL all = (intL)(-1);
-    floatL t[CHAINS];
-#pragma unroll
-    for (int c = 0; c < CHAINS; ++c) t[c] = len * (c / (float)CHAINS);
-    for (int i = 0; i < steps / CHAINS; ++i) {
-#pragma unroll
-        for (int c = 0; c < CHAINS; ++c) {
-            const floatL d = scene_dL(k.ex + t[c] * k.dx, k.ey + t[c] * k.dy, k.ez + t[c] * k.dz, P, all);
-            t[c] += fabs(d) + 0.01f * len;
-            t[c] = select(t[c], t[c] - len, t[c] > len);
-        }
-    }
-    floatL s = (floatL)(0);
-#pragma unroll
-    for (int c = 0; c < CHAINS; ++c) s += t[c];
-    vstoreL(s, get_global_id(1) * get_global_size(0) + get_global_id(0), out);
+#define SCENE_AT(tc) scene_dL(k.ex + (tc) * k.dx, k.ey + (tc) * k.dy, k.ez + (tc) * k.dz, P, all)
+    CHAIN_WALK(SCENE_AT)
+#undef SCENE_AT
 }
 
 __kernel void grid_steps(__global const real* P, __global const real* cam, __global const real* rays,
@@ -71,19 +75,8 @@ __kernel void grid_steps(__global const real* P, __global const real* cam, __glo
     const Packet k = peak_packet(P, cam, rays, x0, y0, &len);
     const GridRays r = grid_rays(k, ox, oy, oz, h);
     const intL all = (intL)(-1);
-    floatL t[CHAINS];
-#pragma unroll
-    for (int c = 0; c < CHAINS; ++c) t[c] = len * (c / (float)CHAINS);
-    for (int i = 0; i < steps / CHAINS; ++i) {
-#pragma unroll
-        for (int c = 0; c < CHAINS; ++c) {
-            const floatL d = grid_bufferL(g, nx, ny, nz, r.ux + t[c] * r.dux, r.uy + t[c] * r.duy, r.uz + t[c] * r.duz, all);
-            t[c] += fabs(d) + 0.01f * len;  // the grid holds world distances
-            t[c] = select(t[c], t[c] - len, t[c] > len);
-        }
-    }
-    floatL s = (floatL)(0);
-#pragma unroll
-    for (int c = 0; c < CHAINS; ++c) s += t[c];
-    vstoreL(s, get_global_id(1) * get_global_size(0) + get_global_id(0), out);
+    // the grid holds world distances, as the scene's step does
+#define GRID_AT(tc) grid_bufferL(g, nx, ny, nz, r.ux + (tc) * r.dux, r.uy + (tc) * r.duy, r.uz + (tc) * r.duz, all)
+    CHAIN_WALK(GRID_AT)
+#undef GRID_AT
 }

@@ -179,16 +179,21 @@ def copy_bandwidth(rt, scene, repeats, mib=64):
     return 2 * n * 16 / ms / 1e6, ms, iqr
 
 
+def _common_args(trace) -> dict:
+    """`trace`'s kernel arguments of the TRACE_ARGS group (every tracer's first), by name."""
+    from sdfbench.trace.programs import ARGS
+    return dict(zip((a.name for a in ARGS["TRACE_ARGS"]), trace.args))
+
+
 def step_peak(rt, trace, repeats, kind, steps=256):
     """The peak rate (G steps/s) of a kernel's own step at `trace`'s scene and rays: roofline.cl's
     scene_steps (`kind` "scene": the scene's packet step) or grid_steps ("grid": the trilinear read
     of `trace`'s grid), every lane busy for `steps` steps, the best of 1, 2 and 4 chains a work-item."""
     import pyopencl as cl
-    from sdfbench.trace.programs import ARGS
     W, H = trace.size
     items = (W // 4, H // 4)  # one 4x4 tile a work-item
     out = rt.empty(items[0] * items[1] * 16 * 4)
-    common = dict(zip((a.name for a in ARGS["TRACE_ARGS"]), trace.args))
+    common = _common_args(trace)
     launches = []
     for chains in (1, 2, 4):
         prg, pbuf = _peak_program(rt, trace.scene, chains)
@@ -208,9 +213,7 @@ def step_peak(rt, trace, repeats, kind, steps=256):
 def frame_bytes(trace) -> int:
     """Bytes a launch of `trace` must move at least: its ray buffer read, its outputs written, and
     a grid tracer's grid read once."""
-    from sdfbench.trace.programs import ARGS
-    common = dict(zip((a.name for a in ARGS["TRACE_ARGS"]), trace.args))
-    n = common["rays"].size + sum(b.size for b in trace.outputs.values())
+    n = _common_args(trace)["rays"].size + sum(b.size for b in trace.outputs.values())
     return n + (trace.args[-1].size if trace.grid is not None else 0)
 
 

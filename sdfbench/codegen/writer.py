@@ -203,6 +203,17 @@ class CLWriter:
             out = self.call("fmax", out, a)
         return out
 
+    def _blob_loop(self, centers, radii, cf, xo, yo, zo, terms, i):
+        """Statements that run `terms(mask)` (one blob's, its table row in q) over every blob, or
+        (from BLOB_CELLS_MIN blobs) over the point's cell list (`_blob_cell_loop`, mask "in")."""
+        tab = blob_table(centers, radii)
+        cells = blob_cells(centers, radii)
+        if cells is None:
+            off = self.put(tab)
+            return [f"for (int k = 0; k < {len(centers)}; ++k) {{",
+                    f"    __global const real* q = P + {off} + 8 * k;", *terms(""), "}"]
+        return self._blob_cell_loop(cells, tab, cf, xo, yo, zo, self.literal, terms("in"), i)
+
     def _blob_cell_loop(self, cells, tab, cf, xo, yo, zo, L, terms, i):
         """Statements: the point's cell (-1 outside the box), then each distinct cell's list."""
         coff = self.put(np.column_stack([cells.offset, cells.count, cells.far]))
@@ -256,8 +267,6 @@ class CLWriter:
         of the point's cell (`BlobCells`).  Lanes of a packet in one cell share its list (the common
         case in a 4 x 4 tile); a packet over several cells takes each distinct cell in turn with the
         other lanes masked, so every lane computes what the scalar code does."""
-        tab = blob_table(centers, radii)
-        cells = blob_cells(centers, radii)
         rcap = float(radii.max())
         i = self._n
         self._n += 1
@@ -285,12 +294,7 @@ class CLWriter:
                 "        }",
             ]
         self.lines.append(f"{T} {s} = 0, {lip} = 0, {dn} = INFINITY, {far} = INFINITY, {cf} = INFINITY;")
-        if cells is None:
-            off = self.put(tab)
-            self.lines += [f"for (int k = 0; k < {len(centers)}; ++k) {{",
-                           f"    __global const real* q = P + {off} + 8 * k;", *terms(""), "}"]
-        else:
-            self.lines += self._blob_cell_loop(cells, tab, cf, xo, yo, zo, L, terms("in"), i)
+        self.lines += self._blob_loop(centers, radii, cf, xo, yo, zo, terms, i)
         dn2 = self.let(f"fmin(fmin({dn}, sqrt({far}) - {L(rcap)}), {cf})")
         f = self.let(f"{L(threshold)} - {s}")
         local = self.let(f"fmin({L(rcap)}, fabs({f}) / fmax({lip}, {L(tolerances.TINY_LIPSCHITZ)}))")
@@ -302,8 +306,6 @@ class CLWriter:
         cell list holds every blob whose support reaches its cell): f = threshold - sum_i C(u_i^2)
         with u_i^2 = |p - c_i|^2 / R_i^2, so grad f = -2 sum_i C'(u_i^2) (p - c_i) / R_i^2, with
         C'(u^2) = a + u^2 (2b + 3c u^2).  f adds the same terms in the same order as `blobs`."""
-        tab = blob_table(centers, radii)
-        cells = blob_cells(centers, radii)
         i = self._n
         self._n += 1
         s, gx, gy, gz, cf = f"gs{i}", f"gx{i}", f"gy{i}", f"gz{i}", f"gc{i}"
@@ -325,12 +327,7 @@ class CLWriter:
                 "        }",
             ]
         self.lines.append(f"{T} {s} = 0, {gx} = 0, {gy} = 0, {gz} = 0, {cf} = INFINITY;")
-        if cells is None:
-            off = self.put(tab)
-            self.lines += [f"for (int k = 0; k < {len(centers)}; ++k) {{",
-                           f"    __global const real* q = P + {off} + 8 * k;", *terms(""), "}"]
-        else:
-            self.lines += self._blob_cell_loop(cells, tab, cf, xo, yo, zo, L, terms("in"), i)
+        self.lines += self._blob_loop(centers, radii, cf, xo, yo, zo, terms, i)
         f = self.let(f"{L(threshold)} - {s}")
         return f, tuple(self.let(f"-2 * {g}") for g in (gx, gy, gz))
 
@@ -339,8 +336,6 @@ class CLWriter:
         formulas): a loop over the blobs, or over the point's cell list (the tracer keeps s within
         `Node.segment_reach`, so the list holds every blob the segment can reach).  `ball` is a
         scalar of the kernel (uniform over lanes), so its branch is a plain ``if``."""
-        tab = blob_table(centers, radii)
-        cells = blob_cells(centers, radii)
         i = self._n
         self._n += 1
         lam, cf, vv, reach = f"bg{i}", f"bc{i}", f"bv{i}", f"br{i}"
@@ -374,10 +369,5 @@ class CLWriter:
         self.lines.append(f"{T} {lam} = 0, {cf} = INFINITY;")
         self.lines.append(f"const {T} {vv} = fmax({vxo} * {vxo} + {vyo} * {vyo} + {vzo} * {vzo}, {L(1e-30)}), "
                           f"{reach} = {so} * sqrt({vv});")
-        if cells is None:
-            off = self.put(tab)
-            self.lines += [f"for (int k = 0; k < {len(centers)}; ++k) {{",
-                           f"    __global const real* q = P + {off} + 8 * k;", *terms(""), "}"]
-        else:
-            self.lines += self._blob_cell_loop(cells, tab, cf, xo, yo, zo, L, terms("in"), i)
+        self.lines += self._blob_loop(centers, radii, cf, xo, yo, zo, terms, i)
         return self.let(f"{lam} * sqrt({vv})")

@@ -99,34 +99,15 @@ class Transform:
     def dir_to_local(self, x, y, z):
         """World vector -> local R^T v / s (a point without the translation: segment tracing maps
         the ray's direction with it)."""
-        out = [x, y, z]
-        if self.degrees % 360:
-            R = self.matrix
-            out = []
-            for i in range(3):  # row i of R^T = column i of R
-                terms = [(R[j, i], v) for j, v in enumerate((x, y, z)) if abs(R[j, i]) > ROUNDING]
-                acc = terms[0][1] * terms[0][0]
-                for c, v in terms[1:]:
-                    acc = acc + v * c
-                out.append(acc)
+        out = _mat_vec(self.matrix.T, (x, y, z)) if self.degrees % 360 else (x, y, z)
         return tuple(o / s if s != 1 else o for o, s in zip(out, self.scale))
 
     def grad_to_world(self, gx, gy, gz):
         """A local gradient -> the world gradient of `Node.fd`'s f, min_scale * f(q(p)):
         min_scale * R (g / s) (q = R^T (p - t) / s), skipping zero terms in emitted code."""
         k = self.min_scale
-        v = [g * (k / s) if k != s else g for g, s in zip((gx, gy, gz), self.scale)]
-        if not self.degrees % 360:
-            return tuple(v)
-        R = self.matrix
-        out = []
-        for i in range(3):  # row i of R
-            terms = [(R[i, j], g) for j, g in enumerate(v) if abs(R[i, j]) > ROUNDING]
-            acc = terms[0][1] * terms[0][0]
-            for c, g in terms[1:]:
-                acc = acc + g * c
-            out.append(acc)
-        return tuple(out)
+        v = tuple(g * (k / s) if k != s else g for g, s in zip((gx, gy, gz), self.scale))
+        return _mat_vec(self.matrix, v) if self.degrees % 360 else v
 
     def box_to_world(self, lo, hi):
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
@@ -135,6 +116,19 @@ class Transform:
                              lo[2] if i & 4 else hi[2]] for i in range(8)])
         w = (self.matrix @ (corners * np.asarray(self.scale)).T).T + np.asarray(self.translate)
         return w.min(0), w.max(0)
+
+
+def _mat_vec(M: np.ndarray, v) -> tuple:
+    """M v for a (3, 3) float matrix and three values (numbers or emitted ones), each row's terms
+    in order and those with |M_ij| <= ROUNDING left out (no multiply by a rotation's zeros)."""
+    out = []
+    for row in M:
+        terms = [(c, x) for c, x in zip(row, v) if abs(c) > ROUNDING]
+        acc = terms[0][1] * terms[0][0]
+        for c, x in terms[1:]:
+            acc = acc + x * c
+        out.append(acc)
+    return tuple(out)
 
 
 def _transform_check(raw, key, src):
