@@ -81,9 +81,9 @@ def sample_on_device(scene: Scene, grid: sampling.Grid, rt) -> np.ndarray:
     prg, pbuf = _program(rt, scene)
     out = rt.empty(grid.count * 4)
     nx, ny, nz = grid.shape
-    cl.Kernel(prg, "sample_grid")(rt.queue, (nx, ny, nz), None, pbuf, np.float32(grid.origin[0]),
-                                  np.float32(grid.origin[1]), np.float32(grid.origin[2]),
-                                  np.float32(grid.h), np.int32(ny), np.int32(nz), out).wait()
+    rt.launch(cl.Kernel(prg, "sample_grid"), (nx, ny, nz), pbuf, np.float32(grid.origin[0]),
+              np.float32(grid.origin[1]), np.float32(grid.origin[2]), np.float32(grid.h), np.int32(nx),
+              np.int32(ny), np.int32(nz), out).wait()
     host = np.empty(grid.shape, np.float32)
     cl.enqueue_copy(rt.queue, host, out)
     return host
@@ -125,13 +125,13 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full",
     if variant == "paper":
         out, vout, vin = rt.empty(4 * n), rt.empty(8 * n), rt.empty(8 * n)
         for v, feature in ((vout, 1), (vin, 0)):
-            events.append(("dt_init", k["dt_init"](q, (n,), None, occ, np.int32(feature), v)))
+            events.append(("dt_init", rt.launch(k["dt_init"], (n,), occ, i32(feature), i32(n), v)))
             for direction in (1, -1):
                 planes = range(0, nx + ny + nz - 2) if direction > 0 else range(nx + ny + nz - 3, -1, -1)
                 for kk in planes:
-                    events.append(("dt_paper_plane", k["dt_paper_plane"](q, (nx, ny), None, v, i32(nx), i32(ny),
-                                                                         i32(nz), i32(kk), i32(direction))))
-        events.append(("dt_signed", k["dt_signed"](q, (n,), None, occ, vout, vin, np.float32(h), out)))
+                    events.append(("dt_paper_plane", rt.launch(k["dt_paper_plane"], (nx, ny), v, i32(nx), i32(ny),
+                                                               i32(nz), i32(kk), i32(direction))))
+        events.append(("dt_signed", rt.launch(k["dt_signed"], (n,), occ, vout, vin, np.float32(h), i32(n), out)))
         cl.enqueue_copy(q, host, out)
     else:
         cap = padded_voxels(inside.shape)
@@ -140,29 +140,30 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full",
         def passes(axis, vp, vr, vl, cls, n_pass, n_rows, pitch, sa, sr):
             # one launch a slice, each taking only its slice index anew: pyopencl's kernel call sets
             # every argument and costs 40-60 us, longer than a 128^3 slice's kernel (measured)
-            kp, size = k["dt_pass"], ((pitch - 2) // LANES, n_rows)
+            kp, groups = k["dt_pass"], (pitch - 2) // LANES
+            size, local = rt.nd_range((groups, n_rows))
             for direction in (1, -1):
                 stage = f"pass {'+' if direction > 0 else '-'}{axis}"
-                kp.set_args(vp, vr, vl, cls, i32(sa), i32(sr), i32(0), i32(direction))
+                kp.set_args(vp, vr, vl, cls, i32(sa), i32(sr), i32(0), i32(direction), i32(groups))
                 slices = range(2, n_pass + 1) if direction > 0 else range(n_pass - 1, 0, -1)
                 for s in slices:  # padded slice index; the first slice of each pass has no predecessor
                     kp.set_arg(6, i32(s))
-                    events.append((stage, cl.enqueue_nd_range_kernel(q, kp, size, None)))
+                    events.append((stage, cl.enqueue_nd_range_kernel(q, kp, size, local)))
 
         # per layout vx, vy, vz (short) and the class (char), then the result
         with rt.scratch(*(2 * [2 * cap, 2 * cap, 2 * cap, cap]), 4 * n) as bufs:
             xzy, xyz, out = bufs[:4], bufs[4:8], bufs[8]
             vx, vy, vz, cls = xzy
-            events.append(("dt_load", k["dt_load"](q, (nz + 2, nx + 2), None, occ, *xzy, i32(nx), i32(ny), i32(nz),
-                                                   i32(k2))))
+            events.append(("dt_load", rt.launch(k["dt_load"], (nz + 2, nx + 2), occ, *xzy, i32(nx), i32(ny), i32(nz),
+                                                 i32(k2))))
             passes("x", vx, vz, vy, cls, nx, nz, k2, (nz + 2) * k2, k2)  # along x, rows z, lanes y
             passes("z", vz, vx, vy, cls, nz, nx, k2, k2, (nz + 2) * k2)  # along z, rows x, lanes y
-            events.append(("dt_swap", k["dt_swap"](q, (m2, ny + 2, nx + 2), None, *xzy, *xyz, i32(nz), i32(ny),
-                                                   i32(k2), i32(m2))))
+            events.append(("dt_swap", rt.launch(k["dt_swap"], (m2, ny + 2, nx + 2), *xzy, *xyz, i32(nz), i32(ny),
+                                                 i32(k2), i32(m2))))
             vx, vy, vz, cls = xyz
             passes("y", vy, vx, vz, cls, ny, nx, m2, m2, (ny + 2) * m2)  # along y, rows x, lanes z
-            events.append(("dt_finish", k["dt_finish"](q, (nz, ny, nx), None, *xyz, i32(ny), i32(nz), i32(m2),
-                                                       np.float32(h), out)))
+            events.append(("dt_finish", rt.launch(k["dt_finish"], (nz, ny, nx), *xyz, i32(ny), i32(nz), i32(m2),
+                                                   np.float32(h), out)))
             cl.enqueue_copy(q, host, out)
     q.finish()
     times = [(stage, clrt.event_ms(e)) for stage, e in events]

@@ -39,7 +39,7 @@ def device_flow(scene: Scene, pts: np.ndarray, rt: clrt.Runtime) -> tuple[np.nda
         "n": n, "helper": rt.buffer(np.array([*c, r], real)), "h": textures.particle_grad_h(double, r),
         "q": q, "fallback": fb}, {}, real)
     if n:
-        cl.Kernel(prg, "particle_channels")(rt.queue, (n,), None, *args)
+        rt.launch(cl.Kernel(prg, "particle_channels"), (n,), *args)
     q_host, fb_host = np.empty((n, 3), real), np.empty(n, np.uint8)
     if n:
         cl.enqueue_copy(rt.queue, q_host, q)

@@ -19,7 +19,7 @@ def eval_cl(scene: Scene, points: np.ndarray, *, precision: str = "float", devic
     pts = np.ascontiguousarray(points, dtype=rtype)
     n = len(pts)
     fb, db = rt.empty(n * pts.itemsize), rt.empty(n * pts.itemsize)
-    cl.Kernel(prg, "eval_fd")(rt.queue, (n,), None, pbuf, rt.buffer(pts), np.int32(n), fb, db).wait()
+    rt.launch(cl.Kernel(prg, "eval_fd"), (n,), pbuf, rt.buffer(pts), np.int32(n), fb, db).wait()
     f, d = np.empty(n, rtype), np.empty(n, rtype)
     cl.enqueue_copy(rt.queue, f, fb)
     cl.enqueue_copy(rt.queue, d, db)
@@ -36,7 +36,7 @@ def segment_cl(scene: Scene, segments: np.ndarray, *, ball: bool = False, precis
     seg = np.ascontiguousarray(segments, dtype=rtype)
     n = len(seg)
     out = rt.empty(n * seg.itemsize)
-    cl.Kernel(prg, "eval_seg")(rt.queue, (n,), None, pbuf, rt.buffer(seg), np.int32(n), np.int32(ball), out).wait()
+    rt.launch(cl.Kernel(prg, "eval_seg"), (n,), pbuf, rt.buffer(seg), np.int32(n), np.int32(ball), out).wait()
     lam = np.empty(n, rtype)
     cl.enqueue_copy(rt.queue, lam, out)
     return lam

@@ -50,9 +50,10 @@ def kernel_rays(scene: Scene, size, t_max: float, precision: str = "float", lane
     out = np.empty(W * H * RAY_STRIDE, real)
     buf = rt.empty(out.nbytes)  # every pixel is written
     if lanes == 1:
-        cl.Kernel(prg, "camera_rays")(rt.queue, (W, H), None, cam, buf)
+        rt.launch(cl.Kernel(prg, "camera_rays"), (W, H), cam, buf)
     else:
-        cl.Kernel(prg, "camera_rays_packet")(rt.queue, (-(-W // 4), -(-H // (lanes // 4))), None, cam, buf)
+        cl.Kernel(prg, "camera_rays_packet")(rt.queue, (-(-W // 4), -(-H // (lanes // 4))), rt.packet_local_size,
+                                             cam, buf)
     cl.enqueue_copy(rt.queue, out, buf)
     rt.queue.finish()
     return out

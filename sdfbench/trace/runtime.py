@@ -14,6 +14,7 @@ import numpy as np
 from ..errors import DeviceError, InputError
 
 _RUNTIMES: dict[str, "Runtime"] = {}
+WORK_GROUP_FIRST = 16  # work-items along the first axis of a work-group on PoCL's CPU device (Runtime.nd_range)
 
 
 def _cl():
@@ -121,6 +122,28 @@ class Runtime:
         heavy packet kernel overflowed it at the default size: a segfault, measured), and where
         a work-item of 32 rays is work enough; the driver's choice elsewhere."""
         return (1, 1) if self.pocl_cpu else None
+
+    def nd_range(self, size) -> tuple[tuple[int, ...], tuple[int, ...] | None]:
+        """(global size, local size) of a kernel run one work-item per element of `size` (its
+        extents: the kernel checks them, and the work-items past them return).
+
+        The first axis is rounded up to a multiple of its work-group extent on every device, so
+        every implementation runs the same padded range (Oclgrind checks that the padding reads
+        and writes nothing).  On PoCL's CPU device the work-group is fixed: the first axis'
+        extent up to 16 (the next power of two), 1 on the others.  PoCL compiles a kernel anew
+        for each work-group size it runs, and the size it picks itself divides the global size,
+        so every frame or grid size was another compile (0.3-1.3 s; the suite compiled 853 of
+        its 517 kernels).  16 work-items keep its vectorising of the first axis, and the
+        tracers ran as fast as at PoCL's own sizes (measured at 640x512 and 1024^2).  Elsewhere
+        the driver chooses."""
+        size = tuple(int(n) for n in size)
+        first = min(WORK_GROUP_FIRST, 1 << max(size[0] - 1, 0).bit_length())
+        grid = (-(-size[0] // first) * first, *size[1:])
+        return grid, ((first,) + (1,) * (len(size) - 1) if self.pocl_cpu else None)
+
+    def launch(self, kernel, size, *args):
+        """Enqueue `kernel` with one work-item per element of `size` (`nd_range`); its event."""
+        return kernel(self.queue, *self.nd_range(size), *args)
 
     def info(self) -> dict:
         d = self.device

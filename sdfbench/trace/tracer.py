@@ -45,10 +45,11 @@ class Trace:
     passes: dict = field(default_factory=dict)  # name -> PixelPass after the primary kernel (shadow, texture)
 
     def launch(self):
+        if self.lanes == 1:
+            return self.rt.launch(self.kernel, self.size, *self.args)
         W, H = self.size
         tx, ty = PACKET_TILE[self.lanes]
-        local = self.rt.packet_local_size if self.lanes != 1 else None
-        return self.kernel(self.rt.queue, (-(-W // tx), -(-H // ty)), local, *self.args)
+        return self.kernel(self.rt.queue, (-(-W // tx), -(-H // ty)), self.rt.packet_local_size, *self.args)
 
     def time(self, repeats: int = 5, warmup: int = 1) -> list[float]:
         """Kernel milliseconds of `repeats` launches after `warmup` (profiling events)."""
@@ -124,7 +125,8 @@ class PixelPass:
 
     def launch(self, rt, size) -> list:
         """Enqueue every kernel of the pass; their events."""
-        return [k(rt.queue, g or tuple(size), local, *args) for k, args, g, local in self.launches]
+        return [rt.launch(k, size, *args) if g is None else k(rt.queue, g, local, *args)
+                for k, args, g, local in self.launches]
 
     def time_ms(self, rt, size) -> float:
         """Kernel milliseconds of one run of the pass (its kernels' profiling events, summed)."""

@@ -11,9 +11,13 @@ SDF_INLINE int idx3(const int x, const int y, const int z, const int ny, const i
 
 SDF_INLINE int len2(const short4 v) { return (int)v.x * v.x + (int)v.y * v.y + (int)v.z * v.z; }
 
+// Every kernel here runs on Runtime.nd_range's padded range: the first axis' work-items past
+// its extent return.
+
 // Features get vector 0, everything else FAR.
-__kernel void dt_init(__global const uchar* inside, const int feature_value, __global short4* v) {
+__kernel void dt_init(__global const uchar* inside, const int feature_value, const int n, __global short4* v) {
     const int i = get_global_id(0);
+    if (i >= n) return;
     v[i] = inside[i] == feature_value ? (short4)(0, 0, 0, 0) : (short4)(FAR, FAR, FAR, 0);
 }
 
@@ -45,8 +49,9 @@ __kernel void dt_paper_plane(__global short4* v, const int nx, const int ny, con
 
 // Signed result: outside voxels hold +|v_out| h, inside voxels -|v_in| h.
 __kernel void dt_signed(__global const uchar* inside, __global const short4* vout,
-                        __global const short4* vin, const float h, __global float* dist) {
+                        __global const short4* vin, const float h, const int n, __global float* dist) {
     const int i = get_global_id(0);
+    if (i >= n) return;
     dist[i] = inside[i] ? -sqrt((float)len2(vin[i])) * h : sqrt((float)len2(vout[i])) * h;
 }
 
@@ -112,11 +117,12 @@ SDF_INLINE short16 char_mask16(const char16 m) { return (short16)(convert_short8
 
 // One slice s of a pass in direction dir.  vp, vr, vl: the vector components along the pass axis,
 // the row axis and the lane axis; sa, sr: strides of slice and row (lane stride 1), padded
-// coordinates.  Global size (lanes / 16, rows).  A neighbour q is a feature when its class is the
+// coordinates.  Global size (groups = lanes / 16, rows).  A neighbour q is a feature when its class is the
 // other one of 0 and 1 (class xor mine is 1; PADC, 2, never is); lanes of PADC voxels (the lane
 // axis' tail) are left as they were.
 __kernel void dt_pass(__global short* vp, __global short* vr, __global short* vl, __global const char* cls,
-                      const int sa, const int sr, const int s, const int dir) {
+                      const int sa, const int sr, const int s, const int dir, const int groups) {
+    if (get_global_id(0) >= groups) return;
     const int i = s * sa + (get_global_id(1) + 1) * sr + 1 + get_global_id(0) * W;
     const char16 me = LOAD_C(cls + i);
     const short16 p0 = LOAD_S(vp + i), r0 = LOAD_S(vr + i), l0 = LOAD_S(vl + i);
@@ -166,6 +172,7 @@ SDF_INLINE int pad_index(const int a, const int b, const int c, const int n1, co
 __kernel void dt_load(__global const uchar* occ, __global short* vx, __global short* vy, __global short* vz,
                       __global char* cls, const int nx, const int ny, const int nz, const int k2) {
     const int b = get_global_id(0), a = get_global_id(1);
+    if (b > nz + 1) return;
     const int j0 = pad_index(a, b, 0, nz, k2);
     for (int c = 0; c < k2; ++c) { vx[j0 + c] = FAR; vy[j0 + c] = FAR; vz[j0 + c] = FAR; cls[j0 + c] = PADC; }
     if (a == 0 || a > nx || b == 0 || b > nz) return;
@@ -180,6 +187,7 @@ __kernel void dt_swap(__global const short* ax, __global const short* ay, __glob
                       __global const char* ac, __global short* bx, __global short* by, __global short* bz,
                       __global char* bc, const int n1, const int n2, const int m2, const int k2) {
     const int c = get_global_id(0), b = get_global_id(1), a = get_global_id(2);
+    if (c >= k2) return;
     const int j = pad_index(a, b, c, n2, k2);
     const int pad = b == 0 || b > n2 || c == 0 || c > n1;
     const int i = pad_index(a, c, b, n1, m2);
@@ -195,6 +203,7 @@ __kernel void dt_finish(__global const short* vx, __global const short* vy, __gl
                         __global const char* cls, const int ny, const int nz, const int m2, const float h,
                         __global float* dist) {
     const int z = get_global_id(0), y = get_global_id(1), x = get_global_id(2);
+    if (z >= nz) return;
     const int j = pad_index(x + 1, y + 1, z + 1, ny, m2);
     const float l = sqrt((float)((int)vx[j] * vx[j] + (int)vy[j] * vy[j] + (int)vz[j] * vz[j])) * h;
     dist[(x * ny + y) * nz + z] = cls[j] ? -l : l;

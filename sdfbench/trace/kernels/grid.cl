@@ -4,8 +4,9 @@
 
 // f at the grid samples: origin + h * (ix, iy, iz), C order (nx, ny, nz).
 __kernel void sample_grid(__global const real* P, const float ox, const float oy, const float oz,
-                          const float h, const int ny, const int nz, __global float* out) {
+                          const float h, const int nx, const int ny, const int nz, __global float* out) {
     const int x = get_global_id(0), y = get_global_id(1), z = get_global_id(2);
+    if (x >= nx) return;  // Runtime.nd_range pads the first axis
     const real3 p = (real3)(ox + h * x, oy + h * y, oz + h * z);
     out[(x * ny + y) * nz + z] = (float)scene_f(p, P);
 }
