@@ -297,7 +297,7 @@ def test_folder_outputs_refuse_a_users_folder_and_files(tmp_path, capsys, monkey
 
 def test_folder_outputs_replace_their_own_set_whole(tmp_path, capsys):
     out = tmp_path / "res"
-    args = ["bench", SPHERE, "--sweep", ROOT / "benchmarks" / "speed-1024.toml", "--size", "8x6", "--repeats", "1"]
+    args = ["bench", SPHERE, "--sweep", ROOT / "tests" / "data" / "small-sweep.toml", "--size", "8x6", "--repeats", "1"]
     assert cli(*args, "--out", out) == 0
     (out / "stale.png").write_text("from an older run")  # as if an earlier run had written it: listed
     marker = json.loads((out / ".sdfbench-output").read_text())

@@ -107,7 +107,7 @@ def test_an_output_that_is_an_input_is_refused(tmp_path, cmd, capsys):
 
 def test_marked_folder_keeps_the_users_files_and_the_commands_input(tmp_path, capsys):
     rep = tmp_path / "myrep"
-    args = ["--sweep", ROOT / "benchmarks" / "speed-1024.toml", "--size", "8x6", "--repeats", "1"]
+    args = ["--sweep", ROOT / "tests" / "data" / "small-sweep.toml", "--size", "8x6", "--repeats", "1"]
     assert cli("bench", SPHERE, *args, "--out", rep) == 0
     (rep / "my_scene.toml").write_bytes(Path(SPHERE).read_bytes())
     (rep / "NOTES.txt").write_text("notes")

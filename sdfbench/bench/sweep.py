@@ -326,6 +326,11 @@ def error_of(r: dict) -> float:
     return float("inf") if v is None else v
 
 
+def _ratio(v) -> str:
+    """A peer ratio for the table: "-" where that peer was not measured (not 0.00)."""
+    return f"{v:.2f}" if v else "-"
+
+
 def _pct(v) -> str:
     return "-" if v is None else f"{v:.2%}"
 
@@ -377,7 +382,7 @@ def format_results(data: dict) -> str:
             m = r["metrics"]
             lines.append(
                 f"{r['method']:8} {params_text(r['params'])[:40]:40} {r['kernel_ms']:10.2f} {r['kernel_iqr_ms']:7.2f} "
-                f"{r['preprocess_ms']:8.0f} {r['mrays'] or 0:8.2f} {r.get('vs_embree') or 0:9.2f} {r.get('vs_mitsuba') or 0:10.2f} "
+                f"{r['preprocess_ms']:8.0f} {r['mrays'] or 0:8.2f} {_ratio(r.get('vs_embree')):>9} {_ratio(r.get('vs_mitsuba')):>10} "
                 f"{error_of(r):7.3f} {m['mask']['mismatch_fraction']:7.2%} {_pct(m['stepped_through']):>7} {_pct(m['stalled']):>7} "
                 f"{(m['steps']['mean'] or 0):6.1f} {(m['steps']['p99'] or 0):5.0f} {r['budget']:6d}"
                 + (" *" if i in front else ""))
