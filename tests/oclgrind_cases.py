@@ -52,9 +52,11 @@ def all_kernels() -> set[str]:
 
 # ---- the cases: name -> (function(device) -> {output: array}, depth tolerance) --------------
 
-def _scene(name: str, **texture):
+def _scene(name, **texture):
+    """A bundled scene by name, or a scene from its dict (``ROD``)."""
     import sdfbench
-    s = sdfbench.load(SCENES / f"{name}.toml")
+    from sdfbench.scene import model
+    s = model.from_dict(name, source="oclgrind_cases.py") if isinstance(name, dict) else sdfbench.load(SCENES / f"{name}.toml")
     if texture:
         s = replace(s, texture=replace(s.texture, **texture))
     return s
@@ -124,6 +126,9 @@ def _made_rays(scene: str, size, lanes: int = 1):
 
 
 GRID = {"res": 16, "iters": 20}
+# a long box: its grid at res 40 is (14, 13, 40), so dt_pass's lanes along z are 3 groups of 16
+ROD = {"camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [8, 8]},
+       "shape": {"type": "box", "half_size": [0.2, 0.15, 1.0]}}
 ODD, ODD2 = (13, 7), (17, 11)
 EPS = 1e-4  # the bundled scenes' eps
 CASES = {
@@ -159,7 +164,9 @@ CASES = {
     "grid-mesh": (_frame("icosahedron", "grid", ODD, **GRID), EPS),
     # distance transforms and grid sampling on their own
     "transform-danielsson": (_transform("blobs", 16), 0.0),
-    "transform-paper": (_transform("blobs", 16, variant="paper"), 0.0),
+    # sizes off Runtime.nd_range's work-groups, so every transform kernel runs a padded range
+    "transform-paper": (_transform("blobs", 13, variant="paper"), 0.0),
+    "transform-padded": (_transform(ROD, 40), 0.0),
     "transform-particle": (_transform("textured-particle", 12), 0.0),
     # shading: the shadow pass of every method (scalar and packet), shade and texture passes
     "lit-sphere": (_lit("textured-spheres", "sphere", ODD), EPS),

@@ -45,7 +45,8 @@ pytestmark = [pytest.mark.oclgrind, pytest.mark.xdist_group("oclgrind")]  # one 
 # the cases Oclgrind 21.10's uninitialised-value mode runs without crashing and without its
 # 16-wide false positive (the module docstring): the scalar tracers, the grids without Danielsson
 UNINIT_CASES = [c for c in CASES if not any(k in c for k in ("-x8", "-x16", "lit-", "particle", "morph"))
-                and c not in ("grid-scalar", "grid-image", "grid-mesh", "transform-danielsson", "transform-paper")]
+                and c not in ("grid-scalar", "grid-image", "grid-mesh", "transform-danielsson", "transform-paper",
+                                 "transform-padded")]
 
 
 def oclgrind_icd() -> str | None:

@@ -155,3 +155,19 @@ def test_gpu_run_exits_at_once_without_its_device(tmp_path):
     assert r.returncode == 3, r.stderr
     assert time.monotonic() - t < 30
     assert "no OpenCL device matches" in json.loads(out.read_text())["error"]
+
+
+def test_one_work_group_size_per_kernel():
+    """nd_range: the first axis padded to a multiple of its work-group extent, the others as
+    they are; on PoCL's CPU device one fixed work-group of up to 16 along the first axis (so a
+    kernel is compiled once, not once per frame size), the driver's choice elsewhere.  That the
+    padded work-items touch nothing is Oclgrind's check (tests/test_oclgrind.py: 13x7 frames,
+    the (14, 13, 40) and 13^3 grids)."""
+    rt = clrt.runtime(None)
+    for size, first in [((13, 7), 16), ((1024, 1024), 16), ((1,), 1), ((3, 5, 2), 4), ((5, 1), 8), ((17,), 16)]:
+        g, local = rt.nd_range(size)
+        assert g[0] % first == 0 and 0 <= g[0] - size[0] < first and g[1:] == size[1:], (size, g)
+        assert local == ((first,) + (1,) * (len(size) - 1) if rt.pocl_cpu else None), (size, local)
+    # two frame sizes, one compiled work-group: the kernels see the same local size
+    for size in [(13, 7), (40, 24), (64, 48)]:
+        assert rt.nd_range(size)[1] == rt.nd_range((13, 7))[1]
