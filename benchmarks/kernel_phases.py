@@ -2,8 +2,9 @@
 section (issue 27).  Kernel medians from OpenCL profiling events after warm-up (`Trace.time`),
 the configurations of each part interleaved, `--rounds` rounds:
 
-1. phases: the sphere tracer on the sphere at 1024^2 in full and with one step a ray (no hits, no
-   normals: the frame's fixed cost); the grid tracer on the blobs at 640x512 (res 64, 10
+1. phases: the sphere tracer on the sphere at 1024^2 in full, with one step a ray and with none
+   (no hits, no normals: the frame's fixed cost, its rays made in the kernel or read from the
+   host's buffer); the grid tracer on the blobs at 640x512 (res 64, 10
    iterations, 4 resumes) with its default regula falsi, one evaluation of it, and none;
 2. work-groups: both kernels at work-group sizes 1, 2, 4, 8 and 4x2 (one is what the runtime uses);
 3. normals: on the bundled blob scenes, the angle (radians, the chord) between each hit's normal
@@ -35,10 +36,24 @@ def _medians(traces: dict, rounds: int) -> None:
                                for k, t in traces.items()))
 
 
+def _host_rays(make):
+    """make() with the rays read from the host's buffer (ray_mode 0) instead of made in the kernel."""
+    from sdfbench.trace import tracer
+    mode = tracer.ray_mode
+    tracer.ray_mode = lambda scene, p: 0
+    try:
+        return make()
+    finally:
+        tracer.ray_mode = mode
+
+
 def phases(rounds: int) -> None:
     sphere, blobs = (sdfbench.load(SCENES / f"{n}.toml") for n in ("sphere", "blobs"))
     traces = {"sphere 1024^2": prepare(sphere, "sphere", size=(1024, 1024), lanes=16),
               "sphere, one step a ray": prepare(sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=1),
+              "sphere, no step": prepare(sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=0),
+              "sphere, no step, host rays": _host_rays(lambda: prepare(sphere, "sphere", size=(1024, 1024), lanes=16,
+                                                                       max_steps=0)),
               "grid": prepare(blobs, "grid", size=(640, 512), **GRID),
               "grid, refine_iters 1": prepare(blobs, "grid", size=(640, 512), **GRID, refine_iters=1),
               "grid, refine_iters 0": prepare(blobs, "grid", size=(640, 512), **GRID, refine_iters=0)}

@@ -7,7 +7,8 @@
 // grid_steps: the grid tracer's step (grid_bufferL, a trilinear read of the distance grid) the same
 // way.  A lane walks its ray from its entry by |d| + 1% of its length and wraps at its end, so the
 // points stay where the tracer's are (inside the bounds, in the blob cells they visit), and no lane
-// ends.  copy: float4 in, float4 out, for the device's copy bandwidth.
+// ends.  copy: float4 in, float4 out, for the device's copy bandwidth; fill: float4 out only, for
+// its write bandwidth (a frame's outputs are writes: on a CPU each line written is read first).
 #ifndef CHAINS
 #define CHAINS 2
 #endif
@@ -38,6 +39,10 @@ SDF_INLINE Packet peak_packet(__global const real* P, __global const real* cam, 
 
 __kernel void copy(__global const float4* a, __global float4* b) {
     b[get_global_id(0)] = a[get_global_id(0)];
+}
+
+__kernel void fill(__global float4* b) {
+    b[get_global_id(0)] = (float4)(get_global_id(0));
 }
 
 // The peak loop of both kernels: CHAINS walks along each lane's ray, each step DIST(t) (a distance

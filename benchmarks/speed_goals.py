@@ -169,14 +169,17 @@ def _peak_program(rt, scene, chains):
 
 
 def copy_bandwidth(rt, scene, repeats, mib=64):
-    """(GB/s, ms, IQR) of roofline.cl's copy kernel: bytes read + bytes written over its kernel
-    time, `mib` MiB each way (64: about the 1024^2 frame's 61 bytes a pixel, far past the caches)."""
+    """(copy GB/s, fill GB/s, copy ms, fill ms) of roofline.cl's copy kernel (bytes read + bytes
+    written over its kernel time, `mib` MiB each way: 64 is about the 1024^2 frame's 61 bytes a
+    pixel, far past the caches) and of its fill kernel (bytes written, `mib` MiB), medians."""
     import pyopencl as cl
     n = mib * 2**20 // 16
     a, b = rt.buffer(np.ones(n * 4, np.float32)), rt.empty(n * 16)
-    k = cl.Kernel(_peak_program(rt, scene, 1)[0], "copy")
-    (ms, iqr), = interleaved([lambda: clrt.event_ms(k(rt.queue, (n,), None, a, b))], repeats)
-    return 2 * n * 16 / ms / 1e6, ms, iqr
+    prg = _peak_program(rt, scene, 1)[0]
+    copy, fill = cl.Kernel(prg, "copy"), cl.Kernel(prg, "fill")
+    (c_ms, _), (f_ms, _) = interleaved([lambda: clrt.event_ms(copy(rt.queue, (n,), None, a, b)),
+                                        lambda: clrt.event_ms(fill(rt.queue, (n,), None, b))], repeats)
+    return 2 * n * 16 / c_ms / 1e6, n * 16 / f_ms / 1e6, c_ms, f_ms
 
 
 def _common_args(trace) -> dict:
@@ -210,16 +213,17 @@ def step_peak(rt, trace, repeats, kind, steps=256):
     return max(items[0] * items[1] * 16 * steps / ms / 1e6 for ms, _ in interleaved(launches, repeats))
 
 
-def frame_bytes(trace) -> int:
-    """Bytes a launch of `trace` must move at least: its ray buffer read, its outputs written, and
-    a grid tracer's grid read once."""
-    n = _common_args(trace)["rays"].size + sum(b.size for b in trace.outputs.values())
-    return n + (trace.args[-1].size if trace.grid is not None else 0)
+def frame_bytes(trace) -> tuple[int, int]:
+    """(bytes read, bytes written) that a launch of `trace` must move at least: its ray buffer
+    and a grid tracer's grid read once; its outputs written."""
+    read = _common_args(trace)["rays"].size + (trace.args[-1].size if trace.grid is not None else 0)
+    return read, sum(b.size for b in trace.outputs.values())
 
 
 def goal_roofline(repeats):
     """Each 16-lane kernel's time beside its two bounds: its frame's bytes (`frame_bytes`) over the
-    copy bandwidth, and its evaluations over its own step's peak (`step_peak`): the march's
+    copy bandwidth (and, as the write bound, its reads at the copy bandwidth and its writes at the
+    fill bandwidth: a CPU reads each line it writes first), and its evaluations over its own step's peak (`step_peak`): the march's
     evaluations (the frame's steps) plus, a hit, the normal's: one where the scene has an analytic
     gradient (`Node.has_gradient`, counted as one f), else six.  The grid tracer's steps are
     trilinear reads but for its probes and regula falsi (true f, counted at the trilinear rate: its
@@ -231,10 +235,12 @@ def goal_roofline(repeats):
              ("blobs", (640, 512), "grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})]
     traces = [prepare(scenes[n], m, size=size, **kw) for n, size, m, kw in cases]
     times = interleaved([lambda t=t: t.time(repeats=1, warmup=0)[0] for t in traces], repeats)
-    bw, bw_ms, _ = copy_bandwidth(rt, scenes["sphere"], repeats)
-    print(f"\nroofline: copy bandwidth {bw:.1f} GB/s (roofline.cl's copy, 64 MiB each way, {bw_ms:.2f} ms); "
+    bw, fill_bw, bw_ms, fill_ms = copy_bandwidth(rt, scenes["sphere"], repeats)
+    print(f"\nroofline: copy bandwidth {bw:.1f} GB/s (roofline.cl's copy, 64 MiB each way, {bw_ms:.2f} ms), "
+          f"fill {fill_bw:.1f} GB/s (64 MiB written, {fill_ms:.2f} ms); "
           "step peaks: roofline.cl, every lane busy, best of 1/2/4 chains\n")
-    print("| kernel | ms (IQR) | MB a frame | memory bound ms | M evaluations | step peak G/s | compute bound ms | time / larger bound |")
+    print("| kernel | ms (IQR) | MB a frame (read + written) | memory bound ms (copy; write bound) | M evaluations | "
+          "step peak G/s | compute bound ms | time / larger bound (copy; write) |")
     print("|---|---|---|---|---|---|---|---|")
     peaks = {}
     for (name, size, m, kw), (ms, iqr), t in zip(cases, times, traces):
@@ -243,7 +249,8 @@ def goal_roofline(repeats):
         march = float(fr.steps.sum())
         if (name, "scene") not in peaks:
             peaks[name, "scene"] = step_peak(rt, t, repeats, "scene")
-        mem = frame_bytes(t) / bw / 1e6
+        read, written = frame_bytes(t)
+        mem, mem_w = (read + written) / bw / 1e6, read / bw / 1e6 + written / fill_bw / 1e6
         if m == "grid":
             peaks[name, "grid"] = step_peak(rt, t, repeats, "grid")
             comp = march / peaks[name, "grid"] / 1e6 + normal_evals / peaks[name, "scene"] / 1e6
@@ -251,8 +258,9 @@ def goal_roofline(repeats):
         else:
             comp = (march + normal_evals) / peaks[name, "scene"] / 1e6
             peak = f"{peaks[name, 'scene']:.2f}"
-        print(f"| {name} {'x'.join(map(str, size))}, {m} x16 | {ms:.2f} ({iqr:.2f}) | {frame_bytes(t) / 1e6:.1f} | "
-              f"{mem:.2f} | {(march + normal_evals) / 1e6:.2f} | {peak} | {comp:.2f} | {ms / max(mem, comp):.2f}x |")
+        print(f"| {name} {'x'.join(map(str, size))}, {m} x16 | {ms:.2f} ({iqr:.2f}) | {read / 1e6:.1f} + {written / 1e6:.1f} | "
+              f"{mem:.2f}; {mem_w:.2f} | {(march + normal_evals) / 1e6:.2f} | {peak} | {comp:.2f} | "
+              f"{ms / max(mem, comp):.2f}x; {ms / max(mem_w, comp):.2f}x |")
 
 
 def main():
