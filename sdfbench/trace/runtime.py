@@ -129,11 +129,11 @@ class Runtime:
 
         The first axis is rounded up to a multiple of its work-group extent on every device, so
         every implementation runs the same padded range (Oclgrind checks that the padding reads
-        and writes nothing).  On PoCL's CPU device the work-group is fixed: the first axis'
-        extent up to 16 (the next power of two), 1 on the others.  PoCL compiles a kernel anew
-        for each work-group size it runs, and the size it picks itself divides the global size,
-        so every frame or grid size was another compile (0.3-1.3 s; the suite compiled 853 of
-        its 517 kernels).  16 work-items keep its vectorising of the first axis, and the
+        and writes nothing).  On PoCL's CPU device the work-group is fixed: along the first axis
+        the power of two at or above its length, at most 16; 1 along the others.  PoCL compiles
+        a kernel anew for each work-group size it runs, and the size it picks itself divides the
+        global size, so every frame or grid size was another compile (0.3-1.3 s; the suite made
+        853 compiles of its 517 kernels).  16 work-items keep its vectorising of the first axis, and the
         tracers ran as fast as at PoCL's own sizes (measured at 640x512 and 1024^2).  Elsewhere
         the driver chooses."""
         size = tuple(int(n) for n in size)
