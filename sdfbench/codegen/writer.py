@@ -101,9 +101,13 @@ class CLWriter:
     def operand(self, v) -> str:
         return v.code if isinstance(v, Sym) else self.literal(v)
 
-    def let(self, expr: str) -> Sym:
-        name = f"t{self._n}"
+    def _fresh(self) -> int:
+        """A new index for generated names (t<i>, bs<i>, ir<i>, ...): no two share one."""
         self._n += 1
+        return self._n - 1
+
+    def let(self, expr: str) -> Sym:
+        name = f"t{self._fresh()}"
         self.lines.append(f"const {self.lane} {name} = {expr};")
         return Sym(name, self)
 
@@ -166,8 +170,7 @@ class CLWriter:
         (common.cl's image_bilinear, the formula of `sdfbench.scene.evaluate.image_bilinear`)."""
         h, w, _ = img.shape
         off = self.put(img)
-        i = self._n
-        self._n += 1
+        i = self._fresh()
         self.lines.append(f"real ir{i}, ig{i}, ib{i};")
         self.lines.append(f"image_bilinear(P + {off}, {w}, {h}, {self.operand(u)}, {self.operand(v)}, &ir{i}, &ig{i}, &ib{i});")
         return Sym(f"ir{i}", self), Sym(f"ig{i}", self), Sym(f"ib{i}", self)
@@ -176,8 +179,7 @@ class CLWriter:
         """(qx, qy, qz, fallback): particle.cl's flow from (x, y, z) to the sphere helper (scalar
         code: the texture pass of a particle texture with precompute = false)."""
         from ..scene.textures import particle_grad_h
-        i = self._n
-        self._n += 1
+        i = self._fresh()
         L = self.literal
         args = ", ".join([self.operand(v) for v in (x, y, z)] + [L(c) for c in center]
                          + [L(radius), L(particle_grad_h(self.double, radius))])
@@ -268,8 +270,7 @@ class CLWriter:
         case in a 4 x 4 tile); a packet over several cells takes each distinct cell in turn with the
         other lanes masked, so every lane computes what the scalar code does."""
         rcap = float(radii.max())
-        i = self._n
-        self._n += 1
+        i = self._fresh()
         s, lip, dn, far, cf = f"bs{i}", f"bl{i}", f"bn{i}", f"bf{i}", f"bc{i}"
         L = self.literal
         a, b, c = (L(v) for v in WYVILL)
@@ -306,8 +307,7 @@ class CLWriter:
         cell list holds every blob whose support reaches its cell): f = threshold - sum_i C(u_i^2)
         with u_i^2 = |p - c_i|^2 / R_i^2, so grad f = -2 sum_i C'(u_i^2) (p - c_i) / R_i^2, with
         C'(u^2) = a + u^2 (2b + 3c u^2).  f adds the same terms in the same order as `blobs`."""
-        i = self._n
-        self._n += 1
+        i = self._fresh()
         s, gx, gy, gz, cf = f"gs{i}", f"gx{i}", f"gy{i}", f"gz{i}", f"gc{i}"
         L = self.literal
         a, b, c = WYVILL
@@ -336,8 +336,7 @@ class CLWriter:
         formulas): a loop over the blobs, or over the point's cell list (the tracer keeps s within
         `Node.segment_reach`, so the list holds every blob the segment can reach).  `ball` is a
         scalar of the kernel (uniform over lanes), so its branch is a plain ``if``."""
-        i = self._n
-        self._n += 1
+        i = self._fresh()
         lam, cf, vv, reach = f"bg{i}", f"bc{i}", f"bv{i}", f"br{i}"
         L = self.literal
         a2, b4, c6 = (L(k * v) for k, v in zip((2, 4, 6), WYVILL))  # C'(u) = u (2a + u^2 (4b + 6c u^2))

@@ -643,6 +643,13 @@ def _pick(m, fs, rgbs, smaller: bool):
     return best
 
 
+def _pick_fgrad(m, fgs, smaller: bool):
+    """(min or max of the children's f, the gradient of the child that gives it) from their
+    (f, grad f) pairs: a union's or an intersection's `local_fgrad`."""
+    fs = [f for f, _ in fgs]
+    return (m.min if smaller else m.max)(*fs), _pick(m, fs, [g for _, g in fgs], smaller)
+
+
 def _combine(op, fds):
     """op over the children's f and over their d (computed once where every d is its f)."""
     f = op(*[f for f, _ in fds])
@@ -666,8 +673,7 @@ class Union(Operator):
         return _combine(m.min, self.child_fds(m, x, y, z))
 
     def local_fgrad(self, m, x, y, z):
-        fgs = [c.fgrad(m, x, y, z) for c in self.children]
-        return m.min(*[f for f, _ in fgs]), _pick(m, [f for f, _ in fgs], [g for _, g in fgs], smaller=True)
+        return _pick_fgrad(m, [c.fgrad(m, x, y, z) for c in self.children], smaller=True)
 
     def combine_albedo(self, m, q, rgbs):
         return _pick(m, [f for f, _ in self.child_fds(m, *q)], rgbs, smaller=True)
@@ -686,8 +692,7 @@ class Intersection(Operator):
         return _combine(m.max, self.child_fds(m, x, y, z))
 
     def local_fgrad(self, m, x, y, z):
-        fgs = [c.fgrad(m, x, y, z) for c in self.children]
-        return m.max(*[f for f, _ in fgs]), _pick(m, [f for f, _ in fgs], [g for _, g in fgs], smaller=False)
+        return _pick_fgrad(m, [c.fgrad(m, x, y, z) for c in self.children], smaller=False)
 
     def combine_albedo(self, m, q, rgbs):
         return _pick(m, [f for f, _ in self.child_fds(m, *q)], rgbs, smaller=False)

@@ -22,6 +22,12 @@ from ..versions import library_versions
 PACKET_TILE = {1: (1, 1), 8: (4, 4), 16: (4, 8)}
 
 
+def packet_grid(size, lanes: int) -> tuple[int, int]:
+    """The global size of a packet kernel at frame `size` (W, H): one work-item a PACKET_TILE."""
+    (W, H), (tx, ty) = size, PACKET_TILE[lanes]
+    return -(-W // tx), -(-H // ty)
+
+
 @dataclass
 class Trace:
     """A prepared render: program, kernel arguments and output buffers.
@@ -47,9 +53,7 @@ class Trace:
     def launch(self):
         if self.lanes == 1:
             return self.rt.launch(self.kernel, self.size, *self.args)
-        W, H = self.size
-        tx, ty = PACKET_TILE[self.lanes]
-        return self.kernel(self.rt.queue, (-(-W // tx), -(-H // ty)), self.rt.packet_local_size, *self.args)
+        return self.kernel(self.rt.queue, packet_grid(self.size, self.lanes), self.rt.packet_local_size, *self.args)
 
     def time(self, repeats: int = 5, warmup: int = 1) -> list[float]:
         """Kernel milliseconds of `repeats` launches after `warmup` (profiling events)."""
@@ -161,8 +165,7 @@ def _packet_shadow(rt, prg, method: Method, pool: dict, values: dict, p: dict, s
     n = W * H
     scratch = {"rays": rt.empty(RAY_STRIDE_BYTES[real] * n), "depth": rt.empty(4 * n), "status": rt.empty(n),
                "normal": rt.empty(12 * n), "steps": rt.empty(4 * n), "t_end": rt.empty(4 * n), "t_hit": rt.empty(4 * n)}
-    tx, ty = PACKET_TILE[lanes]
-    grid = (-(-W // tx), -(-H // ty))
+    grid = packet_grid(size, lanes)
     kernel, groups = method.shadow_rays
     launches = []
     for i in range(pool["n_lights"]):
