@@ -2,10 +2,11 @@
 
 Oclgrind is an OpenCL simulator that checks every memory access: an invalid read or write, a data
 race (``OCLGRIND_DATA_RACES=1``) or a use of an uninitialised value (``OCLGRIND_UNINITIALIZED=1``)
-is printed on stderr.  Each case below runs twice in this process, on Oclgrind and on PoCL's CPU
-device with the same portable source (the test sets ``SDFBENCH_INLINE_BUILTINS=0``; 16 lanes
-without AVX-512: PoCL's default build, `portable_on_pocl`): Oclgrind's
-stderr is captured per case (file descriptor 2, where its C++ library writes), and the outputs of
+is printed on stderr.  Each case below runs twice in this process, on Oclgrind (the portable
+source: builtins.cl is active on PoCL's CPU device only) and on PoCL's CPU device as users run it
+(its default build, whose inline builtins are tested against PoCL's library forms and the portable
+kernels elsewhere; the same programs the rest of the suite builds, so PoCL's kernel cache serves
+both): Oclgrind's stderr is captured per case (file descriptor 2, where its C++ library writes), and the outputs of
 the two devices are compared, statuses exactly and depths within eps.  The kernels each case
 launched are recorded (pyopencl's launch calls are wrapped), so the test can fail on a kernel in
 ``trace/kernels/*.cl`` that no case runs.
@@ -13,8 +14,9 @@ launched are recorded (pyopencl's launch calls are wrapped), so the test can fai
 Why a subprocess: ocl-icd reads ``OCL_ICD_VENDORS`` once per process and the runtime keeps one
 context per device, so an Oclgrind mode (an environment variable read when its context is made)
 needs a process of its own.  Oclgrind sees only the portable source: the inline-builtins code that
-PoCL runs (``builtins.cl``, the AVX2 forms in ``distance.cl``) is guarded by the bit-for-bit tests
-against the portable form on PoCL (tests/test_runtime.py, tests/test_distance.py).
+PoCL runs (``builtins.cl``, the AVX2 forms in ``distance.cl``) is guarded by the tests against
+PoCL's library builtins and the portable form on PoCL (tests/test_runtime.py, tests/test_distance.py,
+tests/test_tracers.py::test_portable_packet_form_matches).
 
     python tests/oclgrind_cases.py OUT.json [--oclgrind-only] CASE [CASE ...]
 
@@ -24,7 +26,6 @@ named by its absence).
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import re
@@ -83,8 +84,8 @@ def _transform(scene: str, res: int, **kw):
         from sdfbench.trace.distance import distance_grid
         g = distance_grid(_scene(scene), res, device=device, **kw)
         out = {"inside": g.inside, "distance": g.distance}
-        if g.channels is not None:
-            out["channels"] = g.channels
+        if g.channels is not None:  # textures.CHANNEL_NAMES: the helper point, then the fallback flag
+            out["helper"], out["fallback"] = g.channels[..., :3], g.channels[..., 3]
         return out
     return run
 
@@ -190,11 +191,15 @@ CASES = {
     "made-rays-x16": (_made_rays("torus", ODD2, lanes=16), 0.0),
 }
 
-EXACT = {"status", "inside", "shadow", "uv_fallback"}  # compared exactly; depth within eps
+EXACT = {"status", "inside", "shadow", "uv_fallback", "fallback"}  # compared exactly; depth within eps
 # float outputs: the two devices round differently (contraction, library functions); colours to
 # 1/255 (a display level), uv modulo 1 (u = 0 and 1 are one seam), None: depth's rule
 CLOSE = {"rays": 1e-6, "distance": 1e-5, "f": 1e-5, "d": 1e-5, "segment": 1e-4, "ball": 1e-4, "normal": 2e-3,
-         "t_end": None, "color": 1 / 255, "uv": 2e-3, "channels": 2e-3}
+         "t_end": None, "color": 1 / 255, "uv": 2e-3, "helper": 2e-3}
+# a fallback's helper point is the one nearest where the flow's budget ran out: far from the flow's
+# end, it amplifies rounding (2e-3 at one voxel of transform-particle between PoCL's and Oclgrind's
+# builds), so outputs made from it are not compared where both devices fell back (the flags are)
+FELL_BACK = {"uv": "uv_fallback", "color": "uv_fallback", "helper": "fallback"}
 
 
 def compare(a: dict, b: dict, depth_tol: float) -> dict:
@@ -223,10 +228,10 @@ def compare(a: dict, b: dict, depth_tol: float) -> dict:
                 bad = ~both_inf & ~(diff <= slack) & ~(np.isnan(xf) & np.isnan(yf))
         if "status" in a and np.asarray(a[k]).shape[:2] == np.asarray(a["status"]).shape and bad.ndim > 2:
             bad = bad.reshape(bad.shape[:2] + (-1,)).any(-1)
-        if k in ("uv", "color") and "uv_fallback" in a and "uv_fallback" in b:
-            # a fallback's helper point is the one nearest where the flow's budget ran out: far
-            # from the flow's end, it amplifies rounding (the flags themselves compare exactly)
-            bad = bad & ~(np.asarray(a["uv_fallback"]) & np.asarray(b["uv_fallback"]))
+        flag = FELL_BACK.get(k)
+        if flag in a and flag in b:
+            both = (np.asarray(a[flag]) != 0) & (np.asarray(b[flag]) != 0)
+            bad = bad & ~(both[..., None] if bad.ndim > both.ndim else both)
         n = int(np.sum(bad))
         if n:
             out[k] = n
@@ -273,31 +278,6 @@ def _oclgrind_run(fn):
     return res, err, text
 
 
-def portable_on_pocl(name: str) -> bool:
-    """Whether PoCL can build case `name` from the portable source too.  A 16-lane case cannot
-    where PoCL's target has no AVX-512 (tests/test_runtime.py: its float16 library calls change
-    the ABI, and LLVM 14 aborts the process: "Cannot emit physreg copy instruction"); PoCL then
-    runs its default build, builtins.cl's inline forms, compared by the same tolerances."""
-    from sdfbench.trace import runtime
-    return "-x16" not in name or runtime.runtime("pocl").pocl_avx512
-
-
-@contextlib.contextmanager
-def _inline_builtins(on: bool):
-    """SDFBENCH_INLINE_BUILTINS=1 inside (read when a program is built: the two builds are two
-    programs), as it was after."""
-    old = os.environ.get("SDFBENCH_INLINE_BUILTINS")
-    if on:
-        os.environ["SDFBENCH_INLINE_BUILTINS"] = "1"
-    try:
-        yield
-    finally:
-        if old is None:
-            os.environ.pop("SDFBENCH_INLINE_BUILTINS", None)
-        else:
-            os.environ["SDFBENCH_INLINE_BUILTINS"] = old
-
-
 def run_case(name: str, launches: _Launches, oclgrind_only: bool) -> dict:
     fn, tol = CASES[name]
     launches.names.clear()
@@ -307,10 +287,8 @@ def run_case(name: str, launches: _Launches, oclgrind_only: bool) -> dict:
            "error_kinds": sorted({re.sub(r"\s*(of size \d+\s*)?(at|to) .*$", "", m) for m in messages}),
            "excerpt": text[:1500] if messages else "", "exception": err, "differ": None}
     if got is not None and not oclgrind_only:
-        rec["pocl_build"] = "portable" if portable_on_pocl(name) else "inline"
         try:
-            with _inline_builtins(rec["pocl_build"] == "inline"):
-                ref = fn("pocl")
+            ref = fn("pocl")
         except Exception as e:
             rec["exception"] = f"on PoCL: {type(e).__name__}: {e}"
         else:

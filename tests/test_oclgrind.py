@@ -2,12 +2,11 @@
 access (tests/oclgrind_cases.py holds the cases and says how they run).
 
 Each case must show zero Oclgrind errors (invalid reads and writes, and data races: the checked
-run sets ``OCLGRIND_DATA_RACES=1``) and PoCL's statuses exactly, depth within eps, where PoCL runs
-the same portable source (``SDFBENCH_INLINE_BUILTINS=0``; a 16-lane case on a PoCL target without
-AVX-512, which cannot build it, against PoCL's default build: ``oclgrind_cases.portable_on_pocl``).
-Oclgrind sees only that portable
-source: the inline-builtins code PoCL runs by default (``builtins.cl``, the AVX2 forms in
-``distance.cl``) stays guarded by the bit-for-bit tests against the portable form on PoCL.
+run sets ``OCLGRIND_DATA_RACES=1``) and PoCL's statuses exactly, depth within eps, PoCL running
+its default build (what users run, and the programs the rest of the suite builds: PoCL's kernel
+cache serves both).  Oclgrind sees the portable source: the inline-builtins code PoCL runs by
+default (``builtins.cl``, the AVX2 forms in ``distance.cl``) is guarded by the tests against PoCL's
+library builtins and against the portable form on PoCL.
 
 ``OCLGRIND_UNINITIALIZED=1`` runs apart, on the cases where Oclgrind 21.10 can run it: with it,
 Oclgrind segfaults on every packet kernel and every lit scene (its own crash: a kernel cannot
@@ -82,7 +81,7 @@ def runs(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("oclgrind")
     (tmp / "vendors").mkdir()
     (tmp / "vendors" / "oclgrind.icd").write_text(icd + "\n")
-    env = {**os.environ, "OCL_ICD_VENDORS": str(tmp / "vendors"), "SDFBENCH_INLINE_BUILTINS": "0",
+    env = {**os.environ, "OCL_ICD_VENDORS": str(tmp / "vendors"),
            "OCLGRIND_MAX_ERRORS": "1000000"}  # its default stops reporting after 1000, for the process
     names = list(CASES)
     jobs = {("checked", i): (_run(tmp / f"checked{i}.json", names[i::2], {**env, "OCLGRIND_DATA_RACES": "1"}, False),
