@@ -34,7 +34,8 @@ class Method:
     args : tuple of str
         The argument groups of `kernel`'s signature, in order (`sdfbench.trace.programs.ARGS`).
     files : tuple of str
-        Kernel files its program needs (after ``common.cl`` and the scene code).
+        Kernel files its kernels need (after ``common.cl`` and the scene code); a scene's
+        program holds every tracer's (`TRACER_FILES`).
     needs : str
         What the scene must support (`sdfbench.scene.nodes.Node.SUPPORTS`).
     preparation : str or None
@@ -107,6 +108,9 @@ METHODS: dict[str, Method] = {m.name: m for m in (
 )}
 
 PEERS = tuple(name for name, m in METHODS.items() if m.peer)
+# the kernel files of every tracer, in order: one program of a scene holds them all
+# (`sdfbench.trace.tracer.kernel_files`)
+TRACER_FILES = tuple(dict.fromkeys(f for m in METHODS.values() if m.tracer for f in m.files))
 
 TRACERS = tuple(name for name, m in METHODS.items() if m.tracer)
 

@@ -13,7 +13,7 @@ from .rays import RAY_STRIDE, ray_buffer
 from .. import tolerances
 from ..errors import InputError
 from ..frame import HIT, Frame
-from ..methods import Method
+from ..methods import TRACER_FILES, Method
 from ..scene.model import Scene
 from ..scene.textures import uv_texture
 from ..versions import library_versions
@@ -311,9 +311,12 @@ def check_precision(scene: Scene, precision: str, method: Method) -> None:
 
 
 def kernel_files(method: Method, lanes: int, scene: Scene | None = None) -> tuple:
-    """The method's kernel files, with the packet kernels' file for lanes 8 and 16, and for a lit
-    scene the passes' (after trace.cl: grid.cl's shadow kernel needs shadow.cl)."""
-    files = method.files + (("grid.cl", "packet.cl") if lanes != 1 else ())
+    """The kernel files of `method`'s program: every tracer's files (`methods.TRACER_FILES`), so
+    that one program of a scene, precision and lane count serves every method (a report renders
+    each scene by all of them: one build, not one for the analytic kernels and one for the grid's),
+    with the packet kernels' file for lanes 8 and 16, and for a lit scene the passes' (after
+    trace.cl: grid.cl's shadow kernel needs shadow.cl)."""
+    files = TRACER_FILES + (("packet.cl",) if lanes != 1 else ())
     if scene is not None and scene.lights:
         flow = scene.texture is not None and scene.texture.type == "particle" and not scene.texture.precompute
         files = (("trace.cl", "shadow.cl") + (("particle.cl",) if flow else ()) + (("texture.cl",) if scene.textured else ())
