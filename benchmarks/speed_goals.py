@@ -155,13 +155,12 @@ def _peak_program(rt, scene, chains):
     """The 16-lane grid tracer's program of `scene` (its generated code, then trace.cl, grid.cl and
     packet.cl) with benchmarks/roofline.cl appended, CHAINS=`chains`: (program, its parameter buffer)."""
     from sdfbench.codegen.emit import emit_scene
-    from sdfbench.methods import METHODS
     from sdfbench.trace.programs import program_source
     from sdfbench.trace.tracer import kernel_files
     key = (scene.hash, chains)
     if key not in _PEAK_PROGRAMS:
         code = emit_scene(scene.shape, packet=16)
-        src = (program_source(code, *kernel_files(METHODS["grid"], 16)) + "\n"
+        src = (program_source(code, *kernel_files(16)) + "\n"
                + (HERE / "roofline.cl").read_text())
         _PEAK_PROGRAMS[key] = (rt.build(src, ("-D", "LANES=16", "-D", f"CHAINS={chains}")),
                                rt.buffer(code.params.astype(np.float32)))

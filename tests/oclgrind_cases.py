@@ -6,8 +6,9 @@ is printed on stderr.  Each case below runs twice in this process, on Oclgrind (
 source: builtins.cl is active on PoCL's CPU device only) and on PoCL's CPU device as users run it
 (its default build, whose inline builtins are tested against PoCL's library forms and the portable
 kernels elsewhere; the same programs the rest of the suite builds, so PoCL's kernel cache serves
-both): Oclgrind's stderr is captured per case (file descriptor 2, where its C++ library writes), and the outputs of
-the two devices are compared, statuses exactly and depths within eps.  The kernels each case
+both).  Oclgrind's stderr is captured per case (file descriptor 2, where its C++ library
+writes), and the outputs of the two devices are compared, statuses exactly and depths within
+eps.  The kernels each case
 launched are recorded (pyopencl's launch calls are wrapped), so the test can fail on a kernel in
 ``trace/kernels/*.cl`` that no case runs.
 

@@ -40,7 +40,7 @@ def prepare_analytic(scene: Scene, method: Method, *, size=None, device: str | N
     check_precision(scene, p["precision"], method)
     scene = with_channels(scene, rt)  # a particle texture's precomputed channels (the method)
     t = time.perf_counter()
-    prg, pbuf = scene_program(rt, scene, p["precision"], *kernel_files(method, lanes, scene),
+    prg, pbuf = scene_program(rt, scene, p["precision"], *kernel_files(lanes, scene),
                               packet=lanes if lanes != 1 else 0, need=method.needs)
     build_ms = (time.perf_counter() - t) * 1e3
     real = np.float64 if p["precision"] == "double" else np.float32

@@ -23,6 +23,7 @@ from .. import fileio
 from ..scene import sampling
 from ..codegen.emit import emit_scene
 from .programs import program_source
+from .tracer import kernel_files
 from ..errors import InputError
 from ..scene.model import Scene
 
@@ -71,7 +72,7 @@ def grid_bytes(shape, method: str) -> int:
 
 def _program(rt, scene: Scene):
     code = emit_scene(scene.shape)
-    prg = rt.build(program_source(code, "trace.cl", "grid.cl"))
+    prg = rt.build(program_source(code, *kernel_files(1)))  # an unlit scene's grid tracer builds the same
     return prg, rt.buffer(code.params.astype(np.float32))
 
 

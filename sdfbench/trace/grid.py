@@ -68,7 +68,7 @@ def prepare_grid(scene: Scene, method: Method, *, size=None, device=None, grid=N
     check_precision(scene, p["precision"], method)
     if lanes != 1 and p["sampler"] != "buffer":
         raise InputError("--lanes", "", "the packet form reads the grid from a buffer; use --sampler buffer")
-    prg, pbuf = scene_program(rt, scene, "float", *kernel_files(method, lanes, scene), need=method.needs,
+    prg, pbuf = scene_program(rt, scene, "float", *kernel_files(lanes, scene), need=method.needs,
                               packet=lanes if lanes != 1 else 0)
     build_ms = (time.perf_counter() - t) * 1e3
     t = time.perf_counter()

@@ -40,9 +40,11 @@ def kernel_rays(scene: Scene, size, t_max: float, precision: str = "float", lane
     import pyopencl as cl
     from . import runtime as clrt
     from .programs import scene_program
+    from ..methods import TRACER_FILES
     rt = clrt.runtime(device)
     real = np.float64 if precision == "double" else np.float32
-    files = ("trace.cl", "grid.cl", "packet.cl", "rays.cl") if lanes != 1 else ("rays.cl",)
+    # packet.cl needs the tracers' files before it
+    files = (*TRACER_FILES, "packet.cl", "rays.cl") if lanes != 1 else ("rays.cl",)
     prg, _ = scene_program(rt, scene, precision, *files, packet=lanes if lanes != 1 else 0, need=None,
                            shading=False)
     W, H = size

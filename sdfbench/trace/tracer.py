@@ -310,8 +310,8 @@ def check_precision(scene: Scene, precision: str, method: Method) -> None:
                          f"smallest feature {feature:.3g} (it needs {FEATURE_ULPS} steps across): trace with {fix}")
 
 
-def kernel_files(method: Method, lanes: int, scene: Scene | None = None) -> tuple:
-    """The kernel files of `method`'s program: every tracer's files (`methods.TRACER_FILES`), so
+def kernel_files(lanes: int, scene: Scene | None = None) -> tuple:
+    """The kernel files of a tracer program: every tracer's files (`methods.TRACER_FILES`), so
     that one program of a scene, precision and lane count serves every method (a report renders
     each scene by all of them: one build, not one for the analytic kernels and one for the grid's),
     with the packet kernels' file for lanes 8 and 16, and for a lit scene the passes' (after
