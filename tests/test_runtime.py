@@ -171,3 +171,15 @@ def test_one_work_group_size_per_kernel():
     # two frame sizes, one compiled work-group: the kernels see the same local size
     for size in [(13, 7), (40, 24), (64, 48)]:
         assert rt.nd_range(size)[1] == rt.nd_range((13, 7))[1]
+
+
+def test_zero_elements_run_nothing(scenes):
+    """OpenCL 1.2 has neither an empty buffer nor an empty range: every device entry given no
+    elements (points to evaluate, segments to bound, samples to flow) returns empty arrays of
+    its shapes, and launches nothing."""
+    from sdfbench.trace import particle, probes
+    f, d = probes.eval_cl(scenes["blobs"], np.zeros((0, 3)))
+    assert f.shape == d.shape == (0,)
+    assert probes.segment_cl(scenes["blobs"], np.zeros((0, 7))).shape == (0,)
+    q, fell = particle.device_flow(scenes["textured-particle"], np.zeros((0, 3)), clrt.runtime(None))
+    assert q.shape == (0, 3) and fell.shape == (0,)

@@ -142,7 +142,11 @@ class Runtime:
         return grid, ((first,) + (1,) * (len(size) - 1) if self.pocl_cpu else None)
 
     def launch(self, kernel, size, *args):
-        """Enqueue `kernel` with one work-item per element of `size` (`nd_range`); its event."""
+        """Enqueue `kernel` with one work-item per element of `size` (`nd_range`); its event.  An
+        empty `size` (a zero extent: no points to flow, none to evaluate) runs nothing and gives
+        a marker event, where OpenCL 1.2 refuses a zero global size."""
+        if 0 in tuple(int(n) for n in size):
+            return _cl().enqueue_marker(self.queue)
         return kernel(self.queue, *self.nd_range(size), *args)
 
     def info(self) -> dict:
@@ -177,7 +181,11 @@ class Runtime:
         return prg
 
     def buffer(self, array: np.ndarray):
+        """A read-only device copy of `array`; of an empty one, a 1-byte buffer (OpenCL has no
+        empty buffer, and a kernel given no elements reads none)."""
         cl = _cl()
+        if np.asarray(array).nbytes == 0:
+            return self.empty(1)
         return cl.Buffer(self.ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
                          hostbuf=np.ascontiguousarray(array))
 
