@@ -179,8 +179,11 @@ CASES = {
     "lit-linear": (_lit("textured-blobs", "linear", ODD), EPS),
     "lit-grid": (_lit("textured-blobs", "grid", ODD, **GRID), EPS),
     "lit-grid-x16": (_lit("textured-planar", "grid", ODD, lanes=16, **GRID), EPS),
-    "particle-precomputed": (_lit("textured-particle", "sphere", ODD, texture={"res": 12}), EPS),
-    "particle-per-hit": (_lit("textured-particle", "sphere", ODD, texture={"precompute": False}), EPS),
+    # the channels' flow is compared in transform-particle (res 12: 105 flows); here their lookup,
+    # on a res-9 grid (27 flows, a padded range; every hit reads a fell-back sample there as at
+    # res 12), and the flow per hit on 11x5 (10 of its 11 hits converge: their uv is compared)
+    "particle-precomputed": (_lit("textured-particle", "sphere", ODD, texture={"res": 9}), EPS),
+    "particle-per-hit": (_lit("textured-particle", "sphere", (11, 5), texture={"precompute": False}), EPS),
     "morph-texture": (_lit("textured-morph", "sphere", ODD), EPS),
     # the scene code outside a tracer
     "probes": (_probes("blobs"), 0.0),

@@ -92,7 +92,7 @@ def test_segment_bound_certifies_the_same_depths_for_less(scenes, monkeypatch, n
     import functools
     from sdfbench.truth import certify
     sc = scenes[name]
-    size, mesh = (64, 48), build_mesh(sc, 64)
+    size, mesh = (40, 30), build_mesh(sc, 64)
     plain = certify.certify
     frames = {}
     for segment in (False, True):
@@ -105,6 +105,25 @@ def test_segment_bound_certifies_the_same_depths_for_less(scenes, monkeypatch, n
     assert np.sum(seg.extra["truth"] == CERTIFIED) >= np.sum(ball.extra["truth"] == CERTIFIED)
     ev = [f.meta["truth"]["evaluations_per_ray"]["mean"] for f in (ball, seg)]
     assert ev[1] < 0.5 * ev[0], f"evaluations a ray: ball {ev[0]:.1f}, segment {ev[1]:.1f}"
+
+
+def test_a_mesh_is_built_once_per_scene_and_resolution(scenes, monkeypatch):
+    """mesh_of: the reference, the golden and the bench's mesh cells of one scene and resolution
+    share one build in a process; another resolution or scene is another build; past
+    MESHES_KEPT_BYTES the oldest is dropped (the newest is always kept)."""
+    from collections import OrderedDict
+    from sdfbench.truth import reference
+    built = []
+    monkeypatch.setattr(reference, "_MESHES", OrderedDict())
+    monkeypatch.setattr(reference, "build_mesh", lambda sc, res, cube=False: built.append((sc.name, res)) or
+                        build_mesh(sc, res, cube=cube))
+    a = reference.mesh_of(scenes["sphere"], 24)
+    assert reference.mesh_of(scenes["sphere"], 24) is a and built == [("sphere", 24)]
+    reference.mesh_of(scenes["sphere"], 16), reference.mesh_of(scenes["torus"], 16)
+    assert built == [("sphere", 24), ("sphere", 16), ("torus", 16)]
+    monkeypatch.setattr(reference, "MESHES_KEPT_BYTES", 0)
+    reference.mesh_of(scenes["sphere"], 24)
+    assert list(reference._MESHES) == [(scenes["sphere"].hash, 24, False)] and len(built) == 3
 
 
 def test_meshes_closed_and_outward(scenes):

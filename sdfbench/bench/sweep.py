@@ -32,7 +32,7 @@ from ..errors import SdfbenchWarning
 from ..frame import BUDGET
 from ..compare.metrics import compare
 from ..pinhole import clip_to_bounds
-from ..truth.reference import Caster, build_mesh, mesh_method_frame
+from ..truth.reference import Caster, mesh_method_frame, mesh_of
 from ..scene import sampling
 from ..scene.model import Scene
 from ..methods import METHODS
@@ -147,19 +147,8 @@ def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5
     return cell
 
 
-_MESHES: dict = {}  # (scene hash, res) -> Mesh, during one `run_bench`
-
-
-def _mesh(scene: Scene, res: int):
-    """`build_mesh` of the scene once per resolution in a `run_bench` (`speed_size` and the mesh
-    cells use the same ones; a cell's preprocessing time is that of the build it uses)."""
-    if (scene.hash, res) not in _MESHES:
-        _MESHES[scene.hash, res] = build_mesh(scene, res)
-    return _MESHES[scene.hash, res]
-
-
 def _measure_mesh(scene: Scene, res: int, size, repeats: int):
-    mesh = _mesh(scene, res)
+    mesh = mesh_of(scene, res)  # a cell's preprocessing time is that of the build it uses
     caster = Caster(mesh)
     rays = _frame_rays(scene, size)
     _cast_ms(caster, *rays)  # warm-up
@@ -232,7 +221,7 @@ def speed_size(scene: Scene, device=None, repeats: int = 7) -> tuple[tuple[int, 
     method = next(m for m in ("sphere", "grid") if METHODS[m].needs in scene.supports)
     kw = {"lanes": 16}
     over = float(np.median(prepare(scene, method, size=(1, 1), device=device, **kw).time(repeats=repeats, warmup=2)))
-    caster = Caster(_mesh(scene, max(QUICK["mesh"]["res"])))
+    caster = Caster(mesh_of(scene, max(QUICK["mesh"]["res"])))
     one = np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32), np.zeros(1, np.float32)
     embree_over = float(np.median([_cast_ms(caster, *one) for _ in range(repeats)]))
     tried = []
@@ -270,13 +259,7 @@ def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: in
     another here), the tracers on `device` (default PoCL's CPU device); `size` (W, H), None (each
     scene's golden size) or "auto" (`speed_size`: launch overhead under 10%, recorded in
     ``sizes``)."""
-    try:
-        return _run_bench(scenes, quick, size, repeats, executor or _Serial(), progress, sweep, device)
-    finally:
-        _MESHES.clear()
-
-
-def _run_bench(scenes, quick, size, repeats, executor, progress, sweep, device) -> dict:
+    executor = executor or _Serial()
     jobs = []
     sizes = {}
     for sc in scenes:

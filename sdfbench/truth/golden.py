@@ -13,7 +13,7 @@ from pathlib import Path
 from .. import fileio, paths
 from ..errors import InputError
 from ..frame import Frame
-from .reference import REFERENCE_ALGORITHM, build_mesh, default_res, exact_mesh, mesh_measures, reference_frame
+from .reference import REFERENCE_ALGORITHM, default_res, exact_mesh, mesh_measures, mesh_of, reference_frame
 from ..scene.model import Scene
 
 GOLDEN_MAX_RES = 256
@@ -99,10 +99,10 @@ def build_golden(scene: Scene, folder: Path | None = None) -> Frame:
     the reference files when it is damaged."""
     folder = Path(folder) if folder is not None else paths.golden_dir()
     res = golden_res(scene)
-    mesh = exact_mesh(scene) or build_mesh(scene, res)
+    mesh = exact_mesh(scene) or mesh_of(scene, res)
     fr = reference_frame(scene, res, size=golden_size(scene), mesh=mesh)
     if not mesh.info.get("exact"):
-        fr.meta["mesh_measures"] = mesh_measures(scene, mesh, build_mesh(scene, res // 2))
+        fr.meta["mesh_measures"] = mesh_measures(scene, mesh, mesh_of(scene, res // 2))
     return record_golden(scene, fr, folder)
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import threading
 import time
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import numpy as np
@@ -123,6 +124,23 @@ def build_mesh(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
                  "vertices": len(verts), "faces": len(faces), "zeros_nudged": zeros,
                  "smallest_feature_resolved": 2 * grid.h, **_topology(mesh),
                  "timings": {"sampling_s": t1 - t0, "marching_cubes_s": t2 - t1}}
+    return mesh
+
+
+MESHES_KEPT_BYTES = 256 * 2**20  # the meshes a process keeps for reuse (mesh_of), the oldest dropped first
+_MESHES: OrderedDict = OrderedDict()  # (scene hash, res, cube) -> Mesh
+
+
+def mesh_of(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
+    """`build_mesh`, built once per scene and resolution in a process: a report's and a test
+    session's references, goldens and bench cells of one scene share its build (the sphere's
+    res-128 mesh was built 13 times in the suite, 1.5 s each).  Its ``info["timings"]`` are that
+    build's.  Meshes are kept while they total under `MESHES_KEPT_BYTES`; callers only read them."""
+    key = (scene.hash, int(res), bool(cube))
+    mesh = _MESHES.pop(key, None) or build_mesh(scene, res, cube=cube)
+    _MESHES[key] = mesh  # the newest last
+    while len(_MESHES) > 1 and sum(m.vertices.nbytes + m.faces.nbytes for m in _MESHES.values()) > MESHES_KEPT_BYTES:
+        _MESHES.popitem(last=False)
     return mesh
 
 
@@ -311,7 +329,7 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
     sampling.check_memory(W * H * REFERENCE_BYTES_PER_PIXEL, f"a {W}x{H} certified reference", flag="--size",
                           fix="give a smaller --size (the reference is certified per pixel)")
     res = res or default_res(scene)
-    mesh = mesh or exact_mesh(scene) or build_mesh(scene, res)
+    mesh = mesh or exact_mesh(scene) or mesh_of(scene, res)
     exact = bool(mesh.info.get("exact"))
     r = cast_mesh(scene, mesh, size, t_max)
     W, H = r["size"]
