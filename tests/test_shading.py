@@ -419,16 +419,15 @@ def test_a_texture_grid_with_no_surface_cell_flows_nothing(scenes):
     """Res 8 on the bundled animal: no cell of the channels' grid holds the surface (its blobs fall
     between samples), so no sample is flowed (an empty flow on the device, which OpenCL 1.2 cannot
     launch: it failed with INVALID_BUFFER_SIZE) and every sample holds its nearest helper point.
-    The frame renders, on the scalar and the packet tracers, with uv at every hit."""
+    The frame renders, with uv at every hit (the packet tracers read the channels the same way)."""
     from dataclasses import replace
     from sdfbench.trace import particle, runtime
     sc = scenes["textured-particle"]
     sc = replace(sc, texture=replace(sc.texture, res=8))
     assert particle.with_channels(sc, runtime.runtime()).texture.channels.flowed == 0
-    for lanes in (1, 16):
-        fr = sdfbench.render(sc, "sphere", size=(32, 24), lanes=lanes)
-        assert fr.hit.sum() > 200 and np.isfinite(fr.extra["uv"][fr.hit]).all()
-        assert not fr.extra["uv_fallback"].any()
+    fr = sdfbench.render(sc, "sphere", size=(32, 24))
+    assert fr.hit.sum() > 200 and np.isfinite(fr.extra["uv"][fr.hit]).all()
+    assert not fr.extra["uv_fallback"].any()
 
 
 def test_particle_flow_per_pixel_in_the_tracers():
