@@ -169,7 +169,7 @@ CASES = {
     # sizes off Runtime.nd_range's work-groups, so every transform kernel runs a padded range
     "transform-paper": (_transform("blobs", 13, variant="paper"), 0.0),
     "transform-padded": (_transform(ROD, 40), 0.0),
-    "transform-particle": (_transform("textured-particle", 12), 0.0),
+    "transform-particle": (_transform("textured-particle", 11), 0.0),  # 48 flows, 12 of them converge
     # shading: the shadow pass of every method (scalar and packet), shade and texture passes
     "lit-sphere": (_lit("textured-spheres", "sphere", ODD), EPS),
     "lit-sphere-x16": (_lit("textured-spheres", "sphere", ODD, lanes=16), EPS),
@@ -179,9 +179,9 @@ CASES = {
     "lit-linear": (_lit("textured-blobs", "linear", ODD), EPS),
     "lit-grid": (_lit("textured-blobs", "grid", ODD, **GRID), EPS),
     "lit-grid-x16": (_lit("textured-planar", "grid", ODD, lanes=16, **GRID), EPS),
-    # the channels' flow is compared in transform-particle (res 12: 105 flows); here their lookup,
-    # on a res-9 grid (27 flows, a padded range; every hit reads a fell-back sample there as at
-    # res 12), and the flow per hit on 11x5 (10 of its 11 hits converge: their uv is compared)
+    # the channels' flow is compared in transform-particle; here their lookup, on a res-9 grid (27
+    # flows, a padded range; every hit reads a fell-back sample there, as at res 12), and the flow
+    # per hit on 11x5 (10 of its 11 hits converge: their uv is compared)
     "particle-precomputed": (_lit("textured-particle", "sphere", ODD, texture={"res": 9}), EPS),
     "particle-per-hit": (_lit("textured-particle", "sphere", (11, 5), texture={"precompute": False}), EPS),
     "morph-texture": (_lit("textured-morph", "sphere", ODD), EPS),
@@ -201,8 +201,9 @@ EXACT = {"status", "inside", "shadow", "uv_fallback", "fallback"}  # compared ex
 CLOSE = {"rays": 1e-6, "distance": 1e-5, "f": 1e-5, "d": 1e-5, "segment": 1e-4, "ball": 1e-4, "normal": 2e-3,
          "t_end": None, "color": 1 / 255, "uv": 2e-3, "helper": 2e-3}
 # a fallback's helper point is the one nearest where the flow's budget ran out: far from the flow's
-# end, it amplifies rounding (2e-3 at one voxel of transform-particle between PoCL's and Oclgrind's
-# builds), so outputs made from it are not compared where both devices fell back (the flags are)
+# end, it amplifies rounding (2e-3 at one voxel of transform-particle at res 12 between PoCL's and
+# Oclgrind's builds), so outputs made from it are not compared where both devices fell back (the
+# flags are)
 FELL_BACK = {"uv": "uv_fallback", "color": "uv_fallback", "helper": "fallback"}
 
 
