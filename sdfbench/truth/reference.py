@@ -128,7 +128,8 @@ def build_mesh(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
 
 
 MESHES_KEPT_BYTES = 256 * 2**20  # the meshes a process keeps for reuse (mesh_of), the oldest dropped first
-_MESHES: OrderedDict = OrderedDict()  # (scene hash, res, cube) -> Mesh
+_MESHES: OrderedDict = OrderedDict()  # (scene hash, res, cube) -> Mesh, the newest last
+_MESHES_LOCK = threading.Lock()  # bench cells may run in threads (an executor)
 
 
 def mesh_of(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
@@ -137,10 +138,15 @@ def mesh_of(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
     res-128 mesh was built 13 times in the suite, 1.5 s each).  Its ``info["timings"]`` are that
     build's.  Meshes are kept while they total under `MESHES_KEPT_BYTES`; callers only read them."""
     key = (scene.hash, int(res), bool(cube))
-    mesh = _MESHES.pop(key, None) or build_mesh(scene, res, cube=cube)
-    _MESHES[key] = mesh  # the newest last
-    while len(_MESHES) > 1 and sum(m.vertices.nbytes + m.faces.nbytes for m in _MESHES.values()) > MESHES_KEPT_BYTES:
-        _MESHES.popitem(last=False)
+    with _MESHES_LOCK:
+        mesh = _MESHES.get(key)
+    if mesh is None:
+        mesh = build_mesh(scene, res, cube=cube)
+    with _MESHES_LOCK:
+        _MESHES[key] = mesh
+        _MESHES.move_to_end(key)
+        while len(_MESHES) > 1 and sum(m.vertices.nbytes + m.faces.nbytes for m in _MESHES.values()) > MESHES_KEPT_BYTES:
+            _MESHES.popitem(last=False)
     return mesh
 
 
