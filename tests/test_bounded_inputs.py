@@ -193,15 +193,20 @@ def test_a_long_scene_name_gets_file_names_the_system_takes(tmp_path, capsys):
     (["render", SPHERE, "--size", "8192x8192", "--out", "{d}/r.npz"], "a 8192x8192 frame needs about 13.75 GiB"),
     (["render", "{d}/mesh.toml", "--size", "8x6", "--method", "grid", "--out", "{d}/r.npz"],
      "the mesh's 512x512x512 float64 signed-distance grid needs about 1.00 GiB"),
+    (["render", "{d}/particle.toml", "--size", "8x6", "--out", "{d}/r.npz"],
+     "particle.toml: texture.res: a 256x203x163 particle-texture channel grid needs about 1.01 GiB"),
 ])
 def test_what_will_not_fit_is_refused_with_the_numbers(tmp_path, capsys, monkeypatch, argv, words):
     """Before: `reference --size 8192x8192` reached 12.7 GB and MemoryError (about 60 GB needed),
-    a mesh's sdf_res 512 std::bad_alloc under 12 GB.  With 1 GiB available (as the estimate reads
+    a mesh's sdf_res 512 std::bad_alloc under 12 GB; a particle texture's res 256 channels take
+    1.1 GB while they are built.  With 1 GiB available (as the estimate reads
     it) each is refused before anything is allocated, with what it needs and what there is."""
     from sdfbench.scene import sampling
     monkeypatch.setattr(sampling, "available_bytes", lambda: 1 << 30)
     scene = (ROOT / "scenes" / "icosahedron.toml").read_text().replace("sdf_res = 96", "sdf_res = 512")
     (tmp_path / "mesh.toml").write_text(scene.replace('file = "meshes/', f'file = "{ROOT}/scenes/meshes/'))
+    particle = (ROOT / "scenes" / "textured-particle.toml").read_text().replace("res = 128", "res = 256")
+    (tmp_path / "particle.toml").write_text(particle.replace('image = "textures/', f'image = "{ROOT}/scenes/textures/'))
     line = _bad(capsys, *[str(a).replace("{d}", str(tmp_path)) for a in argv], words=words)
     assert "of the 1.00 GiB available" in line
     assert not (tmp_path / "r.npz").exists()

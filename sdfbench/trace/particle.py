@@ -16,10 +16,14 @@ import numpy as np
 from . import runtime as clrt
 from .programs import kernel_args, program_source
 from ..codegen.emit import emit_scene
-from ..scene import textures
+from ..scene import sampling, textures
 from ..scene.model import Scene
 
 _CHANNELS: dict = {}
+# host bytes a sample of the channels' grid takes while they are built (textures.build_channels:
+# the samples, f, the helper points, the channels and the masks); measured: 1.1 GB peak RSS at res
+# 256 on textured-particle (8.5 million samples), some 0.3 GB of it the process itself
+CHANNEL_BUILD_BYTES_PER_SAMPLE = 128
 
 
 def device_flow(scene: Scene, pts: np.ndarray, rt: clrt.Runtime) -> tuple[np.ndarray, np.ndarray]:
@@ -49,7 +53,12 @@ def device_flow(scene: Scene, pts: np.ndarray, rt: clrt.Runtime) -> tuple[np.nda
 
 
 def build_channels(scene: Scene, rt: clrt.Runtime, grid=None) -> textures.Channels:
-    """`textures.build_channels` of the scene's particle texture with the device flow."""
+    """`textures.build_channels` of the scene's particle texture with the device flow, on `grid`
+    or one of the texture's ``res``; refused before anything is allocated where it will not fit."""
+    grid = grid or sampling.sampling_grid(np.asarray(scene.bounds), scene.texture.res)
+    sampling.check_memory(grid.count * CHANNEL_BUILD_BYTES_PER_SAMPLE,
+                          f"a {'x'.join(map(str, grid.shape))} particle-texture channel grid",
+                          flag=f"{scene.path}: texture.res", fix="give the particle texture a lower res")
     return textures.build_channels(scene.texture, scene.f, scene.bounds, grid, flow=lambda p: device_flow(scene, p, rt))
 
 
