@@ -1,10 +1,11 @@
-"""The speed goals of the methods work (issue 16), each a median of interleaved repeats with its
-IQR, peers in the same process on the same rays:
+"""The speed goals of the methods work (issues 16 and 27), each a median of interleaved repeats
+with its IQR, peers in the same process on the same rays:
 
 1. sphere scene 1024x1024: the 16-lane sphere tracer (and segment) against Embree on the 256^3
    marching-cubes mesh, two threads;
-2. blobs 640x512: the grid tracer (16 lanes) at configurations whose hit mask is within 0.2% of the
-   analytic one (segment tracing with a budget no ray exhausts), against Embree on the 256^3 mesh;
+2. blobs 640x512: the grid tracer (16 lanes) against Embree on the 256^3 mesh, with its hit mask's
+   mismatch against the analytic one (segment tracing with a budget no ray exhausts): issue 27's
+   step is 3x within 0.5% (5x stays the goal);
 3. Danielsson's transform (distance.cl kernel time, and the call's wall time) against `edt` (two
    threads, wall time) at 128^3 and 256^3;
 4. the fraction of this CPU's peak that the sphere tracer reaches: the best step rate of
@@ -98,7 +99,8 @@ def goal_blobs(repeats):
         mask = float((fr.hit != truth.hit).mean())
         prep = t.prep.get("preprocess_ms", 0.0)
         row(f"blobs 640x512, grid res {kw['res']} iters {kw['iters']} resumes {kw['resumes']} x16", ms, iqr,
-            e_ms, e_iqr, ">= 5x Embree", f"mask {mask:.3%} {'<=' if mask <= 0.002 else '>'} 0.2%; grid build {prep:.0f} ms")
+            e_ms, e_iqr, ">= 3x Embree", f"mask {mask:.3%} {'<=' if mask <= 0.005 else '>'} 0.5%; 5x the goal; "
+            f"grid build {prep:.0f} ms")
 
 
 def goal_danielsson(repeats):
