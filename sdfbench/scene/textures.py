@@ -301,13 +301,11 @@ class Channels:
     fallback: int
 
 
-def build_channels(texture: Texture, f, bounds, grid=None, flow=None) -> Channels:
-    """The channels of a particle texture over the scene bounds (on `grid`, a `sampling.Grid`, or
-    one of the texture's ``res``), `f` the scene's float64 function.  flow: points (n, 3) ->
-    (q (n, 3), fallback (n,) bool), by default the numpy `particle_flow` (the OpenCL one:
-    `sdfbench.trace.particle.device_flow`)."""
-    from .sampling import sampling_grid
-    g = grid or sampling_grid(np.asarray(bounds), texture.res)
+def build_channels(texture: Texture, f, g, flow=None) -> Channels:
+    """The channels of a particle texture on the grid `g` (a `sampling.Grid` over the scene bounds:
+    `sdfbench.trace.particle.build_channels` makes it and checks its memory), `f` the scene's
+    float64 function.  flow: points (n, 3) -> (q (n, 3), fallback (n,) bool), by default the numpy
+    `particle_flow` (the OpenCL one: `sdfbench.trace.particle.device_flow`)."""
     pts = np.stack(np.meshgrid(*g.axes(), indexing="ij"), -1)
     fv = f(pts.reshape(-1, 3)).reshape(g.shape)
     inside = fv < 0

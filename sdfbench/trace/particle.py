@@ -37,17 +37,15 @@ def device_flow(scene: Scene, pts: np.ndarray, rt: clrt.Runtime) -> tuple[np.nda
     prg = rt.build(program_source(code, "particle.cl"), ("-D", "SDF_DOUBLE") if double else ())
     c, r = scene.texture.helper
     n = len(pts)
-    q, fb = rt.empty(max(1, 3 * n) * np.dtype(real).itemsize), rt.empty(max(1, n))
+    q, fb = rt.empty(3 * n * np.dtype(real).itemsize), rt.empty(n)  # no points: the runtime runs nothing
     args = kernel_args(("PARTICLE_ARGS",), {
         "P": rt.buffer(code.params.astype(real)), "pts": rt.buffer(np.asarray(pts, real).reshape(-1)),
         "n": n, "helper": rt.buffer(np.array([*c, r], real)), "h": textures.particle_grad_h(double, r),
         "q": q, "fallback": fb}, {}, real)
-    if n:
-        rt.launch(cl.Kernel(prg, "particle_channels"), (n,), *args)
+    rt.launch(cl.Kernel(prg, "particle_channels"), (n,), *args)
     q_host, fb_host = np.empty((n, 3), real), np.empty(n, np.uint8)
-    if n:
-        cl.enqueue_copy(rt.queue, q_host, q)
-        cl.enqueue_copy(rt.queue, fb_host, fb)
+    cl.enqueue_copy(rt.queue, q_host, q)
+    cl.enqueue_copy(rt.queue, fb_host, fb)
     rt.queue.finish()
     return q_host.astype(np.float64), fb_host.astype(bool)
 
@@ -59,7 +57,7 @@ def build_channels(scene: Scene, rt: clrt.Runtime, grid=None) -> textures.Channe
     sampling.check_memory(grid.count * CHANNEL_BUILD_BYTES_PER_SAMPLE,
                           f"a {'x'.join(map(str, grid.shape))} particle-texture channel grid",
                           flag=f"{scene.path}: texture.res", fix="give the particle texture a lower res")
-    return textures.build_channels(scene.texture, scene.f, scene.bounds, grid, flow=lambda p: device_flow(scene, p, rt))
+    return textures.build_channels(scene.texture, scene.f, grid, flow=lambda p: device_flow(scene, p, rt))
 
 
 def with_channels(scene: Scene, rt: clrt.Runtime) -> Scene:
