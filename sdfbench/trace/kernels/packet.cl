@@ -38,9 +38,22 @@ SDF_INLINE floatL scene_dL(const floatL x, const floatL y, const floatL z, __glo
     return d;
 }
 
+// f alone.  Where the nodes all have their gradient (SCENE_GRADIENT) it comes from scene_fg_packet,
+// whose gradient the compiler drops: the same f (Node.fgrad adds the same terms in the same order),
+// but a blob loop there enters a blob only where its support holds one of the lanes' points, where
+// scene_fd_packet's enters every blob within the support grown by the largest radius, which its
+// distance bound needs.  The grid tracer's probes and regula falsi in lanes: 0.92x the time on the
+// blobs, 0.80x on the blob field (benchmarks/kernel_ab.py).  The scalar kernels' scene_f keeps
+// scene_fd: the same change there made the scalar grid tracer 1.14x slower on the blobs (0.81x on
+// the blob field).
 SDF_INLINE floatL scene_fL(const floatL x, const floatL y, const floatL z, __global const real* P, const intL m) {
+#if SCENE_GRADIENT
+    floatL f, gx, gy, gz;
+    scene_fg_packet(x, y, z, P, m, &f, &gx, &gy, &gz);
+#else
     floatL f, d;
     scene_fd_packet(x, y, z, P, m, &f, &d);
+#endif
     return f;
 }
 
