@@ -213,3 +213,50 @@ def test_analytic_normals_are_the_gradient(kw, tol):
     assert fr.hit.sum() > 200
     err = np.linalg.norm(fr.normal[fr.hit] - g, axis=-1)  # the chord: the angle in radians
     assert err.max() < tol, f"normal error max {err.max():.3g} rad"
+
+
+# each work-item: 16 points, their f from scene_fL (from scene_fg_packet where the tree has its
+# gradient) and from scene_fd_packet
+F_IN_LANES = """
+__kernel void f_in_lanes(__global const real* P, __global const float* x, __global const float* y,
+                         __global const float* z, __global float* f_alone, __global float* f_fd) {
+    const int i = get_global_id(0);
+    const floatL px = vloadL(i, x), py = vloadL(i, y), pz = vloadL(i, z);
+    floatL f, d;
+    scene_fd_packet(px, py, pz, P, (intL)(-1), &f, &d);
+    vstoreL(scene_fL(px, py, pz, P, (intL)(-1)), i, f_alone);
+    vstoreL(f, i, f_fd);
+}
+"""
+
+
+@pytest.mark.parametrize("name", ["blob-field", "gradient-tree"])
+def test_f_alone_in_lanes_is_the_f_of_fd(scenes, name):
+    """The packet kernels' f alone (probes, regula falsi) comes from the gradient's evaluation
+    where the tree has one, whose blob loop skips the blobs beyond their support: it must be the
+    f of scene_fd_packet bit for bit (and numpy's float64 f to float32's rounding), over the
+    bounds and near the surface, with the blob cell lists (blob-field) and without them (the tree's
+    blobs, under a union, an intersection of spheres and a transform)."""
+    import pyopencl as cl
+    from sdfbench.codegen.emit import emit_scene
+    from sdfbench.methods import TRACER_FILES
+    from sdfbench.trace import programs, runtime as clrt
+    sc = scenes.get(name) or S.from_dict({"camera": CAM, "shape": GRADIENT_TREE})
+    assert sc.shape.has_gradient
+    rng = np.random.default_rng(7)
+    lo, hi = sc.bounds
+    p = rng.uniform(lo, hi, (4096, 3))
+    f64 = sc.f(p)
+    p = np.concatenate([p, p[np.argsort(np.abs(f64))[:1024]] + rng.normal(0, 1e-3, (1024, 3))]).astype(np.float32)
+    rt = clrt.runtime()
+    code = emit_scene(sc.shape, packet=16)
+    src = programs.program_source(code, *TRACER_FILES, "packet.cl") + F_IN_LANES
+    prg = rt.build(src, ("-D", "LANES=16"))
+    out = [rt.empty(len(p) * 4) for _ in range(2)]
+    rt.launch(cl.Kernel(prg, "f_in_lanes"), (len(p) // 16,), rt.buffer(code.params.astype(np.float32)),
+              *(rt.buffer(np.ascontiguousarray(p[:, k])) for k in range(3)), *out).wait()
+    alone, fd = (np.empty(len(p), np.float32) for _ in range(2))
+    for host, dev in zip((alone, fd), out):
+        cl.enqueue_copy(rt.queue, host, dev)
+    assert np.array_equal(alone.view(np.uint32), fd.view(np.uint32))
+    assert np.abs(alone - sc.f(p.astype(np.float64))).max() < 1e-5
