@@ -5,7 +5,8 @@
 // of dependent operations, and two independent chains keep the core busy while each waits (the
 // sphere scene at 1024x1024: 19.7 -> 15.6 ms, A/B).  Lanes that finish are masked and a packet goes
 // on while any lane is active; each lane follows the scalar kernel's formulas.  Float only.  Lane
-// masks are intN (-1 true), as OpenCL vector comparisons give them.
+// masks are intN (-1 true), as OpenCL vector comparisons give them, so a step count adds one in
+// the masked lanes as `n -= mask` (one operation where select(n, n + 1, mask) is two).
 
 // lanes.cl (pasted before the scene's packet code) defines floatL, intL and the lane helpers.
 #define TILE_X 4  // a packet is a TILE_X x TILE_ROWS tile of pixels
@@ -221,11 +222,11 @@ SDF_INLINE void packet_finish(const Packet k, const float h_normal,
 #define SPHERE_STEP(k, e)                                                                  \
     {                                                                                      \
         const floatL dist = scene_dL(k.ex + k.t * k.dx, k.ey + k.t * k.dy, k.ez + k.t * k.dz, P, k.active); \
-        k.n = select(k.n, k.n + 1, k.active);                                              \
+        k.n -= k.active;                                                                          \
         const intL bad = k.active & isnan(dist);                                           \
         k.st = select(k.st, (intL)(ST_INVALID), bad);                                      \
         k.active &= ~bad;                                                                  \
-        e = select(e, eps_rel ? eps * (k.t0 + k.t) : (floatL)(eps), k.active);                      \
+        if (eps_rel) e = select(e, eps * (k.t0 + k.t), k.active);  /* else e stays eps */           \
         const intL hit = k.active & (dist < e);                                            \
         k.st = select(k.st, (intL)(ST_HIT), hit);                                          \
         k.active &= ~hit;                                                                  \
@@ -256,7 +257,7 @@ __kernel void trace_sphere_packet(TRACE_ARGS, LAND_ARGS) {  // landing: scalar o
         floatL f, d_;                                                                      \
         scene_fd_packet(px, py, pz, P, k.active, &f, &d_);                                 \
         dist = d_;                                                                         \
-        k.n = select(k.n, k.n + 1, k.active);                                              \
+        k.n -= k.active;                                                                          \
         const intL bad = k.active & isnan(dist);                                           \
         k.st = select(k.st, (intL)(ST_INVALID), bad);                                      \
         k.active &= ~bad;                                                                  \
@@ -266,7 +267,7 @@ __kernel void trace_sphere_packet(TRACE_ARGS, LAND_ARGS) {  // landing: scalar o
         k.active &= ~hit;                                                                  \
         if (any(k.active)) {                                                               \
             const floatL lam = scene_fd_packet_seg(px, py, pz, k.dx, k.dy, k.dz, s, seg_ball, P, k.active); \
-            k.n = select(k.n, k.n + 1, k.active);                                          \
+            k.n -= k.active;                                                                      \
             dist = fmax(dist, select((floatL)(0), fmin(s, f / lam), lam >= 0));            \
             s = select(s, fmin(kappa * dist, (floatL)(SCENE_SEG_REACH)), k.active);        \
         }                                                                                  \
@@ -340,7 +341,7 @@ typedef struct { floatL ux, uy, uz, dux, duy, duz, dist, t_out, f_out, t_in, f_i
     if (any(s.march)) {                                                                      \
         const floatL dl = grid_bufferL(g, nx, ny, nz, s.ux + k.t * s.dux, s.uy + k.t * s.duy, s.uz + k.t * s.duz, s.march); \
         s.dist = select(s.dist, dl, s.march);                                               \
-        k.n = select(k.n, k.n + 1, s.march);                                                \
+        k.n -= s.march;                                                                            \
         if (grid_eps > 0) s.march &= ~(s.dist < grid_eps * h);                              \
         k.t = select(k.t, k.t + fmax(s.dist - corr * h, 0.0f), s.march);                    \
         s.march &= ~(k.t > k.tend);                                                          \
@@ -361,14 +362,14 @@ SDF_INLINE void grid_probe(Packet* k, GridRays* s, const int pass, const int res
     s->f_out = select(s->f_out, scene_fL(k->ex + k->t * k->dx, k->ey + k->t * k->dy, k->ez + k->t * k->dz, P, near), near);
     s->t_in = select(s->t_in, s->t_out, near);
     s->f_in = select(s->f_in, s->f_out, near);
-    k->n = select(k->n, k->n + 1, near);
+    k->n -= near;
     for (int j = 1; j <= GRID_PROBES; ++j) {
         const intL pa = near & (s->f_in > 0) & (s->t_in < k->tend);
         if (!any(pa)) break;
         s->t_out = select(s->t_out, s->t_in, pa); s->f_out = select(s->f_out, s->f_in, pa);
         s->t_in = select(s->t_in, fmin(k->t + j * (corr + delta) * h, k->tend), pa);
         s->f_in = select(s->f_in, scene_fL(k->ex + s->t_in * k->dx, k->ey + s->t_in * k->dy, k->ez + s->t_in * k->dz, P, pa), pa);
-        k->n = select(k->n, k->n + 1, pa);
+        k->n -= pa;
     }
     // t_end: the last probe with f > 0 (the first with f <= 0 is not outside)
     k->tk = select(k->tk, select(select(k->t, s->t_out, s->f_out > 0), s->t_in, s->f_in > 0), near);
@@ -394,7 +395,7 @@ SDF_INLINE void grid_refine(Packet* k, const GridRays* s, const int refine_iters
         floatL tm = (ta * fb - tb * fa) / (fb - fa);
         tm = select(0.5f * (ta + tb), tm, (tm > ta) & (tm < tb));
         const floatL fm = scene_fL(k->ex + tm * k->dx, k->ey + tm * k->dy, k->ez + tm * k->dz, P, ref);
-        k->n = select(k->n, k->n + 1, ref);
+        k->n -= ref;
         const intL pos = ref & (fm > 0), neg = ref & ~(fm > 0);
         ta = select(ta, tm, pos); fb = select(fb, 0.5f * fb, pos & (side == 1));
         fa = select(fa, fm, pos); side = select(side, (intL)(1), pos);
