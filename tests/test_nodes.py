@@ -37,10 +37,17 @@ SAMPLES = {
     "displace": {"type": "displace", "amplitude": 0.05, "frequency": 5.0, "children": [{"type": "sphere", "radius": 0.6}]},
 }
 GRID_ONLY = {"mesh"}
+# a second sample where a type's code has a path of its own: blobs of several radii (the emitted
+# distance bound takes one square root after the loop where they share one, `CLWriter.blobs`)
+VARIANTS = {
+    "blobs-radii": {"type": "blobs", "threshold": 0.4, "radius": [0.3, 0.45, 0.25, 0.5, 0.35, 0.4, 0.3, 0.55],
+                    "centers": [[0.3, 0, 0], [-0.3, 0.1, 0], [0, 0.35, 0.1], [0.1, -0.3, -0.2], [0.5, 0.4, 0.3],
+                                [-0.5, -0.4, 0.2], [0, 0, 0.5], [0.2, 0.1, -0.5]]},
+}
 
 
 def sample_scene(t):
-    raw = {"camera": CAM, "shape": SAMPLES[t]}
+    raw = {"camera": CAM, "shape": {**SAMPLES, **VARIANTS}[t]}
     if t == "plane":
         raw["bounds"] = {"min": [-1, -1, -1], "max": [1, 1, 1]}
     return S.from_dict(raw, source=f"sample-{t}")
@@ -86,11 +93,11 @@ def _points(sc, rng, n=4000):
 
 def _all_scenes(scenes):
     out = dict(scenes)
-    out.update({f"sample-{t}": sample_scene(t) for t in SAMPLES})
+    out.update({f"sample-{t}": sample_scene(t) for t in [*SAMPLES, *VARIANTS]})
     return out
 
 
-@pytest.mark.parametrize("name", SCENE_IDS + [f"sample-{t}" for t in SAMPLES])
+@pytest.mark.parametrize("name", SCENE_IDS + [f"sample-{t}" for t in [*SAMPLES, *VARIANTS]])
 def test_opencl_matches_numpy(scenes, name, rng):
     sc = _all_scenes(scenes)[name]
     p = _points(sc, rng, 2000 if "field" in name else 8000)
@@ -134,7 +141,7 @@ def _bound_violations(sc, rng, n=3000, k=24):
     return int(np.sum(np.sign(fq) * np.sign(f)[:, None] < 0))
 
 
-@pytest.mark.parametrize("name", SCENE_IDS + [f"sample-{t}" for t in SAMPLES])
+@pytest.mark.parametrize("name", SCENE_IDS + [f"sample-{t}" for t in [*SAMPLES, *VARIANTS]])
 def test_distance_bound_is_safe(scenes, name, rng):
     sc = _all_scenes(scenes)[name]
     assert _bound_violations(sc, rng, n=800 if "field" in name else 3000) == 0

@@ -276,27 +276,37 @@ class CLWriter:
         a, b, c = (L(v) for v in WYVILL)
         xo, yo, zo = (self.operand(v) for v in (x, y, z))
         T = self.lane
+        # One radius (every bundled blob set): the near and the far blobs' distances are both
+        # sqrt(r2) - R, so the least of them is the square root of the least r2 of all (sqrt and
+        # the subtraction are monotonic): one sqrt after the loop in place of one a near blob.
+        one_radius = bool(np.all(radii == rcap))
+
         # one blob's terms: q its table row, `mask` the lanes it counts for ("": all).  The far
         # test is written per case: ~ is a lane not on -1/0 masks but not on a scalar's 1/0, while
         # mask & ~nr is right for both (mask is 1 or -1 where set)
         def terms(mask):
             m = f"{mask} & " if mask else ""
+            if one_radius:
+                least = f"        {far} = SEL({mask}, fmin({far}, r2), {far});" if mask else f"        {far} = fmin({far}, r2);"
+            else:
+                least = (f"        {far} = SEL({m}~nr, fmin({far}, r2), {far});" if mask else
+                         f"        {far} = SEL(nr, {far}, fmin({far}, r2));")
             return [
                 f"        const {T} dx = {xo} - q[0], dy = {yo} - q[1], dz = {zo} - q[2];",
                 f"        const {T} r2 = dx * dx + dy * dy + dz * dz;",
                 f"        const TI nr = {m}(r2 < q[4]);  // near: inside the support grown by rcap",
-                f"        {far} = SEL({m}~nr, fmin({far}, r2), {far});" if mask else
-                f"        {far} = SEL(nr, {far}, fmin({far}, r2));",
+                least,
                 "        if (ANY(nr)) {",
                 f"            const {T} u2 = r2 * q[6];",
                 f"            {s} += SEL(nr & (u2 < 1), 1 + u2 * ({a} + u2 * ({b} + u2 * {c})), 0);",
                 f"            {lip} += SEL(nr, q[5], 0);",
-                f"            {dn} = SEL(nr, fmin({dn}, sqrt(r2) - q[3]), {dn});",
+                *([] if one_radius else [f"            {dn} = SEL(nr, fmin({dn}, sqrt(r2) - q[3]), {dn});"]),
                 "        }",
             ]
-        self.lines.append(f"{T} {s} = 0, {lip} = 0, {dn} = INFINITY, {far} = INFINITY, {cf} = INFINITY;")
+        self.lines.append(f"{T} {s} = 0, {lip} = 0, {'' if one_radius else f'{dn} = INFINITY, '}{far} = INFINITY, {cf} = INFINITY;")
         self.lines += self._blob_loop(centers, radii, cf, xo, yo, zo, terms, i)
-        dn2 = self.let(f"fmin(fmin({dn}, sqrt({far}) - {L(rcap)}), {cf})")
+        nearest = f"sqrt({far}) - {L(rcap)}" if one_radius else f"fmin({dn}, sqrt({far}) - {L(rcap)})"
+        dn2 = self.let(f"fmin({nearest}, {cf})")
         f = self.let(f"{L(threshold)} - {s}")
         local = self.let(f"fmin({L(rcap)}, fabs({f}) / fmax({lip}, {L(tolerances.TINY_LIPSCHITZ)}))")
         d = self.let(f"SEL({f} > 0, fmax({dn2}, {local}), -{local})")
