@@ -214,6 +214,23 @@ def test_packet_form_matches_scalar(scenes, render_cache, name, lanes):
     assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 1.0
 
 
+@pytest.mark.parametrize("method", ["sphere", "segment"])
+def test_relative_eps_in_lanes(scenes, render_cache, method):
+    """eps_mode = "relative" (a hit where d < eps t, t from the eye) in the packet kernels: the
+    scalar kernel's steps and hits, which differ from the absolute eps of the same number (the
+    stability cases run relative eps on the scalar kernels only)."""
+    sc = scenes["torus"]
+    kw = {"size": (40, 30), "eps": 2e-3}
+    rel = render_cache(sc, method, eps_mode="relative", **kw)
+    rel16 = render_cache(sc, method, eps_mode="relative", lanes=16, **kw)
+    abs16 = render_cache(sc, method, lanes=16, **kw)
+    assert rel.hit.sum() > 300 and np.array_equal(rel.hit, rel16.hit)
+    assert abs(rel.steps.mean() - rel16.steps.mean()) < 0.01 * rel.steps.mean()
+    assert rel16.steps.mean() < 0.9 * abs16.steps.mean()  # eps t is the larger: fewer steps
+    m = rel.hit
+    assert np.all(np.abs(rel.depth[m] - rel16.depth[m]) <= 2 * kw["eps"] * rel.depth[m] + f32_slack(rel.depth[m]))
+
+
 def test_portable_packet_form_matches(scenes, render_cache, monkeypatch):
     """The packet kernels as other devices build them (OpenCL builtins, not builtins.cl's inline
     forms: SDFBENCH_INLINE_BUILTINS=0), in 8 lanes (PoCL's 16-lane library calls do not build on

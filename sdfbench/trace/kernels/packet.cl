@@ -261,7 +261,7 @@ __kernel void trace_sphere_packet(TRACE_ARGS, LAND_ARGS) {  // landing: scalar o
         const intL bad = k.active & isnan(dist);                                           \
         k.st = select(k.st, (intL)(ST_INVALID), bad);                                      \
         k.active &= ~bad;                                                                  \
-        e##k = select(e##k, eps_rel ? eps * (k.t0 + k.t) : (floatL)(eps), k.active);                \
+        if (eps_rel) e##k = select(e##k, eps * (k.t0 + k.t), k.active);  /* else e stays eps */      \
         const intL hit = k.active & (dist < e##k);                                         \
         k.st = select(k.st, (intL)(ST_HIT), hit);                                          \
         k.active &= ~hit;                                                                  \
