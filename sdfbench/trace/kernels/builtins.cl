@@ -110,6 +110,7 @@ SDF_SELECT(int16, int16)
     SDF_OVL void sdf_vstore##N(const T##N v, const size_t o, T* p) { *(sdf_##T##N##_u*)(p + N * o) = v; } \
     SDF_OVL T##N sdf_vload##N(const size_t o, __global const T* p) { return *(__global const sdf_##T##N##_u*)(p + N * o); } \
     SDF_OVL void sdf_vstore##N(const T##N v, const size_t o, __global T* p) { *(__global sdf_##T##N##_u*)(p + N * o) = v; }
+SDF_VLOAD(float, 2)
 SDF_VLOAD(float, 4)
 SDF_VLOAD(float, 8)
 SDF_VLOAD(float, 16)
@@ -183,6 +184,8 @@ SDF_OVL double3 sdf_sin(const double3 a) { return sin(a); }
 #define select sdf_select
 #undef dot
 #define dot sdf_dot
+#undef vload2
+#define vload2 sdf_vload2
 #undef vload4
 #define vload4 sdf_vload4
 #undef vstore4

@@ -302,6 +302,21 @@ __kernel void trace_segment_packet(TRACE_ARGS, SEGMENT_ARGS) {
     if (y1 < (int)cam[CAM_H]) packet_finish(b, h_normal, P, cam, x0, y1, depth, status, normal, steps, t_end, t_hit);
 }
 
+// The z pairs (g[o + off], g[o + off + 1]) of every lane's cell o = bb[j], into lo and hi
+#define GRID_ZP(j, off) const float2 p##j = vload2(0, g + bb[0x##j] + (off));
+#if LANES == 16
+#define GRID_ZPAIRS(off, lo, hi) {                                                                \
+        GRID_ZP(0, off) GRID_ZP(1, off) GRID_ZP(2, off) GRID_ZP(3, off) GRID_ZP(4, off) GRID_ZP(5, off) GRID_ZP(6, off) GRID_ZP(7, off) \
+        GRID_ZP(8, off) GRID_ZP(9, off) GRID_ZP(a, off) GRID_ZP(b, off) GRID_ZP(c, off) GRID_ZP(d, off) GRID_ZP(e, off) GRID_ZP(f, off) \
+        lo = (floatL)(p0.x, p1.x, p2.x, p3.x, p4.x, p5.x, p6.x, p7.x, p8.x, p9.x, pa.x, pb.x, pc.x, pd.x, pe.x, pf.x); \
+        hi = (floatL)(p0.y, p1.y, p2.y, p3.y, p4.y, p5.y, p6.y, p7.y, p8.y, p9.y, pa.y, pb.y, pc.y, pd.y, pe.y, pf.y); }
+#else
+#define GRID_ZPAIRS(off, lo, hi) {                                                                \
+        GRID_ZP(0, off) GRID_ZP(1, off) GRID_ZP(2, off) GRID_ZP(3, off) GRID_ZP(4, off) GRID_ZP(5, off) GRID_ZP(6, off) GRID_ZP(7, off) \
+        lo = (floatL)(p0.x, p1.x, p2.x, p3.x, p4.x, p5.x, p6.x, p7.x);                           \
+        hi = (floatL)(p0.y, p1.y, p2.y, p3.y, p4.y, p5.y, p6.y, p7.y); }
+#endif
+
 // Manual trilinear reads in lanes (a gather of the eight corners per lane); m: the lanes whose
 // value is wanted.  Every lane gathers, so every lane's index must be in bounds: a finished lane's
 // t is +inf (its point inf or NaN), a lane of a tile over the image's edge traces a copy, a NaN
@@ -320,14 +335,12 @@ SDF_INLINE floatL grid_bufferL(__global const float* g, const int nx, const int 
     const int sy = nz, sx = ny * nz;
     int bb[LANES];
     vstoreL(b, 0, bb);
-    float c[8][LANES];  // [corner][lane]
-    for (int j = 0; j < LANES; ++j) {
-        const int o = bb[j];
-        c[0][j] = g[o]; c[1][j] = g[o + 1]; c[2][j] = g[o + sy]; c[3][j] = g[o + sy + 1];
-        c[4][j] = g[o + sx]; c[5][j] = g[o + sx + 1]; c[6][j] = g[o + sx + sy]; c[7][j] = g[o + sx + sy + 1];
-    }
-    const floatL c00 = mix(vloadL(0, c[0]), vloadL(0, c[1]), fz), c01 = mix(vloadL(0, c[2]), vloadL(0, c[3]), fz);
-    const floatL c10 = mix(vloadL(0, c[4]), vloadL(0, c[5]), fz), c11 = mix(vloadL(0, c[6]), vloadL(0, c[7]), fz);
+    // each corner pair along z is two adjacent floats, read as one float2: half the loads of
+    // eight scalar reads a lane, and the pairs' halves go straight into the lanes
+    floatL lo0, hi0, lo1, hi1, lo2, hi2, lo3, hi3;
+    GRID_ZPAIRS(0, lo0, hi0) GRID_ZPAIRS(sy, lo1, hi1) GRID_ZPAIRS(sx, lo2, hi2) GRID_ZPAIRS(sx + sy, lo3, hi3)
+    const floatL c00 = mix(lo0, hi0, fz), c01 = mix(lo1, hi1, fz);
+    const floatL c10 = mix(lo2, hi2, fz), c11 = mix(lo3, hi3, fz);
     return mix(mix(c00, c01, fy), mix(c10, c11, fy), fx);
 }
 
