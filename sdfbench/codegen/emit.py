@@ -63,10 +63,10 @@ def _function(root: Node, name: str, lane: str, double: bool, texture=None, shad
     segment bound, `Node.segment_lipschitz`), and with `texture` = (the scene's Texture or None, lo,
     hi) ``scene_albedo`` (`Node.albedo`: the nodes' textures over the scene's)
     (the texture pass's, scalar only), sharing one parameter buffer."""
-    w = CLWriter(double=double, lane="T")
+    vec = lane.startswith("float") and lane[5:].isdigit()
+    w = CLWriter(double=double, lane="T", packet=vec)
     f, d = root.fd(w, w.var("x"), w.var("y"), w.var("z"))
     body = "\n    ".join(w.lines)
-    vec = lane.startswith("float") and lane[5:].isdigit()
     mask = "const TI lanes, " if vec else ""
     head, tail = _lane_macros(lane)
     out = (head + f"SDF_INLINE void {name}(const T x, const T y, const T z, __global const real* P, {mask}\n"
@@ -169,7 +169,13 @@ def emit_scene(root: Node, *, double: bool = False, lane: str = "real", packet: 
     if packet:
         if double:
             raise ValueError("the packet form is float only")
-        packet_src, _ = _function(root, "scene_fd_packet", f"float{int(packet)}", False)
+        packet_src, packet_params = _function(root, "scene_fd_packet", f"float{int(packet)}", False)
+        # the packet code indexes the scalar form's buffer, so its own must be a prefix of it (an
+        # empty one is the placeholder zeros(1))
+        packet_params = np.asarray(packet_params)
+        if (packet_params.size > 1 or packet_params.any()) and not np.array_equal(
+                np.asarray(params)[:packet_params.size], packet_params):
+            raise AssertionError("the packet form's parameter buffer is not the scalar form's")
     params = np.asarray(params, dtype=np.float64)
     return SceneCode(source=src, packet_source=packet_src, params=params, node_types=types,
                      packet_lanes=int(packet), gradient=root.has_gradient)

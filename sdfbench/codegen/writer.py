@@ -48,6 +48,27 @@ class Sym:
         return self.code
 
 
+BLOB_CHUNK = 32  # blobs of one cull mask (kernels/lanes.cl's BLOB_CHUNK)
+BLOB_CULL_MARGIN = 2.0**-8  # the cull test's R^2 grown by this part: far beyond float rounding
+
+
+
+def _blob_cull_table(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """(chunks, 4, BLOB_CHUNK) float64: each chunk's centres' x, y, z and the squared radius of
+    the cull test, R^2 (1 + BLOB_CULL_MARGIN), so that float rounding of |p - c|^2 / R^2 (a few
+    ulps) cannot bring a point of the box inside a blob the test leaves out.  Padding has a
+    squared radius of -1 (listed only where the box holds a NaN; the loop stops there)."""
+    n = len(centers)
+    soa = np.zeros((-(-n // BLOB_CHUNK), 4, BLOB_CHUNK))
+    soa[:, 3] = -1.0
+    for c in range(len(soa)):
+        part = slice(c * BLOB_CHUNK, min(n, (c + 1) * BLOB_CHUNK))
+        m = part.stop - part.start
+        soa[c, :3, :m] = centers[part].T
+        soa[c, 3, :m] = radii[part] ** 2 * (1 + BLOB_CULL_MARGIN)
+    return soa
+
+
 POW_CHAIN_MAX = 1024  # pow by squaring up to this exponent (at most 2 log2 of it products)
 
 
@@ -60,11 +81,15 @@ class CLWriter:
         Literals without the ``f`` suffix (the program is built with ``-D SDF_DOUBLE``).
     lane : str
         The lane type name used for every temporary (``T``).
+    packet : bool
+        The code is the packet form (``T`` a ``floatN``, `kernels/lanes.cl` before it): the blob
+        gradient's loop may skip the blobs that no lane's point can reach (`blob_fgrad`).
     """
 
-    def __init__(self, *, double: bool = False, lane: str = "T"):
+    def __init__(self, *, double: bool = False, lane: str = "T", packet: bool = False):
         self.double = double
         self.lane = lane
+        self.packet = packet
         self.lines: list[str] = []
         self._params: list[np.ndarray] = []  # the parameter buffer in pieces (large node data: blobs)
         self._offsets: dict[bytes, int] = {}  # data put before: scene_fd and scene_seg share one copy
@@ -205,16 +230,44 @@ class CLWriter:
             out = self.call("fmax", out, a)
         return out
 
-    def _blob_loop(self, centers, radii, cf, xo, yo, zo, terms, i):
+    def _blob_loop(self, centers, radii, cf, xo, yo, zo, terms, i, cull=False):
         """Statements that run `terms(mask)` (one blob's, its table row in q) over every blob, or
-        (from BLOB_CELLS_MIN blobs) over the point's cell list (`_blob_cell_loop`, mask "in")."""
+        (from BLOB_CELLS_MIN blobs) over the point's cell list (`_blob_cell_loop`, mask "in").
+        With `cull` in the packet form, over the blobs whose support reaches the box of the lanes'
+        points (`_blob_cull_loop`): for terms that are exactly zero outside a blob's support."""
         tab = blob_table(centers, radii)
         cells = blob_cells(centers, radii)
         if cells is None:
             off = self.put(tab)
+            if cull:  # its table in the scalar form too: both forms index one parameter buffer
+                soff = self.put(_blob_cull_table(centers, radii))
+                if self.packet:
+                    return self._blob_cull_loop(len(centers), off, soff, xo, yo, zo, terms(""))
             return [f"for (int k = 0; k < {len(centers)}; ++k) {{",
                     f"    __global const real* q = P + {off} + 8 * k;", *terms(""), "}"]
         return self._blob_cell_loop(cells, tab, cf, xo, yo, zo, self.literal, terms("in"), i)
+
+    def _blob_cull_loop(self, n, off, soff, xo, yo, zo, terms):
+        """Statements: the box of the lanes' points (`lane_minL`, `lane_maxL`), then the terms of
+        each of the `n` blobs (table rows at `off`) that `blob_box_bits` lists for it from the cull
+        table at `soff` (`_blob_cull_table`), in the blobs' order."""
+        box = ", ".join(f"{b}{a} = lane_{f}L(ALL_LANES, {v})"
+                        for b, f in (("l", "min"), ("h", "max")) for a, v in zip("xyz", (xo, yo, zo)))
+        return [
+            "{",
+            f"    const float {box};",
+            f"    for (int c = 0; c < {n}; c += BLOB_CHUNK) {{",
+            f"        uint bits = blob_box_bits(P + {soff} + 4 * c, {-(-n // 8) * 8} - c, lx, ly, lz, hx, hy, hz);",
+            "        while (bits) {  // the listed blobs in their order",
+            "            const int k = c + lowest_bit(bits);",
+            "            bits &= bits - 1;",
+            f"            if (k >= {n}) break;",
+            f"            __global const real* q = P + {off} + 8 * k;",
+            *("    " + t for t in terms),
+            "        }",
+            "    }",
+            "}",
+        ]
 
     def _blob_cell_loop(self, cells, tab, cf, xo, yo, zo, L, terms, i):
         """Statements: the point's cell (-1 outside the box), then each distinct cell's list."""
@@ -337,7 +390,7 @@ class CLWriter:
                 "        }",
             ]
         self.lines.append(f"{T} {s} = 0, {gx} = 0, {gy} = 0, {gz} = 0, {cf} = INFINITY;")
-        self.lines += self._blob_loop(centers, radii, cf, xo, yo, zo, terms, i)
+        self.lines += self._blob_loop(centers, radii, cf, xo, yo, zo, terms, i, cull=True)
         f = self.let(f"{L(threshold)} - {s}")
         return f, tuple(self.let(f"-2 * {g}") for g in (gx, gy, gz))
 

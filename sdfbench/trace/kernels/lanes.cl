@@ -53,3 +53,58 @@ SDF_INLINE floatL grid_trilinearL(__global const real* g, const int nx, const in
     return vloadL(0, r);
 #endif
 }
+
+// The blob cull of the packet form's f and gradient (codegen's CLWriter.blob_fgrad): the box of
+// the lanes' points, and which blobs' supports reach it.  A blob whose support misses the box adds
+// exactly nothing to any lane's f or gradient, so the sum over the blobs the box lists, in their
+// order, is the sum over all of them bit for bit.
+
+// The least and the greatest of v over the lanes whose mask m is set (+inf and -inf where none is;
+// fmin and fmax pass over a NaN lane)
+SDF_INLINE float lane_minL(const intL m, const floatL v) {
+    const floatL w = select((floatL)(INFINITY), v, m);
+#if LANES == 16
+    const float8 a = fmin(w.lo, w.hi);
+#else
+    const float8 a = w;
+#endif
+    return fmin(fmin(fmin(a.s0, a.s1), fmin(a.s2, a.s3)), fmin(fmin(a.s4, a.s5), fmin(a.s6, a.s7)));
+}
+SDF_INLINE float lane_maxL(const intL m, const floatL v) {
+    const floatL w = select((floatL)(-INFINITY), v, m);
+#if LANES == 16
+    const float8 a = fmax(w.lo, w.hi);
+#else
+    const float8 a = w;
+#endif
+    return fmax(fmax(fmax(a.s0, a.s1), fmax(a.s2, a.s3)), fmax(fmax(a.s4, a.s5), fmax(a.s6, a.s7)));
+}
+
+#define BLOB_CHUNK 32  // blobs of one cull mask (codegen's BLOB_CHUNK)
+
+// Bit j set where blob j of a chunk may reach the box [lo, hi]: s holds the chunk's 32 centres' x,
+// then their y, z and the squared radius of the test (the support's, grown by a margin that float
+// rounding cannot cross).  A NaN in the box lists every blob; padding has a radius^2 of -1.
+SDF_INLINE uint blob_box_bits(__global const float* s, const int n, const float lx, const float ly, const float lz,
+                              const float hx, const float hy, const float hz) {
+    uint bits = 0;
+    for (int c = 0; c < min(BLOB_CHUNK, n) / 8; ++c) {  // n: the blobs from this chunk's first; by 8 (padding)
+        const float8 cx = vload8(c, s), cy = vload8(c, s + BLOB_CHUNK), cz = vload8(c, s + 2 * BLOB_CHUNK);
+        const float8 gx = fmax(fmax(lx - cx, cx - hx), 0.0f), gy = fmax(fmax(ly - cy, cy - hy), 0.0f),
+                     gz = fmax(fmax(lz - cz, cz - hz), 0.0f);
+        const int8 near = ~(gx * gx + gy * gy + gz * gz >= vload8(c, s + 3 * BLOB_CHUNK)) & (int8)(1, 2, 4, 8, 16, 32, 64, 128);
+        const int4 b4 = near.lo | near.hi;
+        const int2 b2 = b4.lo | b4.hi;
+        bits |= (uint)(b2.x | b2.y) << (8 * c);
+    }
+    return bits;
+}
+
+// The number of the lowest set bit of b (b != 0)
+SDF_INLINE int lowest_bit(const uint b) {
+#ifdef SDF_INLINE_BUILTINS
+    return __builtin_ctz(b);
+#else
+    return 31 - (int)clz(b & (0u - b));
+#endif
+}
