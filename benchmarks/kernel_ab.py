@@ -1,12 +1,19 @@
 """A/B kernel times of two checkouts, interleaved, for a change that must not change speed.
 
     python benchmarks/kernel_ab.py OLD_CHECKOUT NEW_CHECKOUT [--rounds 4] [--set packet|scalar]
+    python benchmarks/kernel_ab.py OLD_CHECKOUT NEW_CHECKOUT --batches 40 [--set packet|scalar]
 
 Each round runs one process per checkout (``PYTHONPATH=CHECKOUT``, the same venv), alternating,
 and each process measures a few configurations: kernel medians of 20 launches after 3 warm-ups,
 from OpenCL profiling events.  Prints, per configuration, every round's median for both, their
 medians, the largest IQR and the ratio new / old.  Works with checkouts from before the layout by
 stage (``sdfbench.tracers``) and after it (``sdfbench.trace``).
+
+``--batches N`` pairs finer, for changes of a few percent on a machine whose speed drifts by more
+within a minute: per configuration, one process per checkout stays up, and the two take turns
+(alternating which goes first) at batches of 5 launches, N times; it prints the median of the N
+ratios new / old and their interquartile range (5% changes showed as ratios with an IQR of about
+0.02, where the rounds' medians moved by 10%).
 """
 
 from __future__ import annotations
@@ -46,14 +53,60 @@ def measure(scenes_dir: Path, which: str = "packet") -> dict:
     return out
 
 
+SERVER = """
+import json, statistics, sys
+import sdfbench
+try:
+    from sdfbench.trace import prepare
+except ImportError:
+    from sdfbench.tracers import prepare
+scene, size, method, kw = json.loads(sys.argv[1])
+tr = prepare(sdfbench.load(scene), method, size=tuple(size), **kw)
+tr.time(repeats=3, warmup=2)
+print(sdfbench.__file__, flush=True)
+for line in sys.stdin:
+    print(json.dumps(statistics.median(tr.time(repeats=int(line), warmup=1))), flush=True)
+"""
+
+
+def paired(old: Path, new: Path, scenes: Path, which: str, batches: int) -> None:
+    """The --batches mode: per configuration, two resident processes taking turns."""
+    for scene, size, method, kw in CONFIGS[which]:
+        procs = []
+        for checkout in (old, new):
+            p = subprocess.Popen([sys.executable, "-c", SERVER, json.dumps([str(scenes / f"{scene}.toml"), size, method, kw])],
+                                 env=dict(os.environ, PYTHONPATH=str(checkout)), cwd=checkout, text=True,
+                                 stdin=subprocess.PIPE, stdout=subprocess.PIPE)
+            if not Path(p.stdout.readline().strip()).resolve().is_relative_to(checkout):
+                raise SystemExit(f"{checkout}: imported another checkout's sdfbench")
+            procs.append(p)
+        times = ([], [])
+        for b in range(batches):
+            for j in ((0, 1) if b % 2 == 0 else (1, 0)):
+                procs[j].stdin.write("5\n")
+                procs[j].stdin.flush()
+                times[j].append(json.loads(procs[j].stdout.readline()))
+        for p in procs:
+            p.stdin.close()
+            p.wait()
+        r = sorted(n / o for o, n in zip(*times))
+        q = len(r) // 4
+        print(f"{scene} {size[0]}x{size[1]} {method} {kw}\n  old {statistics.median(times[0]):.2f} ms, new "
+              f"{statistics.median(times[1]):.2f} ms; new/old {statistics.median(r):.3f} (IQR {r[q]:.3f}-{r[-q - 1]:.3f}, "
+              f"{batches} batches)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("old")
     ap.add_argument("new")
     ap.add_argument("--rounds", type=int, default=4)
     ap.add_argument("--set", choices=sorted(CONFIGS), default="packet", help="which configurations")
+    ap.add_argument("--batches", type=int, default=0, help="pair by batches of launches in resident processes")
     args = ap.parse_args()
     scenes = Path(__file__).resolve().parent.parent / "scenes"
+    if args.batches:
+        return paired(Path(args.old).resolve(), Path(args.new).resolve(), scenes, args.set, args.batches)
     runs = {"old": [], "new": []}
     for _ in range(args.rounds):
         for which in ("old", "new"):
