@@ -243,12 +243,13 @@ __kernel void f_in_lanes(__global const real* P, __global const float* x, __glob
 FG_IN_LANES = """
 __kernel void fg_in_lanes(__global const real* P, __global const float* x, __global const float* y,
                           __global const float* z, __global const int* mask, __global float* packet,
-                          __global float* scalar) {
-    const int i = get_global_id(0), n = get_global_size(0) * 16;
+                          __global float* scalar, const int packets) {
+    const int i = get_global_id(0), n = packets * LANES;
+    if (i >= packets) return;  // the runtime pads the range
     floatL f, gx, gy, gz;
     scene_fg_packet(vloadL(i, x), vloadL(i, y), vloadL(i, z), P, vloadL(i, mask), &f, &gx, &gy, &gz);
     vstoreL(f, i, packet); vstoreL(gx, i, packet + n); vstoreL(gy, i, packet + 2 * n); vstoreL(gz, i, packet + 3 * n);
-    for (int j = 16 * i; j < 16 * i + 16; ++j) {
+    for (int j = LANES * i; j < LANES * i + LANES; ++j) {
         real sf, sx, sy, sz;
         scene_fg(x[j], y[j], z[j], P, &sf, &sx, &sy, &sz);
         scalar[j] = sf; scalar[n + j] = sx; scalar[2 * n + j] = sy; scalar[3 * n + j] = sz;
@@ -257,12 +258,13 @@ __kernel void fg_in_lanes(__global const real* P, __global const float* x, __glo
 """
 
 
-def test_blob_cull_in_lanes_is_exact():
+@pytest.mark.parametrize("lanes", [8, 16])
+def test_blob_cull_in_lanes_is_exact(lanes):
     """The packet form's f and gradient skip the blobs whose support misses the box of the
     masked lanes' points (`CLWriter._blob_cull_loop`).  A skipped blob adds exactly nothing, so
     they must be the scalar code's (every blob, in order) bit for bit, where a cull test that
     rounding can cross would drop a blob's last terms, which float32 sees down to 1 - u^2 of
-    about 2e-4 (C(u^2) goes as 0.56 (1 - u^2)^2 to the support's edge): packets of 16 points
+    about 2e-4 (C(u^2) goes as 0.56 (1 - u^2)^2 to the support's edge): packets of 8 and 16 points
     spread from 1e-4 to 1 around a point, packets in a small cap of one blob's support from 1e-6
     to 3e-3 of its radius inside its edge (a few lanes just outside), and lanes outside the mask
     far away, NaN or infinite (which must not widen or poison the box: their values are not
@@ -276,17 +278,17 @@ def test_blob_cull_in_lanes_is_exact():
     rng = np.random.default_rng(11)
     lo, hi = sc.bounds
     packets = []
-    for spread in (1e-4, 1e-2, 0.1, 1.0):  # 16 points around a point of the bounds
+    for spread in (1e-4, 1e-2, 0.1, 1.0):  # a packet's points around a point of the bounds
         c = rng.uniform(lo, hi, (64, 1, 3))
-        packets.append(c + rng.normal(0, spread, (64, 16, 3)))
+        packets.append(c + rng.normal(0, spread, (64, lanes, 3)))
     # on the edge of a blob's support, in its local frame, mapped to the tree's frame: the blobs
     # sit under the union's rotation, scale and translation
     # (a packet's lanes on one blob's edge, in a cap of about 0.01 rad: a box that small lists few
     # blobs)
-    k = np.repeat(rng.integers(0, len(blobs.centers_array), (64, 1)), 16, 1)
-    u = rng.normal(size=(64, 1, 3)) + rng.normal(0, 0.01, (64, 16, 3))
+    k = np.repeat(rng.integers(0, len(blobs.centers_array), (64, 1)), lanes, 1)
+    u = rng.normal(size=(64, 1, 3)) + rng.normal(0, 0.01, (64, lanes, 3))
     u /= np.linalg.norm(u, axis=-1, keepdims=True)
-    depth = 10 ** rng.uniform(-6, -2.5, (64, 1)) * rng.uniform(-0.2, 1, (64, 16))  # a packet's depth inside
+    depth = 10 ** rng.uniform(-6, -2.5, (64, 1)) * rng.uniform(-0.2, 1, (64, lanes))  # a packet's depth inside
     edge = blobs.centers_array[k] + u * (blobs.radii_array[k] * (1 - depth))[..., None]
     tr = sc.shape.transform  # world p = R (s q) + t
     packets.append((edge * np.asarray(tr.scale)) @ tr.matrix.T + np.asarray(tr.translate))
@@ -296,12 +298,12 @@ def test_blob_cull_in_lanes_is_exact():
     p[off] = rng.choice(np.array([[50.0, 50, 50], [np.nan] * 3, [np.inf, -np.inf, 0]], np.float32), off.sum())
     p = p.reshape(-1, 3)
     rt = clrt.runtime()
-    code = emit_scene(sc.shape, packet=16)
-    prg = rt.build(programs.program_source(code, *TRACER_FILES, "packet.cl") + FG_IN_LANES, ("-D", "LANES=16"))
+    code = emit_scene(sc.shape, packet=lanes)
+    prg = rt.build(programs.program_source(code, *TRACER_FILES, "packet.cl") + FG_IN_LANES, ("-D", f"LANES={lanes}"))
     n = len(p)
     out = [rt.empty(4 * n * 4) for _ in range(2)]
-    rt.launch(cl.Kernel(prg, "fg_in_lanes"), (n // 16,), rt.buffer(code.params.astype(np.float32)),
-              *(rt.buffer(np.ascontiguousarray(p[:, j])) for j in range(3)), rt.buffer(mask.ravel()), *out).wait()
+    rt.launch(cl.Kernel(prg, "fg_in_lanes"), (n // lanes,), rt.buffer(code.params.astype(np.float32)),
+              *(rt.buffer(np.ascontiguousarray(p[:, j])) for j in range(3)), rt.buffer(mask.ravel()), *out, np.int32(n // lanes)).wait()
     packet, scalar = (np.empty((4, n), np.float32) for _ in range(2))
     for host, dev in zip((packet, scalar), out):
         cl.enqueue_copy(rt.queue, host, dev)
