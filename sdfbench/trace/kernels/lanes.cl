@@ -59,26 +59,20 @@ SDF_INLINE floatL grid_trilinearL(__global const real* g, const int nx, const in
 // exactly nothing to any lane's f or gradient, so the sum over the blobs the box lists, in their
 // order, is the sum over all of them bit for bit.
 
-// The least and the greatest of v over the lanes whose mask m is set (+inf and -inf where none is;
-// fmin and fmax pass over a NaN lane)
-SDF_INLINE float lane_minL(const intL m, const floatL v) {
-    const floatL w = select((floatL)(INFINITY), v, m);
+// lane_minL, lane_maxL: the least and the greatest of v over the lanes whose mask m is set (+inf
+// and -inf where none is; fmin and fmax pass over a NaN lane)
 #if LANES == 16
-    const float8 a = fmin(w.lo, w.hi);
+#define LANES_TO8(op, w) op((w).lo, (w).hi)
 #else
-    const float8 a = w;
+#define LANES_TO8(op, w) (w)
 #endif
-    return fmin(fmin(fmin(a.s0, a.s1), fmin(a.s2, a.s3)), fmin(fmin(a.s4, a.s5), fmin(a.s6, a.s7)));
-}
-SDF_INLINE float lane_maxL(const intL m, const floatL v) {
-    const floatL w = select((floatL)(-INFINITY), v, m);
-#if LANES == 16
-    const float8 a = fmax(w.lo, w.hi);
-#else
-    const float8 a = w;
-#endif
-    return fmax(fmax(fmax(a.s0, a.s1), fmax(a.s2, a.s3)), fmax(fmax(a.s4, a.s5), fmax(a.s6, a.s7)));
-}
+#define LANE_REDUCE(name, op, none)                                                          \
+    SDF_INLINE float name(const intL m, const floatL v) {                                    \
+        const float8 a = LANES_TO8(op, select((floatL)(none), v, m));                         \
+        return op(op(op(a.s0, a.s1), op(a.s2, a.s3)), op(op(a.s4, a.s5), op(a.s6, a.s7)));    \
+    }
+LANE_REDUCE(lane_minL, fmin, INFINITY)
+LANE_REDUCE(lane_maxL, fmax, -INFINITY)
 
 #define BLOB_CHUNK 32  // blobs of one cull mask (codegen's BLOB_CHUNK)
 
