@@ -38,30 +38,33 @@ CONFIGS = {  # packet: the 16-lane kernels of the speed goals; scalar: one ray a
 }
 
 
-def measure(scenes_dir: Path, which: str = "packet") -> dict:
-    import numpy as np
+def prepared(scenes_dir: Path, scene: str, size, method: str, kw: dict):
+    """One configuration's `Trace`, from whichever layout the checkout on the path has."""
     import sdfbench
     try:
         from sdfbench.trace import prepare
     except ImportError:
         from sdfbench.tracers import prepare
+    return prepare(sdfbench.load(Path(scenes_dir) / f"{scene}.toml"), method, size=tuple(size), **kw)
+
+
+def measure(scenes_dir: Path, which: str = "packet") -> dict:
+    import numpy as np
     out = {}
     for scene, size, method, kw in CONFIGS[which]:
-        tr = prepare(sdfbench.load(scenes_dir / f"{scene}.toml"), method, size=size, **kw)
+        tr = prepared(scenes_dir, scene, size, method, kw)
         q1, med, q3 = np.percentile(tr.time(repeats=20, warmup=3), [25, 50, 75])
         out[f"{scene} {size[0]}x{size[1]} {method} {kw}"] = (float(med), float(q3 - q1))
     return out
 
 
+# the --batches mode's resident process: argv[1] this folder, argv[2] the configuration
 SERVER = """
 import json, statistics, sys
+sys.path.insert(0, sys.argv[1])
 import sdfbench
-try:
-    from sdfbench.trace import prepare
-except ImportError:
-    from sdfbench.tracers import prepare
-scene, size, method, kw = json.loads(sys.argv[1])
-tr = prepare(sdfbench.load(scene), method, size=tuple(size), **kw)
+from kernel_ab import prepared
+tr = prepared(*json.loads(sys.argv[2]))
 tr.time(repeats=3, warmup=2)
 print(sdfbench.__file__, flush=True)
 for line in sys.stdin:
@@ -74,7 +77,8 @@ def paired(old: Path, new: Path, scenes: Path, which: str, batches: int) -> None
     for scene, size, method, kw in CONFIGS[which]:
         procs = []
         for checkout in (old, new):
-            p = subprocess.Popen([sys.executable, "-c", SERVER, json.dumps([str(scenes / f"{scene}.toml"), size, method, kw])],
+            p = subprocess.Popen([sys.executable, "-c", SERVER, str(Path(__file__).parent),
+                                  json.dumps([str(scenes), scene, size, method, kw])],
                                  env=dict(os.environ, PYTHONPATH=str(checkout)), cwd=checkout, text=True,
                                  stdin=subprocess.PIPE, stdout=subprocess.PIPE)
             if not Path(p.stdout.readline().strip()).resolve().is_relative_to(checkout):

@@ -52,21 +52,16 @@ BLOB_CHUNK = 32  # blobs of one cull mask (kernels/lanes.cl's BLOB_CHUNK)
 BLOB_CULL_MARGIN = 2.0**-8  # the cull test's R^2 grown by this part: far beyond float rounding
 
 
-
 def _blob_cull_table(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
     """(chunks, 4, BLOB_CHUNK) float64: each chunk's centres' x, y, z and the squared radius of
     the cull test, R^2 (1 + BLOB_CULL_MARGIN), so that float rounding of |p - c|^2 / R^2 (a few
     ulps) cannot bring a point of the box inside a blob the test leaves out.  Padding has a
     squared radius of -1 (listed only where the box holds a NaN; the loop stops there)."""
     n = len(centers)
-    soa = np.zeros((-(-n // BLOB_CHUNK), 4, BLOB_CHUNK))
-    soa[:, 3] = -1.0
-    for c in range(len(soa)):
-        part = slice(c * BLOB_CHUNK, min(n, (c + 1) * BLOB_CHUNK))
-        m = part.stop - part.start
-        soa[c, :3, :m] = centers[part].T
-        soa[c, 3, :m] = radii[part] ** 2 * (1 + BLOB_CULL_MARGIN)
-    return soa
+    rows = np.zeros((-(-n // BLOB_CHUNK) * BLOB_CHUNK, 4))
+    rows[:, 3] = -1.0
+    rows[:n, :3], rows[:n, 3] = centers, radii**2 * (1 + BLOB_CULL_MARGIN)
+    return rows.reshape(-1, BLOB_CHUNK, 4).transpose(0, 2, 1)
 
 
 POW_CHAIN_MAX = 1024  # pow by squaring up to this exponent (at most 2 log2 of it products)
