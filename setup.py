@@ -4,4 +4,7 @@ repository's top level (``scenes/``, ``reference/``) and ship inside the wheel a
 
 from setuptools import find_packages, setup
 
-setup(packages=find_packages(include=["sdfbench", "sdfbench.*"]) + ["sdfbench.scenes", "sdfbench.references"])
+setup(
+    packages=find_packages(include=["sdfbench", "sdfbench.*"])
+    + ["sdfbench.scenes", "sdfbench.references"]
+)

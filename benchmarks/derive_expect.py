@@ -35,17 +35,19 @@ import numpy as np
 
 import sdfbench
 from sdfbench import tolerances, trace
-from sdfbench.trace.tracer import normal_step
 from sdfbench.compare.metrics import compare, silhouette_mask
 from sdfbench.frame import CERTIFIED
+from sdfbench.trace.tracer import normal_step
 from sdfbench.truth import golden
 
 ROOT = Path(__file__).resolve().parent.parent
 FIRST_ORDER_MARGIN = 1.1  # the sphere-tracing rule is first order in eps (curvature adds)
 T_ULPS = 4  # float32 rounding of t: the refinement's last secant and the store
-NOISE_K = 3 ** 0.5 * 4
-MODEL_MARGIN = 1.1  # a modelled normal bound replaces the scene's only this far above what is measured
-U32 = 2.0 ** -24
+NOISE_K = 3**0.5 * 4
+MODEL_MARGIN = (
+    1.1  # a modelled normal bound replaces the scene's only this far above what is measured
+)
+U32 = 2.0**-24
 STOP_ON_BOUND = ("sphere", "relaxed", "segment")  # the methods that stop where d < eps
 OFFSET = 1e-4  # how far outside the certified hit R is measured (f / d is 0 / 0 on the surface)
 
@@ -76,11 +78,23 @@ def normal_bound(scene, x, d, cos, t, shift, eps) -> np.ndarray:
     """(n,) degrees: the per-pixel normal error model of the module docstring."""
     n_true = _unit(_grad(scene, x, 1e-6))
     at_stop = _unit(_grad(scene, x - shift[:, None] * d, 1e-6))
-    h = np.maximum(normal_step(scene, "float"), tolerances.NORMAL_H_ULPS * 2.0 ** -23 * np.abs(x).max(-1))
-    g_h = np.stack([(scene.f(x + e[None] * h[:, None]) - scene.f(x - e[None] * h[:, None])) / (2 * h)
-                    for e in np.eye(3)], -1)
+    h = np.maximum(
+        normal_step(scene, "float"), tolerances.NORMAL_H_ULPS * 2.0**-23 * np.abs(x).max(-1)
+    )
+    g_h = np.stack(
+        [
+            (scene.f(x + e[None] * h[:, None]) - scene.f(x - e[None] * h[:, None])) / (2 * h)
+            for e in np.eye(3)
+        ],
+        -1,
+    )
     ang = lambda a, b: np.arccos(np.clip(np.sum(a * b, -1), -1, 1))
-    noise = NOISE_K * U32 * np.maximum(1.0, np.linalg.norm(x, axis=-1)) / (h * np.linalg.norm(g_h, axis=-1))
+    noise = (
+        NOISE_K
+        * U32
+        * np.maximum(1.0, np.linalg.norm(x, axis=-1))
+        / (h * np.linalg.norm(g_h, axis=-1))
+    )
     return np.degrees(ang(n_true, at_stop) + ang(n_true, _unit(g_h)) + noise)
 
 
@@ -101,21 +115,47 @@ def derive(scene) -> dict:
         # normal_deg is over every common hit, silhouettes included
         x = o[allc] + ref.depth[allc][:, None] * d[allc]
         t = ref.depth[allc]
-        shift = (eps * R_all / np.maximum(cos_all, 1e-3)) if method in STOP_ON_BOUND else np.full(len(t), eps)
-        nb = _round_up(FIRST_ORDER_MARGIN * float(np.percentile(normal_bound(scene, x, d[allc], cos_all, t, shift, eps), 99)))
+        shift = (
+            (eps * R_all / np.maximum(cos_all, 1e-3))
+            if method in STOP_ON_BOUND
+            else np.full(len(t), eps)
+        )
+        nb = _round_up(
+            FIRST_ORDER_MARGIN
+            * float(np.percentile(normal_bound(scene, x, d[allc], cos_all, t, shift, eps), 99))
+        )
         if method in STOP_ON_BOUND:  # first order in eps: FIRST_ORDER_MARGIN for the rest
             b = FIRST_ORDER_MARGIN * float(np.percentile(eps * R / np.maximum(cos, 1e-3), 99))
             why = f"{FIRST_ORDER_MARGIN} x p99 eps R / |n.d|"
         else:  # a hard bound, plus float32 rounding of t at the farthest hit
-            b, why = eps + T_ULPS * float(np.spacing(np.float32(np.nanmax(np.where(sel, ref.depth, np.nan))))), \
-                f"eps + {T_ULPS} float32 ulp(t)"
+            b, why = (
+                eps
+                + T_ULPS
+                * float(np.spacing(np.float32(np.nanmax(np.where(sel, ref.depth, np.nan))))),
+                f"eps + {T_ULPS} float32 ulp(t)",
+            )
         fr = trace.render(scene, method, size=size, **exp["params"])
         m = compare(fr, ref)
-        out[method] = {"derived": _round_up(b + 2 * ref_p99), "rule": why, "now": exp["bounds"].get("depth_interior.p99"),
-                       "measured": m.get("depth_interior.p99"), "R_p99": float(np.percentile(R, 99)),
-                       "normal": nb, "normal_now": exp["bounds"].get("normal_deg.p99"),
-                       "normal_measured": m.get("normal_deg.p99"),
-                       "all": {k: m.get(k) for k in ("normal_deg.p99", "mask.mismatch_fraction", "depth_interior.p99", "shadow.disagreement", "shadow.false_lit")}}
+        out[method] = {
+            "derived": _round_up(b + 2 * ref_p99),
+            "rule": why,
+            "now": exp["bounds"].get("depth_interior.p99"),
+            "measured": m.get("depth_interior.p99"),
+            "R_p99": float(np.percentile(R, 99)),
+            "normal": nb,
+            "normal_now": exp["bounds"].get("normal_deg.p99"),
+            "normal_measured": m.get("normal_deg.p99"),
+            "all": {
+                k: m.get(k)
+                for k in (
+                    "normal_deg.p99",
+                    "mask.mismatch_fraction",
+                    "depth_interior.p99",
+                    "shadow.disagreement",
+                    "shadow.false_lit",
+                )
+            },
+        }
     return out
 
 
@@ -133,11 +173,12 @@ def write(path: Path, derived: dict, measured: dict) -> None:
     MODEL_MARGIN above what is measured: machines round differently) into each [expect.M] table of the file's text, and a `slack` line naming the reason
     for each bound over SLACK_FACTOR x its measured value."""
     from sdfbench.compare.testing import SLACK_FACTOR
+
     lines, method = path.read_text().splitlines(keepends=True), None
     out = []
     for line in lines:
         if line.startswith("[expect."):
-            method = line.strip()[len("[expect."):-1]
+            method = line.strip()[len("[expect.") : -1]
         elif method in derived and line.startswith("slack ="):
             continue  # rewritten below
         elif line.startswith('"depth_interior.p99"') and method in derived:
@@ -146,7 +187,10 @@ def write(path: Path, derived: dict, measured: dict) -> None:
             r = derived[method]
             # too close to the measured value to call, or so far above it that the scene's bound,
             # itself above the measured value, says more: keep the scene's
-            vacuous = r["normal"] > SLACK_FACTOR * r["normal_measured"] and (r["normal_now"] or 0) >= MODEL_MARGIN * r["normal_measured"]
+            vacuous = (
+                r["normal"] > SLACK_FACTOR * r["normal_measured"]
+                and (r["normal_now"] or 0) >= MODEL_MARGIN * r["normal_measured"]
+            )
             if r["normal"] >= MODEL_MARGIN * r["normal_measured"] and not vacuous:
                 line = f'"normal_deg.p99" = {r["normal"]:.3g}\n'
         out.append(line)
@@ -154,14 +198,26 @@ def write(path: Path, derived: dict, measured: dict) -> None:
             bounds = {k: float(line.split("=")[1]) for k in ("mask.mismatch_fraction",)}
             if method not in STOP_ON_BOUND:
                 bounds["depth_interior.p99"] = derived[method]["derived"]
-            bounds["normal_deg.p99"] = next(float(x.split("=")[1]) for x in out[::-1] if x.startswith('"normal_deg.p99"'))
-            table = out[max(i for i, x in enumerate(out) if x.startswith("[expect.")):]
-            bounds.update({x.split("=")[0].strip().strip('"'): float(x.split("=")[1]) for x in table
-                           if x.startswith('"shadow.')})  # the lit scenes' shadow targets
-            slack = {k: SLACK_REASONS[k] for k, b in bounds.items()
-                     if b > SLACK_FACTOR * max(measured[method].get(k) or 0.0, 1e-300)}
+            bounds["normal_deg.p99"] = next(
+                float(x.split("=")[1]) for x in out[::-1] if x.startswith('"normal_deg.p99"')
+            )
+            table = out[max(i for i, x in enumerate(out) if x.startswith("[expect.")) :]
+            bounds.update(
+                {
+                    x.split("=")[0].strip().strip('"'): float(x.split("=")[1])
+                    for x in table
+                    if x.startswith('"shadow.')
+                }
+            )  # the lit scenes' shadow targets
+            slack = {
+                k: SLACK_REASONS[k]
+                for k, b in bounds.items()
+                if b > SLACK_FACTOR * max(measured[method].get(k) or 0.0, 1e-300)
+            }
             if slack:
-                out.append("slack = { " + ", ".join(f'"{k}" = "{v}"' for k, v in slack.items()) + " }\n")
+                out.append(
+                    "slack = { " + ", ".join(f'"{k}" = "{v}"' for k, v in slack.items()) + " }\n"
+                )
     path.write_text("".join(out))
 
 
@@ -178,9 +234,11 @@ def main(argv):
         if rewrite:
             write(p, derived, {m: r["all"] for m, r in derived.items()})
         for method, r in derived.items():
-            print(f"{sc.name:16s} {method:8s} derived {r['derived']:.3g} ({r['rule']}, R p99 {r['R_p99']:.3g})  "
-                  f"now {r['now']}  measured {r['measured']:.3g};  normal_deg.p99 derived {r['normal']:.3g} "
-                  f"now {r['normal_now']} measured {r['normal_measured']:.3g}")
+            print(
+                f"{sc.name:16s} {method:8s} derived {r['derived']:.3g} ({r['rule']}, R p99 {r['R_p99']:.3g})  "
+                f"now {r['now']}  measured {r['measured']:.3g};  normal_deg.p99 derived {r['normal']:.3g} "
+                f"now {r['normal_now']} measured {r['normal_measured']:.3g}"
+            )
 
 
 if __name__ == "__main__":

@@ -21,16 +21,41 @@ from sdfbench.trace import prepare
 HERE = Path(__file__).resolve().parent
 # (figure, scene, what the paper measured, its fps, our configurations)
 FIGURES = [
-    ("5", "textured-spheres", "procedurally textured spheres", 53.0,
-     [("sphere", {"lanes": 16}), ("grid", {"lanes": 16, "res": 128, "iters": 20})]),
-    ("6", "textured-planar", "planar / tri-planar texture on a blob model", 55.0,
-     [("segment", {"lanes": 16}), ("grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})]),
-    ("6", "textured-blobs", "planar / tri-planar texture on a blob model", 55.0,
-     [("segment", {"lanes": 16}), ("grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})]),
-    ("7", "textured-morph", "metamorphosis of two textured objects (70 fps untextured)", 24.0,
-     [("sphere", {"lanes": 16}), ("grid", {"lanes": 16, "res": 128, "iters": 20})]),
-    ("6", "textured-particle", "particle-based texture on a blob model", 37.0,
-     [("segment", {"lanes": 16}), ("grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})]),
+    (
+        "5",
+        "textured-spheres",
+        "procedurally textured spheres",
+        53.0,
+        [("sphere", {"lanes": 16}), ("grid", {"lanes": 16, "res": 128, "iters": 20})],
+    ),
+    (
+        "6",
+        "textured-planar",
+        "planar / tri-planar texture on a blob model",
+        55.0,
+        [("segment", {"lanes": 16}), ("grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})],
+    ),
+    (
+        "6",
+        "textured-blobs",
+        "planar / tri-planar texture on a blob model",
+        55.0,
+        [("segment", {"lanes": 16}), ("grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})],
+    ),
+    (
+        "7",
+        "textured-morph",
+        "metamorphosis of two textured objects (70 fps untextured)",
+        24.0,
+        [("sphere", {"lanes": 16}), ("grid", {"lanes": 16, "res": 128, "iters": 20})],
+    ),
+    (
+        "6",
+        "textured-particle",
+        "particle-based texture on a blob model",
+        37.0,
+        [("segment", {"lanes": 16}), ("grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})],
+    ),
 ]
 
 
@@ -45,8 +70,10 @@ def main():
     a = ap.parse_args()
     warnings.simplefilter("ignore")
     size = tuple(int(v) for v in a.size.split("x"))
-    print(f"| figure | scene | method | primary ms | shadow ms | texture ms | shading ms | fps, all passes "
-          f"(primary only) | shadows' cost | texture's cost | paper fps (8600GTS) |")
+    print(
+        "| figure | scene | method | primary ms | shadow ms | texture ms | shading ms | fps, all passes "
+        "(primary only) | shadows' cost | texture's cost | paper fps (8600GTS) |"
+    )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for fig, name, what, paper, configs in FIGURES:
         sc = sdfbench.load(HERE.parent / "scenes" / f"{name}.toml")
@@ -57,9 +84,12 @@ def main():
             texture = median_ms(tr.time_pass("texture", repeats=a.repeats))
             shade = median_ms(tr.time_pass("shade", repeats=a.repeats))
             full = primary + shadow + texture + shade
-            print(f"| {fig} | {name} | {m} {kw} | {primary:.1f} | {shadow:.1f} | {texture:.1f} | {shade:.1f} | "
-                  f"{1e3 / full:.1f} ({1e3 / primary:.1f}) | +{shadow / (full - shadow):.0%} | "
-                  f"+{texture / (full - texture):.0%} | {paper:g} ({what}) |", flush=True)
+            print(
+                f"| {fig} | {name} | {m} {kw} | {primary:.1f} | {shadow:.1f} | {texture:.1f} | {shade:.1f} | "
+                f"{1e3 / full:.1f} ({1e3 / primary:.1f}) | +{shadow / (full - shadow):.0%} | "
+                f"+{texture / (full - texture):.0%} | {paper:g} ({what}) |",
+                flush=True,
+            )
 
 
 if __name__ == "__main__":

@@ -39,9 +39,19 @@ def register_nvidia() -> str | None:
         libs = subprocess.run(["ldconfig", "-p"], capture_output=True, text=True, timeout=10).stdout
     except (OSError, subprocess.TimeoutExpired):
         libs = ""
-    found = [line.split("=>")[-1].strip() for line in libs.splitlines() if "libnvidia-opencl.so.1" in line]
-    found += [p for p in ("/usr/local/nvidia/lib64/libnvidia-opencl.so.1", "/usr/lib/x86_64-linux-gnu/libnvidia-opencl.so.1")
-              if Path(p).exists()]
+    found = [
+        line.split("=>")[-1].strip()
+        for line in libs.splitlines()
+        if "libnvidia-opencl.so.1" in line
+    ]
+    found += [
+        p
+        for p in (
+            "/usr/local/nvidia/lib64/libnvidia-opencl.so.1",
+            "/usr/lib/x86_64-linux-gnu/libnvidia-opencl.so.1",
+        )
+        if Path(p).exists()
+    ]
     if not found:
         return None
     folder = Path(tempfile.mkdtemp(prefix="sdfbench-icd-"))
@@ -59,46 +69,78 @@ def accuracy_checks(device: str, deadline: float) -> list:
     from sdfbench.compare.testing import check_bounds
     from sdfbench.trace import render
     from sdfbench.truth import golden
+
     rows = []
     for p in paths.bundled_scenes():
         sc = sdfbench.load(p)
         for method, exp in sc.expect.items():
             if time.time() > deadline:
-                rows.append({"scene": sc.name, "method": method, "skipped": "the time budget ran out"})
+                rows.append(
+                    {"scene": sc.name, "method": method, "skipped": "the time budget ran out"}
+                )
                 continue
             try:
                 ref = golden.load_golden(sc)
                 fr = render(sc, method, size=golden.golden_size(sc), device=device, **exp["params"])
                 checks = check_bounds(compare(fr, ref), exp["bounds"])
-                rows.append({"scene": sc.name, "method": method, "known_limit": exp["known_limit"],
-                             "kernel_ms": fr.meta["timings"]["kernel_ms"],
-                             "checks": [{"key": c.key, "value": c.value, "bound": c.bound, "outcome": c.outcome}
-                                        for c in checks]})
+                rows.append(
+                    {
+                        "scene": sc.name,
+                        "method": method,
+                        "known_limit": exp["known_limit"],
+                        "kernel_ms": fr.meta["timings"]["kernel_ms"],
+                        "checks": [
+                            {"key": c.key, "value": c.value, "bound": c.bound, "outcome": c.outcome}
+                            for c in checks
+                        ],
+                    }
+                )
             except Exception as e:  # recorded, the run goes on
-                rows.append({"scene": sc.name, "method": method, "error": f"{type(e).__name__}: {e}"})
+                rows.append(
+                    {"scene": sc.name, "method": method, "error": f"{type(e).__name__}: {e}"}
+                )
     return rows
 
 
 def figures(device: str, deadline: float, repeats: int = 7) -> list:
     """The method's textured figures at 1280x1024 (benchmarks/figures.py's configurations)."""
     import numpy as np
+    from figures import FIGURES
+
     import sdfbench
     from sdfbench import paths
     from sdfbench.trace import prepare
-    from figures import FIGURES
+
     rows = []
     for fig, name, what, paper, configs in FIGURES:
         sc = sdfbench.load(paths.bundled_scene(name))
         for m, kw in configs:
             if time.time() > deadline:
-                rows.append({"figure": fig, "scene": name, "method": m, "skipped": "the time budget ran out"})
+                rows.append(
+                    {
+                        "figure": fig,
+                        "scene": name,
+                        "method": m,
+                        "skipped": "the time budget ran out",
+                    }
+                )
                 continue
             tr = prepare(sc, m, size=(1280, 1024), device=device, **kw)
             ms = {"primary": float(np.median(tr.time(repeats=repeats, warmup=1)))}
             for p in ("shadow", "texture", "shade"):
                 ms[p] = float(np.median(tr.time_pass(p, repeats=repeats)))
-            rows.append({"figure": fig, "scene": name, "method": m, "params": kw, "ms": ms,
-                         "fps": 1e3 / sum(ms.values()), "paper_fps": paper, "paper": f"{what}, GeForce 8600GTS"})
+            rows.append(
+                {
+                    "figure": fig,
+                    "scene": name,
+                    "method": m,
+                    "params": kw,
+                    "ms": ms,
+                    "fps": 1e3 / sum(ms.values()),
+                    "paper_fps": paper,
+                    "paper": f"{what}, GeForce 8600GTS",
+                }
+            )
     return rows
 
 
@@ -110,7 +152,10 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     t0 = time.time()
     deadline = t0 + a.budget_s
-    out: dict = {"device_asked": a.device, "icd": register_nvidia() if "nvidia" in a.device.lower() else None}
+    out: dict = {
+        "device_asked": a.device,
+        "icd": register_nvidia() if "nvidia" in a.device.lower() else None,
+    }
     warnings.simplefilter("ignore")
 
     def write(status: int) -> int:
@@ -120,6 +165,7 @@ def main(argv=None) -> int:
 
     try:
         from sdfbench.trace import runtime as clrt
+
         rt = clrt.runtime(a.device)
     except Exception as e:
         out["error"] = f"no OpenCL device matches {a.device!r}: {type(e).__name__}: {e}"
@@ -131,12 +177,18 @@ def main(argv=None) -> int:
         import sdfbench
         from sdfbench import paths
         from sdfbench.bench.table import run_table
-        out["table"] = run_table(sdfbench.load(paths.bundled_scene("blobs")), device=a.device, progress=False,
-                                 resumes=4)
+
+        out["table"] = run_table(
+            sdfbench.load(paths.bundled_scene("blobs")), device=a.device, progress=False, resumes=4
+        )
     else:
         out["table"] = {"skipped": "the time budget ran out"}
     out["figures"] = figures(a.device, deadline)
-    fails = sum(c["outcome"] == "fail" and not r.get("known_limit") for r in out["accuracy"] for c in r.get("checks", []))
+    fails = sum(
+        c["outcome"] == "fail" and not r.get("known_limit")
+        for r in out["accuracy"]
+        for c in r.get("checks", [])
+    )
     print(f"{rt.name}: {fails} unexpected accuracy failures; {time.time() - t0:.0f} s -> {a.out}")
     return write(0)
 

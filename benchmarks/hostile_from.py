@@ -22,7 +22,7 @@ from sdfbench.report.html import check_given
 
 CANNED = Path(__file__).resolve().parent.parent / "tests" / "data" / "report"
 USE = {"results.json": bench.check_results, "table.json": format_table, "stress.json": check_stress}
-VALUES = [None, "x", [], {}, -1, 10 ** 9, [1], 1e308]
+VALUES = [None, "x", [], {}, -1, 10**9, [1], 1e308]
 
 
 def paths(d, pre=()):
@@ -59,8 +59,10 @@ def main() -> None:
                         counts["refused"] += 1
                     except Exception as e:  # noqa: BLE001 (what this counts)
                         crashes.append((name, p, v, f"{type(e).__name__}: {e}"[:100]))
-    print(f"{sum(counts.values()) + len(crashes)} files: {counts['refused']} refused, {counts['accepted']} accepted, "
-          f"{len(crashes)} crashed")
+    print(
+        f"{sum(counts.values()) + len(crashes)} files: {counts['refused']} refused, {counts['accepted']} accepted, "
+        f"{len(crashes)} crashed"
+    )
     for c in crashes:
         print(*c)
 

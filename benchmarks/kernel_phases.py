@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 import sdfbench
-from sdfbench.trace import prepare, render, runtime as clrt
+from sdfbench.trace import prepare, render
+from sdfbench.trace import runtime as clrt
 
 SCENES = Path(__file__).resolve().parent.parent / "scenes"
 GRID = {"lanes": 16, "res": 64, "iters": 10, "resumes": 4}
@@ -32,13 +33,19 @@ GRID = {"lanes": 16, "res": 64, "iters": 10, "resumes": 4}
 
 def _medians(traces: dict, rounds: int) -> None:
     for _ in range(rounds):
-        print("  " + ", ".join(f"{k} {statistics.median(t.time(repeats=10, warmup=2)):.2f} ms"
-                               for k, t in traces.items()))
+        print(
+            "  "
+            + ", ".join(
+                f"{k} {statistics.median(t.time(repeats=10, warmup=2)):.2f} ms"
+                for k, t in traces.items()
+            )
+        )
 
 
 def _host_rays(make):
     """make() with the rays read from the host's buffer (ray_mode 0) instead of made in the kernel."""
     from sdfbench.trace import tracer
+
     mode = tracer.ray_mode
     tracer.ray_mode = lambda scene, p: 0
     try:
@@ -49,18 +56,25 @@ def _host_rays(make):
 
 def phases(rounds: int) -> None:
     sphere, blobs = (sdfbench.load(SCENES / f"{n}.toml") for n in ("sphere", "blobs"))
-    traces = {"sphere 1024^2": prepare(sphere, "sphere", size=(1024, 1024), lanes=16),
-              "sphere, one step a ray": prepare(sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=1),
-              "sphere, no step": prepare(sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=0),
-              "sphere, no step, host rays": _host_rays(lambda: prepare(sphere, "sphere", size=(1024, 1024), lanes=16,
-                                                                       max_steps=0)),
-              "grid": prepare(blobs, "grid", size=(640, 512), **GRID),
-              "grid, refine_iters 1": prepare(blobs, "grid", size=(640, 512), **GRID, refine_iters=1),
-              "grid, refine_iters 0": prepare(blobs, "grid", size=(640, 512), **GRID, refine_iters=0)}
+    traces = {
+        "sphere 1024^2": prepare(sphere, "sphere", size=(1024, 1024), lanes=16),
+        "sphere, one step a ray": prepare(
+            sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=1
+        ),
+        "sphere, no step": prepare(sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=0),
+        "sphere, no step, host rays": _host_rays(
+            lambda: prepare(sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=0)
+        ),
+        "grid": prepare(blobs, "grid", size=(640, 512), **GRID),
+        "grid, refine_iters 1": prepare(blobs, "grid", size=(640, 512), **GRID, refine_iters=1),
+        "grid, refine_iters 0": prepare(blobs, "grid", size=(640, 512), **GRID, refine_iters=0),
+    }
     steps = {k: t.run() for k, t in traces.items()}
     hits = int(steps["grid"].hit.sum())
     refine = int(steps["grid"].steps.sum() - steps["grid, refine_iters 0"].steps.sum())
-    print(f"phases: the grid's regula falsi {refine} evaluations of f over {hits} hits ({refine / hits:.1f} a hit)")
+    print(
+        f"phases: the grid's regula falsi {refine} evaluations of f over {hits} hits ({refine / hits:.1f} a hit)"
+    )
     _medians(traces, rounds)
 
 
@@ -73,9 +87,16 @@ def workgroups(rounds: int) -> None:
         for wg in [(1, 1), (2, 1), (4, 1), (8, 1), (4, 2)]:
             cls.packet_local_size = property(lambda self, wg=wg: wg)
             print(f" {wg}")
-            _medians({"sphere 1024^2": prepare(sphere, "sphere", size=(1024, 1024), lanes=16),
-                      "sphere, one step a ray": prepare(sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=1),
-                      "grid": prepare(blobs, "grid", size=(640, 512), **GRID)}, rounds)
+            _medians(
+                {
+                    "sphere 1024^2": prepare(sphere, "sphere", size=(1024, 1024), lanes=16),
+                    "sphere, one step a ray": prepare(
+                        sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=1
+                    ),
+                    "grid": prepare(blobs, "grid", size=(640, 512), **GRID),
+                },
+                rounds,
+            )
     finally:
         cls.packet_local_size = used
 
@@ -92,13 +113,16 @@ def _normal_error(scene, method, kw) -> np.ndarray:
 
 def normals() -> None:
     from sdfbench.scene.nodes import Node
+
     print("normals: angle to numpy's float64 gradient (rad), p99 / max")
     analytic = Node.__dict__["has_gradient"]
     for name in ("blobs", "blob-field"):
         for method, kw in (("sphere", {}), ("sphere", {"lanes": 16}), ("grid", {"lanes": 16})):
             row = []
             for label in ("analytic", "central differences"):
-                if label != "analytic":  # every tree without a gradient: the kernels' six evaluations
+                if (
+                    label != "analytic"
+                ):  # every tree without a gradient: the kernels' six evaluations
                     Node.has_gradient = property(lambda self: False)
                 try:
                     err = _normal_error(sdfbench.load(SCENES / f"{name}.toml"), method, kw)

@@ -8,6 +8,7 @@ each slot taking the next tile when its packet ends, against the pairs' loop ite
 
     python benchmarks/lane_utilisation.py
 """
+
 import numpy as np
 
 import sdfbench
@@ -35,7 +36,7 @@ def refill_gain(steps: np.ndarray, q: int) -> float:
     for col in m.T:
         for r0 in range(0, len(col), q):
             load = [0, 0]
-            for v in col[r0:r0 + q]:
+            for v in col[r0 : r0 + q]:
                 load[int(load[1] < load[0])] += v
             slots += max(load)
     return pairs / slots
@@ -45,11 +46,13 @@ def main():
     for name, size in (("sphere", (1024, 1024)), ("flat-faces", (640, 480)), ("csg", (640, 480))):
         sc = sdfbench.load(f"scenes/{name}.toml")
         fr = sdfbench.render(sc, "sphere", size=size)
-        print(f"{name} {size[0]}x{size[1]}: steps mean {fr.steps.mean():.2f}, p99 {np.percentile(fr.steps, 99):.0f}, "
-              f"max {fr.steps.max()}; lane utilisation: rows of 16 {utilisation(fr.steps, 16, 1):.3f}, "
-              f"4 x 4 tiles {utilisation(fr.steps, 4, 4):.3f}, pairs of tiles {utilisation(fr.steps, 4, 8):.3f}; "
-              f"two slots refilled from columns of 4 / 16 / 64 tiles: "
-              f"{' / '.join(f'{refill_gain(fr.steps, q):.3f}x' for q in (4, 16, 64))} fewer loop iterations")
+        print(
+            f"{name} {size[0]}x{size[1]}: steps mean {fr.steps.mean():.2f}, p99 {np.percentile(fr.steps, 99):.0f}, "
+            f"max {fr.steps.max()}; lane utilisation: rows of 16 {utilisation(fr.steps, 16, 1):.3f}, "
+            f"4 x 4 tiles {utilisation(fr.steps, 4, 4):.3f}, pairs of tiles {utilisation(fr.steps, 4, 8):.3f}; "
+            f"two slots refilled from columns of 4 / 16 / 64 tiles: "
+            f"{' / '.join(f'{refill_gain(fr.steps, q):.3f}x' for q in (4, 16, 64))} fewer loop iterations"
+        )
 
 
 if __name__ == "__main__":

@@ -23,7 +23,10 @@ CAMERA = {"eye": [0, 0, -4], "target": [0, 0, 0], "size": [16, 16]}
 
 def nodes(n: int) -> str:
     rng = np.random.default_rng(0)
-    kids = [{"type": "sphere", "radius": 0.05, "center": rng.uniform(-1, 1, 3).tolist()} for _ in range(n)]
+    kids = [
+        {"type": "sphere", "radius": 0.05, "center": rng.uniform(-1, 1, 3).tolist()}
+        for _ in range(n)
+    ]
     sc = from_dict({"camera": CAMERA, "shape": {"type": "union", "children": kids}})
     t = time.perf_counter()
     prepare(sc, "sphere")
@@ -33,7 +36,15 @@ def nodes(n: int) -> str:
 
 
 def blobs(n: int) -> str:
-    sc = from_dict({"camera": CAMERA, "shape": {"type": "blobs", "random": {"count": n, "seed": 1, "extent": 1.0, "radius": 0.1}}})
+    sc = from_dict(
+        {
+            "camera": CAMERA,
+            "shape": {
+                "type": "blobs",
+                "random": {"count": n, "seed": 1, "extent": 1.0, "radius": 0.1},
+            },
+        }
+    )
     t = time.perf_counter()
     fr = prepare(sc, "sphere").run()
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6

@@ -35,19 +35,30 @@ def _timed(cmd: str, cwd: Path, env: dict) -> float:
 def one_run(folder: Path, jobs: int | None) -> dict:
     clone = folder / "clone"
     subprocess.run(["git", "clone", "-q", str(ROOT), str(clone)], check=True)
-    env = {**os.environ, "SDFBENCH_CACHE": str(folder / "cache"), "POCL_CACHE_DIR": str(folder / "pocl"),
-           "PIP_CACHE_DIR": str(folder / "pip")}
+    env = {
+        **os.environ,
+        "SDFBENCH_CACHE": str(folder / "cache"),
+        "POCL_CACHE_DIR": str(folder / "pocl"),
+        "PIP_CACHE_DIR": str(folder / "pip"),
+    }
     if jobs:
         env["SDFBENCH_JOBS"] = str(jobs)
     install = _timed("python3 -m venv .venv && .venv/bin/pip install -q -e .", clone, env)
     report = _timed(".venv/bin/sdfbench report", clone, env)
     out = clone / "reports" / "latest"
-    phases = re.search(r'time taken</th><td class="l">(.*?) \(cached', (out / "index.html").read_text())
+    phases = re.search(
+        r'time taken</th><td class="l">(.*?) \(cached', (out / "index.html").read_text()
+    )
     rerun = _timed(".venv/bin/sdfbench report", clone, env)
-    return {"install_s": install, "report_s": report, "total_s": install + report, "rerun_s": rerun,
-            "phases": phases.group(1) if phases else "-",
-            "bytes": sum(p.stat().st_size for p in out.rglob("*") if p.is_file()),
-            "files": sum(1 for p in out.rglob("*") if p.is_file())}
+    return {
+        "install_s": install,
+        "report_s": report,
+        "total_s": install + report,
+        "rerun_s": rerun,
+        "phases": phases.group(1) if phases else "-",
+        "bytes": sum(p.stat().st_size for p in out.rglob("*") if p.is_file()),
+        "files": sum(1 for p in out.rglob("*") if p.is_file()),
+    }
 
 
 def main() -> None:
@@ -61,9 +72,12 @@ def main() -> None:
             r = one_run(folder, args.jobs)
         finally:
             shutil.rmtree(folder, ignore_errors=True)
-        print(f"run {i + 1}: install {r['install_s']:.0f} s, report {r['report_s']:.0f} s, total "
-              f"{r['total_s']:.0f} s; re-run {r['rerun_s']:.1f} s; folder {r['bytes'] / 1e6:.2f} MB in "
-              f"{r['files']} files\n  the report's phases: {r['phases']}", flush=True)
+        print(
+            f"run {i + 1}: install {r['install_s']:.0f} s, report {r['report_s']:.0f} s, total "
+            f"{r['total_s']:.0f} s; re-run {r['rerun_s']:.1f} s; folder {r['bytes'] / 1e6:.2f} MB in "
+            f"{r['files']} files\n  the report's phases: {r['phases']}",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

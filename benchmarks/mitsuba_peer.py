@@ -26,8 +26,10 @@ from sdfbench.trace.mitsuba import available, render_mitsuba
 from sdfbench.truth import golden
 from sdfbench.truth.reference import Caster, build_mesh
 
-CONFIG = {"blobs": {"res": 64, "iters": 10, "resumes": 4, "lanes": 16},
-          "sphere": {"res": 64, "iters": 20, "lanes": 16}}
+CONFIG = {
+    "blobs": {"res": 64, "iters": 10, "resumes": 4, "lanes": 16},
+    "sphere": {"res": 64, "iters": 20, "lanes": 16},
+}
 
 
 def main():
@@ -41,17 +43,22 @@ def main():
         raise SystemExit(why)
     print(why)
     sizes = [tuple(int(v) for v in s.split("x")) for s in a.sizes.split(",")]
-    print("| scene | size | side | median ms | IQR ms | depth p99 (voxels) | mask mismatch | vs Mitsuba |")
+    print(
+        "| scene | size | side | median ms | IQR ms | depth p99 (voxels) | mask mismatch | vs Mitsuba |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     for name, kw in CONFIG.items():
         sc = sdfbench.load(paths.bundled_scene(name))
         ref = golden.load_golden(sc)
         cam = golden.golden_size(sc)
-        acc = {"grid": compare(render(sc, "grid", size=cam, **kw), ref),
-               "mitsuba": compare(render_mitsuba(sc, size=cam, res=kw["res"], repeats=1), ref)}
+        acc = {
+            "grid": compare(render(sc, "grid", size=cam, **kw), ref),
+            "mitsuba": compare(render_mitsuba(sc, size=cam, res=kw["res"], repeats=1), ref),
+        }
         mesh = build_mesh(sc, 128)
         caster = Caster(mesh)
         from sdfbench.truth.reference import reference_frame
+
         acc["embree"] = None  # the mesh path's own error is compare's mesh_error on the reference
         m_err = compare(reference_frame(sc, 128, size=cam, mesh=mesh), ref).get("mesh_error")
         for size in sizes:
@@ -63,13 +70,17 @@ def main():
             times = {"grid": [], "mitsuba": [], "embree": []}
             sides = list(times)
             for r in range(a.repeats):
-                for side in sides[r % 3:] + sides[:r % 3]:
+                for side in sides[r % 3 :] + sides[: r % 3]:
                     if side == "grid":
                         times[side] += tr.time(repeats=1, warmup=0)
                     elif side == "embree":
                         times[side].append(_cast_ms(caster, *rays))
                     else:
-                        times[side].append(render_mitsuba(sc, size=size, res=kw["res"], repeats=1).meta["timings"]["kernel_ms"])
+                        times[side].append(
+                            render_mitsuba(sc, size=size, res=kw["res"], repeats=1).meta["timings"][
+                                "kernel_ms"
+                            ]
+                        )
             med = {k: float(np.median(v)) for k, v in times.items()}
             for side in sides:
                 q1, q3 = np.percentile(times[side], [25, 75])
@@ -79,8 +90,11 @@ def main():
                 else:
                     err = f"{acc[side].get('depth_voxels.p99'):.3f}"
                     mask = acc[side].get("mask.mismatch_fraction")
-                print(f"| {name} | {size[0]}x{size[1]} | {side} | {med[side]:.2f} | {q3 - q1:.2f} | {err} | "
-                      f"{mask:.2%} | {med['mitsuba'] / med[side]:.2f}x |", flush=True)
+                print(
+                    f"| {name} | {size[0]}x{size[1]} | {side} | {med[side]:.2f} | {q3 - q1:.2f} | {err} | "
+                    f"{mask:.2%} | {med['mitsuba'] / med[side]:.2f}x |",
+                    flush=True,
+                )
 
 
 if __name__ == "__main__":

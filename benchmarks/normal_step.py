@@ -1,12 +1,26 @@
-import sys, warnings, numpy as np, sdfbench
+import sys
+import warnings
+
+import sdfbench
 from sdfbench import tolerances, trace
-from sdfbench.truth import golden
 from sdfbench.compare.metrics import compare
+from sdfbench.truth import golden
+
 warnings.simplefilter("ignore")
 for e in [float(v) for v in sys.argv[1:]]:
-    tolerances.NORMAL_H_ROOT["float"] = 2.0 ** -e
+    tolerances.NORMAL_H_ROOT["float"] = 2.0**-e
     row = []
-    for name in ("sphere", "csg", "morph", "blobs", "flat-faces", "torus", "thin-plate", "ellipsoid", "smooth-displace"):
+    for name in (
+        "sphere",
+        "csg",
+        "morph",
+        "blobs",
+        "flat-faces",
+        "torus",
+        "thin-plate",
+        "ellipsoid",
+        "smooth-displace",
+    ):
         sc = sdfbench.load(f"scenes/{name}.toml")
         ref = golden.load_golden(sc)
         out = []

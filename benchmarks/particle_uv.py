@@ -66,13 +66,20 @@ def main():
     ref = load_golden(base)
     size = tuple(ref.meta["size"])
     rt = runtime.runtime()
-    print(f"{base.name} at {size[0]}x{size[1]} on {rt.name}; the reference's flow fell back at "
-          f"{int(ref.extra['uv_fallback'][ref.hit].sum())} of {int(ref.hit.sum())} hits\n")
-    print("| channels | build s (device) | flowed samples (fallback) | pixels compared | test fallback pixels | "
-          "texels p50 / p99 / max | worst 1%: seam / pole / stretched / elsewhere |")
+    print(
+        f"{base.name} at {size[0]}x{size[1]} on {rt.name}; the reference's flow fell back at "
+        f"{int(ref.extra['uv_fallback'][ref.hit].sum())} of {int(ref.hit.sum())} hits\n"
+    )
+    print(
+        "| channels | build s (device) | flowed samples (fallback) | pixels compared | test fallback pixels | "
+        "texels p50 / p99 / max | worst 1%: seam / pole / stretched / elsewhere |"
+    )
     print("|---|---|---|---|---|---|---|")
     for res in a.res + [None]:
-        r = {**raw, "texture": {**raw["texture"], **({"res": res} if res else {"precompute": False})}}
+        r = {
+            **raw,
+            "texture": {**raw["texture"], **({"res": res} if res else {"precompute": False})},
+        }
         sc = S.from_dict(r, source=str(path), base_dir=str(path.parent))
         build, ch = "-", None
         if res:
@@ -85,9 +92,13 @@ def main():
         mask = both & ~fr.extra["uv_fallback"] & ~ref.extra["uv_fallback"]
         ww = where_worst(fr, ref, mask)
         t = m["texels"]
-        print(f"| {res or 'none: the flow per pixel'} | {build} | {f'{ch.flowed} ({ch.fallback})' if ch else '-'} | "
-              f"{m['pixels']} | {m['fallback_test']} | {t['p50']:.3g} / {t['p99']:.3g} / {t['max']:.3g} | "
-              + " / ".join(f"{100 * ww[k]:.0f}%" for k in ("seam", "pole", "stretched", "elsewhere")) + " |", flush=True)
+        print(
+            f"| {res or 'none: the flow per pixel'} | {build} | {f'{ch.flowed} ({ch.fallback})' if ch else '-'} | "
+            f"{m['pixels']} | {m['fallback_test']} | {t['p50']:.3g} / {t['p99']:.3g} / {t['max']:.3g} | "
+            + " / ".join(f"{100 * ww[k]:.0f}%" for k in ("seam", "pole", "stretched", "elsewhere"))
+            + " |",
+            flush=True,
+        )
 
 
 if __name__ == "__main__":

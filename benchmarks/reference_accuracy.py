@@ -43,16 +43,31 @@ def closed_form_rows(name: str, size) -> dict:
     err = np.abs(fr.depth[cert] - t_cf[cert])
     b = fr.extra["depth_error_bound"][cert].astype(float)
     tm = fr.meta["timings"]
-    return {"scene": name, "size": f"{size[0]}x{size[1]}", "res": fr.meta["params"]["res"],
-            "certified_of_hits": float(np.mean(truth[hit] == CERTIFIED)),
-            "certified_off_silhouettes": float(np.mean(truth[hit & ~sil] == CERTIFIED)),
-            "max_rel_error": float((err / t_cf[cert]).max()), "bound_covers": float(np.mean(b >= err)),
-            "mask_vs_closed_form": int(np.sum((hit != np.isfinite(t_cf)) & (truth != 2) & (truth != 3))),  # as compare judges
-            "first_order": fr.meta["truth"]["first_order_estimate"], "counts": fr.meta["truth"]["counts"],
-            "reasons": fr.meta["truth"]["reasons"], "evals": fr.meta["truth"]["evaluations_per_ray"],
-            "mesh_error_p99": fr.meta["certificate"]["mesh_error"]["p99"],
-            "time": {"total_s": wall, "sampling_s": tm["sampling_s"], "mc_s": tm["marching_cubes_s"],
-                     "bvh_s": tm["bvh_build_s"], "cast_s": tm["ray_cast_s"], "certify_s": tm["certify_s"]}}
+    return {
+        "scene": name,
+        "size": f"{size[0]}x{size[1]}",
+        "res": fr.meta["params"]["res"],
+        "certified_of_hits": float(np.mean(truth[hit] == CERTIFIED)),
+        "certified_off_silhouettes": float(np.mean(truth[hit & ~sil] == CERTIFIED)),
+        "max_rel_error": float((err / t_cf[cert]).max()),
+        "bound_covers": float(np.mean(b >= err)),
+        "mask_vs_closed_form": int(
+            np.sum((hit != np.isfinite(t_cf)) & (truth != 2) & (truth != 3))
+        ),  # as compare judges
+        "first_order": fr.meta["truth"]["first_order_estimate"],
+        "counts": fr.meta["truth"]["counts"],
+        "reasons": fr.meta["truth"]["reasons"],
+        "evals": fr.meta["truth"]["evaluations_per_ray"],
+        "mesh_error_p99": fr.meta["certificate"]["mesh_error"]["p99"],
+        "time": {
+            "total_s": wall,
+            "sampling_s": tm["sampling_s"],
+            "mc_s": tm["marching_cubes_s"],
+            "bvh_s": tm["bvh_build_s"],
+            "cast_s": tm["ray_cast_s"],
+            "certify_s": tm["certify_s"],
+        },
+    }
 
 
 def main(argv=None):
@@ -61,30 +76,41 @@ def main(argv=None):
     ap.add_argument("--scenes", default=",".join(CLOSED))
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore")
-    sizes = [s if s == "golden" else tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")]
+    sizes = [
+        s if s == "golden" else tuple(int(v) for v in s.split("x")) for s in args.sizes.split(",")
+    ]
     for name in args.scenes.split(","):
         for size in sizes:
             r = closed_form_rows(name, size)
             fo = r["first_order"]
-            print(f"{r['scene']:11} {r['size']:>8} res {r['res']}: certified {r['certified_of_hits']:.2%} of hits "
-                  f"({r['certified_off_silhouettes']:.2%} off silhouettes); max rel error {r['max_rel_error']:.2e}; "
-                  f"bound covers {r['bound_covers']:.2%}; mask vs closed form {r['mask_vs_closed_form']} px; "
-                  f"mesh error p99 {r['mesh_error_p99']:.2e}")
-            print(f"{'':21}first-order estimate covers the mesh's error on "
-                  f"{fo.get('certified', {}).get('covers_fraction', float('nan')):.1%} of certified px; mesh-only px "
-                  f"{fo.get('mesh_only', {}).get('pixels', 0)}; counts {r['counts']}; reasons "
-                  f"{ {k: v for k, v in r['reasons'].items() if v} }")
+            print(
+                f"{r['scene']:11} {r['size']:>8} res {r['res']}: certified {r['certified_of_hits']:.2%} of hits "
+                f"({r['certified_off_silhouettes']:.2%} off silhouettes); max rel error {r['max_rel_error']:.2e}; "
+                f"bound covers {r['bound_covers']:.2%}; mask vs closed form {r['mask_vs_closed_form']} px; "
+                f"mesh error p99 {r['mesh_error_p99']:.2e}"
+            )
+            print(
+                f"{'':21}first-order estimate covers the mesh's error on "
+                f"{fo.get('certified', {}).get('covers_fraction', float('nan')):.1%} of certified px; mesh-only px "
+                f"{fo.get('mesh_only', {}).get('pixels', 0)}; counts {r['counts']}; reasons "
+                f"{ {k: v for k, v in r['reasons'].items() if v} }"
+            )
             t = r["time"]
-            print(f"{'':21}evaluations/ray mean {r['evals']['mean']:.1f} p99 {r['evals']['p99']:.0f} max "
-                  f"{r['evals']['max']}; time {t['total_s']:.1f} s (sampling {t['sampling_s']:.1f}, MC {t['mc_s']:.1f}, "
-                  f"BVH {t['bvh_s']:.2f}, cast {t['cast_s']:.3f}, certify {t['certify_s']:.2f})")
+            print(
+                f"{'':21}evaluations/ray mean {r['evals']['mean']:.1f} p99 {r['evals']['p99']:.0f} max "
+                f"{r['evals']['max']}; time {t['total_s']:.1f} s (sampling {t['sampling_s']:.1f}, MC {t['mc_s']:.1f}, "
+                f"BVH {t['bvh_s']:.2f}, cast {t['cast_s']:.3f}, certify {t['certify_s']:.2f})"
+            )
     print("\ntruth classes of the golden references (" + ", ".join(TRUTH_NAMES) + "):")
     import json
+
     man = json.loads(open("reference/manifest.json").read())
     for name in man:
         fr = golden.load_golden(sdfbench.load(f"scenes/{name}.toml"))
         tr = fr.meta["truth"]
-        print(f"  {name:16} {tr['counts']}  not certified: { {k: v for k, v in tr['reasons'].items() if v} or 'none'}")
+        print(
+            f"  {name:16} {tr['counts']}  not certified: { {k: v for k, v in tr['reasons'].items() if v} or 'none' }"
+        )
 
 
 if __name__ == "__main__":

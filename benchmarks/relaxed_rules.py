@@ -29,7 +29,10 @@ def kernel_ms(sc, method, size, **kw):
 
 def main():
     warnings.simplefilter("ignore")
-    print(f"{'scene':16} {'sphere':>7}  {'ms':>8}  " + "  ".join(f"{r} {o}".rjust(34) for r, o in RULES))
+    print(
+        f"{'scene':16} {'sphere':>7}  {'ms':>8}  "
+        + "  ".join(f"{r} {o}".rjust(34) for r, o in RULES)
+    )
     for p in sorted(glob.glob("scenes/*.toml")):
         sc = sdfbench.load(p)
         if "analytic" not in sc.supports:
@@ -42,9 +45,14 @@ def main():
             diff = fr.hit != base.hit
             budget = diff & ((fr.status == BUDGET) | (base.status == BUDGET))
             ms = kernel_ms(sc, "relaxed", size, relax_rule=rule, omega=omega)
-            cells.append(f"{mean_steps(fr):6.1f} ({mean_steps(fr) / mean_steps(base) - 1:+4.0%}) {ms:.2f} ms "
-                         f"mask {int(diff.sum())}/{int(budget.sum())}b")
-        print(f"{sc.name:16} {mean_steps(base):7.1f}  {cells[0]:>8}  " + "  ".join(c.rjust(34) for c in cells[1:]))
+            cells.append(
+                f"{mean_steps(fr):6.1f} ({mean_steps(fr) / mean_steps(base) - 1:+4.0%}) {ms:.2f} ms "
+                f"mask {int(diff.sum())}/{int(budget.sum())}b"
+            )
+        print(
+            f"{sc.name:16} {mean_steps(base):7.1f}  {cells[0]:>8}  "
+            + "  ".join(c.rjust(34) for c in cells[1:])
+        )
 
 
 if __name__ == "__main__":

@@ -19,7 +19,12 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=Path("docs/screens"))
     args = ap.parse_args()
     from playwright.sync_api import sync_playwright
-    chromium = next(shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n))
+
+    chromium = next(
+        shutil.which(n)
+        for n in ("chromium", "chromium-browser", "google-chrome")
+        if shutil.which(n)
+    )
     args.out.mkdir(parents=True, exist_ok=True)
     with sync_playwright() as p:
         browser = p.chromium.launch(executable_path=chromium, args=["--no-sandbox"])
@@ -38,7 +43,9 @@ def main() -> None:
     print(f"matrix: top {m['y']:.0f} px, bottom {m['y'] + m['height']:.0f} px (viewport 900)")
     print(f"page folded: {folded} px = {folded / 900:.1f} screens of 900")
     print(f"folder: {size / 1e6:.2f} MB in {sum(1 for _ in args.report.rglob('*.png'))} images")
-    print(f"screenshots: {', '.join(str(args.out / n) for n in ('top.png', 'folded.png', 'opened.png'))}")
+    print(
+        f"screenshots: {', '.join(str(args.out / n) for n in ('top.png', 'folded.png', 'opened.png'))}"
+    )
 
 
 if __name__ == "__main__":

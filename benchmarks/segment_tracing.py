@@ -18,15 +18,24 @@ from sdfbench import trace
 from sdfbench.frame import BUDGET
 from sdfbench.truth import golden
 
-CONFIGS = (("sphere", {}), ("relaxed", {"relax_rule": "fixed"}), ("relaxed", {"relax_rule": "planar", "omega": 1.9}),
-           ("segment", {}), ("segment", {"seg_bound": "ball"}))
+CONFIGS = (
+    ("sphere", {}),
+    ("relaxed", {"relax_rule": "fixed"}),
+    ("relaxed", {"relax_rule": "planar", "omega": 1.9}),
+    ("segment", {}),
+    ("segment", {"seg_bound": "ball"}),
+)
 PACKET = (("sphere", {"lanes": 16}), ("segment", {"lanes": 16}))
 UNLIMITED = 50_000  # steps: no bundled scene's ray needs as many
 REPEATS = 9
 
 
 def label(method, kw):
-    return method + "".join(f" {v}" for k, v in kw.items() if k != "lanes") + (" x16" if kw.get("lanes") else "")
+    return (
+        method
+        + "".join(f" {v}" for k, v in kw.items() if k != "lanes")
+        + (" x16" if kw.get("lanes") else "")
+    )
 
 
 def interleaved_ms(traces):
@@ -44,7 +53,9 @@ def main():
     a = ap.parse_args()
     warnings.simplefilter("ignore")
     paths = [f"scenes/{s}.toml" for s in a.scenes] or sorted(glob.glob("scenes/*.toml"))
-    print("| scene | method | mean steps | p99 | kernel ms | mask vs sphere (budget rays) | mask, no budget |")
+    print(
+        "| scene | method | mean steps | p99 | kernel ms | mask vs sphere (budget rays) | mask, no budget |"
+    )
     print("|---|---|---|---|---|---|---|")
     for p in paths:
         sc = sdfbench.load(p)
@@ -61,8 +72,10 @@ def main():
             diff = fr.hit != base.hit
             budget = diff & ((fr.status == BUDGET) | (base.status == BUDGET))
             s = fr.steps[fr.steps > 0]
-            print(f"| {sc.name} | {label(m, kw)} | {s.mean():.1f} | {np.percentile(s, 99):.0f} | {t:.2f} | "
-                  f"{diff.mean():.3%} ({int(budget.sum())}) | {(fu.hit != base_u.hit).mean():.3%} |")
+            print(
+                f"| {sc.name} | {label(m, kw)} | {s.mean():.1f} | {np.percentile(s, 99):.0f} | {t:.2f} | "
+                f"{diff.mean():.3%} ({int(budget.sum())}) | {(fu.hit != base_u.hit).mean():.3%} |"
+            )
 
 
 if __name__ == "__main__":

@@ -30,7 +30,8 @@ import numpy as np
 import sdfbench
 from sdfbench.bench.sweep import _cast_ms, _frame_rays
 from sdfbench.scene import sampling
-from sdfbench.trace import distance, prepare, render, runtime as clrt
+from sdfbench.trace import distance, prepare, render
+from sdfbench.trace import runtime as clrt
 from sdfbench.truth.reference import Caster, build_mesh
 
 HERE = Path(__file__).resolve().parent
@@ -58,15 +59,19 @@ def interleaved(fns, repeats):
 
 def row(name, ms, iqr, peer_ms, peer_iqr, goal, extra=""):
     ratio = peer_ms / ms
-    print(f"| {name} | {ms:.2f} ({iqr:.2f}) | {peer_ms:.2f} ({peer_iqr:.2f}) | {ratio:.2f}x | {goal} | "
-          f"{'met' if ratio >= float(goal.split('x')[0].lstrip('>= ')) else 'not met'} | {extra} |")
+    print(
+        f"| {name} | {ms:.2f} ({iqr:.2f}) | {peer_ms:.2f} ({peer_iqr:.2f}) | {ratio:.2f}x | {goal} | "
+        f"{'met' if ratio >= float(goal.split('x')[0].lstrip('>= ')) else 'not met'} | {extra} |"
+    )
 
 
 def tracer_vs_embree(scene, size, configs, repeats):
     caster = Caster(build_mesh(scene, MESH_RES))
     rays = _frame_rays(scene, size)
     traces = [prepare(scene, m, size=size, **kw) for m, kw in configs]
-    fns = [lambda t=t: t.time(repeats=1, warmup=0)[0] for t in traces] + [lambda: _cast_ms(caster, *rays)]
+    fns = [lambda t=t: t.time(repeats=1, warmup=0)[0] for t in traces] + [
+        lambda: _cast_ms(caster, *rays)
+    ]
     return interleaved(fns, repeats), traces
 
 
@@ -77,12 +82,19 @@ def goal_sphere(repeats):
     res, traces = tracer_vs_embree(sc, size, configs, repeats)
     e_ms, e_iqr = res[-1]
     steps = []
-    for (m, kw), (ms, iqr), t in zip(configs, res, traces):
+    for (m, _kw), (ms, iqr), t in zip(configs, res, traces):
         fr = t.run()
         s = float(fr.steps[fr.steps > 0].mean())
         steps.append((ms, s))
-        row(f"sphere 1024x1024, {m} x16", ms, iqr, e_ms, e_iqr, ">= 12x Embree",
-            f"{size[0] * size[1] / ms / 1e3:.0f} Mrays/s, {s:.1f} steps/ray")
+        row(
+            f"sphere 1024x1024, {m} x16",
+            ms,
+            iqr,
+            e_ms,
+            e_iqr,
+            ">= 12x Embree",
+            f"{size[0] * size[1] / ms / 1e3:.0f} Mrays/s, {s:.1f} steps/ray",
+        )
     return size[0] * size[1], steps[0]
 
 
@@ -90,17 +102,26 @@ def goal_blobs(repeats):
     sc = sdfbench.load(HERE.parent / "scenes" / "blobs.toml")
     size = (640, 512)
     truth = render(sc, "segment", size=size, max_steps=50_000)
-    configs = [("grid", {"lanes": 16, "res": r, "iters": i, "resumes": k})
-               for r, i, k in ((64, 10, 4), (64, 20, 4), (128, 10, 4), (128, 20, 4))]
+    configs = [
+        ("grid", {"lanes": 16, "res": r, "iters": i, "resumes": k})
+        for r, i, k in ((64, 10, 4), (64, 20, 4), (128, 10, 4), (128, 20, 4))
+    ]
     res, traces = tracer_vs_embree(sc, size, configs, repeats)
     e_ms, e_iqr = res[-1]
-    for (m, kw), (ms, iqr), t in zip(configs, res, traces):
+    for (_m, kw), (ms, iqr), t in zip(configs, res, traces):
         fr = t.run()
         mask = float((fr.hit != truth.hit).mean())
         prep = t.prep.get("preprocess_ms", 0.0)
-        row(f"blobs 640x512, grid res {kw['res']} iters {kw['iters']} resumes {kw['resumes']} x16", ms, iqr,
-            e_ms, e_iqr, ">= 3x Embree", f"mask {mask:.3%} {'<=' if mask <= 0.005 else '>'} 0.5%; 5x the goal; "
-            f"grid build {prep:.0f} ms")
+        row(
+            f"blobs 640x512, grid res {kw['res']} iters {kw['iters']} resumes {kw['resumes']} x16",
+            ms,
+            iqr,
+            e_ms,
+            e_iqr,
+            ">= 3x Embree",
+            f"mask {mask:.3%} {'<=' if mask <= 0.005 else '>'} 0.5%; 5x the goal; "
+            f"grid build {prep:.0f} ms",
+        )
 
 
 def goal_danielsson(repeats):
@@ -111,43 +132,69 @@ def goal_danielsson(repeats):
         inside = distance.sample_on_device(sc, grid, rt) < 0
         walls = []
 
-        def ours():  # kernel ms (the passes' events); its wall ms kept beside
+        def ours(
+            inside=inside, grid=grid, walls=walls
+        ):  # kernel ms (the passes' events); its wall ms kept beside
             t = time.perf_counter()
             ms = distance.vector_transform(inside, grid.h, rt)[1]
             walls.append((time.perf_counter() - t) * 1e3)
             return ms
 
-        def peer():
+        def peer(inside=inside, grid=grid):
             t = time.perf_counter()
             distance.edt_signed(inside, grid.h, threads=2)
             return (time.perf_counter() - t) * 1e3
+
         (ms, iqr), (p_ms, p_iqr) = interleaved([ours, peer], max(repeats // 2, 5))
         name = f"Danielsson {'x'.join(map(str, grid.shape))}"
-        row(name, ms, iqr, p_ms, p_iqr, ">= 1.5x edt",
-            "kernel time (sum of the passes' events) against edt's wall time, 2 threads")
+        row(
+            name,
+            ms,
+            iqr,
+            p_ms,
+            p_iqr,
+            ">= 1.5x edt",
+            "kernel time (sum of the passes' events) against edt's wall time, 2 threads",
+        )
         w_ms, w_iqr = stats(walls[1:])
-        row(f"{name}, wall", w_ms, w_iqr, p_ms, p_iqr, ">= 1.5x edt",
-            "wall time of the call (occupancy upload, launches from Python, result copy) against edt's")
+        row(
+            f"{name}, wall",
+            w_ms,
+            w_iqr,
+            p_ms,
+            p_iqr,
+            ">= 1.5x edt",
+            "wall time of the call (occupancy upload, launches from Python, result copy) against edt's",
+        )
 
 
 def goal_peak(n_rays, sphere, repeats):
     """The peak: the best rate of peak.cl over 1, 2, 4 and 8 independent chains per work-item (one
     chain measures a step's latency, not the core's throughput)."""
     import pyopencl as cl
+
     rt = clrt.runtime(None)
     items, steps = 2 * 65536, 256  # 2M rays x 256 steps
     out = rt.empty(items * 16 * 4)
     launches = []
     for chains in (1, 2, 4, 8):
-        k = cl.Kernel(rt.build((HERE / "peak.cl").read_text(), ("-D", f"CHAINS={chains}")), "sphere_steps")
-        launches.append(lambda k=k: clrt.event_ms(k(rt.queue, (items,), None, out, np.int32(steps))))
-    rates = [(items * 16 * steps / ms / 1e3, ms, iqr) for ms, iqr in interleaved(launches, repeats)]  # M steps/s
+        k = cl.Kernel(
+            rt.build((HERE / "peak.cl").read_text(), ("-D", f"CHAINS={chains}")), "sphere_steps"
+        )
+        launches.append(
+            lambda k=k: clrt.event_ms(k(rt.queue, (items,), None, out, np.int32(steps)))
+        )
+    rates = [
+        (items * 16 * steps / ms / 1e3, ms, iqr) for ms, iqr in interleaved(launches, repeats)
+    ]  # M steps/s
     peak_steps, ms, iqr = max(rates)
     t_ms, t_steps = sphere
     ours = n_rays * t_steps / t_ms / 1e3
-    print(f"\npeak (benchmarks/peak.cl, 1 / 2 / 4 / 8 chains): {' / '.join(f'{r:.0f}' for r, _, _ in rates)} M sphere steps/s; "
-          f"peak {peak_steps:.0f} ({peak_steps * 13 / 1e3:.0f} GFLOP/s at 13 per step), median {ms:.1f} ms (IQR {iqr:.1f}); "
-          f"the 16-lane sphere tracer on the sphere scene: {ours:.0f} M steps/s, {ours / peak_steps:.1%} of the peak")
+    print(
+        f"\npeak (benchmarks/peak.cl, 1 / 2 / 4 / 8 chains): {' / '.join(f'{r:.0f}' for r, _, _ in rates)} M sphere steps/s; "
+        f"peak {peak_steps:.0f} ({peak_steps * 13 / 1e3:.0f} GFLOP/s at 13 per step), median {ms:.1f} ms (IQR {iqr:.1f}); "
+        f"the 16-lane sphere tracer on the sphere scene: {ours:.0f} M steps/s, {ours / peak_steps:.1%} of the peak"
+    )
 
 
 _PEAK_PROGRAMS: dict = {}
@@ -159,13 +206,15 @@ def _peak_program(rt, scene, chains):
     from sdfbench.codegen.emit import emit_scene
     from sdfbench.trace.programs import program_source
     from sdfbench.trace.tracer import kernel_files
+
     key = (scene.hash, chains)
     if key not in _PEAK_PROGRAMS:
         code = emit_scene(scene.shape, packet=16)
-        src = (program_source(code, *kernel_files(16)) + "\n"
-               + (HERE / "roofline.cl").read_text())
-        _PEAK_PROGRAMS[key] = (rt.build(src, ("-D", "LANES=16", "-D", f"CHAINS={chains}")),
-                               rt.buffer(code.params.astype(np.float32)))
+        src = program_source(code, *kernel_files(16)) + "\n" + (HERE / "roofline.cl").read_text()
+        _PEAK_PROGRAMS[key] = (
+            rt.build(src, ("-D", "LANES=16", "-D", f"CHAINS={chains}")),
+            rt.buffer(code.params.astype(np.float32)),
+        )
     return _PEAK_PROGRAMS[key]
 
 
@@ -174,18 +223,25 @@ def copy_bandwidth(rt, scene, repeats, mib=64):
     written over its kernel time, `mib` MiB each way: 64 is about the 1024^2 frame's 61 bytes a
     pixel, far past the caches) and of its fill kernel (bytes written, `mib` MiB), medians."""
     import pyopencl as cl
+
     n = mib * 2**20 // 16
     a, b = rt.buffer(np.ones(n * 4, np.float32)), rt.empty(n * 16)
     prg = _peak_program(rt, scene, 1)[0]
     copy, fill = cl.Kernel(prg, "copy"), cl.Kernel(prg, "fill")
-    (c_ms, _), (f_ms, _) = interleaved([lambda: clrt.event_ms(copy(rt.queue, (n,), None, a, b)),
-                                        lambda: clrt.event_ms(fill(rt.queue, (n,), None, b))], repeats)
+    (c_ms, _), (f_ms, _) = interleaved(
+        [
+            lambda: clrt.event_ms(copy(rt.queue, (n,), None, a, b)),
+            lambda: clrt.event_ms(fill(rt.queue, (n,), None, b)),
+        ],
+        repeats,
+    )
     return 2 * n * 16 / c_ms / 1e6, n * 16 / f_ms / 1e6, c_ms, f_ms
 
 
 def _common_args(trace) -> dict:
     """`trace`'s kernel arguments of the TRACE_ARGS group (every tracer's first), by name."""
     from sdfbench.trace.programs import ARGS
+
     return dict(zip((a.name for a in ARGS["TRACE_ARGS"]), trace.args))
 
 
@@ -194,6 +250,7 @@ def step_peak(rt, trace, repeats, kind, steps=256):
     scene_steps (`kind` "scene": the scene's packet step) or grid_steps ("grid": the trilinear read
     of `trace`'s grid), every lane busy for `steps` steps, the best of 1, 2 and 4 chains a work-item."""
     import pyopencl as cl
+
     W, H = trace.size
     items = (W // 4, H // 4)  # one 4x4 tile a work-item
     out = rt.empty(items[0] * items[1] * 16 * 4)
@@ -208,10 +265,25 @@ def step_peak(rt, trace, repeats, kind, steps=256):
             g = trace.grid
             nx, ny, nz = g.distance.shape
             k = cl.Kernel(prg, "grid_steps")
-            args = (pbuf, common["cam"], common["rays"], trace.args[-1], *np.float32(g.origin), np.float32(g.spacing),
-                    np.int32(nx), np.int32(ny), np.int32(nz), out, np.int32(steps))
-        launches.append(lambda k=k, args=args: clrt.event_ms(k(rt.queue, items, rt.packet_local_size, *args)))
-    return max(items[0] * items[1] * 16 * steps / ms / 1e6 for ms, _ in interleaved(launches, repeats))
+            args = (
+                pbuf,
+                common["cam"],
+                common["rays"],
+                trace.args[-1],
+                *np.float32(g.origin),
+                np.float32(g.spacing),
+                np.int32(nx),
+                np.int32(ny),
+                np.int32(nz),
+                out,
+                np.int32(steps),
+            )
+        launches.append(
+            lambda k=k, args=args: clrt.event_ms(k(rt.queue, items, rt.packet_local_size, *args))
+        )
+    return max(
+        items[0] * items[1] * 16 * steps / ms / 1e6 for ms, _ in interleaved(launches, repeats)
+    )
 
 
 def frame_bytes(trace) -> tuple[int, int]:
@@ -231,20 +303,28 @@ def goal_roofline(repeats):
     compute bound is low by their share); its normals are true f, at the scene step's peak."""
     rt = clrt.runtime(None)
     scenes = {n: sdfbench.load(HERE.parent / "scenes" / f"{n}.toml") for n in ("sphere", "blobs")}
-    cases = [("sphere", (1024, 1024), "sphere", {"lanes": 16}), ("sphere", (1024, 1024), "segment", {"lanes": 16}),
-             ("blobs", (640, 512), "sphere", {"lanes": 16}), ("blobs", (640, 512), "segment", {"lanes": 16}),
-             ("blobs", (640, 512), "grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4})]
+    cases = [
+        ("sphere", (1024, 1024), "sphere", {"lanes": 16}),
+        ("sphere", (1024, 1024), "segment", {"lanes": 16}),
+        ("blobs", (640, 512), "sphere", {"lanes": 16}),
+        ("blobs", (640, 512), "segment", {"lanes": 16}),
+        ("blobs", (640, 512), "grid", {"lanes": 16, "res": 64, "iters": 10, "resumes": 4}),
+    ]
     traces = [prepare(scenes[n], m, size=size, **kw) for n, size, m, kw in cases]
     times = interleaved([lambda t=t: t.time(repeats=1, warmup=0)[0] for t in traces], repeats)
     bw, fill_bw, bw_ms, fill_ms = copy_bandwidth(rt, scenes["sphere"], repeats)
-    print(f"\nroofline: copy bandwidth {bw:.1f} GB/s (roofline.cl's copy, 64 MiB each way, {bw_ms:.2f} ms), "
-          f"fill {fill_bw:.1f} GB/s (64 MiB written, {fill_ms:.2f} ms); "
-          "step peaks: roofline.cl, every lane busy, best of 1/2/4 chains\n")
-    print("| kernel | ms (IQR) | MB a frame (read + written) | memory bound ms (copy; write bound) | M evaluations | "
-          "step peak G/s | compute bound ms | time / larger bound (copy; write) |")
+    print(
+        f"\nroofline: copy bandwidth {bw:.1f} GB/s (roofline.cl's copy, 64 MiB each way, {bw_ms:.2f} ms), "
+        f"fill {fill_bw:.1f} GB/s (64 MiB written, {fill_ms:.2f} ms); "
+        "step peaks: roofline.cl, every lane busy, best of 1/2/4 chains\n"
+    )
+    print(
+        "| kernel | ms (IQR) | MB a frame (read + written) | memory bound ms (copy; write bound) | M evaluations | "
+        "step peak G/s | compute bound ms | time / larger bound (copy; write) |"
+    )
     print("|---|---|---|---|---|---|---|---|")
     peaks = {}
-    for (name, size, m, kw), (ms, iqr), t in zip(cases, times, traces):
+    for (name, size, m, _kw), (ms, iqr), t in zip(cases, times, traces):
         fr = t.run()
         normal_evals = int(fr.hit.sum()) * (1 if t.scene.shape.has_gradient else 6)
         march = float(fr.steps.sum())
@@ -259,19 +339,27 @@ def goal_roofline(repeats):
         else:
             comp = (march + normal_evals) / peaks[name, "scene"] / 1e6
             peak = f"{peaks[name, 'scene']:.2f}"
-        print(f"| {name} {'x'.join(map(str, size))}, {m} x16 | {ms:.2f} ({iqr:.2f}) | {read / 1e6:.1f} + {written / 1e6:.1f} | "
-              f"{mem:.2f}; {mem_w:.2f} | {(march + normal_evals) / 1e6:.2f} | {peak} | {comp:.2f} | "
-              f"{ms / max(mem, comp):.2f}x; {ms / max(mem_w, comp):.2f}x |")
+        print(
+            f"| {name} {'x'.join(map(str, size))}, {m} x16 | {ms:.2f} ({iqr:.2f}) | {read / 1e6:.1f} + {written / 1e6:.1f} | "
+            f"{mem:.2f}; {mem_w:.2f} | {(march + normal_evals) / 1e6:.2f} | {peak} | {comp:.2f} | "
+            f"{ms / max(mem, comp):.2f}x; {ms / max(mem_w, comp):.2f}x |"
+        )
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=12)
-    ap.add_argument("--only", choices=("sphere", "blobs", "danielsson", "roofline"), help="one goal (the peak comes with sphere)")
+    ap.add_argument(
+        "--only",
+        choices=("sphere", "blobs", "danielsson", "roofline"),
+        help="one goal (the peak comes with sphere)",
+    )
     a = ap.parse_args()
     warnings.simplefilter("ignore")
     rt = clrt.runtime(None)
-    print(f"device: {rt.name}; Embree: embreex, 2 threads, {MESH_RES}^3 mesh; medians (IQR) of {a.repeats} interleaved repeats\n")
+    print(
+        f"device: {rt.name}; Embree: embreex, 2 threads, {MESH_RES}^3 mesh; medians (IQR) of {a.repeats} interleaved repeats\n"
+    )
     print("| goal | ours ms (IQR) | peer ms (IQR) | peer / ours | goal | | notes |")
     print("|---|---|---|---|---|---|---|")
     if a.only in (None, "sphere"):

@@ -9,6 +9,7 @@ the load, each pass, the swap and the finish, and the idle gaps between launches
 
     python benchmarks/transform.py [--breakdown]
 """
+
 import argparse
 import statistics
 import time
@@ -38,6 +39,7 @@ def ours(inside, rt, repeats=5):
         d, ms = vector_transform(inside, 1.0, rt)
         kernel_ms.append(ms)
         return d
+
     wall, d = median_s(run, repeats)
     return wall, d, statistics.median(kernel_ms[1:])
 
@@ -63,17 +65,23 @@ def main():
         x, y, z = np.meshgrid(*[np.arange(n) - n / 2 + 0.3] * 3, indexing="ij")
         inside = x * x + y * y + z * z < (n / 3) ** 2  # a sphere, off the sample centres
         if args.breakdown:
-            print(f"{n}^3: " + ", ".join(f"{k} {v:.1f}" for k, v in breakdown(inside, rt).items()) + " (ms)")
+            print(
+                f"{n}^3: "
+                + ", ".join(f"{k} {v:.1f}" for k, v in breakdown(inside, rt).items())
+                + " (ms)"
+            )
             continue
         ours_s, mine, kernel_ms = ours(inside, rt)
-        edt_s, peer = median_s(lambda: edt_signed(inside, 1.0), 5)
-        scipy_s, exact = median_s(lambda: exact_transform(inside, 1.0), 3)
+        edt_s, peer = median_s(lambda inside=inside: edt_signed(inside, 1.0), 5)
+        scipy_s, exact = median_s(lambda inside=inside: exact_transform(inside, 1.0), 3)
         paper, _ = vector_transform(inside, 1.0, rt, variant="paper")
         e, ep = np.abs(mine - exact), np.abs(paper - exact)
-        print(f"{n}^3: ours {ours_s:.3f} s (kernels {kernel_ms / 1e3:.3f} s), edt {edt_s:.3f} s, scipy {scipy_s:.2f} s; "
-              f"speed-up over edt {edt_s / ours_s:.2f}x, over scipy {scipy_s / ours_s:.1f}x; "
-              f"error (voxels) ours max {e.max():.3f} mean {e.mean():.2e}, paper max {ep.max():.2f} mean {ep.mean():.3f}, "
-              f"edt vs scipy max {np.abs(peer - exact).max():.1e}")
+        print(
+            f"{n}^3: ours {ours_s:.3f} s (kernels {kernel_ms / 1e3:.3f} s), edt {edt_s:.3f} s, scipy {scipy_s:.2f} s; "
+            f"speed-up over edt {edt_s / ours_s:.2f}x, over scipy {scipy_s / ours_s:.1f}x; "
+            f"error (voxels) ours max {e.max():.3f} mean {e.mean():.2e}, paper max {ep.max():.2f} mean {ep.mean():.3f}, "
+            f"edt vs scipy max {np.abs(peer - exact).max():.1e}"
+        )
 
 
 if __name__ == "__main__":

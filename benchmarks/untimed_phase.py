@@ -33,24 +33,34 @@ def _calls():
     from sdfbench.report import html
     from sdfbench.scene.model import load
     from sdfbench.truth import golden
+
     scenes = [load(p) for p in bundled_scenes()]
-    warm = [(html._warm, sc, html.scene_methods(sc), golden.scaled_size(sc, html.REPORT_WIDTH), None) for sc in scenes]
-    return [(f"stress {n}", c) for n, c in zip(stress.ORDER, stress.case_calls())] + \
-           [(f"render {sc.name}", c) for sc, c in zip(scenes, warm)]
+    warm = [
+        (html._warm, sc, html.scene_methods(sc), golden.scaled_size(sc, html.REPORT_WIDTH), None)
+        for sc in scenes
+    ]
+    return [(f"stress {n}", c) for n, c in zip(stress.ORDER, stress.case_calls())] + [
+        (f"render {sc.name}", c) for sc, c in zip(scenes, warm)
+    ]
 
 
 def child(jobs: int, warm_again: bool) -> None:
     from sdfbench import workers
+
     names, calls = zip(*_calls())
     t = time.perf_counter()
     took = workers.run([(_timed, *c) for c in calls], jobs)
     wall = time.perf_counter() - t
     for n, s in zip(names, took):
         print(f"  {n:28} {s:6.1f} s")
-    print(f"  {len(calls)} calls in {jobs} process(es): {sum(took):.1f} s of work in {wall:.1f} s wall")
+    print(
+        f"  {len(calls)} calls in {jobs} process(es): {sum(took):.1f} s of work in {wall:.1f} s wall"
+    )
     if warm_again:
         renders = [c for n, c in zip(names, calls) if n.startswith("render")]
-        print(f"  the renders again, PoCL's cache full, one process: {sum(_timed(*c) for c in renders):.1f} s")
+        print(
+            f"  the renders again, PoCL's cache full, one process: {sum(_timed(*c) for c in renders):.1f} s"
+        )
 
 
 def main() -> None:
@@ -61,11 +71,15 @@ def main() -> None:
     if args.child:
         return child(args.child, args.child > 1)
     for jobs in (1, args.jobs):
-        with tempfile.TemporaryDirectory(prefix="sdfbench-pocl-") as pocl, \
-                tempfile.TemporaryDirectory(prefix="sdfbench-cache-") as cache:
+        with (
+            tempfile.TemporaryDirectory(prefix="sdfbench-pocl-") as pocl,
+            tempfile.TemporaryDirectory(prefix="sdfbench-cache-") as cache,
+        ):
             print(f"{jobs} process(es), empty PoCL cache:", flush=True)
             env = {**os.environ, "POCL_CACHE_DIR": pocl, "SDFBENCH_CACHE": cache}
-            subprocess.run([sys.executable, __file__, "--child", str(jobs)], env=env, check=True, cwd=ROOT)
+            subprocess.run(
+                [sys.executable, __file__, "--child", str(jobs)], env=env, check=True, cwd=ROOT
+            )
 
 
 if __name__ == "__main__":

@@ -44,6 +44,7 @@ from .versions import __version__
 def render(scene, method="sphere", **kw):
     """Trace a frame with one of the OpenCL tracers (see `sdfbench.trace.prepare`)."""
     from .trace import render as _render
+
     return _render(scene, method, **kw)
 
 

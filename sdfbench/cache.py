@@ -14,7 +14,6 @@ from .errors import InputError
 from .frame import Frame
 from .versions import __version__
 
-
 # Bump when what an entry holds changes for the same inputs (a reference or metric algorithm, a
 # file format): the package version alone stays 0.1.0 between such changes, and an old entry
 # would be reused.  2: frames validated on load, the layout by stage; 3: certified references
@@ -31,8 +30,17 @@ def key(kind: str, scenes=(), **parts) -> str:
     two files that differ only in name share it (compare's scene check relies on that), while a
     cached result names its scene in its meta, rows and plots."""
     ids = [[s.hash, s.name] for s in scenes]
-    blob = json.dumps({"kind": kind, "scenes": ids, **parts, "sdfbench": __version__, "cache_format": CACHE_FORMAT},
-                      sort_keys=True, default=str)
+    blob = json.dumps(
+        {
+            "kind": kind,
+            "scenes": ids,
+            **parts,
+            "sdfbench": __version__,
+            "cache_format": CACHE_FORMAT,
+        },
+        sort_keys=True,
+        default=str,
+    )
     return f"{kind}-{hashlib.sha256(blob.encode()).hexdigest()[:24]}"
 
 
@@ -48,8 +56,10 @@ def _store(p, write) -> None:
         if p.parent not in _warned:
             _warned.add(p.parent)
             why = e.line() if isinstance(e, InputError) else (e.strerror or str(e))
-            print(f"sdfbench: warning: cannot write the cache in {p.parent} ({why}); going on uncached",
-                  file=sys.stderr)
+            print(
+                f"sdfbench: warning: cannot write the cache in {p.parent} ({why}); going on uncached",
+                file=sys.stderr,
+            )
 
 
 def _drop(p) -> None:
@@ -96,7 +106,12 @@ def data(k: str, compute, check=None):
                 if check:
                     check(d["value"])
                 return d["value"]
-        except (InputError, KeyError, TypeError, ValueError):  # damaged, nested too deeply, not a file: recomputed
+        except (
+            InputError,
+            KeyError,
+            TypeError,
+            ValueError,
+        ):  # damaged, nested too deeply, not a file: recomputed
             pass
         _drop(p)
     d = compute()

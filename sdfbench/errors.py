@@ -46,9 +46,23 @@ class SdfbenchWarning(UserWarning):
 # Characters that user text must not send raw to a terminal (DESIGN.md, user text): C0 and C1
 # controls (ESC starts the sequences that retitle or clear a terminal, BEL rings it) and the
 # bidirectional overrides, all but newline, tab and carriage return (progress bars use those).
-_CONTROL = "".join(chr(c) for c in [*range(0x00, 0x09), 0x0B, 0x0C, *range(0x0E, 0x20), *range(0x7F, 0xA0),
-                                    0x200E, 0x200F, *range(0x202A, 0x202F), *range(0x2066, 0x206A)])
-_ESCAPES = {ord(c): (f"\\x{ord(c):02x}" if ord(c) < 0x100 else f"\\u{ord(c):04x}") for c in _CONTROL}
+_CONTROL = "".join(
+    chr(c)
+    for c in [
+        *range(0x00, 0x09),
+        0x0B,
+        0x0C,
+        *range(0x0E, 0x20),
+        *range(0x7F, 0xA0),
+        0x200E,
+        0x200F,
+        *range(0x202A, 0x202F),
+        *range(0x2066, 0x206A),
+    ]
+)
+_ESCAPES = {
+    ord(c): (f"\\x{ord(c):02x}" if ord(c) < 0x100 else f"\\u{ord(c):04x}") for c in _CONTROL
+}
 
 
 def printable(text: str) -> str:

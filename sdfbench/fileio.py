@@ -12,7 +12,6 @@ import contextlib
 import io
 import json
 import os
-import tempfile
 from pathlib import Path
 from typing import Iterator
 
@@ -124,11 +123,18 @@ def _owned_temp(path: Path, kind: str) -> Iterator[Path]:
     """A temp path beside `path` (``.<name>.sdfbench-<token><kind>``, not yet created) whose owner
     record is written first; the record and anything left at the temp path go afterwards."""
     import secrets
+
     token = secrets.token_hex(8)
     stem = path.parent / f".{path.name}.sdfbench-{token}"
     owner = Path(f"{stem}.owner")
-    record = {"tool": "sdfbench", "token": token, "target": path.name, "kind": kind, "pid": os.getpid(),
-              "start": _process_start(os.getpid())}
+    record = {
+        "tool": "sdfbench",
+        "token": token,
+        "target": path.name,
+        "kind": kind,
+        "pid": os.getpid(),
+        "start": _process_start(os.getpid()),
+    }
     owner.write_text(json.dumps(record))
     tmp = Path(f"{stem}{kind}")
     try:
@@ -140,6 +146,7 @@ def _owned_temp(path: Path, kind: str) -> Iterator[Path]:
 
 def _remove_path(p: Path) -> None:
     import shutil
+
     if p.is_dir() and not p.is_symlink():
         shutil.rmtree(p, ignore_errors=True)
     elif p.exists() or p.is_symlink():
@@ -149,6 +156,7 @@ def _remove_path(p: Path) -> None:
 def _stale_owners(path: Path) -> list[tuple[Path, dict]]:
     """Owner records of temps of `path` whose owner no longer runs: (record's path, record)."""
     import re
+
     pattern = re.compile(rf"^\.{re.escape(path.name)}\.sdfbench-([0-9a-f]{{16}})\.owner$")
     out = []
     try:
@@ -163,8 +171,13 @@ def _stale_owners(path: Path) -> list[tuple[Path, dict]]:
             rec = loads_json(read_input(e.path, "owner record"), e.path)
         except InputError:  # not one of ours: too large, not JSON, not a regular file
             continue
-        if (isinstance(rec, dict) and rec.get("tool") == "sdfbench" and rec.get("token") == m.group(1)
-                and rec.get("target") == path.name and not _alive(rec)):
+        if (
+            isinstance(rec, dict)
+            and rec.get("tool") == "sdfbench"
+            and rec.get("token") == m.group(1)
+            and rec.get("target") == path.name
+            and not _alive(rec)
+        ):
             out.append((Path(e.path), rec))
     return out
 
@@ -173,7 +186,7 @@ def remove_stale_temps(path: Path) -> None:
     """Remove the temps of `path` left by a writer that was killed (its owner record says so).  A
     folder swap interrupted between its two renames (no ``RENAME_EXCHANGE``) left the old set
     aside and nothing at `path`: it is put back first."""
-    for owner, rec in _stale_owners(path):
+    for owner, _rec in _stale_owners(path):
         stem = str(owner)[: -len(".owner")]
         old = Path(stem + ".old")
         if old.is_dir() and not old.is_symlink() and not (path.exists() or path.is_symlink()):
@@ -183,7 +196,9 @@ def remove_stale_temps(path: Path) -> None:
         owner.unlink(missing_ok=True)
 
 
-MARKER = ".sdfbench-output"  # in every folder sdfbench writes as a whole (report, bench --out, --png)
+MARKER = (
+    ".sdfbench-output"  # in every folder sdfbench writes as a whole (report, bench --out, --png)
+)
 
 
 def check_folder_target(path: str | os.PathLike, what: str = "--out") -> Path:
@@ -202,12 +217,22 @@ def check_folder_target(path: str | os.PathLike, what: str = "--out") -> Path:
     if path.exists():
         if not path.is_dir():
             raise InputError(what, "", f"{text} exists and is not a folder; refusing to replace it")
-        if path == Path(os.getcwd()).resolve() or Path(os.getcwd()).resolve().is_relative_to(path.resolve()):
-            raise InputError(what, "", f"{text} is the working folder (or holds it): a folder output is "
-                             "swapped in whole, which the working folder cannot be; give a folder inside it")
+        if path == Path(os.getcwd()).resolve() or Path(os.getcwd()).resolve().is_relative_to(
+            path.resolve()
+        ):
+            raise InputError(
+                what,
+                "",
+                f"{text} is the working folder (or holds it): a folder output is "
+                "swapped in whole, which the working folder cannot be; give a folder inside it",
+            )
         if any(path.iterdir()) and not (path / MARKER).is_file():
-            raise InputError(what, "", f"{text} holds files that sdfbench did not write (no {MARKER}); "
-                             "give a new or empty folder")
+            raise InputError(
+                what,
+                "",
+                f"{text} holds files that sdfbench did not write (no {MARKER}); "
+                "give a new or empty folder",
+            )
     parent = path.resolve().parent
     check_file_target(parent / f".{path.name}.probe", what)  # the parent: a folder we can write in
     return path
@@ -227,7 +252,9 @@ def _written(folder: Path) -> set[str] | None:
 
 
 def _files(folder: Path) -> list[str]:
-    return sorted(str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file() or p.is_symlink())
+    return sorted(
+        str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file() or p.is_symlink()
+    )
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -235,6 +262,7 @@ def _exchange(a: Path, b: Path) -> bool:
     where the system or the filesystem cannot (the caller then renames twice, with recovery)."""
     import ctypes
     import errno
+
     try:
         libc = ctypes.CDLL(None, use_errno=True)
         fn = libc.renameat2
@@ -245,13 +273,21 @@ def _exchange(a: Path, b: Path) -> bool:
     if fn(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
         return True
     err = ctypes.get_errno()
-    if err in (errno.EINVAL, errno.ENOSYS, errno.ENOTSUP, errno.EXDEV, getattr(errno, "EOPNOTSUPP", errno.ENOTSUP)):
+    if err in (
+        errno.EINVAL,
+        errno.ENOSYS,
+        errno.ENOTSUP,
+        errno.EXDEV,
+        getattr(errno, "EOPNOTSUPP", errno.ENOTSUP),
+    ):
         return False
     raise OSError(err, os.strerror(err), str(a))
 
 
 @contextlib.contextmanager
-def atomic_folder(path: str | os.PathLike, *, keep: bool = False, what: str = "--out") -> Iterator[Path]:
+def atomic_folder(
+    path: str | os.PathLike, *, keep: bool = False, what: str = "--out"
+) -> Iterator[Path]:
     """Build a folder's new contents in a sibling temp folder, then swap it in: a reader sees the
     old set or the new one at every instant, never a mix and never nothing (``RENAME_EXCHANGE``;
     where the filesystem lacks it, two renames, and the next run puts back an old set that a kill
@@ -262,6 +298,7 @@ def atomic_folder(path: str | os.PathLike, *, keep: bool = False, what: str = "-
     a report folder are never lost.  ``keep``: carry every old file the new set does not replace
     (outputs that add files to a folder, as ``--png``)."""
     import shutil
+
     path = check_folder_target(path, what)
     path.parent.mkdir(parents=True, exist_ok=True)
     remove_stale_temps(path)
@@ -285,15 +322,28 @@ def atomic_folder(path: str | os.PathLike, *, keep: bool = False, what: str = "-
                 shutil.copy2(path / rel, dst, follow_symlinks=False)
                 if mine:
                     written.add(rel)  # kept (--png), still sdfbench's
-        (tmp / MARKER).write_text(json.dumps({"tool": "sdfbench", "note": "written by sdfbench: the next run "
-                                              "replaces the files listed here and keeps every other",
-                                              "written": sorted(written)}, indent=0) + "\n")
-        check_folder_target(path, what)  # still ours (nothing put a link or a user's folder there meanwhile)
+        (tmp / MARKER).write_text(
+            json.dumps(
+                {
+                    "tool": "sdfbench",
+                    "note": "written by sdfbench: the next run "
+                    "replaces the files listed here and keeps every other",
+                    "written": sorted(written),
+                },
+                indent=0,
+            )
+            + "\n"
+        )
+        check_folder_target(
+            path, what
+        )  # still ours (nothing put a link or a user's folder there meanwhile)
         if not path.exists():
             os.rename(tmp, path)
         elif not _exchange(tmp, path):
             old = Path(str(tmp)[: -len(".tmpdir")] + ".old")
-            os.rename(path, old)  # a kill here leaves the old set at `old`: remove_stale_temps restores it
+            os.rename(
+                path, old
+            )  # a kill here leaves the old set at `old`: remove_stale_temps restores it
             os.rename(tmp, path)
             _remove_path(old)
         # after the exchange the old set sits at `tmp`, removed with the owner record
@@ -339,14 +389,19 @@ def locked(path: str | os.PathLike) -> Iterator[None]:
     """Hold an exclusive lock on ``<path>.lock`` (beside the shared file `path`) for the block, so
     that read-modify-write cycles of concurrent runs do not lose each other's changes."""
     import fcntl
+
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     lock = path.with_name(path.name + ".lock")
     try:
         fh = open(lock, "a")
     except OSError as e:  # a folder or an unwritable file where the lock should be
-        raise InputError(str(lock), "", f"cannot be opened as a lock file ({e.strerror or e}); it is sdfbench's "
-                         "and holds nothing: remove it") from None
+        raise InputError(
+            str(lock),
+            "",
+            f"cannot be opened as a lock file ({e.strerror or e}); it is sdfbench's "
+            "and holds nothing: remove it",
+        ) from None
     with fh:
         fcntl.flock(fh.fileno(), fcntl.LOCK_EX)
         try:
@@ -363,6 +418,7 @@ def unique_name(name: str) -> str:
     if safe == name and len(name) <= NAME_STEM_MAX:
         return name
     import hashlib
+
     return f"{safe[:NAME_STEM_MAX]}~{hashlib.sha256(name.encode()).hexdigest()[:8]}"
 
 
@@ -387,16 +443,28 @@ def check_path_length(text: str, what: str) -> None:
     parts = Path(text).parts
     long = [p for p in parts if len(os.fsencode(p)) > name_max]
     if long:
-        raise InputError(what, "", f"a path component is {len(os.fsencode(long[0]))} bytes ({long[0][:40]}...); "
-                         f"this filesystem allows {name_max}")
+        raise InputError(
+            what,
+            "",
+            f"a path component is {len(os.fsencode(long[0]))} bytes ({long[0][:40]}...); "
+            f"this filesystem allows {name_max}",
+        )
     if parts and len(os.fsencode(parts[-1])) + TEMP_EXTRA > name_max:
-        raise InputError(what, "", f"the name {parts[-1][:40]}... is {len(os.fsencode(parts[-1]))} bytes: sdfbench "
-                         f"writes it through a temp {TEMP_EXTRA} bytes longer, and this filesystem allows "
-                         f"{name_max}; give a name of at most {name_max - TEMP_EXTRA} bytes")
+        raise InputError(
+            what,
+            "",
+            f"the name {parts[-1][:40]}... is {len(os.fsencode(parts[-1]))} bytes: sdfbench "
+            f"writes it through a temp {TEMP_EXTRA} bytes longer, and this filesystem allows "
+            f"{name_max}; give a name of at most {name_max - TEMP_EXTRA} bytes",
+        )
     full = len(os.fsencode(os.path.abspath(text))) + TEMP_EXTRA
     if full > path_max:
-        raise InputError(what, "", f"the path is {full - TEMP_EXTRA} bytes (with its temp, {full}); the system "
-                         f"allows {path_max}")
+        raise InputError(
+            what,
+            "",
+            f"the path is {full - TEMP_EXTRA} bytes (with its temp, {full}); the system "
+            f"allows {path_max}",
+        )
 
 
 def _existing_ancestor(path: Path) -> Path:
@@ -414,6 +482,7 @@ def safe_name(name: str) -> str:
 
     Scene names are user text: this keeps them from escaping an output folder ('../x', '/etc')."""
     import re
+
     s = re.sub(r"\.{2,}", ".", re.sub(r"[^A-Za-z0-9_.-]+", "_", name)).strip("._") or "scene"
     return s[:100]
 
@@ -427,17 +496,19 @@ def safe_name(name: str) -> str:
 # Python's recursion (a deeper document is refused, never a RecursionError).
 
 MiB = 1 << 20
-MAX_PIXELS = 64 * 1024 * 1024  # a frame's pixels at most (a camera size, --size, a frame file's arrays)
-MAX_SIDE = 16384               # and on a side
+MAX_PIXELS = (
+    64 * 1024 * 1024
+)  # a frame's pixels at most (a camera size, --size, a frame file's arrays)
+MAX_SIDE = 16384  # and on a side
 INPUT_LIMITS = {  # bytes, by kind of input
-    "scene file": 16 * MiB,       # a 100,000-blob scene written out is about 5 MB
+    "scene file": 16 * MiB,  # a 100,000-blob scene written out is about 5 MB
     "sweep file": 1 * MiB,
-    "results file": 256 * MiB,    # results.json / table.json / stress.json of a large bench
-    "texture image": 64 * MiB,    # the compressed file; its decoded size is checked apart
+    "results file": 256 * MiB,  # results.json / table.json / stress.json of a large bench
+    "texture image": 64 * MiB,  # the compressed file; its decoded size is checked apart
     "mesh file": 256 * MiB,
-    "frame file": 4096 * MiB,     # an 8192x8192 float64 frame with its optional arrays, inflated
-    "owner record": 4096,         # a temp's owner record is a few hundred bytes; a larger file is not one
-    "output marker": 16 * MiB,    # a folder output's list of the files sdfbench wrote
+    "frame file": 4096 * MiB,  # an 8192x8192 float64 frame with its optional arrays, inflated
+    "owner record": 4096,  # a temp's owner record is a few hundred bytes; a larger file is not one
+    "output marker": 16 * MiB,  # a folder output's list of the files sdfbench wrote
 }
 
 
@@ -445,6 +516,7 @@ def check_input_file(path: str | os.PathLike, what: str, key: str = "") -> Path:
     """`path` as an input of kind `what` (a key of `INPUT_LIMITS`), or `InputError` naming it:
     missing, a folder, not a regular file, or over the kind's limit."""
     import stat
+
     src = os.fspath(path)
     try:
         st = os.stat(src)
@@ -455,10 +527,18 @@ def check_input_file(path: str | os.PathLike, what: str, key: str = "") -> Path:
     if stat.S_ISDIR(st.st_mode):
         raise InputError(src, key, f"is a folder, not a {what}")
     if not stat.S_ISREG(st.st_mode):
-        raise InputError(src, key, f"not a regular file (a device, FIFO or socket): refusing to read it as a {what}")
+        raise InputError(
+            src,
+            key,
+            f"not a regular file (a device, FIFO or socket): refusing to read it as a {what}",
+        )
     limit = INPUT_LIMITS[what]
     if st.st_size > limit:
-        raise InputError(src, key, f"is {st.st_size / MiB:.1f} MiB; a {what} may be at most {limit / MiB:.0f} MiB")
+        raise InputError(
+            src,
+            key,
+            f"is {st.st_size / MiB:.1f} MiB; a {what} may be at most {limit / MiB:.0f} MiB",
+        )
     return Path(src)
 
 
@@ -473,7 +553,9 @@ def read_input(path: str | os.PathLike, what: str, key: str = "") -> bytes:
     except OSError as e:
         raise InputError(str(path), key, f"cannot read: {e.strerror or e}") from None
     if len(data) > limit:
-        raise InputError(str(path), key, f"holds more than {limit / MiB:.0f} MiB; a {what} may be at most that")
+        raise InputError(
+            str(path), key, f"holds more than {limit / MiB:.0f} MiB; a {what} may be at most that"
+        )
     return data
 
 
@@ -489,13 +571,16 @@ def loads_json(text: str | bytes, src: str, key: str = ""):
         raise InputError(src, key, f"not JSON ({e})") from None
 
 
-def npz_headers(path: str | os.PathLike, what: str = "frame file", *, max_pixels: int | None = None) -> dict:
+def npz_headers(
+    path: str | os.PathLike, what: str = "frame file", *, max_pixels: int | None = None
+) -> dict:
     """{array name: (shape, dtype)} of an ``.npz`` read from the members' headers alone, nothing
     inflated; `InputError` for a file that is not a bounded regular file, not a zip of ``.npy``
     members, holds an object (pickled) array, declares an image of more than `max_pixels` pixels,
     or declares more bytes in all than the kind's limit (`INPUT_LIMITS`): an npz bomb (a 1.5 MB
     file declaring 20000x20000 float32) is refused before any allocation."""
     import zipfile
+
     src = os.fspath(path)
     check_input_file(path, what)
     out, total = {}, 0
@@ -507,13 +592,21 @@ def npz_headers(path: str | os.PathLike, what: str = "frame file", *, max_pixels
                 with z.open(info) as fh:
                     fmt = np.lib.format
                     version = fmt.read_magic(fh)
-                    read = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+                    read = (
+                        fmt.read_array_header_1_0
+                        if version == (1, 0)
+                        else fmt.read_array_header_2_0
+                    )
                     shape, fortran, dtype = read(fh, max_header_size=10000)
                 name = info.filename[:-4]
                 if dtype.hasobject:
-                    raise InputError(src, name, "holds pickled (object) data, which is never loaded")
+                    raise InputError(
+                        src, name, "holds pickled (object) data, which is never loaded"
+                    )
                 if max_pixels is not None and len(shape) >= 2 and shape[0] * shape[1] > max_pixels:
-                    raise InputError(src, name, f"declares {shape[1]}x{shape[0]} pixels, more than {max_pixels}")
+                    raise InputError(
+                        src, name, f"declares {shape[1]}x{shape[0]} pixels, more than {max_pixels}"
+                    )
                 total += int(np.prod(shape, dtype=object)) * dtype.itemsize
                 out[name] = (tuple(shape), dtype)
     except InputError:
@@ -522,6 +615,10 @@ def npz_headers(path: str | os.PathLike, what: str = "frame file", *, max_pixels
         raise InputError(src, "", f"not a readable .npz {what} ({type(e).__name__}: {e})") from None
     limit = INPUT_LIMITS[what]
     if total > limit:
-        raise InputError(src, "", f"its arrays declare {total / MiB:.0f} MiB in all; a {what} may hold at most "
-                         f"{limit / MiB:.0f} MiB")
+        raise InputError(
+            src,
+            "",
+            f"its arrays declare {total / MiB:.0f} MiB in all; a {what} may hold at most "
+            f"{limit / MiB:.0f} MiB",
+        )
     return out

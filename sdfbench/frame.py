@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -62,11 +61,20 @@ class Frame:
 
     def arrays(self) -> dict[str, np.ndarray]:
         meta = {"format_version": FORMAT_VERSION, **self.meta}
-        out = {"depth": self.depth.astype(_depth_dtype(self.depth)), "hit": self.hit,
-               "status": self.status.astype(np.uint8), "normal": self.normal.astype(np.float32),
-               "steps": self.steps.astype(np.int32), "meta": np.array(fileio.dumps(meta))}
-        out.update({k: np.asarray(v).astype(_kept_dtype(k, np.asarray(v))) if k in OPTIONAL else v
-                    for k, v in self.extra.items()})
+        out = {
+            "depth": self.depth.astype(_depth_dtype(self.depth)),
+            "hit": self.hit,
+            "status": self.status.astype(np.uint8),
+            "normal": self.normal.astype(np.float32),
+            "steps": self.steps.astype(np.int32),
+            "meta": np.array(fileio.dumps(meta)),
+        }
+        out.update(
+            {
+                k: np.asarray(v).astype(_kept_dtype(k, np.asarray(v))) if k in OPTIONAL else v
+                for k, v in self.extra.items()
+            }
+        )
         return out
 
     def save(self, path: str | Path) -> None:
@@ -85,31 +93,46 @@ class Frame:
         bad = (hit & ~np.isfinite(depth)) | ~(depth >= 0)  # NaN fails >= 0; +inf passes it
         if bad.any():
             y, x = np.argwhere(bad)[0]
-            raise InputError(src, "depth", f"{int(bad.sum())} pixels out of range (first at row {y}, column {x}: "
-                             f"{depth[y, x]!r}, status {STATUS_NAMES[self.status[y, x]]}); a hit needs a finite t >= 0, "
-                             "a non-hit t >= 0 or +inf")
+            raise InputError(
+                src,
+                "depth",
+                f"{int(bad.sum())} pixels out of range (first at row {y}, column {x}: "
+                f"{depth[y, x]!r}, status {STATUS_NAMES[self.status[y, x]]}); a hit needs a finite t >= 0, "
+                "a non-hit t >= 0 or +inf",
+            )
         if self.normal.shape != (H, W, 3):
             raise InputError(src, "normal", f"expected shape {(H, W, 3)}, got {self.normal.shape}")
         if not np.isfinite(self.normal[hit]).all():
             raise InputError(src, "normal", "non-finite normal on a HIT pixel")
         from .tolerances import NORMAL_UNIT_TOL
+
         length = np.linalg.norm(self.normal[hit].astype(np.float64), axis=-1)
         off = np.abs(length - 1) > NORMAL_UNIT_TOL
         if off.any():
             y, x = np.argwhere(hit)[np.argmax(off)]
-            raise InputError(src, "normal", f"{int(off.sum())} HIT pixels have normals that are not unit within "
-                             f"{NORMAL_UNIT_TOL:g} (lengths {length[off].min():.6g}..{length[off].max():.6g}; first at "
-                             f"row {y}, column {x}: {np.linalg.norm(self.normal[y, x]):.6g}): store unit normals, "
-                             "n / np.linalg.norm(n, axis=-1, keepdims=True), in float32")
+            raise InputError(
+                src,
+                "normal",
+                f"{int(off.sum())} HIT pixels have normals that are not unit within "
+                f"{NORMAL_UNIT_TOL:g} (lengths {length[off].min():.6g}..{length[off].max():.6g}; first at "
+                f"row {y}, column {x}: {np.linalg.norm(self.normal[y, x]):.6g}): store unit normals, "
+                "n / np.linalg.norm(n, axis=-1, keepdims=True), in float32",
+            )
         if self.steps.shape != (H, W):
             raise InputError(src, "steps", f"expected shape {(H, W)}, got {self.steps.shape}")
         if (self.steps < 0).any():
             raise InputError(src, "steps", "negative step counts")
         for k, a in self.extra.items():
             if k not in OPTIONAL:
-                raise InputError(src, k, f"not a Frame key (known optional ones: {', '.join(OPTIONAL)})")
+                raise InputError(
+                    src, k, f"not a Frame key (known optional ones: {', '.join(OPTIONAL)})"
+                )
             tail = OPTIONAL[k][0]
-            if a.shape[:2] != (H, W) or (tail is None and a.ndim != 3) or (tail is not None and a.shape[2:] != tail):
+            if (
+                a.shape[:2] != (H, W)
+                or (tail is None and a.ndim != 3)
+                or (tail is not None and a.shape[2:] != tail)
+            ):
                 want = f"({H}, {W}, n)" if tail is None else str((H, W) + tail)
                 raise InputError(src, k, f"expected shape {want}, got {a.shape}")
         return self
@@ -125,17 +148,26 @@ class Frame:
         try:
             z = np.load(path, allow_pickle=False)
         except Exception as e:  # noqa: BLE001
-            raise InputError(src, "", f"not a readable .npz frame file ({type(e).__name__}: {e})") from None
+            raise InputError(
+                src, "", f"not a readable .npz frame file ({type(e).__name__}: {e})"
+            ) from None
         if not isinstance(z, np.lib.npyio.NpzFile):
-            raise InputError(src, "", "a single array (.npy), not a .npz frame file with depth, status, normal")
+            raise InputError(
+                src, "", "a single array (.npy), not a .npz frame file with depth, status, normal"
+            )
         with z:
+
             def read(key, kinds, ndim=None):
                 try:
                     a = z[key]
                 except Exception as e:  # noqa: BLE001 (a damaged member: CRC, truncation, pickled object)
-                    raise InputError(src, key, f"cannot be read ({type(e).__name__}: {e})") from None
+                    raise InputError(
+                        src, key, f"cannot be read ({type(e).__name__}: {e})"
+                    ) from None
                 if a.dtype.kind not in kinds:
-                    raise InputError(src, key, f"expected {_KIND_WORDS[kinds]}, got dtype {a.dtype}")
+                    raise InputError(
+                        src, key, f"expected {_KIND_WORDS[kinds]}, got dtype {a.dtype}"
+                    )
                 if ndim is not None and a.ndim != ndim:
                     raise InputError(src, key, f"expected {ndim} dimensions, got shape {a.shape}")
                 return a
@@ -147,43 +179,81 @@ class Frame:
             if depth.size == 0:
                 raise InputError(src, "depth", "empty frame")
             if depth.dtype.itemsize < 4:
-                raise InputError(src, "depth", f"dtype {depth.dtype}: a {8 * depth.dtype.itemsize}-bit depth is "
-                                 "quantised coarser than the errors being judged (float16: 1e-3 relative); store "
-                                 "float32 or float64 t")
-            if "status" in headers and headers["status"][1] == np.bool_:  # from the header: nothing read twice
-                raise InputError(src, "status", "a bool array: status holds the codes 0..4 "
-                                 f"({', '.join(f'{i} {n}' for i, n in enumerate(STATUS_NAMES))}); give a bool "
-                                 "mask as `hit` instead")
+                raise InputError(
+                    src,
+                    "depth",
+                    f"dtype {depth.dtype}: a {8 * depth.dtype.itemsize}-bit depth is "
+                    "quantised coarser than the errors being judged (float16: 1e-3 relative); store "
+                    "float32 or float64 t",
+                )
+            if (
+                "status" in headers and headers["status"][1] == np.bool_
+            ):  # from the header: nothing read twice
+                raise InputError(
+                    src,
+                    "status",
+                    "a bool array: status holds the codes 0..4 "
+                    f"({', '.join(f'{i} {n}' for i, n in enumerate(STATUS_NAMES))}); give a bool "
+                    "mask as `hit` instead",
+                )
             if "status" in z:
                 status = read("status", "iu", 2)
                 if status.size and (status.min() < 0 or status.max() > INVALID):
-                    raise InputError(src, "status", f"values {status.min()}..{status.max()}; expected 0..4 "
-                                     f"({', '.join(f'{i} {n}' for i, n in enumerate(STATUS_NAMES))})")
+                    raise InputError(
+                        src,
+                        "status",
+                        f"values {status.min()}..{status.max()}; expected 0..4 "
+                        f"({', '.join(f'{i} {n}' for i, n in enumerate(STATUS_NAMES))})",
+                    )
             elif "hit" in z:  # a foreign frame with a mask only (bool, or integers 0 and 1)
                 hit = read("hit", "biu", 2)
                 if hit.dtype.kind != "b" and hit.size and not np.isin(hit, (0, 1)).all():
-                    raise InputError(src, "hit", f"integer values {hit.min()}..{hit.max()}; a hit mask holds 0 and 1 "
-                                     "(or booleans)")
+                    raise InputError(
+                        src,
+                        "hit",
+                        f"integer values {hit.min()}..{hit.max()}; a hit mask holds 0 and 1 "
+                        "(or booleans)",
+                    )
                 status = np.where(hit.astype(bool), HIT, MISS)
             else:
-                raise InputError(src, "status", "required array is missing (or give a bool `hit` mask)")
+                raise InputError(
+                    src, "status", "required array is missing (or give a bool `hit` mask)"
+                )
             normal = read("normal", "fiu", 3)
             if normal.dtype.kind in "iu" or normal.dtype.itemsize < 4:
-                raise InputError(src, "normal", f"dtype {normal.dtype}: an {'8-bit' if normal.dtype.itemsize == 1 else 'integer or half-float'} "
-                                 "dump of normals is not unit to 1e-3; decode it (8-bit: n / 127.5 - 1), renormalise "
-                                 "(n / np.linalg.norm(n, axis=-1, keepdims=True)) and store float32: sdfbench never "
-                                 "renormalises silently")
+                raise InputError(
+                    src,
+                    "normal",
+                    f"dtype {normal.dtype}: an {'8-bit' if normal.dtype.itemsize == 1 else 'integer or half-float'} "
+                    "dump of normals is not unit to 1e-3; decode it (8-bit: n / 127.5 - 1), renormalise "
+                    "(n / np.linalg.norm(n, axis=-1, keepdims=True)) and store float32: sdfbench never "
+                    "renormalises silently",
+                )
             steps = read("steps", "iu", 2) if "steps" in z else np.zeros(depth.shape, np.int32)
             meta = {}
             if "meta" in z:
                 m = read("meta", "US")
-                meta = fileio.loads_json(str(m[()] if m.ndim == 0 else m), src, "meta")  # bounded nesting
+                meta = fileio.loads_json(
+                    str(m[()] if m.ndim == 0 else m), src, "meta"
+                )  # bounded nesting
                 if not isinstance(meta, dict):
-                    raise InputError(src, "meta", f"expected a JSON object, got {type(meta).__name__}")
-            extra = {k: (a := read(k, kinds)).astype(_kept_dtype(k, a)) for k, (_, kinds, _) in OPTIONAL.items() if k in z}
+                    raise InputError(
+                        src, "meta", f"expected a JSON object, got {type(meta).__name__}"
+                    )
+            extra = {
+                k: (a := read(k, kinds)).astype(_kept_dtype(k, a))
+                for k, (_, kinds, _) in OPTIONAL.items()
+                if k in z
+            }
         with np.errstate(invalid="ignore"):
-            fr = cls(depth=depth.astype(_depth_dtype(depth)), status=status.astype(np.uint8), normal=normal.astype(np.float32),
-                     steps=steps.astype(np.int32), meta=meta, extra=extra)
+            fr = cls(
+                depth=depth.astype(_depth_dtype(depth)),
+                status=status.astype(np.uint8),
+                normal=normal.astype(np.float32),
+                steps=steps.astype(np.int32),
+                meta=meta,
+                extra=extra,
+            )
         return fr.check(src)
 
 
@@ -192,18 +262,20 @@ class Frame:
 # `arrays` read: name -> (shape after (H, W): None for any one trailing axis, accepted dtype kinds,
 # the dtype it is kept in).
 OPTIONAL = {
-    "t_end": ((), "fiu", np.float32),                # last ray parameter known to be outside
-    "color": ((3,), "fiu", np.float32),              # shaded linear RGB
-    "shadow": (None, "iu", np.uint8),                # per light: 0 lit, 1 shadow, 2 undecided
-    "uv": ((2,), "fiu", np.float32),                 # texture coordinates
-    "uv_fallback": ((), "b", np.bool_),              # uv from the nearest helper point
-    "normal_face": ((3,), "fiu", np.float32),        # mesh references: the triangle's normal
-    "depth_mesh": ((), "fiu", np.float32),           # mesh references: Embree's hit on the mesh
-    "shadow_judged": (None, "b", np.bool_),         # lit references, per light: hit, off the shadow
-                                                     # boundary and off the terminator band
-    "truth": ((), "iu", np.uint8),                   # mesh references: certification class
-    "depth_error_bound": ((), "fiu", np.float32),    # mesh references: the depth's error bound
+    "t_end": ((), "fiu", np.float32),  # last ray parameter known to be outside
+    "color": ((3,), "fiu", np.float32),  # shaded linear RGB
+    "shadow": (None, "iu", np.uint8),  # per light: 0 lit, 1 shadow, 2 undecided
+    "uv": ((2,), "fiu", np.float32),  # texture coordinates
+    "uv_fallback": ((), "b", np.bool_),  # uv from the nearest helper point
+    "normal_face": ((3,), "fiu", np.float32),  # mesh references: the triangle's normal
+    "depth_mesh": ((), "fiu", np.float32),  # mesh references: Embree's hit on the mesh
+    "shadow_judged": (None, "b", np.bool_),  # lit references, per light: hit, off the shadow
+    # boundary and off the terminator band
+    "truth": ((), "iu", np.uint8),  # mesh references: certification class
+    "depth_error_bound": ((), "fiu", np.float32),  # mesh references: the depth's error bound
 }
+
+
 def _kept_dtype(key: str, a: np.ndarray):
     """The dtype an optional array is kept in: the table's, except that t_end, like depth, stays
     float64 where it is float64 (a double trace)."""
@@ -215,5 +287,10 @@ def _depth_dtype(depth: np.ndarray):
     return np.float64 if depth.dtype == np.float64 else np.float32
 
 
-_KIND_WORDS = {"fiu": "real numbers", "iu": "integers", "b": "booleans", "biu": "booleans or 0 and 1",
-               "US": "a JSON string"}
+_KIND_WORDS = {
+    "fiu": "real numbers",
+    "iu": "integers",
+    "b": "booleans",
+    "biu": "booleans or 0 and 1",
+    "US": "a JSON string",
+}

@@ -71,41 +71,105 @@ class Method:
     shadow_kernel: str | None = None
     shadow_args: tuple = ("SHADOW_ARGS",)
     shadow_rays: tuple | None = ("shadow_rays", ("SHADOW_ARGS", "SHADOW_RAYS_ARGS"))
-    peer: str | None = None  # a method that is not ours: "embree" (the mesh path), "mitsuba" (trace/mitsuba.py)
+    peer: str | None = (
+        None  # a method that is not ours: "embree" (the mesh path), "mitsuba" (trace/mitsuba.py)
+    )
 
 
-METHODS: dict[str, Method] = {m.name: m for m in (
-    Method("sphere", "sphere tracing on the distance bound (Hart 1996)", _TRACE + ("landing", "lanes"),
-           kernel="trace_sphere", packet_kernel="trace_sphere_packet", args=("TRACE_ARGS", "LAND_ARGS"),
-           shadow_kernel="shadow_sphere"),
-    Method("relaxed", "over-relaxed sphere tracing (Keinert et al. 2014; Balint and Valasek 2018)",
-           _TRACE + ("omega", "relax_rule", "landing"),
-           kernel="trace_relaxed", args=("TRACE_ARGS", "RELAXED_ARGS", "LAND_ARGS"),
-           shadow_kernel="shadow_sphere"),  # the step rule changes a shadow ray's cost, not its answer
-    Method("segment", "segment tracing on Lipschitz bounds over the segment ahead (Galin et al. 2020)",
-           _TRACE + ("kappa", "seg_bound", "lanes"),
-           kernel="trace_segment", packet_kernel="trace_segment_packet", args=("TRACE_ARGS", "SEGMENT_ARGS"),
-           shadow_kernel="shadow_segment", shadow_args=("SHADOW_ARGS", "SEGMENT_ARGS")),
-    Method("linear", "fixed steps on the sign of f, then Illinois regula falsi",
-           ("dt", "max_steps", "t_max", "refine_iters", "eps", "precision"),
-           kernel="trace_linear", args=("TRACE_ARGS", "LINEAR_ARGS"),
-           shadow_kernel="shadow_linear", shadow_args=("SHADOW_ARGS", "LINEAR_ARGS")),
-    Method("grid", "the method's distance grid: Danielsson transform, fixed iterations, regula falsi",
-           ("res", "iters", "sampler", "correction", "delta", "grid_eps", "resumes", "transform",
-            "refine_iters", "eps", "t_max", "precision", "lanes", "shadow_resumes"),
-           kernel="trace_grid_buffer", packet_kernel="trace_grid_packet", args=("GRID_ARGS", "GRID_BUFFER"),
-           files=("trace.cl", "grid.cl"),
-           needs="grid", preparation="grid", records=("preprocess_ms", "upload_ms"),
-           small={"res": 32, "iters": 20},
-           # its packet form keeps the scalar shadow pass: the packet kernel on shadow rays left 3x more of
-           # them undecided on the plate (iters 20) and saved 15% of the pass on textured-blobs
-           shadow_kernel="shadow_grid_buffer", shadow_args=("SHADOW_ARGS", "GRID_PARAMS", "GRID_BUFFER", "GRID_SHADOW"),
-           shadow_rays=None),
-    Method("mesh", "marching cubes + Embree (the reference, measured as a method)", ("res",),
-           args=(), files=(), tracer=False, needs="numpy", peer="embree"),
-    Method("mitsuba", "Mitsuba 3's sdfgrid on a grid of the scene (Dr.Jit LLVM, in a worker process; a peer)",
-           ("res", "mitsuba_field"), args=(), files=(), tracer=False, needs="numpy", peer="mitsuba"),
-)}
+METHODS: dict[str, Method] = {
+    m.name: m
+    for m in (
+        Method(
+            "sphere",
+            "sphere tracing on the distance bound (Hart 1996)",
+            _TRACE + ("landing", "lanes"),
+            kernel="trace_sphere",
+            packet_kernel="trace_sphere_packet",
+            args=("TRACE_ARGS", "LAND_ARGS"),
+            shadow_kernel="shadow_sphere",
+        ),
+        Method(
+            "relaxed",
+            "over-relaxed sphere tracing (Keinert et al. 2014; Balint and Valasek 2018)",
+            _TRACE + ("omega", "relax_rule", "landing"),
+            kernel="trace_relaxed",
+            args=("TRACE_ARGS", "RELAXED_ARGS", "LAND_ARGS"),
+            shadow_kernel="shadow_sphere",
+        ),  # the step rule changes a shadow ray's cost, not its answer
+        Method(
+            "segment",
+            "segment tracing on Lipschitz bounds over the segment ahead (Galin et al. 2020)",
+            _TRACE + ("kappa", "seg_bound", "lanes"),
+            kernel="trace_segment",
+            packet_kernel="trace_segment_packet",
+            args=("TRACE_ARGS", "SEGMENT_ARGS"),
+            shadow_kernel="shadow_segment",
+            shadow_args=("SHADOW_ARGS", "SEGMENT_ARGS"),
+        ),
+        Method(
+            "linear",
+            "fixed steps on the sign of f, then Illinois regula falsi",
+            ("dt", "max_steps", "t_max", "refine_iters", "eps", "precision"),
+            kernel="trace_linear",
+            args=("TRACE_ARGS", "LINEAR_ARGS"),
+            shadow_kernel="shadow_linear",
+            shadow_args=("SHADOW_ARGS", "LINEAR_ARGS"),
+        ),
+        Method(
+            "grid",
+            "the method's distance grid: Danielsson transform, fixed iterations, regula falsi",
+            (
+                "res",
+                "iters",
+                "sampler",
+                "correction",
+                "delta",
+                "grid_eps",
+                "resumes",
+                "transform",
+                "refine_iters",
+                "eps",
+                "t_max",
+                "precision",
+                "lanes",
+                "shadow_resumes",
+            ),
+            kernel="trace_grid_buffer",
+            packet_kernel="trace_grid_packet",
+            args=("GRID_ARGS", "GRID_BUFFER"),
+            files=("trace.cl", "grid.cl"),
+            needs="grid",
+            preparation="grid",
+            records=("preprocess_ms", "upload_ms"),
+            small={"res": 32, "iters": 20},
+            # its packet form keeps the scalar shadow pass: the packet kernel on shadow rays left 3x more of
+            # them undecided on the plate (iters 20) and saved 15% of the pass on textured-blobs
+            shadow_kernel="shadow_grid_buffer",
+            shadow_args=("SHADOW_ARGS", "GRID_PARAMS", "GRID_BUFFER", "GRID_SHADOW"),
+            shadow_rays=None,
+        ),
+        Method(
+            "mesh",
+            "marching cubes + Embree (the reference, measured as a method)",
+            ("res",),
+            args=(),
+            files=(),
+            tracer=False,
+            needs="numpy",
+            peer="embree",
+        ),
+        Method(
+            "mitsuba",
+            "Mitsuba 3's sdfgrid on a grid of the scene (Dr.Jit LLVM, in a worker process; a peer)",
+            ("res", "mitsuba_field"),
+            args=(),
+            files=(),
+            tracer=False,
+            needs="numpy",
+            peer="mitsuba",
+        ),
+    )
+}
 
 PEERS = tuple(name for name, m in METHODS.items() if m.peer)
 # the kernel files of every tracer, in order: one program of a scene holds them all

@@ -20,6 +20,7 @@ def bound_key_error(key: str) -> str | None:
     if key in UPPER_BOUNDED:
         return None
     import difflib
+
     if key in ALL:
         return "not a metric that takes an upper bound (higher is better; bound mask.mismatch_fraction instead)"
     groups = {k.split(".")[0] for k in UPPER_BOUNDED if "." in k}
@@ -27,5 +28,7 @@ def bound_key_error(key: str) -> str | None:
         members = sorted(k for k in UPPER_BOUNDED if k.startswith(key + "."))
         return f"a group of metrics, not one; bound one of {', '.join(members)}"
     near = difflib.get_close_matches(key, sorted(UPPER_BOUNDED), n=1, cutoff=0.5)
-    return (f"not a compare metric that takes an upper bound{f' (did you mean {near[0]!r}?)' if near else ''}; "
-            f"valid keys: {', '.join(sorted(UPPER_BOUNDED))}")
+    return (
+        f"not a compare metric that takes an upper bound{f' (did you mean {near[0]!r}?)' if near else ''}; "
+        f"valid keys: {', '.join(sorted(UPPER_BOUNDED))}"
+    )

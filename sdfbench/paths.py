@@ -55,6 +55,7 @@ def cache_dir() -> Path:
     if env:
         return Path(env)
     import platformdirs
+
     return Path(platformdirs.user_cache_dir("sdfbench", appauthor=False))
 
 

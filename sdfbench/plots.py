@@ -9,17 +9,20 @@ import io
 
 def pyplot():
     import matplotlib
+
     matplotlib.use("Agg")
     # user text (scene names) is plain text in every title and label: a `$` is a dollar, never
     # mathtext (a name with one ended `report` and `bench` in a ValueError after all the work)
     matplotlib.rcParams["text.parse_math"] = False
     matplotlib.rcParams["text.usetex"] = False
     import matplotlib.pyplot as plt
+
     return plt
 
 
 def png(fig) -> bytes:
     import matplotlib.pyplot as plt
+
     buf = io.BytesIO()
     fig.savefig(buf, format="png", bbox_inches="tight")
     plt.close(fig)

@@ -17,8 +17,11 @@ class _Lines:
         self.phase = None
 
     def _line(self, text: str) -> None:
-        print(f"sdfbench: {self.desc}: {text} ({self.n}/{self.total}, {time.perf_counter() - self.t0:.0f} s)",
-              file=sys.stderr, flush=True)
+        print(
+            f"sdfbench: {self.desc}: {text} ({self.n}/{self.total}, {time.perf_counter() - self.t0:.0f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
 
     def set_postfix_str(self, phase: str) -> None:
         if phase != self.phase:
@@ -56,5 +59,6 @@ def bar(total: int, desc: str, enabled: bool = True):
         return _Off()
     if sys.stderr.isatty():
         from tqdm import tqdm
+
         return tqdm(total=total, desc=desc, file=sys.stderr)
     return _Lines(total, desc)

@@ -30,15 +30,20 @@ DEFAULT_FOLDER = "sdfbench-failures"
 
 
 def pytest_addoption(parser):
-    parser.addoption("--sdfbench-failures", default=None, metavar="DIR",
-                     help=f"where sdf_assert_close writes the images of a failing comparison "
-                          f"(default: {DEFAULT_FOLDER}/ in the rootdir)")
+    parser.addoption(
+        "--sdfbench-failures",
+        default=None,
+        metavar="DIR",
+        help=f"where sdf_assert_close writes the images of a failing comparison "
+        f"(default: {DEFAULT_FOLDER}/ in the rootdir)",
+    )
 
 
 @pytest.fixture(scope="session")
 def sdf_reference():
     from .scene.model import Scene, load
     from .truth import golden
+
     built: dict = {}
 
     def get(scene, size=None, strict: bool = False):
@@ -48,7 +53,9 @@ def sdf_reference():
         if key not in built:
             if strict:
                 if size != golden.golden_size(sc):
-                    raise ValueError(f"strict: {sc.name!r} has a golden reference at {golden.golden_size(sc)} only")
+                    raise ValueError(
+                        f"strict: {sc.name!r} has a golden reference at {golden.golden_size(sc)} only"
+                    )
                 try:
                     built[key] = golden.load_golden(sc)
                 except (FileNotFoundError, golden.StaleReference) as e:
@@ -61,7 +68,10 @@ def sdf_reference():
 
 
 def _failure_folder(request) -> Path:
-    base = request.config.getoption("--sdfbench-failures") or Path(request.config.rootpath) / DEFAULT_FOLDER
+    base = (
+        request.config.getoption("--sdfbench-failures")
+        or Path(request.config.rootpath) / DEFAULT_FOLDER
+    )
     name = re.sub(r"[^A-Za-z0-9._-]+", "_", request.node.nodeid).strip("_")[:150] or "test"
     return Path(base) / name
 
@@ -87,6 +97,7 @@ def _write_failure(folder: Path, test, reference) -> bool:
     from .compare.metrics import pixel_errors, reference_voxel
     from .errors import InputError
     from .report import images
+
     try:
         err = pixel_errors(test, reference)[0] / reference_voxel(reference)
     except (InputError, ValueError):
@@ -94,8 +105,12 @@ def _write_failure(folder: Path, test, reference) -> bool:
     folder.mkdir(parents=True, exist_ok=True)
     images.write_frame_pngs(test, folder, "test")
     images.write_frame_pngs(reference, folder, "reference")
-    (folder / "depth_error.png").write_bytes(images.error_png(err, "|t - t_ref| (voxels)", folder.name))
+    (folder / "depth_error.png").write_bytes(
+        images.error_png(err, "|t - t_ref| (voxels)", folder.name)
+    )
     # the hit masks' difference, which the depth error cannot show (it is NaN off the common hits):
     # false hits red, false misses blue, the test's BUDGET / INSIDE / INVALID in their colours
-    (folder / "mask_difference.png").write_bytes(images.rgb_png(images.mask_overlay(test, reference)))
+    (folder / "mask_difference.png").write_bytes(
+        images.rgb_png(images.mask_overlay(test, reference))
+    )
     return True

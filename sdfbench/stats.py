@@ -14,6 +14,11 @@ def stats(a: np.ndarray, keys=STATS) -> dict:
     a = a[np.isfinite(a)]
     if a.size == 0:
         return {k: None for k in keys}
-    f = {"p50": lambda: np.percentile(a, 50), "p95": lambda: np.percentile(a, 95),
-         "p99": lambda: np.percentile(a, 99), "max": a.max, "mean": a.mean}
+    f = {
+        "p50": lambda: np.percentile(a, 50),
+        "p95": lambda: np.percentile(a, 95),
+        "p99": lambda: np.percentile(a, 99),
+        "max": a.max,
+        "mean": a.mean,
+    }
     return {k: float(f[k]()) for k in keys}

@@ -19,7 +19,7 @@ BOUNDS_PAD_FRACTION = 1e-3
 # roundoff: 2^-24, 2^-53); a crease (CSG) blurs the normals of a band h wide, so h is a quarter of
 # that: at golden size, sphere tracing's normal p99 on csg is 2.9 degrees at u^(1/3), 0.05 at a
 # quarter of it, while the sphere's stays 0.05 (`python benchmarks/normal_step.py 8 10 12`).
-NORMAL_H_ROOT = {"float": 2.0 ** -10, "double": 2.0 ** -20}
+NORMAL_H_ROOT = {"float": 2.0**-10, "double": 2.0**-20}
 # The floor keeps the difference's rounding (a few ulps of |x| over 2 h) within about 1% of it where
 # the feature is small against the coordinates: thin-plate (0.004 thick at |x| ~ 1) at 16 ulps had
 # 0.11 degrees p99, at 256 0.026.

@@ -8,8 +8,18 @@ from importlib import metadata
 
 __version__ = "0.1.0"
 
-_LIBS = ("numpy", "scipy", "pyopencl", "pocl-binary-distribution", "scikit-image", "trimesh",
-         "embreex", "pymeshlab", "libigl", "edt")
+_LIBS = (
+    "numpy",
+    "scipy",
+    "pyopencl",
+    "pocl-binary-distribution",
+    "scikit-image",
+    "trimesh",
+    "embreex",
+    "pymeshlab",
+    "libigl",
+    "edt",
+)
 
 
 @lru_cache(maxsize=1)
@@ -29,7 +39,9 @@ def code_hash() -> str:
     the key of what the report caches from its inputs (sections, plots), so that editing how a
     page is drawn redraws it, where the version stays 0.1.0 between such changes."""
     import hashlib
+
     from .paths import _package_dir
+
     root = _package_dir("sdfbench")
     h = hashlib.sha256()
     for f in sorted(p for ext in ("py", "cl", "html") for p in root.rglob(f"*.{ext}")):
@@ -51,15 +63,30 @@ def source_revision() -> dict | None:
     """{"commit", "dirty"} of the git checkout the package runs from (an editable install), or
     None (an installed wheel, no git): which code produced a report."""
     import subprocess
+
     from .paths import checkout_root
+
     top = checkout_root()
     if top is None:
         return None
     try:
-        commit = subprocess.run(["git", "-C", str(top), "rev-parse", "HEAD"], capture_output=True, text=True,
-                                timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "-C", str(top), "status", "--porcelain", "--untracked-files=no"],
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip() != ""
+        commit = subprocess.run(
+            ["git", "-C", str(top), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+            check=True,
+        ).stdout.strip()
+        dirty = (
+            subprocess.run(
+                ["git", "-C", str(top), "status", "--porcelain", "--untracked-files=no"],
+                capture_output=True,
+                text=True,
+                timeout=10,
+                check=True,
+            ).stdout.strip()
+            != ""
+        )
     except (OSError, subprocess.SubprocessError):
         return None
     return {"commit": commit, "dirty": dirty}

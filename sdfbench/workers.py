@@ -21,12 +21,15 @@ MAX_JOBS = 64  # each worker holds an OpenCL runtime and a scene's frames (about
 def check_jobs(text: str, where: str) -> int:
     """`text` as a number of worker processes, 1..MAX_JOBS; else `InputError` naming `where`."""
     from .errors import InputError
+
     try:
         n = int(text)
     except ValueError:
         n = 0
     if not 1 <= n <= MAX_JOBS:
-        raise InputError(where, "", f"{text!r} is not a number of processes (a whole number, 1..{MAX_JOBS})")
+        raise InputError(
+            where, "", f"{text!r} is not a number of processes (a whole number, 1..{MAX_JOBS})"
+        )
     return n
 
 
@@ -35,7 +38,9 @@ def default_jobs() -> int:
     raw = os.environ.get(JOBS_ENV)
     if raw is not None:
         return check_jobs(raw, JOBS_ENV)
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    cores = (
+        len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    )
     return min(cores, MAX_JOBS)
 
 
@@ -56,6 +61,10 @@ def run(calls: list[tuple], jobs: int, done=None) -> list:
                 done()
         return out
     ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(min(jobs, len(calls)), initializer=_quiet_interrupt) as pool:  # its exit terminates them
-        pending = [pool.apply_async(fn, args, callback=done and (lambda _: done())) for fn, *args in calls]
+    with ctx.Pool(
+        min(jobs, len(calls)), initializer=_quiet_interrupt
+    ) as pool:  # its exit terminates them
+        pending = [
+            pool.apply_async(fn, args, callback=done and (lambda _: done())) for fn, *args in calls
+        ]
         return [p.get() for p in pending]

@@ -42,23 +42,35 @@ SCENES = ROOT / "scenes"
 KERNELS = ROOT / "sdfbench" / "trace" / "kernels"
 
 # Oclgrind's messages: each starts unindented; these are the ones that name a defect
-ERROR_LINE = re.compile(r"^(Invalid (read|write)|Data race|Uninitiali[sz]ed|Controlflow depends|Oclgrind.*error|"
-                        r"Work-group divergence|Unaligned|Integer overflow|Out-of-bounds)", re.I)
+ERROR_LINE = re.compile(
+    r"^(Invalid (read|write)|Data race|Uninitiali[sz]ed|Controlflow depends|Oclgrind.*error|"
+    r"Work-group divergence|Unaligned|Integer overflow|Out-of-bounds)",
+    re.I,
+)
 
 
 def all_kernels() -> set[str]:
     """Every ``__kernel`` in trace/kernels/*.cl."""
-    return {m.group(1) for p in KERNELS.glob("*.cl")
-            for m in re.finditer(r"__kernel\s+void\s+(\w+)", p.read_text())}
+    return {
+        m.group(1)
+        for p in KERNELS.glob("*.cl")
+        for m in re.finditer(r"__kernel\s+void\s+(\w+)", p.read_text())
+    }
 
 
 # ---- the cases: name -> (function(device) -> {output: array}, depth tolerance) --------------
+
 
 def _scene(name, **texture):
     """A bundled scene by name, or a scene from its dict (``ROD``)."""
     import sdfbench
     from sdfbench.scene import model
-    s = model.from_dict(name, source="oclgrind_cases.py") if isinstance(name, dict) else sdfbench.load(SCENES / f"{name}.toml")
+
+    s = (
+        model.from_dict(name, source="oclgrind_cases.py")
+        if isinstance(name, dict)
+        else sdfbench.load(SCENES / f"{name}.toml")
+    )
     if texture:
         s = replace(s, texture=replace(s.texture, **texture))
     return s
@@ -67,33 +79,44 @@ def _scene(name, **texture):
 def _frame(scene: str, method: str, size, **params):
     def run(device):
         from sdfbench import trace
+
         f = trace.render(_scene(scene), method, size=size, device=device, **params)
         return {"status": f.status, "depth": f.depth, "normal": f.normal, **f.extra}
+
     return run
 
 
 def _lit(scene: str, method: str, size, texture=None, **params):
     def run(device):
         from sdfbench import trace
-        f = trace.render(_scene(scene, **(texture or {})), method, size=size, device=device, **params)
+
+        f = trace.render(
+            _scene(scene, **(texture or {})), method, size=size, device=device, **params
+        )
         return {"status": f.status, "depth": f.depth, **f.extra}
+
     return run
 
 
 def _transform(scene: str, res: int, **kw):
     def run(device):
         from sdfbench.trace.distance import distance_grid
+
         g = distance_grid(_scene(scene), res, device=device, **kw)
         out = {"inside": g.inside, "distance": g.distance}
-        if g.channels is not None:  # textures.CHANNEL_NAMES: the helper point, then the fallback flag
+        if (
+            g.channels is not None
+        ):  # textures.CHANNEL_NAMES: the helper point, then the fallback flag
             out["helper"], out["fallback"] = g.channels[..., :3], g.channels[..., 3]
         return out
+
     return run
 
 
 def _probes(scene: str, precision: str = "float"):
     def run(device):
         from sdfbench.trace.probes import eval_cl, segment_cl
+
         s = _scene(scene)
         rng = np.random.default_rng(7)
         lo, hi = np.asarray(s.bounds[0]), np.asarray(s.bounds[1])
@@ -101,36 +124,48 @@ def _probes(scene: str, precision: str = "float"):
         f, d = eval_cl(s, pts, precision=precision, device=device)
         v = rng.normal(size=(37, 3))
         seg = np.column_stack([pts, v / np.linalg.norm(v, axis=1)[:, None], rng.random(37) * 0.5])
-        return {"f": f, "d": d, "segment": segment_cl(s, seg, device=device),
-                "ball": segment_cl(s, seg, ball=True, device=device)}
+        return {
+            "f": f,
+            "d": d,
+            "segment": segment_cl(s, seg, device=device),
+            "ball": segment_cl(s, seg, ball=True, device=device),
+        }
+
     return run
 
 
 def _host_rays(scene: str, method: str, size, **params):
     """`_frame` with the rays read from the host's buffer (ray_mode 0, a far scene's path): the
     bundled scenes are near, so their kernels make their rays."""
+
     def run(device):
         from sdfbench.trace import tracer
+
         made = tracer.ray_mode
         tracer.ray_mode = lambda scene, p: 0
         try:
             return _frame(scene, method, size, **params)(device)
         finally:
             tracer.ray_mode = made
+
     return run
 
 
 def _made_rays(scene: str, size, lanes: int = 1):
     def run(device):
         from sdfbench.trace.rays import kernel_rays
+
         return {"rays": kernel_rays(_scene(scene), size, 50.0, lanes=lanes, device=device)}
+
     return run
 
 
 GRID = {"res": 16, "iters": 20}
 # a long box: its grid at res 40 is (14, 13, 40), so dt_pass's lanes along z are 3 groups of 16
-ROD = {"camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [8, 8]},
-       "shape": {"type": "box", "half_size": [0.2, 0.15, 1.0]}}
+ROD = {
+    "camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [8, 8]},
+    "shape": {"type": "box", "half_size": [0.2, 0.15, 1.0]},
+}
 ODD, ODD2 = (13, 7), (17, 11)
 EPS = 1e-4  # the bundled scenes' eps
 CASES = {
@@ -169,7 +204,10 @@ CASES = {
     # sizes off Runtime.nd_range's work-groups, so every transform kernel runs a padded range
     "transform-paper": (_transform("blobs", 13, variant="paper"), 0.0),
     "transform-padded": (_transform(ROD, 40), 0.0),
-    "transform-particle": (_transform("textured-particle", 11), 0.0),  # 48 flows, 12 of them converge
+    "transform-particle": (
+        _transform("textured-particle", 11),
+        0.0,
+    ),  # 48 flows, 12 of them converge
     # shading: the shadow pass of every method (scalar and packet), shade and texture passes
     "lit-sphere": (_lit("textured-spheres", "sphere", ODD), EPS),
     "lit-sphere-x16": (_lit("textured-spheres", "sphere", ODD, lanes=16), EPS),
@@ -183,7 +221,10 @@ CASES = {
     # flows, a padded range; every hit reads a fell-back sample there, as at res 12), and the flow
     # per hit on 11x5 (10 of its 11 hits converge: their uv is compared)
     "particle-precomputed": (_lit("textured-particle", "sphere", ODD, texture={"res": 9}), EPS),
-    "particle-per-hit": (_lit("textured-particle", "sphere", (11, 5), texture={"precompute": False}), EPS),
+    "particle-per-hit": (
+        _lit("textured-particle", "sphere", (11, 5), texture={"precompute": False}),
+        EPS,
+    ),
     "morph-texture": (_lit("textured-morph", "sphere", ODD), EPS),
     # the scene code outside a tracer
     "probes": (_probes("blobs"), 0.0),
@@ -195,11 +236,28 @@ CASES = {
     "made-rays-x16": (_made_rays("torus", ODD2, lanes=16), 0.0),
 }
 
-EXACT = {"status", "inside", "shadow", "uv_fallback", "fallback"}  # compared exactly; depth within eps
+EXACT = {
+    "status",
+    "inside",
+    "shadow",
+    "uv_fallback",
+    "fallback",
+}  # compared exactly; depth within eps
 # float outputs: the two devices round differently (contraction, library functions); colours to
 # 1/255 (a display level), uv modulo 1 (u = 0 and 1 are one seam), None: depth's rule
-CLOSE = {"rays": 1e-6, "distance": 1e-5, "f": 1e-5, "d": 1e-5, "segment": 1e-4, "ball": 1e-4, "normal": 2e-3,
-         "t_end": None, "color": 1 / 255, "uv": 2e-3, "helper": 2e-3}
+CLOSE = {
+    "rays": 1e-6,
+    "distance": 1e-5,
+    "f": 1e-5,
+    "d": 1e-5,
+    "segment": 1e-4,
+    "ball": 1e-4,
+    "normal": 2e-3,
+    "t_end": None,
+    "color": 1 / 255,
+    "uv": 2e-3,
+    "helper": 2e-3,
+}
 # a fallback's helper point is the one nearest where the flow's budget ran out: far from the flow's
 # end, it amplifies rounding (2e-3 at one voxel of transform-particle at res 12 between PoCL's and
 # Oclgrind's builds), so outputs made from it are not compared where both devices fell back (the
@@ -231,7 +289,11 @@ def compare(a: dict, b: dict, depth_tol: float) -> dict:
                 if k == "uv":
                     diff = np.minimum(diff, 1 - diff)
                 bad = ~both_inf & ~(diff <= slack) & ~(np.isnan(xf) & np.isnan(yf))
-        if "status" in a and np.asarray(a[k]).shape[:2] == np.asarray(a["status"]).shape and bad.ndim > 2:
+        if (
+            "status" in a
+            and np.asarray(a[k]).shape[:2] == np.asarray(a["status"]).shape
+            and bad.ndim > 2
+        ):
             bad = bad.reshape(bad.shape[:2] + (-1,)).any(-1)
         flag = FELL_BACK.get(k)
         if flag in a and flag in b:
@@ -248,6 +310,7 @@ class _Launches:
 
     def __init__(self):
         import pyopencl as cl
+
         self.names: set[str] = set()
         call, nd = cl.Kernel.__call__, cl.enqueue_nd_range_kernel
 
@@ -288,9 +351,17 @@ def run_case(name: str, launches: _Launches, oclgrind_only: bool) -> dict:
     launches.names.clear()
     got, err, text = _oclgrind_run(fn)
     messages = [l for l in text.splitlines() if ERROR_LINE.match(l)]
-    rec = {"case": name, "kernels": sorted(launches.names), "errors": len(messages),
-           "error_kinds": sorted({re.sub(r"\s*(of size \d+\s*)?(at|to) .*$", "", m) for m in messages}),
-           "excerpt": text[:1500] if messages else "", "exception": err, "differ": None}
+    rec = {
+        "case": name,
+        "kernels": sorted(launches.names),
+        "errors": len(messages),
+        "error_kinds": sorted(
+            {re.sub(r"\s*(of size \d+\s*)?(at|to) .*$", "", m) for m in messages}
+        ),
+        "excerpt": text[:1500] if messages else "",
+        "exception": err,
+        "differ": None,
+    }
     if got is not None and not oclgrind_only:
         try:
             ref = fn("pocl")
@@ -298,7 +369,10 @@ def run_case(name: str, launches: _Launches, oclgrind_only: bool) -> dict:
             rec["exception"] = f"on PoCL: {type(e).__name__}: {e}"
         else:
             rec["differ"] = compare(got, ref, tol)
-            rec["hits"] = [int(np.sum(np.asarray(d["status"]) == 1)) if "status" in d else None for d in (got, ref)]
+            rec["hits"] = [
+                int(np.sum(np.asarray(d["status"]) == 1)) if "status" in d else None
+                for d in (got, ref)
+            ]
     return rec
 
 

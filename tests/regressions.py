@@ -4,8 +4,8 @@
 FROZEN = [
     {
         "what": "relaxed tracer accepted a point past the surface: from the bounds entry (d = 0.002) "
-                "the step 1.6 d landed 0.0012 inside, and the overlap test on |d| still passed; "
-                "found by test_sphere_depth_closed_form[relaxed] at pixel (160, 119) of scenes/sphere.toml",
+        "the step 1.6 d landed 0.0012 inside, and the overlap test on |d| still passed; "
+        "found by test_sphere_depth_closed_form[relaxed] at pixel (160, 119) of scenes/sphere.toml",
         "shape": {"type": "sphere", "radius": 1.0},
         "eye": [0.0, 0.0, -3.0],
         "target": [-0.0017258847023434807, 0.00172588470234345, -2.000002978682442],

@@ -5,14 +5,12 @@ with an [expect] table and gets a checked test with no code."""
 import warnings
 
 import pytest
-
-import sdfbench
-from sdfbench.truth import golden
-from sdfbench.compare.metrics import compare
-from sdfbench.compare.testing import check_bounds
 from conftest import SCENES
 
-
+import sdfbench
+from sdfbench.compare.metrics import compare
+from sdfbench.compare.testing import check_bounds
+from sdfbench.truth import golden
 
 # Declared expectations a method is known to miss: strict xfail, so the suite shows the failure
 # and notices when it is fixed.  (scene, method): why.
@@ -46,7 +44,7 @@ def test_accuracy(path, method, render_cache, sdf_reference, sdf_assert_close):
         sdf_assert_close(test, ref, {c.key: c.bound for c in checks if c.outcome == "fail"})
     for c in checks:  # a slack bound warns unless the scene says why it is slack
         if c.slack and c.key not in exp["slack"]:
-            warnings.warn(SlackWarning(f"{sc.name} {method}: {c.line()}"))
+            warnings.warn(SlackWarning(f"{sc.name} {method}: {c.line()}"), stacklevel=2)
         elif c.slack:
             print(f"slack, as declared: {exp['slack'][c.key]}")
     cannot = [c for c in checks if c.outcome in ("cannot judge", "no data")]

@@ -5,17 +5,22 @@ it takes seconds.  Skips with a message where Chromium or Playwright is missing 
 import shutil
 
 import pytest
+from conftest import ROOT
 
 from sdfbench.cli.main import main
 
-from conftest import ROOT
-
-
-pytest.importorskip("playwright", reason="pytest-playwright is not installed (the test extra has it)")
-CHROMIUM = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
+pytest.importorskip(
+    "playwright", reason="pytest-playwright is not installed (the test extra has it)"
+)
+CHROMIUM = next(
+    (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)),
+    None,
+)
 if CHROMIUM is None:
-    pytest.skip("Chromium is not installed (.ci/run installs Debian's chromium); browser tests not run",
-                allow_module_level=True)
+    pytest.skip(
+        "Chromium is not installed (.ci/run installs Debian's chromium); browser tests not run",
+        allow_module_level=True,
+    )
 
 
 @pytest.fixture(scope="session")
@@ -28,13 +33,27 @@ def report_url(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("browser")
     out = tmp / "report"
     import os
+
     old = os.environ.get("SDFBENCH_CACHE")
     os.environ["SDFBENCH_CACHE"] = str(tmp / "cache")
     try:
-        assert main(["report", str(ROOT / "scenes" / "torus.toml"), "--from", str(ROOT / "tests" / "data" / "report"),
-                     "--out", str(out)]) == 0
+        assert (
+            main(
+                [
+                    "report",
+                    str(ROOT / "scenes" / "torus.toml"),
+                    "--from",
+                    str(ROOT / "tests" / "data" / "report"),
+                    "--out",
+                    str(out),
+                ]
+            )
+            == 0
+        )
     finally:
-        os.environ.pop("SDFBENCH_CACHE") if old is None else os.environ.__setitem__("SDFBENCH_CACHE", old)
+        os.environ.pop("SDFBENCH_CACHE") if old is None else os.environ.__setitem__(
+            "SDFBENCH_CACHE", old
+        )
     return (out / "index.html").resolve().as_uri()
 
 
@@ -66,7 +85,9 @@ def test_the_verdict_is_visible_without_scrolling(opened):
 def test_no_table_is_wider_than_the_viewport(opened):
     page, _, _ = opened
     page.set_viewport_size({"width": 900, "height": 900})
-    widths = page.evaluate("[...document.querySelectorAll('table')].map(t => t.getBoundingClientRect().right)")
+    widths = page.evaluate(
+        "[...document.querySelectorAll('table')].map(t => t.getBoundingClientRect().right)"
+    )
     assert widths and max(widths) <= 900, widths
     assert page.evaluate("document.documentElement.scrollWidth") <= 900
 
@@ -74,9 +95,13 @@ def test_no_table_is_wider_than_the_viewport(opened):
 def test_no_request_leaves_the_page_and_no_console_error(opened):
     page, errors, requests = opened
     page.wait_for_timeout(200)
-    assert all(u.startswith(("file://", "data:")) for u in requests), [u for u in requests if not u.startswith("file://")]
+    assert all(u.startswith(("file://", "data:")) for u in requests), [
+        u for u in requests if not u.startswith("file://")
+    ]
     assert not errors, errors
-    broken = page.evaluate("[...document.images].filter(i => !i.complete || i.naturalWidth === 0).map(i => i.src)")
+    broken = page.evaluate(
+        "[...document.images].filter(i => !i.complete || i.naturalWidth === 0).map(i => i.src)"
+    )
     assert not broken, broken
 
 
@@ -89,8 +114,16 @@ def test_the_matrix_is_above_the_fold_and_opens_its_scene(opened):
     matrix = page.locator("table.matrix")
     box = matrix.bounding_box()
     assert matrix.is_visible() and box["y"] + box["height"] < 900, box
-    outcomes = page.eval_on_selector_all("table.matrix td[data-outcome]", "tds => tds.map(t => t.dataset.outcome)")
-    assert outcomes and set(outcomes) <= {"pass", "fail", "known limit", "cannot judge", "not judged"}, outcomes
+    outcomes = page.eval_on_selector_all(
+        "table.matrix td[data-outcome]", "tds => tds.map(t => t.dataset.outcome)"
+    )
+    assert outcomes and set(outcomes) <= {
+        "pass",
+        "fail",
+        "known limit",
+        "cannot judge",
+        "not judged",
+    }, outcomes
     section = page.locator("details.scene#torus")
     assert section.get_attribute("open") is None and not page.locator("#grid-torus").is_visible()
     page.locator("table.matrix td[data-outcome] a").first.click()

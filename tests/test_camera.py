@@ -9,6 +9,7 @@ def test_ray_buffer_enters_the_bounds(scenes):
     """The kernels' rays (float64 on the host): the camera's directions; entries on the bounds'
     surface (or the eye, inside them) along the ray at t0; lengths to the exit; misses flagged."""
     from sdfbench.trace.rays import RAY_STRIDE, ray_buffer
+
     for name in ("sphere", "flat-faces", "csg"):
         sc = scenes[name]
         cam = sc.camera.with_size((64, 48))
@@ -23,13 +24,18 @@ def test_ray_buffer_enters_the_bounds(scenes):
         inside = np.all((entry >= lo - 1e-9) & (entry <= hi + 1e-9), -1)
         assert np.all(inside[hit] & (on_face.any(-1)[hit] | (t0[hit] == 0)))
         exit_ = entry + r[..., 7:8] * d
-        assert np.all(np.isclose(exit_[hit], lo, atol=1e-9).any(-1) | np.isclose(exit_[hit], hi, atol=1e-9).any(-1))
+        assert np.all(
+            np.isclose(exit_[hit], lo, atol=1e-9).any(-1)
+            | np.isclose(exit_[hit], hi, atol=1e-9).any(-1)
+        )
         # a miss: no point of the ray (sampled) is inside the bounds
         t = np.linspace(0, 50, 501)
         pts = o[~hit][:, None, :] + t[None, :, None] * d[~hit][:, None, :]
         assert not np.any(np.all((pts > lo) & (pts < hi), -1))
     r = ray_buffer(scenes["sphere"], (8, 6), 2.5, np.float64).reshape(6, 8, RAY_STRIDE)
-    assert np.all((r[..., 6] + r[..., 7] <= 2.5 + 1e-12) | (r[..., 7] < 0))  # t_max clips the length
+    assert np.all(
+        (r[..., 6] + r[..., 7] <= 2.5 + 1e-12) | (r[..., 7] < 0)
+    )  # t_max clips the length
 
 
 def test_pixel_convention(scenes):

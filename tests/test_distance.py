@@ -4,13 +4,13 @@ import numpy as np
 import pytest
 
 import sdfbench
-from sdfbench.trace import runtime as clrt
-from sdfbench.truth import golden
-from sdfbench.scene import model as S
-from sdfbench.trace.distance import distance_grid, exact_transform, vector_transform
+from sdfbench.compare.metrics import compare
 from sdfbench.errors import InputError
 from sdfbench.frame import INVALID
-from sdfbench.compare.metrics import compare
+from sdfbench.scene import model as S
+from sdfbench.trace import runtime as clrt
+from sdfbench.trace.distance import distance_grid, exact_transform, vector_transform
+from sdfbench.truth import golden
 
 HALF_VOXEL = 0.5
 
@@ -90,9 +90,13 @@ def test_single_inside_voxel():
 
 
 def test_empty_grid_is_an_error():
-    sc = S.from_dict({"camera": {"eye": [0, 0, -3], "target": [0, 0, 0]},
-                      "shape": {"type": "sphere", "radius": 0.5},
-                      "bounds": {"min": [2, 2, 2], "max": [3, 3, 3]}})
+    sc = S.from_dict(
+        {
+            "camera": {"eye": [0, 0, -3], "target": [0, 0, 0]},
+            "shape": {"type": "sphere", "radius": 0.5},
+            "bounds": {"min": [2, 2, 2], "max": [3, 3, 3]},
+        }
+    )
     with pytest.raises(InputError, match="empty"):
         distance_grid(sc, 16)
 
@@ -105,6 +109,7 @@ def test_non_cubic_bounds(scenes):
 
 def test_memory_refused_before_allocation(scenes, monkeypatch):
     from sdfbench.scene import sampling
+
     monkeypatch.setattr(sampling, "available_bytes", lambda: 1 << 20)
     with pytest.raises(InputError, match="GiB"):
         distance_grid(scenes["sphere"], 256)
@@ -133,7 +138,17 @@ def test_image_and_buffer_sampling_agree(scenes):
 
 def test_mesh_scene_is_grid_only_with_a_clear_error(scenes, tmp_path, capsys):
     from sdfbench.cli.main import main
-    rc = main(["render", scenes["icosahedron"].path, "--method", "sphere", "--out", str(tmp_path / "o.npz")])
+
+    rc = main(
+        [
+            "render",
+            scenes["icosahedron"].path,
+            "--method",
+            "sphere",
+            "--out",
+            str(tmp_path / "o.npz"),
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and "icosahedron.toml: shape:" in err and "grid" in err
     assert not (tmp_path / "o.npz").exists()
@@ -141,6 +156,7 @@ def test_mesh_scene_is_grid_only_with_a_clear_error(scenes, tmp_path, capsys):
 
 def test_mesh_reference_is_exact_and_sampled_sdf_matches_libigl(scenes, rng):
     import igl
+
     sc = scenes["icosahedron"]
     ref = golden.load_golden(sc)
     assert ref.meta["certificate"]["kind"] == "exact_mesh"
@@ -157,8 +173,18 @@ def test_mesh_reference_is_exact_and_sampled_sdf_matches_libigl(scenes, rng):
 
 
 @pytest.mark.parametrize("lanes", [8, 16])
-@pytest.mark.parametrize("name,resumes", [("sphere", 0), ("blobs", 0), ("csg", 0), ("flat-faces", 0),
-                                          ("blobs", 4), ("blob-field", 4), ("icosahedron", 0)])
+@pytest.mark.parametrize(
+    "name,resumes",
+    [
+        ("sphere", 0),
+        ("blobs", 0),
+        ("csg", 0),
+        ("flat-faces", 0),
+        ("blobs", 4),
+        ("blob-field", 4),
+        ("icosahedron", 0),
+    ],
+)
 def test_grid_packet_form_matches_scalar(scenes, name, resumes, lanes):
     sc = scenes[name]
     a = sdfbench.render(sc, "grid", size=(100, 60), res=64, iters=20, resumes=resumes)
@@ -181,8 +207,12 @@ def test_resumes_turn_grazing_misses_into_the_hits_behind(scenes, name):
     sc = scenes[name]
     ref = golden.load_golden(sc)
     size = golden.golden_size(sc)
-    m0 = compare(sdfbench.render(sc, "grid", size=size, res=128, iters=20, lanes=16), ref).get("mask")
-    m4 = compare(sdfbench.render(sc, "grid", size=size, res=128, iters=20, lanes=16, resumes=4), ref).get("mask")
+    m0 = compare(sdfbench.render(sc, "grid", size=size, res=128, iters=20, lanes=16), ref).get(
+        "mask"
+    )
+    m4 = compare(
+        sdfbench.render(sc, "grid", size=size, res=128, iters=20, lanes=16, resumes=4), ref
+    ).get("mask")
     assert m0["mismatch_fraction"] > 0.015  # the method's grazing misses are there to be fixed
     assert m4["mismatch_fraction"] < m0["mismatch_fraction"] / 5
     assert m4["false_hit"] <= m0["false_hit"] + 0.001 * ref.status.size
@@ -194,9 +224,12 @@ def test_grid_packets_on_a_large_frame_with_cell_lists(scenes):
     process so that a crash is a failure with its exit status, not the end of the suite."""
     import subprocess
     import sys
-    code = ("import sdfbench; sc = sdfbench.load(%r); "
-            "fr = sdfbench.render(sc, 'grid', size=(640, 512), res=64, iters=10, lanes=16, resumes=4); "
-            "print(int((fr.status == 1).sum()))") % scenes["blob-field"].path
+
+    code = (
+        "import sdfbench; sc = sdfbench.load(%r); "
+        "fr = sdfbench.render(sc, 'grid', size=(640, 512), res=64, iters=10, lanes=16, resumes=4); "
+        "print(int((fr.status == 1).sum()))"
+    ) % scenes["blob-field"].path
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert run.returncode == 0, (run.returncode, run.stderr[-2000:])
     assert int(run.stdout.split()[-1]) > 1000

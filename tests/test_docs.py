@@ -3,9 +3,10 @@ every method parameter with its flag and default."""
 
 import re
 
-from sdfbench.scene import nodes, params as P
-
 from conftest import ROOT
+
+from sdfbench.scene import nodes
+from sdfbench.scene import params as P
 
 DOC = (ROOT / "docs" / "scenes.md").read_text()
 
@@ -13,7 +14,9 @@ DOC = (ROOT / "docs" / "scenes.md").read_text()
 def _rows(section: str) -> dict:
     """First-column code word -> the row's text, in the tables under `section`."""
     part = DOC.split(section, 1)[1].split("\n## ", 1)[0]
-    return {m.group(1): line for line in part.splitlines() if (m := re.match(r"\| `(\w+)` \|", line))}
+    return {
+        m.group(1): line for line in part.splitlines() if (m := re.match(r"\| `(\w+)` \|", line))
+    }
 
 
 def test_every_node_type_and_key_is_documented():
@@ -33,13 +36,17 @@ def test_every_method_parameter_is_documented_with_flag_and_default():
         cells = [c.strip() for c in rows[name].split("|")]
         assert cells[2] == f"`{p.flag}`", name
         doc = cells[3]
-        assert (float(doc) == p.default) if isinstance(p.default, float) else doc == str(p.default), (name, doc)
+        assert (
+            (float(doc) == p.default) if isinstance(p.default, float) else doc == str(p.default)
+        ), (name, doc)
 
 
 def test_the_foreign_frame_walkthrough_runs_as_written(tmp_path, monkeypatch):
     """docs/foreign-frames.md: its shell step through the CLI, its Python blocks as they are."""
     import re
+
     from sdfbench.cli.main import main
+
     text = (ROOT / "docs" / "foreign-frames.md").read_text()
     monkeypatch.chdir(tmp_path)  # an empty folder: the bundled scene resolves by name
     sh = re.search(r"```sh\n(.*?)```", text, re.S).group(1).split()

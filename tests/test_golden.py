@@ -14,8 +14,14 @@ from sdfbench.truth.reference import reference_frame
 
 
 def _scene(name, radius=1.0):
-    return from_dict({"name": name, "camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [12, 9]},
-                      "shape": {"type": "sphere", "radius": radius}}, source=f"{name}.toml")
+    return from_dict(
+        {
+            "name": name,
+            "camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [12, 9]},
+            "shape": {"type": "sphere", "radius": radius},
+        },
+        source=f"{name}.toml",
+    )
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +32,9 @@ def ref_of():
         if scene.hash not in cache:
             cache[scene.hash] = reference_frame(scene, 32)
         fr = cache[scene.hash]
-        meta = dict(fr.meta, scene=scene.name)  # the hash leaves the name out: one build serves all names
+        meta = dict(
+            fr.meta, scene=scene.name
+        )  # the hash leaves the name out: one build serves all names
         return Frame(fr.depth, fr.status, fr.normal, fr.steps, meta=meta, extra=dict(fr.extra))
 
     return get
@@ -92,8 +100,16 @@ def test_concurrent_writers_lose_no_entry(tmp_path, ref_of):
     assert len(golden.read_manifest(tmp_path / "gold")) == 24
 
 
-@pytest.mark.parametrize("damage", ['{"a": "a.npz"}', '{"a": ["a.npz"]}', '{"a": {"file": 3, "scene_hash": "x"}}',
-                                    "[" * 5000 + "]" * 5000, "null"])
+@pytest.mark.parametrize(
+    "damage",
+    [
+        '{"a": "a.npz"}',
+        '{"a": ["a.npz"]}',
+        '{"a": {"file": 3, "scene_hash": "x"}}',
+        "[" * 5000 + "]" * 5000,
+        "null",
+    ],
+)
 def test_a_manifest_of_the_wrong_shape_is_damage_and_golden_repairs_it(tmp_path, ref_of, damage):
     """Before: an entry that is a string or a list crashed (AttributeError) every reader, and
     `sdfbench golden` could not repair it."""
@@ -109,7 +125,9 @@ def test_a_manifest_of_the_wrong_shape_is_damage_and_golden_repairs_it(tmp_path,
 
 def test_a_folder_or_fifo_where_golden_files_belong_is_refused_not_hung(tmp_path, ref_of):
     import os
+
     from sdfbench.errors import InputError
+
     a = _scene("a")
     golden.record_golden(a, ref_of(a), tmp_path)
     (tmp_path / "a.npz").unlink()
@@ -137,7 +155,9 @@ def test_a_changed_reference_file_is_not_used(tmp_path, ref_of, capsys):
     a = _scene("a")
     fr = golden.record_golden(a, ref_of(a), tmp_path)
     golden.load_golden(a, tmp_path)  # as written: used
-    tampered = Frame(fr.depth * 1.01, fr.status, fr.normal, fr.steps, meta=dict(fr.meta), extra=dict(fr.extra))
+    tampered = Frame(
+        fr.depth * 1.01, fr.status, fr.normal, fr.steps, meta=dict(fr.meta), extra=dict(fr.extra)
+    )
     tampered.save(tmp_path / "a.npz")
     with pytest.raises(golden.DamagedReference, match="SHA-256 differs.*sdfbench golden a.toml"):
         golden.load_golden(a, tmp_path)
@@ -153,4 +173,6 @@ def test_a_damaged_golden_is_replaced_with_a_word(tmp_path, ref_of, capsys, monk
     frame, kind = golden.best_reference(a, golden.golden_size(a))
     assert kind == "fresh" and frame.hit.any()
     err = capsys.readouterr().err
-    assert "warning: golden reference of 'a' is damaged" in err and "building a fresh reference" in err
+    assert (
+        "warning: golden reference of 'a' is damaged" in err and "building a fresh reference" in err
+    )

@@ -14,14 +14,15 @@ import time
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from sdfbench.cli import main
 
-from conftest import ROOT
-
 SPHERE = str(ROOT / "scenes" / "sphere.toml")
-SCENE = ('[camera]\neye = [0.0, 0.0, -3.0]\ntarget = [0.0, 0.0, 0.0]\nsize = [8, 6]\n'
-         '[shape]\ntype = "sphere"\nradius = 1.0\n')
+SCENE = (
+    "[camera]\neye = [0.0, 0.0, -3.0]\ntarget = [0.0, 0.0, 0.0]\nsize = [8, 6]\n"
+    '[shape]\ntype = "sphere"\nradius = 1.0\n'
+)
 
 
 def cli(*argv) -> int:
@@ -49,7 +50,9 @@ def frames(tmp_path_factory):
     """A valid test frame and reference of the sphere at 16x12, and the folder they are in."""
     d = tmp_path_factory.mktemp("frames")
     assert cli("render", SPHERE, "--size", "16x12", "--out", str(d / "test.npz")) == 0
-    assert cli("reference", SPHERE, "--size", "16x12", "--res", "64", "--out", str(d / "ref.npz")) == 0
+    assert (
+        cli("reference", SPHERE, "--size", "16x12", "--res", "64", "--out", str(d / "ref.npz")) == 0
+    )
     return d
 
 
@@ -76,7 +79,9 @@ def _frame_cases(ok: dict):
         "negative depth": dict(ok, depth=np.where(hit, -ok["depth"], np.inf).astype(np.float32)),
         "NaN depth on a hit": dict(ok, depth=nan_hit),
         "inf depth on a hit": dict(ok, depth=inf_hit),
-        "NaN normal on a hit": dict(ok, normal=np.where(hit[..., None], np.nan, 0).astype(np.float32)),
+        "NaN normal on a hit": dict(
+            ok, normal=np.where(hit[..., None], np.nan, 0).astype(np.float32)
+        ),
         "list meta": dict(ok, meta=np.array("[1, 2]")),
         "meta not JSON": dict(ok, meta=np.array("{nope")),
         "bound wrong shape": dict(ok, depth_error_bound=np.zeros((H, W + 2), np.float32)),
@@ -90,9 +95,17 @@ def _ok_arrays(path):
         return {k: z[k] for k in ("depth", "status", "normal", "steps", "meta")}
 
 
-FRAME_CASES = list(_frame_cases({"depth": np.ones((2, 2), np.float32), "status": np.ones((2, 2), np.uint8),
-                                 "normal": np.zeros((2, 2, 3), np.float32), "steps": np.zeros((2, 2), np.int32),
-                                 "meta": np.array("{}")}))
+FRAME_CASES = list(
+    _frame_cases(
+        {
+            "depth": np.ones((2, 2), np.float32),
+            "status": np.ones((2, 2), np.uint8),
+            "normal": np.zeros((2, 2, 3), np.float32),
+            "steps": np.zeros((2, 2), np.int32),
+            "meta": np.array("{}"),
+        }
+    )
+)
 
 
 @pytest.mark.parametrize("case", FRAME_CASES)
@@ -140,8 +153,12 @@ def test_compare_refuses_frames_of_other_scenes_or_sizes(frames, tmp_path, capsy
 
 def test_compare_voxel_of_a_foreign_reference(frames, tmp_path, capsys):
     ok = _ok_arrays(frames / "test.npz")
-    foreign = _npz(tmp_path / "foreign.npz", depth=ok["depth"], status=ok["status"], normal=ok["normal"])
-    _bad(capsys, "compare", frames / "test.npz", foreign, names="--voxel")  # says which flag fixes it
+    foreign = _npz(
+        tmp_path / "foreign.npz", depth=ok["depth"], status=ok["status"], normal=ok["normal"]
+    )
+    _bad(
+        capsys, "compare", frames / "test.npz", foreign, names="--voxel"
+    )  # says which flag fixes it
     _bad(capsys, "compare", frames / "test.npz", foreign, "--voxel", "abc", names="--voxel")
     _bad(capsys, "compare", frames / "test.npz", foreign, "--voxel", "-1", names="--voxel")
     rc, out, _ = _run(capsys, "compare", frames / "test.npz", foreign, "--voxel", "0.01", "--json")
@@ -157,16 +174,24 @@ def _scene_file(tmp_path, data: bytes, name="s.toml"):
 
 
 TOML_CASES = {
-    "not UTF-8": b"name = \"\xff\xfe\"\n" + SCENE.encode(),
+    "not UTF-8": b'name = "\xff\xfe"\n' + SCENE.encode(),
     "deeply nested arrays": b"x = " + b"[" * 300 + b"]" * 300 + b"\n" + SCENE.encode(),
-    "deeply nested tables": b"name = 'n'\n" + b"z = " + b"{a = " * 300 + b"1" + b"}" * 300 + b"\n" + SCENE.encode(),
+    "deeply nested tables": b"name = 'n'\n"
+    + b"z = "
+    + b"{a = " * 300
+    + b"1"
+    + b"}" * 300
+    + b"\n"
+    + SCENE.encode(),
     "5000-digit integer": SCENE.encode().replace(b"radius = 1.0", b"radius = " + b"9" * 5000),
     "400-digit integer": SCENE.encode().replace(b"radius = 1.0", b"radius = " + b"9" * 400),
     "eps 1e300": SCENE.encode() + b"[render]\neps = 1e300\n",
     "t_max 1e300": SCENE.encode() + b"[render]\nt_max = 1e300\n",
-    "frequency 1e300": SCENE.encode().replace(b'type = "sphere"\nradius = 1.0',
-                                              b'type = "displace"\namplitude = 0.1\nfrequency = 1e300\n'
-                                              b'[[shape.children]]\ntype = "sphere"\nradius = 1.0'),
+    "frequency 1e300": SCENE.encode().replace(
+        b'type = "sphere"\nradius = 1.0',
+        b'type = "displace"\namplitude = 0.1\nfrequency = 1e300\n'
+        b'[[shape.children]]\ntype = "sphere"\nradius = 1.0',
+    ),
     "unsafe_bound_scale 1e300": SCENE.encode() + b"unsafe_bound_scale = 1e300\n",
     "a folder": None,
 }
@@ -192,22 +217,36 @@ def test_a_byte_order_mark_is_accepted(tmp_path, capsys):
 
 @pytest.mark.parametrize("case", ["empty", "not UTF-8", "unknown method", "comment only"])
 def test_bad_sweep_files(tmp_path, capsys, case):
-    text = {"empty": b"", "not UTF-8": b"sphere = { eps = [1e-3] }\n# \xff\n",
-            "unknown method": b"teleport = { eps = [1e-3] }\n", "comment only": b"# nothing\n"}[case]
+    text = {
+        "empty": b"",
+        "not UTF-8": b"sphere = { eps = [1e-3] }\n# \xff\n",
+        "unknown method": b"teleport = { eps = [1e-3] }\n",
+        "comment only": b"# nothing\n",
+    }[case]
     p = _scene_file(tmp_path, text, "sweep.toml")
     _bad(capsys, "bench", SPHERE, "--sweep", p, "--size", "8x6", names=str(p))
 
 
 # -- results files read back -------------------------------------------------------------------
-RESULTS_CASES = {"empty object": "{}", "a list": "[1, 2]", "no method": '{"results": [{"scene": "sphere"}]}',
-                 "no results": '{"results": []}', "not JSON": "{results", "not UTF-8": b"\xff\xfe{}"}
+RESULTS_CASES = {
+    "empty object": "{}",
+    "a list": "[1, 2]",
+    "no method": '{"results": [{"scene": "sphere"}]}',
+    "no results": '{"results": []}',
+    "not JSON": "{results",
+    "not UTF-8": b"\xff\xfe{}",
+}
 
 
 @pytest.mark.parametrize("case", list(RESULTS_CASES))
 def test_bad_baselines_are_refused_before_the_sweep(tmp_path, capsys, monkeypatch, case):
     import sdfbench.bench.sweep as sweep
 
-    monkeypatch.setattr(sweep, "run_bench", lambda *a, **k: pytest.fail("the sweep ran before the baseline was read"))
+    monkeypatch.setattr(
+        sweep,
+        "run_bench",
+        lambda *a, **k: pytest.fail("the sweep ran before the baseline was read"),
+    )
     p = tmp_path / "old.json"
     data = RESULTS_CASES[case]
     p.write_bytes(data if isinstance(data, bytes) else data.encode())
@@ -235,6 +274,7 @@ def _set(path, value):
         for k in path[:-1]:
             d = d[k]
         d[path[-1]] = value
+
     return change
 
 
@@ -242,10 +282,15 @@ def _set(path, value):
 # not show (before: exit 1 after the scene sections): one per kind of field the page reads
 CRAFTED_FROM = {
     "unknown method": ("results.json", _set(("results", 0, "method"), "teleport")),
-    "Pareto index out of range": ("results.json", _set(("pareto", "torus"), [10 ** 6])),
+    "Pareto index out of range": ("results.json", _set(("pareto", "torus"), [10**6])),
     "Pareto index negative": ("results.json", _set(("pareto", "torus"), [-1])),
-    "Pareto index of another scene": ("results.json", lambda d: (d["results"].__setitem__(0, dict(d["results"][0], scene="x")),
-                                                                 d["pareto"].__setitem__("torus", [0]))),
+    "Pareto index of another scene": (
+        "results.json",
+        lambda d: (
+            d["results"].__setitem__(0, dict(d["results"][0], scene="x")),
+            d["pareto"].__setitem__("torus", [0]),
+        ),
+    ),
     "sizes not a table": ("results.json", _set(("sizes",), "big")),
     "scene_size a string": ("results.json", _set(("results", 0, "scene_size"), "big")),
     "size of one side": ("results.json", _set(("results", 0, "size"), [24])),
@@ -253,7 +298,10 @@ CRAFTED_FROM = {
     "table size a string": ("table.json", _set(("size",), "x")),
     "table cell fps a list": ("table.json", _set(("cells", 0, "fps"), [1])),
     "table adequate_when a list": ("table.json", _set(("adequate_when",), [1])),
-    "stress expectation without a case": ("stress.json", lambda d: d["expectations"][0].pop("case")),
+    "stress expectation without a case": (
+        "stress.json",
+        lambda d: d["expectations"][0].pop("case"),
+    ),
 }
 
 
@@ -262,7 +310,10 @@ def test_crafted_report_from_files_are_refused_before_any_work(tmp_path, capsys,
     """Each is refused (exit 2, the file named) before a scene is rendered: the file is made into
     its part of the page alone first (`check_given`)."""
     import sdfbench.report.html as html
-    monkeypatch.setattr(html, "scene_section", lambda *a, **k: pytest.fail("a scene section ran before the check"))
+
+    monkeypatch.setattr(
+        html, "scene_section", lambda *a, **k: pytest.fail("a scene section ran before the check")
+    )
     name, change = CRAFTED_FROM[case]
     src = tmp_path / "from"
     src.mkdir()
@@ -279,10 +330,15 @@ def _user_folder(tmp_path):
     return d
 
 
-@pytest.mark.parametrize("argv", [["bench", SPHERE, "--quick", "--size", "8x6", "--repeats", "1", "--out"],
-                                  ["report", SPHERE, "--out"],
-                                  ["render", SPHERE, "--size", "8x6", "--out", "OUT", "--png"]],
-                         ids=["bench", "report", "render-png"])
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["bench", SPHERE, "--quick", "--size", "8x6", "--repeats", "1", "--out"],
+        ["report", SPHERE, "--out"],
+        ["render", SPHERE, "--size", "8x6", "--out", "OUT", "--png"],
+    ],
+    ids=["bench", "report", "render-png"],
+)
 def test_folder_outputs_refuse_a_users_folder_and_files(tmp_path, capsys, monkeypatch, argv):
     monkeypatch.chdir(tmp_path)
     argv = [a if a != "OUT" else str(tmp_path / "f.npz") for a in argv]
@@ -297,26 +353,62 @@ def test_folder_outputs_refuse_a_users_folder_and_files(tmp_path, capsys, monkey
 
 def test_folder_outputs_replace_their_own_set_whole(tmp_path, capsys):
     out = tmp_path / "res"
-    args = ["bench", SPHERE, "--sweep", ROOT / "tests" / "data" / "small-sweep.toml", "--size", "8x6", "--repeats", "1"]
+    args = [
+        "bench",
+        SPHERE,
+        "--sweep",
+        ROOT / "tests" / "data" / "small-sweep.toml",
+        "--size",
+        "8x6",
+        "--repeats",
+        "1",
+    ]
     assert cli(*args, "--out", out) == 0
-    (out / "stale.png").write_text("from an older run")  # as if an earlier run had written it: listed
+    (out / "stale.png").write_text(
+        "from an older run"
+    )  # as if an earlier run had written it: listed
     marker = json.loads((out / ".sdfbench-output").read_text())
-    (out / ".sdfbench-output").write_text(json.dumps({**marker, "written": marker["written"] + ["stale.png"]}))
+    (out / ".sdfbench-output").write_text(
+        json.dumps({**marker, "written": marker["written"] + ["stale.png"]})
+    )
     (out / "NOTES.txt").write_text("the user's own")
     first = json.loads((out / "results.json").read_text())
     assert cli(*args, "--out", out) == 0
-    assert not (out / "stale.png").exists(), "what sdfbench wrote is replaced by the new run's files"
-    assert (out / "NOTES.txt").read_text() == "the user's own", "a file sdfbench did not write is kept"
-    assert json.loads((out / "results.json").read_text())["results"][0]["scene"] == first["results"][0]["scene"]
+    assert not (out / "stale.png").exists(), (
+        "what sdfbench wrote is replaced by the new run's files"
+    )
+    assert (out / "NOTES.txt").read_text() == "the user's own", (
+        "a file sdfbench did not write is kept"
+    )
+    assert (
+        json.loads((out / "results.json").read_text())["results"][0]["scene"]
+        == first["results"][0]["scene"]
+    )
     assert [p.name for p in tmp_path.iterdir()] == ["res"], "no temp folder left beside it"
     capsys.readouterr()
 
 
 def test_png_folder_keeps_its_other_images(tmp_path, capsys):
     png = tmp_path / "png"
-    assert cli("render", SPHERE, "--size", "8x6", "--out", str(tmp_path / "a.npz"), "--png", str(png)) == 0
-    assert cli("render", SPHERE, "--size", "8x6", "--method", "linear", "--out", str(tmp_path / "b.npz"),
-                 "--png", str(png)) == 0
+    assert (
+        cli("render", SPHERE, "--size", "8x6", "--out", str(tmp_path / "a.npz"), "--png", str(png))
+        == 0
+    )
+    assert (
+        cli(
+            "render",
+            SPHERE,
+            "--size",
+            "8x6",
+            "--method",
+            "linear",
+            "--out",
+            str(tmp_path / "b.npz"),
+            "--png",
+            str(png),
+        )
+        == 0
+    )
     names = {p.name for p in png.glob("*.png")}
     assert {"sphere.sphere.depth.png", "sphere.linear.depth.png"} <= names, names
     capsys.readouterr()
@@ -327,8 +419,19 @@ def test_killed_report_leaves_the_old_set(tmp_path):
     and the next run clears the dead run's temp folder."""
     out = tmp_path / "r"
     env = dict(os.environ, SDFBENCH_CACHE=str(tmp_path / "cache"))
-    cmd = [sys.executable, "-c", "import sys; from sdfbench.cli import main; sys.exit(main(sys.argv[1:]))",
-           "report", SPHERE, "--out", str(out), "--from", str(ROOT / "tests" / "data" / "report"), "--width", "160"]
+    cmd = [
+        sys.executable,
+        "-c",
+        "import sys; from sdfbench.cli import main; sys.exit(main(sys.argv[1:]))",
+        "report",
+        SPHERE,
+        "--out",
+        str(out),
+        "--from",
+        str(ROOT / "tests" / "data" / "report"),
+        "--width",
+        "160",
+    ]
     assert subprocess.run(cmd, env=env, capture_output=True).returncode == 0
     old = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     interrupted = 0
@@ -360,7 +463,20 @@ def test_output_paths_checked_before_the_work(tmp_path, capsys):
     a_file = tmp_path / "file"
     a_file.write_text("x")
     _bad(capsys, "bench", SPHERE, "--quick", "--out", a_file, names="--out")
-    _bad(capsys, "table", SPHERE, "--res", "32", "--iters", "5", "--size", "8x8", "--plot", tmp_path, names="--plot")
+    _bad(
+        capsys,
+        "table",
+        SPHERE,
+        "--res",
+        "32",
+        "--iters",
+        "5",
+        "--size",
+        "8x8",
+        "--plot",
+        tmp_path,
+        names="--plot",
+    )
     _bad(capsys, "render", SPHERE, "--out", tmp_path / "x.npz", "--png", a_file, names="--png")
     assert not (tmp_path / "x.npz").exists()
 
@@ -374,8 +490,18 @@ def test_blank_device_names_are_refused(tmp_path, capsys, spec):
 def test_an_unknown_device_is_refused_before_the_run(tmp_path, capsys, command, monkeypatch):
     """report --device X once ran its speed section on the default device and labelled it X."""
     import sdfbench.bench.sweep as sweep
+
     monkeypatch.setattr(sweep, "run_bench", lambda *a, **k: pytest.fail("the run started"))
-    _bad(capsys, command, SPHERE, "--device", "no-such-device", "--out", tmp_path / "o", names="--device")
+    _bad(
+        capsys,
+        command,
+        SPHERE,
+        "--device",
+        "no-such-device",
+        "--out",
+        tmp_path / "o",
+        names="--device",
+    )
 
 
 def test_an_unwritable_cache_is_skipped_with_one_warning(tmp_path, capsys, monkeypatch):
@@ -383,8 +509,17 @@ def test_an_unwritable_cache_is_skipped_with_one_warning(tmp_path, capsys, monke
     blocker.write_text("a file where the cache folder should be")
     monkeypatch.setenv("SDFBENCH_CACHE", str(blocker / "cache"))
     # the scene's frames go through the cache; the sweeps are read (--from) to keep this quick
-    rc, _, err = _run(capsys, "report", ROOT / "scenes" / "torus.toml", "--out", tmp_path / "r",
-                      "--from", ROOT / "tests" / "data" / "report", "--width", "160")
+    rc, _, err = _run(
+        capsys,
+        "report",
+        ROOT / "scenes" / "torus.toml",
+        "--out",
+        tmp_path / "r",
+        "--from",
+        ROOT / "tests" / "data" / "report",
+        "--width",
+        "160",
+    )
     assert rc == 0, err
     warnings = [l for l in err.splitlines() if "cache" in l and "warning" in l]
     assert len(warnings) == 1, err
@@ -392,29 +527,47 @@ def test_an_unwritable_cache_is_skipped_with_one_warning(tmp_path, capsys, monke
 
 def _mesh_scene(tmp_path, faces_transform):
     import trimesh
+
     m = trimesh.creation.icosphere(subdivisions=1, radius=0.8)
     v, f = faces_transform(m.vertices, m.faces)
     trimesh.Trimesh(v, f, process=False).export(tmp_path / "m.obj")
     p = tmp_path / "mesh.toml"
-    p.write_text('[camera]\neye = [0.0, 0.0, -3.0]\ntarget = [0.0, 0.0, 0.0]\nsize = [8, 6]\n'
-                 '[shape]\ntype = "mesh"\nfile = "m.obj"\nsdf_res = 24\n')
+    p.write_text(
+        "[camera]\neye = [0.0, 0.0, -3.0]\ntarget = [0.0, 0.0, 0.0]\nsize = [8, 6]\n"
+        '[shape]\ntype = "mesh"\nfile = "m.obj"\nsdf_res = 24\n'
+    )
     return p
 
 
 def test_meshes_inside_out_open_and_binary(tmp_path, capsys):
     inverted = _mesh_scene(tmp_path, lambda v, f: (v, f[:, ::-1]))
-    _bad(capsys, "render", inverted, "--method", "grid", "--res", "16", "--out", tmp_path / "o.npz",
-         names="wound inward")
+    _bad(
+        capsys,
+        "render",
+        inverted,
+        "--method",
+        "grid",
+        "--res",
+        "16",
+        "--out",
+        tmp_path / "o.npz",
+        names="wound inward",
+    )
     opened = _mesh_scene(tmp_path, lambda v, f: (v, f[:-4]))
-    rc, _, err = _run(capsys, "render", opened, "--method", "grid", "--res", "16", "--out", tmp_path / "o.npz")
+    rc, _, err = _run(
+        capsys, "render", opened, "--method", "grid", "--res", "16", "--out", tmp_path / "o.npz"
+    )
     assert rc == 0 and "warning" in err and "open" in err, err
     (tmp_path / "m.obj").write_bytes(bytes(range(256)) * 8)
     _bad(capsys, "render", opened, "--out", tmp_path / "o.npz", names="m.obj")
 
 
 def test_far_objects_in_float32_are_refused_with_the_numbers(tmp_path, capsys):
-    p = _scene_file(tmp_path, b'[camera]\neye = [1e7, 0.0, -3.0]\ntarget = [1e7, 0.0, 0.0]\nsize = [8, 6]\n'
-                              b'[shape]\ntype = "sphere"\nradius = 1.0\ntranslate = [1e7, 0.0, 0.0]\n')
+    p = _scene_file(
+        tmp_path,
+        b"[camera]\neye = [1e7, 0.0, -3.0]\ntarget = [1e7, 0.0, 0.0]\nsize = [8, 6]\n"
+        b'[shape]\ntype = "sphere"\nradius = 1.0\ntranslate = [1e7, 0.0, 0.0]\n',
+    )
     line = _bad(capsys, "render", p, "--out", tmp_path / "o.npz", names="float32 spacing")
     assert "--precision double" in line
     rc, _, err = _run(capsys, "render", p, "--out", tmp_path / "o.npz", "--precision", "double")
@@ -424,18 +577,26 @@ def test_far_objects_in_float32_are_refused_with_the_numbers(tmp_path, capsys):
 def test_every_optional_frame_key_survives_a_round_trip(tmp_path, frames):
     """Frame reads and writes every optional key of DESIGN.md's table (and refuses others)."""
     from sdfbench.frame import OPTIONAL, Frame
+
     fr = Frame.load(frames / "test.npz")
     H, W = fr.shape
     rng = np.random.default_rng(0)
     for k, (tail, kinds, dtype) in OPTIONAL.items():
         shape = (H, W) + ((2,) if tail is None else tail)
-        fr.extra[k] = (rng.random(shape) > 0.5 if dtype == np.bool_ else rng.integers(0, 3, shape) if kinds == "iu"
-                       else rng.random(shape)).astype(dtype)
+        fr.extra[k] = (
+            rng.random(shape) > 0.5
+            if dtype == np.bool_
+            else rng.integers(0, 3, shape)
+            if kinds == "iu"
+            else rng.random(shape)
+        ).astype(dtype)
     fr.save(tmp_path / "all.npz")
     back = Frame.load(tmp_path / "all.npz")
     assert set(back.extra) == set(OPTIONAL)
     for k in OPTIONAL:
-        assert back.extra[k].dtype == OPTIONAL[k][2] and np.array_equal(back.extra[k], fr.extra[k]), k
+        assert back.extra[k].dtype == OPTIONAL[k][2] and np.array_equal(
+            back.extra[k], fr.extra[k]
+        ), k
     fr.extra["sparkle"] = np.zeros((H, W))
     with pytest.raises(Exception, match="sparkle"):
         fr.check("frame")

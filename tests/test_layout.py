@@ -11,13 +11,12 @@ import zipfile
 from pathlib import Path
 
 import pytest
+from conftest import ROOT
 
 from sdfbench import frame, methods, paths
 from sdfbench.scene import params as P
 from sdfbench.scene.camera import CL_LAYOUT, Camera
 from sdfbench.trace import programs
-
-from conftest import ROOT
 
 PKG = ROOT / "sdfbench"
 # The stages in the order of the data flow; a module may import its own stage, the shared leaves
@@ -46,7 +45,7 @@ def _module(path: Path) -> str:
 
 def _stage(module: str) -> str:
     if module in ("sdfbench", "sdfbench.pytest_plugin"):  # the public API and the pytest plugin:
-        return "cli"                                      # entry points on top of every stage
+        return "cli"  # entry points on top of every stage
     parts = module.split(".")
     return parts[1] if len(parts) > 1 and parts[1] in STAGES else "leaf"
 
@@ -103,7 +102,7 @@ def test_no_import_circles():
 
     def visit(m):
         if m in stack:
-            pytest.fail("import circle: " + " -> ".join(stack[stack.index(m):] + [m]))
+            pytest.fail("import circle: " + " -> ".join(stack[stack.index(m) :] + [m]))
         if m in done:
             return
         stack.append(m)
@@ -146,8 +145,12 @@ def test_method_table_matches_the_kernels():
         if m.packet_kernel:
             assert sigs[m.packet_kernel] == m.args, (m.name, "packet")
         for g in m.args[1:]:  # every parameter its own arguments carry is one the method takes
-            assert all(a.param is None or a.param in m.params for a in programs.ARGS[g]), (m.name, g)
+            assert all(a.param is None or a.param in m.params for a in programs.ARGS[g]), (
+                m.name,
+                g,
+            )
     from sdfbench.trace.grid import SAMPLERS
+
     for kernel, group in SAMPLERS.values():
         assert sigs[kernel] == ("GRID_ARGS", group)
 
@@ -158,22 +161,26 @@ def test_status_codes_and_camera_layout_have_one_definition():
         assert f"#define ST_{name} {code}\n" in header
         assert getattr(frame, name) == code
     buf = Camera(eye=(1.0, 2.0, 3.0), target=(0.0, 0.0, 0.0), size=(7, 5)).cl_args()
-    for name, (off, n) in CL_LAYOUT.items():
+    for name, (off, _n) in CL_LAYOUT.items():
         assert f"#define CAM_{name.upper()} {off}\n" in header
-    assert list(buf[CL_LAYOUT["eye"][0]:3]) == [1.0, 2.0, 3.0] and buf[CL_LAYOUT["w"][0]] == 7
+    assert list(buf[CL_LAYOUT["eye"][0] : 3]) == [1.0, 2.0, 3.0] and buf[CL_LAYOUT["w"][0]] == 7
     for f in (PKG / "trace" / "kernels").glob("*.cl"):  # no hand-written copies left in the kernels
         text = f.read_text()
-        assert not re.search(r"#define ST_\w+ \d", text) and not re.search(r"cam\[\d+\]", text), f.name
+        assert not re.search(r"#define ST_\w+ \d", text) and not re.search(r"cam\[\d+\]", text), (
+            f.name
+        )
 
 
 def test_kernel_args_refuse_a_missing_or_extra_value():
     import numpy as np
+
     with pytest.raises(TypeError, match="missing"):
         programs.kernel_args(("RELAXED_ARGS",), {}, {}, np.float32)
     with pytest.raises(TypeError, match="not in the signature"):
         programs.kernel_args(("RELAXED_ARGS",), {"dt": 1}, {"omega": 1.5}, np.float32)
-    assert programs.kernel_args(("RELAXED_ARGS",), {}, {"omega": 1.5, "relax_rule": "planar"},
-                                np.float32) == [np.float32(1.5), np.int32(1)]  # a choice goes as its index
+    assert programs.kernel_args(
+        ("RELAXED_ARGS",), {}, {"omega": 1.5, "relax_rule": "planar"}, np.float32
+    ) == [np.float32(1.5), np.int32(1)]  # a choice goes as its index
 
 
 # -- the wheel ---------------------------------------------------------------------------------
@@ -185,8 +192,23 @@ ON_THE_WHEEL = pytest.mark.xdist_group("wheel")
 @pytest.fixture(scope="module")
 def wheel(tmp_path_factory):
     out = tmp_path_factory.mktemp("wheel")
-    r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation",
-                        "--no-index", "-q", "-w", str(out), str(ROOT)], capture_output=True, text=True)
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "--no-index",
+            "-q",
+            "-w",
+            str(out),
+            str(ROOT),
+        ],
+        capture_output=True,
+        text=True,
+    )
     if r.returncode != 0:
         pytest.fail(f"building the wheel failed:\n{r.stdout}\n{r.stderr}")
     return next(out.glob("sdfbench-*.whl"))
@@ -213,13 +235,20 @@ def test_installed_wheel_finds_its_data_outside_the_checkout(wheel, tmp_path):
     inside the installed package, and the bundled scenes load."""
     site = tmp_path / "site"
     zipfile.ZipFile(wheel).extractall(site)
-    probe = ("import sdfbench, sdfbench.paths as p; "
-             "print(p.scenes_dir()); print(p.packaged_references()); print(p.checkout_references()); "
-             "print(p.kernel_text('common.cl')[:2]); print(len([sdfbench.load(s) for s in p.bundled_scenes()]))")
+    probe = (
+        "import sdfbench, sdfbench.paths as p; "
+        "print(p.scenes_dir()); print(p.packaged_references()); print(p.checkout_references()); "
+        "print(p.kernel_text('common.cl')[:2]); print(len([sdfbench.load(s) for s in p.bundled_scenes()]))"
+    )
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     env["PYTHONPATH"] = str(site)
-    r = subprocess.run([sys.executable, "-I", "-c", f"import sys; sys.path.insert(0, {str(site)!r}); {probe}"],
-                       capture_output=True, text=True, cwd=tmp_path, env=env)
+    r = subprocess.run(
+        [sys.executable, "-I", "-c", f"import sys; sys.path.insert(0, {str(site)!r}); {probe}"],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+    )
     assert r.returncode == 0, r.stderr
     scenes_dir, refs, checkout, kernel, count = r.stdout.split("\n")[:5]
     assert scenes_dir.startswith(str(site)) and refs.startswith(str(site)), r.stdout

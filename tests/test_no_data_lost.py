@@ -12,10 +12,10 @@ import sys
 from pathlib import Path
 
 import pytest
+from conftest import ROOT
 
 from sdfbench import fileio
 from sdfbench.cli.main import main as cli_main
-from conftest import ROOT
 
 SPHERE = str(ROOT / "scenes" / "sphere.toml")
 
@@ -25,11 +25,14 @@ def cli(*args) -> int:
 
 
 def _dead_pid() -> int:
-    p = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    )
     return int(p.stdout)
 
 
 # ---- temps: token and owner record ------------------------------------------------------------
+
 
 @pytest.mark.parametrize("kind", [".tmp", ".tmpdir"])
 def test_lookalike_temps_of_other_outputs_are_never_removed(tmp_path, kind):
@@ -37,31 +40,57 @@ def test_lookalike_temps_of_other_outputs_are_never_removed(tmp_path, kind):
     file in the old pid-in-the-name pattern with a dead pid, another target's record, a forged
     record (wrong token), and a record of a live process all survive."""
     dead = _dead_pid()
-    keep = [tmp_path / f".r.9.{dead}.abc{kind}",  # the old naming, r.9's, with a dead pid
-            tmp_path / f".r.{dead}.mine{kind}"]  # a user's file that parses as r's old temp
+    keep = [
+        tmp_path / f".r.9.{dead}.abc{kind}",  # the old naming, r.9's, with a dead pid
+        tmp_path / f".r.{dead}.mine{kind}",
+    ]  # a user's file that parses as r's old temp
     for p in keep:
         p.mkdir() if kind == ".tmpdir" else p.write_text("x")
     # r.9's live temp, made by this (alive) process through the real code
     with fileio._owned_temp(tmp_path / "r.9", kind) as live:
         live.mkdir() if kind == ".tmpdir" else live.write_text("live")
         forged = tmp_path / ".r.sdfbench-0123456789abcdef.owner"
-        forged.write_text(json.dumps({"tool": "sdfbench", "token": "fedcba9876543210", "target": "r", "pid": dead}))
+        forged.write_text(
+            json.dumps(
+                {"tool": "sdfbench", "token": "fedcba9876543210", "target": "r", "pid": dead}
+            )
+        )
         (tmp_path / f".r.sdfbench-0123456789abcdef{kind}").write_text("forged")
         # a genuine stale temp of r: its owner is dead
         stale = tmp_path / f".r.sdfbench-aaaaaaaaaaaaaaaa{kind}"
         stale.mkdir() if kind == ".tmpdir" else stale.write_text("stale")
-        (tmp_path / ".r.sdfbench-aaaaaaaaaaaaaaaa.owner").write_text(json.dumps(
-            {"tool": "sdfbench", "token": "aaaaaaaaaaaaaaaa", "target": "r", "kind": kind, "pid": dead}))
+        (tmp_path / ".r.sdfbench-aaaaaaaaaaaaaaaa.owner").write_text(
+            json.dumps(
+                {
+                    "tool": "sdfbench",
+                    "token": "aaaaaaaaaaaaaaaa",
+                    "target": "r",
+                    "kind": kind,
+                    "pid": dead,
+                }
+            )
+        )
         # a reused pid: this process's pid, another start time
         reused = tmp_path / f".r.sdfbench-bbbbbbbbbbbbbbbb{kind}"
         reused.write_text("reused")
-        (tmp_path / ".r.sdfbench-bbbbbbbbbbbbbbbb.owner").write_text(json.dumps(
-            {"tool": "sdfbench", "token": "bbbbbbbbbbbbbbbb", "target": "r", "pid": os.getpid(), "start": "1"}))
+        (tmp_path / ".r.sdfbench-bbbbbbbbbbbbbbbb.owner").write_text(
+            json.dumps(
+                {
+                    "tool": "sdfbench",
+                    "token": "bbbbbbbbbbbbbbbb",
+                    "target": "r",
+                    "pid": os.getpid(),
+                    "start": "1",
+                }
+            )
+        )
         fileio.remove_stale_temps(tmp_path / "r")
         assert live.exists(), "a live writer's temp of another output was removed"
         for p in keep:
             assert p.exists(), f"{p.name} is not sdfbench's temp of r"
-        assert (tmp_path / f".r.sdfbench-0123456789abcdef{kind}").exists(), "a record whose token differs is not r's"
+        assert (tmp_path / f".r.sdfbench-0123456789abcdef{kind}").exists(), (
+            "a record whose token differs is not r's"
+        )
         assert not stale.exists() and not reused.exists(), "r's own stale temps stay"
         assert not (tmp_path / ".r.sdfbench-aaaaaaaaaaaaaaaa.owner").exists()
 
@@ -78,18 +107,24 @@ def test_concurrent_outputs_with_prefix_names_keep_each_others_sets(tmp_path):
                 (t2 / "index.html").write_text(other)
             assert (t / "index.html").read_text() == name, "this build was disturbed"
     assert sorted(p.name for p in out.iterdir()) == ["r", "r.9"]
-    assert (out / "r" / "index.html").read_text() == "r" and (out / "r.9" / "index.html").read_text() == "r.9"
+    assert (out / "r" / "index.html").read_text() == "r" and (
+        out / "r.9" / "index.html"
+    ).read_text() == "r.9"
 
 
 # ---- an output is never an input ---------------------------------------------------------------
 
-@pytest.mark.parametrize("cmd", [
-    ["render", "{s}", "--size", "8x6", "--out", "{s}"],
-    ["rays", "{s}", "--size", "8x6", "--out", "{s}"],
-    ["grid", "{s}", "--res", "16", "--out", "{s}"],
-    ["reference", "{s}", "--size", "8x6", "--out", "{s}"],
-    ["table", "{s}", "--res", "16", "--iters", "5", "--size", "8x6", "--plot", "{s}"],
-])
+
+@pytest.mark.parametrize(
+    "cmd",
+    [
+        ["render", "{s}", "--size", "8x6", "--out", "{s}"],
+        ["rays", "{s}", "--size", "8x6", "--out", "{s}"],
+        ["grid", "{s}", "--res", "16", "--out", "{s}"],
+        ["reference", "{s}", "--size", "8x6", "--out", "{s}"],
+        ["table", "{s}", "--res", "16", "--iters", "5", "--size", "8x6", "--plot", "{s}"],
+    ],
+)
 def test_an_output_that_is_an_input_is_refused(tmp_path, cmd, capsys):
     scene = tmp_path / "in.toml"
     scene.write_bytes(Path(SPHERE).read_bytes())
@@ -105,16 +140,26 @@ def test_an_output_that_is_an_input_is_refused(tmp_path, cmd, capsys):
 
 # ---- folder outputs keep what sdfbench did not write -------------------------------------------
 
+
 def test_marked_folder_keeps_the_users_files_and_the_commands_input(tmp_path, capsys):
     rep = tmp_path / "myrep"
-    args = ["--sweep", ROOT / "tests" / "data" / "small-sweep.toml", "--size", "8x6", "--repeats", "1"]
+    args = [
+        "--sweep",
+        ROOT / "tests" / "data" / "small-sweep.toml",
+        "--size",
+        "8x6",
+        "--repeats",
+        "1",
+    ]
     assert cli("bench", SPHERE, *args, "--out", rep) == 0
     (rep / "my_scene.toml").write_bytes(Path(SPHERE).read_bytes())
     (rep / "NOTES.txt").write_text("notes")
     (rep / "sub").mkdir()
     (rep / "sub" / "deep.txt").write_text("deep")
     assert cli("bench", rep / "my_scene.toml", *args, "--out", rep) == 0
-    assert (rep / "NOTES.txt").read_text() == "notes" and (rep / "sub" / "deep.txt").read_text() == "deep"
+    assert (rep / "NOTES.txt").read_text() == "notes" and (
+        rep / "sub" / "deep.txt"
+    ).read_text() == "deep"
     assert (rep / "my_scene.toml").read_bytes() == Path(SPHERE).read_bytes()
     assert (rep / "results.json").is_file()
     listed = set(json.loads((rep / fileio.MARKER).read_text())["written"])
@@ -123,7 +168,21 @@ def test_marked_folder_keeps_the_users_files_and_the_commands_input(tmp_path, ca
     png = tmp_path / "png"
     assert cli("render", SPHERE, "--size", "8x6", "--out", tmp_path / "a.npz", "--png", png) == 0
     (png / "mine.txt").write_text("mine")
-    assert cli("render", SPHERE, "--size", "8x6", "--method", "linear", "--out", tmp_path / "b.npz", "--png", png) == 0
+    assert (
+        cli(
+            "render",
+            SPHERE,
+            "--size",
+            "8x6",
+            "--method",
+            "linear",
+            "--out",
+            tmp_path / "b.npz",
+            "--png",
+            png,
+        )
+        == 0
+    )
     assert (png / "mine.txt").read_text() == "mine" and (png / "sphere.sphere.depth.png").is_file()
     assert "mine.txt" not in json.loads((png / fileio.MARKER).read_text())["written"]
     capsys.readouterr()
@@ -182,8 +241,12 @@ def test_swap_killed_at_every_instant_loses_nothing(tmp_path, exchange):
     succeeds, the user's file survives, and no temp or owner record is left."""
     target = tmp_path / "r"
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
-    run = lambda k, tag: subprocess.run([sys.executable, "-c", KILL_SCRIPT, str(target), str(k), tag,
-                                         "1" if exchange else "0"], env=env, capture_output=True, text=True)
+    run = lambda k, tag: subprocess.run(
+        [sys.executable, "-c", KILL_SCRIPT, str(target), str(k), tag, "1" if exchange else "0"],
+        env=env,
+        capture_output=True,
+        text=True,
+    )
     assert run(0, "old").returncode == 0
     (target / "NOTES.txt").write_text("mine")
     killed, gaps = 0, 0

@@ -3,46 +3,98 @@ each Lipschitz constant is safe and not far too loose; each distance bound is sa
 
 import numpy as np
 import pytest
+from conftest import SCENE_IDS
 
 import sdfbench
-from sdfbench.scene import nodes
-from sdfbench.scene import model as S
 from sdfbench import tolerances
-from sdfbench.trace import probes
 from sdfbench.codegen.writer import CLWriter
+from sdfbench.scene import model as S
+from sdfbench.scene import nodes
 from sdfbench.scene.evaluate import NumpyMath
-from conftest import SCENE_IDS
+from sdfbench.trace import probes
 
 CAM = {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [8, 8]}
 
 # One sample per node type (the test below fails when a type is added without one).
 SAMPLES = {
     "sphere": {"type": "sphere", "radius": 0.7, "center": [0.1, 0, 0]},
-    "box": {"type": "box", "half_size": [0.5, 0.3, 0.2], "rotate": {"axis": [1, 1, 0], "degrees": 30}},
+    "box": {
+        "type": "box",
+        "half_size": [0.5, 0.3, 0.2],
+        "rotate": {"axis": [1, 1, 0], "degrees": 30},
+    },
     "torus": {"type": "torus", "major": 0.6, "minor": 0.2},
     "cylinder": {"type": "cylinder", "radius": 0.4, "half_height": 0.5},
     "capsule": {"type": "capsule", "a": [-0.5, 0, 0], "b": [0.5, 0.2, 0], "radius": 0.2},
     "plane": {"type": "plane", "normal": [0.2, 1, 0.1], "offset": 0.1},
-    "blobs": {"type": "blobs", "threshold": 0.4, "random": {"count": 30, "seed": 3, "extent": 0.6, "radius": 0.35}},
-    "union": {"type": "union", "children": [{"type": "sphere", "radius": 0.5, "center": [0.3, 0, 0]},
-                                            {"type": "box", "half_size": [0.3, 0.3, 0.3], "center": [-0.3, 0, 0]}]},
-    "intersection": {"type": "intersection", "children": [{"type": "sphere", "radius": 0.6},
-                                                          {"type": "box", "half_size": [0.5, 0.5, 0.5]}]},
-    "difference": {"type": "difference", "children": [{"type": "box", "half_size": [0.5, 0.5, 0.5]},
-                                                      {"type": "sphere", "radius": 0.6}]},
-    "smooth_union": {"type": "smooth_union", "k": 0.3, "children": [
-        {"type": "sphere", "radius": 0.4, "center": [0.3, 0, 0]}, {"type": "sphere", "radius": 0.4, "center": [-0.3, 0, 0]}]},
-    "morph": {"type": "morph", "weight": 0.3, "children": [
-        {"type": "torus", "major": 0.6, "minor": 0.2}, {"type": "sphere", "radius": 0.5, "scale": [1, 2, 1]}]},
-    "displace": {"type": "displace", "amplitude": 0.05, "frequency": 5.0, "children": [{"type": "sphere", "radius": 0.6}]},
+    "blobs": {
+        "type": "blobs",
+        "threshold": 0.4,
+        "random": {"count": 30, "seed": 3, "extent": 0.6, "radius": 0.35},
+    },
+    "union": {
+        "type": "union",
+        "children": [
+            {"type": "sphere", "radius": 0.5, "center": [0.3, 0, 0]},
+            {"type": "box", "half_size": [0.3, 0.3, 0.3], "center": [-0.3, 0, 0]},
+        ],
+    },
+    "intersection": {
+        "type": "intersection",
+        "children": [
+            {"type": "sphere", "radius": 0.6},
+            {"type": "box", "half_size": [0.5, 0.5, 0.5]},
+        ],
+    },
+    "difference": {
+        "type": "difference",
+        "children": [
+            {"type": "box", "half_size": [0.5, 0.5, 0.5]},
+            {"type": "sphere", "radius": 0.6},
+        ],
+    },
+    "smooth_union": {
+        "type": "smooth_union",
+        "k": 0.3,
+        "children": [
+            {"type": "sphere", "radius": 0.4, "center": [0.3, 0, 0]},
+            {"type": "sphere", "radius": 0.4, "center": [-0.3, 0, 0]},
+        ],
+    },
+    "morph": {
+        "type": "morph",
+        "weight": 0.3,
+        "children": [
+            {"type": "torus", "major": 0.6, "minor": 0.2},
+            {"type": "sphere", "radius": 0.5, "scale": [1, 2, 1]},
+        ],
+    },
+    "displace": {
+        "type": "displace",
+        "amplitude": 0.05,
+        "frequency": 5.0,
+        "children": [{"type": "sphere", "radius": 0.6}],
+    },
 }
 GRID_ONLY = {"mesh"}
 # a second sample where a type's code has a path of its own: blobs of several radii (the emitted
 # distance bound takes one square root after the loop where they share one, `CLWriter.blobs`)
 VARIANTS = {
-    "blobs-radii": {"type": "blobs", "threshold": 0.4, "radius": [0.3, 0.45, 0.25, 0.5, 0.35, 0.4, 0.3, 0.55],
-                    "centers": [[0.3, 0, 0], [-0.3, 0.1, 0], [0, 0.35, 0.1], [0.1, -0.3, -0.2], [0.5, 0.4, 0.3],
-                                [-0.5, -0.4, 0.2], [0, 0, 0.5], [0.2, 0.1, -0.5]]},
+    "blobs-radii": {
+        "type": "blobs",
+        "threshold": 0.4,
+        "radius": [0.3, 0.45, 0.25, 0.5, 0.35, 0.4, 0.3, 0.55],
+        "centers": [
+            [0.3, 0, 0],
+            [-0.3, 0.1, 0],
+            [0, 0.35, 0.1],
+            [0.1, -0.3, -0.2],
+            [0.5, 0.4, 0.3],
+            [-0.5, -0.4, 0.2],
+            [0, 0, 0.5],
+            [0.2, 0.1, -0.5],
+        ],
+    },
 }
 
 
@@ -79,6 +131,7 @@ def test_every_type_has_a_sample_and_declares_its_paths():
 
 def test_code_holds_only_the_scene_nodes(scenes):
     from sdfbench.codegen.emit import emit_scene
+
     src = emit_scene(scenes["sphere"].shape).source
     assert "sqrt" in src and "for (" not in src and "sin(" not in src  # no blob loop, no noise
     src = emit_scene(scenes["blobs"].shape).source
@@ -106,9 +159,13 @@ def test_opencl_matches_numpy(scenes, name, rng):
     f32, d32 = probes.eval_cl(sc, p, precision="float")
     tol = tolerances.EVAL_F32_RTOL * (1 + np.abs(f_np)) * max(1.0, scale)
     assert np.all(np.abs(f32 - f_np) <= tol), np.abs(f32 - f_np).max()
-    assert np.all(np.abs(d32 - d_np) <= tolerances.EVAL_F32_RTOL * (1 + np.abs(d_np)) * max(1.0, scale))
+    assert np.all(
+        np.abs(d32 - d_np) <= tolerances.EVAL_F32_RTOL * (1 + np.abs(d_np)) * max(1.0, scale)
+    )
     f64, d64 = probes.eval_cl(sc, p, precision="double")
-    assert np.allclose(f64, f_np, rtol=1e-10, atol=1e-12) and np.allclose(d64, d_np, rtol=1e-10, atol=1e-12)
+    assert np.allclose(f64, f_np, rtol=1e-10, atol=1e-12) and np.allclose(
+        d64, d_np, rtol=1e-10, atol=1e-12
+    )
 
 
 @pytest.mark.parametrize("t", sorted(SAMPLES))
@@ -127,7 +184,9 @@ def test_lipschitz_constant_safe_and_tight(t, rng):
     h = 1e-6
     g = np.stack([(sc.f(x + h * e) - sc.f(x - h * e)) / (2 * h) for e in np.eye(3)], -1)
     top = np.linalg.norm(g, axis=-1).max()
-    assert top >= tolerances.LIPSCHITZ_TIGHT_FRACTION * L, f"max |grad f| {top:.3g} < L/2 = {L / 2:.3g}"
+    assert top >= tolerances.LIPSCHITZ_TIGHT_FRACTION * L, (
+        f"max |grad f| {top:.3g} < L/2 = {L / 2:.3g}"
+    )
 
 
 def _bound_violations(sc, rng, n=3000, k=24):
@@ -148,7 +207,9 @@ def test_distance_bound_is_safe(scenes, name, rng):
 
 
 def test_unsafe_bound_scale_is_caught_by_the_safety_check(rng):
-    sc = S.from_dict({"camera": CAM, "shape": {"type": "sphere", "radius": 0.5, "unsafe_bound_scale": 3.0}})
+    sc = S.from_dict(
+        {"camera": CAM, "shape": {"type": "sphere", "radius": 0.5, "unsafe_bound_scale": 3.0}}
+    )
     assert sc.unsafe
     assert _bound_violations(sc, rng) > 0
 
@@ -169,6 +230,7 @@ def test_blob_cell_lists_give_the_same_field(scenes, rng, monkeypatch):
     distance), inside the cells, on their faces and outside the box; the sphere tracer's steps,
     which is what the far term is for, about the same."""
     from sdfbench.scene import blobs as backends
+
     sc = scenes["blob-field"]
     blobs = sc.shape
     cells = backends.blob_cells(blobs.centers_array, blobs.radii_array)
@@ -191,16 +253,29 @@ def test_blob_cell_lists_give_the_same_field(scenes, rng, monkeypatch):
     assert abs(steps_cells / steps_all - 1) < 0.02, (steps_cells, steps_all)
 
 
-GRADIENT_TREE = {"type": "union", "rotate": {"axis": [1, 2, 0.5], "degrees": 40}, "scale": [1.0, 0.7, 1.3],
-                 "translate": [0.1, 0, 0], "children": [
-                     SAMPLES["blobs"],
-                     {"type": "intersection", "children": [
-                         {"type": "sphere", "radius": 0.5, "center": [0.6, 0.2, 0]},
-                         {"type": "sphere", "radius": 0.45, "center": [0.8, 0.2, 0], "scale": [1, 1.5, 1]}]}]}
+GRADIENT_TREE = {
+    "type": "union",
+    "rotate": {"axis": [1, 2, 0.5], "degrees": 40},
+    "scale": [1.0, 0.7, 1.3],
+    "translate": [0.1, 0, 0],
+    "children": [
+        SAMPLES["blobs"],
+        {
+            "type": "intersection",
+            "children": [
+                {"type": "sphere", "radius": 0.5, "center": [0.6, 0.2, 0]},
+                {"type": "sphere", "radius": 0.45, "center": [0.8, 0.2, 0], "scale": [1, 1.5, 1]},
+            ],
+        },
+    ],
+}
 
 
-@pytest.mark.parametrize("kw, tol", [({"precision": "double"}, 1e-6), ({}, 2e-5), ({"lanes": 16}, 2e-5)],
-                         ids=["double", "float", "lanes16"])
+@pytest.mark.parametrize(
+    "kw, tol",
+    [({"precision": "double"}, 1e-6), ({}, 2e-5), ({"lanes": 16}, 2e-5)],
+    ids=["double", "float", "lanes16"],
+)
 def test_analytic_normals_are_the_gradient(kw, tol):
     """Where every node of a tree has a closed-form gradient (`Node.has_gradient`: blobs, spheres,
     union, intersection, under rotation and non-uniform scale), the kernels' normals are it: the
@@ -208,9 +283,17 @@ def test_analytic_normals_are_the_gradient(kw, tol):
     emitted code), to float32's rounding (`tol`, radians).  A missing rotation, scale or sign
     would be off by far more."""
     from sdfbench.trace import render
-    sc = S.from_dict({"camera": {"eye": [0, 0.5, -3], "target": [0, 0, 0], "size": [40, 30]}, "shape": GRADIENT_TREE})
-    assert sc.shape.has_gradient and not S.from_dict(
-        {"camera": CAM, "shape": SAMPLES["smooth_union"]}).shape.has_gradient  # the others: six evaluations of f
+
+    sc = S.from_dict(
+        {
+            "camera": {"eye": [0, 0.5, -3], "target": [0, 0, 0], "size": [40, 30]},
+            "shape": GRADIENT_TREE,
+        }
+    )
+    assert (
+        sc.shape.has_gradient
+        and not S.from_dict({"camera": CAM, "shape": SAMPLES["smooth_union"]}).shape.has_gradient
+    )  # the others: six evaluations of f
     fr = render(sc, "sphere", **kw)
     o, d = sc.camera.rays()
     p = (o + fr.depth[..., None].astype(float) * d)[fr.hit]
@@ -270,9 +353,12 @@ def test_blob_cull_in_lanes_is_exact(lanes):
     far away, NaN or infinite (which must not widen or poison the box: their values are not
     compared).  A cull radius^2 0.4% short of the support's fails it."""
     import pyopencl as cl
+
     from sdfbench.codegen.emit import emit_scene
     from sdfbench.methods import TRACER_FILES
-    from sdfbench.trace import programs, runtime as clrt
+    from sdfbench.trace import programs
+    from sdfbench.trace import runtime as clrt
+
     sc = S.from_dict({"camera": CAM, "shape": GRADIENT_TREE})
     blobs = sc.shape.children[0]
     rng = np.random.default_rng(11)
@@ -288,28 +374,44 @@ def test_blob_cull_in_lanes_is_exact(lanes):
     k = np.repeat(rng.integers(0, len(blobs.centers_array), (64, 1)), lanes, 1)
     u = rng.normal(size=(64, 1, 3)) + rng.normal(0, 0.01, (64, lanes, 3))
     u /= np.linalg.norm(u, axis=-1, keepdims=True)
-    depth = 10 ** rng.uniform(-6, -2.5, (64, 1)) * rng.uniform(-0.2, 1, (64, lanes))  # a packet's depth inside
+    depth = 10 ** rng.uniform(-6, -2.5, (64, 1)) * rng.uniform(
+        -0.2, 1, (64, lanes)
+    )  # a packet's depth inside
     edge = blobs.centers_array[k] + u * (blobs.radii_array[k] * (1 - depth))[..., None]
     tr = sc.shape.transform  # world p = R (s q) + t
     packets.append((edge * np.asarray(tr.scale)) @ tr.matrix.T + np.asarray(tr.translate))
     p = np.concatenate(packets).astype(np.float32)
     mask = np.where(rng.random(p.shape[:2]) < 0.8, -1, 0).astype(np.int32)
     off = mask == 0
-    p[off] = rng.choice(np.array([[50.0, 50, 50], [np.nan] * 3, [np.inf, -np.inf, 0]], np.float32), off.sum())
+    p[off] = rng.choice(
+        np.array([[50.0, 50, 50], [np.nan] * 3, [np.inf, -np.inf, 0]], np.float32), off.sum()
+    )
     p = p.reshape(-1, 3)
     rt = clrt.runtime()
     code = emit_scene(sc.shape, packet=lanes)
-    prg = rt.build(programs.program_source(code, *TRACER_FILES, "packet.cl") + FG_IN_LANES, ("-D", f"LANES={lanes}"))
+    prg = rt.build(
+        programs.program_source(code, *TRACER_FILES, "packet.cl") + FG_IN_LANES,
+        ("-D", f"LANES={lanes}"),
+    )
     n = len(p)
     out = [rt.empty(4 * n * 4) for _ in range(2)]
-    rt.launch(cl.Kernel(prg, "fg_in_lanes"), (n // lanes,), rt.buffer(code.params.astype(np.float32)),
-              *(rt.buffer(np.ascontiguousarray(p[:, j])) for j in range(3)), rt.buffer(mask.ravel()), *out, np.int32(n // lanes)).wait()
+    rt.launch(
+        cl.Kernel(prg, "fg_in_lanes"),
+        (n // lanes,),
+        rt.buffer(code.params.astype(np.float32)),
+        *(rt.buffer(np.ascontiguousarray(p[:, j])) for j in range(3)),
+        rt.buffer(mask.ravel()),
+        *out,
+        np.int32(n // lanes),
+    ).wait()
     packet, scalar = (np.empty((4, n), np.float32) for _ in range(2))
     for host, dev in zip((packet, scalar), out):
         cl.enqueue_copy(rt.queue, host, dev)
     on = mask.ravel() != 0
     assert np.array_equal(packet[:, on].view(np.uint32), scalar[:, on].view(np.uint32))
-    assert np.abs(scalar[0, on] - sc.f(p[on].astype(np.float64))).max() < 1e-5  # and it is the tree's f
+    assert (
+        np.abs(scalar[0, on] - sc.f(p[on].astype(np.float64))).max() < 1e-5
+    )  # and it is the tree's f
 
 
 @pytest.mark.parametrize("name", ["blob-field", "gradient-tree"])
@@ -320,23 +422,33 @@ def test_f_alone_in_lanes_is_the_f_of_fd(scenes, name):
     bounds and near the surface, with the blob cell lists (blob-field) and without them (the tree's
     blobs, under a union, an intersection of spheres and a transform)."""
     import pyopencl as cl
+
     from sdfbench.codegen.emit import emit_scene
     from sdfbench.methods import TRACER_FILES
-    from sdfbench.trace import programs, runtime as clrt
+    from sdfbench.trace import programs
+    from sdfbench.trace import runtime as clrt
+
     sc = scenes.get(name) or S.from_dict({"camera": CAM, "shape": GRADIENT_TREE})
     assert sc.shape.has_gradient
     rng = np.random.default_rng(7)
     lo, hi = sc.bounds
     p = rng.uniform(lo, hi, (4096, 3))
     f64 = sc.f(p)
-    p = np.concatenate([p, p[np.argsort(np.abs(f64))[:1024]] + rng.normal(0, 1e-3, (1024, 3))]).astype(np.float32)
+    p = np.concatenate(
+        [p, p[np.argsort(np.abs(f64))[:1024]] + rng.normal(0, 1e-3, (1024, 3))]
+    ).astype(np.float32)
     rt = clrt.runtime()
     code = emit_scene(sc.shape, packet=16)
     src = programs.program_source(code, *TRACER_FILES, "packet.cl") + F_IN_LANES
     prg = rt.build(src, ("-D", "LANES=16"))
     out = [rt.empty(len(p) * 4) for _ in range(2)]
-    rt.launch(cl.Kernel(prg, "f_in_lanes"), (len(p) // 16,), rt.buffer(code.params.astype(np.float32)),
-              *(rt.buffer(np.ascontiguousarray(p[:, k])) for k in range(3)), *out).wait()
+    rt.launch(
+        cl.Kernel(prg, "f_in_lanes"),
+        (len(p) // 16,),
+        rt.buffer(code.params.astype(np.float32)),
+        *(rt.buffer(np.ascontiguousarray(p[:, k])) for k in range(3)),
+        *out,
+    ).wait()
     alone, fd = (np.empty(len(p), np.float32) for _ in range(2))
     for host, dev in zip((alone, fd), out):
         cl.enqueue_copy(rt.queue, host, dev)

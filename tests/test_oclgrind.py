@@ -39,13 +39,27 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from oclgrind_cases import CASES, all_kernels  # noqa: E402
 
-pytestmark = [pytest.mark.oclgrind, pytest.mark.xdist_group("oclgrind")]  # one worker: the fixture runs once
+pytestmark = [
+    pytest.mark.oclgrind,
+    pytest.mark.xdist_group("oclgrind"),
+]  # one worker: the fixture runs once
 
 # the cases Oclgrind 21.10's uninitialised-value mode runs without crashing and without its
 # 16-wide false positive (the module docstring): the scalar tracers, the grids without Danielsson
-UNINIT_CASES = [c for c in CASES if not any(k in c for k in ("-x8", "-x16", "lit-", "particle", "morph"))
-                and c not in ("grid-scalar", "grid-image", "grid-mesh", "transform-danielsson", "transform-paper",
-                                 "transform-padded")]
+UNINIT_CASES = [
+    c
+    for c in CASES
+    if not any(k in c for k in ("-x8", "-x16", "lit-", "particle", "morph"))
+    and c
+    not in (
+        "grid-scalar",
+        "grid-image",
+        "grid-mesh",
+        "transform-danielsson",
+        "transform-paper",
+        "transform-padded",
+    )
+]
 
 
 def oclgrind_icd() -> str | None:
@@ -55,7 +69,13 @@ def oclgrind_icd() -> str | None:
     if exe is None:
         return None
     root = Path(exe).resolve().parent.parent
-    for lib in ("lib/oclgrind", "lib", "lib64", "lib/x86_64-linux-gnu", "lib/x86_64-linux-gnu/oclgrind"):
+    for lib in (
+        "lib/oclgrind",
+        "lib",
+        "lib64",
+        "lib/x86_64-linux-gnu",
+        "lib/x86_64-linux-gnu/oclgrind",
+    ):
         p = root / lib / "liboclgrind-rt-icd.so"
         if p.is_file():
             return str(p)
@@ -64,8 +84,13 @@ def oclgrind_icd() -> str | None:
 
 def _run(out: Path, cases: list, env: dict, oclgrind_only: bool) -> subprocess.Popen:
     args = [sys.executable, str(Path(__file__).with_name("oclgrind_cases.py")), str(out)]
-    return subprocess.Popen(args + (["--oclgrind-only"] if oclgrind_only else []) + cases, env=env,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        args + (["--oclgrind-only"] if oclgrind_only else []) + cases,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -77,17 +102,29 @@ def runs(tmp_path_factory):
     if icd is None:
         if os.environ.get("CI") == "true":
             pytest.fail("Oclgrind is not installed (CI installs Debian's oclgrind: .ci/run)")
-        pytest.skip("Oclgrind is not installed (apt-get install oclgrind): the second OpenCL implementation")
+        pytest.skip(
+            "Oclgrind is not installed (apt-get install oclgrind): the second OpenCL implementation"
+        )
     tmp = tmp_path_factory.mktemp("oclgrind")
     (tmp / "vendors").mkdir()
     (tmp / "vendors" / "oclgrind.icd").write_text(icd + "\n")
-    env = {**os.environ, "OCL_ICD_VENDORS": str(tmp / "vendors"),
-           "OCLGRIND_MAX_ERRORS": "1000000"}  # its default stops reporting after 1000, for the process
+    env = {
+        **os.environ,
+        "OCL_ICD_VENDORS": str(tmp / "vendors"),
+        "OCLGRIND_MAX_ERRORS": "1000000",
+    }  # its default stops reporting after 1000, for the process
     names = list(CASES)
-    jobs = {("checked", i): (_run(tmp / f"checked{i}.json", names[i::2], {**env, "OCLGRIND_DATA_RACES": "1"}, False),
-                             tmp / f"checked{i}.json") for i in range(2)}
-    jobs[("uninit", 0)] = (_run(tmp / "uninit.json", UNINIT_CASES, {**env, "OCLGRIND_UNINITIALIZED": "1"}, True),
-                           tmp / "uninit.json")
+    jobs = {
+        ("checked", i): (
+            _run(tmp / f"checked{i}.json", names[i::2], {**env, "OCLGRIND_DATA_RACES": "1"}, False),
+            tmp / f"checked{i}.json",
+        )
+        for i in range(2)
+    }
+    jobs[("uninit", 0)] = (
+        _run(tmp / "uninit.json", UNINIT_CASES, {**env, "OCLGRIND_UNINITIALIZED": "1"}, True),
+        tmp / "uninit.json",
+    )
     out = {"checked": {}, "uninit": {}}
     for (mode, _), (proc, path) in jobs.items():
         _, err = proc.communicate(timeout=600)
@@ -99,9 +136,11 @@ def runs(tmp_path_factory):
 
 
 def _explain(rec: dict) -> str:
-    return (f"{rec['case']}: {rec['errors']} Oclgrind errors {rec['error_kinds']}, outputs differing from "
-            f"PoCL {rec['differ']}, exception {rec['exception']}, hits (Oclgrind, PoCL) {rec.get('hits')}\n"
-            f"{rec['excerpt']}")
+    return (
+        f"{rec['case']}: {rec['errors']} Oclgrind errors {rec['error_kinds']}, outputs differing from "
+        f"PoCL {rec['differ']}, exception {rec['exception']}, hits (Oclgrind, PoCL) {rec.get('hits')}\n"
+        f"{rec['excerpt']}"
+    )
 
 
 @pytest.mark.parametrize("case", list(CASES))
@@ -123,5 +162,7 @@ def test_no_uninitialised_values(runs, case):
 def test_every_kernel_is_run(runs):
     seen = {k for case, rec in runs["checked"].items() if case in CASES for k in rec["kernels"]}
     never = sorted(all_kernels() - seen)
-    assert not never, f"kernels no Oclgrind case runs (add a case to tests/oclgrind_cases.py): {never}"
+    assert not never, (
+        f"kernels no Oclgrind case runs (add a case to tests/oclgrind_cases.py): {never}"
+    )
     assert len(all_kernels()) >= 28  # the scan finds the kernel files (28 kernels when written)

@@ -6,13 +6,12 @@ import os
 import stat
 
 import pytest
+from conftest import ROOT
 
 import sdfbench.cli.commands
 from sdfbench import fileio
 from sdfbench.cli.main import main
 from sdfbench.errors import InputError
-
-from conftest import ROOT
 
 SPHERE = str(ROOT / "scenes" / "sphere.toml")
 
@@ -41,8 +40,14 @@ def _targets(tmp_path):
     (folder / "keep").write_text("k")
     out = {
         "fifo": (fifo, lambda: stat.S_ISFIFO(os.lstat(fifo).st_mode)),
-        "symlink to a file": (link, lambda: link.is_symlink() and victim.read_text() == "the user's file"),
-        "dangling symlink": (dangling, lambda: dangling.is_symlink() and not (tmp_path / "nowhere").exists()),
+        "symlink to a file": (
+            link,
+            lambda: link.is_symlink() and victim.read_text() == "the user's file",
+        ),
+        "dangling symlink": (
+            dangling,
+            lambda: dangling.is_symlink() and not (tmp_path / "nowhere").exists(),
+        ),
         "directory": (folder, lambda: (folder / "keep").read_text() == "k"),
         "under a regular file": (victim / "x.npz", lambda: victim.read_text() == "the user's file"),
         "empty": ("", lambda: True),
@@ -62,6 +67,7 @@ def _targets(tmp_path):
 def test_bad_file_targets_are_refused_before_work(tmp_path, monkeypatch, capsys, argv, flag):
     def no_work(*a, **k):
         raise AssertionError("the scene was loaded: the output was not checked first")
+
     monkeypatch.setattr(sdfbench.cli.commands, "load_scene", no_work)
     monkeypatch.chdir(tmp_path)
     for kind, (target, intact) in _targets(tmp_path).items():
@@ -85,7 +91,11 @@ def test_atomic_writes_refuse_special_targets_too(tmp_path):
     for target in (fifo, link, tmp_path):
         with pytest.raises(InputError):
             fileio.write_bytes(target, b"x")
-    assert stat.S_ISFIFO(os.lstat(fifo).st_mode) and link.is_symlink() and not (tmp_path / "elsewhere").exists()
+    assert (
+        stat.S_ISFIFO(os.lstat(fifo).st_mode)
+        and link.is_symlink()
+        and not (tmp_path / "elsewhere").exists()
+    )
     assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo", "link"]
 
 

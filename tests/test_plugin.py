@@ -5,7 +5,7 @@ import pytest
 
 pytest_plugins = ["pytester"]
 
-USER_TESTS = '''
+USER_TESTS = """
 import numpy as np
 import sdfbench
 from sdfbench.truth import closed_form
@@ -32,7 +32,7 @@ def test_bad(sdf_reference, sdf_assert_close):
     scene = sdfbench.load(SCENE)
     ref = sdf_reference(scene, size=(40, 30))
     sdf_assert_close(_closed_form_frame(ref, scene, shift=0.01), ref, {{"depth.p99": 1e-3}})
-'''
+"""
 
 
 def test_plugin_in_a_users_suite(pytester, scenes, tmp_path):
@@ -45,8 +45,15 @@ def test_plugin_in_a_users_suite(pytester, scenes, tmp_path):
     r.stdout.fnmatch_lines(["*depth.p99 = 0.01* (bound 0.001): fail*", f"*images in {failures}*"])
     folder = failures / "test_user.py_test_bad"
     names = {p.name for p in folder.iterdir()}
-    assert names >= {"depth_error.png", "mask_difference.png", "test.depth.png", "reference.depth.png"}
-    assert "test.steps.png" not in names and "reference.steps.png" not in names, "no blank steps images"
+    assert names >= {
+        "depth_error.png",
+        "mask_difference.png",
+        "test.depth.png",
+        "reference.depth.png",
+    }
+    assert "test.steps.png" not in names and "reference.steps.png" not in names, (
+        "no blank steps images"
+    )
 
 
 def test_strict_reference_refuses_another_size(sdf_reference, scenes):

@@ -5,15 +5,15 @@ import json
 
 import numpy as np
 import pytest
+from closed_form import ray_sphere
 
 import sdfbench
 from sdfbench import paths
-from sdfbench.truth import golden
-from sdfbench.scene import model as S
-from sdfbench.frame import CERTIFIED, INSIDE
-from sdfbench.truth.reference import build_mesh, reference_frame
 from sdfbench.compare.testing import assert_frame_close
-from closed_form import ray_sphere
+from sdfbench.frame import CERTIFIED, INSIDE
+from sdfbench.scene import model as S
+from sdfbench.truth import golden
+from sdfbench.truth.reference import build_mesh, reference_frame
 
 
 @pytest.fixture(scope="module")
@@ -53,8 +53,12 @@ def test_depth_error_bound_is_a_bound(scenes, sphere_refs, res):
 
 
 def test_box_reference_closed_form():
-    sc = S.from_dict({"camera": {"eye": [1.5, 1.2, -2.0], "target": [0, 0, 0], "size": [64, 48]},
-                      "shape": {"type": "box", "half_size": [0.5, 0.4, 0.3]}})
+    sc = S.from_dict(
+        {
+            "camera": {"eye": [1.5, 1.2, -2.0], "target": [0, 0, 0], "size": [64, 48]},
+            "shape": {"type": "box", "half_size": [0.5, 0.4, 0.3]},
+        }
+    )
     fr = reference_frame(sc, 96)
     c = fr.meta["certificate"]
     assert c["kind"] == "closed_form" and c["bound_covers_fraction"] == 1.0
@@ -70,17 +74,26 @@ def test_lost_features_are_certified_from_f(scenes):
     included, so a frame that missed all of them passed the mask check."""
     from sdfbench.compare.metrics import compare
     from sdfbench.frame import CERTIFIED, DISAGREE
+
     sc = scenes["thin-plate"]
     fr = reference_frame(sc, 64, size=(64, 48))
     lost = fr.hit & ~np.isfinite(fr.extra["depth_mesh"])  # f hits where the mesh has nothing
     assert lost.sum() > 50 and fr.meta["truth"]["reasons"]["recovered"] >= lost.sum()
-    assert (fr.extra["truth"][lost] == CERTIFIED).all() and not (fr.extra["truth"] == DISAGREE).any()
+    assert (fr.extra["truth"][lost] == CERTIFIED).all() and not (
+        fr.extra["truth"] == DISAGREE
+    ).any()
     test = sdfbench.render(sc, "sphere", size=(64, 48))
     assert np.sum(test.hit & lost) > 0.9 * lost.sum()  # the tracer sees the plate there
     m = compare(test, fr)
     assert m.get("pixels.excluded") == 0 and m.get("reference_error.certified_fraction") > 0.99
-    blind = sdfbench.Frame(test.depth.copy(), test.status.copy(), test.normal.copy(), test.steps, dict(test.meta))
-    blind.status[lost], blind.depth[lost], blind.normal[lost] = 0, np.inf, 0  # misses every lost pixel
+    blind = sdfbench.Frame(
+        test.depth.copy(), test.status.copy(), test.normal.copy(), test.steps, dict(test.meta)
+    )
+    blind.status[lost], blind.depth[lost], blind.normal[lost] = (
+        0,
+        np.inf,
+        0,
+    )  # misses every lost pixel
     assert compare(blind, fr).get("mask.false_miss") >= lost.sum()
 
 
@@ -90,7 +103,9 @@ def test_segment_bound_certifies_the_same_depths_for_less(scenes, monkeypatch, n
     every pixel both certify (to float64 rounding of the probe brackets), no fewer pixels certified,
     and fewer than half the evaluations of f a ray (a lambda counted as one)."""
     import functools
+
     from sdfbench.truth import certify
+
     sc = scenes[name]
     size, mesh = (40, 30), build_mesh(sc, 64)
     plain = certify.certify
@@ -112,11 +127,16 @@ def test_a_mesh_is_built_once_per_scene_and_resolution(scenes, monkeypatch):
     share one build in a process; another resolution or scene is another build; past
     MESHES_KEPT_BYTES the oldest is dropped (the newest is always kept)."""
     from collections import OrderedDict
+
     from sdfbench.truth import reference
+
     built = []
     monkeypatch.setattr(reference, "_MESHES", OrderedDict())
-    monkeypatch.setattr(reference, "build_mesh", lambda sc, res, cube=False: built.append((sc.name, res)) or
-                        build_mesh(sc, res, cube=cube))
+    monkeypatch.setattr(
+        reference,
+        "build_mesh",
+        lambda sc, res, cube=False: built.append((sc.name, res)) or build_mesh(sc, res, cube=cube),
+    )
     a = reference.mesh_of(scenes["sphere"], 24)
     assert reference.mesh_of(scenes["sphere"], 24) is a and built == [("sphere", 24)]
     reference.mesh_of(scenes["sphere"], 16), reference.mesh_of(scenes["torus"], 16)
@@ -140,7 +160,9 @@ def test_mesh_measures_with_and_without_pymeshlab(scenes, monkeypatch):
     voxel (marching cubes puts vertices on the grid's edges, within one voxel of the surface);
     without pymeshlab (the `measures` extra) the measure says how to install it and the rest stays."""
     import builtins
+
     from sdfbench.truth.reference import mesh_measures
+
     sc = scenes["sphere"]
     fine, coarse = build_mesh(sc, 32), build_mesh(sc, 16)
     got = mesh_measures(sc, fine, coarse, samples=2000)
@@ -151,6 +173,7 @@ def test_mesh_measures_with_and_without_pymeshlab(scenes, monkeypatch):
         if name == "pymeshlab":
             raise ImportError("no pymeshlab")
         return real_import(name, *a, **kw)
+
     monkeypatch.setattr(builtins, "__import__", no_pymeshlab)
     got = mesh_measures(sc, fine, coarse, samples=2000)
     assert "sdfbench[measures]" in got["hausdorff"]["unavailable"]
@@ -163,21 +186,28 @@ def test_open_boundary_reported(scenes):
 
 
 def test_rays_from_inside_are_inside():
-    sc = S.from_dict({"camera": {"eye": [0.1, 0.0, 0.0], "target": [1, 0, 0], "size": [16, 12]},
-                      "shape": {"type": "box", "half_size": [1, 1, 1]}})
+    sc = S.from_dict(
+        {
+            "camera": {"eye": [0.1, 0.0, 0.0], "target": [1, 0, 0], "size": [16, 12]},
+            "shape": {"type": "box", "half_size": [1, 1, 1]},
+        }
+    )
     fr = reference_frame(sc, 64)
     assert np.all(fr.status == INSIDE)
 
 
 def test_embree_matches_trimesh_ray_caster(scenes):
     import trimesh
+
     sc = scenes["torus"]
     mesh = build_mesh(sc, 64)
     fr = reference_frame(sc, 64, size=(40, 30), mesh=mesh)
     o, d = sc.camera.with_size((40, 30)).rays()
     tm = trimesh.Trimesh(mesh.vertices, mesh.faces, process=False)
     ray = trimesh.ray.ray_triangle.RayMeshIntersector(tm)  # trimesh's pure-numpy caster
-    loc, idx_ray, _ = ray.intersects_location(o.reshape(-1, 3), d.reshape(-1, 3), multiple_hits=True)
+    loc, idx_ray, _ = ray.intersects_location(
+        o.reshape(-1, 3), d.reshape(-1, 3), multiple_hits=True
+    )
     t_np = np.full(o.shape[0] * o.shape[1], np.inf)
     dist = np.linalg.norm(loc - o.reshape(-1, 3)[idx_ray], axis=-1)
     np.minimum.at(t_np, idx_ray, dist)  # unordered hits: keep the nearest
@@ -194,8 +224,13 @@ def test_perturbed_frame_fails_the_checks(scenes):
     test = sdfbench.render(sc, "sphere", size=golden.golden_size(sc))
     bounds = sc.expect["sphere"]["bounds"]
     assert_frame_close(test, ref, bounds)
-    bad = sdfbench.Frame(depth=test.depth + np.float32(0.01), status=test.status, normal=test.normal,
-                         steps=test.steps, meta=test.meta)
+    bad = sdfbench.Frame(
+        depth=test.depth + np.float32(0.01),
+        status=test.status,
+        normal=test.normal,
+        steps=test.steps,
+        meta=test.meta,
+    )
     with pytest.raises(AssertionError, match=r"depth_interior.p99 = .* \(bound .*\): fail"):
         assert_frame_close(bad, ref, bounds)
 
@@ -211,13 +246,18 @@ def test_uncertified_reference_cannot_judge_depth(scenes):
     """A reference whose depth is certified on under 99% of the common hits cannot judge a depth
     bound (the p99 may lie among the rest), whatever the measured value."""
     ref = golden.load_golden(scenes["csg"])
-    worse = sdfbench.Frame(ref.depth, ref.status, ref.normal, ref.steps, dict(ref.meta), dict(ref.extra))
+    worse = sdfbench.Frame(
+        ref.depth, ref.status, ref.normal, ref.steps, dict(ref.meta), dict(ref.extra)
+    )
     b = ref.extra["depth_error_bound"].copy()
     b[::5] = np.nan  # a fifth of the pixels: mesh only
     worse.extra["depth_error_bound"] = b
     with pytest.raises(AssertionError, match="of the reference's hits .* are certified"):
         assert_frame_close(ref, worse, {"depth.p99": 1.0})
-    for key in ("normal_deg.p99", "mask.mismatch_fraction"):  # what the uncertified pixels can hide, too
+    for key in (
+        "normal_deg.p99",
+        "mask.mismatch_fraction",
+    ):  # what the uncertified pixels can hide, too
         with pytest.raises(AssertionError, match="cannot judge"):
             assert_frame_close(ref, worse, {key: 10.0})
 
@@ -237,22 +277,39 @@ def test_golden_reproduces(scenes, tmp_path):
 def test_stale_reference_is_reported(scenes, tmp_path):
     sc = scenes["sphere"]
     golden.build_golden(sc, folder=tmp_path)
-    changed = S.from_dict({"name": "sphere", "camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [160, 120]},
-                           "shape": {"type": "sphere", "radius": 0.9}})
+    changed = S.from_dict(
+        {
+            "name": "sphere",
+            "camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [160, 120]},
+            "shape": {"type": "sphere", "radius": 0.9},
+        }
+    )
     with pytest.raises(golden.StaleReference, match="stale"):
         golden.load_golden(changed, folder=tmp_path)
 
 
 def test_compare_cli_json(scenes, tmp_path, capsys):
     from sdfbench.cli.main import main
+
     sc = scenes["sphere"]
     t = tmp_path / "t.npz"
-    assert main(["render", sc.path, "--out", str(t)]) == 0  # the camera's size: the golden reference's
+    assert (
+        main(["render", sc.path, "--out", str(t)]) == 0
+    )  # the camera's size: the golden reference's
     capsys.readouterr()
     assert main(["compare", str(t), str(paths.packaged_references() / "sphere.npz"), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
-    for k in ("depth", "depth_voxels", "depth_interior", "depth_silhouette", "normal_deg", "mask",
-              "status", "steps", "reference_error"):
+    for k in (
+        "depth",
+        "depth_voxels",
+        "depth_interior",
+        "depth_silhouette",
+        "normal_deg",
+        "mask",
+        "status",
+        "steps",
+        "reference_error",
+    ):
         assert k in d
     assert d["mask"]["iou"] > 0.99
 
@@ -260,6 +317,7 @@ def test_compare_cli_json(scenes, tmp_path, capsys):
 def test_assert_frame_close_fails_on_invalid_frames_and_on_no_data(scenes, render_cache):
     """A NaN or inf depth on a HIT pixel, or no pixel hit in both, never passes."""
     import dataclasses
+
     sc = scenes["sphere"]
     ref = golden.load_golden(sc)
     fr = render_cache(sc, "sphere", size=golden.golden_size(sc))
@@ -270,13 +328,23 @@ def test_assert_frame_close_fails_on_invalid_frames_and_on_no_data(scenes, rende
         depth[np.argwhere(fr.hit)[0][0], np.argwhere(fr.hit)[0][1]] = bad
         with pytest.raises(AssertionError, match="depth"):
             assert_frame_close(dataclasses.replace(fr, depth=depth), ref, bounds)
-    nothing = dataclasses.replace(fr, status=np.zeros_like(fr.status), depth=np.full_like(fr.depth, np.inf))
+    nothing = dataclasses.replace(
+        fr, status=np.zeros_like(fr.status), depth=np.full_like(fr.depth, np.inf)
+    )
     with pytest.raises(AssertionError, match="no data"):
         assert_frame_close(nothing, ref, bounds)
 
 
-@pytest.mark.parametrize("name,size", [("sphere", None), ("ellipsoid", None), ("thin-plate", None),
-                                       ("flat-faces", None), ("flat-faces", (640, 480))])
+@pytest.mark.parametrize(
+    "name,size",
+    [
+        ("sphere", None),
+        ("ellipsoid", None),
+        ("thin-plate", None),
+        ("flat-faces", None),
+        ("flat-faces", (640, 480)),
+    ],
+)
 def test_certified_depth_against_closed_forms(scenes, name, size):
     """Certified depth against the closed forms (spheres, boxes, planes and their unions, clipped
     to the bounds): within 1e-9 relative, the bound covering the error on every certified pixel,
@@ -285,9 +353,14 @@ def test_certified_depth_against_closed_forms(scenes, name, size):
     than the bracket scan's spacing: the balls must stop there rather than certify the plane behind."""
     from sdfbench.frame import DISAGREE, MESH_ONLY
     from sdfbench.truth.closed_form import first_hit
+
     sc = scenes[name]
     size = size or golden.golden_size(sc)
-    fr = golden.load_golden(sc) if size == golden.golden_size(sc) else reference_frame(sc, golden.golden_res(sc), size=size)
+    fr = (
+        golden.load_golden(sc)
+        if size == golden.golden_size(sc)
+        else reference_frame(sc, golden.golden_res(sc), size=size)
+    )
     o, d = sc.camera.with_size(size).rays()
     t_cf = first_hit(sc.shape, o, d, bounds=sc.bounds)
     truth = fr.extra["truth"]
@@ -295,5 +368,7 @@ def test_certified_depth_against_closed_forms(scenes, name, size):
     err = np.abs(fr.depth[c] - t_cf[c])
     assert np.max(err / t_cf[c]) < 1e-9
     assert np.all(fr.extra["depth_error_bound"][c] >= err)
-    assert np.sum((fr.hit != np.isfinite(t_cf)) & ~np.isin(truth, (MESH_ONLY, DISAGREE))) == 0  # off the left-out pixels
+    assert (
+        np.sum((fr.hit != np.isfinite(t_cf)) & ~np.isin(truth, (MESH_ONLY, DISAGREE))) == 0
+    )  # off the left-out pixels
     assert np.mean(truth[fr.hit] == CERTIFIED) >= 0.99

@@ -10,25 +10,53 @@ import time
 
 import numpy as np
 import tomli_w
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from sdfbench import fileio
-from sdfbench.scene import model as S
 from sdfbench.cli.main import main
 from sdfbench.errors import InputError
+from sdfbench.scene import model as S
 
 BASE = {
     "name": "fuzz",
     "camera": {"eye": [0.0, 0.5, -3.0], "target": [0.0, 0.0, 0.0], "fov_y": 40.0, "size": [8, 6]},
     "render": {"eps": 1e-3, "max_steps": 64},
-    "shape": {"type": "union", "children": [
-        {"type": "sphere", "radius": 0.5, "center": [0.2, 0.0, 0.0]},
-        {"type": "box", "half_size": [0.3, 0.2, 0.4], "rotate": {"axis": [0.0, 1.0, 0.0], "degrees": 30.0}},
-        {"type": "torus", "major": 0.5, "minor": 0.1, "scale": [1.0, 2.0, 1.0]}]},
+    "shape": {
+        "type": "union",
+        "children": [
+            {"type": "sphere", "radius": 0.5, "center": [0.2, 0.0, 0.0]},
+            {
+                "type": "box",
+                "half_size": [0.3, 0.2, 0.4],
+                "rotate": {"axis": [0.0, 1.0, 0.0], "degrees": 30.0},
+            },
+            {"type": "torus", "major": 0.5, "minor": 0.1, "scale": [1.0, 2.0, 1.0]},
+        ],
+    },
     "expect": {"sphere": {"depth.p99": 0.01, "params": {"eps": 1e-3}}},
 }
-BAD_VALUES = [math.nan, math.inf, -math.inf, -1.0, 0.0, 1e300, -5, 0, 10**12, "x", "", True, [], [1.0],
-              [1.0, 2.0, 3.0, 4.0], {}, {"a": 1}, [[0.0]], "sphere"]
+BAD_VALUES = [
+    math.nan,
+    math.inf,
+    -math.inf,
+    -1.0,
+    0.0,
+    1e300,
+    -5,
+    0,
+    10**12,
+    "x",
+    "",
+    True,
+    [],
+    [1.0],
+    [1.0, 2.0, 3.0, 4.0],
+    {},
+    {"a": 1},
+    [[0.0]],
+    "sphere",
+]
 
 
 def _paths(obj, prefix=()):
@@ -66,7 +94,9 @@ def mutated(draw):
     return raw
 
 
-@settings(max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=150, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(mutated())
 def test_loader_rejects_with_input_error_only(raw):
     try:
@@ -76,8 +106,12 @@ def test_loader_rejects_with_input_error_only(raw):
         assert "\n" not in e.line()
 
 
-@settings(max_examples=40, deadline=None, derandomize=True,
-          suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=40,
+    deadline=None,
+    derandomize=True,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
 @given(mutated())
 def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path_factory, raw):
     d = tmp_path_factory.mktemp("fz")
@@ -89,6 +123,7 @@ def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path_factory, raw):
     out = d / "out.npz"
     import contextlib
     import io
+
     err = io.StringIO()
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         rc = main(["render", str(scene), "--out", str(out), "--size", "8x6"])
@@ -127,8 +162,11 @@ def test_killed_writer_leaves_the_old_file(tmp_path):
         p = subprocess.Popen([sys.executable, "-c", SCRIPT, str(target), "2"], env=env)
         # signal the writer while it writes: once its temp file exists (the only writer here)
         deadline = time.monotonic() + 60
-        while (not list(tmp_path.glob(".result.npz.sdfbench-*.tmp")) and p.poll() is None
-               and time.monotonic() < deadline):
+        while (
+            not list(tmp_path.glob(".result.npz.sdfbench-*.tmp"))
+            and p.poll() is None
+            and time.monotonic() < deadline
+        ):
             time.sleep(0.002)
         time.sleep(float(rng.uniform(0, 0.05)))
         p.send_signal(signal.SIGKILL if trial % 2 == 0 else signal.SIGINT)
@@ -139,7 +177,9 @@ def test_killed_writer_leaves_the_old_file(tmp_path):
         interrupted += v == 1.0 and p.returncode != 0
         if v == 2.0:  # the new one landed: make the next trial overwrite an old one again
             subprocess.run([sys.executable, "-c", SCRIPT, str(target), "1"], check=True, env=env)
-    assert interrupted >= 2, "the kills came too late to interrupt any write: the test tested nothing"
+    assert interrupted >= 2, (
+        "the kills came too late to interrupt any write: the test tested nothing"
+    )
     # the next run clears temp files left by killed writers
     subprocess.run([sys.executable, "-c", SCRIPT, str(target), "1"], check=True, env=env)
     assert not list(tmp_path.glob(".result.npz.*"))  # temps and their owner records

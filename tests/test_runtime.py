@@ -5,9 +5,8 @@ import numpy as np
 import pytest
 
 from sdfbench import trace as tracers
-
-from sdfbench.trace import runtime as clrt
 from sdfbench.errors import DeviceError, InputError
+from sdfbench.trace import runtime as clrt
 
 
 def test_device_selection(monkeypatch):
@@ -59,8 +58,12 @@ __kernel void probe(__global const float* a, __global const float* b, __global f
 
 
 def _probe(lanes: int) -> str:
-    return BUILTINS_PROBE.replace("floatN", f"float{lanes}").replace("vloadN", f"vload{lanes}").replace(
-        "vstoreN", f"vstore{lanes}").replace("N", str(lanes))
+    return (
+        BUILTINS_PROBE.replace("floatN", f"float{lanes}")
+        .replace("vloadN", f"vload{lanes}")
+        .replace("vstoreN", f"vstore{lanes}")
+        .replace("N", str(lanes))
+    )
 
 
 @pytest.mark.parametrize("lanes", [8, 16])
@@ -69,11 +72,31 @@ def test_inline_builtins_match_the_opencl_builtins(lanes):
     +-0, denormals and ordinary values."""
     import numpy as np
     import pyopencl as cl
+
     rt = clrt.runtime()
     if not rt.inline_builtins:
         pytest.skip("builtins.cl is active on PoCL's CPU device only")
-    special = np.array([np.nan, np.inf, -np.inf, 0.0, -0.0, 1e-40, -1e-40, 1.0, -1.0, 0.5, -2.5, 3.7,
-                        1e30, -1e30, 2.0, 0.25], np.float32)
+    special = np.array(
+        [
+            np.nan,
+            np.inf,
+            -np.inf,
+            0.0,
+            -0.0,
+            1e-40,
+            -1e-40,
+            1.0,
+            -1.0,
+            0.5,
+            -2.5,
+            3.7,
+            1e30,
+            -1e30,
+            2.0,
+            0.25,
+        ],
+        np.float32,
+    )
     rng = np.random.default_rng(0)
     a = np.concatenate([np.repeat(special, 16), rng.normal(0, 3, 256)]).astype(np.float32)
     b = np.concatenate([np.tile(special, 16), rng.normal(0, 3, 256)]).astype(np.float32)
@@ -84,7 +107,9 @@ def test_inline_builtins_match_the_opencl_builtins(lanes):
         # library calls with float16 arguments into no kernel at all (warm kernel cache), or into
         # one that crashes (cold cache): a 512-bit vector changes the call's ABI.  There is no
         # reference to compare with; builtins.cl's own 16-lane build is checked by the tracer tests
-        pytest.skip(f"PoCL's target {rt.pocl_target} has no AVX-512: its float16 library calls cannot be built")
+        pytest.skip(
+            f"PoCL's target {rt.pocl_target} has no AVX-512: its float16 library calls cannot be built"
+        )
     library_prg = cl.Program(rt.ctx, src).build()
     outs = []
     for prg in (rt.build(src), library_prg):
@@ -95,14 +120,15 @@ def test_inline_builtins_match_the_opencl_builtins(lanes):
         outs.append(host)
     inline, library = outs
     assert np.array_equal(inline.view(np.uint32), library.view(np.uint32)) or np.array_equal(
-        inline, library, equal_nan=True), np.flatnonzero(~((inline == library) | (np.isnan(inline) & np.isnan(library))))
-
+        inline, library, equal_nan=True
+    ), np.flatnonzero(~((inline == library) | (np.isnan(inline) & np.isnan(library))))
 
 
 def _outputs_on_poisoned_buffers(monkeypatch, scene, pattern: int) -> dict:
     """The transforms' and tracers' outputs with every buffer the runtime allocates filled with
     the byte `pattern` first."""
     import pyopencl as cl
+
     from sdfbench.trace.distance import vector_transform
 
     rt = clrt.runtime()
@@ -120,7 +146,9 @@ def _outputs_on_poisoned_buffers(monkeypatch, scene, pattern: int) -> dict:
     inside[4, 8, 6] = False
     out = {v: vector_transform(inside, 0.5, rt, variant=v)[0] for v in ("full", "paper")}
     for method, lanes in (("sphere", 1), ("sphere", 16), ("grid", 1), ("grid", 8), ("segment", 16)):
-        f = tracers.render(scene, method, size=(13, 7), lanes=lanes, **({"res": 24} if method == "grid" else {}))
+        f = tracers.render(
+            scene, method, size=(13, 7), lanes=lanes, **({"res": 24} if method == "grid" else {})
+        )
         out.update({(method, lanes, k): v for k, v in f.arrays().items() if k != "meta"})
     rt.kept.clear()
     monkeypatch.undo()
@@ -147,11 +175,23 @@ def test_gpu_run_exits_at_once_without_its_device(tmp_path):
     import subprocess
     import sys
     import time
+
     from conftest import ROOT
+
     out = tmp_path / "gpu.json"
     t = time.monotonic()
-    r = subprocess.run([sys.executable, str(ROOT / "benchmarks" / "gpu_run.py"), str(out), "--device", "no-such-gpu"],
-                       capture_output=True, text=True, timeout=60)
+    r = subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "benchmarks" / "gpu_run.py"),
+            str(out),
+            "--device",
+            "no-such-gpu",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert r.returncode == 3, r.stderr
     assert time.monotonic() - t < 30
     assert "no OpenCL device matches" in json.loads(out.read_text())["error"]
@@ -164,7 +204,14 @@ def test_one_work_group_size_per_kernel():
     padded work-items touch nothing is Oclgrind's check (tests/test_oclgrind.py: 13x7 frames,
     the (14, 13, 40) and 13^3 grids)."""
     rt = clrt.runtime(None)
-    for size, first in [((13, 7), 16), ((1024, 1024), 16), ((1,), 1), ((3, 5, 2), 4), ((5, 1), 8), ((17,), 16)]:
+    for size, first in [
+        ((13, 7), 16),
+        ((1024, 1024), 16),
+        ((1,), 1),
+        ((3, 5, 2), 4),
+        ((5, 1), 8),
+        ((17,), 16),
+    ]:
         g, local = rt.nd_range(size)
         assert g[0] % first == 0 and 0 <= g[0] - size[0] < first and g[1:] == size[1:], (size, g)
         assert local == ((first,) + (1,) * (len(size) - 1) if rt.pocl_cpu else None), (size, local)
@@ -178,8 +225,11 @@ def test_zero_elements_run_nothing(scenes):
     elements (points to evaluate, segments to bound, samples to flow) returns empty arrays of
     its shapes, and launches nothing."""
     from sdfbench.trace import particle, probes
+
     f, d = probes.eval_cl(scenes["blobs"], np.zeros((0, 3)))
     assert f.shape == d.shape == (0,)
     assert probes.segment_cl(scenes["blobs"], np.zeros((0, 7))).shape == (0,)
-    q, fell = particle.device_flow(scenes["textured-particle"], np.zeros((0, 3)), clrt.runtime(None))
+    q, fell = particle.device_flow(
+        scenes["textured-particle"], np.zeros((0, 3)), clrt.runtime(None)
+    )
     assert q.shape == (0, 3) and fell.shape == (0,)

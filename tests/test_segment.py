@@ -13,18 +13,49 @@ from sdfbench.scene.evaluate import NumpyMath
 from sdfbench.trace import probes
 
 CAM = {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [8, 8]}
-BLOBS = {"type": "blobs", "threshold": 0.4, "random": {"count": 30, "seed": 3, "extent": 0.6, "radius": 0.35}}
-FIELD = {"type": "blobs", "threshold": 0.35, "random": {"count": 150, "seed": 5, "extent": 0.8, "radius": 0.2}}  # cell lists
+BLOBS = {
+    "type": "blobs",
+    "threshold": 0.4,
+    "random": {"count": 30, "seed": 3, "extent": 0.6, "radius": 0.35},
+}
+FIELD = {
+    "type": "blobs",
+    "threshold": 0.35,
+    "random": {"count": 150, "seed": 5, "extent": 0.8, "radius": 0.2},
+}  # cell lists
 # the bound through every operator and transform that passes it on
 TREES = {
     "blobs": BLOBS,
     "field-cells": FIELD,
-    "transformed": {**BLOBS, "rotate": {"axis": [1, 2, 0], "degrees": 35}, "scale": [1.4, 0.7, 1.1], "translate": [0.1, 0, 0]},
-    "field-transformed": {**FIELD, "rotate": {"axis": [0, 1, 1], "degrees": 50}, "scale": [0.8, 1.3, 1.0]},
-    "union": {"type": "union", "children": [BLOBS, {"type": "sphere", "radius": 0.3, "center": [0.9, 0, 0]}]},
-    "difference": {"type": "difference", "children": [BLOBS, {"type": "sphere", "radius": 0.4, "center": [0.2, 0.2, -0.3]}]},
-    "smooth_union": {"type": "smooth_union", "k": 0.2, "children": [BLOBS, {"type": "box", "half_size": [0.2, 0.5, 0.2], "center": [0.7, 0, 0]}]},
-    "morph": {"type": "morph", "weight": 0.4, "children": [BLOBS, {"type": "torus", "major": 0.6, "minor": 0.2}]},
+    "transformed": {
+        **BLOBS,
+        "rotate": {"axis": [1, 2, 0], "degrees": 35},
+        "scale": [1.4, 0.7, 1.1],
+        "translate": [0.1, 0, 0],
+    },
+    "field-transformed": {
+        **FIELD,
+        "rotate": {"axis": [0, 1, 1], "degrees": 50},
+        "scale": [0.8, 1.3, 1.0],
+    },
+    "union": {
+        "type": "union",
+        "children": [BLOBS, {"type": "sphere", "radius": 0.3, "center": [0.9, 0, 0]}],
+    },
+    "difference": {
+        "type": "difference",
+        "children": [BLOBS, {"type": "sphere", "radius": 0.4, "center": [0.2, 0.2, -0.3]}],
+    },
+    "smooth_union": {
+        "type": "smooth_union",
+        "k": 0.2,
+        "children": [BLOBS, {"type": "box", "half_size": [0.2, 0.5, 0.2], "center": [0.7, 0, 0]}],
+    },
+    "morph": {
+        "type": "morph",
+        "weight": 0.4,
+        "children": [BLOBS, {"type": "torus", "major": 0.6, "minor": 0.2}],
+    },
     "displace": {"type": "displace", "amplitude": 0.04, "frequency": 6.0, "children": [BLOBS]},
 }
 
@@ -60,7 +91,9 @@ def test_segment_bound_holds_along_the_segment(name, rng):
     f = sc.f(q.reshape(-1, 3)).reshape(q.shape[:2])
     slope = np.abs(np.diff(f, axis=1)).max(1) / np.maximum(s / 256, 1e-300)
     seg, ball = _lam(sc, p, v, s, False), _lam(sc, p, v, s, True)
-    assert np.all(slope <= seg * (1 + 1e-9) + 1e-12), f"{(slope > seg * (1 + 1e-9)).sum()} segments steeper than their bound"
+    assert np.all(slope <= seg * (1 + 1e-9) + 1e-12), (
+        f"{(slope > seg * (1 + 1e-9)).sum()} segments steeper than their bound"
+    )
     assert np.all(seg <= ball * (1 + 1e-12))
     if TREES[name]["type"] != "blobs":
         return  # an operator's other child can hold f constant where the blobs' bound is not 0
@@ -68,8 +101,11 @@ def test_segment_bound_holds_along_the_segment(name, rng):
     assert np.median(slope[live] / seg[live]) > 0.2, "the bound is many times the slope it bounds"
 
 
-BOUNDED = [p.stem for p in sorted((Path(__file__).resolve().parent.parent / "scenes").glob("*.toml"))
-           if S.load(p).shape.segment_bounded]
+BOUNDED = [
+    p.stem
+    for p in sorted((Path(__file__).resolve().parent.parent / "scenes").glob("*.toml"))
+    if S.load(p).shape.segment_bounded
+]
 
 
 def test_the_bundled_scenes_with_a_segment_bound():
@@ -90,7 +126,9 @@ def test_segment_bound_holds_on_the_bundled_scenes(scenes, name, rng):
     slope = np.abs(np.diff(f, axis=1)).max(1) / np.maximum(s / 512, 1e-300)
     lam = _lam(sc, p, v, s, False)
     over = slope > lam * (1 + 1e-9) + 1e-12
-    assert not over.any(), f"{over.sum()} segments steeper than their bound (worst {np.max(slope / lam):.6g}x)"
+    assert not over.any(), (
+        f"{over.sum()} segments steeper than their bound (worst {np.max(slope / lam):.6g}x)"
+    )
     assert np.any(slope > 0.2 * lam), "the bound is vacuous on every segment"
 
 
@@ -98,6 +136,7 @@ def test_cell_lists_sum_what_every_blob_sums(rng):
     """blobs.segment_lipschitz sums a point's cell list where the segment fits in it: the same
     bound as the sum over every blob (the blobs the list leaves out add exactly 0), to rounding."""
     from sdfbench.scene import blobs
+
     sc = tree("field-cells")
     c, r = sc.shape.centers_array, sc.shape.radii_array
     assert blobs.blob_cells(c, r) is not None
@@ -106,8 +145,9 @@ def test_cell_lists_sum_what_every_blob_sums(rng):
     for ball in (False, True):
         got = blobs.segment_lipschitz(c, r, *p.T, *v.T, s, ball)
         vv = np.sum(v * v, 1)[:, None]
-        every = blobs._segment_terms(c[None], r[None], p, [v[:, i:i + 1] for i in range(3)], s[:, None], vv,
-                                     ball).sum(-1) * np.sqrt(vv[:, 0])
+        every = blobs._segment_terms(
+            c[None], r[None], p, [v[:, i : i + 1] for i in range(3)], s[:, None], vv, ball
+        ).sum(-1) * np.sqrt(vv[:, 0])
         assert np.allclose(got, every, rtol=1e-12, atol=0), np.max(np.abs(got - every) / every)
         assert np.count_nonzero(every) > len(every) // 4
 
@@ -128,8 +168,12 @@ def test_opencl_segment_bound_matches_numpy(name, ball, rng):
 def test_no_blob_no_bound():
     """Exact distances (L = 1): the bound is the constant L, so no segment code is emitted."""
     from sdfbench.codegen.emit import emit_scene
+
     sc = S.from_dict({"camera": CAM, "shape": TREES["union"]["children"][1]})
-    assert not sc.shape.segment_bounded and sc.shape.segment_lipschitz(NumpyMath, 0, 0, 0, 1, 0, 0, 1.0, False) == 1.0
+    assert (
+        not sc.shape.segment_bounded
+        and sc.shape.segment_lipschitz(NumpyMath, 0, 0, 0, 1, 0, 0, 1.0, False) == 1.0
+    )
     src = emit_scene(sc.shape).source
     assert "#define SCENE_SEGMENT 0" in src and "_seg(" not in src
     assert "#define SCENE_SEGMENT 1" in emit_scene(tree("morph").shape).source
@@ -165,4 +209,6 @@ def test_segment_tracing_on_blobs(scenes, render_cache, name):
     # both stop where d < eps, inside the eps-shell of the bound: within a few eps R of each other
     assert np.percentile(np.abs(sph.depth[m] - seg.depth[m]), 99) < 50 * eps
     pk = render_cache(sc, "segment", size=size, max_steps=budget, lanes=16)
-    assert (pk.hit != seg.hit).sum() <= 2 and abs(pk.steps.mean() - seg.steps.mean()) < 0.01 * seg.steps.mean()
+    assert (pk.hit != seg.hit).sum() <= 2 and abs(
+        pk.steps.mean() - seg.steps.mean()
+    ) < 0.01 * seg.steps.mean()

@@ -6,11 +6,17 @@ import pytest
 
 import sdfbench
 from sdfbench.compare.metrics import compare
-from sdfbench.truth import closed_form, golden
 from sdfbench.pinhole import clip_to_bounds
+from sdfbench.truth import closed_form, golden
 
-CASES = [("sphere", {}), ("relaxed", {}), ("linear", {}), ("grid", {"res": 64}),
-         ("sphere", {"lanes": 8}), ("grid", {"res": 64, "lanes": 8})]
+CASES = [
+    ("sphere", {}),
+    ("relaxed", {}),
+    ("linear", {}),
+    ("grid", {"res": 64}),
+    ("sphere", {"lanes": 8}),
+    ("grid", {"res": 64, "lanes": 8}),
+]
 
 
 @pytest.mark.parametrize("method,params", CASES, ids=[f"{m}-{p.get('lanes', 1)}" for m, p in CASES])
@@ -35,10 +41,15 @@ def test_stepped_through_and_stalled_are_told_apart(scenes, render_cache):
     """Linear search with dt 0.02 steps over the 0.004 plate (stepped through, never stalled);
     the grid's 20 fixed iterations leave grazing rays on flat-faces short of it (stalled)."""
     sc = scenes["thin-plate"]
-    lin = compare(render_cache(sc, "linear", size=golden.golden_size(sc), dt=0.02), golden.load_golden(sc))
+    lin = compare(
+        render_cache(sc, "linear", size=golden.golden_size(sc), dt=0.02), golden.load_golden(sc)
+    )
     assert lin.get("stepped_through") > 0.3 and lin.get("stalled") == 0
     sc = scenes["flat-faces"]
-    grid = compare(render_cache(sc, "grid", size=golden.golden_size(sc), res=128, iters=20), golden.load_golden(sc))
+    grid = compare(
+        render_cache(sc, "grid", size=golden.golden_size(sc), res=128, iters=20),
+        golden.load_golden(sc),
+    )
     assert grid.get("stalled") > 0.05 > 0.01 > grid.get("stepped_through")
     assert grid.get("stepped_through_rule").startswith("max(eps")
 

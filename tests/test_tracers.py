@@ -4,12 +4,13 @@ import math
 
 import numpy as np
 import pytest
+from closed_form import ray_box, ray_ellipsoid, ray_sphere
 
 import sdfbench
 from sdfbench import frame as F
-from sdfbench.scene import model as S
 from sdfbench import tolerances
-from closed_form import ray_box, ray_ellipsoid, ray_sphere
+from sdfbench.scene import model as S
+
 
 # float32 tracing: t accumulates one rounding per step; a few ulps of t at most, plus the
 # float32 position error of p = o + t d (|o| ~ 3).
@@ -22,14 +23,20 @@ def _check_one_sided(frame, t_true, t_inflated, eps_label):
     eps-inflated solid (sphere tracing on an exact SDF never overshoots)."""
     hit = frame.hit
     true_hit = np.isfinite(t_true)
-    assert np.all(hit[true_hit]), f"{(~hit[true_hit]).sum()} rays that hit the surface were not traced as HIT"
+    assert np.all(hit[true_hit]), (
+        f"{(~hit[true_hit]).sum()} rays that hit the surface were not traced as HIT"
+    )
     assert np.all(np.isfinite(t_inflated[hit])), "a HIT outside the eps-inflated solid"
     t = frame.depth.astype(np.float64)
     m = hit & true_hit
     over = t[m] - t_true[m]
     under = t_inflated[m] - t[m]
-    assert over.max() <= f32_slack(t_true[m]).max(), f"overshoot {over.max():.3g} past the true surface ({eps_label})"
-    assert under.max() <= f32_slack(t_true[m]).max(), f"stopped {under.max():.3g} before the eps shell ({eps_label})"
+    assert over.max() <= f32_slack(t_true[m]).max(), (
+        f"overshoot {over.max():.3g} past the true surface ({eps_label})"
+    )
+    assert under.max() <= f32_slack(t_true[m]).max(), (
+        f"stopped {under.max():.3g} before the eps shell ({eps_label})"
+    )
 
 
 @pytest.mark.parametrize("method", ["sphere", "relaxed"])
@@ -38,7 +45,9 @@ def test_sphere_depth_closed_form(scenes, render_cache, method):
     eps = sc.render["eps"]
     fr = render_cache(sc, method)
     o, d = sc.camera.rays()
-    _check_one_sided(fr, ray_sphere(o, d, (0, 0, 0), 1.0), ray_sphere(o, d, (0, 0, 0), 1.0 + eps), f"eps {eps}")
+    _check_one_sided(
+        fr, ray_sphere(o, d, (0, 0, 0), 1.0), ray_sphere(o, d, (0, 0, 0), 1.0 + eps), f"eps {eps}"
+    )
 
 
 def test_sphere_depth_double_is_tighter(scenes, render_cache):
@@ -56,8 +65,13 @@ def test_sphere_depth_double_is_tighter(scenes, render_cache):
 
 def test_box_depth_closed_form(render_cache):
     lo, hi = np.array([-0.5, -0.4, -0.3]), np.array([0.5, 0.4, 0.3])
-    sc = S.from_dict({"camera": {"eye": [1.3, 1.1, -2.0], "target": [0, 0, 0], "size": [96, 72]},
-                      "shape": {"type": "box", "half_size": hi.tolist()}}, source="box")
+    sc = S.from_dict(
+        {
+            "camera": {"eye": [1.3, 1.1, -2.0], "target": [0, 0, 0], "size": [96, 72]},
+            "shape": {"type": "box", "half_size": hi.tolist()},
+        },
+        source="box",
+    )
     eps = 1e-4
     fr = render_cache(sc, "sphere", eps=eps)
     o, d = sc.camera.rays()
@@ -114,14 +128,21 @@ def test_budget_is_never_a_hit(scenes):
 
 
 def test_eye_inside_is_inside(render_cache):
-    sc = S.from_dict({"camera": {"eye": [0.1, 0.0, 0.0], "target": [1, 0, 0], "size": [16, 12]},
-                      "shape": {"type": "box", "half_size": [1, 1, 1]}}, source="inside")
+    sc = S.from_dict(
+        {
+            "camera": {"eye": [0.1, 0.0, 0.0], "target": [1, 0, 0], "size": [16, 12]},
+            "shape": {"type": "box", "half_size": [1, 1, 1]},
+        },
+        source="inside",
+    )
     for m in ("sphere", "relaxed", "linear"):
         fr = render_cache(sc, m)
         assert np.all(fr.status == F.INSIDE), m
 
 
-@pytest.mark.parametrize("name", ["sphere", "csg", "torus", "morph", "ellipsoid", "flat-faces", "thin-plate", "blobs"])
+@pytest.mark.parametrize(
+    "name", ["sphere", "csg", "torus", "morph", "ellipsoid", "flat-faces", "thin-plate", "blobs"]
+)
 def test_relaxed_matches_sphere_mask(scenes, render_cache, name):
     sc = scenes[name]
     a = render_cache(sc, "sphere", size=(96, 72))
@@ -148,7 +169,9 @@ def test_linear_steps_over_the_thin_plate(scenes, render_cache):
     coarse = render_cache(sc, "linear", size=(96, 72), dt=0.05)
     fine = render_cache(sc, "linear", size=(96, 72), dt=0.0005, max_steps=20000)
     assert truth.sum() > 500
-    assert (coarse.hit & truth).sum() < 0.5 * truth.sum(), "dt = 0.05 should miss most of a 0.004 plate"
+    assert (coarse.hit & truth).sum() < 0.5 * truth.sum(), (
+        "dt = 0.05 should miss most of a 0.004 plate"
+    )
     missed_fine = (truth & ~fine.hit).sum()
     assert missed_fine <= 0.01 * truth.sum(), f"dt = 0.0005 missed {missed_fine} of {truth.sum()}"
 
@@ -186,6 +209,7 @@ def test_frame_file_contract(scenes, render_cache, tmp_path):
     assert z["status"].dtype == np.uint8 and z["normal"].shape == (24, 32, 3)
     assert z["steps"].dtype == np.int32
     import json
+
     meta = json.loads(str(z["meta"][()]))
     assert meta["format_version"] == 1 and meta["method"] == "sphere" and meta["scene"] == "torus"
     assert np.all(np.isinf(z["depth"][~z["hit"]]))
@@ -195,7 +219,10 @@ def test_frame_file_contract(scenes, render_cache, tmp_path):
 
 
 @pytest.mark.parametrize("lanes", [8, 16])
-@pytest.mark.parametrize("name", ["sphere", "csg", "torus", "morph", "blobs", "flat-faces", "smooth-displace", "ellipsoid"])
+@pytest.mark.parametrize(
+    "name",
+    ["sphere", "csg", "torus", "morph", "blobs", "flat-faces", "smooth-displace", "ellipsoid"],
+)
 def test_packet_form_matches_scalar(scenes, render_cache, name, lanes):
     """Rays in float8 or float16 lanes: the same tree, the same results (the packet's
     camera rounds differently by an ulp, so a step may land eps apart)."""
@@ -208,7 +235,10 @@ def test_packet_form_matches_scalar(scenes, render_cache, name, lanes):
     m = a.hit & b.hit
     eps = sc.render.get("eps", 1e-4)
     assert np.abs(a.depth[m] - b.depth[m]).max() <= 2 * eps + f32_slack(a.depth[m]).max()
-    assert np.array_equal(a.status == F.BUDGET, b.status == F.BUDGET) or abs(int((a.status == F.BUDGET).sum()) - int((b.status == F.BUDGET).sum())) <= 2
+    assert (
+        np.array_equal(a.status == F.BUDGET, b.status == F.BUDGET)
+        or abs(int((a.status == F.BUDGET).sum()) - int((b.status == F.BUDGET).sum())) <= 2
+    )
     assert abs(a.steps.mean() - b.steps.mean()) < 0.01 * a.steps.mean() + 0.1
     cos = np.sum(a.normal[m] * b.normal[m], -1)
     assert np.degrees(np.arccos(np.clip(cos, -1, 1))).max() < 1.0
@@ -228,7 +258,10 @@ def test_relative_eps_in_lanes(scenes, render_cache, method):
     assert abs(rel.steps.mean() - rel16.steps.mean()) < 0.01 * rel.steps.mean()
     assert rel16.steps.mean() < 0.9 * abs16.steps.mean()  # eps t is the larger: fewer steps
     m = rel.hit
-    assert np.all(np.abs(rel.depth[m] - rel16.depth[m]) <= 2 * kw["eps"] * rel.depth[m] + f32_slack(rel.depth[m]))
+    assert np.all(
+        np.abs(rel.depth[m] - rel16.depth[m])
+        <= 2 * kw["eps"] * rel.depth[m] + f32_slack(rel.depth[m])
+    )
 
 
 def test_portable_packet_form_matches(scenes, render_cache, monkeypatch):
@@ -249,7 +282,12 @@ def test_packet_form_closed_form(scenes, render_cache):
     eps = sc.render["eps"]
     fr = render_cache(sc, "sphere", lanes=16)
     o, d = sc.camera.rays()
-    _check_one_sided(fr, ray_sphere(o, d, (0, 0, 0), 1.0), ray_sphere(o, d, (0, 0, 0), 1.0 + eps), f"eps {eps}, packet")
+    _check_one_sided(
+        fr,
+        ray_sphere(o, d, (0, 0, 0), 1.0),
+        ray_sphere(o, d, (0, 0, 0), 1.0 + eps),
+        f"eps {eps}, packet",
+    )
 
 
 def test_planar_relaxation_never_takes_more_steps(scenes, render_cache):
@@ -257,6 +295,7 @@ def test_planar_relaxation_never_takes_more_steps(scenes, render_cache):
     more steps per ray than plain sphere tracing, >= 30% fewer on flat-faces, and the same hit mask
     except on rays where one of the two ran out of budget."""
     from sdfbench.frame import BUDGET
+
     for name, sc in scenes.items():
         if "analytic" not in sc.supports:
             continue
@@ -279,6 +318,7 @@ def test_landing_makes_eps_a_distance(scenes, render_cache, method):
     unchanged, and the fallbacks counted in meta (they keep the plain hit: t_end = depth)."""
     from sdfbench.compare.metrics import compare
     from sdfbench.truth import golden
+
     sc = scenes["blobs"]
     size, ref = golden.golden_size(sc), golden.load_golden(sc)
     plain = render_cache(sc, method, size=size)
@@ -287,7 +327,9 @@ def test_landing_makes_eps_a_distance(scenes, render_cache, method):
     eps = landed.meta["params"]["eps"]
     assert mp.get("depth.p99") > 10 * eps  # what landing is for
     assert ml.get("depth.p99") <= 2 * eps
-    assert np.array_equal(plain.hit, landed.hit) and ml.get("stepped_through") == mp.get("stepped_through")
+    assert np.array_equal(plain.hit, landed.hit) and ml.get("stepped_through") == mp.get(
+        "stepped_through"
+    )
     land = landed.meta["landing"]
     hit = landed.hit
     assert land["landed"] + land["fallback"] == hit.sum() and land["fallback"] < 0.01 * hit.sum()
@@ -299,12 +341,17 @@ def test_landing_refuses_the_packet_kernels(scenes):
         sdfbench.render(scenes["sphere"], "sphere", size=(8, 6), landing="secant", lanes=16)
 
 
-INSIDE_EYE = {"camera": {"eye": [0.2, 0.1, -0.3], "target": [0, 0, 1], "size": [37, 23], "fov_y": 120},
-              "shape": {"type": "box", "half_size": [1, 1, 1]}, "bounds": {"min": [-1.5, -1.5, -0.5], "max": [1.5, 1.5, 1.5]}}
+INSIDE_EYE = {
+    "camera": {"eye": [0.2, 0.1, -0.3], "target": [0, 0, 1], "size": [37, 23], "fov_y": 120},
+    "shape": {"type": "box", "half_size": [1, 1, 1]},
+    "bounds": {"min": [-1.5, -1.5, -0.5], "max": [1.5, 1.5, 1.5]},
+}
 
 
 @pytest.mark.parametrize("name", ["sphere", "torus", "flat-faces", "eye-inside"])
-@pytest.mark.parametrize("precision, lanes", [("float", 1), ("float", 16), ("float", 8), ("double", 1)])
+@pytest.mark.parametrize(
+    "precision, lanes", [("float", 1), ("float", 16), ("float", 8), ("double", 1)]
+)
 def test_kernel_rays_match_the_host_rays(scenes, name, precision, lanes):
     """The camera rays the kernels make (ray_mode 1: make_ray, packet_make_rays) are the host's
     float64 rays (rays.ray_buffer) to a few roundings of the largest coordinate (the eye's or the
@@ -313,6 +360,7 @@ def test_kernel_rays_match_the_host_rays(scenes, name, precision, lanes):
     eye is inside the bounds (t0 = 0) and the image is not a whole number of tiles."""
     from sdfbench.trace.rays import kernel_rays, ray_buffer
     from sdfbench.trace.tracer import RAY_ROUNDINGS
+
     sc = S.from_dict(INSIDE_EYE) if name == "eye-inside" else scenes[name]
     size, t_max = (37, 23), 50.0
     got = kernel_rays(sc, size, t_max, precision, lanes).reshape(-1, 8)
@@ -323,7 +371,9 @@ def test_kernel_rays_match_the_host_rays(scenes, name, precision, lanes):
     u = 2.0 ** (-24 if precision == "float" else -53) * RAY_ROUNDINGS
     bound = np.array([reach] * 3 + [1] * 3 + [reach, 2 * reach]) * u
     err = np.abs(got - ref)[inside]
-    assert (err <= bound).all(), f"worst field errors {err.max(0) / (bound / RAY_ROUNDINGS)} roundings"
+    assert (err <= bound).all(), (
+        f"worst field errors {err.max(0) / (bound / RAY_ROUNDINGS)} roundings"
+    )
     if name == "eye-inside":
         assert (ref[inside, 6] == 0).all() and (got[inside, 6] == 0).all()
 
@@ -333,6 +383,7 @@ def test_rays_are_made_in_the_kernel_where_the_scene_is_near(scenes, monkeypatch
     traced on the host's rays but for where the march stops within eps (a step lands eps apart);
     a far scene's (a unit sphere 1e4 away) read the host's float64 entries ("host")."""
     from sdfbench.trace import tracer
+
     sc = scenes["torus"]
     for kw in ({}, {"lanes": 16}):
         made = sdfbench.render(sc, "sphere", size=(64, 48), **kw)
@@ -343,8 +394,15 @@ def test_rays_are_made_in_the_kernel_where_the_scene_is_near(scenes, monkeypatch
         assert np.array_equal(made.status, host.status)
         both = made.hit
         eps = made.meta["params"]["eps"]
-        assert np.abs(made.depth[both] - host.depth[both]).max() <= 2 * eps + f32_slack(host.depth[both]).max()
-    far = S.from_dict({"camera": {"eye": [0, 0, -1e4], "target": [0, 0, 0], "size": [16, 16], "fov_y": 0.02},
-                       "shape": {"type": "sphere", "radius": 1.0}})
+        assert (
+            np.abs(made.depth[both] - host.depth[both]).max()
+            <= 2 * eps + f32_slack(host.depth[both]).max()
+        )
+    far = S.from_dict(
+        {
+            "camera": {"eye": [0, 0, -1e4], "target": [0, 0, 0], "size": [16, 16], "fov_y": 0.02},
+            "shape": {"type": "sphere", "radius": 1.0},
+        }
+    )
     assert tracer.ray_mode(far, {"eps": 1e-3, "precision": "float"}) == 0
     assert tracer.ray_mode(far, {"eps": 1e-3, "precision": "double"}) == 1

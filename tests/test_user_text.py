@@ -7,18 +7,22 @@ import pytest
 import tomli_w
 
 import sdfbench
-from sdfbench.trace import runtime as clrt
 from sdfbench import trace as tracers
 from sdfbench.cli.main import main
 from sdfbench.frame import Frame
+from sdfbench.trace import runtime as clrt
 
 CLEAN = {
     "name": "clean",
     "camera": {"eye": [0.3, 0.6, -2.5], "target": [0.0, 0.0, 0.0], "fov_y": 40.0, "size": [24, 16]},
     "render": {"eps": 1e-3, "max_steps": 96},
-    "shape": {"type": "difference", "children": [
-        {"type": "box", "half_size": [0.5, 0.4, 0.5]},
-        {"type": "sphere", "radius": 0.6}]},
+    "shape": {
+        "type": "difference",
+        "children": [
+            {"type": "box", "half_size": [0.5, 0.4, 0.5]},
+            {"type": "sphere", "radius": 0.6},
+        ],
+    },
 }
 
 # The family: line breaks of every kind (a `//` comment ends at each), preprocessor lines, comment
@@ -35,7 +39,12 @@ HOSTILE = [
 ]
 
 
-METHODS = [("sphere", {}), ("sphere", {"lanes": 16}), ("linear", {}), ("grid", {"res": 32, "iters": 10})]
+METHODS = [
+    ("sphere", {}),
+    ("sphere", {"lanes": 16}),
+    ("linear", {}),
+    ("grid", {"res": 32, "iters": 10}),
+]
 
 
 def _scene(tmp_path, name, description=""):
@@ -49,7 +58,9 @@ def _built_sources(monkeypatch, scene) -> list[str]:
     """Every OpenCL source that rendering `scene` with each method hands to the runtime."""
     seen = []
     real = clrt.Runtime.build
-    monkeypatch.setattr(clrt.Runtime, "build", lambda self, src, opts=(): seen.append(src) or real(self, src, opts))
+    monkeypatch.setattr(
+        clrt.Runtime, "build", lambda self, src, opts=(): seen.append(src) or real(self, src, opts)
+    )
     for method, params in METHODS:
         tracers.render(scene, method, **params)
     monkeypatch.setattr(clrt.Runtime, "build", real)
@@ -74,7 +85,9 @@ def test_hostile_names_render_bit_for_bit(tmp_path, method, params):
     for text in HOSTILE[:3]:
         f = tracers.render(_scene(tmp_path, text, description=text), method, **params)
         for key in ("depth", "status", "normal", "steps"):
-            np.testing.assert_array_equal(getattr(f, key), getattr(clean, key), err_msg=f"{text!r}: {key}")
+            np.testing.assert_array_equal(
+                getattr(f, key), getattr(clean, key), err_msg=f"{text!r}: {key}"
+            )
 
 
 def test_hostile_name_through_the_cli(tmp_path):
@@ -89,22 +102,46 @@ def test_hostile_name_through_the_cli(tmp_path):
     np.testing.assert_array_equal(a.depth, b.depth)
 
 
-@pytest.mark.parametrize("name", ["$$", "cost $5 a $\\frac{1}{0}$ b $\\sqrt{"])  # "$$": the ValueError before
+@pytest.mark.parametrize(
+    "name", ["$$", "cost $5 a $\\frac{1}{0}$ b $\\sqrt{"]
+)  # "$$": the ValueError before
 def test_dollars_in_scene_names_are_plain_text_in_plots(tmp_path, name, capsys):
     """Before: a `$` in a scene name was parsed as mathtext by the plot titles, and `report` and
     `bench` ended in `internal error: ValueError` after all the work, writing nothing."""
-    from sdfbench.cli.main import main
     import json as _json
+
+    from sdfbench.cli.main import main
+
     scene = tmp_path / "s.toml"
-    scene.write_text(f'name = {_json.dumps(name)}\n[camera]\neye = [0, 0, -3]\ntarget = [0, 0, 0]\nsize = [16, 12]\n'
-                     '[shape]\ntype = "sphere"\nradius = 1.0\n')
+    scene.write_text(
+        f"name = {_json.dumps(name)}\n[camera]\neye = [0, 0, -3]\ntarget = [0, 0, 0]\nsize = [16, 12]\n"
+        '[shape]\ntype = "sphere"\nradius = 1.0\n'
+    )
     out = tmp_path / "b"
     sweep = tmp_path / "sweep.toml"
-    sweep.write_text('sphere = { eps = [1e-3] }\nmesh = { res = [32] }\n')
-    assert main(["bench", str(scene), "--sweep", str(sweep), "--repeats", "1", "--out", str(out)]) == 0, capsys.readouterr().err
+    sweep.write_text("sphere = { eps = [1e-3] }\nmesh = { res = [32] }\n")
+    assert (
+        main(["bench", str(scene), "--sweep", str(sweep), "--repeats", "1", "--out", str(out)]) == 0
+    ), capsys.readouterr().err
     assert any(out.glob("*.png")), "the Pareto plot with the name in its title"
     table_png = tmp_path / "t.png"
-    assert main(["table", str(scene), "--res", "16", "--iters", "5", "--size", "16x12", "--plot", str(table_png)]) == 0
+    assert (
+        main(
+            [
+                "table",
+                str(scene),
+                "--res",
+                "16",
+                "--iters",
+                "5",
+                "--size",
+                "16x12",
+                "--plot",
+                str(table_png),
+            ]
+        )
+        == 0
+    )
     assert table_png.stat().st_size > 1000
     capsys.readouterr()
 
@@ -116,16 +153,22 @@ def test_control_characters_never_reach_the_terminal(tmp_path, capsys):
     """Before: a scene name with an OSC title sequence and a clear-screen reached the terminal raw
     (the render line, the progress lines), and so did unknown keys echoed in error lines."""
     import json as _json
+
     from sdfbench.cli.main import main
+
     scene = tmp_path / "s.toml"
     body = '[camera]\neye = [0, 0, -3]\ntarget = [0, 0, 0]\nsize = [16, 12]\n[shape]\ntype = "sphere"\nradius = 1.0\n'
     scene.write_text(f"name = {_json.dumps(TERMINAL_HOSTILE)}\n" + body)
     assert main(["render", str(scene), "--out", str(tmp_path / "f.npz")]) == 0
     sweep = tmp_path / "sweep.toml"
     sweep.write_text("sphere = { eps = [1e-3] }\n")
-    assert main(["bench", str(scene), "--sweep", str(sweep), "--repeats", "1", "--size", "8x6"]) == 0
+    assert (
+        main(["bench", str(scene), "--sweep", str(sweep), "--repeats", "1", "--size", "8x6"]) == 0
+    )
     bad = tmp_path / "bad.toml"
-    bad.write_text(body + f"{_json.dumps(TERMINAL_HOSTILE)} = 1\n")  # an unknown key, echoed in the error line
+    bad.write_text(
+        body + f"{_json.dumps(TERMINAL_HOSTILE)} = 1\n"
+    )  # an unknown key, echoed in the error line
     assert main(["render", str(bad), "--out", str(tmp_path / "g.npz")]) == 2
     cap = capsys.readouterr()
     for text in (cap.out, cap.err):

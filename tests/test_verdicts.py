@@ -6,13 +6,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from conftest import write_scene
 
 import sdfbench
 from sdfbench.compare.testing import assert_frame_close
 from sdfbench.errors import InputError
 from sdfbench.frame import Frame
 from sdfbench.truth import golden
-from conftest import write_scene
 
 
 def _rotate(n: np.ndarray, degrees: float) -> np.ndarray:
@@ -20,7 +20,11 @@ def _rotate(n: np.ndarray, degrees: float) -> np.ndarray:
     a = np.cross(n, [0.3, 1.0, 0.2])
     a /= np.linalg.norm(a, axis=-1, keepdims=True)
     t = np.radians(degrees)
-    return n * np.cos(t) + np.cross(a, n) * np.sin(t) + a * (a * n).sum(-1, keepdims=True) * (1 - np.cos(t))
+    return (
+        n * np.cos(t)
+        + np.cross(a, n) * np.sin(t)
+        + a * (a * n).sum(-1, keepdims=True) * (1 - np.cos(t))
+    )
 
 
 @pytest.fixture(scope="module")
@@ -46,10 +50,15 @@ def test_non_unit_normals_are_refused_with_the_length(tmp_path, sphere_pair, sca
     fr, ref = sphere_pair
     n = fr.normal.copy()
     n[fr.hit] = _rotate(n[fr.hit].astype(np.float64), turn) * scale
-    with pytest.raises(InputError, match=r"not unit within 0\.001 \(lengths .*renormalise|n / np.linalg.norm") as e:
+    with pytest.raises(
+        InputError, match=r"not unit within 0\.001 \(lengths .*renormalise|n / np.linalg.norm"
+    ) as e:
         Frame.load(_save(tmp_path, fr, normal=n.astype(np.float32)))
     import re
-    lo, hi = (float(v) for v in re.search(r"lengths ([\d.e+-]+)\.\.([\d.e+-]+)", e.value.message).groups())
+
+    lo, hi = (
+        float(v) for v in re.search(r"lengths ([\d.e+-]+)\.\.([\d.e+-]+)", e.value.message).groups()
+    )
     assert lo <= scale * (1 + 1e-5) and hi >= scale * (1 - 1e-5), "the measured length is reported"
     bad = Frame(fr.depth, fr.status, n.astype(np.float32), fr.steps, dict(fr.meta), dict(fr.extra))
     with pytest.raises(AssertionError, match="not unit"):  # the Python API: the same refusal
@@ -67,7 +76,11 @@ def test_unit_normals_within_the_tolerance_pass(tmp_path, sphere_pair):
 def test_quantised_normal_dumps_are_refused_with_how_to_decode(tmp_path, sphere_pair, dtype):
     fr, _ = sphere_pair
     n = fr.normal
-    q = np.round((n * 0.5 + 0.5) * 255).astype(dtype) if np.dtype(dtype).kind in "iu" else n.astype(dtype)
+    q = (
+        np.round((n * 0.5 + 0.5) * 255).astype(dtype)
+        if np.dtype(dtype).kind in "iu"
+        else n.astype(dtype)
+    )
     with pytest.raises(InputError, match="never renormalises silently"):
         Frame.load(_save(tmp_path, fr, normal=q))
 
@@ -89,15 +102,18 @@ def test_foreign_masks_and_depths(tmp_path, sphere_pair):
         Frame.load(p)
 
 
-@pytest.mark.parametrize("key,words", [
-    ("mask.mismatch", "did you mean 'mask.mismatch_fraction'"),
-    ("depth.p999", "did you mean 'depth.p99'"),
-    ("mask", "a group of metrics, not one; bound one of mask.false_hit"),
-    ("depth_voxels", "a group of metrics"),
-    ("mask.iou", "higher is better"),
-    ("color.psnr", "higher is better"),
-    ("nonsense", "valid keys: "),
-])
+@pytest.mark.parametrize(
+    "key,words",
+    [
+        ("mask.mismatch", "did you mean 'mask.mismatch_fraction'"),
+        ("depth.p999", "did you mean 'depth.p99'"),
+        ("mask", "a group of metrics, not one; bound one of mask.false_hit"),
+        ("depth_voxels", "a group of metrics"),
+        ("mask.iou", "higher is better"),
+        ("color.psnr", "higher is better"),
+        ("nonsense", "valid keys: "),
+    ],
+)
 def test_bound_keys_name_the_valid_ones(tmp_path, sphere_pair, key, words):
     """Before: `mask.mismatch` raised a bare KeyError from metrics.py, `mask` a TypeError, and
     `mask.iou` was taken as an upper bound."""

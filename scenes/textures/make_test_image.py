@@ -17,10 +17,10 @@ def test_card() -> np.ndarray:
     """(H, W, 3) uint8 sRGB."""
     y, x = np.mgrid[0:H, 0:W]
     img = np.stack([np.full((H, W), 40 + 150 * x / W)] * 3, -1)  # grey ramp, dark on the left
-    img[(x >= W // 2) & (y < H // 2)] = (40, 170, 60)           # green top-right quadrant
-    img[np.abs(y - x * H / W) < 1.2] = (250, 230, 40)          # yellow diagonal from the top left
-    img[y < 3] = (220, 30, 30)                                  # red top edge
-    img[:, :3] = (30, 60, 220)                                  # blue left edge
+    img[(x >= W // 2) & (y < H // 2)] = (40, 170, 60)  # green top-right quadrant
+    img[np.abs(y - x * H / W) < 1.2] = (250, 230, 40)  # yellow diagonal from the top left
+    img[y < 3] = (220, 30, 30)  # red top edge
+    img[:, :3] = (30, 60, 220)  # blue left edge
     return img.astype(np.uint8)
 
 

@@ -11,12 +11,12 @@ from typing import Callable
 
 import numpy as np
 
-from ..scene import model as S
-from ..truth.closed_form import first_hit
 from ..errors import InputError
 from ..frame import BUDGET, HIT, INSIDE, INVALID, MISS
 from ..methods import METHODS, TRACERS
+from ..scene import model as S
 from ..trace import render
+from ..truth.closed_form import first_hit
 
 ALL = TRACERS
 ANALYTIC = tuple(m for m in TRACERS if METHODS[m].preparation is None)
@@ -28,8 +28,10 @@ def _gridded(m: str) -> bool:
 
 
 def _scene(shape, eye, target, size=(48, 36), fov=30.0, bounds=None, render_=None, light=None):
-    raw = {"camera": {"eye": list(eye), "target": list(target), "size": list(size), "fov_y": fov},
-           "shape": shape}
+    raw = {
+        "camera": {"eye": list(eye), "target": list(target), "size": list(size), "fov_y": fov},
+        "shape": shape,
+    }
     if light:
         raw["light"] = light
     if bounds is not None:
@@ -45,15 +47,22 @@ def _truth(sc):
 
 
 def _ulps(t, t_true):
-    return np.abs(t.astype(np.float64) - t_true) / np.spacing(np.float32(t_true).astype(np.float32)).astype(float)
+    return np.abs(t.astype(np.float64) - t_true) / np.spacing(
+        np.float32(t_true).astype(np.float32)
+    ).astype(float)
 
 
 def _valid_outputs(fr) -> bool:
     """No NaN anywhere, statuses in range, normals unit where HIT, zero elsewhere."""
     n = np.linalg.norm(fr.normal, axis=-1)
-    return (not np.isnan(fr.depth).any() and not np.isnan(fr.normal).any() and fr.status.max() <= INVALID
-            and np.allclose(n[fr.hit], 1, atol=1e-4) and np.all(n[~fr.hit] == 0)
-            and np.all(np.isinf(fr.depth[~fr.hit])))
+    return (
+        not np.isnan(fr.depth).any()
+        and not np.isnan(fr.normal).any()
+        and fr.status.max() <= INVALID
+        and np.allclose(n[fr.hit], 1, atol=1e-4)
+        and np.all(n[~fr.hit] == 0)
+        and np.all(np.isinf(fr.depth[~fr.hit]))
+    )
 
 
 def case_far(methods=ANALYTIC, distances=(1, 10, 100, 1e3, 1e4, 1e5, 1e6)):
@@ -67,26 +76,59 @@ def case_far(methods=ANALYTIC, distances=(1, 10, 100, 1e3, 1e4, 1e5, 1e6)):
             for mode, eps in (("absolute", 1e-4), ("relative", 2e-7 if prec == "float" else 1e-9)):
                 within = None
                 for D in distances:
-                    sc = _scene({"type": "sphere", "radius": 1.0}, (0, 0, -D - 1), (0, 0, 0), size=(8, 8),
-                                fov=max(1e-4, math.degrees(2 * math.atan(0.5 / D))))
-                    kw = {"precision": prec, "eps": eps, "eps_mode": mode, "t_max": 10 * D + 10,
-                          "max_steps": 4096}
+                    sc = _scene(
+                        {"type": "sphere", "radius": 1.0},
+                        (0, 0, -D - 1),
+                        (0, 0, 0),
+                        size=(8, 8),
+                        fov=max(1e-4, math.degrees(2 * math.atan(0.5 / D))),
+                    )
+                    kw = {
+                        "precision": prec,
+                        "eps": eps,
+                        "eps_mode": mode,
+                        "t_max": 10 * D + 10,
+                        "max_steps": 4096,
+                    }
                     if "dt" in METHODS[m].params:  # a fixed-step method
                         # rays are clipped to the bounds first: dt is a length of the object's
                         # scale, whatever the distance
-                        kw = {"precision": prec, "dt": 0.01, "t_max": 10 * D + 10, "max_steps": 1000,
-                              "eps": eps if mode == "absolute" else eps * D}
+                        kw = {
+                            "precision": prec,
+                            "dt": 0.01,
+                            "t_max": 10 * D + 10,
+                            "max_steps": 1000,
+                            "eps": eps if mode == "absolute" else eps * D,
+                        }
                     fr = render(sc, m, **kw)
                     t = _truth(sc)
                     ok = fr.hit & np.isfinite(t)
                     u = float(np.median(_ulps(fr.depth[ok], t[ok]))) if ok.any() else math.inf
                     if u <= 4 and (ok.sum() == np.isfinite(t).sum()):
                         within = D
-                    rows.append({"case": "far", "method": m, "precision": prec, "eps_mode": mode, "distance": D,
-                                 "median_ulps": u, "hits": int(ok.sum()), "truth_hits": int(np.isfinite(t).sum()),
-                                 "budget": int(np.sum(fr.status == BUDGET)), "valid": _valid_outputs(fr)})
-                rows.append({"case": "far-threshold", "method": m, "precision": prec, "eps_mode": mode,
-                             "largest_distance_within_4_ulps": within})
+                    rows.append(
+                        {
+                            "case": "far",
+                            "method": m,
+                            "precision": prec,
+                            "eps_mode": mode,
+                            "distance": D,
+                            "median_ulps": u,
+                            "hits": int(ok.sum()),
+                            "truth_hits": int(np.isfinite(t).sum()),
+                            "budget": int(np.sum(fr.status == BUDGET)),
+                            "valid": _valid_outputs(fr),
+                        }
+                    )
+                rows.append(
+                    {
+                        "case": "far-threshold",
+                        "method": m,
+                        "precision": prec,
+                        "eps_mode": mode,
+                        "largest_distance_within_4_ulps": within,
+                    }
+                )
     return rows
 
 
@@ -97,19 +139,44 @@ def case_far_normals(methods=ALL, distances=(3, 1e2, 1e4, 1e5)):
     rows = []
     for m in methods:
         for D in distances:
-            sc = _scene({"type": "sphere", "radius": 1.0}, (0, 0, -D), (0, 0, 0), size=(32, 32),
-                        fov=math.degrees(2 * math.atan(1.2 / D)), render_={"t_max": 10 * D + 10})
-            fr = render(sc, m, **({"res": 32, "iters": 20} if _gridded(m) else {"dt": 0.01} if "dt" in METHODS[m].params else {}))
+            sc = _scene(
+                {"type": "sphere", "radius": 1.0},
+                (0, 0, -D),
+                (0, 0, 0),
+                size=(32, 32),
+                fov=math.degrees(2 * math.atan(1.2 / D)),
+                render_={"t_max": 10 * D + 10},
+            )
+            fr = render(
+                sc,
+                m,
+                **(
+                    {"res": 32, "iters": 20}
+                    if _gridded(m)
+                    else {"dt": 0.01}
+                    if "dt" in METHODS[m].params
+                    else {}
+                ),
+            )
             o, d = sc.camera.rays()
             t = _truth(sc)
             ok = fr.hit & np.isfinite(t)
             p = o[ok] + t[ok, None] * d[ok]
-            cos = np.sum(fr.normal[ok].astype(float) * p / np.linalg.norm(p, axis=-1, keepdims=True), -1)
+            cos = np.sum(
+                fr.normal[ok].astype(float) * p / np.linalg.norm(p, axis=-1, keepdims=True), -1
+            )
             ang = np.degrees(np.arccos(np.clip(cos, -1, 1)))
-            rows.append({"case": "far-normals", "method": m, "distance": D, "hits": int(ok.sum()),
-                         "truth_hits": int(np.isfinite(t).sum()),
-                         "normal_deg_p99": float(np.percentile(ang, 99)) if ok.any() else None,
-                         "valid": _valid_outputs(fr)})
+            rows.append(
+                {
+                    "case": "far-normals",
+                    "method": m,
+                    "distance": D,
+                    "hits": int(ok.sum()),
+                    "truth_hits": int(np.isfinite(t).sum()),
+                    "normal_deg_p99": float(np.percentile(ang, 99)) if ok.any() else None,
+                    "valid": _valid_outputs(fr),
+                }
+            )
     return rows
 
 
@@ -123,22 +190,38 @@ def case_far_from_origin(methods=ALL):
         for prec in ("float", "double"):
             if _gridded(m) and prec == "double":
                 continue
-            sc = _scene({"type": "sphere", "radius": 1.0, "translate": list(c)}, (c[0], c[1], c[2] - 3), c,
-                        size=(24, 18))
+            sc = _scene(
+                {"type": "sphere", "radius": 1.0, "translate": list(c)},
+                (c[0], c[1], c[2] - 3),
+                c,
+                size=(24, 18),
+            )
             kw = {"precision": prec}
             if _gridded(m):
                 kw.update(res=64, iters=20)
             fr = render(sc, m, **kw)
             t = _truth(sc)
             ok = fr.hit & np.isfinite(t)
-            rows.append({"case": "far-from-origin", "method": m, "precision": prec,
-                         "depth_err_max": float(np.abs(fr.depth[ok] - t[ok]).max()) if ok.any() else None,
-                         "hits": int(ok.sum()), "truth_hits": int(np.isfinite(t).sum()),
-                         "budget": int(np.sum(fr.status == BUDGET)), "valid": _valid_outputs(fr)})
+            rows.append(
+                {
+                    "case": "far-from-origin",
+                    "method": m,
+                    "precision": prec,
+                    "depth_err_max": float(np.abs(fr.depth[ok] - t[ok]).max())
+                    if ok.any()
+                    else None,
+                    "hits": int(ok.sum()),
+                    "truth_hits": int(np.isfinite(t).sum()),
+                    "budget": int(np.sum(fr.status == BUDGET)),
+                    "valid": _valid_outputs(fr),
+                }
+            )
     return rows
 
 
-def case_eps(methods=("sphere", "relaxed"), epsilons=(1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)):
+def case_eps(
+    methods=("sphere", "relaxed"), epsilons=(1e-1, 1e-2, 1e-3, 1e-4, 1e-5, 1e-6, 1e-7, 1e-8)
+):
     """Tiny and huge eps on a unit sphere 3 away: bias (mean t_true - t, positive: stops early) and
     BUDGET rays.  Expected: bias ~ eps / cos(theta) down to float32 resolution (~1e-7 t), below which
     rays stop converging (BUDGET) rather than report wrong hits."""
@@ -150,25 +233,48 @@ def case_eps(methods=("sphere", "relaxed"), epsilons=(1e-1, 1e-2, 1e-3, 1e-4, 1e
             fr = render(sc, m, eps=eps, max_steps=512)
             ok = fr.hit & np.isfinite(t)
             bias = t[ok] - fr.depth[ok]
-            rows.append({"case": "eps", "method": m, "eps": eps, "bias_mean": float(bias.mean()) if ok.any() else None,
-                         "bias_max": float(bias.max()) if ok.any() else None,
-                         "budget": int(np.sum(fr.status == BUDGET)), "false_hits": int(np.sum(fr.hit & ~np.isfinite(t))),
-                         "valid": _valid_outputs(fr)})
+            rows.append(
+                {
+                    "case": "eps",
+                    "method": m,
+                    "eps": eps,
+                    "bias_mean": float(bias.mean()) if ok.any() else None,
+                    "bias_max": float(bias.max()) if ok.any() else None,
+                    "budget": int(np.sum(fr.status == BUDGET)),
+                    "false_hits": int(np.sum(fr.hit & ~np.isfinite(t))),
+                    "valid": _valid_outputs(fr),
+                }
+            )
     return rows
 
 
 def case_inside(methods=ALL):
     """Camera inside a box: every ray INSIDE in tracers and in the mesh reference."""
     from ..truth.reference import reference_frame
-    sc = _scene({"type": "box", "half_size": [1, 1, 1]}, (0.2, 0.1, 0.0), (1, 0.3, 0.2), size=(16, 12))
+
+    sc = _scene(
+        {"type": "box", "half_size": [1, 1, 1]}, (0.2, 0.1, 0.0), (1, 0.3, 0.2), size=(16, 12)
+    )
     rows = []
     for m in methods:
         fr = render(sc, m, **({"res": 32} if _gridded(m) else {}))
-        rows.append({"case": "inside", "method": m, "inside_fraction": float(np.mean(fr.status == INSIDE)),
-                     "valid": _valid_outputs(fr)})
+        rows.append(
+            {
+                "case": "inside",
+                "method": m,
+                "inside_fraction": float(np.mean(fr.status == INSIDE)),
+                "valid": _valid_outputs(fr),
+            }
+        )
     ref = reference_frame(sc, 48)
-    rows.append({"case": "inside", "method": "mesh", "inside_fraction": float(np.mean(ref.status == INSIDE)),
-                 "valid": True})
+    rows.append(
+        {
+            "case": "inside",
+            "method": "mesh",
+            "inside_fraction": float(np.mean(ref.status == INSIDE)),
+            "valid": True,
+        }
+    )
     return rows
 
 
@@ -183,16 +289,35 @@ def case_thin(thicknesses=(0.1, 0.03, 0.01, 0.003, 0.001, 0.0003)):
         sc = _scene(shape, (0, 1.5, -2.6), (0, 0, 0), size=(48, 36))
         t = _truth(sc)
         truth = np.isfinite(t)
-        for m, kw in (("sphere", {"eps": min(1e-4, th / 10)}), ("linear", {"dt": 0.01, "max_steps": 4096}),
-                      ("grid", {"res": 64, "iters": 20})):
+        for m, kw in (
+            ("sphere", {"eps": min(1e-4, th / 10)}),
+            ("linear", {"dt": 0.01, "max_steps": 4096}),
+            ("grid", {"res": 64, "iters": 20}),
+        ):
             try:
                 fr = render(sc, m, **kw)
             except InputError as e:  # e.g. no inside sample at all: the grid cannot hold the plate
-                rows.append({"case": "thin", "method": m, "thickness": th, "hit_fraction": 0.0,
-                             "refused": e.message, "valid": True})
+                rows.append(
+                    {
+                        "case": "thin",
+                        "method": m,
+                        "thickness": th,
+                        "hit_fraction": 0.0,
+                        "refused": e.message,
+                        "valid": True,
+                    }
+                )
                 continue
             frac = float(np.sum(fr.hit & truth) / max(truth.sum(), 1))
-            rows.append({"case": "thin", "method": m, "thickness": th, "hit_fraction": frac, "valid": _valid_outputs(fr)})
+            rows.append(
+                {
+                    "case": "thin",
+                    "method": m,
+                    "thickness": th,
+                    "hit_fraction": frac,
+                    "valid": _valid_outputs(fr),
+                }
+            )
             found.setdefault(m, []).append((th, frac))
     for m, fr_ in found.items():
         # the thinnest plate such that it and every thicker one are found on >= 99% of rays
@@ -214,9 +339,14 @@ def case_bounds():
         ("unsafe x1 (safe)", {"type": "sphere", "radius": 0.3}),
         ("unsafe x1.9", {"type": "sphere", "radius": 0.3, "unsafe_bound_scale": 1.9}),
         ("unsafe x3", {"type": "sphere", "radius": 0.3, "unsafe_bound_scale": 3.0}),
-        ("scale [1, 0.1, 1] corrected", {"type": "sphere", "radius": 1.0, "scale": [1.0, 0.1, 1.0]}),
-        ("scale [1, 0.1, 1] uncorrected", {"type": "sphere", "radius": 1.0, "scale": [1.0, 0.1, 1.0],
-                                            "unsafe_bound_scale": 10.0}),
+        (
+            "scale [1, 0.1, 1] corrected",
+            {"type": "sphere", "radius": 1.0, "scale": [1.0, 0.1, 1.0]},
+        ),
+        (
+            "scale [1, 0.1, 1] uncorrected",
+            {"type": "sphere", "radius": 1.0, "scale": [1.0, 0.1, 1.0], "unsafe_bound_scale": 10.0},
+        ),
     ]
     for label, shape in cases:
         # seen along y, the squashed axis, where an uncorrected bound overestimates most
@@ -227,26 +357,73 @@ def case_bounds():
         truth = np.isfinite(t)
         with np.errstate(invalid="ignore"):
             through = (truth & (fr.status == MISS)) | (truth & fr.hit & (fr.depth - t > 1e-3))
-        rows.append({"case": "bounds", "method": "sphere", "variant": label, "stepped_through": int(through.sum()),
-                     "truth_hits": int(truth.sum()), "budget": int(np.sum(fr.status == BUDGET)), "valid": _valid_outputs(fr)})
+        rows.append(
+            {
+                "case": "bounds",
+                "method": "sphere",
+                "variant": label,
+                "stepped_through": int(through.sum()),
+                "truth_hits": int(truth.sum()),
+                "budget": int(np.sum(fr.status == BUDGET)),
+                "valid": _valid_outputs(fr),
+            }
+        )
     # displacement: with its bound (1 + a f G) and without (unsafe x that factor); no closed form,
     # so against the float64 f along the ray sampled densely (a sign change before the hit)
     from ..scene.nodes import NOISE_SLOPE
+
     a, f = 0.08, 12.0
-    for label, extra in (("displace with bound", {}), ("displace without bound", {"unsafe_bound_scale": 1 + a * f * NOISE_SLOPE})):
-        sc = _scene({"type": "displace", "amplitude": a, "frequency": f, **extra,
-                     "children": [{"type": "sphere", "radius": 0.8}]}, (0, 0, -3), (0, 0, 0), size=(32, 24))
+    for label, extra in (
+        ("displace with bound", {}),
+        ("displace without bound", {"unsafe_bound_scale": 1 + a * f * NOISE_SLOPE}),
+    ):
+        sc = _scene(
+            {
+                "type": "displace",
+                "amplitude": a,
+                "frequency": f,
+                **extra,
+                "children": [{"type": "sphere", "radius": 0.8}],
+            },
+            (0, 0, -3),
+            (0, 0, 0),
+            size=(32, 24),
+        )
         fr = render(sc, "sphere", max_steps=2048)
-        rows.append({"case": "bounds", "method": "sphere", "variant": label,
-                     "stepped_through": _dense_through(sc, fr), "budget": int(np.sum(fr.status == BUDGET)),
-                     "valid": _valid_outputs(fr)})
-    sc = _scene({"type": "morph", "weight": 0.5, "children": [{"type": "sphere", "radius": 0.7},
-                                                             {"type": "box", "half_size": [0.5, 0.5, 0.5]}]},
-                (0.3, 0.2, -3), (0, 0, 0), size=(32, 24))
+        rows.append(
+            {
+                "case": "bounds",
+                "method": "sphere",
+                "variant": label,
+                "stepped_through": _dense_through(sc, fr),
+                "budget": int(np.sum(fr.status == BUDGET)),
+                "valid": _valid_outputs(fr),
+            }
+        )
+    sc = _scene(
+        {
+            "type": "morph",
+            "weight": 0.5,
+            "children": [
+                {"type": "sphere", "radius": 0.7},
+                {"type": "box", "half_size": [0.5, 0.5, 0.5]},
+            ],
+        },
+        (0.3, 0.2, -3),
+        (0, 0, 0),
+        size=(32, 24),
+    )
     fr = render(sc, "sphere")
-    rows.append({"case": "bounds", "method": "sphere", "variant": "morph of two valid bounds",
-                 "stepped_through": _dense_through(sc, fr), "budget": int(np.sum(fr.status == BUDGET)),
-                 "valid": _valid_outputs(fr)})
+    rows.append(
+        {
+            "case": "bounds",
+            "method": "sphere",
+            "variant": "morph of two valid bounds",
+            "stepped_through": _dense_through(sc, fr),
+            "budget": int(np.sum(fr.status == BUDGET)),
+            "valid": _valid_outputs(fr),
+        }
+    )
     return rows
 
 
@@ -284,7 +461,9 @@ def case_nan_inf():
         try:
             sc = _scene(shape, eye, (0, 0, 0), size=size)
         except InputError as e:
-            rows.append({"case": "nan-inf", "method": "load", "variant": label, "refused": e.line()})
+            rows.append(
+                {"case": "nan-inf", "method": "load", "variant": label, "refused": e.line()}
+            )
             continue
         for m in ALL:
             try:
@@ -292,19 +471,49 @@ def case_nan_inf():
             except InputError as e:
                 rows.append({"case": "nan-inf", "method": m, "variant": label, "refused": e.line()})
                 continue
-            rows.append({"case": "nan-inf", "method": m, "variant": label, "valid": _valid_outputs(fr),
-                         "status": fr.status_counts()})
+            rows.append(
+                {
+                    "case": "nan-inf",
+                    "method": m,
+                    "variant": label,
+                    "valid": _valid_outputs(fr),
+                    "status": fr.status_counts(),
+                }
+            )
     return rows
 
 
 SHADOW_SCENES = {
-    "sphere on a plate": ({"type": "union", "children": [
-        {"type": "sphere", "radius": 0.5, "center": [0, 0.5, 0]},
-        {"type": "box", "half_size": [1.5, 0.05, 1.5], "center": [0, -0.05, 0]}]}, (0.0, 2.0, -3.5)),
-    "blobs": ({"type": "blobs", "threshold": 0.3, "radius": 0.45, "centers": [
-        [-0.5, 0.0, 0.0], [0.0, 0.25, 0.1], [0.5, 0.0, 0.0], [0.0, -0.3, -0.2], [0.2, 0.5, 0.3]]}, (0.0, 1.2, -2.6)),
+    "sphere on a plate": (
+        {
+            "type": "union",
+            "children": [
+                {"type": "sphere", "radius": 0.5, "center": [0, 0.5, 0]},
+                {"type": "box", "half_size": [1.5, 0.05, 1.5], "center": [0, -0.05, 0]},
+            ],
+        },
+        (0.0, 2.0, -3.5),
+    ),
+    "blobs": (
+        {
+            "type": "blobs",
+            "threshold": 0.3,
+            "radius": 0.45,
+            "centers": [
+                [-0.5, 0.0, 0.0],
+                [0.0, 0.25, 0.1],
+                [0.5, 0.0, 0.0],
+                [0.0, -0.3, -0.2],
+                [0.2, 0.5, 0.3],
+            ],
+        },
+        (0.0, 1.2, -2.6),
+    ),
 }
-SHADOW_LIGHT = [{"type": "directional", "to_light": [0.5, 1.0, 0.2]}, {"type": "point", "position": [-1.5, 2.0, -1.0]}]
+SHADOW_LIGHT = [
+    {"type": "directional", "to_light": [0.5, 1.0, 0.2]},
+    {"type": "point", "position": [-1.5, 2.0, -1.0]},
+]
 
 
 def case_shadows(offsets=(0.0, 1.0, 2.0, 8.0, 32.0)):
@@ -314,18 +523,34 @@ def case_shadows(offsets=(0.0, 1.0, 2.0, 8.0, 32.0)):
     the reference, in shadow in the tracer) against the start offset of the sphere tracer's rule."""
     from ..compare.metrics import compare
     from ..truth.reference import reference_frame
+
     rows = []
     for label, (shape, eye) in SHADOW_SCENES.items():
         sc = _scene(shape, eye, (0, 0.1, 0), size=(48, 36), fov=40.0, light=SHADOW_LIGHT)
         ref = reference_frame(sc, 96)
         runs = [(m, {"res": 64, "iters": 20} if _gridded(m) else {}) for m in ALL]
-        runs += [("sphere", {"shadow_offset": o, "shadow_rule": r}) for r in ("fixed", "doubling") for o in offsets]
+        runs += [
+            ("sphere", {"shadow_offset": o, "shadow_rule": r})
+            for r in ("fixed", "doubling")
+            for o in offsets
+        ]
         for m, kw in runs:
             fr = render(sc, m, **kw)
             sh = compare(fr, ref).to_dict()["shadow"]
-            rows.append({"case": "shadows", "variant": label, "method": m, **kw, "agreement": sh["agreement"],
-                         "acne": sh["acne"], "undecided": sh["undecided"], "judged": sh["judged"],
-                         "shadow_steps_mean": fr.meta["shadows"]["steps_mean"], "valid": _valid_outputs(fr)})
+            rows.append(
+                {
+                    "case": "shadows",
+                    "variant": label,
+                    "method": m,
+                    **kw,
+                    "agreement": sh["agreement"],
+                    "acne": sh["acne"],
+                    "undecided": sh["undecided"],
+                    "judged": sh["judged"],
+                    "shadow_steps_mean": fr.meta["shadows"]["steps_mean"],
+                    "valid": _valid_outputs(fr),
+                }
+            )
     return rows
 
 
@@ -342,25 +567,57 @@ def case_grid():
                 try:
                     fr = render(sc, "grid", res=res, iters=20, sampler=sampler, correction=corr)
                 except InputError as e:  # res 8: h = the whole bounds, no sample inside
-                    rows.append({"case": "grid", "method": "grid", "res": res, "sampler": sampler,
-                                 "correction": corr, "refused": e.message, "valid": True})
+                    rows.append(
+                        {
+                            "case": "grid",
+                            "method": "grid",
+                            "res": res,
+                            "sampler": sampler,
+                            "correction": corr,
+                            "refused": e.message,
+                            "valid": True,
+                        }
+                    )
                     continue
                 ok = fr.hit & truth
-                rows.append({"case": "grid", "method": "grid", "res": res, "sampler": sampler, "correction": corr,
-                             "mismatch": float(np.mean(fr.hit != truth)),
-                             "depth_err_max": float(np.abs(fr.depth[ok] - t[ok]).max()) if ok.any() else None,
-                             "invalid": int(np.sum(fr.status == INVALID)), "valid": _valid_outputs(fr)})
+                rows.append(
+                    {
+                        "case": "grid",
+                        "method": "grid",
+                        "res": res,
+                        "sampler": sampler,
+                        "correction": corr,
+                        "mismatch": float(np.mean(fr.hit != truth)),
+                        "depth_err_max": float(np.abs(fr.depth[ok] - t[ok]).max())
+                        if ok.any()
+                        else None,
+                        "invalid": int(np.sum(fr.status == INVALID)),
+                        "valid": _valid_outputs(fr),
+                    }
+                )
     return rows
 
 
-CASES = {"far": case_far, "far-normals": case_far_normals, "far-from-origin": case_far_from_origin, "eps": case_eps, "inside": case_inside,
-         "thin": case_thin, "bounds": case_bounds, "nan-inf": case_nan_inf, "grid": case_grid,
-         "shadows": case_shadows}
+CASES = {
+    "far": case_far,
+    "far-normals": case_far_normals,
+    "far-from-origin": case_far_from_origin,
+    "eps": case_eps,
+    "inside": case_inside,
+    "thin": case_thin,
+    "bounds": case_bounds,
+    "nan-inf": case_nan_inf,
+    "grid": case_grid,
+    "shadows": case_shadows,
+}
 
 
 # The cases that take longest first (10, 8 and 5 s on 2 cores), so that worker processes end together
 LONGEST_FIRST = ("shadows", "thin", "bounds")
-ORDER = [*LONGEST_FIRST, *(n for n in CASES if n not in LONGEST_FIRST)]  # the order cases are started in
+ORDER = [
+    *LONGEST_FIRST,
+    *(n for n in CASES if n not in LONGEST_FIRST),
+]  # the order cases are started in
 
 
 def run_case(name: str) -> list[dict]:
@@ -381,8 +638,9 @@ def cases_from(results: list) -> dict[str, list[dict]]:
 
 def run_cases(progress=True, jobs: int = 1) -> dict[str, list[dict]]:
     """Every case of `CASES`: name -> its rows; in `jobs` processes (`workers.run`: none is timed)."""
-    from ..progress import bar as progress_bar
     from .. import workers
+    from ..progress import bar as progress_bar
+
     bar = progress_bar(len(CASES), "stress", progress)
     rows = cases_from(workers.run(case_calls(), jobs, done=lambda: bar.update(1)))
     bar.close()
@@ -420,11 +678,20 @@ def _one(rows, **kw):
 
 def _far_float(m):
     def holds(rows):
-        within = [_one(rows, case="far-threshold", method=m, precision=p, eps_mode=e).get("largest_distance_within_4_ulps")
-                  for p in ("float", "double") for e in ("absolute", "relative")]
+        within = [
+            _one(rows, case="far-threshold", method=m, precision=p, eps_mode=e).get(
+                "largest_distance_within_4_ulps"
+            )
+            for p in ("float", "double")
+            for e in ("absolute", "relative")
+        ]
         far = _pick(rows, case="far", method=m)
-        return (within == [1e6] * 4 and bool(far)
-                and all(r["hits"] == r["truth_hits"] and r["budget"] == 0 for r in far))
+        return (
+            within == [1e6] * 4
+            and bool(far)
+            and all(r["hits"] == r["truth_hits"] and r["budget"] == 0 for r in far)
+        )
+
     return holds
 
 
@@ -433,18 +700,32 @@ def _bounds(variant, through: bool):
         r = _one(rows, variant=variant)
         if not r:
             return False
-        return r["stepped_through"] > 0.5 * r["truth_hits"] if through else r["stepped_through"] == 0
+        return (
+            r["stepped_through"] > 0.5 * r["truth_hits"] if through else r["stepped_through"] == 0
+        )
+
     return holds
 
 
 def _grid_extremes(rows):
-    if not all("empty" in r.get("refused", "") for r in _pick(rows, res=8)) or not _pick(rows, res=8):
+    if not all("empty" in r.get("refused", "") for r in _pick(rows, res=8)) or not _pick(
+        rows, res=8
+    ):
         return False
     for res in (12, 256):
-        on, off, img = (_one(rows, res=res, correction=c, sampler=smp) for c, smp in
-                        ((1.0, "buffer"), (0.0, "buffer"), (1.0, "image")))
-        if not (on and off and img and on["mismatch"] < 0.01 and on["invalid"] == 0 and off["invalid"] > 100
-                and abs(img["mismatch"] - on["mismatch"]) < 0.005):
+        on, off, img = (
+            _one(rows, res=res, correction=c, sampler=smp)
+            for c, smp in ((1.0, "buffer"), (0.0, "buffer"), (1.0, "image"))
+        )
+        if not (
+            on
+            and off
+            and img
+            and on["mismatch"] < 0.01
+            and on["invalid"] == 0
+            and off["invalid"] > 100
+            and abs(img["mismatch"] - on["mismatch"]) < 0.005
+        ):
             return False
     return True
 
@@ -452,73 +733,231 @@ def _grid_extremes(rows):
 def _refused_far(rows):
     load = _pick(rows, variant="eye at 1e30")
     far = _pick(rows, variant="eye at 1e17 along x")
-    return ([r["method"] for r in load] == ["load"] and "camera.eye" in load[0]["refused"]
-            and {r["method"] for r in far} == set(ALL)
-            and all("float64 spacing at the eye" in r.get("refused", "") for r in far))
+    return (
+        [r["method"] for r in load] == ["load"]
+        and "camera.eye" in load[0]["refused"]
+        and {r["method"] for r in far} == set(ALL)
+        and all("float64 spacing at the eye" in r.get("refused", "") for r in far)
+    )
 
 
 EXPECT = [
-    *(Expect(case, "all", "valid outputs: no NaN, statuses in range, unit normals on hits",
-             lambda rows: all(r["valid"] for r in rows if "valid" in r)) for case in CASES),
-    *(Expect("far", m, "rays start at their entry (float64 on the host): float32 depth within 4 ulps of t "
-             "to 1e6 with relative eps and with absolute eps 1e-4 once it is below ulp(t) (double too), "
-             "every hit found, no BUDGET", _far_float(m)) for m in ("sphere", "relaxed", "segment")),
-    Expect("far-normals", "all", "float32 normals of a unit sphere within 0.1 degree (p99) of the closed form "
-           "at every distance to 1e5, every hit found",
-           lambda rows: bool(rows) and all(r["hits"] == r["truth_hits"] and r["normal_deg_p99"] <= 0.1 for r in rows)),
-    Expect("far-from-origin", "all", ">= 95% of the closed form's hits; depth error below a few float32 "
-           "spacings at 2.2e5 (0.1; double 0.005)",
-           lambda rows: bool(rows) and all(r["hits"] >= 0.95 * r["truth_hits"] and
-                                           r["depth_err_max"] < (0.1 if r["precision"] == "float" else 0.005)
-                                           for r in rows)),
-    Expect("eps", "sphere, relaxed", "depth bias follows eps (0.5 to 2 eps) from 1e-2 down to 1e-6 with no "
-           "BUDGET; below float32 resolution (1e-8) d rounds below eps within float32's spacing of the surface: "
-           "bias < 4e-7 (a few ulps at the entry-relative point), no BUDGET, no false hit",
-           lambda rows: bool(rows) and all((not 1e-6 <= r["eps"] <= 1e-2 or (0.5 * r["eps"] < r["bias_mean"] < 2 * r["eps"]
-                                                                            and r["budget"] == 0))
-                                           and (r["eps"] > 1e-8 or (0 <= r["bias_mean"] < 4e-7 and r["budget"] == 0
-                                                                   and r["false_hits"] == 0))
-                                           for r in rows)),
-    Expect("inside", "all", "every ray from inside a solid is INSIDE, in every tracer and the mesh reference",
-           lambda rows: bool(rows) and all(r["inside_fraction"] == 1.0 for r in rows)),
-    Expect("thin", "sphere", "finds every plate down to 3e-4 thick",
-           lambda rows: _one(rows, case="thin-threshold", method="sphere").get("thinnest_found_99pct") == 0.0003),
-    Expect("thin", "linear", "steps over plates thinner than dt (1e-3, 3e-4 at dt 0.01): hit fraction < 0.5",
-           lambda rows: all(_one(rows, method="linear", thickness=t).get("hit_fraction", 1) < 0.5 for t in (0.001, 0.0003)),
-           breaks=True),
-    Expect("thin", "grid", "a plate thinner than a voxel (1e-3 at h ~ 0.03) is refused or missed",
-           lambda rows: (lambda r: bool(r) and ("refused" in r or r["hit_fraction"] < 0.5))(_one(rows, method="grid", thickness=0.001)),
-           breaks=True),
-    Expect("bounds", "sphere", "a safe bound (x1) never steps through", _bounds("unsafe x1 (safe)", False)),
-    Expect("bounds", "sphere", "bounds scaled x1.9 step through most hits", _bounds("unsafe x1.9", True), breaks=True),
-    Expect("bounds", "sphere", "bounds scaled x3 step through most hits", _bounds("unsafe x3", True), breaks=True),
-    Expect("bounds", "sphere", "a non-uniform scale with the corrected bound never steps through",
-           _bounds("scale [1, 0.1, 1] corrected", False)),
-    Expect("bounds", "sphere", "the same scale without the correction steps through",
-           lambda rows: _one(rows, variant="scale [1, 0.1, 1] uncorrected").get("stepped_through", 0) > 0, breaks=True),
-    Expect("bounds", "sphere", "displacement with its grown bound never steps through", _bounds("displace with bound", False)),
-    Expect("bounds", "sphere", "displacement without it steps through",
-           lambda rows: _one(rows, variant="displace without bound").get("stepped_through", 0) > 0, breaks=True),
-    Expect("bounds", "sphere", "a morph of two valid bounds never steps through", _bounds("morph of two valid bounds", False)),
-    Expect("nan-inf", "all", "an eye beyond 1e18 is refused at load; one at 1e17 is refused in every "
-           "precision with the numbers (float64 cannot place the rays' entries)", _refused_far),
-    Expect("shadows", "all", "shadow masks agree with Embree's occlusion on >= 99.8% of the judged pixels "
-           "(sphere, relaxed, segment, linear) and >= 99% (grid res 64), on exact distances and on blobs",
-           lambda rows: bool(rows) and all(r["agreement"] >= (0.99 if r["method"] == "grid" else 0.998)
-                                           for r in rows if "shadow_offset" not in r)),
-    Expect("shadows", "sphere", "a shadow ray from the hit itself (shadow_offset 0) is all acne: every lit pixel "
-           "in shadow", lambda rows: bool(_pick(rows, shadow_offset=0.0)) and all(r["acne"] == 1.0 for r in _pick(rows, shadow_offset=0.0)),
-           breaks=True),
-    Expect("shadows", "sphere", "from 1 eps up no acne, fixed or doubled; doubling leaves no more undecided "
-           "rays than the fixed offset",
-           lambda rows: bool(_pick(rows, shadow_rule="doubling")) and all(
-               r["acne"] == 0.0 and r["undecided"] <= _one(rows, variant=r["variant"], shadow_rule="fixed",
-                                                           shadow_offset=r["shadow_offset"])["undecided"]
-               for r in _pick(rows, shadow_rule="doubling") if r["shadow_offset"] >= 1)
-           and all(r["acne"] == 0.0 for r in _pick(rows, shadow_rule="fixed") if r["shadow_offset"] >= 1)),
-    Expect("grid", "grid", "res 8 is refused (empty); at res 12 and 256 the corrected grid has < 1% mask "
-           "mismatch and no INVALID, the uncorrected one steps inside (> 100 INVALID), image = buffer to 0.5%",
-           _grid_extremes),
+    *(
+        Expect(
+            case,
+            "all",
+            "valid outputs: no NaN, statuses in range, unit normals on hits",
+            lambda rows: all(r["valid"] for r in rows if "valid" in r),
+        )
+        for case in CASES
+    ),
+    *(
+        Expect(
+            "far",
+            m,
+            "rays start at their entry (float64 on the host): float32 depth within 4 ulps of t "
+            "to 1e6 with relative eps and with absolute eps 1e-4 once it is below ulp(t) (double too), "
+            "every hit found, no BUDGET",
+            _far_float(m),
+        )
+        for m in ("sphere", "relaxed", "segment")
+    ),
+    Expect(
+        "far-normals",
+        "all",
+        "float32 normals of a unit sphere within 0.1 degree (p99) of the closed form "
+        "at every distance to 1e5, every hit found",
+        lambda rows: (
+            bool(rows)
+            and all(r["hits"] == r["truth_hits"] and r["normal_deg_p99"] <= 0.1 for r in rows)
+        ),
+    ),
+    Expect(
+        "far-from-origin",
+        "all",
+        ">= 95% of the closed form's hits; depth error below a few float32 "
+        "spacings at 2.2e5 (0.1; double 0.005)",
+        lambda rows: (
+            bool(rows)
+            and all(
+                r["hits"] >= 0.95 * r["truth_hits"]
+                and r["depth_err_max"] < (0.1 if r["precision"] == "float" else 0.005)
+                for r in rows
+            )
+        ),
+    ),
+    Expect(
+        "eps",
+        "sphere, relaxed",
+        "depth bias follows eps (0.5 to 2 eps) from 1e-2 down to 1e-6 with no "
+        "BUDGET; below float32 resolution (1e-8) d rounds below eps within float32's spacing of the surface: "
+        "bias < 4e-7 (a few ulps at the entry-relative point), no BUDGET, no false hit",
+        lambda rows: (
+            bool(rows)
+            and all(
+                (
+                    not 1e-6 <= r["eps"] <= 1e-2
+                    or (0.5 * r["eps"] < r["bias_mean"] < 2 * r["eps"] and r["budget"] == 0)
+                )
+                and (
+                    r["eps"] > 1e-8
+                    or (0 <= r["bias_mean"] < 4e-7 and r["budget"] == 0 and r["false_hits"] == 0)
+                )
+                for r in rows
+            )
+        ),
+    ),
+    Expect(
+        "inside",
+        "all",
+        "every ray from inside a solid is INSIDE, in every tracer and the mesh reference",
+        lambda rows: bool(rows) and all(r["inside_fraction"] == 1.0 for r in rows),
+    ),
+    Expect(
+        "thin",
+        "sphere",
+        "finds every plate down to 3e-4 thick",
+        lambda rows: (
+            _one(rows, case="thin-threshold", method="sphere").get("thinnest_found_99pct") == 0.0003
+        ),
+    ),
+    Expect(
+        "thin",
+        "linear",
+        "steps over plates thinner than dt (1e-3, 3e-4 at dt 0.01): hit fraction < 0.5",
+        lambda rows: all(
+            _one(rows, method="linear", thickness=t).get("hit_fraction", 1) < 0.5
+            for t in (0.001, 0.0003)
+        ),
+        breaks=True,
+    ),
+    Expect(
+        "thin",
+        "grid",
+        "a plate thinner than a voxel (1e-3 at h ~ 0.03) is refused or missed",
+        lambda rows: (lambda r: bool(r) and ("refused" in r or r["hit_fraction"] < 0.5))(
+            _one(rows, method="grid", thickness=0.001)
+        ),
+        breaks=True,
+    ),
+    Expect(
+        "bounds",
+        "sphere",
+        "a safe bound (x1) never steps through",
+        _bounds("unsafe x1 (safe)", False),
+    ),
+    Expect(
+        "bounds",
+        "sphere",
+        "bounds scaled x1.9 step through most hits",
+        _bounds("unsafe x1.9", True),
+        breaks=True,
+    ),
+    Expect(
+        "bounds",
+        "sphere",
+        "bounds scaled x3 step through most hits",
+        _bounds("unsafe x3", True),
+        breaks=True,
+    ),
+    Expect(
+        "bounds",
+        "sphere",
+        "a non-uniform scale with the corrected bound never steps through",
+        _bounds("scale [1, 0.1, 1] corrected", False),
+    ),
+    Expect(
+        "bounds",
+        "sphere",
+        "the same scale without the correction steps through",
+        lambda rows: (
+            _one(rows, variant="scale [1, 0.1, 1] uncorrected").get("stepped_through", 0) > 0
+        ),
+        breaks=True,
+    ),
+    Expect(
+        "bounds",
+        "sphere",
+        "displacement with its grown bound never steps through",
+        _bounds("displace with bound", False),
+    ),
+    Expect(
+        "bounds",
+        "sphere",
+        "displacement without it steps through",
+        lambda rows: _one(rows, variant="displace without bound").get("stepped_through", 0) > 0,
+        breaks=True,
+    ),
+    Expect(
+        "bounds",
+        "sphere",
+        "a morph of two valid bounds never steps through",
+        _bounds("morph of two valid bounds", False),
+    ),
+    Expect(
+        "nan-inf",
+        "all",
+        "an eye beyond 1e18 is refused at load; one at 1e17 is refused in every "
+        "precision with the numbers (float64 cannot place the rays' entries)",
+        _refused_far,
+    ),
+    Expect(
+        "shadows",
+        "all",
+        "shadow masks agree with Embree's occlusion on >= 99.8% of the judged pixels "
+        "(sphere, relaxed, segment, linear) and >= 99% (grid res 64), on exact distances and on blobs",
+        lambda rows: (
+            bool(rows)
+            and all(
+                r["agreement"] >= (0.99 if r["method"] == "grid" else 0.998)
+                for r in rows
+                if "shadow_offset" not in r
+            )
+        ),
+    ),
+    Expect(
+        "shadows",
+        "sphere",
+        "a shadow ray from the hit itself (shadow_offset 0) is all acne: every lit pixel in shadow",
+        lambda rows: (
+            bool(_pick(rows, shadow_offset=0.0))
+            and all(r["acne"] == 1.0 for r in _pick(rows, shadow_offset=0.0))
+        ),
+        breaks=True,
+    ),
+    Expect(
+        "shadows",
+        "sphere",
+        "from 1 eps up no acne, fixed or doubled; doubling leaves no more undecided "
+        "rays than the fixed offset",
+        lambda rows: (
+            bool(_pick(rows, shadow_rule="doubling"))
+            and all(
+                r["acne"] == 0.0
+                and r["undecided"]
+                <= _one(
+                    rows,
+                    variant=r["variant"],
+                    shadow_rule="fixed",
+                    shadow_offset=r["shadow_offset"],
+                )["undecided"]
+                for r in _pick(rows, shadow_rule="doubling")
+                if r["shadow_offset"] >= 1
+            )
+            and all(
+                r["acne"] == 0.0
+                for r in _pick(rows, shadow_rule="fixed")
+                if r["shadow_offset"] >= 1
+            )
+        ),
+    ),
+    Expect(
+        "grid",
+        "grid",
+        "res 8 is refused (empty); at res 12 and 256 the corrected grid has < 1% mask "
+        "mismatch and no INVALID, the uncorrected one steps inside (> 100 INVALID), image = buffer to 0.5%",
+        _grid_extremes,
+    ),
 ]
 
 
@@ -530,8 +969,15 @@ def judge(cases: dict[str, list[dict]]) -> list[dict]:
             ok = bool(e.holds(cases.get(e.case, [])))
         except (KeyError, TypeError, ValueError):
             ok = False
-        out.append({"case": e.case, "method": e.method, "shows": e.shows, "kind": "known break" if e.breaks else "holds",
-                    "outcome": "as expected" if ok else "surprise"})
+        out.append(
+            {
+                "case": e.case,
+                "method": e.method,
+                "shows": e.shows,
+                "kind": "known break" if e.breaks else "holds",
+                "outcome": "as expected" if ok else "surprise",
+            }
+        )
     return out
 
 
@@ -545,11 +991,15 @@ def check_stress(data: dict) -> None:
 def format_judgement(results: list[dict]) -> str:
     lines = [f"{'case':16} {'method':16} {'kind':11} {'outcome':12} what it must show"]
     for r in results:
-        lines.append(f"{r['case']:16} {r['method']:16} {r['kind']:11} {r['outcome']:12} {r['shows']}")
+        lines.append(
+            f"{r['case']:16} {r['method']:16} {r['kind']:11} {r['outcome']:12} {r['shows']}"
+        )
     bad = [r for r in results if r["outcome"] == "surprise"]
     breaks = sum(r["kind"] == "known break" for r in results)
-    lines.append(f"\n{len(results) - len(bad)} of {len(results)} as expected ({breaks} of them known breaks of a "
-                 f"method, shown as designed); {len(bad)} surprise{'s' if len(bad) != 1 else ''}")
+    lines.append(
+        f"\n{len(results) - len(bad)} of {len(results)} as expected ({breaks} of them known breaks of a "
+        f"method, shown as designed); {len(bad)} surprise{'s' if len(bad) != 1 else ''}"
+    )
     return "\n".join(lines)
 
 

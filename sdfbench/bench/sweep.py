@@ -26,34 +26,55 @@ import warnings
 import numpy as np
 
 from .. import plots
-from ..trace import runtime as clrt
-from ..truth import golden
+from ..compare.metrics import compare
 from ..errors import SdfbenchWarning
 from ..frame import BUDGET
-from ..compare.metrics import compare
+from ..methods import METHODS
 from ..pinhole import clip_to_bounds
-from ..truth.reference import Caster, mesh_method_frame, mesh_of
 from ..scene import sampling
 from ..scene.model import Scene
-from ..methods import METHODS
+from ..trace import runtime as clrt
+from ..truth import golden
+from ..truth.reference import Caster, mesh_method_frame, mesh_of
 from ..versions import __version__, cpu_name, library_versions
 
 QUICK = {
     "sphere": {"eps": [1e-2, 1e-3, 1e-4], "lanes": [1, 16]},
-    "relaxed": {"omega": [1.6, 1.9], "relax_rule": ["fixed", "planar"], "landing": ["off", "secant"]},
+    "relaxed": {
+        "omega": [1.6, 1.9],
+        "relax_rule": ["fixed", "planar"],
+        "landing": ["off", "secant"],
+    },
     "segment": {"seg_bound": ["segment", "ball"], "lanes": [16]},
     "linear": {"dt": [0.05, 0.02, 0.005], "max_steps": [4096]},
     "grid": {"res": [64, 128], "iters": [20], "resumes": [0, 4], "lanes": [16]},
     "mesh": {"res": [32, 64, 128]},
-    "mitsuba": {"res": [64, 128]},  # the peer people pick for SDFs, on the grid tracer's resolutions
+    "mitsuba": {
+        "res": [64, 128]
+    },  # the peer people pick for SDFs, on the grid tracer's resolutions
 }
 FULL = {
     "sphere": {"eps": [1e-2, 1e-3, 1e-4, 1e-5], "max_steps": [64, 256, 1024], "lanes": [1, 8, 16]},
-    "relaxed": {"omega": [1.2, 1.4, 1.6, 1.8, 1.95], "relax_rule": ["fixed", "planar"], "landing": ["off", "secant"]},
-    "segment": {"eps": [1e-2, 1e-3, 1e-4, 1e-5], "kappa": [1.5, 2.0, 4.0], "seg_bound": ["segment", "ball"], "lanes": [1, 16]},
+    "relaxed": {
+        "omega": [1.2, 1.4, 1.6, 1.8, 1.95],
+        "relax_rule": ["fixed", "planar"],
+        "landing": ["off", "secant"],
+    },
+    "segment": {
+        "eps": [1e-2, 1e-3, 1e-4, 1e-5],
+        "kappa": [1.5, 2.0, 4.0],
+        "seg_bound": ["segment", "ball"],
+        "lanes": [1, 16],
+    },
     "linear": {"dt": [0.1, 0.05, 0.02, 0.01, 0.005, 0.002], "max_steps": [8192]},
-    "grid": {"res": [64, 128, 256], "iters": [5, 10, 15, 20], "sampler": ["buffer", "image"],
-             "correction": [0.0, 1.0], "resumes": [0, 4], "lanes": [1]},
+    "grid": {
+        "res": [64, 128, 256],
+        "iters": [5, 10, 15, 20],
+        "sampler": ["buffer", "image"],
+        "correction": [0.0, 1.0],
+        "resumes": [0, 4],
+        "lanes": [1],
+    },
     "mesh": {"res": [32, 64, 128, 256, 512]},  # memory permitting (bench.tessellation)
     "mitsuba": {"res": [64, 128, 256], "mitsuba_field": ["sampled", "danielsson"]},
 }
@@ -72,6 +93,7 @@ def configurations(scene: Scene, quick: bool, sweep: dict | None = None) -> list
             continue
         if METHODS[method].peer == "mitsuba":
             from ..trace.mitsuba import available
+
             ok, why = available()
             if not ok:  # one line, the method left out: never a crash
                 warnings.warn(SdfbenchWarning(why), stacklevel=2)
@@ -97,19 +119,28 @@ def mesh_configuration_fits(scene, res: int) -> str | None:
     need = grid.count * MESH_BYTES_PER_SAMPLE
     avail = sampling.available_bytes()
     if need > 0.7 * avail:
-        return (f"{scene.name}: mesh res {res} ({'x'.join(map(str, grid.shape))} samples) needs about "
-                f"{need / 2**30:.2f} GiB, more than 70% of the {avail / 2**30:.2f} GiB available: left out")
+        return (
+            f"{scene.name}: mesh res {res} ({'x'.join(map(str, grid.shape))} samples) needs about "
+            f"{need / 2**30:.2f} GiB, more than 70% of the {avail / 2**30:.2f} GiB available: left out"
+        )
     return None
 
 
 def environment(device=None) -> dict:
     rt = clrt.runtime(device)
-    return {**rt.info(), "cpu": cpu_name(), "platform": platform.platform(),
-            "versions": library_versions(), "date": datetime.datetime.now().isoformat(timespec="seconds"),
-            "command": " ".join(["sdfbench"] + sys.argv[1:])}
+    return {
+        **rt.info(),
+        "cpu": cpu_name(),
+        "platform": platform.platform(),
+        "versions": library_versions(),
+        "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "command": " ".join(["sdfbench"] + sys.argv[1:]),
+    }
 
 
-def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5, device=None) -> dict:
+def measure_cell(
+    scene: Scene, method: str, params: dict, size, repeats: int = 5, device=None
+) -> dict:
     """One configuration: timings and metrics (JSON-able), the tracers on `device`."""
     ref, _ = golden.best_reference(scene, size)
     W, H = size
@@ -117,13 +148,23 @@ def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5
         cell, frame = _measure_mesh(scene, params["res"], size, repeats)
     elif METHODS[method].peer == "mitsuba":
         from ..trace.mitsuba import render_mitsuba
+
         frame = render_mitsuba(scene, size=size, repeats=repeats, **params)
         t = frame.meta["timings"]
-        cell = {"kernel_ms": t["kernel_ms"], "kernel_iqr_ms": t["kernel_iqr_ms"], "repeats": repeats, "host_ms": 0.0,
-                "preprocess_ms": t["grid_ms"], "build_ms": t["first_call_ms"], "jit_first_ms": t["first_call_ms"],
-                "jit_second_ms": t["second_call_ms"], "peer": frame.meta["peer"]}
+        cell = {
+            "kernel_ms": t["kernel_ms"],
+            "kernel_iqr_ms": t["kernel_iqr_ms"],
+            "repeats": repeats,
+            "host_ms": 0.0,
+            "preprocess_ms": t["grid_ms"],
+            "build_ms": t["first_call_ms"],
+            "jit_first_ms": t["first_call_ms"],
+            "jit_second_ms": t["second_call_ms"],
+            "peer": frame.meta["peer"],
+        }
     else:
         from ..trace import prepare
+
         t = time.perf_counter()
         tr = prepare(scene, method, size=size, device=device, **params)
         # a preparation (the grid) is timed by its own parts; otherwise the program build and upload
@@ -133,17 +174,35 @@ def measure_cell(scene: Scene, method: str, params: dict, size, repeats: int = 5
         frame = tr.run()
         host_ms = (time.perf_counter() - t) * 1e3
         q1, med, q3 = np.percentile(times, [25, 50, 75])
-        cell = {"kernel_ms": float(med), "kernel_iqr_ms": float(q3 - q1), "repeats": repeats,
-                "host_ms": host_ms, "preprocess_ms": pre_ms, "build_ms": tr.build_ms}
-        for name in tr.passes:  # a lit scene's shadow rays and texture, timed apart from the primary rays
+        cell = {
+            "kernel_ms": float(med),
+            "kernel_iqr_ms": float(q3 - q1),
+            "repeats": repeats,
+            "host_ms": host_ms,
+            "preprocess_ms": pre_ms,
+            "build_ms": tr.build_ms,
+        }
+        for (
+            name
+        ) in tr.passes:  # a lit scene's shadow rays and texture, timed apart from the primary rays
             cell[f"{name}_ms"] = float(np.median(tr.time_pass(name, repeats=repeats)))
     m = compare(frame, ref).to_dict()
-    cell.update({"scene": scene.name, "method": method, "params": params, "size": list(size),
-                 "mrays": W * H / cell["kernel_ms"] / 1e3 if cell["kernel_ms"] > 0 else None,
-                 "metrics": m, "budget": int(np.sum(frame.status == BUDGET)),
-                "landing": frame.meta.get("landing"),  # landed hits and fallbacks (landing = "secant")
-                 "scene_size": float(np.max(scene.bounds[1] - scene.bounds[0])),  # for targets relative to it
-                 "unsafe_bounds": scene.unsafe})
+    cell.update(
+        {
+            "scene": scene.name,
+            "method": method,
+            "params": params,
+            "size": list(size),
+            "mrays": W * H / cell["kernel_ms"] / 1e3 if cell["kernel_ms"] > 0 else None,
+            "metrics": m,
+            "budget": int(np.sum(frame.status == BUDGET)),
+            "landing": frame.meta.get("landing"),  # landed hits and fallbacks (landing = "secant")
+            "scene_size": float(
+                np.max(scene.bounds[1] - scene.bounds[0])
+            ),  # for targets relative to it
+            "unsafe_bounds": scene.unsafe,
+        }
+    )
     return cell
 
 
@@ -153,24 +212,55 @@ def _measure_mesh(scene: Scene, res: int, size, repeats: int):
     rays = _frame_rays(scene, size)
     _cast_ms(caster, *rays)  # warm-up
     times = [_cast_ms(caster, *rays) for _ in range(repeats)]
-    frame = mesh_method_frame(scene, mesh, size, caster)  # judged by its own hits, not certified ones
+    frame = mesh_method_frame(
+        scene, mesh, size, caster
+    )  # judged by its own hits, not certified ones
     q1, med, q3 = np.percentile(times, [25, 50, 75])
     tm = mesh.info["timings"]
     pre = (tm["sampling_s"] + tm["marching_cubes_s"] + caster.build_s) * 1e3
-    return ({"kernel_ms": float(med), "kernel_iqr_ms": float(q3 - q1), "repeats": repeats,
-             "host_ms": float(med), "preprocess_ms": pre, "total_ms": pre + float(med),
-             "sampling_ms": tm["sampling_s"] * 1e3, "marching_cubes_ms": tm["marching_cubes_s"] * 1e3,
-             "triangles": int(len(mesh.faces)), "grid_mib": mesh.grid.count * 8 / 2**20,
-             "mesh_mib": (len(mesh.vertices) * 3 * 4 + len(mesh.faces) * 3 * 4) / 2**20,
-             "bvh_ms": caster.build_s * 1e3}, frame)
+    return (
+        {
+            "kernel_ms": float(med),
+            "kernel_iqr_ms": float(q3 - q1),
+            "repeats": repeats,
+            "host_ms": float(med),
+            "preprocess_ms": pre,
+            "total_ms": pre + float(med),
+            "sampling_ms": tm["sampling_s"] * 1e3,
+            "marching_cubes_ms": tm["marching_cubes_s"] * 1e3,
+            "triangles": int(len(mesh.faces)),
+            "grid_mib": mesh.grid.count * 8 / 2**20,
+            "mesh_mib": (len(mesh.vertices) * 3 * 4 + len(mesh.faces) * 3 * 4) / 2**20,
+            "bvh_ms": caster.build_s * 1e3,
+        },
+        frame,
+    )
 
 
 # What a cell measures of time (differs run to run); everything else in a cell is a result that a
 # run elsewhere (a cluster worker) must reproduce exactly.
-TIMING_KEYS = frozenset({"kernel_ms", "kernel_iqr_ms", "host_ms", "preprocess_ms", "build_ms", "total_ms",
-                         "shadow_ms", "texture_ms",
-                         "sampling_ms", "marching_cubes_ms", "bvh_ms", "mrays", "vs_embree", "embree_peer",
-                         "vs_mitsuba", "mitsuba_peer", "jit_first_ms", "jit_second_ms"})
+TIMING_KEYS = frozenset(
+    {
+        "kernel_ms",
+        "kernel_iqr_ms",
+        "host_ms",
+        "preprocess_ms",
+        "build_ms",
+        "total_ms",
+        "shadow_ms",
+        "texture_ms",
+        "sampling_ms",
+        "marching_cubes_ms",
+        "bvh_ms",
+        "mrays",
+        "vs_embree",
+        "embree_peer",
+        "vs_mitsuba",
+        "mitsuba_peer",
+        "jit_first_ms",
+        "jit_second_ms",
+    }
+)
 
 
 def results_without_timings(data: dict) -> list[dict]:
@@ -200,13 +290,18 @@ def load_sweep(path) -> dict:
     from ..errors import InputError
     from ..scene.model import _sweep
     from ..scene.schema import read_toml
+
     sweep = _sweep(read_toml(path, "sweep file"), str(path))
     if not sweep:
-        raise InputError(str(path), "", "names no method: give {method = {param = [values]}} tables")
+        raise InputError(
+            str(path), "", "names no method: give {method = {param = [values]}} tables"
+        )
     return sweep
 
 
-OVERHEAD_SHARE = 0.10  # size="auto": launch overhead at most this share of the fastest kernel's time
+OVERHEAD_SHARE = (
+    0.10  # size="auto": launch overhead at most this share of the fastest kernel's time
+)
 SPEED_WIDTHS = (160, 320, 640, 1280)  # the frame widths size="auto" tries, smallest first
 
 
@@ -218,24 +313,42 @@ def speed_size(scene: Scene, device=None, repeats: int = 7) -> tuple[tuple[int, 
     median time to cast one ray against its cast of the frame (two threads, on the quick preset's
     finest mesh).  At 160x120 Embree's fixed cost (threads, the Python call) is most of its time."""
     from ..trace import prepare
+
     method = next(m for m in ("sphere", "grid") if METHODS[m].needs in scene.supports)
     kw = {"lanes": 16}
-    over = float(np.median(prepare(scene, method, size=(1, 1), device=device, **kw).time(repeats=repeats, warmup=2)))
+    over = float(
+        np.median(
+            prepare(scene, method, size=(1, 1), device=device, **kw).time(repeats=repeats, warmup=2)
+        )
+    )
     caster = Caster(mesh_of(scene, max(QUICK["mesh"]["res"])))
     one = np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32), np.zeros(1, np.float32)
     embree_over = float(np.median([_cast_ms(caster, *one) for _ in range(repeats)]))
     tried = []
     for w in SPEED_WIDTHS:
         size = golden.scaled_size(scene, w)
-        k = float(np.median(prepare(scene, method, size=size, device=device, **kw).time(repeats=repeats, warmup=1)))
+        k = float(
+            np.median(
+                prepare(scene, method, size=size, device=device, **kw).time(
+                    repeats=repeats, warmup=1
+                )
+            )
+        )
         rays = _frame_rays(scene, size)
         e = float(np.median([_cast_ms(caster, *rays) for _ in range(repeats)]))
         share = max(over / k if k > 0 else 1.0, embree_over / e if e > 0 else 1.0)
         tried.append({"size": list(size), "kernel_ms": k, "embree_ms": e, "share": share})
         if share <= OVERHEAD_SHARE or size == golden.scaled_size(scene, SPEED_WIDTHS[-1]):
             break
-    return size, {"method": method, "params": kw, "overhead_ms": over, "embree_overhead_ms": embree_over,
-                  "tried": tried, "share_target": OVERHEAD_SHARE, "met": bool(tried[-1]["share"] <= OVERHEAD_SHARE)}
+    return size, {
+        "method": method,
+        "params": kw,
+        "overhead_ms": over,
+        "embree_overhead_ms": embree_over,
+        "tried": tried,
+        "share_target": OVERHEAD_SHARE,
+        "met": bool(tried[-1]["share"] <= OVERHEAD_SHARE),
+    }
 
 
 def _frame_rays(scene: Scene, size):
@@ -253,8 +366,17 @@ def _cast_ms(caster, start, d, far) -> float:
     return (time.perf_counter() - t) * 1e3
 
 
-def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: int = 5,
-              executor=None, progress: bool = True, sweep: dict | None = None, device=None) -> dict:
+def run_bench(
+    scenes: list[Scene],
+    *,
+    quick: bool = True,
+    size=None,
+    repeats: int = 5,
+    executor=None,
+    progress: bool = True,
+    sweep: dict | None = None,
+    device=None,
+) -> dict:
     """Every cell of the preset (or `sweep`) on every scene, through `executor` (default: one after
     another here), the tracers on `device` (default PoCL's CPU device); `size` (W, H), None (each
     scene's golden size) or "auto" (`speed_size`: launch overhead under 10%, recorded in
@@ -270,19 +392,27 @@ def run_bench(scenes: list[Scene], *, quick: bool = True, size=None, repeats: in
         for method, params in configurations(sc, quick, sweep):
             jobs.append((sc, method, params, sz))
     from ..progress import bar as progress_bar
+
     bar = progress_bar(len(jobs), "bench", progress)
     results = []
-    futures = [(executor.submit(measure_cell, sc, m, p, sz, repeats, device), sc.name, m) for sc, m, p, sz in jobs]
+    futures = [
+        (executor.submit(measure_cell, sc, m, p, sz, repeats, device), sc.name, m)
+        for sc, m, p, sz in jobs
+    ]
     for fut, name, m in futures:
         bar.set_postfix_str(f"{name} {m}")
         results.append(fut.result())
         bar.update(1)
     bar.close()
     _add_ratios(results)
-    return {"environment": environment(device), "preset": "sweep file" if sweep is not None else "quick" if quick else "full",
-            "results": results, "sizes": sizes,
-            "pareto": {sc.name: pareto(results, sc.name) for sc in scenes},
-            "sdfbench": __version__}
+    return {
+        "environment": environment(device),
+        "preset": "sweep file" if sweep is not None else "quick" if quick else "full",
+        "results": results,
+        "sizes": sizes,
+        "pareto": {sc.name: pareto(results, sc.name) for sc in scenes},
+        "sdfbench": __version__,
+    }
 
 
 def _add_ratios(results: list[dict]) -> None:
@@ -291,15 +421,24 @@ def _add_ratios(results: list[dict]) -> None:
     grid tracer; else its finest) / ours."""
     for name in {r["scene"] for r in results}:
         for kind in ("embree", "mitsuba"):
-            rows = [r for r in results if r["scene"] == name and METHODS[r["method"]].peer == kind
-                    and r["params"].get("mitsuba_field", "sampled") == "sampled"]
+            rows = [
+                r
+                for r in results
+                if r["scene"] == name
+                and METHODS[r["method"]].peer == kind
+                and r["params"].get("mitsuba_field", "sampled") == "sampled"
+            ]
             if not rows:
                 continue
             finest = max(rows, key=lambda r: r["params"]["res"])
             by_res = {r["params"]["res"]: r for r in rows}
             for r in results:
                 if r["scene"] == name:
-                    peer = by_res.get(r["params"].get("res"), finest) if kind == "mitsuba" and r["method"] == "grid" else finest
+                    peer = (
+                        by_res.get(r["params"].get("res"), finest)
+                        if kind == "mitsuba" and r["method"] == "grid"
+                        else finest
+                    )
                     r[f"vs_{kind}"] = peer["kernel_ms"] / r["kernel_ms"] if r["kernel_ms"] else None
                     r[f"{kind}_peer"] = {"res": peer["params"]["res"], "ms": peer["kernel_ms"]}
 
@@ -321,20 +460,33 @@ def _pct(v) -> str:
 def pareto(results: list[dict], scene: str) -> list[int]:
     """Indices (into results) of the non-dominated cells of a scene in (kernel_ms, error), among
     cells whose mask mismatch is at most MASK_TARGET."""
-    idx = [i for i, r in enumerate(results) if r["scene"] == scene
-           and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET and np.isfinite(error_of(r))]
+    idx = [
+        i
+        for i, r in enumerate(results)
+        if r["scene"] == scene
+        and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET
+        and np.isfinite(error_of(r))
+    ]
     front = []
     for i in idx:
         ti, ei = results[i]["kernel_ms"], error_of(results[i])
-        if not any((results[j]["kernel_ms"] <= ti and error_of(results[j]) <= ei)
-                   and (results[j]["kernel_ms"] < ti or error_of(results[j]) < ei) for j in idx):
+        if not any(
+            (results[j]["kernel_ms"] <= ti and error_of(results[j]) <= ei)
+            and (results[j]["kernel_ms"] < ti or error_of(results[j]) < ei)
+            for j in idx
+        ):
             front.append(i)
     return sorted(front, key=lambda i: results[i]["kernel_ms"])
 
 
 def cheapest_meeting(results: list[dict], scene: str, target: float) -> dict | None:
-    ok = [r for r in results if r["scene"] == scene and error_of(r) <= target
-          and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET]
+    ok = [
+        r
+        for r in results
+        if r["scene"] == scene
+        and error_of(r) <= target
+        and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET
+    ]
     return min(ok, key=lambda r: r["kernel_ms"]) if ok else None
 
 
@@ -353,12 +505,16 @@ def format_results(data: dict) -> str:
     lines = []
     res = data["results"]
     env = data["environment"]
-    lines.append(f"device: {env['device']} ({env['driver']}); cpu: {env['cpu']}; preset {data['preset']}")
+    lines.append(
+        f"device: {env['device']} ({env['driver']}); cpu: {env['cpu']}; preset {data['preset']}"
+    )
     for scene, front in data["pareto"].items():
         lines.append("")
         lines.append(f"== {scene}  (error = depth p99 in reference voxels; * = Pareto frontier)")
-        lines.append(f"{'method':8} {'params':40} {'kernel ms':>10} {'iqr':>7} {'pre ms':>8} {'Mrays/s':>8} "
-                     f"{'vs Embree':>9} {'vs Mitsuba':>10} {'error':>7} {'mask':>7} {'thru':>7} {'stalled':>7} {'steps':>6} {'p99':>5} {'budget':>6}")
+        lines.append(
+            f"{'method':8} {'params':40} {'kernel ms':>10} {'iqr':>7} {'pre ms':>8} {'Mrays/s':>8} "
+            f"{'vs Embree':>9} {'vs Mitsuba':>10} {'error':>7} {'mask':>7} {'thru':>7} {'stalled':>7} {'steps':>6} {'p99':>5} {'budget':>6}"
+        )
         for i, r in enumerate(res):
             if r["scene"] != scene:
                 continue
@@ -368,30 +524,84 @@ def format_results(data: dict) -> str:
                 f"{r['preprocess_ms']:8.0f} {r['mrays'] or 0:8.2f} {_ratio(r.get('vs_embree')):>9} {_ratio(r.get('vs_mitsuba')):>10} "
                 f"{error_of(r):7.3f} {m['mask']['mismatch_fraction']:7.2%} {_pct(m['stepped_through']):>7} {_pct(m['stalled']):>7} "
                 f"{(m['steps']['mean'] or 0):6.1f} {(m['steps']['p99'] or 0):5.0f} {r['budget']:6d}"
-                + (" *" if i in front else ""))
+                + (" *" if i in front else "")
+            )
         for target in (1.0, 0.1):
             c = cheapest_meeting(res, scene, target)
-            lines.append(f"cheapest with error <= {target:g} voxel: "
-                         + (f"{c['method']} {params_text(c['params'])} at {c['kernel_ms']:.2f} ms" if c else "none"))
-        lines.append("error where each method stops improving: " + ", ".join(
-            f"{m} {plateau(res, scene, m):.3g}" for m in sorted({r['method'] for r in res if r['scene'] == scene})
-            if plateau(res, scene, m) is not None))
+            lines.append(
+                f"cheapest with error <= {target:g} voxel: "
+                + (
+                    f"{c['method']} {params_text(c['params'])} at {c['kernel_ms']:.2f} ms"
+                    if c
+                    else "none"
+                )
+            )
+        lines.append(
+            "error where each method stops improving: "
+            + ", ".join(
+                f"{m} {plateau(res, scene, m):.3g}"
+                for m in sorted({r["method"] for r in res if r["scene"] == scene})
+                if plateau(res, scene, m) is not None
+            )
+        )
     return "\n".join(lines)
 
 
 def to_csv(data: dict) -> str:
     buf = io.StringIO()
     w = csv.writer(buf)
-    w.writerow(["scene", "method", "params", "kernel_ms", "kernel_iqr_ms", "repeats", "host_ms", "preprocess_ms",
-                "mrays", "vs_embree", "vs_mitsuba", "depth_voxels_p99", "depth_p99", "normal_p99_deg", "mismatch_fraction",
-                "stepped_through", "stalled", "steps_mean", "steps_p99", "steps_max", "budget"])
+    w.writerow(
+        [
+            "scene",
+            "method",
+            "params",
+            "kernel_ms",
+            "kernel_iqr_ms",
+            "repeats",
+            "host_ms",
+            "preprocess_ms",
+            "mrays",
+            "vs_embree",
+            "vs_mitsuba",
+            "depth_voxels_p99",
+            "depth_p99",
+            "normal_p99_deg",
+            "mismatch_fraction",
+            "stepped_through",
+            "stalled",
+            "steps_mean",
+            "steps_p99",
+            "steps_max",
+            "budget",
+        ]
+    )
     for r in data["results"]:
         m = r["metrics"]
-        w.writerow([r["scene"], r["method"], params_text(r["params"]), r["kernel_ms"], r["kernel_iqr_ms"],
-                    r["repeats"], r["host_ms"], r["preprocess_ms"], r["mrays"], r.get("vs_embree"), r.get("vs_mitsuba"),
-                    m["depth_voxels"]["p99"], m["depth"]["p99"], m["normal_deg"]["p99"],
-                    m["mask"]["mismatch_fraction"], m["stepped_through"], m["stalled"], m["steps"]["mean"], m["steps"]["p99"],
-                    m["steps"]["max"], r["budget"]])
+        w.writerow(
+            [
+                r["scene"],
+                r["method"],
+                params_text(r["params"]),
+                r["kernel_ms"],
+                r["kernel_iqr_ms"],
+                r["repeats"],
+                r["host_ms"],
+                r["preprocess_ms"],
+                r["mrays"],
+                r.get("vs_embree"),
+                r.get("vs_mitsuba"),
+                m["depth_voxels"]["p99"],
+                m["depth"]["p99"],
+                m["normal_deg"]["p99"],
+                m["mask"]["mismatch_fraction"],
+                m["stepped_through"],
+                m["stalled"],
+                m["steps"]["mean"],
+                m["steps"]["p99"],
+                m["steps"]["max"],
+                r["budget"],
+            ]
+        )
     return buf.getvalue()
 
 
@@ -401,15 +611,33 @@ def pareto_png(data: dict, scene: str) -> bytes:
     res = data["results"]
     fig, ax = plt.subplots(figsize=(6.4, 4.2), dpi=100)
     for method in METHODS:
-        rs = [r for r in res if r["scene"] == scene and r["method"] == method and np.isfinite(error_of(r))]
+        rs = [
+            r
+            for r in res
+            if r["scene"] == scene and r["method"] == method and np.isfinite(error_of(r))
+        ]
         if rs:
-            ax.scatter([r["kernel_ms"] for r in rs], [max(error_of(r), 1e-5) for r in rs], label=method, s=22)
+            ax.scatter(
+                [r["kernel_ms"] for r in rs],
+                [max(error_of(r), 1e-5) for r in rs],
+                label=method,
+                s=22,
+            )
     front = [res[i] for i in data["pareto"].get(scene, [])]
     if front:
-        ax.plot([r["kernel_ms"] for r in front], [max(error_of(r), 1e-5) for r in front], "k--", lw=1,
-                label="Pareto frontier")
-    plots.log_axes(ax, "kernel ms per frame (Embree: ray cast ms)", "depth error p99 (reference voxels)",
-                   f"{scene}: speed / accuracy")
+        ax.plot(
+            [r["kernel_ms"] for r in front],
+            [max(error_of(r), 1e-5) for r in front],
+            "k--",
+            lw=1,
+            label="Pareto frontier",
+        )
+    plots.log_axes(
+        ax,
+        "kernel ms per frame (Embree: ray cast ms)",
+        "depth error p99 (reference voxels)",
+        f"{scene}: speed / accuracy",
+    )
     return plots.png(fig)
 
 
@@ -423,7 +651,9 @@ def check_results(data: dict) -> None:
         raise TypeError("pareto is not a table")
     for i, r in enumerate(res):  # what the page links and looks up, beyond what the formatter reads
         if r["method"] not in METHODS:
-            raise ValueError(f"results[{i}].method {r['method']!r} is not a method ({', '.join(METHODS)})")
+            raise ValueError(
+                f"results[{i}].method {r['method']!r} is not a method ({', '.join(METHODS)})"
+            )
         v = r["size"]
         if not (isinstance(v, list) and len(v) == 2 and all(type(n) is int and n > 0 for n in v)):
             raise TypeError(f"results[{i}].size is not [W, H] in pixels: {v!r}")
@@ -431,9 +661,12 @@ def check_results(data: dict) -> None:
         if type(v) not in (int, float) or not 0 < v < float("inf"):
             raise TypeError(f"results[{i}].scene_size is not a length in scene units: {v!r}")
     for scene, front in data["pareto"].items():
-        if not isinstance(front, list) or any(type(j) is not int or not 0 <= j < len(res) or res[j]["scene"] != scene
-                                              for j in front):
-            raise ValueError(f"pareto[{scene!r}] is not a list of indices into results of that scene")
+        if not isinstance(front, list) or any(
+            type(j) is not int or not 0 <= j < len(res) or res[j]["scene"] != scene for j in front
+        ):
+            raise ValueError(
+                f"pareto[{scene!r}] is not a list of indices into results of that scene"
+            )
     if not isinstance(data.get("sizes", {}), dict):
         raise TypeError("sizes is not a table")
     format_results(data)
@@ -453,12 +686,22 @@ def baseline_diff(new: dict, old: dict, *, rel: float = 0.10) -> list[str]:
         a, b = o["kernel_ms"], r["kernel_ms"]
         noise = max(rel * a, 3 * max(r.get("kernel_iqr_ms", 0), o.get("kernel_iqr_ms", 0)))
         if abs(b - a) > noise:
-            out.append(f"{key(r)[0]} {key(r)[1]} {key(r)[2]}: kernel {a:.2f} -> {b:.2f} ms "
-                       f"({'slower' if b > a else 'faster'}, {b / a:.2f}x; noise {noise:.2f} ms)")
+            out.append(
+                f"{key(r)[0]} {key(r)[1]} {key(r)[2]}: kernel {a:.2f} -> {b:.2f} ms "
+                f"({'slower' if b > a else 'faster'}, {b / a:.2f}x; noise {noise:.2f} ms)"
+            )
         ea, eb = error_of(o), error_of(r)
-        if np.isfinite(ea) and np.isfinite(eb) and abs(eb - ea) > 0.2 * max(ea, 1e-6) and abs(eb - ea) > 1e-3:
+        if (
+            np.isfinite(ea)
+            and np.isfinite(eb)
+            and abs(eb - ea) > 0.2 * max(ea, 1e-6)
+            and abs(eb - ea) > 1e-3
+        ):
             out.append(f"{key(r)[0]} {key(r)[1]} {key(r)[2]}: error {ea:.4g} -> {eb:.4g} voxels")
-        ma, mb = o["metrics"]["mask"]["mismatch_fraction"], r["metrics"]["mask"]["mismatch_fraction"]
+        ma, mb = (
+            o["metrics"]["mask"]["mismatch_fraction"],
+            r["metrics"]["mask"]["mismatch_fraction"],
+        )
         if abs(mb - ma) > 1e-3:
             out.append(f"{key(r)[0]} {key(r)[1]} {key(r)[2]}: mask mismatch {ma:.3%} -> {mb:.3%}")
     return out

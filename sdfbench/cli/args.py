@@ -31,25 +31,33 @@ class Parser(argparse.ArgumentParser):
 def out_file(flag: str):
     """argparse `type` for an output file: checked when the arguments are parsed, before any work
     (`fileio.check_file_target`: never a symlink, a device, a FIFO or a directory)."""
+
     def check(text: str):
         from ..fileio import check_file_target
+
         return str(check_file_target(text, flag))
+
     return check
 
 
 def out_folder(flag: str):
     """argparse `type` for an output folder (`fileio.check_folder_target`: new, empty or one
     sdfbench wrote), checked when the arguments are parsed."""
+
     def check(text: str):
         from ..fileio import check_folder_target
+
         return str(check_folder_target(text, flag))
+
     return check
 
 
 def image_width(flag: str):
     """argparse `type` for an image width in pixels, 1..MAX_SIDE."""
+
     def check(text: str) -> int:
         from ..scene.model import MAX_SIDE
+
         try:
             w = int(text)
         except ValueError:
@@ -57,14 +65,18 @@ def image_width(flag: str):
         if not 1 <= w <= MAX_SIDE:
             raise InputError(flag, "", f"{w}: expected 1..{MAX_SIDE}")
         return w
+
     return check
 
 
 def job_count(flag: str):
     """argparse `type` for a number of worker processes (`workers.check_jobs`)."""
+
     def check(text: str) -> int:
         from ..workers import check_jobs
+
         return check_jobs(text, flag)
+
     return check
 
 
@@ -76,6 +88,7 @@ def parse_size(text: str | None, flag="--size"):
     except ValueError:
         raise InputError(flag, "", f"expected WxH such as 640x480, got {text!r}") from None
     from ..scene.model import MAX_PIXELS, MAX_SIDE
+
     if not (1 <= w <= MAX_SIDE and 1 <= h <= MAX_SIDE) or w * h > MAX_PIXELS:
         raise InputError(flag, "", f"{w}x{h}: each side 1..{MAX_SIDE}, at most {MAX_PIXELS} pixels")
     return (w, h)
@@ -100,8 +113,14 @@ def add_param_flags(ap: argparse.ArgumentParser) -> None:
     default and, for a choice, the values it takes."""
     for name, p in P.PARAMS.items():
         options = getattr(p.check, "options", None)
-        ap.add_argument(p.flag, dest=f"param_{name}", default=None, metavar=name.upper(),
-                        help=f"{p.doc} (default {p.default}" + (f"; one of {', '.join(map(str, options))})" if options else ")"))
+        ap.add_argument(
+            p.flag,
+            dest=f"param_{name}",
+            default=None,
+            metavar=name.upper(),
+            help=f"{p.doc} (default {p.default}"
+            + (f"; one of {', '.join(map(str, options))})" if options else ")"),
+        )
 
 
 def param_overrides(args) -> dict:
@@ -118,8 +137,11 @@ def load_results(path, use, what: str) -> dict:
     that consumes it (its formatter): `InputError` naming the file if it is unreadable, not UTF-8,
     not a JSON object, or lacks what `use` needs (incomplete, damaged, another tool's file)."""
     from ..fileio import loads_json, read_input
+
     src = str(path)
-    data = loads_json(read_input(path, "results file"), src)  # a regular file of bounded size, bounded nesting
+    data = loads_json(
+        read_input(path, "results file"), src
+    )  # a regular file of bounded size, bounded nesting
     if not isinstance(data, dict):
         raise InputError(src, "", f"expected a JSON object ({what}), got {type(data).__name__}")
     try:
@@ -131,4 +153,5 @@ def load_results(path, use, what: str) -> dict:
 
 def load_scene(path):
     from ..scene.model import load
+
     return load(path)

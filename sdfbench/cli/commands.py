@@ -7,17 +7,27 @@ from __future__ import annotations
 import sys
 
 from .. import fileio
-from .args import (add_param_flags, image_width, job_count, load_results, load_scene, out_file, out_folder, param_overrides,
-                   parse_size)
+from ..errors import InputError
 from ..methods import METHODS, TRACERS
 from ..paths import bundled_scene, bundled_scenes
 from ..scene import params as P
-from ..errors import InputError
 from ..workers import default_jobs
+from .args import (
+    add_param_flags,
+    image_width,
+    job_count,
+    load_results,
+    load_scene,
+    out_file,
+    out_folder,
+    param_overrides,
+    parse_size,
+)
 
 
 def _res(text, flag="--res"):
     from ..scene.params import PARAMS
+
     try:
         v = int(text)
     except ValueError:
@@ -25,18 +35,28 @@ def _res(text, flag="--res"):
     return PARAMS["res"].check(v, "", flag)
 
 
-DEVICE_HELP = ("OpenCL device: 'p:d' indices or a name substring such as 'pocl' or 'nvidia' "
-               "(default: $SDFBENCH_DEVICE, $PYOPENCL_CTX, else PoCL's CPU device)")
+DEVICE_HELP = (
+    "OpenCL device: 'p:d' indices or a name substring such as 'pocl' or 'nvidia' "
+    "(default: $SDFBENCH_DEVICE, $PYOPENCL_CTX, else PoCL's CPU device)"
+)
 
 
 def _render(sub):
     r = sub.add_parser("render", help="trace one frame")
     r.add_argument("scene", help="scene file (.toml)")
-    r.add_argument("--method", default="sphere", choices=TRACERS + ("mitsuba",),
-                   help="the tracer (sdfbench/methods.py), or the Mitsuba 3 peer (the mesh peer is `sdfbench reference`)")
+    r.add_argument(
+        "--method",
+        default="sphere",
+        choices=TRACERS + ("mitsuba",),
+        help="the tracer (sdfbench/methods.py), or the Mitsuba 3 peer (the mesh peer is `sdfbench reference`)",
+    )
     r.add_argument("--out", required=True, type=out_file("--out"), help="Frame file (.npz)")
-    r.add_argument("--png", metavar="DIR", type=out_folder("--png"),
-                   help="also write depth, normal and steps PNGs into this folder (new, or one sdfbench wrote)")
+    r.add_argument(
+        "--png",
+        metavar="DIR",
+        type=out_folder("--png"),
+        help="also write depth, normal and steps PNGs into this folder (new, or one sdfbench wrote)",
+    )
     r.add_argument("--size", help="WxH (default: the scene's camera size)")
     r.add_argument("--device", help=DEVICE_HELP)
     add_param_flags(r)
@@ -46,25 +66,41 @@ def _render(sub):
 def _rays(sub):
     y = sub.add_parser("rays", help="export the camera's rays for other renderers")
     y.add_argument("scene", help="scene file (.toml)")
-    y.add_argument("--out", required=True, type=out_file("--out"), help="rays file (.npz): origins, directions, meta")
-    y.add_argument("--size", help="WxH (default: the scene's camera size, that of its golden reference, so "
-                   "that a frame rendered on these rays compares with the shipped reference at once)")
-    y.add_argument("--dtype", choices=("float32", "float64"), default="float32",
-                   help="the rays' precision (float64 for a double renderer: float32 rays floor its error at "
-                        "about 1e-7 of the scene's distance)")
+    y.add_argument(
+        "--out",
+        required=True,
+        type=out_file("--out"),
+        help="rays file (.npz): origins, directions, meta",
+    )
+    y.add_argument(
+        "--size",
+        help="WxH (default: the scene's camera size, that of its golden reference, so "
+        "that a frame rendered on these rays compares with the shipped reference at once)",
+    )
+    y.add_argument(
+        "--dtype",
+        choices=("float32", "float64"),
+        default="float32",
+        help="the rays' precision (float64 for a double renderer: float32 rays floor its error at "
+        "about 1e-7 of the scene's distance)",
+    )
     y.set_defaults(func=cmd_rays)
 
 
 def cmd_render(args) -> int:
     from ..report.images import write_frame_pngs
     from ..trace import render
+
     scene = load_scene(args.scene)
     over = param_overrides(args)
     unknown = [k for k in over if k not in METHODS[args.method].params]
     if unknown:
-        raise InputError(P.PARAMS[unknown[0]].flag, "", f"not a parameter of method {args.method!r}")
+        raise InputError(
+            P.PARAMS[unknown[0]].flag, "", f"not a parameter of method {args.method!r}"
+        )
     if METHODS[args.method].peer == "mitsuba":
         from ..trace.mitsuba import render_mitsuba
+
         frame = render_mitsuba(scene, size=parse_size(args.size), device=args.device, **over)
     else:
         frame = render(scene, args.method, size=parse_size(args.size), device=args.device, **over)
@@ -75,34 +111,53 @@ def cmd_render(args) -> int:
     c = frame.status_counts()
     t = frame.meta["timings"]
     traced = frame.steps[frame.steps > 0]  # as compare's `steps`: rays that evaluated f at all
-    print(f"{scene.name} {args.method}: {frame.shape[1]}x{frame.shape[0]}, "
-          + ", ".join(f"{k} {v}" for k, v in c.items() if v)
-          + f"; steps per traced ray mean {traced.mean() if traced.size else 0:.1f} max {frame.steps.max()}"
-          + f"; kernel {t['kernel_ms']:.2f} ms -> {args.out}")
+    print(
+        f"{scene.name} {args.method}: {frame.shape[1]}x{frame.shape[0]}, "
+        + ", ".join(f"{k} {v}" for k, v in c.items() if v)
+        + f"; steps per traced ray mean {traced.mean() if traced.size else 0:.1f} max {frame.steps.max()}"
+        + f"; kernel {t['kernel_ms']:.2f} ms -> {args.out}"
+    )
     return 0
 
 
 def cmd_rays(args) -> int:
     import numpy as np
+
     from .. import fileio
     from ..truth.golden import golden_size
+
     scene = load_scene(args.scene)
     cam = scene.camera.with_size(parse_size(args.size) or golden_size(scene))
     o, d = cam.rays(np.dtype(args.dtype).type)
-    meta = {"scene": scene.name, "scene_hash": scene.hash, "size": list(cam.size), "dtype": args.dtype,
-            "camera": {k: v for k, v in cam.__dict__.items()}, "bounds": scene.bounds.tolist()}
-    fileio.write_npz(args.out, {"origins": o, "directions": d, "meta": np.array(fileio.dumps(meta))})
+    meta = {
+        "scene": scene.name,
+        "scene_hash": scene.hash,
+        "size": list(cam.size),
+        "dtype": args.dtype,
+        "camera": {k: v for k, v in cam.__dict__.items()},
+        "bounds": scene.bounds.tolist(),
+    }
+    fileio.write_npz(
+        args.out, {"origins": o, "directions": d, "meta": np.array(fileio.dumps(meta))}
+    )
     print(f"{cam.width}x{cam.height} rays -> {args.out}")
     return 0
 
 
 def _reference(sub):
-    p = sub.add_parser("reference", help="marching cubes + Embree reference frame with error bounds")
+    p = sub.add_parser(
+        "reference", help="marching cubes + Embree reference frame with error bounds"
+    )
     p.add_argument("scene", help="scene file (.toml)")
-    p.add_argument("--res", help="samples along the longest axis (default: from the scene's smallest feature; "
-                   "without --res the shipped golden reference is used where it is of this size, and a built one is cached)")
+    p.add_argument(
+        "--res",
+        help="samples along the longest axis (default: from the scene's smallest feature; "
+        "without --res the shipped golden reference is used where it is of this size, and a built one is cached)",
+    )
     p.add_argument("--size", help="WxH (default: the scene's camera size)")
-    p.add_argument("--out", required=True, type=out_file("--out"), help="reference Frame file (.npz)")
+    p.add_argument(
+        "--out", required=True, type=out_file("--out"), help="reference Frame file (.npz)"
+    )
     p.set_defaults(func=cmd_reference)
 
 
@@ -110,6 +165,7 @@ def cmd_reference(args) -> int:
     from ..paths import cache_dir
     from ..truth.golden import best_reference, golden_size
     from ..truth.reference import reference_frame
+
     scene = load_scene(args.scene)
     size = parse_size(args.size) or golden_size(scene)
     if args.res:
@@ -117,14 +173,22 @@ def cmd_reference(args) -> int:
     else:  # the shipped golden reference where there is one at this size, else built once and cached
         fr, kind = best_reference(scene, size)
     fr.save(args.out)
-    print({"golden": f"{scene.name}: the golden reference at {size[0]}x{size[1]} (shipped with sdfbench)",
-           "fresh": f"{scene.name}: a reference at {size[0]}x{size[1]}, kept in the cache ({cache_dir()}) for next time",
-           "built": f"{scene.name}: a reference at res {args.res}"}[kind])
+    print(
+        {
+            "golden": f"{scene.name}: the golden reference at {size[0]}x{size[1]} (shipped with sdfbench)",
+            "fresh": f"{scene.name}: a reference at {size[0]}x{size[1]}, kept in the cache ({cache_dir()}) for next time",
+            "built": f"{scene.name}: a reference at res {args.res}",
+        }[kind]
+    )
     m, t, c = fr.meta["mesh"], fr.meta["timings"], fr.meta["certificate"]
-    print(f"{scene.name} reference: res {fr.meta['params']['res']} (h {fr.meta['voxel']:.4g}), "
-          f"{m['faces']} faces, watertight {m['watertight']}, outward {m['outward']}")
-    print(f"  sampling {t['sampling_s']:.2f} s, marching cubes {t['marching_cubes_s']:.2f} s, "
-          f"BVH {t['bvh_build_s']:.2f} s, ray cast {t['ray_cast_s']:.3f} s ({t['rays_per_s'] / 1e6:.2f} Mrays/s)")
+    print(
+        f"{scene.name} reference: res {fr.meta['params']['res']} (h {fr.meta['voxel']:.4g}), "
+        f"{m['faces']} faces, watertight {m['watertight']}, outward {m['outward']}"
+    )
+    print(
+        f"  sampling {t['sampling_s']:.2f} s, marching cubes {t['marching_cubes_s']:.2f} s, "
+        f"BVH {t['bvh_build_s']:.2f} s, ray cast {t['ray_cast_s']:.3f} s ({t['rays_per_s'] / 1e6:.2f} Mrays/s)"
+    )
     print(f"  certificate: {fileio.dumps(c)}")
     print(f"  -> {args.out}")
     return 0
@@ -140,6 +204,7 @@ def cmd_golden(args) -> int:
     from ..paths import golden_dir
     from ..progress import bar as progress_bar
     from ..truth.golden import build_golden
+
     paths = args.scenes or bundled_scenes()
     scenes = [load_scene(p) for p in paths]  # validate all before writing any
     unique_scene_names(scenes)
@@ -148,8 +213,11 @@ def cmd_golden(args) -> int:
         bar.set_postfix_str(sc.name)
         fr = build_golden(sc)
         bar.update(1)
-        bar.write(f"{sc.name}: res {fr.meta['params']['res']}, {fr.meta['size'][0]}x{fr.meta['size'][1]}, "
-                  f"certificate {fr.meta['certificate']['kind']} -> {fr.meta['golden_file']}", file=sys.stderr)
+        bar.write(
+            f"{sc.name}: res {fr.meta['params']['res']}, {fr.meta['size'][0]}x{fr.meta['size'][1]}, "
+            f"certificate {fr.meta['certificate']['kind']} -> {fr.meta['golden_file']}",
+            file=sys.stderr,
+        )
     bar.close()
     print(f"golden references -> {golden_dir()}")
     return 0
@@ -159,6 +227,7 @@ def check_device(spec) -> None:
     """A --device that names no device is bad input before any work, not at the first kernel."""
     if spec is not None:
         from ..trace.runtime import select_device
+
         select_device(spec)
 
 
@@ -167,17 +236,27 @@ def unique_scene_names(scenes) -> None:
     seen = {}
     for sc in scenes:
         if sc.name in seen:
-            raise InputError(sc.path, "name", f"{sc.name!r} is also the name of {seen[sc.name]}: "
-                             "scene names must differ (set `name` in one of them)")
+            raise InputError(
+                sc.path,
+                "name",
+                f"{sc.name!r} is also the name of {seen[sc.name]}: "
+                "scene names must differ (set `name` in one of them)",
+            )
         seen[sc.name] = sc.path
 
 
 def _compare(sub):
     p = sub.add_parser("compare", help="metrics of a test frame against a reference frame")
-    p.add_argument("test", help="the frame to judge (.npz: depth, status or hit, normal; any renderer's)")
+    p.add_argument(
+        "test", help="the frame to judge (.npz: depth, status or hit, normal; any renderer's)"
+    )
     p.add_argument("ref", help="the reference frame (.npz), e.g. from `sdfbench reference`")
-    p.add_argument("--voxel", type=_positive("--voxel"), metavar="H",
-                   help="length of a voxel in scene units, for a reference that names none (default: the reference's)")
+    p.add_argument(
+        "--voxel",
+        type=_positive("--voxel"),
+        metavar="H",
+        help="length of a voxel in scene units, for a reference that names none (default: the reference's)",
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.set_defaults(func=cmd_compare)
 
@@ -191,12 +270,14 @@ def _positive(flag):
         if not (v > 0 and v < float("inf")):
             raise InputError(flag, "", f"expected a positive finite number, got {text!r}")
         return v
+
     return check
 
 
 def cmd_compare(args) -> int:
-    from ..frame import Frame
     from ..compare.metrics import check_pair, compare, reference_voxel
+    from ..frame import Frame
+
     t, r = Frame.load(args.test), Frame.load(args.ref)
     check_pair(t, r, args.test, args.ref)
     m = compare(t, r, voxel=reference_voxel(r, args.voxel, args.ref))
@@ -207,12 +288,26 @@ def cmd_compare(args) -> int:
 def _grid(sub):
     p = sub.add_parser("grid", help="the distance grid file (danielsson, exact or sampled)")
     p.add_argument("scene", help="scene file (.toml)")
-    p.add_argument("--res", required=True, help="samples along the longest axis of the padded bounds")
-    p.add_argument("--method", default="danielsson", choices=("danielsson", "exact", "sampled"),
-                   help="what the grid holds: the vector transform, the exact EDT, or the scene's bound at the samples")
-    p.add_argument("--variant", default="full", choices=("full", "paper"),
-                   help="danielsson: full passes, or the method's simplified two-pass window")
-    p.add_argument("--cube", action="store_true", help="an N^3 cube around the bounds (as the method's Table 1)")
+    p.add_argument(
+        "--res", required=True, help="samples along the longest axis of the padded bounds"
+    )
+    p.add_argument(
+        "--method",
+        default="danielsson",
+        choices=("danielsson", "exact", "sampled"),
+        help="what the grid holds: the vector transform, the exact EDT, or the scene's bound at the samples",
+    )
+    p.add_argument(
+        "--variant",
+        default="full",
+        choices=("full", "paper"),
+        help="danielsson: full passes, or the method's simplified two-pass window",
+    )
+    p.add_argument(
+        "--cube",
+        action="store_true",
+        help="an N^3 cube around the bounds (as the method's Table 1)",
+    )
     p.add_argument("--device", help=DEVICE_HELP)
     p.add_argument("--out", required=True, type=out_file("--out"), help="distance grid file (.npz)")
     p.set_defaults(func=cmd_grid)
@@ -220,13 +315,22 @@ def _grid(sub):
 
 def cmd_grid(args) -> int:
     from ..trace.distance import distance_grid
+
     scene = load_scene(args.scene)
-    g = distance_grid(scene, _res(args.res), method=args.method, variant=args.variant, cube=args.cube,
-                      device=args.device)
+    g = distance_grid(
+        scene,
+        _res(args.res),
+        method=args.method,
+        variant=args.variant,
+        cube=args.cube,
+        device=args.device,
+    )
     g.save(args.out)
     t = g.meta["timings"]
-    print(f"{scene.name} {args.method}: {'x'.join(map(str, g.distance.shape))}, h {g.spacing:.4g}, "
-          f"sampling {t['sampling_s']:.2f} s, transform {t['transform_s']:.2f} s -> {args.out}")
+    print(
+        f"{scene.name} {args.method}: {'x'.join(map(str, g.distance.shape))}, h {g.spacing:.4g}, "
+        f"sampling {t['sampling_s']:.2f} s, transform {t['transform_s']:.2f} s -> {args.out}"
+    )
     return 0
 
 
@@ -242,6 +346,7 @@ def _int_list(text, flag):
 
 def _bounds_arg(text, flag="--adequate"):
     from ..metric_keys import UPPER_BOUNDED
+
     out = {}
     for part in filter(None, (text or "").split(",")):
         k, _, v = part.partition("=")
@@ -255,41 +360,81 @@ def _bounds_arg(text, flag="--adequate"):
 
 
 def _table(sub):
-    p = sub.add_parser("table", help="the method's Table 1: resolution x iterations, accuracy beside speed")
+    p = sub.add_parser(
+        "table", help="the method's Table 1: resolution x iterations, accuracy beside speed"
+    )
     p.add_argument("scene", nargs="?", help="default: the bundled blob object (scenes/blobs.toml)")
-    p.add_argument("--res", default="64,128,256", help="grid resolutions, comma-separated (the table's rows)")
-    p.add_argument("--iters", default="5,10,15,20", help="fixed iteration counts, comma-separated (its columns)")
+    p.add_argument(
+        "--res", default="64,128,256", help="grid resolutions, comma-separated (the table's rows)"
+    )
+    p.add_argument(
+        "--iters",
+        default="5,10,15,20",
+        help="fixed iteration counts, comma-separated (its columns)",
+    )
     p.add_argument("--size", default="1280x1024", help="frame WxH (the method measured 1280x1024)")
-    p.add_argument("--judge-size", metavar="WxH",
-                   help="judge accuracy at this size (default: --size; each size's certified reference is "
-                        "built once and cached, 2-3 minutes for the blobs at 1280x1024; the scene's camera "
-                        "size uses its golden reference)")
-    p.add_argument("--cube", action="store_true", help="N^3 cube grids around the bounds, as the method used")
-    p.add_argument("--repeats", type=int, default=5, help="timed launches per cell (median reported)")
-    p.add_argument("--lanes", type=int, default=16, choices=(1, 8, 16),
-                   help="grid kernel: rays per work-item (packet form 16 or 8, default 16; 1: scalar)")
-    p.add_argument("--resumes", type=int, default=0,
-                   help="grazing rays march again up to N times (default 0: the method as published)")
-    p.add_argument("--adequate", help="KEY=V,... thresholds of the adequate flag (default in sdfbench/table.py)")
-    p.add_argument("--plot", metavar="PNG", type=out_file("--plot"), help="write the error-vs-time plot here")
+    p.add_argument(
+        "--judge-size",
+        metavar="WxH",
+        help="judge accuracy at this size (default: --size; each size's certified reference is "
+        "built once and cached, 2-3 minutes for the blobs at 1280x1024; the scene's camera "
+        "size uses its golden reference)",
+    )
+    p.add_argument(
+        "--cube", action="store_true", help="N^3 cube grids around the bounds, as the method used"
+    )
+    p.add_argument(
+        "--repeats", type=int, default=5, help="timed launches per cell (median reported)"
+    )
+    p.add_argument(
+        "--lanes",
+        type=int,
+        default=16,
+        choices=(1, 8, 16),
+        help="grid kernel: rays per work-item (packet form 16 or 8, default 16; 1: scalar)",
+    )
+    p.add_argument(
+        "--resumes",
+        type=int,
+        default=0,
+        help="grazing rays march again up to N times (default 0: the method as published)",
+    )
+    p.add_argument(
+        "--adequate",
+        help="KEY=V,... thresholds of the adequate flag (default in sdfbench/table.py)",
+    )
+    p.add_argument(
+        "--plot", metavar="PNG", type=out_file("--plot"), help="write the error-vs-time plot here"
+    )
     p.add_argument("--device", help=DEVICE_HELP)
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.set_defaults(func=cmd_table)
 
 
 def cmd_table(args) -> int:
-    from ..scene.params import PARAMS
     from ..bench.table import format_table, plot_table, run_table
+    from ..scene.params import PARAMS
+
     scene = load_scene(args.scene or bundled_scene("blobs"))
     res = [PARAMS["res"].check(r, "", "--res") for r in _int_list(args.res, "--res")]
     iters = [PARAMS["iters"].check(k, "", "--iters") for k in _int_list(args.iters, "--iters")]
     if args.repeats < 1:
         raise InputError("--repeats", "", "must be >= 1")
     resumes = PARAMS["resumes"].check(args.resumes, "", "--resumes")
-    result = run_table(scene, res, iters, parse_size(args.size), cube=args.cube, repeats=args.repeats,
-                       adequate=_bounds_arg(args.adequate), device=args.device, progress=not args.json,
-                       lanes=args.lanes, resumes=resumes,
-                       accuracy_size=parse_size(args.judge_size, "--judge-size"))
+    result = run_table(
+        scene,
+        res,
+        iters,
+        parse_size(args.size),
+        cube=args.cube,
+        repeats=args.repeats,
+        adequate=_bounds_arg(args.adequate),
+        device=args.device,
+        progress=not args.json,
+        lanes=args.lanes,
+        resumes=resumes,
+        accuracy_size=parse_size(args.judge_size, "--judge-size"),
+    )
     if args.plot:
         fileio.write_bytes(args.plot, plot_table(result))
     print(fileio.dumps(result) if args.json else format_table(result))
@@ -299,74 +444,134 @@ def cmd_table(args) -> int:
 def _bench(sub):
     p = sub.add_parser("bench", help="speed/accuracy sweep of every method, Embree side by side")
     p.add_argument("scenes", nargs="*", help="scene files (default: the bundled scenes)")
-    p.add_argument("--quick", action="store_true", help="the quick preset (well under a minute on 2 cores for a few scenes)")
-    p.add_argument("--size", help="WxH, or 'auto': per scene the smallest frame where a launch's fixed cost is "
-                   "under 10%% of the fastest tracer's kernel time (default: each scene's golden size)")
-    p.add_argument("--repeats", type=int, default=5, help="timed launches per cell (median and IQR reported)")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="the quick preset (well under a minute on 2 cores for a few scenes)",
+    )
+    p.add_argument(
+        "--size",
+        help="WxH, or 'auto': per scene the smallest frame where a launch's fixed cost is "
+        "under 10%% of the fastest tracer's kernel time (default: each scene's golden size)",
+    )
+    p.add_argument(
+        "--repeats", type=int, default=5, help="timed launches per cell (median and IQR reported)"
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
-    p.add_argument("--out", metavar="DIR", type=out_folder("--out"),
-                   help="write results.json, results.csv and pareto PNGs into this folder (new, or one sdfbench wrote)")
-    p.add_argument("--baseline", metavar="OLD.json", help="show what changed against an earlier results.json")
-    p.add_argument("--sweep", metavar="FILE.toml", help="a sweep file ({method = {param = [values]}}) instead of the preset")
+    p.add_argument(
+        "--out",
+        metavar="DIR",
+        type=out_folder("--out"),
+        help="write results.json, results.csv and pareto PNGs into this folder (new, or one sdfbench wrote)",
+    )
+    p.add_argument(
+        "--baseline", metavar="OLD.json", help="show what changed against an earlier results.json"
+    )
+    p.add_argument(
+        "--sweep",
+        metavar="FILE.toml",
+        help="a sweep file ({method = {param = [values]}}) instead of the preset",
+    )
     p.add_argument("--device", help=DEVICE_HELP)
     p.set_defaults(func=cmd_bench)
 
 
 def cmd_bench(args) -> int:
     from ..bench import sweep as bench
+
     scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
     unique_scene_names(scenes)
     check_device(args.device)
     if args.repeats < 1:
         raise InputError("--repeats", "", "must be >= 1")
-    old = load_results(args.baseline, bench.check_results, "results.json of `sdfbench bench`") if args.baseline else None
+    old = (
+        load_results(args.baseline, bench.check_results, "results.json of `sdfbench bench`")
+        if args.baseline
+        else None
+    )
     sweep = bench.load_sweep(args.sweep) if args.sweep else None
     size = "auto" if args.size == "auto" else parse_size(args.size)
-    data = bench.run_bench(scenes, quick=args.quick, size=size, repeats=args.repeats,
-                           progress=not args.json, sweep=sweep, device=args.device)
+    data = bench.run_bench(
+        scenes,
+        quick=args.quick,
+        size=size,
+        repeats=args.repeats,
+        progress=not args.json,
+        sweep=sweep,
+        device=args.device,
+    )
     if args.out:
         with fileio.atomic_folder(args.out) as out:
             fileio.write_json(out / "results.json", data)
             fileio.write_text(out / "results.csv", bench.to_csv(data))
             for sc in scenes:
-                fileio.write_bytes(out / f"pareto_{fileio.unique_name(sc.name)}.png", bench.pareto_png(data, sc.name))
+                fileio.write_bytes(
+                    out / f"pareto_{fileio.unique_name(sc.name)}.png",
+                    bench.pareto_png(data, sc.name),
+                )
     if args.json:
         print(fileio.dumps(data))
     else:
         print(bench.format_results(data))
     if old is not None:
         changes = bench.baseline_diff(data, old)
-        print("\nchanges against the baseline beyond the noise:" if changes else "\nno change beyond the noise",
-              file=sys.stderr if args.json else sys.stdout)
+        print(
+            "\nchanges against the baseline beyond the noise:"
+            if changes
+            else "\nno change beyond the noise",
+            file=sys.stderr if args.json else sys.stdout,
+        )
         for line in changes:
             print("  " + line, file=sys.stderr if args.json else sys.stdout)
     return 0
 
 
 def _report(sub):
-    p = sub.add_parser("report", help="self-contained HTML report (default: the bundled scenes, quick preset)")
+    p = sub.add_parser(
+        "report", help="self-contained HTML report (default: the bundled scenes, quick preset)"
+    )
     p.add_argument("scenes", nargs="*", help="scene files (default: the bundled scenes)")
-    p.add_argument("--out", default=None, type=out_folder("--out"),
-                   help="report folder, new or one sdfbench wrote (default reports/latest)")
-    p.add_argument("--from", dest="from_dir", metavar="DIR", help="read results.json / table.json from DIR instead of running")
+    p.add_argument(
+        "--out",
+        default=None,
+        type=out_folder("--out"),
+        help="report folder, new or one sdfbench wrote (default reports/latest)",
+    )
+    p.add_argument(
+        "--from",
+        dest="from_dir",
+        metavar="DIR",
+        help="read results.json / table.json from DIR instead of running",
+    )
     p.add_argument("--device", help=DEVICE_HELP)
-    p.add_argument("--width", type=image_width("--width"), default=320, metavar="W",
-                   help="width of the frames of the per-scene sections, pixels (the camera's if smaller; "
-                        "at a scene's golden width, 160, its shipped reference is used; other widths build "
-                        "and cache a certified reference)")
-    p.add_argument("--jobs", type=job_count("--jobs"), metavar="N",
-                   help="processes for the untimed work (PoCL's first compiles, the stability cases), run "
-                        "before anything is timed (default: $SDFBENCH_JOBS, else the cores this process may use)")
+    p.add_argument(
+        "--width",
+        type=image_width("--width"),
+        default=320,
+        metavar="W",
+        help="width of the frames of the per-scene sections, pixels (the camera's if smaller; "
+        "at a scene's golden width, 160, its shipped reference is used; other widths build "
+        "and cache a certified reference)",
+    )
+    p.add_argument(
+        "--jobs",
+        type=job_count("--jobs"),
+        metavar="N",
+        help="processes for the untimed work (PoCL's first compiles, the stability cases), run "
+        "before anything is timed (default: $SDFBENCH_JOBS, else the cores this process may use)",
+    )
     p.set_defaults(func=cmd_report)
 
 
 def cmd_report(args) -> int:
     from pathlib import Path
+
     from ..bench import sweep as bench
     from ..bench.stress import check_stress
     from ..bench.table import format_table
     from ..paths import default_report_dir
     from ..report.html import build_report, check_given
+
     out = Path(args.out) if args.out else fileio.check_folder_target(default_report_dir(), "--out")
     given = {}
     if args.from_dir:
@@ -374,32 +579,49 @@ def cmd_report(args) -> int:
         src = Path(args.from_dir)
         if not src.is_dir():
             raise InputError("--from", "", f"no such folder: {args.from_dir}")
-        for name, use, what in (("results.json", bench.check_results, "results.json of `sdfbench bench`"),
-                                ("table.json", format_table, "table.json of `sdfbench table --json`"),
-                                ("stress.json", check_stress, "stress.json of `sdfbench stress --json`")):
+        for name, use, what in (
+            ("results.json", bench.check_results, "results.json of `sdfbench bench`"),
+            ("table.json", format_table, "table.json of `sdfbench table --json`"),
+            ("stress.json", check_stress, "stress.json of `sdfbench stress --json`"),
+        ):
             if (src / name).exists():
                 given[name] = load_results(src / name, use, what)
         if not given:
-            raise InputError("--from", "", f"{args.from_dir} holds none of results.json, table.json, stress.json")
+            raise InputError(
+                "--from", "", f"{args.from_dir} holds none of results.json, table.json, stress.json"
+            )
         check_given(given, {name: src / name for name in given})
     scenes = [load_scene(p) for p in (args.scenes or bundled_scenes())]
     unique_scene_names(scenes)
     check_device(args.device)
     with fileio.atomic_folder(out) as tmp:
         # scenes the user names all get their speed section; the bundled set gets BENCH_SCENES'
-        build_report(scenes, tmp, given=given, device=args.device, speed_scenes=scenes if args.scenes else None,
-                     width=args.width, jobs=args.jobs or default_jobs())
+        build_report(
+            scenes,
+            tmp,
+            given=given,
+            device=args.device,
+            speed_scenes=scenes if args.scenes else None,
+            width=args.width,
+            jobs=args.jobs or default_jobs(),
+        )
     size = sum(f.stat().st_size for f in out.rglob("*") if f.is_file())
     print(f"report: {out / 'index.html'} ({size / 1e6:.1f} MB)")
     return 0
 
 
 def _stress(sub):
-    p = sub.add_parser("stress", help="the stability cases x methods, measured against closed forms")
+    p = sub.add_parser(
+        "stress", help="the stability cases x methods, measured against closed forms"
+    )
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
-    p.add_argument("--jobs", type=job_count("--jobs"), metavar="N",
-                   help="processes the cases run in (none is timed; default: $SDFBENCH_JOBS, else the cores "
-                        "this process may use)")
+    p.add_argument(
+        "--jobs",
+        type=job_count("--jobs"),
+        metavar="N",
+        help="processes the cases run in (none is timed; default: $SDFBENCH_JOBS, else the cores "
+        "this process may use)",
+    )
     p.set_defaults(func=cmd_stress)
 
 
@@ -407,6 +629,7 @@ def cmd_stress(args) -> int:
     """The cases, their rows, then each declared expectation's outcome; exit 1 on a surprise (an
     expected break that did not happen, or an unexpected one), 0 otherwise."""
     from ..bench.stress import format_judgement, format_rows, judge, run_cases
+
     cases = run_cases(progress=not args.json, jobs=args.jobs or default_jobs())
     results = judge(cases)
     rows = [r for rs in cases.values() for r in rs]
@@ -419,6 +642,15 @@ def cmd_stress(args) -> int:
 
 
 # The commands in the order of `sdfbench --help`: name -> the function that adds its parser.
-COMMANDS = {"render": _render, "rays": _rays, "reference": _reference, "golden": _golden,
-            "compare": _compare, "grid": _grid, "table": _table, "bench": _bench, "report": _report,
-            "stress": _stress}
+COMMANDS = {
+    "render": _render,
+    "rays": _rays,
+    "reference": _reference,
+    "golden": _golden,
+    "compare": _compare,
+    "grid": _grid,
+    "table": _table,
+    "bench": _bench,
+    "report": _report,
+    "stress": _stress,
+}

@@ -10,14 +10,16 @@ import errno
 import sys
 import warnings
 
-from .args import Parser
-from .commands import COMMANDS
 from ..errors import DeviceError, InputError, SdfbenchWarning, printable
 from ..versions import __version__
+from .args import Parser
+from .commands import COMMANDS
 
 
 def build_parser() -> Parser:
-    ap = Parser(prog="sdfbench", description="Accuracy and speed of sphere tracing implicit surfaces.")
+    ap = Parser(
+        prog="sdfbench", description="Accuracy and speed of sphere tracing implicit surfaces."
+    )
     ap.add_argument("--version", action="version", version=f"sdfbench {__version__}")
     ap.add_argument("--debug", action="store_true", help="show tracebacks")
     sub = ap.add_subparsers(dest="command", required=True, parser_class=Parser)
@@ -77,6 +79,7 @@ def check_outputs_are_not_inputs(args) -> None:
     """`InputError` before any work where an output file is one of the command's own inputs
     (``render in.toml --out in.toml`` would replace the scene with a frame)."""
     import os
+
     inputs = []
     for name in INPUT_ARGS:
         v = getattr(args, name, None)
@@ -91,16 +94,23 @@ def check_outputs_are_not_inputs(args) -> None:
             except OSError:
                 continue
             if same:
-                raise InputError(flag, "", f"{out} is also this command's input ({given}); "
-                                 "writing there would replace it: give another output path")
+                raise InputError(
+                    flag,
+                    "",
+                    f"{out} is also this command's input ({given}); "
+                    "writing there would replace it: give another output path",
+                )
 
 
 def _run(argv, debug: bool) -> int:
     try:
         args = build_parser().parse_args(argv)
         check_outputs_are_not_inputs(args)
-        if hasattr(args, "device"):  # every command that runs kernels: the device is found before any work
+        if hasattr(
+            args, "device"
+        ):  # every command that runs kernels: the device is found before any work
             from ..trace.runtime import select_device
+
             select_device(args.device)
         return int(args.func(args) or 0)
     except InputError as e:
@@ -123,7 +133,10 @@ def _run(argv, debug: bool) -> int:
             # a path the user gave that the system refuses (too long, a loop of links): bad input
             print(f"sdfbench: error: {e.filename or ''}: {e.strerror}", file=sys.stderr)
             return 2
-        print(f"sdfbench: internal error: {type(e).__name__}: {e} (run with --debug for the traceback)", file=sys.stderr)
+        print(
+            f"sdfbench: internal error: {type(e).__name__}: {e} (run with --debug for the traceback)",
+            file=sys.stderr,
+        )
         return 1
 
 

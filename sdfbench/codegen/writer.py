@@ -86,8 +86,12 @@ class CLWriter:
         self.lane = lane
         self.packet = packet
         self.lines: list[str] = []
-        self._params: list[np.ndarray] = []  # the parameter buffer in pieces (large node data: blobs)
-        self._offsets: dict[bytes, int] = {}  # data put before: scene_fd and scene_seg share one copy
+        self._params: list[
+            np.ndarray
+        ] = []  # the parameter buffer in pieces (large node data: blobs)
+        self._offsets: dict[
+            bytes, int
+        ] = {}  # data put before: scene_fd and scene_seg share one copy
         self.n_params = 0
         self._n = 0
 
@@ -164,7 +168,9 @@ class CLWriter:
             k, out, sq = int(b), None, a
             while k:
                 if k & 1:
-                    out = sq if out is None else self.let(f"{self.operand(out)} * {self.operand(sq)}")
+                    out = (
+                        sq if out is None else self.let(f"{self.operand(out)} * {self.operand(sq)}")
+                    )
                 k >>= 1
                 if k:
                     sq = self.let(f"{self.operand(sq)} * {self.operand(sq)}")
@@ -192,17 +198,23 @@ class CLWriter:
         off = self.put(img)
         i = self._fresh()
         self.lines.append(f"real ir{i}, ig{i}, ib{i};")
-        self.lines.append(f"image_bilinear(P + {off}, {w}, {h}, {self.operand(u)}, {self.operand(v)}, &ir{i}, &ig{i}, &ib{i});")
+        self.lines.append(
+            f"image_bilinear(P + {off}, {w}, {h}, {self.operand(u)}, {self.operand(v)}, &ir{i}, &ig{i}, &ib{i});"
+        )
         return Sym(f"ir{i}", self), Sym(f"ig{i}", self), Sym(f"ib{i}", self)
 
     def particle_flow(self, center, radius, x, y, z):
         """(qx, qy, qz, fallback): particle.cl's flow from (x, y, z) to the sphere helper (scalar
         code: the texture pass of a particle texture with precompute = false)."""
         from ..scene.textures import particle_grad_h
+
         i = self._fresh()
         L = self.literal
-        args = ", ".join([self.operand(v) for v in (x, y, z)] + [L(c) for c in center]
-                         + [L(radius), L(particle_grad_h(self.double, radius))])
+        args = ", ".join(
+            [self.operand(v) for v in (x, y, z)]
+            + [L(c) for c in center]
+            + [L(radius), L(particle_grad_h(self.double, radius))]
+        )
         self.lines.append(f"real qx{i}, qy{i}, qz{i};")
         self.lines.append(f"const int qf{i} = particle_flow({args}, P, &qx{i}, &qy{i}, &qz{i});")
         return tuple(Sym(f"{c}{i}", self) for c in ("qx", "qy", "qz", "qf"))
@@ -238,16 +250,23 @@ class CLWriter:
                 soff = self.put(_blob_cull_table(centers, radii))
                 if self.packet:
                     return self._blob_cull_loop(len(centers), off, soff, xo, yo, zo, terms(""))
-            return [f"for (int k = 0; k < {len(centers)}; ++k) {{",
-                    f"    __global const real* q = P + {off} + 8 * k;", *terms(""), "}"]
+            return [
+                f"for (int k = 0; k < {len(centers)}; ++k) {{",
+                f"    __global const real* q = P + {off} + 8 * k;",
+                *terms(""),
+                "}",
+            ]
         return self._blob_cell_loop(cells, tab, cf, xo, yo, zo, self.literal, terms("in"), i)
 
     def _blob_cull_loop(self, n, off, soff, xo, yo, zo, terms):
         """Statements: the box of the lanes' points (`lane_minL`, `lane_maxL`), then the terms of
         each of the `n` blobs (table rows at `off`) that `blob_box_bits` lists for it from the cull
         table at `soff` (`_blob_cull_table`), in the blobs' order."""
-        box = ", ".join(f"{b}{a} = lane_{f}L(ALL_LANES, {v})"
-                        for b, f in (("l", "min"), ("h", "max")) for a, v in zip("xyz", (xo, yo, zo)))
+        box = ", ".join(
+            f"{b}{a} = lane_{f}L(ALL_LANES, {v})"
+            for b, f in (("l", "min"), ("h", "max"))
+            for a, v in zip("xyz", (xo, yo, zo))
+        )
         return [
             "{",
             f"    const float {box};",
@@ -281,11 +300,15 @@ class CLWriter:
             f"    const TI outside = {out};",
             # clamped in float, before the conversion: fmax/fmin return 0 for a NaN, and a NaN or an
             # infinity converted to int is undefined (LLVM: poison, which reached a load's index)
-            *(f"    const TI c{k} = TO_TI(floor(fmin(fmax(({v} - {l}) * {inv}, {L(0.0)}), {L(nk - 1)})));"
-              for k, (v, l, nk) in enumerate(zip((xo, yo, zo), lo, cells.n))),
+            *(
+                f"    const TI c{k} = TO_TI(floor(fmin(fmax(({v} - {l}) * {inv}, {L(0.0)}), {L(nk - 1)})));"
+                for k, (v, l, nk) in enumerate(zip((xo, yo, zo), lo, cells.n))
+            ),
             f"    {cell} = outside ? (TI)(-1) : (c0 * {n1} + c1) * {n2} + c2;",
-            *(f"    const {T} sq{i}_{k} = fmax(fmax({l} - {v}, {v} - {h}), {L(0.0)});"
-              for k, (v, l, h) in enumerate(zip((xo, yo, zo), lo, hi))),
+            *(
+                f"    const {T} sq{i}_{k} = fmax(fmax({l} - {v}, {v} - {h}), {L(0.0)});"
+                for k, (v, l, h) in enumerate(zip((xo, yo, zo), lo, hi))
+            ),
             f"    {cf} = sqrt({gap}) + {L(cells.rcap)};  // outside the box: no blob within the distance to it",
             "}",
             f"TI {todo} = ALL_LANES;",
@@ -310,7 +333,9 @@ class CLWriter:
         nx, ny, nz = vals.shape
         o = [self.literal(v) for v in origin]
         args = ", ".join(self.operand(v) for v in (x, y, z))
-        return self.let(f"GRID_TRILINEAR(P + {off}, {nx}, {ny}, {nz}, {o[0]}, {o[1]}, {o[2]}, {self.literal(h)}, {args})")
+        return self.let(
+            f"GRID_TRILINEAR(P + {off}, {nx}, {ny}, {nz}, {o[0]}, {o[1]}, {o[2]}, {self.literal(h)}, {args})"
+        )
 
     def blobs(self, centers, radii, threshold, x, y, z):
         """Wyvill blobs: one loop over all of them, or (from BLOB_CELLS_MIN blobs) over the list
@@ -335,10 +360,17 @@ class CLWriter:
         def terms(mask):
             m = f"{mask} & " if mask else ""
             if one_radius:
-                least = f"        {far} = SEL({mask}, fmin({far}, r2), {far});" if mask else f"        {far} = fmin({far}, r2);"
+                least = (
+                    f"        {far} = SEL({mask}, fmin({far}, r2), {far});"
+                    if mask
+                    else f"        {far} = fmin({far}, r2);"
+                )
             else:
-                least = (f"        {far} = SEL({m}~nr, fmin({far}, r2), {far});" if mask else
-                         f"        {far} = SEL(nr, {far}, fmin({far}, r2));")
+                least = (
+                    f"        {far} = SEL({m}~nr, fmin({far}, r2), {far});"
+                    if mask
+                    else f"        {far} = SEL(nr, {far}, fmin({far}, r2));"
+                )
             return [
                 f"        const {T} dx = {xo} - q[0], dy = {yo} - q[1], dz = {zo} - q[2];",
                 f"        const {T} r2 = dx * dx + dy * dy + dz * dz;",
@@ -348,15 +380,26 @@ class CLWriter:
                 f"            const {T} u2 = r2 * q[6];",
                 f"            {s} += SEL(nr & (u2 < 1), 1 + u2 * ({a} + u2 * ({b} + u2 * {c})), 0);",
                 f"            {lip} += SEL(nr, q[5], 0);",
-                *([] if one_radius else [f"            {dn} = SEL(nr, fmin({dn}, sqrt(r2) - q[3]), {dn});"]),
+                *(
+                    []
+                    if one_radius
+                    else [f"            {dn} = SEL(nr, fmin({dn}, sqrt(r2) - q[3]), {dn});"]
+                ),
                 "        }",
             ]
-        self.lines.append(f"{T} {s} = 0, {lip} = 0, {'' if one_radius else f'{dn} = INFINITY, '}{far} = INFINITY, {cf} = INFINITY;")
+
+        self.lines.append(
+            f"{T} {s} = 0, {lip} = 0, {'' if one_radius else f'{dn} = INFINITY, '}{far} = INFINITY, {cf} = INFINITY;"
+        )
         self.lines += self._blob_loop(centers, radii, cf, xo, yo, zo, terms, i)
-        nearest = f"sqrt({far}) - {L(rcap)}" if one_radius else f"fmin({dn}, sqrt({far}) - {L(rcap)})"
+        nearest = (
+            f"sqrt({far}) - {L(rcap)}" if one_radius else f"fmin({dn}, sqrt({far}) - {L(rcap)})"
+        )
         dn2 = self.let(f"fmin({nearest}, {cf})")
         f = self.let(f"{L(threshold)} - {s}")
-        local = self.let(f"fmin({L(rcap)}, fabs({f}) / fmax({lip}, {L(tolerances.TINY_LIPSCHITZ)}))")
+        local = self.let(
+            f"fmin({L(rcap)}, fabs({f}) / fmax({lip}, {L(tolerances.TINY_LIPSCHITZ)}))"
+        )
         d = self.let(f"SEL({f} > 0, fmax({dn2}, {local}), -{local})")
         return f, d
 
@@ -384,6 +427,7 @@ class CLWriter:
                 f"            {gx} += k * dx; {gy} += k * dy; {gz} += k * dz;",
                 "        }",
             ]
+
         self.lines.append(f"{T} {s} = 0, {gx} = 0, {gy} = 0, {gz} = 0, {cf} = INFINITY;")
         self.lines += self._blob_loop(centers, radii, cf, xo, yo, zo, terms, i, cull=True)
         f = self.let(f"{L(threshold)} - {s}")
@@ -397,8 +441,12 @@ class CLWriter:
         i = self._fresh()
         lam, cf, vv, reach = f"bg{i}", f"bc{i}", f"bv{i}", f"br{i}"
         L = self.literal
-        a2, b4, c6 = (L(k * v) for k, v in zip((2, 4, 6), WYVILL))  # C'(u) = u (2a + u^2 (4b + 6c u^2))
-        xo, yo, zo, vxo, vyo, vzo, so, bo = (self.operand(v) for v in (x, y, z, vx, vy, vz, s, ball))
+        a2, b4, c6 = (
+            L(k * v) for k, v in zip((2, 4, 6), WYVILL)
+        )  # C'(u) = u (2a + u^2 (4b + 6c u^2))
+        xo, yo, zo, vxo, vyo, vzo, so, bo = (
+            self.operand(v) for v in (x, y, z, vx, vy, vz, s, ball)
+        )
         T = self.lane
         peak, top = L(WYVILL_PEAK), L(WYVILL_SLOPE)
 
@@ -423,8 +471,11 @@ class CLWriter:
                 f"            {lam} += SEL({m}(umin < 1), sl * q[7], 0);",
                 "        }",
             ]
+
         self.lines.append(f"{T} {lam} = 0, {cf} = INFINITY;")
-        self.lines.append(f"const {T} {vv} = fmax({vxo} * {vxo} + {vyo} * {vyo} + {vzo} * {vzo}, {L(1e-30)}), "
-                          f"{reach} = {so} * sqrt({vv});")
+        self.lines.append(
+            f"const {T} {vv} = fmax({vxo} * {vxo} + {vyo} * {vyo} + {vzo} * {vzo}, {L(1e-30)}), "
+            f"{reach} = {so} * sqrt({vv});"
+        )
         self.lines += self._blob_loop(centers, radii, cf, xo, yo, zo, terms, i)
         return self.let(f"{lam} * sqrt({vv})")

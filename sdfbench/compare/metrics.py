@@ -39,8 +39,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..errors import InputError
 from .. import pinhole
+from ..errors import InputError
 from ..frame import BUDGET, DISAGREE, MESH_ONLY, MISS, Frame
 from ..stats import stats
 
@@ -96,21 +96,40 @@ class Metrics:
             row(g, d[g], "" if g == "depth_voxels" else "  (scene units)" if g == "depth" else "")
         row("normal_deg", d["normal_deg"])
         m = d["mask"]
-        lines.append(f"{'mask':<18}false_hit {m['false_hit']}  false_miss {m['false_miss']}  "
-                     f"mismatch {m['mismatch_fraction']:.4%}  iou {_fmt(m['iou'])}")
+        lines.append(
+            f"{'mask':<18}false_hit {m['false_hit']}  false_miss {m['false_miss']}  "
+            f"mismatch {m['mismatch_fraction']:.4%}  iou {_fmt(m['iou'])}"
+        )
         if d["stepped_through"] is None:
-            lines.append(f"{'stepped_through':<18}{d['stepped_through_hits']} hits past the reference; "
-                         "non-hits unknown (the frame has no t_end)")
+            lines.append(
+                f"{'stepped_through':<18}{d['stepped_through_hits']} hits past the reference; "
+                "non-hits unknown (the frame has no t_end)"
+            )
         else:
-            lines.append(f"{'stepped_through':<18}{d['stepped_through']:.4%} ({d['stepped_through_count']} px)  "
-                         f"stalled {d['stalled']:.4%} ({d['stalled_count']} px)")
+            lines.append(
+                f"{'stepped_through':<18}{d['stepped_through']:.4%} ({d['stepped_through_count']} px)  "
+                f"stalled {d['stalled']:.4%} ({d['stalled_count']} px)"
+            )
         row("steps", d["steps"])
-        row("reference_error", {k: d["reference_error"][k] for k in ("p99", "max")}, "  (scene units)")
+        row(
+            "reference_error",
+            {k: d["reference_error"][k] for k in ("p99", "max")},
+            "  (scene units)",
+        )
         if d["mesh_error"] is not None:
-            row("mesh_error", {k: d["mesh_error"][k] for k in ("p50", "p99", "max")}, "  (the reference's own mesh)")
+            row(
+                "mesh_error",
+                {k: d["mesh_error"][k] for k in ("p50", "p99", "max")},
+                "  (the reference's own mesh)",
+            )
         st = d["status"]
-        lines.append(f"{'status test':<18}" + "  ".join(f"{k} {v}" for k, v in st["test"].items() if v))
-        lines.append(f"{'status reference':<18}" + "  ".join(f"{k} {v}" for k, v in st["reference"].items() if v))
+        lines.append(
+            f"{'status test':<18}" + "  ".join(f"{k} {v}" for k, v in st["test"].items() if v)
+        )
+        lines.append(
+            f"{'status reference':<18}"
+            + "  ".join(f"{k} {v}" for k, v in st["reference"].items() if v)
+        )
         return "\n".join(lines)
 
 
@@ -140,9 +159,17 @@ def reference_voxel(ref: Frame, voxel: float | None = None, src: str = "referenc
     reference's own (its ``meta``), else `InputError` (a foreign reference names none: give it)."""
     h = voxel if voxel is not None else ref.meta.get("voxel")
     if h is None:
-        raise InputError(src, "meta.voxel", "the reference names no voxel size (a foreign frame?); give --voxel H")
+        raise InputError(
+            src,
+            "meta.voxel",
+            "the reference names no voxel size (a foreign frame?); give --voxel H",
+        )
     if isinstance(h, bool) or not isinstance(h, (int, float)) or not np.isfinite(h) or h <= 0:
-        raise InputError(src, "meta.voxel" if voxel is None else "--voxel", f"expected a positive number, got {h!r}")
+        raise InputError(
+            src,
+            "meta.voxel" if voxel is None else "--voxel",
+            f"expected a positive number, got {h!r}",
+        )
     return float(h)
 
 
@@ -152,20 +179,30 @@ def check_pair(test: Frame, ref: Frame, test_src: str = "test", ref_src: str = "
     ref.check(ref_src)
     if test.shape != ref.shape:
         (h, w), (rh, rw) = test.shape, ref.shape
-        raise InputError(test_src, "depth", f"frame is {w}x{h}, the reference {rw}x{rh}: render the test with "
-                         f"--size {rw}x{rh} (in Python: size=({rw}, {rh})), or build the reference with --size {w}x{h} "
-                         f"(sdf_reference(scene, size=({w}, {h})))")
+        raise InputError(
+            test_src,
+            "depth",
+            f"frame is {w}x{h}, the reference {rw}x{rh}: render the test with "
+            f"--size {rw}x{rh} (in Python: size=({rw}, {rh})), or build the reference with --size {w}x{h} "
+            f"(sdf_reference(scene, size=({w}, {h})))",
+        )
     a, b = test.meta.get("scene_hash"), ref.meta.get("scene_hash")
     if a and b and a != b:
-        raise InputError(test_src, "meta.scene_hash", f"frame of scene {test.meta.get('scene', '?')!r} ({a}), "
-                         f"the reference of {ref.meta.get('scene', '?')!r} ({b}): compare frames of one scene "
-                         "(rebuild the reference with `sdfbench reference SCENE`)")
+        raise InputError(
+            test_src,
+            "meta.scene_hash",
+            f"frame of scene {test.meta.get('scene', '?')!r} ({a}), "
+            f"the reference of {ref.meta.get('scene', '?')!r} ({b}): compare frames of one scene "
+            "(rebuild the reference with `sdfbench reference SCENE`)",
+        )
 
 
 MIN_COS = 1e-3  # |n . d| floor in eps / |n . d| (a ray exactly along the surface)
 
 
-def _through_tolerance(test: Frame, ref: Frame, h: float, bound: np.ndarray) -> tuple[np.ndarray, str]:
+def _through_tolerance(
+    test: Frame, ref: Frame, h: float, bound: np.ndarray
+) -> tuple[np.ndarray, str]:
     """How far past the reference's hit a test may end and not have stepped through: the larger
     of the test's eps / |n . d| (eps * t for eps_mode relative) and the reference's bound, with
     d from the camera the reference records; without that camera or the test's eps (a foreign
@@ -177,8 +214,11 @@ def _through_tolerance(test: Frame, ref: Frame, h: float, bound: np.ndarray) -> 
     # above eps, and the closed form rounded to float32 was flagged on 1284 pixels without it
     t_ref = np.where(np.isfinite(ref.depth), np.abs(ref.depth.astype(float)), 0.0)
     t_end = test.extra.get("t_end")
-    coarsest = max((np.dtype(a.dtype) for a in (test.depth, t_end) if a is not None and a.dtype.kind == "f"),
-                   key=lambda dt: np.finfo(dt).eps, default=np.dtype(np.float64))
+    coarsest = max(
+        (np.dtype(a.dtype) for a in (test.depth, t_end) if a is not None and a.dtype.kind == "f"),
+        key=lambda dt: np.finfo(dt).eps,
+        default=np.dtype(np.float64),
+    )
     bound = bound + np.spacing(t_ref.astype(coarsest)).astype(float)
     if not cam or not isinstance(eps, (int, float)) or isinstance(eps, bool):
         return 2 * h + bound, "2 h + reference bound + the test's depth quantisation"
@@ -186,8 +226,14 @@ def _through_tolerance(test: Frame, ref: Frame, h: float, bound: np.ndarray) -> 
     d = pinhole.directions(cam["eye"], cam["target"], cam["up"], cam["fov_y"], (W, H))
     cos = np.abs(np.sum(ref.normal.astype(float) * d, -1))
     with np.errstate(invalid="ignore"):
-        e = eps * np.where(np.isfinite(ref.depth), ref.depth, 0) if params.get("eps_mode") == "relative" else eps
-    return np.maximum(e / np.maximum(cos, MIN_COS), bound), "max(eps / |n.d|, reference bound + the test's depth quantisation)"
+        e = (
+            eps * np.where(np.isfinite(ref.depth), ref.depth, 0)
+            if params.get("eps_mode") == "relative"
+            else eps
+        )
+    return np.maximum(
+        e / np.maximum(cos, MIN_COS), bound
+    ), "max(eps / |n.d|, reference bound + the test's depth quantisation)"
 
 
 def _through_and_stalled(test: Frame, ref: Frame, rh, th, ahead, tol):
@@ -218,11 +264,14 @@ def shadow_metrics(test: Frame, ref: Frame, both: np.ndarray) -> dict | None:
     # the upper-bounded forms ([expect] bounds): disagreement = 1 - agreement (undecided counts),
     # false_lit = lit in the test where the reference is in shadow (a march that stepped over an
     # occluder: the wrong answer, not a missing one), both over the judged pixels
-    return {"disagreement": float(np.mean(a[m] != b[m])) if n else None,
-            "false_lit": float(np.sum(m & (b == 1) & (a == 0)) / n) if n else None,
-            "agreement": float(np.mean(a[m] == b[m])) if n else None, "judged": n,
-            "acne": float(np.sum(lit & (a == 1)) / max(int(lit.sum()), 1)) if lit.any() else None,
-            "undecided": int(np.sum(both[..., None] & (a == 2)))}
+    return {
+        "disagreement": float(np.mean(a[m] != b[m])) if n else None,
+        "false_lit": float(np.sum(m & (b == 1) & (a == 0)) / n) if n else None,
+        "agreement": float(np.mean(a[m] == b[m])) if n else None,
+        "judged": n,
+        "acne": float(np.sum(lit & (a == 1)) / max(int(lit.sum()), 1)) if lit.any() else None,
+        "undecided": int(np.sum(both[..., None] & (a == 2))),
+    }
 
 
 def uv_metrics(test: Frame, ref: Frame, both: np.ndarray) -> dict | None:
@@ -240,8 +289,13 @@ def uv_metrics(test: Frame, ref: Frame, both: np.ndarray) -> dict | None:
     d = np.abs(a[m].astype(np.float64) - b[m])
     d[:, 0] = np.minimum(d[:, 0], 1.0 - d[:, 0])
     w, h = ref.meta.get("uv_texels") or (1, 1)
-    return {"uv": stats(d.max(-1), ("p50", "p99", "max")), "texels": stats(np.maximum(d[:, 0] * w, d[:, 1] * h), ("p50", "p99", "max")),
-            "pixels": int(m.sum()), "fallback_test": int(np.sum(both & fa)), "fallback_reference": int(np.sum(both & fb))}
+    return {
+        "uv": stats(d.max(-1), ("p50", "p99", "max")),
+        "texels": stats(np.maximum(d[:, 0] * w, d[:, 1] * h), ("p50", "p99", "max")),
+        "pixels": int(m.sum()),
+        "fallback_test": int(np.sum(both & fa)),
+        "fallback_reference": int(np.sum(both & fb)),
+    }
 
 
 def color_metrics(test: Frame, ref: Frame, both: np.ndarray) -> dict | None:
@@ -252,11 +306,16 @@ def color_metrics(test: Frame, ref: Frame, both: np.ndarray) -> dict | None:
     if a is None or b is None or not both.any():
         return None
     from skimage.metrics import structural_similarity
+
     a, b = a.astype(np.float64), b.astype(np.float64)
     mse = float(np.mean((a[both] - b[both]) ** 2))
     _, smap = structural_similarity(a, b, channel_axis=-1, data_range=1.0, full=True)
-    return {"psnr": 10 * math.log10(1.0 / mse) if mse > 0 else None, "identical": mse == 0,
-            "ssim": float(smap[both].mean()), "pixels": int(both.sum())}
+    return {
+        "psnr": 10 * math.log10(1.0 / mse) if mse > 0 else None,
+        "identical": mse == 0,
+        "ssim": float(smap[both].mean()),
+        "pixels": int(both.sum()),
+    }
 
 
 def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
@@ -268,7 +327,9 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
     # a pixel where f's first hit and the mesh's disagree (truth 3), or where nothing is certified
     # (truth 2: whether the reference hits there is not known either), is left out of every metric
     truth = ref.extra.get("truth")
-    judged = ~np.isin(truth, (MESH_ONLY, DISAGREE)) if truth is not None else np.ones(ref.shape, bool)
+    judged = (
+        ~np.isin(truth, (MESH_ONLY, DISAGREE)) if truth is not None else np.ones(ref.shape, bool)
+    )
     th, rh = test.hit & judged, ref.hit & judged
     both = th & rh
     err, ang = pixel_errors(test, ref)
@@ -290,15 +351,23 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
     rb = bound[certified]
     mesh = ref.extra.get("depth_mesh")
     with np.errstate(invalid="ignore"):  # inf - inf off the hits, masked
-        mesh_err = np.abs(mesh.astype(float) - ref.depth.astype(float))[certified] if mesh is not None else None
+        mesh_err = (
+            np.abs(mesh.astype(float) - ref.depth.astype(float))[certified]
+            if mesh is not None
+            else None
+        )
     data = {
         "depth": stats(err[certified]),
         "depth_voxels": stats(err[certified] / h),
         "depth_interior": stats(err[certified & ~sil]),
         "depth_silhouette": stats(err[certified & sil]),
         "normal_deg": stats(ang[both], ("p50", "p95", "p99", "max")),
-        "mask": {"false_hit": fh, "false_miss": fm, "mismatch_fraction": (fh + fm) / th.size,
-                 "iou": (int(both.sum()) / either) if either else None},
+        "mask": {
+            "false_hit": fh,
+            "false_miss": fm,
+            "mismatch_fraction": (fh + fm) / th.size,
+            "iou": (int(both.sum()) / either) if either else None,
+        },
         "stepped_through": None if through is None else int(through.sum()) / n_ref,
         "stepped_through_count": None if through is None else int(through.sum()),
         "stalled": None if stalled is None else int(stalled.sum()) / n_ref,
@@ -307,20 +376,36 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
         "stepped_through_rule": rule,
         "budget_count": int(np.sum(test.status == BUDGET)),
         "status": {"test": test.status_counts(), "reference": ref.status_counts()},
-        "steps": stats(test.steps[test.steps > 0] if np.any(test.steps > 0) else np.zeros(0),
-                       ("mean", "p50", "p99", "max")),
-        "reference_error": ({"p99": stats(rb, ("p99",))["p99"], "max": stats(rb, ("max",))["max"],
-                             "certified_fraction": int(ref_certified.sum()) / max(int(ref_all.sum()), 1),
-                             "uncertified": int(np.sum(ref_all & ~ref_certified))} if known else
-                            {"p99": None, "max": None, "certified_fraction": None, "uncertified": None,
-                             "unknown": True}),
+        "steps": stats(
+            test.steps[test.steps > 0] if np.any(test.steps > 0) else np.zeros(0),
+            ("mean", "p50", "p99", "max"),
+        ),
+        "reference_error": (
+            {
+                "p99": stats(rb, ("p99",))["p99"],
+                "max": stats(rb, ("max",))["max"],
+                "certified_fraction": int(ref_certified.sum()) / max(int(ref_all.sum()), 1),
+                "uncertified": int(np.sum(ref_all & ~ref_certified)),
+            }
+            if known
+            else {
+                "p99": None,
+                "max": None,
+                "certified_fraction": None,
+                "uncertified": None,
+                "unknown": True,
+            }
+        ),
         "mesh_error": stats(mesh_err) if mesh_err is not None else None,
         "color": color_metrics(test, ref, both),
         "shadow": shadow_metrics(test, ref, both),
         "uv": uv_metrics(test, ref, both),
         "voxel": h,
-        "pixels": {"both_hit": int(both.sum()), "silhouette": int(np.sum(both & sil)),
-                   "excluded": int(np.sum(truth == DISAGREE)) if truth is not None else 0,
-                   "uncertain": int(np.sum(truth == MESH_ONLY)) if truth is not None else 0},
+        "pixels": {
+            "both_hit": int(both.sum()),
+            "silhouette": int(np.sum(both & sil)),
+            "excluded": int(np.sum(truth == DISAGREE)) if truth is not None else 0,
+            "uncertain": int(np.sum(truth == MESH_ONLY)) if truth is not None else 0,
+        },
     }
     return Metrics(data)

@@ -52,6 +52,7 @@ def check_bounds(m: Metrics, bounds: dict[str, float]) -> list[Check]:
     """Each bound judged against the metrics; `InputError` (key ``bounds``) for a key that takes
     no upper bound (a misspelling, with the nearest valid key; a group; a higher-is-better metric)."""
     from ..metric_keys import bound_key_error
+
     for key, bound in bounds.items():
         why = bound_key_error(key)
         if why:
@@ -65,25 +66,58 @@ def check_bounds(m: Metrics, bounds: dict[str, float]) -> list[Check]:
         if v is None:
             out.append(Check(key, None, bound, "no data", "no pixel is HIT in both frames"))
         elif m.get("reference_error").get("unknown") and key.startswith("depth"):
-            out.append(Check(key, v, bound, "pass" if v <= bound else "fail",
-                             "the reference's own error is unknown (a frame without depth_error_bound): "
-                             "this judges against it as if it were exact"))
+            out.append(
+                Check(
+                    key,
+                    v,
+                    bound,
+                    "pass" if v <= bound else "fail",
+                    "the reference's own error is unknown (a frame without depth_error_bound): "
+                    "this judges against it as if it were exact",
+                )
+            )
         elif key.startswith(JUDGED_ON_CERTIFIED) and _poorly_certified(m):
             re = m.get("reference_error")
-            out.append(Check(key, v, bound, "cannot judge",
-                             f"only {re['certified_fraction']:.2%} of the reference's hits (and the pixels it "
-                             f"leaves out) are certified ({re['uncertified']} are not): a fault may lie among them"))
+            out.append(
+                Check(
+                    key,
+                    v,
+                    bound,
+                    "cannot judge",
+                    f"only {re['certified_fraction']:.2%} of the reference's hits (and the pixels it "
+                    f"leaves out) are certified ({re['uncertified']} are not): a fault may lie among them",
+                )
+            )
         elif ref_err is not None and bound < ref_err:
-            out.append(Check(key, v, bound, "cannot judge",
-                             f"the bound is below the reference's own error {ref_err:.4g}"))
+            out.append(
+                Check(
+                    key,
+                    v,
+                    bound,
+                    "cannot judge",
+                    f"the bound is below the reference's own error {ref_err:.4g}",
+                )
+            )
         elif v > bound:
             out.append(Check(key, v, bound, "fail"))
         else:
             slack = bound > SLACK_FACTOR * max(v, 1e-300) and (ref_err is None or bound > ref_err)
-            out.append(Check(key, v, bound, "pass",
-                             (f"slack: bound is {bound / v:.3g}x the measured value" if v > 0 else
-                              "slack: measured 0") if slack else "",
-                             slack))
+            out.append(
+                Check(
+                    key,
+                    v,
+                    bound,
+                    "pass",
+                    (
+                        f"slack: bound is {bound / v:.3g}x the measured value"
+                        if v > 0
+                        else "slack: measured 0"
+                    )
+                    if slack
+                    else "",
+                    slack,
+                )
+            )
     return out
 
 

@@ -11,22 +11,30 @@ from pathlib import Path
 
 import numpy as np
 
-from ..bench import stress, sweep as bench, tessellation
 from .. import cache, fileio, plots
+from ..bench import stress, tessellation
+from ..bench import sweep as bench
+from ..bench.table import (
+    PAPER,
+    PUBLISHED_DEVICE,
+    PUBLISHED_FPS,
+    format_table,
+    plot_table,
+    run_table,
+)
+from ..compare.metrics import compare, pixel_errors
+from ..compare.testing import check_bounds
 from ..errors import InputError
-from ..progress import bar as progress_bar
-from ..trace import runtime as clrt
-from ..truth import golden
-from . import images
-from .verdict import matrix_png, verdict
-from ..scene import params as P
 from ..frame import STATUS_NAMES
 from ..methods import METHODS, TRACERS
-from ..compare.metrics import compare, pixel_errors
+from ..progress import bar as progress_bar
+from ..scene import params as P
 from ..scene.model import Scene
-from ..bench.table import PAPER, PUBLISHED_DEVICE, PUBLISHED_FPS, format_table, plot_table, run_table
-from ..compare.testing import check_bounds
+from ..trace import runtime as clrt
+from ..truth import golden
 from ..versions import __version__, code_hash, cpu_name, library_versions, source_revision
+from . import images
+from .verdict import matrix_png, verdict
 
 # Table 1 as the method measured it: its resolutions and iterations at 1280x1024, its accuracy
 # judged at the blobs' camera size, where the golden reference is shipped (`sdfbench table` judges
@@ -71,10 +79,14 @@ def _cached_images(k: str, img: _Images, make):
     """``make(recorder)``'s value with the images it put, cached under key `k` (JSON, the PNGs in
     base64) and written through `img`; the value's image paths are the ones `img` gave (a shared
     image's path is the first writer's)."""
+
     def record():
         rec = _Recorder()
         value = make(rec)
-        return {"value": value, "images": {n: base64.b64encode(b).decode("ascii") for n, b in rec.images.items()}}
+        return {
+            "value": value,
+            "images": {n: base64.b64encode(b).decode("ascii") for n, b in rec.images.items()},
+        }
 
     def pngs(entry) -> dict:  # raises on an entry of another shape (binascii.Error is a ValueError)
         if not isinstance(entry, dict) or "value" not in entry:
@@ -99,9 +111,19 @@ def _repath(v, moved: dict):
 def _drawn(name: str, data, draw) -> bytes:
     """The PNG ``draw()`` makes of the JSON-able `data` (a plot named `name`), drawn once per data
     and code (`versions.code_hash`) and kept in the result cache."""
-    k = cache.key("plot", name=name, data=hashlib.sha256(fileio.dumps(data).encode()).hexdigest(), code=code_hash())
-    return base64.b64decode(cache.data(k, lambda: base64.b64encode(draw()).decode("ascii"),
-                                       lambda v: base64.b64decode(v, validate=True)))
+    k = cache.key(
+        "plot",
+        name=name,
+        data=hashlib.sha256(fileio.dumps(data).encode()).hexdigest(),
+        code=code_hash(),
+    )
+    return base64.b64decode(
+        cache.data(
+            k,
+            lambda: base64.b64encode(draw()).decode("ascii"),
+            lambda v: base64.b64decode(v, validate=True),
+        )
+    )
 
 
 def _plot(img: _Images, name: str, data, draw) -> str:
@@ -112,19 +134,32 @@ def _plot(img: _Images, name: str, data, draw) -> str:
 def _frame_key(scene: Scene, method: str, size, device) -> tuple[str, dict]:
     """(cache key, resolved parameters) of the report's frame of `scene` by `method`."""
     p = P.resolve(method, scene.render, scene.expect.get(method, {}).get("params", {}))
-    return cache.key("frame", [scene], method=method, params=p, size=list(size), device=clrt.runtime(device).name), p
+    return cache.key(
+        "frame", [scene], method=method, params=p, size=list(size), device=clrt.runtime(device).name
+    ), p
 
 
 def _frame_for(scene: Scene, method: str, size, device):
     k, p = _frame_key(scene, method, size, device)
     from ..trace import render
-    return cache.frame(k, lambda: render(scene, method, size=size, device=device,
-                                         **scene.expect.get(method, {}).get("params", {}))), p
+
+    return cache.frame(
+        k,
+        lambda: render(
+            scene,
+            method,
+            size=size,
+            device=device,
+            **scene.expect.get(method, {}).get("params", {}),
+        ),
+    ), p
 
 
 def _short(c) -> str:
     v = "-" if c.value is None else f"{c.value:.3g}"
-    mark = {"pass": "ok", "fail": "FAIL", "cannot judge": "cannot judge", "no data": "no data"}[c.outcome]
+    mark = {"pass": "ok", "fail": "FAIL", "cannot judge": "cannot judge", "no data": "no data"}[
+        c.outcome
+    ]
     return f"{c.key} {v} <= {c.bound:.3g}: {mark}" + (" (slack)" if c.slack else "")
 
 
@@ -149,11 +184,20 @@ def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH)
     re-run with the same inputs encodes no image and computes no metric again."""
     size = golden.scaled_size(scene, width)
     ref, ref_kind = golden.best_reference(scene, size)
-    k = cache.key("section", [scene], size=list(size), width=width, expect=scene.expect, code=code_hash(),
-                  shown=[scene.description, scene.path],  # shown in the section, not in the scene hash
-                  reference=ref.meta.get("golden_sha256") or ref.meta.get("cache_entry"),
-                  frames=[_frame_key(scene, m, size, device)[0] for m in scene_methods(scene)])
-    return _cached_images(k, img, lambda rec: _make_section(scene, rec, device, size, ref, ref_kind))
+    k = cache.key(
+        "section",
+        [scene],
+        size=list(size),
+        width=width,
+        expect=scene.expect,
+        code=code_hash(),
+        shown=[scene.description, scene.path],  # shown in the section, not in the scene hash
+        reference=ref.meta.get("golden_sha256") or ref.meta.get("cache_entry"),
+        frames=[_frame_key(scene, m, size, device)[0] for m in scene_methods(scene)],
+    )
+    return _cached_images(
+        k, img, lambda rec: _make_section(scene, rec, device, size, ref, ref_kind)
+    )
 
 
 def _make_section(scene: Scene, img, device, size, ref, ref_kind) -> dict:
@@ -166,13 +210,23 @@ def _make_section(scene: Scene, img, device, size, ref, ref_kind) -> dict:
         frames[m] = _frame_for(scene, m, size, device)
         smax = max(smax, int(frames[m][0].steps.max()))
     rows = []
-    ref_imgs = {"depth": img.put(f"{name}.ref.depth.png", images.colormap_png(
-        np.where(ref.hit, ref.depth, np.nan), "viridis_r", dmin, dmax)),
-        "normal": img.put(f"{name}.ref.normal.png", images.rgb_png(images.normal_rgb(ref), lossy=True))}
+    ref_imgs = {
+        "depth": img.put(
+            f"{name}.ref.depth.png",
+            images.colormap_png(np.where(ref.hit, ref.depth, np.nan), "viridis_r", dmin, dmax),
+        ),
+        "normal": img.put(
+            f"{name}.ref.normal.png", images.rgb_png(images.normal_rgb(ref), lossy=True)
+        ),
+    }
     if "color" in ref.extra:  # a lit scene: its shaded reference (sRGB-encoded for the page)
-        ref_imgs["color"] = img.put(f"{name}.ref.color.png", images.rgb_png(images.srgb8(ref.extra["color"]), lossy=True))
+        ref_imgs["color"] = img.put(
+            f"{name}.ref.color.png", images.rgb_png(images.srgb8(ref.extra["color"]), lossy=True)
+        )
     if "uv_fallback" in ref.extra:  # where the reference's exact particle flow fell back
-        ref_imgs["uv_fallback"] = img.put(f"{name}.ref.uvfb.png", images.rgb_png(images.fallback_rgb(ref)))
+        ref_imgs["uv_fallback"] = img.put(
+            f"{name}.ref.uvfb.png", images.rgb_png(images.fallback_rgb(ref))
+        )
     for m, (fr, p) in frames.items():
         met = compare(fr, ref)
         err, ang = pixel_errors(fr, ref)
@@ -181,35 +235,87 @@ def _make_section(scene: Scene, img, device, size, ref, ref_kind) -> dict:
         known = scene.expect[m]["known_limit"] if m in scene.expect else None
         traced = fr.steps[fr.steps > 0]
         srange = (int(traced.min()), int(traced.max())) if traced.size else (1, 1)
-        rows.append({
-            "method": m, "params": bench.params_text({k: v for k, v in p.items() if v != P.PARAMS[k].default}) or "defaults",
-            "metrics": met.to_dict(),
-            "kernel_ms": fr.meta.get("timings", {}).get("kernel_ms"),
-            "checks": [{"line": c.line(), "short": _short(c), "slack": c.slack,
+        rows.append(
+            {
+                "method": m,
+                "params": bench.params_text(
+                    {k: v for k, v in p.items() if v != P.PARAMS[k].default}
+                )
+                or "defaults",
+                "metrics": met.to_dict(),
+                "kernel_ms": fr.meta.get("timings", {}).get("kernel_ms"),
+                "checks": [
+                    {
+                        "line": c.line(),
+                        "short": _short(c),
+                        "slack": c.slack,
                         # a failure the scene declares (its [expect.M] known_limit) is the method's
                         # known limit, shown apart from a regression
-                        "outcome": "known limit" if c.outcome == "fail" and known else c.outcome} for c in checks],
-            "known_limit": known, "steps_range": list(srange),
-            "img": {"depth": img.put(f"{name}.{m}.depth.png", images.colormap_png(
-                        np.where(fr.hit, fr.depth, np.nan), "viridis_r", dmin, dmax)),
-                    "normal": img.put(f"{name}.{m}.normal.png", images.rgb_png(images.normal_rgb(fr), lossy=True)),
+                        "outcome": "known limit" if c.outcome == "fail" and known else c.outcome,
+                    }
+                    for c in checks
+                ],
+                "known_limit": known,
+                "steps_range": list(srange),
+                "img": {
+                    "depth": img.put(
+                        f"{name}.{m}.depth.png",
+                        images.colormap_png(
+                            np.where(fr.hit, fr.depth, np.nan), "viridis_r", dmin, dmax
+                        ),
+                    ),
+                    "normal": img.put(
+                        f"{name}.{m}.normal.png", images.rgb_png(images.normal_rgb(fr), lossy=True)
+                    ),
                     # each method's steps on its own scale (a shared one hid a 14-33 range under 512)
-                    "steps": img.put(f"{name}.{m}.steps.png", images.colormap_png(
-                        np.where(fr.steps > 0, fr.steps, np.nan), "magma", srange[0], max(srange[1], srange[0] + 1), log=True)),
-                    "depth_err": img.put(f"{name}.{m}.derr.png", images.colormap_png(err, "inferno", 0, DEPTH_ERR_VMAX_VOXELS)),
-                    "normal_err": img.put(f"{name}.{m}.nerr.png", images.colormap_png(ang, "inferno", 0, 10.0)),
-                    "mask": img.put(f"{name}.{m}.mask.png", images.rgb_png(images.mask_overlay(fr, ref))),
-                    **(_shading_images(img, name, m, fr, ref) if "color" in ref.extra else {})},
-            "timings": fr.meta.get("timings", {})})
-    return {"name": scene.name, "anchor": name, "description": scene.description, "path": scene.path,
-            "judged": {r["method"]: judgement(r["checks"]) for r in rows},
-            "unsafe": scene.unsafe, "size": list(size), "voxel": h, "ref_kind": ref_kind,
-            "ref_res": ref.meta.get("params", {}).get("res"), "depth_range": [dmin, dmax], "steps_max": smax,
-            "certificate": ref.meta.get("certificate", {}), "mesh": ref.meta.get("mesh", {}),
-            "truth": ref.meta.get("truth"),
-            "mesh_measures": ref.meta.get("mesh_measures", {}),
-            "ref_img": ref_imgs, "rows": rows, "lit": "color" in ref.extra, "shading_err_vmax": SHADING_ERR_VMAX,
-            "uv_err_vmax": UV_ERR_VMAX_TEXELS}
+                    "steps": img.put(
+                        f"{name}.{m}.steps.png",
+                        images.colormap_png(
+                            np.where(fr.steps > 0, fr.steps, np.nan),
+                            "magma",
+                            srange[0],
+                            max(srange[1], srange[0] + 1),
+                            log=True,
+                        ),
+                    ),
+                    "depth_err": img.put(
+                        f"{name}.{m}.derr.png",
+                        images.colormap_png(err, "inferno", 0, DEPTH_ERR_VMAX_VOXELS),
+                    ),
+                    "normal_err": img.put(
+                        f"{name}.{m}.nerr.png", images.colormap_png(ang, "inferno", 0, 10.0)
+                    ),
+                    "mask": img.put(
+                        f"{name}.{m}.mask.png", images.rgb_png(images.mask_overlay(fr, ref))
+                    ),
+                    **(_shading_images(img, name, m, fr, ref) if "color" in ref.extra else {}),
+                },
+                "timings": fr.meta.get("timings", {}),
+            }
+        )
+    return {
+        "name": scene.name,
+        "anchor": name,
+        "description": scene.description,
+        "path": scene.path,
+        "judged": {r["method"]: judgement(r["checks"]) for r in rows},
+        "unsafe": scene.unsafe,
+        "size": list(size),
+        "voxel": h,
+        "ref_kind": ref_kind,
+        "ref_res": ref.meta.get("params", {}).get("res"),
+        "depth_range": [dmin, dmax],
+        "steps_max": smax,
+        "certificate": ref.meta.get("certificate", {}),
+        "mesh": ref.meta.get("mesh", {}),
+        "truth": ref.meta.get("truth"),
+        "mesh_measures": ref.meta.get("mesh_measures", {}),
+        "ref_img": ref_imgs,
+        "rows": rows,
+        "lit": "color" in ref.extra,
+        "shading_err_vmax": SHADING_ERR_VMAX,
+        "uv_err_vmax": UV_ERR_VMAX_TEXELS,
+    }
 
 
 SHADING_ERR_VMAX = 0.25  # the colour-difference heatmap's top (linear RGB, largest channel)
@@ -223,13 +329,21 @@ def judgement(checks: list[dict]) -> dict:
     known limit, cannot judge, pass or not judged, "worst": the worst check's short line, "line":
     its full line}.  A row with no declared check is "not judged", never a pass."""
     if not checks:
-        return {"outcome": "not judged", "label": "no check", "worst": "no check declared",
-                "line": "the scene declares no [expect] bound for this method"}
+        return {
+            "outcome": "not judged",
+            "label": "no check",
+            "worst": "no check declared",
+            "line": "the scene declares no [expect] bound for this method",
+        }
     worst = min(checks, key=lambda c: (WORST_FIRST.index(c["outcome"]), not c["slack"]))
     outcome = "cannot judge" if worst["outcome"] == "no data" else worst["outcome"]
     n_pass = sum(c["outcome"] == "pass" for c in checks)
-    label = {"pass": f"ok {n_pass}/{len(checks)}", "fail": "FAIL", "known limit": "known limit",
-             "cannot judge": "cannot judge"}[outcome]
+    label = {
+        "pass": f"ok {n_pass}/{len(checks)}",
+        "fail": "FAIL",
+        "known limit": "known limit",
+        "cannot judge": "cannot judge",
+    }[outcome]
     return {"outcome": outcome, "label": label, "worst": worst["short"], "line": worst["line"]}
 
 
@@ -242,9 +356,17 @@ def matrix(sections: list[dict]) -> dict:
         counts = {}
         for j in s["judged"].values():
             counts[j["outcome"]] = counts.get(j["outcome"], 0) + 1
-        headline = ", ".join(f"{n} {o}" for o in (*WORST_FIRST[:3], "pass", "not judged") if (n := counts.get(o)))
-        rows.append({"name": s["name"], "anchor": s["anchor"], "cells": {m: s["judged"].get(m) for m in methods},
-                     "headline": f"{len(s['judged'])} methods: {headline}"})
+        headline = ", ".join(
+            f"{n} {o}" for o in (*WORST_FIRST[:3], "pass", "not judged") if (n := counts.get(o))
+        )
+        rows.append(
+            {
+                "name": s["name"],
+                "anchor": s["anchor"],
+                "cells": {m: s["judged"].get(m) for m in methods},
+                "headline": f"{len(s['judged'])} methods: {headline}",
+            }
+        )
     return {"methods": methods, "rows": rows}
 
 
@@ -253,10 +375,19 @@ def _shading_images(img, name: str, m: str, fr, ref) -> dict:
     channel's |difference| in linear RGB, on the pixels hit in both)."""
     both = fr.hit & ref.hit
     diff = np.where(both, np.abs(fr.extra["color"] - ref.extra["color"]).max(-1), np.nan)
-    out = {"color": img.put(f"{name}.{m}.color.png", images.rgb_png(images.srgb8(fr.extra["color"]), lossy=True)),
-           "color_err": img.put(f"{name}.{m}.cerr.png", images.colormap_png(diff, "inferno", 0, SHADING_ERR_VMAX))}
+    out = {
+        "color": img.put(
+            f"{name}.{m}.color.png", images.rgb_png(images.srgb8(fr.extra["color"]), lossy=True)
+        ),
+        "color_err": img.put(
+            f"{name}.{m}.cerr.png", images.colormap_png(diff, "inferno", 0, SHADING_ERR_VMAX)
+        ),
+    }
     if "uv" in fr.extra and "uv" in ref.extra:
-        out["uv_err"] = img.put(f"{name}.{m}.uverr.png", images.rgb_png(images.uv_error_rgb(fr, ref, UV_ERR_VMAX_TEXELS)))
+        out["uv_err"] = img.put(
+            f"{name}.{m}.uverr.png",
+            images.rgb_png(images.uv_error_rgb(fr, ref, UV_ERR_VMAX_TEXELS)),
+        )
     return out
 
 
@@ -281,6 +412,7 @@ def _mitsuba_column(given: dict) -> bool:
     if "table.json" in given:
         return False  # not computed: the key is not used
     from ..trace.mitsuba import available
+
     return available()[0]
 
 
@@ -290,16 +422,36 @@ def check_given(given: dict, sources: dict) -> None:
     check passes but the page cannot show (an unknown method, a Pareto index out of range, a size
     of the wrong type) is `InputError` naming the file, not a crash after the scene sections."""
     import tempfile
+
     import jinja2
+
     for name, data in given.items():
         with tempfile.TemporaryDirectory(prefix="sdfbench-check-") as tmp:
             try:
-                build_report([], Path(tmp), given={name: data}, progress=False, speed_scenes=[], compute=False)
-            except (KeyError, TypeError, ValueError, IndexError, AttributeError, ZeroDivisionError,
-                    OverflowError, jinja2.TemplateError) as e:
+                build_report(
+                    [],
+                    Path(tmp),
+                    given={name: data},
+                    progress=False,
+                    speed_scenes=[],
+                    compute=False,
+                )
+            except (
+                KeyError,
+                TypeError,
+                ValueError,
+                IndexError,
+                AttributeError,
+                ZeroDivisionError,
+                OverflowError,
+                jinja2.TemplateError,
+            ) as e:
                 plots.pyplot().close("all")  # the figures a failed plot left open
-                raise InputError(str(sources[name]), "", f"not a {name} the report can show ({type(e).__name__}: "
-                                 f"{e})") from None
+                raise InputError(
+                    str(sources[name]),
+                    "",
+                    f"not a {name} the report can show ({type(e).__name__}: {e})",
+                ) from None
 
 
 def _stress(cases: dict) -> dict:
@@ -313,6 +465,7 @@ def _warm(scene: Scene, methods: list[str], size, device) -> None:
     kernels into its cache, so the frames rendered after, alone, find them there.  A failure is
     left for that render to report."""
     from ..trace import render
+
     for m in methods:
         try:
             render(scene, m, size=size, device=device, **scene.expect.get(m, {}).get("params", {}))
@@ -325,20 +478,32 @@ def _untimed_first(scenes: list[Scene], stress_key: str | None, device, width: i
     first compile of the kernels of every frame not yet cached (`_warm`); the stability cases when
     `stress_key` names an entry not cached yet.  Returns those cases' rows, or None."""
     from .. import workers
+
     cases = stress.case_calls() if stress_key and not cache.has(stress_key) else []
     warm = []
     for sc in scenes if jobs > 1 else ():  # in one process a warm-up would only render twice
         size = golden.scaled_size(sc, width)
-        missing = [m for m in scene_methods(sc) if not cache.has(_frame_key(sc, m, size, device)[0])]
+        missing = [
+            m for m in scene_methods(sc) if not cache.has(_frame_key(sc, m, size, device)[0])
+        ]
         if missing:
             warm.append((_warm, sc, missing, size, device))
     out = workers.run(cases + warm, jobs)  # the longest (the cases) first
-    return stress.cases_from(out[:len(cases)]) if cases else None
+    return stress.cases_from(out[: len(cases)]) if cases else None
 
 
-def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, device=None,
-                 progress: bool = True, speed_scenes: list[Scene] | None = None, width: int = REPORT_WIDTH,
-                 compute: bool = True, jobs: int = 1) -> Path:
+def build_report(
+    scenes: list[Scene],
+    out: Path,
+    *,
+    given: dict | None = None,
+    device=None,
+    progress: bool = True,
+    speed_scenes: list[Scene] | None = None,
+    width: int = REPORT_WIDTH,
+    compute: bool = True,
+    jobs: int = 1,
+) -> Path:
     """Write the report into the folder `out`; `given`: results read instead of run
     ({"results.json": bench result, "table.json": Table 1 result}, as `report --from` reads them);
     `speed_scenes`: the scenes of the speed section (default: those of `BENCH_SCENES` present);
@@ -346,6 +511,7 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     untimed work (`_untimed_first`)."""
     given = given or {}
     import jinja2
+
     t_all = time.perf_counter()
     out = Path(out)
     img = _Images(out)
@@ -353,10 +519,16 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     sections = []
     bar = progress_bar(len(scenes) + 4, "report", progress)
     # untimed work first, on every core, alone: nothing timed shares the cores with it
-    bar.set_postfix_str(f"compiling, stability cases ({jobs} processes)" if jobs > 1 else "stability cases")
+    bar.set_postfix_str(
+        f"compiling, stability cases ({jobs} processes)" if jobs > 1 else "stability cases"
+    )
     t = time.perf_counter()
     stress_parts = {"kind": "stress", "expectations": [e.shows for e in stress.EXPECT]}
-    stress_key = _result_key(device=device, **stress_parts) if compute and "stress.json" not in given else None
+    stress_key = (
+        _result_key(device=device, **stress_parts)
+        if compute and "stress.json" not in given
+        else None
+    )
     stress_cases = _untimed_first(scenes, stress_key, device, width, jobs) if compute else None
     bar.update(1)
     timings["untimed_s"] = time.perf_counter() - t
@@ -373,71 +545,137 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
     blobs = next((s for s in scenes if s.name == "blobs"), None)
     table = None
     if "table.json" in given or blobs is not None:
-        table = _given_or_cached(given, "table.json", device, lambda: run_table(
-            blobs, QUICK_TABLE["res"], QUICK_TABLE["iters"], QUICK_TABLE["size"], repeats=QUICK_TABLE["repeats"],
-            device=device, progress=False, accuracy_size=golden.golden_size(blobs)), kind="table",
+        table = _given_or_cached(
+            given,
+            "table.json",
+            device,
+            lambda: run_table(
+                blobs,
+                QUICK_TABLE["res"],
+                QUICK_TABLE["iters"],
+                QUICK_TABLE["size"],
+                repeats=QUICK_TABLE["repeats"],
+                device=device,
+                progress=False,
+                accuracy_size=golden.golden_size(blobs),
+            ),
+            kind="table",
             scenes=[blobs] if blobs else [],
             mitsuba=_mitsuba_column(given),  # a table without the peer's column is not one with it
             judged_at="golden",
-            **{k: list(v) if isinstance(v, tuple) else v for k, v in QUICK_TABLE.items()})
+            **{k: list(v) if isinstance(v, tuple) else v for k, v in QUICK_TABLE.items()},
+        )
     table_view = None
     if table:
         by = {(c["res"], c["iters"]): c for c in table["cells"]}
-        table_view = {"data": table, "res": sorted({c["res"] for c in table["cells"]}),
-                      "iters": sorted({c["iters"] for c in table["cells"]}), "by": by,
-                      "published": PUBLISHED_FPS, "paper": PAPER, "published_device": PUBLISHED_DEVICE,
-                      "text": format_table(table),
-                      "plot": _plot(img, "table1.png", table, lambda: plot_table(table))}
+        table_view = {
+            "data": table,
+            "res": sorted({c["res"] for c in table["cells"]}),
+            "iters": sorted({c["iters"] for c in table["cells"]}),
+            "by": by,
+            "published": PUBLISHED_FPS,
+            "paper": PAPER,
+            "published_device": PUBLISHED_DEVICE,
+            "text": format_table(table),
+            "plot": _plot(img, "table1.png", table, lambda: plot_table(table)),
+        }
     bar.update(1)
     timings["table_s"] = time.perf_counter() - t
 
     # speed / accuracy (quick bench on a few scenes, or results.json from --from)
     bar.set_postfix_str("speed / accuracy")
     t = time.perf_counter()
-    bscenes = speed_scenes if speed_scenes is not None else [s for s in scenes if s.name in BENCH_SCENES]
+    bscenes = (
+        speed_scenes if speed_scenes is not None else [s for s in scenes if s.name in BENCH_SCENES]
+    )
     bres = None
     if "results.json" in given or bscenes:
-        bres = _given_or_cached(given, "results.json", device, lambda: bench.run_bench(
-            bscenes, quick=True, size="auto", repeats=3, progress=False, device=device),
-            kind="bench", scenes=bscenes, preset="quick", size="auto")
+        bres = _given_or_cached(
+            given,
+            "results.json",
+            device,
+            lambda: bench.run_bench(
+                bscenes, quick=True, size="auto", repeats=3, progress=False, device=device
+            ),
+            kind="bench",
+            scenes=bscenes,
+            preset="quick",
+            size="auto",
+        )
     bench_view = None
     if bres:
         bench_view = {"data": bres, "scenes": []}
         for name, front in bres["pareto"].items():
-            rows = [dict(r, index=i, frontier=i in front) for i, r in enumerate(bres["results"]) if r["scene"] == name]
+            rows = [
+                dict(r, index=i, frontier=i in front)
+                for i, r in enumerate(bres["results"])
+                if r["scene"] == name
+            ]
             trade = tessellation.trade(bres["results"], name)
-            bench_view["scenes"].append({
-                "name": name, "size": rows[0]["size"] if rows else None, "rows": rows,
-                "sizing": bres.get("sizes", {}).get(name),
-                "plot": _plot(img, f"pareto_{fileio.unique_name(name)}.png", [bres, name],
-                              lambda: bench.pareto_png(bres, name)),
-                "trade": trade,
-                "trade_plot": _plot(img, f"tessellation_{fileio.unique_name(name)}.png", [trade, name],
-                                    lambda: tessellation.trade_png(trade, name))
-                if trade["mesh"] else None})
+            bench_view["scenes"].append(
+                {
+                    "name": name,
+                    "size": rows[0]["size"] if rows else None,
+                    "rows": rows,
+                    "sizing": bres.get("sizes", {}).get(name),
+                    "plot": _plot(
+                        img,
+                        f"pareto_{fileio.unique_name(name)}.png",
+                        [bres, name],
+                        lambda name=name: bench.pareto_png(bres, name),
+                    ),
+                    "trade": trade,
+                    "trade_plot": _plot(
+                        img,
+                        f"tessellation_{fileio.unique_name(name)}.png",
+                        [trade, name],
+                        lambda trade=trade, name=name: tessellation.trade_png(trade, name),
+                    )
+                    if trade["mesh"]
+                    else None,
+                }
+            )
     bar.update(1)
     timings["bench_s"] = time.perf_counter() - t
 
     # stability: the stress cases, each expectation's outcome (or stress.json from --from)
     bar.set_postfix_str("stability")
     t = time.perf_counter()
-    stress_data = (_given_or_cached(given, "stress.json", device,
-                                    lambda: _stress(stress_cases or stress.run_cases(progress=False)),
-                                    **stress_parts)
-                   if compute or "stress.json" in given else {"rows": [], "expectations": []})
+    stress_data = (
+        _given_or_cached(
+            given,
+            "stress.json",
+            device,
+            lambda: _stress(stress_cases or stress.run_cases(progress=False)),
+            **stress_parts,
+        )
+        if compute or "stress.json" in given
+        else {"rows": [], "expectations": []}
+    )
     bar.update(1)
     timings["stress_s"] = time.perf_counter() - t
     bar.close()
 
-    cbars = {c: _plot(img, f"cbar_{c}.png", c, lambda: images.colormap_png(np.tile(np.linspace(0, 1, 256), (10, 1)),
-                                                                            c, 0, 1))
-             for c in ("viridis_r", "inferno", "magma")}
+    cbars = {
+        c: _plot(
+            img,
+            f"cbar_{c}.png",
+            c,
+            lambda c=c: images.colormap_png(np.tile(np.linspace(0, 1, 256), (10, 1)), c, 0, 1),
+        )
+        for c in ("viridis_r", "inferno", "magma")
+    }
     rt = clrt.runtime(device)
-    env = {**rt.info(), "cpu": cpu_name(), "versions": library_versions(),
-           "date": datetime.datetime.now().isoformat(timespec="seconds"),
-           "command": " ".join(["sdfbench"] + sys.argv[1:]), "source": source_revision(),
-           "bench_measured": (bres or {}).get("environment", {}).get("date"),
-           "table_measured": (table or {}).get("measured")}
+    env = {
+        **rt.info(),
+        "cpu": cpu_name(),
+        "versions": library_versions(),
+        "date": datetime.datetime.now().isoformat(timespec="seconds"),
+        "command": " ".join(["sdfbench"] + sys.argv[1:]),
+        "source": source_revision(),
+        "bench_measured": (bres or {}).get("environment", {}).get("date"),
+        "table_measured": (table or {}).get("measured"),
+    }
     # the raw results beside the page: `report --from` this folder reads them back
     if bres:
         fileio.write_json(out / "results.json", bres)
@@ -445,19 +683,34 @@ def build_report(scenes: list[Scene], out: Path, *, given: dict | None = None, d
         fileio.write_json(out / "table.json", table)
     fileio.write_json(out / "stress.json", stress_data)
     timings["total_s"] = time.perf_counter() - t_all
-    envj = jinja2.Environment(loader=jinja2.PackageLoader("sdfbench.report", "templates"),
-                              autoescape=jinja2.select_autoescape(["html"]), undefined=jinja2.StrictUndefined)
+    envj = jinja2.Environment(
+        loader=jinja2.PackageLoader("sdfbench.report", "templates"),
+        autoescape=jinja2.select_autoescape(["html"]),
+        undefined=jinja2.StrictUndefined,
+    )
     envj.filters["g"] = lambda v, f="{:.3g}": "-" if v is None else f.format(v)
     envj.filters["pct"] = lambda v: "-" if v is None else f"{v:.2%}"
     mat = matrix(sections)
     if mat["rows"]:  # the matrix as a picture too (README's, kept in docs/)
         title = f"sdfbench {__version__} on {rt.name}: worst check of each scene and method against its [expect] bounds"
-        fileio.write_bytes(out / "verdict.png", _drawn("verdict.png", [mat, title], lambda: matrix_png(mat, title)))
+        fileio.write_bytes(
+            out / "verdict.png", _drawn("verdict.png", [mat, title], lambda: matrix_png(mat, title))
+        )
     html = envj.get_template("report.html").render(
-        sections=sections, matrix=mat, table=table_view, bench=bench_view, stress=stress_data, env=env, timings=timings,
+        sections=sections,
+        matrix=mat,
+        table=table_view,
+        bench=bench_view,
+        stress=stress_data,
+        env=env,
+        timings=timings,
         verdict=verdict(bres),
-        version=__version__, status_names=STATUS_NAMES, mask_colours=images.MASK_COLOURS,
+        version=__version__,
+        status_names=STATUS_NAMES,
+        mask_colours=images.MASK_COLOURS,
         status_colours={STATUS_NAMES[k]: v for k, v in images.STATUS_COLOURS.items()},
-        depth_err_vmax=DEPTH_ERR_VMAX_VOXELS, cbars=cbars)
+        depth_err_vmax=DEPTH_ERR_VMAX_VOXELS,
+        cbars=cbars,
+    )
     fileio.write_text(out / "index.html", html)
     return out / "index.html"

@@ -16,12 +16,19 @@ STATUS_COLOURS = {BUDGET: (255, 170, 0), INSIDE: (160, 0, 255), INVALID: (255, 0
 def _figure_png(img, *, cmap, label, vmin=None, vmax=None, log=False, title="") -> bytes:
     plt = plots.pyplot()
     from matplotlib.colors import LogNorm
+
     H, W = img.shape[:2]
     fig, ax = plt.subplots(figsize=(max(3.0, W / 100 + 1.2), max(2.4, H / 100 + 0.4)), dpi=100)
     norm = LogNorm(vmin=vmin, vmax=vmax) if log else None
     cm = plt.get_cmap(cmap).with_extremes(bad="#202020")
-    im = ax.imshow(np.ma.masked_invalid(img), cmap=cm, norm=norm,
-                   vmin=None if log else vmin, vmax=None if log else vmax, interpolation="nearest")
+    im = ax.imshow(
+        np.ma.masked_invalid(img),
+        cmap=cm,
+        norm=norm,
+        vmin=None if log else vmin,
+        vmax=None if log else vmax,
+        interpolation="nearest",
+    )
     ax.set_axis_off()
     if title:
         ax.set_title(title, fontsize=9)
@@ -37,7 +44,15 @@ def depth_png(frame: Frame, title="depth") -> bytes:
 def steps_png(frame: Frame, title="steps") -> bytes:
     s = np.where(frame.steps > 0, frame.steps.astype(float), np.nan)
     vmax = float(np.nanmax(s)) if np.isfinite(s).any() else 1.0
-    return _figure_png(s, cmap="magma", label="evaluations per ray", vmin=1, vmax=max(vmax, 2), log=True, title=title)
+    return _figure_png(
+        s,
+        cmap="magma",
+        label="evaluations per ray",
+        vmin=1,
+        vmax=max(vmax, 2),
+        log=True,
+        title=title,
+    )
 
 
 def error_png(err: np.ndarray, label: str, title: str = "", vmax=None) -> bytes:
@@ -63,8 +78,11 @@ def rgb_png(rgb: np.ndarray, *, lossy: bool = False) -> bytes:
     third of the bytes at 5 ms a frame, where median cut took 100; the report's numbers come from
     the frames, never from its images)."""
     from PIL import Image
+
     rgb = np.ascontiguousarray(rgb, np.uint8)
-    packed = (rgb[..., 0].astype(np.uint32) << 16) | (rgb[..., 1].astype(np.uint32) << 8) | rgb[..., 2]
+    packed = (
+        (rgb[..., 0].astype(np.uint32) << 16) | (rgb[..., 1].astype(np.uint32) << 8) | rgb[..., 2]
+    )
     colours, index = np.unique(packed, return_inverse=True)
     if len(colours) <= 256:
         palette = np.stack([colours >> 16, colours >> 8, colours], -1).astype(np.uint8)
@@ -80,6 +98,7 @@ def rgb_png(rgb: np.ndarray, *, lossy: bool = False) -> bytes:
 def indexed_png(index: np.ndarray, palette: np.ndarray) -> bytes:
     """PNG of (H, W) integer `index` into `palette` ((n <= 256, 3) uint8): an indexed PNG."""
     from PIL import Image
+
     im = Image.fromarray(np.asarray(index, np.uint8), "P")
     im.putpalette(np.asarray(palette, np.uint8).ravel().tobytes())
     buf = io.BytesIO()
@@ -101,7 +120,9 @@ def write_frame_pngs(frame: Frame, folder: str | Path, stem: str) -> list[Path]:
     folder = Path(folder)
     out = []
     kinds = [("depth", depth_png(frame, f"{stem}: depth")), ("normal", rgb_png(normal_rgb(frame)))]
-    if frame.steps.any():  # a frame without step counts (a mesh reference, a foreign frame) gets none
+    if (
+        frame.steps.any()
+    ):  # a frame without step counts (a mesh reference, a foreign frame) gets none
         kinds.append(("steps", steps_png(frame, f"{stem}: steps")))
     if "color" in frame.extra:
         kinds.append(("color", rgb_png(srgb8(frame.extra["color"]))))
@@ -112,9 +133,12 @@ def write_frame_pngs(frame: Frame, folder: str | Path, stem: str) -> list[Path]:
     return out
 
 
-def colormap_png(values: np.ndarray, cmap: str, vmin: float, vmax: float, *, log: bool = False) -> bytes:
+def colormap_png(
+    values: np.ndarray, cmap: str, vmin: float, vmax: float, *, log: bool = False
+) -> bytes:
     """Fast heatmap PNG (no figure): nan pixels dark grey.  The report draws the colour bar."""
     import matplotlib
+
     v = np.asarray(values, float)
     if log:
         v = np.log10(np.maximum(v, vmin))
@@ -142,12 +166,15 @@ def uv_error_rgb(test: Frame, ref: Frame, vmax: float) -> np.ndarray:
     shorter way round) on the pixels hit in both, inferno from 0 to vmax; cyan where either frame
     fell back (`uv_fallback`), dark grey off the common hits."""
     import matplotlib
+
     both = test.hit & ref.hit
     d = np.abs(test.extra["uv"].astype(np.float64) - ref.extra["uv"])
     d[..., 0] = np.minimum(d[..., 0], 1.0 - d[..., 0])
     w, h = ref.meta.get("uv_texels") or (1, 1)
     err = np.maximum(d[..., 0] * w, d[..., 1] * h)
-    rgb = (matplotlib.colormaps["inferno"](np.clip(err / vmax, 0, 1))[..., :3] * 255).astype(np.uint8)
+    rgb = (matplotlib.colormaps["inferno"](np.clip(err / vmax, 0, 1))[..., :3] * 255).astype(
+        np.uint8
+    )
     rgb[~both] = (32, 32, 32)
     fb = np.zeros(test.shape, bool)
     for f in (test, ref):

@@ -18,8 +18,12 @@ MASK_TARGET = 0.001  # mask mismatch, fraction of the image
 def _meets(r: dict, target: float) -> bool:
     size = r.get("scene_size")
     err = r["metrics"]["depth"]["p99"]
-    return (size is not None and err is not None
-            and err <= target * size and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET)
+    return (
+        size is not None
+        and err is not None
+        and err <= target * size
+        and r["metrics"]["mask"]["mismatch_fraction"] <= MASK_TARGET
+    )
 
 
 def cheapest(results: list[dict], scene: str, method: str, target: float) -> dict | None:
@@ -30,7 +34,12 @@ def cheapest(results: list[dict], scene: str, method: str, target: float) -> dic
 def _cell(r: dict | None) -> dict | None:
     if r is None:
         return None
-    return {"params": r["params"], "ms": r["kernel_ms"], "vs_embree": r.get("vs_embree"), "vs_mitsuba": r.get("vs_mitsuba")}
+    return {
+        "params": r["params"],
+        "ms": r["kernel_ms"],
+        "vs_embree": r.get("vs_embree"),
+        "vs_mitsuba": r.get("vs_mitsuba"),
+    }
 
 
 def verdict(bench: dict | None) -> dict | None:
@@ -49,20 +58,37 @@ def verdict(bench: dict | None) -> dict | None:
         per = {m: {t: _cell(cheapest(results, sc, m, t)) for t in TARGETS} for m in methods}
         best = {}
         for t in TARGETS:
-            cands = [(c["ms"], m, c) for m in methods if (c := per[m][t]) is not None and METHODS[m].tracer]
+            cands = [
+                (c["ms"], m, c)
+                for m in methods
+                if (c := per[m][t]) is not None and METHODS[m].tracer
+            ]
             best[t] = dict(min(cands)[2], method=min(cands)[1]) if cands else None
         out.append({"name": sc, "best": best, "methods": per})
-    return {"targets": TARGETS, "mask_target": MASK_TARGET, "scenes": out,
-            "sentences": {m: _sentence(m, out, results) for m in methods}}
+    return {
+        "targets": TARGETS,
+        "mask_target": MASK_TARGET,
+        "scenes": out,
+        "sentences": {m: _sentence(m, out, results) for m in methods},
+    }
 
 
 def _sentence(method: str, scenes: list[dict], results: list[dict]) -> str:
     """Where the method wins (the targets and scenes where it is the cheapest tracer to meet them)
     and where it breaks (scenes where no configuration of it meets even the loosest target)."""
     t0 = TARGETS[0]
-    wins = [(s["name"], t) for s in scenes for t in TARGETS if (s["best"][t] or {}).get("method") == method]
-    broke = [s["name"] for s in scenes if s["methods"][method][t0] is None
-             and any(r["scene"] == s["name"] and r["method"] == method for r in results)]
+    wins = [
+        (s["name"], t)
+        for s in scenes
+        for t in TARGETS
+        if (s["best"][t] or {}).get("method") == method
+    ]
+    broke = [
+        s["name"]
+        for s in scenes
+        if s["methods"][method][t0] is None
+        and any(r["scene"] == s["name"] and r["method"] == method for r in results)
+    ]
     finest = {}
     for s in scenes:
         met = [t for t in TARGETS if s["methods"][method][t] is not None]
@@ -70,11 +96,15 @@ def _sentence(method: str, scenes: list[dict], results: list[dict]) -> str:
             finest[s["name"]] = min(met)
     parts = []
     if METHODS[method].peer == "embree":
-        parts.append("the Embree peer on its own marching-cubes mesh (its hits and triangle normals judged "
-                     "against the certified depth)")
+        parts.append(
+            "the Embree peer on its own marching-cubes mesh (its hits and triangle normals judged "
+            "against the certified depth)"
+        )
     elif METHODS[method].peer == "mitsuba":
-        parts.append("the Mitsuba 3 peer: its sdfgrid shape on a grid of the scene, on the same rays (the root "
-                     "of the grid's trilinear interpolant, not refined on f)")
+        parts.append(
+            "the Mitsuba 3 peer: its sdfgrid shape on a grid of the scene, on the same rays (the root "
+            "of the grid's trilinear interpolant, not refined on f)"
+        )
     if wins:
         parts.append("cheapest tracer for " + ", ".join(f"{t:g} on {n}" for n, t in wins))
     if finest:
@@ -85,8 +115,13 @@ def _sentence(method: str, scenes: list[dict], results: list[dict]) -> str:
 
 
 # the matrix cells' colours, as the page's stylesheet has them (templates/report.html, .m-*)
-MATRIX_COLOURS = {"pass": "#cdeccd", "fail": "#f6c4c4", "known limit": "#d3def2", "cannot judge": "#e2e2e2",
-                  "not judged": "#ffffff"}
+MATRIX_COLOURS = {
+    "pass": "#cdeccd",
+    "fail": "#f6c4c4",
+    "known limit": "#d3def2",
+    "cannot judge": "#e2e2e2",
+    "not judged": "#ffffff",
+}
 
 
 def matrix_png(mat: dict, title: str) -> bytes:
@@ -94,19 +129,38 @@ def matrix_png(mat: dict, title: str) -> bytes:
     coloured by its outcome and labelled as on the page ("-": the method does not take the
     scene).  The report writes it beside index.html (verdict.png): the picture README shows."""
     from .. import plots
+
     plt = plots.pyplot()
     methods, rows = mat["methods"], mat["rows"]
     fig, ax = plt.subplots(figsize=(1.0 + 1.05 * len(methods), 0.6 + 0.26 * len(rows)), dpi=110)
     ax.set_axis_off()
     text = [[(r["cells"][m] or {}).get("label", "-") for m in methods] for r in rows]
-    colours = [[MATRIX_COLOURS[c["outcome"]] if (c := r["cells"][m]) else "#f7f7f7" for m in methods] for r in rows]
-    tab = ax.table(cellText=text, cellColours=colours, rowLabels=[r["name"] for r in rows], colLabels=methods,
-                   loc="center", cellLoc="center")
+    colours = [
+        [MATRIX_COLOURS[c["outcome"]] if (c := r["cells"][m]) else "#f7f7f7" for m in methods]
+        for r in rows
+    ]
+    tab = ax.table(
+        cellText=text,
+        cellColours=colours,
+        rowLabels=[r["name"] for r in rows],
+        colLabels=methods,
+        loc="center",
+        cellLoc="center",
+    )
     tab.auto_set_font_size(False)
     tab.set_fontsize(7)
     tab.scale(1.0, 1.25)
-    handles = [plt.Rectangle((0, 0), 1, 1, facecolor=c, edgecolor="#999") for c in MATRIX_COLOURS.values()]
-    ax.legend(handles, list(MATRIX_COLOURS), loc="upper center", bbox_to_anchor=(0.5, 0.0), ncol=len(MATRIX_COLOURS),
-              fontsize=7, frameon=False)
+    handles = [
+        plt.Rectangle((0, 0), 1, 1, facecolor=c, edgecolor="#999") for c in MATRIX_COLOURS.values()
+    ]
+    ax.legend(
+        handles,
+        list(MATRIX_COLOURS),
+        loc="upper center",
+        bbox_to_anchor=(0.5, 0.0),
+        ncol=len(MATRIX_COLOURS),
+        fontsize=7,
+        frameon=False,
+    )
     ax.set_title(title, fontsize=8)
     return plots.png(fig)

@@ -33,7 +33,9 @@ def _wyvill_peak() -> float:
 
 
 WYVILL_PEAK = _wyvill_peak()  # about 0.5035
-WYVILL_SLOPE = float(wyvill_slope(WYVILL_PEAK))  # max |C'| on [0, 1]: L of C(|p - c| / R) times R, about 1.5836
+WYVILL_SLOPE = float(
+    wyvill_slope(WYVILL_PEAK)
+)  # max |C'| on [0, 1]: L of C(|p - c| / R) times R, about 1.5836
 
 
 def blob_table(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
@@ -93,7 +95,9 @@ class BlobCells:
         return cell, np.where(outside, box + self.rcap, self.far[np.maximum(cell, 0)])
 
     def _ijk(self, p):
-        return np.clip(np.floor((p - self.lo) * (1.0 / self.size)).astype(np.int64), 0, np.array(self.n) - 1)
+        return np.clip(
+            np.floor((p - self.lo) * (1.0 / self.size)).astype(np.int64), 0, np.array(self.n) - 1
+        )
 
     @functools.cached_property
     def padded(self) -> np.ndarray:
@@ -106,17 +110,26 @@ class BlobCells:
         out[rows, cols] = self.index
         return out
 
-    def listed(self, p: np.ndarray, cell: np.ndarray, centers: np.ndarray, grown2: np.ndarray) -> np.ndarray:
+    def listed(
+        self, p: np.ndarray, cell: np.ndarray, centers: np.ndarray, grown2: np.ndarray
+    ) -> np.ndarray:
         """(N, blobs) bool: whether each blob is in the list of each point's cell (False outside
         the box): the same box-distance test that built the lists, recomputed for these points."""
         c0 = self.lo + self.size * self._ijk(p)  # (N, 3) the cells' low corners
-        gap = np.maximum(np.maximum(c0[:, None, :] - centers[None], centers[None] - (c0[:, None, :] + self.size)), 0.0)
+        gap = np.maximum(
+            np.maximum(
+                c0[:, None, :] - centers[None], centers[None] - (c0[:, None, :] + self.size)
+            ),
+            0.0,
+        )
         return ((gap**2).sum(-1) < grown2[None]) & (cell[:, None] >= 0)
 
 
 BLOB_CELLS_MAX = 32  # cells per axis at most (memory of the lists)
 BLOB_FAR_NONE = 1e30  # a cell that lists every blob has no unlisted blob to be near
-BLOB_CHUNK_ENTRIES = 1 << 24  # cells x blobs computed at once when building the lists (128 MB float64)
+BLOB_CHUNK_ENTRIES = (
+    1 << 24
+)  # cells x blobs computed at once when building the lists (128 MB float64)
 
 
 @functools.lru_cache(maxsize=16)
@@ -139,7 +152,10 @@ def _blob_cells(key: bytes, n_blobs: int) -> BlobCells:
         d2 = 0.0  # squared distance from each cell box to each centre, separable per axis
         for axis in range(3):
             e0 = edges[axis]
-            gap = np.maximum(np.maximum(e0[:, None] - c[None, :, axis], c[None, :, axis] - (e0[:, None] + size)), 0.0)
+            gap = np.maximum(
+                np.maximum(e0[:, None] - c[None, :, axis], c[None, :, axis] - (e0[:, None] + size)),
+                0.0,
+            )
             shape = [1, 1, 1, len(c)]
             shape[axis] = n[axis]
             d2 = d2 + (gap**2).reshape(shape)
@@ -174,8 +190,12 @@ def blob_cells(centers: np.ndarray, radii: np.ndarray) -> BlobCells | None:
 def peak_slope(umin, umax):
     """max |C'(u)| over [umin, umax] (arrays): |C'| rises to its peak at WYVILL_PEAK, then falls
     to 0 at u = 1, so the maximum is the peak's if it lies in the range, else the nearer end's."""
-    top = np.where(umax < WYVILL_PEAK, wyvill_slope(np.minimum(umax, 1.0)), wyvill_slope(np.minimum(umin, 1.0)))
-    return np.where(umin >= 1.0, 0.0, np.where((umin <= WYVILL_PEAK) & (WYVILL_PEAK <= umax), WYVILL_SLOPE, top))
+    top = np.where(
+        umax < WYVILL_PEAK, wyvill_slope(np.minimum(umax, 1.0)), wyvill_slope(np.minimum(umin, 1.0))
+    )
+    return np.where(
+        umin >= 1.0, 0.0, np.where((umin <= WYVILL_PEAK) & (WYVILL_PEAK <= umax), WYVILL_SLOPE, top)
+    )
 
 
 def segment_lipschitz(centers, radii, x, y, z, vx, vy, vz, s, ball):
@@ -193,12 +213,19 @@ def segment_lipschitz(centers, radii, x, y, z, vx, vy, vz, s, ball):
     Returns lambda, float64 of their broadcast shape.
     """
     shape = np.broadcast(x, y, z, vx, vy, vz, s).shape
-    flat = [np.broadcast_to(np.asarray(a, float), shape).reshape(-1, 1) for a in (x, y, z, vx, vy, vz, s)]
+    flat = [
+        np.broadcast_to(np.asarray(a, float), shape).reshape(-1, 1)
+        for a in (x, y, z, vx, vy, vz, s)
+    ]
     pts = np.hstack(flat[:3])
     vv = flat[3] ** 2 + flat[4] ** 2 + flat[5] ** 2  # (n, 1)
     lam = np.zeros(pts.shape[0])
     cells = blob_cells(centers, radii)
-    short = np.zeros(len(lam), bool) if cells is None else (flat[6][:, 0] * np.sqrt(vv[:, 0]) <= cells.rcap)
+    short = (
+        np.zeros(len(lam), bool)
+        if cells is None
+        else (flat[6][:, 0] * np.sqrt(vv[:, 0]) <= cells.rcap)
+    )
     if short.any():  # through each point's cell list: (n, longest list) terms instead of (n, blobs)
         rows = np.flatnonzero(short)
         cell, _ = cells.locate(pts[rows])
@@ -206,16 +233,21 @@ def segment_lipschitz(centers, radii, x, y, z, vx, vy, vz, s, ball):
         chunk = max(1, 4_000_000 // pad.shape[1])
         for a in range(0, len(rows), chunk):
             r = rows[a : a + chunk]
-            ids = pad[cell[a : a + chunk]]  # cell -1 (outside the box: no support within rcap) reads the empty row
+            ids = pad[
+                cell[a : a + chunk]
+            ]  # cell -1 (outside the box: no support within rcap) reads the empty row
             k = np.maximum(ids, 0)
-            term = _segment_terms(centers[k], radii[k], pts[r], [f[r] for f in flat[3:6]], flat[6][r], vv[r], ball)
+            term = _segment_terms(
+                centers[k], radii[k], pts[r], [f[r] for f in flat[3:6]], flat[6][r], vv[r], ball
+            )
             lam[r] = np.where(ids >= 0, term, 0.0).sum(-1)
     rows = np.flatnonzero(~short)
     chunk = max(1, 4_000_000 // max(1, len(centers)))
     for a in range(0, len(rows), chunk):
         r = rows[a : a + chunk]
-        lam[r] = _segment_terms(centers[None], radii[None], pts[r], [f[r] for f in flat[3:6]], flat[6][r], vv[r],
-                                ball).sum(-1)
+        lam[r] = _segment_terms(
+            centers[None], radii[None], pts[r], [f[r] for f in flat[3:6]], flat[6][r], vv[r], ball
+        ).sum(-1)
     return (lam * np.sqrt(vv[:, 0])).reshape(shape)
 
 
@@ -257,7 +289,9 @@ def evaluate(centers, radii, threshold, x, y, z):
         cell, cell_far = cells.locate(p)
         grown2 = (radii + rcap) ** 2
     a, b, c = WYVILL
-    if cells is not None:  # through each point's cell list only: the same terms, a fraction of the work
+    if (
+        cells is not None
+    ):  # through each point's cell list only: the same terms, a fraction of the work
         pad = cells.padded
         chunk = max(1, 4_000_000 // pad.shape[1])
         for s in range(0, p.shape[0], chunk):

@@ -11,13 +11,23 @@ import numpy as np
 
 from .. import pinhole
 
-
 # The camera buffer of the kernels: name -> (offset, length).  One definition: `Camera.cl_args`
 # fills it, and the program assembly writes it as ``#define CAM_<NAME> <offset>``.
 # lo, hi, t_max: the scene bounds and the ray length, for the kernels that make their camera rays
 # (common.cl's make_ray, `sdfbench.trace.rays.ray_mode`).
-CL_LAYOUT = {"eye": (0, 3), "fwd": (3, 3), "right": (6, 3), "up": (9, 3), "tan_half_fov": (12, 1),
-             "aspect": (13, 1), "w": (14, 1), "h": (15, 1), "lo": (16, 3), "hi": (19, 3), "t_max": (22, 1)}
+CL_LAYOUT = {
+    "eye": (0, 3),
+    "fwd": (3, 3),
+    "right": (6, 3),
+    "up": (9, 3),
+    "tan_half_fov": (12, 1),
+    "aspect": (13, 1),
+    "w": (14, 1),
+    "h": (15, 1),
+    "lo": (16, 3),
+    "hi": (19, 3),
+    "t_max": (22, 1),
+}
 CL_SIZE = sum(n for _, n in CL_LAYOUT.values())
 
 
@@ -49,10 +59,19 @@ class Camera:
         `bounds` ((2, 3): lo, hi; default: all space) and `t_max` the kernels clip their rays to."""
         fwd, right, up = self.basis()
         lo, hi = (np.full(3, -math.inf), np.full(3, math.inf)) if bounds is None else bounds
-        values = {"eye": self.eye, "fwd": fwd, "right": right, "up": up,
-                  "tan_half_fov": math.tan(math.radians(self.fov_y) / 2),
-                  "aspect": self.width / self.height, "w": self.width, "h": self.height,
-                  "lo": lo, "hi": hi, "t_max": t_max}
+        values = {
+            "eye": self.eye,
+            "fwd": fwd,
+            "right": right,
+            "up": up,
+            "tan_half_fov": math.tan(math.radians(self.fov_y) / 2),
+            "aspect": self.width / self.height,
+            "w": self.width,
+            "h": self.height,
+            "lo": lo,
+            "hi": hi,
+            "t_max": t_max,
+        }
         out = np.empty(CL_SIZE)
         for name, (off, n) in CL_LAYOUT.items():
             out[off : off + n] = values[name]
@@ -65,8 +84,9 @@ class Camera:
         return o.astype(dtype), d.astype(dtype)
 
 
-def zbuffer_to_t(z: np.ndarray, camera: Camera, *, ndc: bool = False, near: float = None,
-                 far: float = None) -> np.ndarray:
+def zbuffer_to_t(
+    z: np.ndarray, camera: Camera, *, ndc: bool = False, near: float = None, far: float = None
+) -> np.ndarray:
     """Convert another renderer's depth buffer to the ray parameter t (distance from the eye).
 
     Parameters

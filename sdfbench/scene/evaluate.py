@@ -37,6 +37,7 @@ class NumpyMath:
     def table(values, index):
         """values[index] (index: float arrays of whole numbers)."""
         return np.asarray(values)[np.asarray(index).astype(np.int64)]
+
     abs = staticmethod(np.abs)
     sin = staticmethod(np.sin)
     clamp = staticmethod(np.clip)
@@ -67,6 +68,7 @@ class NumpyMath:
 def _numpy_grid_lookup(vals, origin, h, x, y, z):
     """Trilinear interpolation of vals (nx, ny, nz) at world points (clamped to the grid)."""
     from scipy.ndimage import map_coordinates
+
     shape = np.broadcast(x, y, z).shape
     u = [((np.broadcast_to(c, shape) - o) / h).ravel() for c, o in zip((x, y, z), origin)]
     u = [np.clip(c, 0, n - 1) for c, n in zip(u, vals.shape)]

@@ -15,8 +15,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import schema as S
 from ..errors import InputError
+from . import schema as S
 from .schema import Field
 
 MAX_LIGHTS = 8
@@ -75,12 +75,26 @@ def load_lights(raw, src: str) -> tuple[Light, ...]:
     out = []
     for i, t in enumerate(raw):
         key = f"light[{i}]"
-        kind = S.choice("directional", "point")(t.get("type"), f"{key}.type", src) if "type" in t else None
+        kind = (
+            S.choice("directional", "point")(t.get("type"), f"{key}.type", src)
+            if "type" in t
+            else None
+        )
         if kind is None:
-            raise InputError(src, f"{key}.type", 'required key is missing ("directional" or "point")')
+            raise InputError(
+                src, f"{key}.type", 'required key is missing ("directional" or "point")'
+            )
         needs = "to_light" if kind == "directional" else "position"
-        v = S.check_table(t, {"type": Field(S.string), "intensity": Field(S.positive, 1.0),
-                              needs: Field(S.vec3_nonzero if needs == "to_light" else S.vec3)}, key, src)
+        v = S.check_table(
+            t,
+            {
+                "type": Field(S.string),
+                "intensity": Field(S.positive, 1.0),
+                needs: Field(S.vec3_nonzero if needs == "to_light" else S.vec3),
+            },
+            key,
+            src,
+        )
         if needs == "to_light":
             d = np.asarray(v["to_light"], float)
             v["to_light"] = tuple((d / np.linalg.norm(d)).tolist())  # normalised at load
@@ -92,8 +106,14 @@ def load_material(raw, src: str, lights: tuple) -> Material | None:
     if raw is None:
         return Material() if lights else None
     if not lights:
-        raise InputError(src, "material", "has no effect without [[light]] (a scene without lights renders geometry only)")
-    return Material(**S.check_table(S.table(raw, "material", src), MATERIAL_FIELDS, "material", src))
+        raise InputError(
+            src,
+            "material",
+            "has no effect without [[light]] (a scene without lights renders geometry only)",
+        )
+    return Material(
+        **S.check_table(S.table(raw, "material", src), MATERIAL_FIELDS, "material", src)
+    )
 
 
 def to_data(lights: tuple, material: Material | None) -> dict:
@@ -111,7 +131,11 @@ def shade_point(m, lights: tuple, material: Material, p, n, view, lit, albedo=No
     the light and its shadow ray got through (h: the half vector between l and the view), clamped
     to [0, 1].  p, n, view: 3 components each (view: toward the eye); lit: per light 1 or 0;
     albedo: a texture's 3 components (multiplying the diffuse colour), or None."""
-    kd = [k * a for k, a in zip(material.diffuse, albedo)] if albedo is not None else list(material.diffuse)
+    kd = (
+        [k * a for k, a in zip(material.diffuse, albedo)]
+        if albedo is not None
+        else list(material.diffuse)
+    )
     rgb = [k * material.ambient for k in kd]
     dot = lambda a, b: a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
     for i, light in enumerate(lights):
@@ -133,8 +157,16 @@ def shade_point(m, lights: tuple, material: Material, p, n, view, lit, albedo=No
     return tuple(m.clamp(c, 0.0, 1.0) for c in rgb)
 
 
-def shade(lights: tuple, material: Material, hit: np.ndarray, p: np.ndarray, n: np.ndarray,
-          view: np.ndarray, shadow: np.ndarray | None = None, albedo: np.ndarray | None = None) -> np.ndarray:
+def shade(
+    lights: tuple,
+    material: Material,
+    hit: np.ndarray,
+    p: np.ndarray,
+    n: np.ndarray,
+    view: np.ndarray,
+    shadow: np.ndarray | None = None,
+    albedo: np.ndarray | None = None,
+) -> np.ndarray:
     """`shade_point` in numpy float64 over a frame.
 
     Parameters
@@ -152,10 +184,22 @@ def shade(lights: tuple, material: Material, hit: np.ndarray, p: np.ndarray, n: 
     (H, W, 3) float32 in [0, 1], 0 off the hits.
     """
     from .evaluate import NumpyMath
-    lit = [np.ones(hit.shape) if shadow is None else (shadow[..., i] != 1).astype(float) for i in range(len(lights))]
+
+    lit = [
+        np.ones(hit.shape) if shadow is None else (shadow[..., i] != 1).astype(float)
+        for i in range(len(lights))
+    ]
     split = lambda a: tuple(np.moveaxis(np.asarray(a, float), -1, 0))
-    rgb = shade_point(NumpyMath, lights, material, split(p), split(n), split(view), lit,
-                      None if albedo is None else split(albedo))
+    rgb = shade_point(
+        NumpyMath,
+        lights,
+        material,
+        split(p),
+        split(n),
+        split(view),
+        lit,
+        None if albedo is None else split(albedo),
+    )
     rgb = np.stack(np.broadcast_arrays(*rgb), -1)
     return np.where(hit[..., None], rgb, 0.0).astype(np.float32)
 
@@ -168,5 +212,13 @@ def shade_frame(scene, frame, albedo: np.ndarray | None = None) -> np.ndarray:
     hit = frame.hit
     t = np.where(hit, frame.depth.astype(np.float64), 0.0)
     p = o + t[..., None] * d
-    return shade(scene.lights, scene.material, hit, p, frame.normal.astype(np.float64), -d,
-                 frame.extra.get("shadow"), albedo)
+    return shade(
+        scene.lights,
+        scene.material,
+        hit,
+        p,
+        frame.normal.astype(np.float64),
+        -d,
+        frame.extra.get("shadow"),
+        albedo,
+    )

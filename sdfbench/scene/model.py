@@ -13,26 +13,41 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import fileio, metric_keys as metrics_keys, tolerances
-from . import lighting, nodes, params, schema as S, textures
-from .camera import Camera
+from .. import fileio, tolerances
+from .. import metric_keys as metrics_keys
 from ..errors import InputError
 from ..methods import METHODS
+from . import lighting, nodes, params, textures
+from . import schema as S
+from .camera import Camera
 from .schema import Field
 
-MAX_DEPTH = 64          # nesting of shape tables
+MAX_DEPTH = 64  # nesting of shape tables
 # Nodes in one tree (blob centres are data, not nodes).  Every node is inlined into the kernels, and
 # the build time grows with them: measured on the 2-core PoCL machine, a union of 512 spheres (513
 # nodes) builds its scalar program in 2.1 s and its 16-lane one in 24 s (256: 0.9 s / 11.5 s);
 # 1024 children took 38 s and 9010 nodes over 300 s.  512 keeps a build under half a minute.
 MAX_NODES = 512
 from ..fileio import MAX_PIXELS, MAX_SIDE  # noqa: E402 (the limits live with the other input rules)
+
 # Derived bounds (a node's size plus its offset) may reach a few times schema.NUMBER_LIMIT; three
 # squares of 4e18 stay well inside float32's 3.4e38.
 COORD_LIMIT = 4 * S.NUMBER_LIMIT
 UP_PARALLEL_SINE = 1e-6  # |fwd x up| below this: up is parallel to the view (right is undefined)
 
-FORMAT_KEYS = ("name", "description", "camera", "render", "shape", "bounds", "light", "material", "texture", "expect", "sweep")
+FORMAT_KEYS = (
+    "name",
+    "description",
+    "camera",
+    "render",
+    "shape",
+    "bounds",
+    "light",
+    "material",
+    "texture",
+    "expect",
+    "sweep",
+)
 
 
 @dataclass(frozen=True)
@@ -63,10 +78,14 @@ class Scene:
     @cached_property
     def hash(self) -> str:
         """Content hash of everything that changes what is rendered (not expect/sweep/description)."""
-        data = {"shape": self.shape.to_data(), "camera": self.camera.__dict__,
-                "bounds": self.bounds.tolist(), "render": self.render,
-                **lighting.to_data(self.lights, self.material),  # nothing for a scene without lights
-                **({"texture": self.texture.to_data()} if self.texture else {})}
+        data = {
+            "shape": self.shape.to_data(),
+            "camera": self.camera.__dict__,
+            "bounds": self.bounds.tolist(),
+            "render": self.render,
+            **lighting.to_data(self.lights, self.material),  # nothing for a scene without lights
+            **({"texture": self.texture.to_data()} if self.texture else {}),
+        }
         return hashlib.sha256(fileio.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 
     @property
@@ -91,12 +110,14 @@ class Scene:
     def f(self, p: np.ndarray) -> np.ndarray:
         """The implicit function f at points p (..., 3) float64 (numpy evaluator)."""
         from .evaluate import NumpyMath
+
         p = np.asarray(p, float)
         return self.shape.fd(NumpyMath, p[..., 0], p[..., 1], p[..., 2])[0]
 
     def fd(self, p: np.ndarray):
         """(f, d) at points p (..., 3): the function and its safe distance bound."""
         from .evaluate import NumpyMath
+
         p = np.asarray(p, float)
         return self.shape.fd(NumpyMath, p[..., 0], p[..., 1], p[..., 2])
 
@@ -108,6 +129,7 @@ def resolve(path: str | Path) -> Path:
     p = Path(path)
     if not p.exists() and p.suffix == "" and len(p.parts) == 1:
         from .. import paths
+
         bundled = paths.bundled_scene(p.name)
         if bundled.is_file():
             return bundled
@@ -122,7 +144,9 @@ def load(path: str | Path) -> Scene:
     return from_dict(raw, source=str(path), stem=path.stem, base_dir=str(path.parent))
 
 
-def from_dict(raw: dict, *, source: str = "<scene>", stem: str = "scene", base_dir: str = ".") -> Scene:
+def from_dict(
+    raw: dict, *, source: str = "<scene>", stem: str = "scene", base_dir: str = "."
+) -> Scene:
     src = source
     for k in raw:
         if k not in FORMAT_KEYS:
@@ -141,49 +165,90 @@ def from_dict(raw: dict, *, source: str = "<scene>", stem: str = "scene", base_d
         raise InputError(src, "shape", "required table is missing")
     counter = [0]
     lights = lighting.load_lights(raw.get("light"), src)
-    shape = _node(S.table(raw["shape"], "shape", src), "shape", src, 0, counter, Path(base_dir), lights)
+    shape = _node(
+        S.table(raw["shape"], "shape", src), "shape", src, 0, counter, Path(base_dir), lights
+    )
 
     bounds_given = "bounds" in raw
     if bounds_given:
-        b = S.check_table(S.table(raw["bounds"], "bounds", src),
-                          {"min": Field(S.vec3), "max": Field(S.vec3)}, "bounds", src)
+        b = S.check_table(
+            S.table(raw["bounds"], "bounds", src),
+            {"min": Field(S.vec3), "max": Field(S.vec3)},
+            "bounds",
+            src,
+        )
         lo, hi = np.array(b["min"]), np.array(b["max"])
         for i in range(3):
             if not lo[i] < hi[i]:
-                raise InputError(src, f"bounds.max[{i}]", f"must be > bounds.min[{i}] ({hi[i]:g} <= {lo[i]:g})")
+                raise InputError(
+                    src, f"bounds.max[{i}]", f"must be > bounds.min[{i}] ({hi[i]:g} <= {lo[i]:g})"
+                )
     else:
         lo, hi = shape.bounds()
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
-            raise InputError(src, "bounds", "required: the shape is unbounded (a plane); give [bounds] min and max")
+            raise InputError(
+                src,
+                "bounds",
+                "required: the shape is unbounded (a plane); give [bounds] min and max",
+            )
         if np.any(hi <= lo):
             raise InputError(src, "shape", "the shape is empty (its bounding box has no volume)")
         pad = tolerances.BOUNDS_PAD_FRACTION * float(np.max(hi - lo))
         lo, hi = lo - pad, hi + pad
 
     if np.any(np.abs(np.stack([lo, hi])) > COORD_LIMIT):
-        raise InputError(src, "bounds" if bounds_given else "shape",
-                         f"the bounds reach beyond +-{COORD_LIMIT:g}: not representable in the float32 kernels")
+        raise InputError(
+            src,
+            "bounds" if bounds_given else "shape",
+            f"the bounds reach beyond +-{COORD_LIMIT:g}: not representable in the float32 kernels",
+        )
     material = lighting.load_material(raw.get("material"), src, lights)
     texture = textures.load_texture(raw.get("texture"), src, base_dir, lights)
-    scene = Scene(name=name, description=description, path=src, camera=camera, render=render,
-                  shape=shape, bounds=np.stack([lo, hi]), bounds_given=bounds_given,
-                  base_dir=base_dir, lights=lights, material=material, texture=texture)
+    scene = Scene(
+        name=name,
+        description=description,
+        path=src,
+        camera=camera,
+        render=render,
+        shape=shape,
+        bounds=np.stack([lo, hi]),
+        bounds_given=bounds_given,
+        base_dir=base_dir,
+        lights=lights,
+        material=material,
+        texture=texture,
+    )
     if any(n.texture is not None and n.texture.type == "particle" for n in shape.walk()):
-        raise InputError(src, "shape", "a particle texture is the scene's [texture] only (its channels cover the scene)")
+        raise InputError(
+            src,
+            "shape",
+            "a particle texture is the scene's [texture] only (its channels cover the scene)",
+        )
     expect = _expect(raw.get("expect", {}), src, scene)
     sweep = _sweep(raw.get("sweep", {}), src)
     return replace(scene, expect=expect, sweep=sweep)
 
 
 def _camera(raw: dict, src: str) -> Camera:
-    c = S.check_table(raw, {
-        "eye": Field(S.vec3), "target": Field(S.vec3), "up": Field(S.vec3, (0.0, 1.0, 0.0)),
-        "fov_y": Field(S.in_range(0, 180, lo_open=True, hi_open=True), 45.0),
-        "size": Field(_size, (640, 480)),
-    }, "camera", src)
+    c = S.check_table(
+        raw,
+        {
+            "eye": Field(S.vec3),
+            "target": Field(S.vec3),
+            "up": Field(S.vec3, (0.0, 1.0, 0.0)),
+            "fov_y": Field(S.in_range(0, 180, lo_open=True, hi_open=True), 45.0),
+            "size": Field(_size, (640, 480)),
+        },
+        "camera",
+        src,
+    )
     for k in ("eye", "target"):
         if max(abs(v) for v in c[k]) > COORD_LIMIT:
-            raise InputError(src, f"camera.{k}", f"beyond +-{COORD_LIMIT:g}: not representable in the float32 kernels")
+            raise InputError(
+                src,
+                f"camera.{k}",
+                f"beyond +-{COORD_LIMIT:g}: not representable in the float32 kernels",
+            )
     fwd = np.subtract(c["target"], c["eye"])
     if np.linalg.norm(fwd) == 0:
         raise InputError(src, "camera.target", "equals camera.eye: no view direction")
@@ -204,26 +269,40 @@ def _size(v, key, src):
     return (w, h)
 
 
-def _node(raw: dict, key: str, src: str, depth: int, counter: list, base_dir: Path, lights: tuple = ()) -> nodes.Node:
+def _node(
+    raw: dict, key: str, src: str, depth: int, counter: list, base_dir: Path, lights: tuple = ()
+) -> nodes.Node:
     if depth > MAX_DEPTH:
         raise InputError(src, key, f"nesting deeper than {MAX_DEPTH} levels")
     counter[0] += 1
     if counter[0] > MAX_NODES:
-        raise InputError(src, key, f"more than {MAX_NODES} nodes (each is compiled into the kernels: "
-                         f"{MAX_NODES} take about half a minute to build); use a blobs node for many spheres")
+        raise InputError(
+            src,
+            key,
+            f"more than {MAX_NODES} nodes (each is compiled into the kernels: "
+            f"{MAX_NODES} take about half a minute to build); use a blobs node for many spheres",
+        )
     if "type" not in raw:
         raise InputError(src, f"{key}.type", "required key is missing")
     t = S.string(raw["type"], f"{key}.type", src)
     cls = nodes.NODE_TYPES.get(t)
     if cls is None:
-        raise InputError(src, f"{key}.type", f"unknown node type {t!r} (known: {', '.join(sorted(nodes.NODE_TYPES))})")
+        raise InputError(
+            src,
+            f"{key}.type",
+            f"unknown node type {t!r} (known: {', '.join(sorted(nodes.NODE_TYPES))})",
+        )
     own = {k: v for k, v in raw.items() if k not in nodes.COMMON_KEYS and k != "children"}
     values = S.check_table(own, cls.FIELDS, key, src)
     kw = {"transform": nodes._transform_check(raw, key, src)}
     if "unsafe_bound_scale" in raw:
-        kw["unsafe_bound_scale"] = S.positive(raw["unsafe_bound_scale"], f"{key}.unsafe_bound_scale", src)
+        kw["unsafe_bound_scale"] = S.positive(
+            raw["unsafe_bound_scale"], f"{key}.unsafe_bound_scale", src
+        )
     if "texture" in raw:
-        kw["texture"] = textures.load_texture(raw["texture"], src, base_dir, lights, key=f"{key}.texture")
+        kw["texture"] = textures.load_texture(
+            raw["texture"], src, base_dir, lights, key=f"{key}.texture"
+        )
 
     lo, hi = cls.ARITY
     if hi == 0:
@@ -238,8 +317,10 @@ def _node(raw: dict, key: str, src: str, depth: int, counter: list, base_dir: Pa
         if not lo <= len(ch) <= hi:
             want = f"exactly {lo}" if lo == hi else f"{lo} to {hi}"
             raise InputError(src, f"{key}.children", f"{t} takes {want} children, got {len(ch)}")
-        kw["children"] = tuple(_node(c, f"{key}.children[{i}]", src, depth + 1, counter, base_dir, lights)
-                               for i, c in enumerate(ch))
+        kw["children"] = tuple(
+            _node(c, f"{key}.children[{i}]", src, depth + 1, counter, base_dir, lights)
+            for i, c in enumerate(ch)
+        )
 
     return cls(**cls.load_values(values, key, src, base_dir), **kw)
 
@@ -257,8 +338,12 @@ def _method_tables(raw, section: str, src: str):
 def _expect(raw, src, scene: Scene) -> dict:
     out = {}
     for method, key, tab in _method_tables(raw, "expect", src):
-        entry = {"params": params.check_params(tab.get("params", {}), method, f"{key}.params", src), "bounds": {},
-                 "known_limit": None, "slack": {}}
+        entry = {
+            "params": params.check_params(tab.get("params", {}), method, f"{key}.params", src),
+            "bounds": {},
+            "known_limit": None,
+            "slack": {},
+        }
         for k, v in tab.items():
             if k == "params":
                 continue
@@ -268,12 +353,16 @@ def _expect(raw, src, scene: Scene) -> dict:
                         raise InputError(src, f'{key}.slack."{mk}"', "names no bound of this table")
                     entry["slack"][mk] = S.string(why, f'{key}.slack."{mk}"', src).strip()
                     if not entry["slack"][mk]:
-                        raise InputError(src, f'{key}.slack."{mk}"', "give the reason the bound is slack")
+                        raise InputError(
+                            src, f'{key}.slack."{mk}"', "give the reason the bound is slack"
+                        )
                 continue
             if k == "known_limit":  # the method is known to miss these bounds here, and why
                 entry["known_limit"] = S.string(v, f"{key}.known_limit", src).strip() or None
                 if entry["known_limit"] is None:
-                    raise InputError(src, f"{key}.known_limit", "give the reason the method misses these bounds")
+                    raise InputError(
+                        src, f"{key}.known_limit", "give the reason the method misses these bounds"
+                    )
                 continue
             why = metrics_keys.bound_key_error(k)
             if why:
@@ -292,5 +381,7 @@ def _sweep(raw, src) -> dict:
                 raise InputError(src, f"{key}.{k}", "expected a non-empty list of values")
             if k not in METHODS[method].params:
                 params.check_params({k: None}, method, key, src)  # raises: names the known ones
-            out[method][k] = [params.PARAMS[k].check(v, f"{key}.{k}[{i}]", src) for i, v in enumerate(vals)]
+            out[method][k] = [
+                params.PARAMS[k].check(v, f"{key}.{k}[{i}]", src) for i, v in enumerate(vals)
+            ]
     return out

@@ -52,8 +52,8 @@ from typing import ClassVar
 
 import numpy as np
 
-from . import schema as S
 from ..errors import InputError, SdfbenchWarning
+from . import schema as S
 from .blobs import WYVILL_PEAK, WYVILL_SLOPE, blob_cells, wyvill_slope
 from .schema import Field
 
@@ -112,8 +112,12 @@ class Transform:
     def box_to_world(self, lo, hi):
         if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(hi))):
             return np.full(3, -INF), np.full(3, INF)
-        corners = np.array([[lo[0] if i & 1 else hi[0], lo[1] if i & 2 else hi[1],
-                             lo[2] if i & 4 else hi[2]] for i in range(8)])
+        corners = np.array(
+            [
+                [lo[0] if i & 1 else hi[0], lo[1] if i & 2 else hi[1], lo[2] if i & 4 else hi[2]]
+                for i in range(8)
+            ]
+        )
         w = (self.matrix @ (corners * np.asarray(self.scale)).T).T + np.asarray(self.translate)
         return w.min(0), w.max(0)
 
@@ -136,9 +140,12 @@ def _transform_check(raw, key, src):
     t = S.vec3(raw["translate"], f"{key}.translate", src) if "translate" in raw else (0.0, 0.0, 0.0)
     axis, deg = (0.0, 1.0, 0.0), 0.0
     if "rotate" in raw:
-        rot = S.check_table(S.table(raw["rotate"], f"{key}.rotate", src),
-                            {"axis": Field(S.vec3_nonzero), "degrees": Field(S.number)},
-                            f"{key}.rotate", src)
+        rot = S.check_table(
+            S.table(raw["rotate"], f"{key}.rotate", src),
+            {"axis": Field(S.vec3_nonzero), "degrees": Field(S.number)},
+            f"{key}.rotate",
+            src,
+        )
         axis, deg = rot["axis"], rot["degrees"]
     s = S.scale(raw["scale"], f"{key}.scale", src) if "scale" in raw else (1.0, 1.0, 1.0)
     if t == (0.0, 0.0, 0.0) and deg % 360 == 0 and s == (1.0, 1.0, 1.0):
@@ -198,7 +205,11 @@ class Node:
             x, y, z = tr.to_local(m, x, y, z)
         f, d = self.local_fd(m, x, y, z)
         if tr is not None and tr.min_scale != 1:
-            f, d = (f * tr.min_scale, f * tr.min_scale) if d is f else (f * tr.min_scale, d * tr.min_scale)
+            f, d = (
+                (f * tr.min_scale, f * tr.min_scale)
+                if d is f
+                else (f * tr.min_scale, d * tr.min_scale)
+            )
         if self.unsafe_bound_scale != 1:
             d = d * self.unsafe_bound_scale
         return f, d
@@ -276,7 +287,9 @@ class Node:
         point, normal and pixel footprint (textures are world-space); box: the scene bounds."""
         tex = self.texture or inherited
         if not self.children:
-            return tex.albedo(m, *box, *world, *n, footprint) if tex is not None else (1.0, 1.0, 1.0)
+            return (
+                tex.albedo(m, *box, *world, *n, footprint) if tex is not None else (1.0, 1.0, 1.0)
+            )
         if self.transform is not None:
             q = self.transform.to_local(m, *q)
         rgbs = [c.albedo(m, q, world, n, footprint, box, tex) for c in self.children]
@@ -316,7 +329,12 @@ class Node:
             if fl.name == "texture":
                 v = v.to_data()
             if isinstance(v, Transform):
-                v = {"translate": v.translate, "axis": v.axis, "degrees": v.degrees, "scale": v.scale}
+                v = {
+                    "translate": v.translate,
+                    "axis": v.axis,
+                    "degrees": v.degrees,
+                    "scale": v.scale,
+                }
             out[fl.name] = v
         return out
 
@@ -488,9 +506,17 @@ class Plane(Node):
 
 
 def _blob_random(v, key, src):
-    r = S.check_table(S.table(v, key, src), {
-        "count": Field(S.integer(1, 100_000)), "seed": Field(S.integer(0)),
-        "extent": Field(S.positive), "radius": Field(S.positive)}, key, src)
+    r = S.check_table(
+        S.table(v, key, src),
+        {
+            "count": Field(S.integer(1, 100_000)),
+            "seed": Field(S.integer(0)),
+            "extent": Field(S.positive),
+            "radius": Field(S.positive),
+        },
+        key,
+        src,
+    )
     return r
 
 
@@ -531,16 +557,24 @@ class Blobs(Node):
         rnd = v.pop("random")
         if rnd is not None:
             if v["centers"] is not None or v["radius"] is not None:
-                raise InputError(src, f"{key}.random", "give either random or centers/radius, not both")
+                raise InputError(
+                    src, f"{key}.random", "give either random or centers/radius, not both"
+                )
             rng = np.random.default_rng(rnd["seed"])
             c = rng.uniform(-rnd["extent"], rnd["extent"], size=(rnd["count"], 3))
-            return {"centers": tuple(map(tuple, c.tolist())), "radius": rnd["radius"], "threshold": v["threshold"]}
+            return {
+                "centers": tuple(map(tuple, c.tolist())),
+                "radius": rnd["radius"],
+                "threshold": v["threshold"],
+            }
         if v["centers"] is None:
             raise InputError(src, f"{key}.centers", "required key is missing (or give random)")
         if v["radius"] is None:
             raise InputError(src, f"{key}.radius", "required key is missing")
         if isinstance(v["radius"], tuple) and len(v["radius"]) != len(v["centers"]):
-            raise InputError(src, f"{key}.radius", f"{len(v['radius'])} radii for {len(v['centers'])} centers")
+            raise InputError(
+                src, f"{key}.radius", f"{len(v['radius'])} radii for {len(v['centers'])} centers"
+            )
         return v
 
     @cached_property
@@ -561,7 +595,11 @@ class Blobs(Node):
         return m.blob_segment(self.centers_array, self.radii_array, x, y, z, vx, vy, vz, s, ball)
 
     def local_segment_reach(self) -> float:
-        return float(self.radii_array.max()) if blob_cells(self.centers_array, self.radii_array) else math.inf
+        return (
+            float(self.radii_array.max())
+            if blob_cells(self.centers_array, self.radii_array)
+            else math.inf
+        )
 
     def feature_sizes(self):
         return (float(self.radii_array.min()),)  # a blob's solid is about its radius across
@@ -590,8 +628,11 @@ class Blobs(Node):
             far = np.where(np.abs(cell_lo - ci) > np.abs(cell_hi - ci), cell_lo, cell_hi)
             u0 = np.linalg.norm(near - ci, axis=-1) / R
             u1 = np.minimum(np.linalg.norm(far - ci, axis=-1) / R, 1.0)
-            m = np.where((u0 <= WYVILL_PEAK) & (WYVILL_PEAK <= u1), WYVILL_SLOPE,
-                         np.maximum(wyvill_slope(u0), wyvill_slope(u1)))
+            m = np.where(
+                (u0 <= WYVILL_PEAK) & (WYVILL_PEAK <= u1),
+                WYVILL_SLOPE,
+                np.maximum(wyvill_slope(u0), wyvill_slope(u1)),
+            )
             total += np.where(u0 < 1.0, m / R, 0.0)
         return float(total.max())
 
@@ -738,8 +779,10 @@ class SmoothUnion(Operator):
     FIELDS = {"k": Field(S.positive, 0.1)}
 
     def local_fd(self, m, x, y, z):
-        gs = [f / c.lipschitz if c.lipschitz != 1 else f
-              for (f, _), c in zip(self.child_fds(m, x, y, z), self.children)]
+        gs = [
+            f / c.lipschitz if c.lipschitz != 1 else f
+            for (f, _), c in zip(self.child_fds(m, x, y, z), self.children)
+        ]
         f = gs[0]
         for g in gs[1:]:
             f = _smin(m, f, g, self.k)
@@ -752,7 +795,10 @@ class SmoothUnion(Operator):
     def combine_albedo(self, m, q, rgbs):
         """Blended by the smooth minimum's own weight: s = clamp(1/2 + (g - f) / 2k, 0, 1) of the
         running minimum f against the next child g (1: f's colour alone, far below g)."""
-        gs = [f / c.lipschitz if c.lipschitz != 1 else f for (f, _), c in zip(self.child_fds(m, *q), self.children)]
+        gs = [
+            f / c.lipschitz if c.lipschitz != 1 else f
+            for (f, _), c in zip(self.child_fds(m, *q), self.children)
+        ]
         f, rgb = gs[0], rgbs[0]
         for g, rgb_g in zip(gs[1:], rgbs[1:]):
             s = m.clamp((g - f) * (0.5 / self.k) + 0.5, 0.0, 1.0)
@@ -762,7 +808,10 @@ class SmoothUnion(Operator):
 
     def local_segment_lipschitz(self, m, *ray):
         """smin's partial derivatives are >= 0 and sum to 1: the largest of the children's f / L bounds."""
-        lams = [lam / c.lipschitz if c.lipschitz != 1 else lam for lam, c in zip(self.child_lambdas(m, *ray), self.children)]
+        lams = [
+            lam / c.lipschitz if c.lipschitz != 1 else lam
+            for lam, c in zip(self.child_lambdas(m, *ray), self.children)
+        ]
         return _largest(m, lams)
 
     def local_bounds(self):
@@ -797,7 +846,9 @@ class Morph(Operator):
         return la * (1 - self.weight) + lb * self.weight
 
     def combine_albedo(self, m, q, rgbs):
-        return tuple(a * (1 - self.weight) + b * self.weight for a, b in zip(*rgbs))  # blended by the weight
+        return tuple(
+            a * (1 - self.weight) + b * self.weight for a, b in zip(*rgbs)
+        )  # blended by the weight
 
     def local_bounds(self):  # f < 0 needs f_a < 0 or f_b < 0
         bs = [c.bounds() for c in self.children]
@@ -807,9 +858,14 @@ class Morph(Operator):
 # Displacement noise: a fixed sum of sines n(q) = sum_i w_i sin(m_i k_i . q + phi_i), unit k_i,
 # sum w_i = 1 so |n| <= 1, and |grad n| <= sum w_i m_i = NOISE_SLOPE.  Band-limited and the same
 # in numpy and OpenCL to float precision (no integer hashing to keep in step).
-_NOISE = [((0.36, 0.48, 0.8), 1.0, 0.3, 0.25), ((-0.6, 0.8, 0.0), 1.3, 1.7, 0.2),
-          ((0.0, -0.6, 0.8), 1.7, 2.9, 0.2), ((0.8, 0.0, -0.6), 2.1, 4.1, 0.15),
-          ((0.48, -0.8, -0.36), 2.9, 5.3, 0.12), ((-0.64, -0.48, 0.6), 3.7, 0.9, 0.08)]
+_NOISE = [
+    ((0.36, 0.48, 0.8), 1.0, 0.3, 0.25),
+    ((-0.6, 0.8, 0.0), 1.3, 1.7, 0.2),
+    ((0.0, -0.6, 0.8), 1.7, 2.9, 0.2),
+    ((0.8, 0.0, -0.6), 2.1, 4.1, 0.15),
+    ((0.48, -0.8, -0.36), 2.9, 5.3, 0.12),
+    ((-0.64, -0.48, 0.6), 3.7, 0.9, 0.08),
+]
 NOISE_SLOPE = sum(w * mult for _, mult, _, w in _NOISE)
 
 
@@ -831,7 +887,7 @@ class Displace(Operator):
     FIELDS = {"amplitude": Field(S.positive), "frequency": Field(S.positive)}
 
     def local_fd(self, m, x, y, z):
-        (fc, _), = self.child_fds(m, x, y, z)
+        ((fc, _),) = self.child_fds(m, x, y, z)
         c = self.children[0]
         g = fc / c.lipschitz if c.lipschitz != 1 else fc
         q = self.frequency
@@ -844,7 +900,9 @@ class Displace(Operator):
 
     def local_segment_lipschitz(self, m, *ray):
         (lam,), c = self.child_lambdas(m, *ray), self.children[0]
-        return (lam / c.lipschitz if c.lipschitz != 1 else lam) + self.amplitude * self.frequency * NOISE_SLOPE
+        return (
+            lam / c.lipschitz if c.lipschitz != 1 else lam
+        ) + self.amplitude * self.frequency * NOISE_SLOPE
 
     def local_bounds(self):
         lo, hi = self.children[0].bounds()
@@ -872,9 +930,12 @@ class MeshNode(Node):
     def load_values(cls, values: dict, key: str, src: str, base_dir) -> dict:
         """`file` resolved against the scene file's folder, and read: it must hold triangles."""
         from ..fileio import read_input
+
         path = (Path(base_dir) / values["file"]).resolve()
         try:
-            content = read_input(path, "mesh file")  # a regular file of bounded size, or the reason why not
+            content = read_input(
+                path, "mesh file"
+            )  # a regular file of bounded size, or the reason why not
         except InputError as e:
             raise InputError(src, f"{key}.file", f"{path}: {e.message}") from None
         try:
@@ -882,8 +943,12 @@ class MeshNode(Node):
             if len(m.faces) == 0:
                 raise ValueError("no triangles")
         except ModuleNotFoundError:  # trimesh guesses a text encoding for bytes it cannot decode
-            raise InputError(src, f"{key}.file", f"{path.name} is not a {path.suffix or 'mesh'} file trimesh can read "
-                             "(binary data where text was expected?)") from None
+            raise InputError(
+                src,
+                f"{key}.file",
+                f"{path.name} is not a {path.suffix or 'mesh'} file trimesh can read "
+                "(binary data where text was expected?)",
+            ) from None
         except Exception as e:  # noqa: BLE001 (any reader failure is bad input here)
             raise InputError(src, f"{key}.file", f"not a triangle mesh: {e}") from None
         _check_mesh(m, src, f"{key}.file")
@@ -901,15 +966,25 @@ class MeshNode(Node):
     def sdf(self):
         """(values (nx, ny, nz) float64, origin (3,), h): the sampled signed distance."""
         import igl
+
         from .sampling import check_memory, sample, sampling_grid
+
         v, f = self.mesh
         lo, hi = v.min(0), v.max(0)
         g = sampling_grid(np.stack([lo, hi]), self.sdf_res)
-        check_memory(g.count * 8, f"the mesh's {'x'.join(map(str, g.shape))} float64 signed-distance grid",
-                     flag=f"{self.file}: sdf_res", fix="give the mesh node a lower sdf_res")
+        check_memory(
+            g.count * 8,
+            f"the mesh's {'x'.join(map(str, g.shape))} float64 signed-distance grid",
+            flag=f"{self.file}: sdf_res",
+            fix="give the mesh node a lower sdf_res",
+        )
 
-        def dist(p):  # in slabs: libigl's outputs (distance, face, closest point, normal) are 64 bytes a point
-            d = igl.signed_distance(p.reshape(-1, 3), v, f, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)[0]
+        def dist(
+            p,
+        ):  # in slabs: libigl's outputs (distance, face, closest point, normal) are 64 bytes a point
+            d = igl.signed_distance(
+                p.reshape(-1, 3), v, f, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL
+            )[0]
             return d.reshape(p.shape[:-1])
 
         return sample(dist, g, block_bytes=256 << 20), g.origin, g.h
@@ -917,6 +992,7 @@ class MeshNode(Node):
     def params(self) -> dict:
         """The file's content hash, not its path: the scene hash must not depend on the checkout."""
         import hashlib
+
         out = super().params()
         del out["content"]
         out["file"] = "sha256:" + hashlib.sha256(self.content).hexdigest()
@@ -947,19 +1023,35 @@ def _check_mesh(m, src: str, key: str) -> None:
     surface pixel would be INVALID); open or non-manifold meshes are warned about (the sign of the
     distance is unreliable near their holes and seams)."""
     import warnings
+
     if m.is_winding_consistent and m.is_watertight and m.volume < 0:
-        raise InputError(src, key, f"the faces are wound inward (volume {m.volume:.3g} < 0): flip their order")
-    problems = [w for w, bad in (("open (not watertight)", not m.is_watertight),
-                                 ("inconsistently wound", not m.is_winding_consistent)) if bad]
+        raise InputError(
+            src, key, f"the faces are wound inward (volume {m.volume:.3g} < 0): flip their order"
+        )
+    problems = [
+        w
+        for w, bad in (
+            ("open (not watertight)", not m.is_watertight),
+            ("inconsistently wound", not m.is_winding_consistent),
+        )
+        if bad
+    ]
     if problems:
-        warnings.warn(MeshWarning(f"{src}: {key}: the mesh is {' and '.join(problems)}: its signed distance, "
-                                  "and so the grid tracer, may be wrong near the defects"), stacklevel=2)
+        warnings.warn(
+            MeshWarning(
+                f"{src}: {key}: the mesh is {' and '.join(problems)}: its signed distance, "
+                "and so the grid tracer, may be wrong near the defects"
+            ),
+            stacklevel=2,
+        )
 
 
 def _read_mesh(content: bytes, suffix: str):
     """A trimesh mesh from a file's bytes (the type from its suffix)."""
     import io
+
     import trimesh
+
     return trimesh.load(io.BytesIO(content), file_type=suffix.lstrip(".").lower(), force="mesh")
 
 

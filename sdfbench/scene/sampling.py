@@ -12,7 +12,9 @@ import numpy as np
 from ..errors import InputError
 
 PAD = 3
-EXTENT_ROUNDING = 1e-9  # an extent that is a whole number of spacings, up to rounding, gets no extra sample
+EXTENT_ROUNDING = (
+    1e-9  # an extent that is a whole number of spacings, up to rounding, gets no extra sample
+)
 
 
 @dataclass(frozen=True)
@@ -60,16 +62,27 @@ def available_bytes() -> int:
         return 4 << 30
 
 
-def check_memory(nbytes: int, what: str, flag: str = "--res", fraction: float = 0.7,
-                 fix: str = "use a lower resolution") -> None:
+def check_memory(
+    nbytes: int,
+    what: str,
+    flag: str = "--res",
+    fraction: float = 0.7,
+    fix: str = "use a lower resolution",
+) -> None:
     """Refuse, before allocating, a request that will not fit in `fraction` of available memory."""
     avail = available_bytes()
     if nbytes > fraction * avail:
-        raise InputError(flag, "", f"{what} needs about {nbytes / 2**30:.2f} GiB, more than "
-                                   f"{fraction:.0%} of the {avail / 2**30:.2f} GiB available; {fix}")
+        raise InputError(
+            flag,
+            "",
+            f"{what} needs about {nbytes / 2**30:.2f} GiB, more than "
+            f"{fraction:.0%} of the {avail / 2**30:.2f} GiB available; {fix}",
+        )
 
 
-def sample(f, grid: Grid, *, dtype=np.float64, block_bytes: int = 64 << 20, progress=None) -> np.ndarray:
+def sample(
+    f, grid: Grid, *, dtype=np.float64, block_bytes: int = 64 << 20, progress=None
+) -> np.ndarray:
     """Evaluate f ((..., 3) float64 -> (...)) at every grid point, in slabs along x.
 
     Returns

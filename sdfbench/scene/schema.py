@@ -44,20 +44,27 @@ def read_toml(path, what: str = "file") -> dict:
     any fault (unreadable, not UTF-8, syntax, nesting too deep for the parser, an integer beyond
     Python's 4300-digit conversion limit).  A UTF-8 byte-order mark is accepted."""
     import tomllib
-    from pathlib import Path
+
     from ..fileio import INPUT_LIMITS, read_input
+
     src = str(path)
-    data = read_input(path, what if what in INPUT_LIMITS else "scene file")  # a regular file, bounded
+    data = read_input(
+        path, what if what in INPUT_LIMITS else "scene file"
+    )  # a regular file, bounded
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as e:
-        raise InputError(src, "", f"not UTF-8 text (byte {e.start}: {data[e.start:e.start + 1]!r})") from None
+        raise InputError(
+            src, "", f"not UTF-8 text (byte {e.start}: {data[e.start : e.start + 1]!r})"
+        ) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise InputError(src, "(toml)", f"syntax error: {e}") from None
     except RecursionError:
-        raise InputError(src, "(toml)", "nested too deeply to parse (scenes nest at most 64 levels)") from None
+        raise InputError(
+            src, "(toml)", "nested too deeply to parse (scenes nest at most 64 levels)"
+        ) from None
     except ValueError as e:  # an integer of more than 4300 digits
         raise InputError(src, "(toml)", f"a value cannot be read: {e}") from None
 
@@ -68,13 +75,21 @@ def number(v, key, src):
     try:
         v = float(v)
     except OverflowError:
-        raise InputError(src, key, f"must be at most {NUMBER_LIMIT:g} in magnitude, got an integer of "
-                         f"{len(str(abs(v)))} digits") from None
+        raise InputError(
+            src,
+            key,
+            f"must be at most {NUMBER_LIMIT:g} in magnitude, got an integer of "
+            f"{len(str(abs(v)))} digits",
+        ) from None
     if not math.isfinite(v):
         raise InputError(src, key, f"must be finite, got {v}")
     if abs(v) > NUMBER_LIMIT:
-        raise InputError(src, key, f"must be at most {NUMBER_LIMIT:g} in magnitude (the float32 kernels "
-                         f"square it), got {v:g}")
+        raise InputError(
+            src,
+            key,
+            f"must be at most {NUMBER_LIMIT:g} in magnitude (the float32 kernels "
+            f"square it), got {v:g}",
+        )
     return v
 
 
@@ -87,8 +102,10 @@ def positive(v, key, src):
     return v
 
 
-_TINY = (f"{{v:g}} is below float32's smallest normal number, {POSITIVE_MIN:.8g}: the float32 kernels and the "
-         "float32 grid would see 0 or a denormal (which devices may flush to 0), not this value")
+_TINY = (
+    f"{{v:g}} is below float32's smallest normal number, {POSITIVE_MIN:.8g}: the float32 kernels and the "
+    "float32 grid would see 0 or a denormal (which devices may flush to 0), not this value"
+)
 
 
 def nonnegative(v, key, src):
@@ -170,8 +187,12 @@ def vec3_nonzero(v, key, src):
     if n == 0:
         raise InputError(src, key, "must not be the zero vector")
     if n < POSITIVE_MIN:
-        raise InputError(src, key, f"has length {n:g}, below {POSITIVE_MIN:.8g}: too short to give a direction "
-                         "(scale it up: only its direction is used)")
+        raise InputError(
+            src,
+            key,
+            f"has length {n:g}, below {POSITIVE_MIN:.8g}: too short to give a direction "
+            "(scale it up: only its direction is used)",
+        )
     return out
 
 

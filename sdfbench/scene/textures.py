@@ -40,15 +40,18 @@ from pathlib import Path
 
 import numpy as np
 
-from . import schema as S
 from ..errors import InputError
+from . import schema as S
 from .schema import Field
 
 CHECKER_TONES = ((1.0, 1.0, 1.0), (0.15, 0.15, 0.15))  # linear albedo of the two squares
 AXES = {"x": 0, "y": 1, "z": 2}
 IMAGE_MAX_SIDE = 4096
 MAX_OCTAVES = 12  # perlin: each octave is 8 gradient lookups at every hit
-UV_TYPES = ("planar", "particle")  # the textures with (u, v) (a frame's `uv` where the scene's texture is one)
+UV_TYPES = (
+    "planar",
+    "particle",
+)  # the textures with (u, v) (a frame's `uv` where the scene's texture is one)
 
 
 @dataclass(frozen=True)
@@ -68,41 +71,67 @@ class Texture:
     seed: int = 0
     helper: tuple | None = None  # particle: (centre (3,), radius) of the sphere helper
     res: int = 64  # particle: samples along the longest axis of the channels' grid
-    precompute: bool = True  # particle: read the helper point from channels (the method), else flow per pixel
-    channels: object = field(default=None, repr=False, compare=False)  # particle: Channels, built for the scene
+    precompute: bool = (
+        True  # particle: read the helper point from channels (the method), else flow per pixel
+    )
+    channels: object = field(
+        default=None, repr=False, compare=False
+    )  # particle: Channels, built for the scene
 
     def to_data(self) -> dict:
-        out = {"type": self.type, "axis": self.axis, "checker": self.checker, "image": self.image_hash}
+        out = {
+            "type": self.type,
+            "axis": self.axis,
+            "checker": self.checker,
+            "image": self.image_hash,
+        }
         if self.type == "perlin":
-            out = {"type": "perlin", "base_frequency": self.base_frequency, "octaves": self.octaves,
-                   "until_pixel": self.until_pixel, "seed": self.seed}
+            out = {
+                "type": "perlin",
+                "base_frequency": self.base_frequency,
+                "octaves": self.octaves,
+                "until_pixel": self.until_pixel,
+                "seed": self.seed,
+            }
         if self.type == "particle":
-            out = {"type": "particle", "checker": self.checker, "image": self.image_hash,
-                   "helper": [list(self.helper[0]), self.helper[1]], "res": self.res, "precompute": self.precompute}
+            out = {
+                "type": "particle",
+                "checker": self.checker,
+                "image": self.image_hash,
+                "helper": [list(self.helper[0]), self.helper[1]],
+                "res": self.res,
+                "precompute": self.precompute,
+            }
         return out
 
     @property
     def texels(self) -> list:
         """[width, height] of the pattern in texels: the image's, or the checker's squares."""
-        return [self.checker] * 2 if self.checker is not None else [int(self.image.shape[1]), int(self.image.shape[0])]
+        return (
+            [self.checker] * 2
+            if self.checker is not None
+            else [int(self.image.shape[1]), int(self.image.shape[0])]
+        )
 
     def octave_weights(self, m, footprint):
         """The amplitude of each octave o: 0.5^o, times, with until_pixel, clamp(o_max + 1 - o, 0, 1)
         where o_max = log2(1 / (base_frequency x footprint)) is the octave whose wavelength is the
         footprint: the last octave fades in with t instead of the count jumping."""
         if not self.until_pixel:
-            return [0.5 ** o for o in range(self.octaves)]
+            return [0.5**o for o in range(self.octaves)]
         o_max = m.log2(1.0 / (footprint * self.base_frequency))
-        return [m.clamp(o_max + (1.0 - o), 0.0, 1.0) * (0.5 ** o) for o in range(self.octaves)]
+        return [m.clamp(o_max + (1.0 - o), 0.0, 1.0) * (0.5**o) for o in range(self.octaves)]
 
     def perlin(self, m, x, y, z, footprint):
         """(r, g, b): fBm of `gradient_noise`, frequency doubling and amplitude halving per octave,
         mapped from about [-1, 1] onto the two checker tones."""
-        total, norm = 0.0, sum(0.5 ** o for o in range(self.octaves))
+        total, norm = 0.0, sum(0.5**o for o in range(self.octaves))
         for o, w in enumerate(self.octave_weights(m, footprint)):
-            f = self.base_frequency * 2.0 ** o
+            f = self.base_frequency * 2.0**o
             total = gradient_noise(m, self.seed, x * f, y * f, z * f) * w + total
-        k = m.clamp(total * (1.2 / norm) + 0.5, 0.0, 1.0)  # fBm stays near 0: stretched for contrast
+        k = m.clamp(
+            total * (1.2 / norm) + 0.5, 0.0, 1.0
+        )  # fBm stays near 0: stretched for contrast
         (a0, a1, a2), (b0, b1, b2) = CHECKER_TONES
         return tuple(k * (b - a) + a for a, b in zip((a0, a1, a2), (b0, b1, b2)))
 
@@ -110,7 +139,11 @@ class Texture:
         """(u, v, fallback) of a texture that has them (`UV_TYPES`): planar's two bounds-normalised
         coordinates (fallback 0); particle's from the helper point (`helper_point`)."""
         if self.type == "planar":
-            a, b = ((c - l) * (1.0 / (h - l)) for i, (c, l, h) in enumerate(zip((x, y, z), lo, hi)) if i != AXES[self.axis])
+            a, b = (
+                (c - l) * (1.0 / (h - l))
+                for i, (c, l, h) in enumerate(zip((x, y, z), lo, hi))
+                if i != AXES[self.axis]
+            )
             return a, b, 0.0
         qx, qy, qz, fb = self.helper_point(m, x, y, z)
         u, v = helper_uv(m, self.helper[0], self.helper[1], qx, qy, qz)
@@ -125,7 +158,9 @@ class Texture:
             return m.particle_flow(self.helper[0], self.helper[1], x, y, z)
         ch = self.channels
         if ch is None:
-            raise ValueError("a precomputed particle texture has no channels yet (trace.particle.with_channels builds them)")
+            raise ValueError(
+                "a precomputed particle texture has no channels yet (trace.particle.with_channels builds them)"
+            )
         q = [m.grid_lookup(ch.values[..., k], ch.origin, ch.h, x, y, z) for k in range(4)]
         return q[0], q[1], q[2], m.less(0.0, q[3])
 
@@ -161,8 +196,23 @@ class Texture:
 # Perlin's improved noise (2002): a permutation of 0..255 (from the seed, doubled so that sums of an
 # entry and a coordinate index it without a modulo), and the 12 edge gradients of the cube, kept per
 # hash value as three tables (no modulo in the kernels either).
-_GRADIENTS = np.array([[1, 1, 0], [-1, 1, 0], [1, -1, 0], [-1, -1, 0], [1, 0, 1], [-1, 0, 1],
-                       [1, 0, -1], [-1, 0, -1], [0, 1, 1], [0, -1, 1], [0, 1, -1], [0, -1, -1]], float)
+_GRADIENTS = np.array(
+    [
+        [1, 1, 0],
+        [-1, 1, 0],
+        [1, -1, 0],
+        [-1, -1, 0],
+        [1, 0, 1],
+        [-1, 0, 1],
+        [1, 0, -1],
+        [-1, 0, -1],
+        [0, 1, 1],
+        [0, -1, 1],
+        [0, 1, -1],
+        [0, -1, -1],
+    ],
+    float,
+)
 
 
 def uv_texture(root, texture) -> bool:
@@ -189,13 +239,21 @@ def gradient_noise(m, seed: int, x, y, z):
 
     def corner(cx, cy, cz):
         h = m.table(perm, m.table(perm, m.table(perm, idx[0] + cx) + (idx[1] + cy)) + (idx[2] + cz))
-        return (m.table(grad[:, 0], h) * (frac[0] - cx) + m.table(grad[:, 1], h) * (frac[1] - cy)
-                + m.table(grad[:, 2], h) * (frac[2] - cz))
+        return (
+            m.table(grad[:, 0], h) * (frac[0] - cx)
+            + m.table(grad[:, 1], h) * (frac[1] - cy)
+            + m.table(grad[:, 2], h) * (frac[2] - cz)
+        )
 
     def lerp(a, b, t):
         return (b - a) * t + a
 
-    c = {(i, j, k): corner(float(i), float(j), float(k)) for i in (0, 1) for j in (0, 1) for k in (0, 1)}
+    c = {
+        (i, j, k): corner(float(i), float(j), float(k))
+        for i in (0, 1)
+        for j in (0, 1)
+        for k in (0, 1)
+    }
     x00, x10 = lerp(c[0, 0, 0], c[1, 0, 0], fade[0]), lerp(c[0, 1, 0], c[1, 1, 0], fade[0])
     x01, x11 = lerp(c[0, 0, 1], c[1, 0, 1], fade[0]), lerp(c[0, 1, 1], c[1, 1, 1], fade[0])
     return lerp(lerp(x00, x10, fade[1]), lerp(x01, x11, fade[1]), fade[2])
@@ -206,8 +264,11 @@ def lattice_disagreements(texture: "Texture", p: np.ndarray, footprint: np.ndarr
     (the point lies within float32 rounding of a cell face: there the two noises are different cells)."""
     out = np.zeros(len(p), bool)
     for o in range(texture.octaves):
-        f = texture.base_frequency * 2.0 ** o
-        out |= np.any(np.floor((p.astype(np.float32) * np.float32(f)).astype(np.float64)) != np.floor(p * f), -1)
+        f = texture.base_frequency * 2.0**o
+        out |= np.any(
+            np.floor((p.astype(np.float32) * np.float32(f)).astype(np.float64)) != np.floor(p * f),
+            -1,
+        )
     return out
 
 
@@ -220,7 +281,9 @@ def load_texture(raw, src: str, base_dir, lights: tuple, key: str = "texture") -
     if raw is None:
         return None
     if not lights:
-        raise InputError(src, key, "has no effect without [[light]] (a texture modulates the shading)")
+        raise InputError(
+            src, key, "has no effect without [[light]] (a texture modulates the shading)"
+        )
     return _texture(raw, src, base_dir, key)
 
 
@@ -228,61 +291,130 @@ def _texture(raw, src: str, base_dir, key: str) -> Texture:
     S.table(raw, key, src)
     kind = raw.get("type")
     if kind not in ("planar", "triplanar", "perlin", "particle"):
-        raise InputError(src, f"{key}.type", f"must be planar, triplanar, perlin or particle, got {kind!r}")
+        raise InputError(
+            src, f"{key}.type", f"must be planar, triplanar, perlin or particle, got {kind!r}"
+        )
     helper, res, precompute = None, 64, True
     if kind == "particle":
         raw = dict(raw)
-        hraw = S.check_table(S.table(raw.pop("helper", None) if "helper" in raw else _missing(src, f"{key}.helper"),
-                                     f"{key}.helper", src),
-                             {"type": Field(S.choice("sphere")), "center": Field(S.vec3, (0.0, 0.0, 0.0)),
-                              "radius": Field(S.positive)}, f"{key}.helper", src)
+        hraw = S.check_table(
+            S.table(
+                raw.pop("helper", None) if "helper" in raw else _missing(src, f"{key}.helper"),
+                f"{key}.helper",
+                src,
+            ),
+            {
+                "type": Field(S.choice("sphere")),
+                "center": Field(S.vec3, (0.0, 0.0, 0.0)),
+                "radius": Field(S.positive),
+            },
+            f"{key}.helper",
+            src,
+        )
         helper = (tuple(hraw["center"]), float(hraw["radius"]))
         res = S.integer(8, 256)(raw.pop("res"), f"{key}.res", src) if "res" in raw else 64
-        precompute = S.boolean(raw.pop("precompute"), f"{key}.precompute", src) if "precompute" in raw else True
+        precompute = (
+            S.boolean(raw.pop("precompute"), f"{key}.precompute", src)
+            if "precompute" in raw
+            else True
+        )
     if kind == "perlin":
-        v = S.check_table(raw, {"type": Field(S.string), "base_frequency": Field(S.positive, 4.0),
-                                "octaves": Field(S.integer(1, MAX_OCTAVES), 6), "until_pixel": Field(S.boolean, False),
-                                "seed": Field(S.integer(0, 2**31 - 1), 0)}, key, src)
-        return Texture(type="perlin", base_frequency=v["base_frequency"], octaves=v["octaves"],
-                       until_pixel=v["until_pixel"], seed=v["seed"])
-    v = S.check_table(raw, {"type": Field(S.string), "axis": Field(S.choice(*AXES), "y"),
-                            "checker": Field(S.table, None), "image": Field(S.string, None)}, key, src)
+        v = S.check_table(
+            raw,
+            {
+                "type": Field(S.string),
+                "base_frequency": Field(S.positive, 4.0),
+                "octaves": Field(S.integer(1, MAX_OCTAVES), 6),
+                "until_pixel": Field(S.boolean, False),
+                "seed": Field(S.integer(0, 2**31 - 1), 0),
+            },
+            key,
+            src,
+        )
+        return Texture(
+            type="perlin",
+            base_frequency=v["base_frequency"],
+            octaves=v["octaves"],
+            until_pixel=v["until_pixel"],
+            seed=v["seed"],
+        )
+    v = S.check_table(
+        raw,
+        {
+            "type": Field(S.string),
+            "axis": Field(S.choice(*AXES), "y"),
+            "checker": Field(S.table, None),
+            "image": Field(S.string, None),
+        },
+        key,
+        src,
+    )
     if (v["checker"] is None) == (v["image"] is None):
-        raise InputError(src, key, "give one of checker = {scale = N} or image = \"file.png\"")
+        raise InputError(src, key, 'give one of checker = {scale = N} or image = "file.png"')
     if kind == "triplanar" and "axis" in raw:
         raise InputError(src, f"{key}.axis", "only planar drops an axis")
     if v["checker"] is not None:
         c = S.check_table(v["checker"], {"scale": Field(S.integer(1, 4096))}, f"{key}.checker", src)
-        return Texture(type=kind, axis=v["axis"], checker=c["scale"], helper=helper, res=res, precompute=precompute)
+        return Texture(
+            type=kind,
+            axis=v["axis"],
+            checker=c["scale"],
+            helper=helper,
+            res=res,
+            precompute=precompute,
+        )
     path = (Path(base_dir) / v["image"]).resolve()
     from ..fileio import read_input
+
     try:
         content = read_input(path, "texture image")  # a regular file of bounded size
     except InputError as e:
         raise InputError(src, f"{key}.image", f"{path}: {e.message}") from None
     try:
         import io
+
         from PIL import Image
-        img = Image.open(io.BytesIO(content))  # reads the header only: the declared size comes first
+
+        img = Image.open(
+            io.BytesIO(content)
+        )  # reads the header only: the declared size comes first
         if max(img.size) > IMAGE_MAX_SIDE:  # a decompression bomb is refused before it is decoded
-            raise InputError(src, f"{key}.image", f"{path.name} declares {img.size[0]}x{img.size[1]}, larger than "
-                             f"{IMAGE_MAX_SIDE} on a side")
+            raise InputError(
+                src,
+                f"{key}.image",
+                f"{path.name} declares {img.size[0]}x{img.size[1]}, larger than "
+                f"{IMAGE_MAX_SIDE} on a side",
+            )
         img.load()
     except InputError:
         raise
     except Exception as e:  # noqa: BLE001 (any decoder failure is bad input here)
-        raise InputError(src, f"{key}.image", f"{path.name} is not an image PIL can read: {e}") from None
+        raise InputError(
+            src, f"{key}.image", f"{path.name} is not an image PIL can read: {e}"
+        ) from None
     rgb = _srgb_to_linear(np.asarray(img.convert("RGB"), np.float64) / 255.0)
-    return Texture(type=kind, axis=v["axis"], image_file=str(path),
-                   image_hash="sha256:" + hashlib.sha256(content).hexdigest(), image=rgb, helper=helper, res=res,
-                   precompute=precompute)
+    return Texture(
+        type=kind,
+        axis=v["axis"],
+        image_file=str(path),
+        image_hash="sha256:" + hashlib.sha256(content).hexdigest(),
+        image=rgb,
+        helper=helper,
+        res=res,
+        precompute=precompute,
+    )
 
 
 def _missing(src, key):
     raise InputError(src, key, "required key is missing")
 
 
-CHANNEL_NAMES = ("helper_x", "helper_y", "helper_z", "fallback")  # a grid file's `channels`, named in its meta
+CHANNEL_NAMES = (
+    "helper_x",
+    "helper_y",
+    "helper_z",
+    "fallback",
+)  # a grid file's `channels`, named in its meta
 
 
 @dataclass(frozen=True)
@@ -311,14 +443,18 @@ def build_channels(texture: Texture, f, g, flow=None) -> Channels:
     inside = fv < 0
     # the cells with a sign change, and their corners: all a hit's interpolation reads
     cell = np.zeros(tuple(n - 1 for n in g.shape), bool)
-    corners = [inside[i:i + cell.shape[0], j:j + cell.shape[1], k:k + cell.shape[2]]
-               for i in (0, 1) for j in (0, 1) for k in (0, 1)]
+    corners = [
+        inside[i : i + cell.shape[0], j : j + cell.shape[1], k : k + cell.shape[2]]
+        for i in (0, 1)
+        for j in (0, 1)
+        for k in (0, 1)
+    ]
     cell = np.any(corners, 0) & ~np.all(corners, 0)
     band = np.zeros(g.shape, bool)
     for i in (0, 1):
         for j in (0, 1):
             for k in (0, 1):
-                band[i:i + cell.shape[0], j:j + cell.shape[1], k:k + cell.shape[2]] |= cell
+                band[i : i + cell.shape[0], j : j + cell.shape[1], k : k + cell.shape[2]] |= cell
     c, r = np.asarray(texture.helper[0], float), texture.helper[1]
     v = pts - c
     q = c + r * v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-300)
@@ -326,21 +462,29 @@ def build_channels(texture: Texture, f, g, flow=None) -> Channels:
     q[band] = fl
     fallback = np.zeros(g.shape)
     fallback[band] = fb
-    return Channels(np.concatenate([q, fallback[..., None]], -1), g.origin, g.h, int(band.sum()), int(fb.sum()))
+    return Channels(
+        np.concatenate([q, fallback[..., None]], -1), g.origin, g.h, int(band.sum()), int(fb.sum())
+    )
 
 
 # ------------------------------------------------------------------------- particle-based projection
 PARTICLE_STEPS = 400  # the exact flow's step budget per point
 PARTICLE_GRAD_H = 1e-6  # central-difference step of grad f (float64)
-PARTICLE_TINY_GRAD = 1e-9  # |grad f| below this: the field is flat here (outside every blob's support)
+PARTICLE_TINY_GRAD = (
+    1e-9  # |grad f| below this: the field is flat here (outside every blob's support)
+)
 PARTICLE_MIN_STEP = 1e-4  # the shortest step, in helper radii
-PARTICLE_CL = {"STEPS": PARTICLE_STEPS, "TINY_GRAD": PARTICLE_TINY_GRAD, "MIN_STEP": PARTICLE_MIN_STEP}  # particle.cl's
+PARTICLE_CL = {
+    "STEPS": PARTICLE_STEPS,
+    "TINY_GRAD": PARTICLE_TINY_GRAD,
+    "MIN_STEP": PARTICLE_MIN_STEP,
+}  # particle.cl's
 
 
 def particle_grad_h(double: bool, radius: float) -> float:
     """grad f's central-difference step of the OpenCL flow: `PARTICLE_GRAD_H` in double; in float,
     2^-10 of the helper radius (1e-6 would be below float32's resolution of f)."""
-    return PARTICLE_GRAD_H if double else radius * 2.0 ** -10
+    return PARTICLE_GRAD_H if double else radius * 2.0**-10
 
 
 def helper_uv(m, c, r, qx, qy, qz):
@@ -353,7 +497,9 @@ def helper_uv(m, c, r, qx, qy, qz):
     return u, v
 
 
-def particle_flow(f, p: np.ndarray, c, r: float, steps: int = PARTICLE_STEPS) -> tuple[np.ndarray, np.ndarray]:
+def particle_flow(
+    f, p: np.ndarray, c, r: float, steps: int = PARTICLE_STEPS
+) -> tuple[np.ndarray, np.ndarray]:
     """The exact particle projection (Wyvill's), float64: from each point p (n, 3) follow
     grad f / |grad f| (outward from the helper's inside, inward from outside) to the helper
     sphere (centre c, radius r), midpoint steps no longer than a tenth of the distance left (at
@@ -404,6 +550,7 @@ def exact_albedo(texture: Texture, f, p: np.ndarray):
     """The reference's particle texture: the exact flow from each hit p (n, 3) in float64 (not
     the channels).  Returns (rgb (n, 3), uv (n, 2), fallback (n,) bool)."""
     from .evaluate import NumpyMath
+
     q, fb = particle_flow(f, p, *texture.helper)
     u, v = helper_uv(NumpyMath, texture.helper[0], texture.helper[1], *q.T)
     rgb = texture.pattern(NumpyMath, u, v)

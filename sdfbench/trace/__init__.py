@@ -9,14 +9,15 @@ from ..frame import Frame
 from ..methods import METHODS, TRACERS
 from .tracer import Trace
 
-
 # Peak host memory of a trace per pixel, measured (/usr/bin/time's maximum RSS of `render` at
 # two sizes, the difference over the pixels): 146 bytes on the sphere, 199 on textured-planar (lit:
 # colour, shadows, uv), with the rays, the outputs and their host copies; rounded up.
 RENDER_BYTES_PER_PIXEL = 220
 
 
-def prepare(scene, method: str = "sphere", *, size=None, device: str | None = None, **overrides) -> Trace:
+def prepare(
+    scene, method: str = "sphere", *, size=None, device: str | None = None, **overrides
+) -> Trace:
     """Build the program and buffers for one method on one scene.
 
     Parameters
@@ -36,7 +37,13 @@ def prepare(scene, method: str = "sphere", *, size=None, device: str | None = No
     m = METHODS[method]
     W, H = size or scene.camera.size
     from ..scene.sampling import check_memory
-    check_memory(W * H * RENDER_BYTES_PER_PIXEL, f"a {W}x{H} frame", flag="--size", fix="give a smaller --size")
+
+    check_memory(
+        W * H * RENDER_BYTES_PER_PIXEL,
+        f"a {W}x{H} frame",
+        flag="--size",
+        fix="give a smaller --size",
+    )
     if m.preparation == "grid":
         from .grid import prepare_grid as prep
     else:

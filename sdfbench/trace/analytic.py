@@ -8,14 +8,14 @@ import time
 
 import numpy as np
 
-from . import runtime as clrt
-from .particle import with_channels
-from .programs import kernel_args, scene_program
-from .tracer import Trace, check_precision, common_values, kernel_files, pixel_passes
 from ..errors import InputError
 from ..methods import Method
 from ..scene import params as P
 from ..scene.model import Scene
+from . import runtime as clrt
+from .particle import with_channels
+from .programs import kernel_args, scene_program
+from .tracer import Trace, check_precision, common_values, kernel_files, pixel_passes
 
 
 def check_lanes(lanes: int, precision: str, method: Method) -> None:
@@ -30,7 +30,9 @@ def check_landing(p: dict) -> None:
         raise InputError("--landing", "", "landing runs in the scalar kernels only: use --lanes 1")
 
 
-def prepare_analytic(scene: Scene, method: Method, *, size=None, device: str | None = None, **overrides) -> Trace:
+def prepare_analytic(
+    scene: Scene, method: Method, *, size=None, device: str | None = None, **overrides
+) -> Trace:
     p = P.resolve(method.name, scene.render, overrides)
     size = tuple(size or scene.camera.size)
     rt = clrt.runtime(device)
@@ -40,14 +42,23 @@ def prepare_analytic(scene: Scene, method: Method, *, size=None, device: str | N
     check_precision(scene, p["precision"], method)
     scene = with_channels(scene, rt)  # a particle texture's precomputed channels (the method)
     t = time.perf_counter()
-    prg, pbuf = scene_program(rt, scene, p["precision"], *kernel_files(lanes, scene),
-                              packet=lanes if lanes != 1 else 0, need=method.needs)
+    prg, pbuf = scene_program(
+        rt,
+        scene,
+        p["precision"],
+        *kernel_files(lanes, scene),
+        packet=lanes if lanes != 1 else 0,
+        need=method.needs,
+    )
     build_ms = (time.perf_counter() - t) * 1e3
     real = np.float64 if p["precision"] == "double" else np.float32
     values, out = common_values(rt, scene, p, size, real)
     values["P"] = pbuf
     import pyopencl as cl
-    kernel = cl.Kernel(prg, method.kernel if lanes == 1 else method.packet_kernel)  # fresh: its arguments are ours
+
+    kernel = cl.Kernel(
+        prg, method.kernel if lanes == 1 else method.packet_kernel
+    )  # fresh: its arguments are ours
     args = kernel_args(method.args, values, p, real)
     passes = pixel_passes(rt, prg, scene, method, p, values, out, size, real, lanes)
     return Trace(scene, method, p, rt, size, kernel, args, out, build_ms, lanes, passes=passes)

@@ -18,14 +18,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import runtime as clrt
 from .. import fileio
-from ..scene import sampling
 from ..codegen.emit import emit_scene
+from ..errors import InputError
+from ..scene import sampling
+from ..scene.model import Scene
+from . import runtime as clrt
 from .programs import program_source
 from .tracer import kernel_files
-from ..errors import InputError
-from ..scene.model import Scene
 
 METHODS = ("danielsson", "exact", "sampled")
 VARIANTS = ("full", "paper")
@@ -44,14 +44,22 @@ class DistanceGrid:
 
     def describe(self) -> dict:
         """The grid a frame was traced on, for its ``meta``: shape, origin, spacing, transform."""
-        return {"shape": list(self.distance.shape), "origin": [float(v) for v in self.origin],
-                "spacing": float(self.spacing), "method": self.meta.get("method"),
-                "variant": self.meta.get("variant")}
+        return {
+            "shape": list(self.distance.shape),
+            "origin": [float(v) for v in self.origin],
+            "spacing": float(self.spacing),
+            "method": self.meta.get("method"),
+            "variant": self.meta.get("variant"),
+        }
 
     def save(self, path) -> None:
-        arrays = {"distance": self.distance.astype(np.float32), "inside": self.inside,
-                  "origin": np.asarray(self.origin, np.float64), "spacing": np.float64(self.spacing),
-                  "meta": np.array(fileio.dumps({"format_version": 1, **self.meta}))}
+        arrays = {
+            "distance": self.distance.astype(np.float32),
+            "inside": self.inside,
+            "origin": np.asarray(self.origin, np.float64),
+            "spacing": np.float64(self.spacing),
+            "meta": np.array(fileio.dumps({"format_version": 1, **self.meta})),
+        }
         if self.channels is not None:
             arrays["channels"] = self.channels.astype(np.float32)
         fileio.write_npz(path, arrays)
@@ -72,19 +80,32 @@ def grid_bytes(shape, method: str) -> int:
 
 def _program(rt, scene: Scene):
     code = emit_scene(scene.shape)
-    prg = rt.build(program_source(code, *kernel_files(1)))  # an unlit scene's grid tracer builds the same
+    prg = rt.build(
+        program_source(code, *kernel_files(1))
+    )  # an unlit scene's grid tracer builds the same
     return prg, rt.buffer(code.params.astype(np.float32))
 
 
 def sample_on_device(scene: Scene, grid: sampling.Grid, rt) -> np.ndarray:
     """f (float32, (nx, ny, nz)) at the grid samples, evaluated by the scene's OpenCL code."""
     import pyopencl as cl
+
     prg, pbuf = _program(rt, scene)
     out = rt.empty(grid.count * 4)
     nx, ny, nz = grid.shape
-    rt.launch(cl.Kernel(prg, "sample_grid"), (nx, ny, nz), pbuf, np.float32(grid.origin[0]),
-              np.float32(grid.origin[1]), np.float32(grid.origin[2]), np.float32(grid.h), np.int32(nx),
-              np.int32(ny), np.int32(nz), out).wait()
+    rt.launch(
+        cl.Kernel(prg, "sample_grid"),
+        (nx, ny, nz),
+        pbuf,
+        np.float32(grid.origin[0]),
+        np.float32(grid.origin[1]),
+        np.float32(grid.origin[2]),
+        np.float32(grid.h),
+        np.int32(nx),
+        np.int32(ny),
+        np.int32(nz),
+        out,
+    ).wait()
     host = np.empty(grid.shape, np.float32)
     cl.enqueue_copy(rt.queue, host, out)
     return host
@@ -104,8 +125,9 @@ def padded_voxels(shape) -> int:
     return max((nx + 2) * (ny + 2) * _lane_pitch(nz), (nx + 2) * (nz + 2) * _lane_pitch(ny))
 
 
-def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full",
-                     breakdown: dict | None = None) -> tuple[np.ndarray, float]:
+def vector_transform(
+    inside: np.ndarray, h: float, rt, *, variant: str = "full", breakdown: dict | None = None
+) -> tuple[np.ndarray, float]:
     """Signed Danielsson distance (float32, inside's shape) and its kernel time in ms.
 
     inside : (nx, ny, nz) bool.  ``full``: raster passes +-x, +-z (layout x, z, y), then +-y
@@ -114,9 +136,20 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full",
     and ``gaps``, the idle time between consecutive launches (benchmarks/transform.py --breakdown).
     """
     import pyopencl as cl
+
     prg = rt.build(cl_source())
-    k = {name: cl.Kernel(prg, name) for name in
-         ("dt_init", "dt_paper_plane", "dt_signed", "dt_pass", "dt_load", "dt_swap", "dt_finish")}
+    k = {
+        name: cl.Kernel(prg, name)
+        for name in (
+            "dt_init",
+            "dt_paper_plane",
+            "dt_signed",
+            "dt_pass",
+            "dt_load",
+            "dt_swap",
+            "dt_finish",
+        )
+    }
     nx, ny, nz = inside.shape
     n = inside.size
     q, i32 = rt.queue, np.int32
@@ -128,11 +161,31 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full",
         for v, feature in ((vout, 1), (vin, 0)):
             events.append(("dt_init", rt.launch(k["dt_init"], (n,), occ, i32(feature), i32(n), v)))
             for direction in (1, -1):
-                planes = range(0, nx + ny + nz - 2) if direction > 0 else range(nx + ny + nz - 3, -1, -1)
+                planes = (
+                    range(0, nx + ny + nz - 2) if direction > 0 else range(nx + ny + nz - 3, -1, -1)
+                )
                 for kk in planes:
-                    events.append(("dt_paper_plane", rt.launch(k["dt_paper_plane"], (nx, ny), v, i32(nx), i32(ny),
-                                                               i32(nz), i32(kk), i32(direction))))
-        events.append(("dt_signed", rt.launch(k["dt_signed"], (n,), occ, vout, vin, np.float32(h), i32(n), out)))
+                    events.append(
+                        (
+                            "dt_paper_plane",
+                            rt.launch(
+                                k["dt_paper_plane"],
+                                (nx, ny),
+                                v,
+                                i32(nx),
+                                i32(ny),
+                                i32(nz),
+                                i32(kk),
+                                i32(direction),
+                            ),
+                        )
+                    )
+        events.append(
+            (
+                "dt_signed",
+                rt.launch(k["dt_signed"], (n,), occ, vout, vin, np.float32(h), i32(n), out),
+            )
+        )
         cl.enqueue_copy(q, host, out)
     else:
         cap = padded_voxels(inside.shape)
@@ -147,7 +200,9 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full",
                 stage = f"pass {'+' if direction > 0 else '-'}{axis}"
                 kp.set_args(vp, vr, vl, cls, i32(sa), i32(sr), i32(0), i32(direction), i32(groups))
                 slices = range(2, n_pass + 1) if direction > 0 else range(n_pass - 1, 0, -1)
-                for s in slices:  # padded slice index; the first slice of each pass has no predecessor
+                for (
+                    s
+                ) in slices:  # padded slice index; the first slice of each pass has no predecessor
                     kp.set_arg(6, i32(s))
                     events.append((stage, cl.enqueue_nd_range_kernel(q, kp, size, local)))
 
@@ -155,16 +210,55 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full",
         with rt.scratch(*(2 * [2 * cap, 2 * cap, 2 * cap, cap]), 4 * n) as bufs:
             xzy, xyz, out = bufs[:4], bufs[4:8], bufs[8]
             vx, vy, vz, cls = xzy
-            events.append(("dt_load", rt.launch(k["dt_load"], (nz + 2, nx + 2), occ, *xzy, i32(nx), i32(ny), i32(nz),
-                                                 i32(k2))))
+            events.append(
+                (
+                    "dt_load",
+                    rt.launch(
+                        k["dt_load"],
+                        (nz + 2, nx + 2),
+                        occ,
+                        *xzy,
+                        i32(nx),
+                        i32(ny),
+                        i32(nz),
+                        i32(k2),
+                    ),
+                )
+            )
             passes("x", vx, vz, vy, cls, nx, nz, k2, (nz + 2) * k2, k2)  # along x, rows z, lanes y
             passes("z", vz, vx, vy, cls, nz, nx, k2, k2, (nz + 2) * k2)  # along z, rows x, lanes y
-            events.append(("dt_swap", rt.launch(k["dt_swap"], (m2, ny + 2, nx + 2), *xzy, *xyz, i32(nz), i32(ny),
-                                                 i32(k2), i32(m2))))
+            events.append(
+                (
+                    "dt_swap",
+                    rt.launch(
+                        k["dt_swap"],
+                        (m2, ny + 2, nx + 2),
+                        *xzy,
+                        *xyz,
+                        i32(nz),
+                        i32(ny),
+                        i32(k2),
+                        i32(m2),
+                    ),
+                )
+            )
             vx, vy, vz, cls = xyz
             passes("y", vy, vx, vz, cls, ny, nx, m2, m2, (ny + 2) * m2)  # along y, rows x, lanes z
-            events.append(("dt_finish", rt.launch(k["dt_finish"], (nz, ny, nx), *xyz, i32(ny), i32(nz), i32(m2),
-                                                   np.float32(h), out)))
+            events.append(
+                (
+                    "dt_finish",
+                    rt.launch(
+                        k["dt_finish"],
+                        (nz, ny, nx),
+                        *xyz,
+                        i32(ny),
+                        i32(nz),
+                        i32(m2),
+                        np.float32(h),
+                        out,
+                    ),
+                )
+            )
             cl.enqueue_copy(q, host, out)
     q.finish()
     times = [(stage, clrt.event_ms(e)) for stage, e in events]
@@ -180,30 +274,48 @@ def vector_transform(inside: np.ndarray, h: float, rt, *, variant: str = "full",
 
 def cl_source() -> str:
     from .. import paths
+
     return paths.kernel_text("distance.cl")
 
 
 def exact_transform(inside: np.ndarray, h: float) -> np.ndarray:
     """distance_transform_edt(~inside) * h - distance_transform_edt(inside) * h (scipy)."""
     from scipy.ndimage import distance_transform_edt
-    return (distance_transform_edt(~inside) * h - distance_transform_edt(inside) * h).astype(np.float32)
+
+    return (distance_transform_edt(~inside) * h - distance_transform_edt(inside) * h).astype(
+        np.float32
+    )
 
 
 def edt_signed(inside: np.ndarray, h: float, threads: int = 2) -> np.ndarray:
     """The same signed quantity with the `edt` package (the speed peer), signed against signed."""
     import edt
+
     a = inside.astype(np.uint8)
-    return (edt.edt(1 - a, anisotropy=(h, h, h), parallel=threads)
-            - edt.edt(a, anisotropy=(h, h, h), parallel=threads)).astype(np.float32)
+    return (
+        edt.edt(1 - a, anisotropy=(h, h, h), parallel=threads)
+        - edt.edt(a, anisotropy=(h, h, h), parallel=threads)
+    ).astype(np.float32)
 
 
-def distance_grid(scene: Scene, res: int, *, method: str = "danielsson", variant: str = "full",
-                  cube: bool = False, device=None) -> DistanceGrid:
+def distance_grid(
+    scene: Scene,
+    res: int,
+    *,
+    method: str = "danielsson",
+    variant: str = "full",
+    cube: bool = False,
+    device=None,
+) -> DistanceGrid:
     """Build the distance grid file's content; refuses (InputError) a grid that will not fit."""
     if method not in METHODS:
-        raise InputError("--method", "", f"unknown distance method {method!r} (known: {', '.join(METHODS)})")
+        raise InputError(
+            "--method", "", f"unknown distance method {method!r} (known: {', '.join(METHODS)})"
+        )
     grid = sampling.sampling_grid(scene.bounds, res, cube=cube)
-    sampling.check_memory(grid_bytes(grid.shape, method), f"a {'x'.join(map(str, grid.shape))} {method} grid")
+    sampling.check_memory(
+        grid_bytes(grid.shape, method), f"a {'x'.join(map(str, grid.shape))} {method} grid"
+    )
     rt = clrt.runtime(device)
     # the programs first, timed apart (a first build costs far more than sampling a small grid;
     # the runtime keeps them, so the timed passes below build nothing)
@@ -221,8 +333,12 @@ def distance_grid(scene: Scene, res: int, *, method: str = "danielsson", variant
     t1 = time.perf_counter()
     inside = vals < 0
     if not inside.any() or inside.all():
-        raise InputError(scene.path, "shape", f"the grid at res {res} is {'empty' if not inside.any() else 'full'}: "
-                                              "no inside/outside boundary to measure distance to")
+        raise InputError(
+            scene.path,
+            "shape",
+            f"the grid at res {res} is {'empty' if not inside.any() else 'full'}: "
+            "no inside/outside boundary to measure distance to",
+        )
     kernel_ms = None
     if method == "danielsson":
         dist, kernel_ms = vector_transform(inside, grid.h, rt, variant=variant)
@@ -230,14 +346,29 @@ def distance_grid(scene: Scene, res: int, *, method: str = "danielsson", variant
         dist = exact_transform(inside, grid.h)
     t2 = time.perf_counter()
     channels = None
-    if scene.texture is not None and scene.texture.type == "particle":  # the method's extra channels
+    if (
+        scene.texture is not None and scene.texture.type == "particle"
+    ):  # the method's extra channels
         from ..scene.textures import CHANNEL_NAMES
         from .particle import build_channels
+
         channels = build_channels(scene, rt, grid).values
-    meta = {"method": method, "variant": variant if method == "danielsson" else None, "res": res,
-            "cube": cube, "shape": list(grid.shape), "scene": scene.name, "scene_hash": scene.hash,
-            "device": rt.name, "timings": {"build_s": t0 - tb, "sampling_s": t1 - t0, "transform_s": t2 - t1,
-                                           "transform_kernel_ms": kernel_ms}}
+    meta = {
+        "method": method,
+        "variant": variant if method == "danielsson" else None,
+        "res": res,
+        "cube": cube,
+        "shape": list(grid.shape),
+        "scene": scene.name,
+        "scene_hash": scene.hash,
+        "device": rt.name,
+        "timings": {
+            "build_s": t0 - tb,
+            "sampling_s": t1 - t0,
+            "transform_s": t2 - t1,
+            "transform_kernel_ms": kernel_ms,
+        },
+    }
     if channels is not None:
         meta["channels"] = list(CHANNEL_NAMES)
         meta["timings"]["channels_s"] = time.perf_counter() - t2

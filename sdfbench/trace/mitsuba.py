@@ -40,7 +40,7 @@ VARIANT = "llvm_ad_rgb"
 MIN_LLVM = 16
 INSTALL = 'pip install "sdfbench[peers]" and a libLLVM >= 16 (Debian: apt-get install libllvm19)'
 _STATE: dict = {}  # this process's: the worker pool, and the worker's answer to `available`
-_HERE: dict = {}   # the worker's own: whether the variant is set
+_HERE: dict = {}  # the worker's own: whether the variant is set
 
 
 def find_libllvm() -> str | None:
@@ -50,8 +50,13 @@ def find_libllvm() -> str | None:
     if env:
         return env if os.path.isfile(env) else None
     found = []
-    for pattern in ("/usr/lib/x86_64-linux-gnu/libLLVM*.so*", "/usr/lib/aarch64-linux-gnu/libLLVM*.so*",
-                    "/usr/lib/llvm-*/lib/libLLVM*.so*", "/usr/lib64/libLLVM*.so*", "/usr/local/lib/libLLVM*.so*"):
+    for pattern in (
+        "/usr/lib/x86_64-linux-gnu/libLLVM*.so*",
+        "/usr/lib/aarch64-linux-gnu/libLLVM*.so*",
+        "/usr/lib/llvm-*/lib/libLLVM*.so*",
+        "/usr/lib64/libLLVM*.so*",
+        "/usr/local/lib/libLLVM*.so*",
+    ):
         for p in glob.glob(pattern):
             m = re.search(r"libLLVM[-.]?(\d+)", os.path.basename(p)) or re.search(r"llvm-(\d+)", p)
             if m and int(m.group(1)) >= MIN_LLVM and os.path.isfile(p):
@@ -63,6 +68,7 @@ def _in_worker(fn, *args, **kw):
     """fn(*args, **kw) in the worker process (module docstring); here, inside a daemonic process
     (a dask or multiprocessing worker, which may have no children: it is a process apart already)."""
     import multiprocessing as mp
+
     if mp.current_process().daemon:
         return fn(*args, **kw)
     return _worker().apply(fn, args, kw)
@@ -74,6 +80,7 @@ def _worker():
     if pool is None:
         import atexit
         import multiprocessing as mp
+
         pool = _STATE["pool"] = mp.get_context("spawn").Pool(1)
         atexit.register(pool.terminate)  # before the interpreter tears its modules down
     return pool
@@ -83,14 +90,21 @@ def available() -> tuple[bool, str]:
     """(True, versions) where Mitsuba's LLVM variant runs here, else (False, one line: why, and
     what to install); asked of the worker once per process."""
     if "ok" not in _STATE:
-        ok, why = (_in_worker(_available_here) if _mitsuba_installed() else
-                   (False, f"the Mitsuba peer is skipped: the mitsuba package is not installed; install it with {INSTALL}"))
+        ok, why = (
+            _in_worker(_available_here)
+            if _mitsuba_installed()
+            else (
+                False,
+                f"the Mitsuba peer is skipped: the mitsuba package is not installed; install it with {INSTALL}",
+            )
+        )
         _STATE.update(ok=ok, why=why)
     return _STATE["ok"], _STATE["why"]
 
 
 def _mitsuba_installed() -> bool:
     import importlib.util
+
     return importlib.util.find_spec("mitsuba") is not None
 
 
@@ -101,6 +115,7 @@ def _available_here() -> tuple[bool, str]:
     lib = find_libllvm()
     try:
         import importlib.util
+
         if importlib.util.find_spec("mitsuba") is None:
             raise ImportError("the mitsuba package is not installed")
         if lib is None:
@@ -108,15 +123,21 @@ def _available_here() -> tuple[bool, str]:
         os.environ["DRJIT_LIBLLVM_PATH"] = lib  # read by Dr.Jit at its first LLVM use
         import drjit as dr
         import mitsuba as mi
+
         mi.set_variant(VARIANT)
-        ok, why = True, f"mitsuba {mi.__version__}, drjit {dr.__version__}, {VARIANT}, {os.path.basename(lib)}"
+        ok, why = (
+            True,
+            f"mitsuba {mi.__version__}, drjit {dr.__version__}, {VARIANT}, {os.path.basename(lib)}",
+        )
     except Exception as e:  # noqa: BLE001 (any failure: the peer is skipped with the reason)
         ok, why = False, f"the Mitsuba peer is skipped: {e}; install it with {INSTALL}"
     _HERE.update(ok=ok, why=why)
     return ok, why
 
 
-def peer_grid(scene, res: int, field: str = "sampled", device=None) -> tuple[np.ndarray, np.ndarray, float]:
+def peer_grid(
+    scene, res: int, field: str = "sampled", device=None
+) -> tuple[np.ndarray, np.ndarray, float]:
     """(values (nx, ny, nz) float32, origin (3,), h): the scene's grid at `res` (its sampling grid)
     with the shorter of x and z extended to the longer by samples of the same field."""
     g = sampling.sampling_grid(scene.bounds, res)
@@ -128,6 +149,7 @@ def peer_grid(scene, res: int, field: str = "sampled", device=None) -> tuple[np.
     sampling.check_memory(grid.count * 32, f"a {'x'.join(map(str, shape))} Mitsuba grid")
     from . import runtime as clrt
     from .distance import sample_on_device, vector_transform
+
     # the scene's OpenCL f, as the grid method samples it (numpy took 20 s at res 256 on blobs, 1.8 s here)
     f = sample_on_device(scene, grid, clrt.runtime(device))
     if field == "sampled":
@@ -135,15 +157,29 @@ def peer_grid(scene, res: int, field: str = "sampled", device=None) -> tuple[np.
     elif field == "danielsson":
         inside = f < 0
         if not inside.any() or inside.all():
-            raise InputError(scene.path, "shape", f"the grid at res {res} is {'empty' if not inside.any() else 'full'}")
+            raise InputError(
+                scene.path,
+                "shape",
+                f"the grid at res {res} is {'empty' if not inside.any() else 'full'}",
+            )
         vals, _ = vector_transform(inside, grid.h, clrt.runtime(device))
     else:
-        raise InputError("--mitsuba-field", "", f"unknown field {field!r} (known: sampled, danielsson)")
+        raise InputError(
+            "--mitsuba-field", "", f"unknown field {field!r} (known: sampled, danielsson)"
+        )
     return np.asarray(vals, np.float32), origin, grid.h
 
 
-def render_mitsuba(scene, *, size=None, res: int = 64, mitsuba_field: str = "sampled", repeats: int = 5,
-                   t_max: float | None = None, device=None) -> Frame:
+def render_mitsuba(
+    scene,
+    *,
+    size=None,
+    res: int = 64,
+    mitsuba_field: str = "sampled",
+    repeats: int = 5,
+    t_max: float | None = None,
+    device=None,
+) -> Frame:
     """The peer's frame: Mitsuba's ``sdfgrid`` of the scene on the camera's rays (float32, from the
     eye), its hits' t as depth and its shading normals; timed as the median of `repeats` warm
     calls (``dr.eval`` and ``dr.sync_thread``: Dr.Jit launches asynchronously), the first call
@@ -152,8 +188,16 @@ def render_mitsuba(scene, *, size=None, res: int = 64, mitsuba_field: str = "sam
     ok, why = available()
     if not ok:
         raise InputError("--method", "mitsuba", why)
-    return _in_worker(_render_here, scene, size=size, res=res, mitsuba_field=mitsuba_field, repeats=repeats,
-                      t_max=t_max, device=device)
+    return _in_worker(
+        _render_here,
+        scene,
+        size=size,
+        res=res,
+        mitsuba_field=mitsuba_field,
+        repeats=repeats,
+        t_max=t_max,
+        device=device,
+    )
 
 
 def _render_here(scene, *, size, res, mitsuba_field, repeats, t_max, device) -> Frame:
@@ -163,24 +207,34 @@ def _render_here(scene, *, size, res, mitsuba_field, repeats, t_max, device) -> 
         raise InputError("--method", "mitsuba", why)
     import drjit as dr
     import mitsuba as mi
+
     t0 = time.perf_counter()
     key = (scene.hash, res, mitsuba_field, device)
-    if _STATE.get("grid", (None,))[0] != key:  # the last grid is kept: Table 1 times and judges it at two sizes
+    if (
+        _STATE.get("grid", (None,))[0] != key
+    ):  # the last grid is kept: Table 1 times and judges it at two sizes
         _STATE["grid"] = (key, peer_grid(scene, res, mitsuba_field, device))
     vals, origin, h = _STATE["grid"][1]
     grid_ms = (time.perf_counter() - t0) * 1e3
     extent = h * (np.array(vals.shape) - 1)  # sdfgrid spans its unit cube corner to corner
     to_world = mi.ScalarTransform4f().translate(origin.tolist()).scale(extent.tolist())
-    shape = mi.load_dict({"type": "sdfgrid", "grid": mi.TensorXf(np.ascontiguousarray(np.transpose(vals, (2, 1, 0)))[..., None]),
-                          "to_world": to_world})
+    shape = mi.load_dict(
+        {
+            "type": "sdfgrid",
+            "grid": mi.TensorXf(np.ascontiguousarray(np.transpose(vals, (2, 1, 0)))[..., None]),
+            "to_world": to_world,
+        }
+    )
     msc = mi.load_dict({"type": "scene", "shape": shape})
     cam = scene.camera.with_size(size) if size else scene.camera
     W, H = cam.size
     o, d = cam.rays(np.float64)
     o, d = o.reshape(-1, 3), d.reshape(-1, 3)
     tm = float(t_max if t_max is not None else scene.render.get("t_max", 1e30))
-    ray = mi.Ray3f(mi.Point3f(*(mi.Float(o[:, k].astype(np.float32)) for k in range(3))),
-                   mi.Vector3f(*(mi.Float(d[:, k].astype(np.float32)) for k in range(3))))
+    ray = mi.Ray3f(
+        mi.Point3f(*(mi.Float(o[:, k].astype(np.float32)) for k in range(3))),
+        mi.Vector3f(*(mi.Float(d[:, k].astype(np.float32)) for k in range(3))),
+    )
     ray.maxt = mi.Float(np.full(len(o), tm, np.float32))
 
     def cast():
@@ -200,14 +254,36 @@ def _render_here(scene, *, size, res, mitsuba_field, repeats, t_max, device) -> 
     n = np.where(hit[:, None] & (ln > 0), n / np.maximum(ln, 1e-30), 0.0)
     n = np.where((np.sum(n * d, -1) > 0)[:, None], -n, n)  # outward: against the ray at a first hit
     from ..versions import library_versions
+
     q1, med, q3 = np.percentile(times, [25, 50, 75])
-    meta = {"scene": scene.name, "scene_hash": scene.hash, "method": "mitsuba", "size": [W, H],
-            "params": {"res": res, "mitsuba_field": mitsuba_field},
-            "peer": {"kind": "mitsuba", "about": why, "field": mitsuba_field,
-                     "grid_shape": list(vals.shape), "spacing": h},
-            "device": {"device": f"Dr.Jit {VARIANT} (CPU)"}, "versions": library_versions(),
-            "timings": {"kernel_ms": float(med), "kernel_iqr_ms": float(q3 - q1), "first_call_ms": first_ms,
-                        "second_call_ms": second_ms, "grid_ms": grid_ms, "repeats": repeats}}
-    return Frame(depth=np.where(hit, t, np.inf).reshape(H, W).astype(np.float32),
-                 status=np.where(hit, HIT, MISS).reshape(H, W).astype(np.uint8),
-                 normal=n.reshape(H, W, 3).astype(np.float32), steps=np.zeros((H, W), np.int32), meta=meta)
+    meta = {
+        "scene": scene.name,
+        "scene_hash": scene.hash,
+        "method": "mitsuba",
+        "size": [W, H],
+        "params": {"res": res, "mitsuba_field": mitsuba_field},
+        "peer": {
+            "kind": "mitsuba",
+            "about": why,
+            "field": mitsuba_field,
+            "grid_shape": list(vals.shape),
+            "spacing": h,
+        },
+        "device": {"device": f"Dr.Jit {VARIANT} (CPU)"},
+        "versions": library_versions(),
+        "timings": {
+            "kernel_ms": float(med),
+            "kernel_iqr_ms": float(q3 - q1),
+            "first_call_ms": first_ms,
+            "second_call_ms": second_ms,
+            "grid_ms": grid_ms,
+            "repeats": repeats,
+        },
+    }
+    return Frame(
+        depth=np.where(hit, t, np.inf).reshape(H, W).astype(np.float32),
+        status=np.where(hit, HIT, MISS).reshape(H, W).astype(np.uint8),
+        normal=n.reshape(H, W, 3).astype(np.float32),
+        steps=np.zeros((H, W), np.int32),
+        meta=meta,
+    )

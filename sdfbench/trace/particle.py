@@ -13,11 +13,11 @@ from dataclasses import replace
 
 import numpy as np
 
-from . import runtime as clrt
-from .programs import kernel_args, program_source
 from ..codegen.emit import emit_scene
 from ..scene import sampling, textures
 from ..scene.model import Scene
+from . import runtime as clrt
+from .programs import kernel_args, program_source
 
 _CHANNELS: dict = {}
 # host bytes a sample of the channels' grid takes while they are built (textures.build_channels:
@@ -31,17 +31,31 @@ def device_flow(scene: Scene, pts: np.ndarray, rt: clrt.Runtime) -> tuple[np.nda
     helper, on `rt` in double where it has it, else float.  Returns (q (n, 3) float64, fallback
     (n,) bool)."""
     import pyopencl as cl
+
     double = rt.has_double
     real = np.float64 if double else np.float32
     code = emit_scene(scene.shape, double=double)
     prg = rt.build(program_source(code, "particle.cl"), ("-D", "SDF_DOUBLE") if double else ())
     c, r = scene.texture.helper
     n = len(pts)
-    q, fb = rt.empty(3 * n * np.dtype(real).itemsize), rt.empty(n)  # no points: the runtime runs nothing
-    args = kernel_args(("PARTICLE_ARGS",), {
-        "P": rt.buffer(code.params.astype(real)), "pts": rt.buffer(np.asarray(pts, real).reshape(-1)),
-        "n": n, "helper": rt.buffer(np.array([*c, r], real)), "h": textures.particle_grad_h(double, r),
-        "q": q, "fallback": fb}, {}, real)
+    q, fb = (
+        rt.empty(3 * n * np.dtype(real).itemsize),
+        rt.empty(n),
+    )  # no points: the runtime runs nothing
+    args = kernel_args(
+        ("PARTICLE_ARGS",),
+        {
+            "P": rt.buffer(code.params.astype(real)),
+            "pts": rt.buffer(np.asarray(pts, real).reshape(-1)),
+            "n": n,
+            "helper": rt.buffer(np.array([*c, r], real)),
+            "h": textures.particle_grad_h(double, r),
+            "q": q,
+            "fallback": fb,
+        },
+        {},
+        real,
+    )
     rt.launch(cl.Kernel(prg, "particle_channels"), (n,), *args)
     q_host, fb_host = np.empty((n, 3), real), np.empty(n, np.uint8)
     cl.enqueue_copy(rt.queue, q_host, q)
@@ -54,10 +68,15 @@ def build_channels(scene: Scene, rt: clrt.Runtime, grid=None) -> textures.Channe
     """`textures.build_channels` of the scene's particle texture with the device flow, on `grid`
     or one of the texture's ``res``; refused before anything is allocated where it will not fit."""
     grid = grid or sampling.sampling_grid(np.asarray(scene.bounds), scene.texture.res)
-    sampling.check_memory(grid.count * CHANNEL_BUILD_BYTES_PER_SAMPLE,
-                          f"a {'x'.join(map(str, grid.shape))} particle-texture channel grid",
-                          flag=f"{scene.path}: texture.res", fix="give the particle texture a lower res")
-    return textures.build_channels(scene.texture, scene.f, grid, flow=lambda p: device_flow(scene, p, rt))
+    sampling.check_memory(
+        grid.count * CHANNEL_BUILD_BYTES_PER_SAMPLE,
+        f"a {'x'.join(map(str, grid.shape))} particle-texture channel grid",
+        flag=f"{scene.path}: texture.res",
+        fix="give the particle texture a lower res",
+    )
+    return textures.build_channels(
+        scene.texture, scene.f, grid, flow=lambda p: device_flow(scene, p, rt)
+    )
 
 
 def with_channels(scene: Scene, rt: clrt.Runtime) -> Scene:

@@ -5,14 +5,15 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..scene.model import Scene
 from . import runtime as clrt
 from .programs import scene_program
-from ..scene.model import Scene
 
 
 def eval_cl(scene: Scene, points: np.ndarray, *, precision: str = "float", device=None):
     """(f, d) of the scene at points (n, 3) evaluated by the OpenCL code."""
     import pyopencl as cl
+
     rt = clrt.runtime(device)
     rtype = np.float64 if precision == "double" else np.float32
     prg, pbuf = scene_program(rt, scene, precision, need=None, shading=False)
@@ -26,17 +27,22 @@ def eval_cl(scene: Scene, points: np.ndarray, *, precision: str = "float", devic
     return f, d
 
 
-def segment_cl(scene: Scene, segments: np.ndarray, *, ball: bool = False, precision: str = "float", device=None):
+def segment_cl(
+    scene: Scene, segments: np.ndarray, *, ball: bool = False, precision: str = "float", device=None
+):
     """The segment bound (`Node.segment_lipschitz`) of a segment-bounded scene at segments (n, 7):
     x, y, z, vx, vy, vz, s, evaluated by the OpenCL code."""
     import pyopencl as cl
+
     rt = clrt.runtime(device)
     rtype = np.float64 if precision == "double" else np.float32
     prg, pbuf = scene_program(rt, scene, precision, "trace.cl", need=None, shading=False)
     seg = np.ascontiguousarray(segments, dtype=rtype)
     n = len(seg)
     out = rt.empty(n * seg.itemsize)
-    rt.launch(cl.Kernel(prg, "eval_seg"), (n,), pbuf, rt.buffer(seg), np.int32(n), np.int32(ball), out).wait()
+    rt.launch(
+        cl.Kernel(prg, "eval_seg"), (n,), pbuf, rt.buffer(seg), np.int32(n), np.int32(ball), out
+    ).wait()
     lam = np.empty(n, rtype)
     cl.enqueue_copy(rt.queue, lam, out)
     return lam

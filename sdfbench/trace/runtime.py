@@ -14,14 +14,18 @@ import numpy as np
 from ..errors import DeviceError, InputError
 
 _RUNTIMES: dict[str, "Runtime"] = {}
-WORK_GROUP_FIRST = 16  # work-items along the first axis of a work-group on PoCL's CPU device (Runtime.nd_range)
+WORK_GROUP_FIRST = (
+    16  # work-items along the first axis of a work-group on PoCL's CPU device (Runtime.nd_range)
+)
 
 
 def _cl():
     try:
         import pyopencl as cl
     except ImportError as e:  # surfaces when used, not at import of sdfbench
-        raise DeviceError(f"pyopencl is not importable ({e}); install sdfbench's dependencies") from None
+        raise DeviceError(
+            f"pyopencl is not importable ({e}); install sdfbench's dependencies"
+        ) from None
     return cl
 
 
@@ -31,7 +35,9 @@ def list_devices() -> list[tuple[str, object]]:
     try:
         plats = cl.get_platforms()
     except cl.Error as e:
-        raise DeviceError(f"no OpenCL platform found ({e}); pocl-binary-distribution provides one") from None
+        raise DeviceError(
+            f"no OpenCL platform found ({e}); pocl-binary-distribution provides one"
+        ) from None
     return [(f"{i}:{j}", d) for i, p in enumerate(plats) for j, d in enumerate(p.get_devices())]
 
 
@@ -47,14 +53,21 @@ def select_device(spec: str | None = None):
     """
     cl = _cl()
     if spec is not None and not spec.strip():
-        raise InputError("--device", "", "a blank device name matches every device; give an index or a name")
-    spec = (spec or os.environ.get("SDFBENCH_DEVICE") or os.environ.get("PYOPENCL_CTX") or "").strip()
+        raise InputError(
+            "--device", "", "a blank device name matches every device; give an index or a name"
+        )
+    spec = (
+        spec or os.environ.get("SDFBENCH_DEVICE") or os.environ.get("PYOPENCL_CTX") or ""
+    ).strip()
     devs = list_devices()
     if not devs:
         raise DeviceError("no OpenCL device found; pocl-binary-distribution provides a CPU one")
     if not spec:
         for _, d in devs:
-            if "portable computing language" in d.platform.name.lower() and d.type & cl.device_type.CPU:
+            if (
+                "portable computing language" in d.platform.name.lower()
+                and d.type & cl.device_type.CPU
+            ):
                 return d
         return devs[0][1]
     for key, d in devs:
@@ -88,7 +101,8 @@ class Runtime:
     def pocl_cpu(self) -> bool:
         cl = _cl()
         return "portable computing language" in self.device.platform.name.lower() and bool(
-            self.device.type & cl.device_type.CPU)
+            self.device.type & cl.device_type.CPU
+        )
 
     @property
     def inline_builtins(self) -> bool:
@@ -111,9 +125,26 @@ class Runtime:
         """Whether PoCL's target has AVX-512 (float16 is then one register, and library calls with
         float16 arguments keep their ABI)."""
         t = self.pocl_target or ""
-        return any(k in t for k in ("avx512", "knl", "knm", "skylake-avx512", "cascadelake", "cooperlake",
-                                    "cannonlake", "icelake", "tigerlake", "rocketlake", "sapphirerapids",
-                                    "graniterapids", "emeraldrapids", "znver4", "znver5"))
+        return any(
+            k in t
+            for k in (
+                "avx512",
+                "knl",
+                "knm",
+                "skylake-avx512",
+                "cascadelake",
+                "cooperlake",
+                "cannonlake",
+                "icelake",
+                "tigerlake",
+                "rocketlake",
+                "sapphirerapids",
+                "graniterapids",
+                "emeraldrapids",
+                "znver4",
+                "znver5",
+            )
+        )
 
     @property
     def packet_local_size(self):
@@ -151,17 +182,26 @@ class Runtime:
 
     def info(self) -> dict:
         d = self.device
-        return {"device": self.name, "device_version": d.version.strip(),
-                "driver": d.driver_version.strip(), "compute_units": d.max_compute_units,
-                "image_support": bool(d.image_support), "fp64": self.has_double,
-                "inline_builtins": self.inline_builtins, "pocl_target": self.pocl_target}
+        return {
+            "device": self.name,
+            "device_version": d.version.strip(),
+            "driver": d.driver_version.strip(),
+            "compute_units": d.max_compute_units,
+            "image_support": bool(d.image_support),
+            "fp64": self.has_double,
+            "inline_builtins": self.inline_builtins,
+            "pocl_target": self.pocl_target,
+        }
 
     def build(self, source: str, options: tuple[str, ...] = ()):
         """Build (or fetch from this runtime's cache) a program; on failure raise `DeviceError`
         carrying the build log and the numbered source.  Every program starts with builtins.cl."""
         cl = _cl()
         from .. import paths
-        prelude = paths.kernel_text("builtins.cl") + "\n#line 1\n"  # the log's line numbers stay the caller's
+
+        prelude = (
+            paths.kernel_text("builtins.cl") + "\n#line 1\n"
+        )  # the log's line numbers stay the caller's
         if self.inline_builtins:
             options = tuple(options) + ("-D", "SDF_INLINE_BUILTINS")
         # no compiler warnings: PoCL's clang prints their count straight to stderr ("148 warnings
@@ -175,7 +215,9 @@ class Runtime:
                 prg = cl.Program(self.ctx, prelude + source).build(options=list(options))
             except cl.RuntimeError as e:
                 numbered = "\n".join(f"{i + 1:5d} | {l}" for i, l in enumerate(source.splitlines()))
-                raise DeviceError(f"OpenCL build failed on {self.name}:\n{e}\n--- source ---\n{numbered}") from None
+                raise DeviceError(
+                    f"OpenCL build failed on {self.name}:\n{e}\n--- source ---\n{numbered}"
+                ) from None
             prg.build_seconds = time.perf_counter() - t
             self.programs[key] = prg
         return prg
@@ -186,8 +228,11 @@ class Runtime:
         cl = _cl()
         if np.asarray(array).nbytes == 0:
             return self.empty(1)
-        return cl.Buffer(self.ctx, cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
-                         hostbuf=np.ascontiguousarray(array))
+        return cl.Buffer(
+            self.ctx,
+            cl.mem_flags.READ_ONLY | cl.mem_flags.COPY_HOST_PTR,
+            hostbuf=np.ascontiguousarray(array),
+        )
 
     def empty(self, nbytes: int):
         cl = _cl()

@@ -8,8 +8,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import runtime as clrt
-from .rays import RAY_STRIDE, ray_buffer
 from .. import tolerances
 from ..errors import InputError
 from ..frame import HIT, Frame
@@ -17,6 +15,8 @@ from ..methods import TRACER_FILES, Method
 from ..scene.model import Scene
 from ..scene.textures import uv_texture
 from ..versions import library_versions
+from . import runtime as clrt
+from .rays import RAY_STRIDE, ray_buffer
 
 # Pixels (x, y) one work-item traces, by lanes: packet.cl's two packets of TILE_X x LANES / TILE_X
 PACKET_TILE = {1: (1, 1), 8: (4, 4), 16: (4, 8)}
@@ -48,12 +48,16 @@ class Trace:
     lanes: int = 1  # rays per packet (1: scalar); a work-item traces PACKET_TILE[lanes] pixels
     prep: dict = field(default_factory=dict)
     grid: object = None
-    passes: dict = field(default_factory=dict)  # name -> PixelPass after the primary kernel (shadow, texture)
+    passes: dict = field(
+        default_factory=dict
+    )  # name -> PixelPass after the primary kernel (shadow, texture)
 
     def launch(self):
         if self.lanes == 1:
             return self.rt.launch(self.kernel, self.size, *self.args)
-        return self.kernel(self.rt.queue, packet_grid(self.size, self.lanes), self.rt.packet_local_size, *self.args)
+        return self.kernel(
+            self.rt.queue, packet_grid(self.size, self.lanes), self.rt.packet_local_size, *self.args
+        )
 
     def time(self, repeats: int = 5, warmup: int = 1) -> list[float]:
         """Kernel milliseconds of `repeats` launches after `warmup` (profiling events)."""
@@ -74,26 +78,40 @@ class Trace:
         kernel_ms = clrt.event_ms(self.launch())
         pass_ms = {f"{name}_ms": ps.time_ms(self.rt, self.size) for name, ps in self.passes.items()}
         frame = self.read()
-        frame.meta["timings"] = {"kernel_ms": kernel_ms, "build_ms": self.build_ms,
-                                 "host_ms": (time.perf_counter() - t) * 1e3, **self.prep, **pass_ms}
+        frame.meta["timings"] = {
+            "kernel_ms": kernel_ms,
+            "build_ms": self.build_ms,
+            "host_ms": (time.perf_counter() - t) * 1e3,
+            **self.prep,
+            **pass_ms,
+        }
         return frame
 
     def read(self) -> Frame:
         import pyopencl as cl
+
         W, H = self.size
         real = np.float64 if self.params.get("precision") == "double" else np.float32
-        host = {"depth": np.empty((H, W), real), "status": np.empty((H, W), np.uint8),
-                "normal": np.empty((H, W, 3), np.float32), "steps": np.empty((H, W), np.int32),
-                "t_end": np.empty((H, W), real)}
+        host = {
+            "depth": np.empty((H, W), real),
+            "status": np.empty((H, W), np.uint8),
+            "normal": np.empty((H, W, 3), np.float32),
+            "steps": np.empty((H, W), np.int32),
+            "t_end": np.empty((H, W), real),
+        }
         for k, a in host.items():
             cl.enqueue_copy(self.rt.queue, a, self.outputs[k])
         self.rt.queue.finish()
         meta = frame_meta(self.scene, self.method.name, self.params, self.size, self.rt)
-        meta["rays"] = "kernel" if ray_mode(self.scene, self.params) else "host"  # made in the kernel, or read
+        meta["rays"] = (
+            "kernel" if ray_mode(self.scene, self.params) else "host"
+        )  # made in the kernel, or read
         if self.grid is not None:
             meta["grid"] = self.grid.describe()
         t_end = host.pop("t_end")
-        if self.params.get("landing", "off") != "off":  # a landed hit's t_end is its bracket's outside end
+        if (
+            self.params.get("landing", "off") != "off"
+        ):  # a landed hit's t_end is its bracket's outside end
             hit = host["status"] == HIT
             fallback = int(np.sum(hit & (t_end == host["depth"])))
             meta["landing"] = {"landed": int(hit.sum()) - fallback, "fallback": fallback}
@@ -102,10 +120,18 @@ class Trace:
         if "shadow" in got:
             shadow, steps = got["shadow"], got["shadow_steps"]
             frame.extra["shadow"] = shadow
-            counts = np.bincount(shadow[frame.hit].ravel(), minlength=3)  # over the hits, every light
-            frame.meta["shadows"] = {"lit": int(counts[0]), "shadow": int(counts[1]), "undecided": int(counts[2]),
-                                     "steps_mean": float(steps[host["status"] == HIT].mean()) if frame.hit.any() else 0.0,
-                                     "steps_total": int(steps.sum())}
+            counts = np.bincount(
+                shadow[frame.hit].ravel(), minlength=3
+            )  # over the hits, every light
+            frame.meta["shadows"] = {
+                "lit": int(counts[0]),
+                "shadow": int(counts[1]),
+                "undecided": int(counts[2]),
+                "steps_mean": float(steps[host["status"] == HIT].mean())
+                if frame.hit.any()
+                else 0.0,
+                "steps_total": int(steps.sum()),
+            }
         for k in ("uv", "uv_fallback"):  # the texture pass, where the scene's texture has (u, v)
             if k in got:
                 frame.extra[k] = got[k]
@@ -129,8 +155,10 @@ class PixelPass:
 
     def launch(self, rt, size) -> list:
         """Enqueue every kernel of the pass; their events."""
-        return [rt.launch(k, size, *args) if g is None else k(rt.queue, g, local, *args)
-                for k, args, g, local in self.launches]
+        return [
+            rt.launch(k, size, *args) if g is None else k(rt.queue, g, local, *args)
+            for k, args, g, local in self.launches
+        ]
 
     def time_ms(self, rt, size) -> float:
         """Kernel milliseconds of one run of the pass (its kernels' profiling events, summed)."""
@@ -138,6 +166,7 @@ class PixelPass:
 
     def read(self, rt) -> dict:
         import pyopencl as cl
+
         out = {k: np.empty(shape, dtype) for k, (_, shape, dtype) in self.outputs.items()}
         for k, (buf, _, _) in self.outputs.items():
             cl.enqueue_copy(rt.queue, out[k], buf)
@@ -145,35 +174,84 @@ class PixelPass:
         return out
 
 
-def _kernel(prg, kernel: str, groups: tuple, pool: dict, p: dict, real, size=None, local=None) -> tuple:
+def _kernel(
+    prg, kernel: str, groups: tuple, pool: dict, p: dict, real, size=None, local=None
+) -> tuple:
     """(kernel, args, global size, local size) of one launch, its arguments taken by name from `pool`."""
     import pyopencl as cl
+
     from .programs import ARGS, kernel_args
+
     names = {a.name for g in groups for a in ARGS[g]}
-    return cl.Kernel(prg, kernel), kernel_args(groups, {k: v for k, v in pool.items() if k in names}, p, real), size, local
+    return (
+        cl.Kernel(prg, kernel),
+        kernel_args(groups, {k: v for k, v in pool.items() if k in names}, p, real),
+        size,
+        local,
+    )
 
 
 def _pass(prg, kernel: str, groups: tuple, pool: dict, p: dict, real, outputs: dict) -> PixelPass:
     return PixelPass([_kernel(prg, kernel, groups, pool, p, real)], outputs)
 
 
-def _packet_shadow(rt, prg, method: Method, pool: dict, values: dict, p: dict, size, lanes: int, real, outputs: dict) -> PixelPass:
+def _packet_shadow(
+    rt,
+    prg,
+    method: Method,
+    pool: dict,
+    values: dict,
+    p: dict,
+    size,
+    lanes: int,
+    real,
+    outputs: dict,
+) -> PixelPass:
     """The shadow pass of a packet form: for each light, its shadow rays (``method.shadow_rays``),
     traced by the method's primary packet kernel into scratch outputs, then resolved into the mask
     (kernels/shadow.cl)."""
     W, H = size
     n = W * H
-    scratch = {"rays": rt.empty(RAY_STRIDE_BYTES[real] * n), "depth": rt.empty(4 * n), "status": rt.empty(n),
-               "normal": rt.empty(12 * n), "steps": rt.empty(4 * n), "t_end": rt.empty(4 * n), "t_hit": rt.empty(4 * n)}
+    scratch = {
+        "rays": rt.empty(RAY_STRIDE_BYTES[real] * n),
+        "depth": rt.empty(4 * n),
+        "status": rt.empty(n),
+        "normal": rt.empty(12 * n),
+        "steps": rt.empty(4 * n),
+        "t_end": rt.empty(4 * n),
+        "t_hit": rt.empty(4 * n),
+    }
     grid = packet_grid(size, lanes)
     kernel, groups = method.shadow_rays
     launches = []
     for i in range(pool["n_lights"]):
-        launches.append(_kernel(prg, kernel, groups, {**pool, "light": i, "shadow_rays": scratch["rays"]}, p, real))
-        launches.append(_kernel(prg, method.packet_kernel, method.args, {**values, **scratch, "ray_mode": 0}, p, real,
-                                grid, rt.packet_local_size))  # the shadow rays: read from the scratch buffer
-        launches.append(_kernel(prg, "shadow_resolve", ("SHADOW_RESOLVE_ARGS",),
-                                {**pool, "light": i, "sh_status": scratch["status"], "sh_steps": scratch["steps"]}, p, real))
+        launches.append(
+            _kernel(
+                prg, kernel, groups, {**pool, "light": i, "shadow_rays": scratch["rays"]}, p, real
+            )
+        )
+        launches.append(
+            _kernel(
+                prg,
+                method.packet_kernel,
+                method.args,
+                {**values, **scratch, "ray_mode": 0},
+                p,
+                real,
+                grid,
+                rt.packet_local_size,
+            )
+        )  # the shadow rays: read from the scratch buffer
+        launches.append(
+            _kernel(
+                prg,
+                "shadow_resolve",
+                ("SHADOW_RESOLVE_ARGS",),
+                {**pool, "light": i, "sh_status": scratch["status"], "sh_steps": scratch["steps"]},
+                p,
+                real,
+            )
+        )
     return PixelPass(launches, outputs)
 
 
@@ -183,12 +261,30 @@ LIGHT_STRIDE = 4  # kernels/shadow.cl: type (0 directional, 1 point), then to_li
 
 def light_rows(scene: Scene) -> np.ndarray:
     """(n_lights, LIGHT_STRIDE) float64 of the scene's lights, as the shadow pass reads them."""
-    return np.array([[0.0 if l.type == "directional" else 1.0, *(l.to_light if l.type == "directional" else l.position)]
-                     for l in scene.lights], np.float64).reshape(-1, LIGHT_STRIDE)
+    return np.array(
+        [
+            [
+                0.0 if l.type == "directional" else 1.0,
+                *(l.to_light if l.type == "directional" else l.position),
+            ]
+            for l in scene.lights
+        ],
+        np.float64,
+    ).reshape(-1, LIGHT_STRIDE)
 
 
-def pixel_passes(rt, prg, scene: Scene, method: Method, p: dict, values: dict, outputs: dict, size, real,
-                 lanes: int = 1) -> dict:
+def pixel_passes(
+    rt,
+    prg,
+    scene: Scene,
+    method: Method,
+    p: dict,
+    values: dict,
+    outputs: dict,
+    size,
+    real,
+    lanes: int = 1,
+) -> dict:
     """The passes of a lit scene after the primary kernel (none for an unlit one), in order:
     ``shadow`` (kernels/shadow.cl; a packet form's with its packet kernel, `_packet_shadow`), for a
     textured scene ``texture`` (kernels/texture.cl), then
@@ -199,14 +295,28 @@ def pixel_passes(rt, prg, scene: Scene, method: Method, p: dict, values: dict, o
     W, H = size
     n = len(scene.lights)
     sh, st = rt.empty(W * H * n), rt.empty(4 * W * H)
-    pool = {**values, "box": rt.buffer(scene.bounds.ravel().astype(real)), "lights": rt.buffer(light_rows(scene).astype(real)),
-            "n_lights": n, "status": outputs["status"], "normal": outputs["normal"], "t_hit": outputs["t_hit"],
-            "shadow": sh, "shadow_steps": st, "shadow_offset": p.get("shadow_offset", 0.0),
-            "shadow_fixed": p.get("shadow_rule", "doubling")}
+    pool = {
+        **values,
+        "box": rt.buffer(scene.bounds.ravel().astype(real)),
+        "lights": rt.buffer(light_rows(scene).astype(real)),
+        "n_lights": n,
+        "status": outputs["status"],
+        "normal": outputs["normal"],
+        "t_hit": outputs["t_hit"],
+        "shadow": sh,
+        "shadow_steps": st,
+        "shadow_offset": p.get("shadow_offset", 0.0),
+        "shadow_fixed": p.get("shadow_rule", "doubling"),
+    }
     read = {"shadow": (sh, (H, W, n), np.uint8), "shadow_steps": (st, (H, W), np.int32)}
     packet = lanes != 1 and method.shadow_rays is not None
-    out = {"shadow": (_packet_shadow(rt, prg, method, pool, values, p, size, lanes, real, read) if packet else
-                      _pass(prg, method.shadow_kernel, method.shadow_args, pool, p, real, read))}
+    out = {
+        "shadow": (
+            _packet_shadow(rt, prg, method, pool, values, p, size, lanes, real, read)
+            if packet
+            else _pass(prg, method.shadow_kernel, method.shadow_args, pool, p, real, read)
+        )
+    }
     alb = rt.empty(12 * W * H if scene.textured else 4)
     if scene.textured:
         uv = uv_texture(scene.shape, scene.texture)
@@ -216,18 +326,39 @@ def pixel_passes(rt, prg, scene: Scene, method: Method, p: dict, values: dict, o
             read["uv"] = (uvb, (H, W, 2), np.float32)
             if scene.texture.type == "particle":
                 read["uv_fallback"] = (fbb, (H, W), np.bool_)
-        out["texture"] = _pass(prg, "texture_pass", ("TEXTURE_ARGS",),
-                               {**pool, "albedo": alb, "uv": uvb, "uv_fallback": fbb}, p, real, read)
+        out["texture"] = _pass(
+            prg,
+            "texture_pass",
+            ("TEXTURE_ARGS",),
+            {**pool, "albedo": alb, "uv": uvb, "uv_fallback": fbb},
+            p,
+            real,
+            read,
+        )
     col = rt.empty(12 * W * H)
-    out["shade"] = _pass(prg, "shade_pass", ("SHADE_ARGS",), {**pool, "albedo": alb, "color": col}, p, real,
-                         {"color": (col, (H, W, 3), np.float32)})
+    out["shade"] = _pass(
+        prg,
+        "shade_pass",
+        ("SHADE_ARGS",),
+        {**pool, "albedo": alb, "color": col},
+        p,
+        real,
+        {"color": (col, (H, W, 3), np.float32)},
+    )
     return out
 
 
 def frame_meta(scene: Scene, method: str, params: dict, size, rt: clrt.Runtime | None) -> dict:
-    return {"scene": scene.name, "scene_hash": scene.hash, "method": method, "params": params,
-            "size": list(size), "device": rt.info() if rt else None,
-            "unsafe_bounds": scene.unsafe, "versions": library_versions()}
+    return {
+        "scene": scene.name,
+        "scene_hash": scene.hash,
+        "method": method,
+        "params": params,
+        "size": list(size),
+        "device": rt.info() if rt else None,
+        "unsafe_bounds": scene.unsafe,
+        "versions": library_versions(),
+    }
 
 
 def common_values(rt: clrt.Runtime, scene: Scene, p: dict, size, real) -> tuple[dict, dict]:
@@ -236,14 +367,25 @@ def common_values(rt: clrt.Runtime, scene: Scene, p: dict, size, real) -> tuple[
     W, H = size
     n = W * H
     b = np.dtype(real).itemsize  # depth and t_end in the trace's precision
-    out = {"depth": rt.empty(b * n), "status": rt.empty(n), "normal": rt.empty(12 * n), "steps": rt.empty(4 * n),
-           "t_end": rt.empty(b * n), "t_hit": rt.empty(4 * n)}
+    out = {
+        "depth": rt.empty(b * n),
+        "status": rt.empty(n),
+        "normal": rt.empty(12 * n),
+        "steps": rt.empty(4 * n),
+        "t_end": rt.empty(b * n),
+        "t_hit": rt.empty(4 * n),
+    }
     mode = ray_mode(scene, p)
     values = {
-        "cam": rt.buffer(scene.camera.with_size(size).cl_args(scene.bounds, p["t_max"]).astype(real)),
-        "rays": rt.empty(4) if mode else rt.buffer(ray_buffer(scene, size, p["t_max"], real)), "ray_mode": mode,
+        "cam": rt.buffer(
+            scene.camera.with_size(size).cl_args(scene.bounds, p["t_max"]).astype(real)
+        ),
+        "rays": rt.empty(4) if mode else rt.buffer(ray_buffer(scene, size, p["t_max"], real)),
+        "ray_mode": mode,
         "eps_rel": p.get("eps_mode") == "relative",
-        "h_normal": normal_step(scene, p.get("precision", "float")), **out}
+        "h_normal": normal_step(scene, p.get("precision", "float")),
+        **out,
+    }
     return values, out
 
 
@@ -259,14 +401,24 @@ RAY_FEATURE_BITS = 16
 def ray_mode(scene: Scene, p: dict) -> int:
     """1 where the kernels make the camera rays of `scene` with parameters `p` themselves, 0 where
     they read the host's (`RAY_ROUNDINGS`); a frame's ``meta["rays"]`` says which."""
-    spacing = (FLOAT64_EPS if p.get("precision") == "double" else FLOAT32_EPS) / 2  # the unit roundoff
+    spacing = (
+        FLOAT64_EPS if p.get("precision") == "double" else FLOAT32_EPS
+    ) / 2  # the unit roundoff
     reach = max(float(np.abs(scene.camera.eye).max()), float(np.abs(scene.bounds).max()))
     err = RAY_ROUNDINGS * spacing * reach
     eps = p.get("eps", np.inf)
     if p.get("eps_mode") == "relative":  # eps t: at the bounds' nearest point, the smallest t
-        eps *= float(np.linalg.norm(np.maximum(np.maximum(scene.bounds[0] - scene.camera.eye,
-                                                          scene.camera.eye - scene.bounds[1]), 0)))
-    return int(err <= eps / RAY_EPS_SHARE and err <= feature_size(scene) * 2.0 ** -RAY_FEATURE_BITS)
+        eps *= float(
+            np.linalg.norm(
+                np.maximum(
+                    np.maximum(
+                        scene.bounds[0] - scene.camera.eye, scene.camera.eye - scene.bounds[1]
+                    ),
+                    0,
+                )
+            )
+        )
+    return int(err <= eps / RAY_EPS_SHARE and err <= feature_size(scene) * 2.0**-RAY_FEATURE_BITS)
 
 
 def feature_size(scene: Scene) -> float:
@@ -285,8 +437,8 @@ def normal_step(scene: Scene, precision: str) -> float:
 # feature spanning fewer than this many such steps is not traced but rounded (a unit sphere at 1e7
 # falls below float32's spacing there, an eye at 1e17 below float64's).
 FEATURE_ULPS = 8
-FLOAT32_EPS = 2.0 ** -23
-FLOAT64_EPS = 2.0 ** -52
+FLOAT32_EPS = 2.0**-23
+FLOAT64_EPS = 2.0**-52
 
 
 def check_precision(scene: Scene, precision: str, method: Method) -> None:
@@ -296,18 +448,29 @@ def check_precision(scene: Scene, precision: str, method: Method) -> None:
     feature = feature_size(scene)
     eye = float(np.abs(scene.camera.eye).max())
     if eye * FLOAT64_EPS * FEATURE_ULPS > feature:
-        raise InputError(scene.path, "camera.eye", f"float64 spacing at the eye's |x| = {eye:.3g} is "
-                         f"{eye * FLOAT64_EPS:.3g}, too coarse for the smallest feature {feature:.3g} (it needs "
-                         f"{FEATURE_ULPS} steps across): the rays' entries cannot be placed; move the eye closer")
+        raise InputError(
+            scene.path,
+            "camera.eye",
+            f"float64 spacing at the eye's |x| = {eye:.3g} is "
+            f"{eye * FLOAT64_EPS:.3g}, too coarse for the smallest feature {feature:.3g} (it needs "
+            f"{FEATURE_ULPS} steps across): the rays' entries cannot be placed; move the eye closer",
+        )
     if precision != "float":
         return
     reach = float(np.abs(scene.bounds).max())
     step = reach * FLOAT32_EPS
     if step * FEATURE_ULPS > feature:
-        fix = ("--precision double (or move the scene near the origin)" if "precision" in method.params
-               and method.preparation is None else "an analytic method with --precision double, or a scene near the origin")
-        raise InputError(scene.path, "shape", f"float32 spacing at |x| = {reach:.3g} is {step:.3g}, too coarse for the "
-                         f"smallest feature {feature:.3g} (it needs {FEATURE_ULPS} steps across): trace with {fix}")
+        fix = (
+            "--precision double (or move the scene near the origin)"
+            if "precision" in method.params and method.preparation is None
+            else "an analytic method with --precision double, or a scene near the origin"
+        )
+        raise InputError(
+            scene.path,
+            "shape",
+            f"float32 spacing at |x| = {reach:.3g} is {step:.3g}, too coarse for the "
+            f"smallest feature {feature:.3g} (it needs {FEATURE_ULPS} steps across): trace with {fix}",
+        )
 
 
 def kernel_files(lanes: int, scene: Scene | None = None) -> tuple:
@@ -318,7 +481,16 @@ def kernel_files(lanes: int, scene: Scene | None = None) -> tuple:
     trace.cl: grid.cl's shadow kernel needs shadow.cl)."""
     files = TRACER_FILES + (("packet.cl",) if lanes != 1 else ())
     if scene is not None and scene.lights:
-        flow = scene.texture is not None and scene.texture.type == "particle" and not scene.texture.precompute
-        files = (("trace.cl", "shadow.cl") + (("particle.cl",) if flow else ()) + (("texture.cl",) if scene.textured else ())
-                 + ("shade.cl",) + files)
+        flow = (
+            scene.texture is not None
+            and scene.texture.type == "particle"
+            and not scene.texture.precompute
+        )
+        files = (
+            ("trace.cl", "shadow.cl")
+            + (("particle.cl",) if flow else ())
+            + (("texture.cl",) if scene.textured else ())
+            + ("shade.cl",)
+            + files
+        )
     return tuple(dict.fromkeys(files))

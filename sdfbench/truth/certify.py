@@ -41,23 +41,26 @@ import numpy as np
 
 from ..frame import CERTIFIED, DISAGREE, MESH_ONLY, NO_HIT
 
-
-SAFETY = 4.0           # the bracket is this many times the mesh's measured distance to the surface
-MIN_COS = 0.02         # |n . d| floor in the bracket width (about 89 degrees)
+SAFETY = 4.0  # the bracket is this many times the mesh's measured distance to the surface
+MIN_COS = 0.02  # |n . d| floor in the bracket width (about 89 degrees)
 WIDTH_FLOOR_REL = 1e-9  # bracket half-width floor, relative to max(1, t)
-SCAN_SAMPLES = 16      # samples of the bracket in the search for its first sign change
-MARCH_BUDGET = 4096    # ball steps before a march counts as stalled
-OMEGA = 1.8            # over-relaxation of the marches (kept only where successive balls overlap)
-KAPPA = 2.0            # segment marches: the next segment is this many times the last step (Galin et al. 2020)
+SCAN_SAMPLES = 16  # samples of the bracket in the search for its first sign change
+MARCH_BUDGET = 4096  # ball steps before a march counts as stalled
+OMEGA = 1.8  # over-relaxation of the marches (kept only where successive balls overlap)
+KAPPA = (
+    2.0  # segment marches: the next segment is this many times the last step (Galin et al. 2020)
+)
 CONVERGED_REL = 1e-10  # a march whose ball radius falls below this (x max(1, t)) has converged
-PROBES = 40            # probes ahead of a converged march: CONVERGED_REL * 2^k (x max(1, t)), k < PROBES
-ROOT_REL = 1e-12       # Illinois stops at this bracket width (x max(1, t))
-GAP_STALL_REL = 1e-15  # the gap march's balls below this (x max(1, t)): stuck on a sliver or tangency
-GAP_REL = 1e-9         # the balls must reach this close (x max(1, t)) to the root's bracket: the
+PROBES = 40  # probes ahead of a converged march: CONVERGED_REL * 2^k (x max(1, t)), k < PROBES
+ROOT_REL = 1e-12  # Illinois stops at this bracket width (x max(1, t))
+GAP_STALL_REL = (
+    1e-15  # the gap march's balls below this (x max(1, t)): stuck on a sliver or tangency
+)
+GAP_REL = 1e-9  # the balls must reach this close (x max(1, t)) to the root's bracket: the
 #                        certified bound; closer costs log(1 / GAP_REL) / q more ball steps
 #                        (q = |grad f . d| / L), since only a Lipschitz bound is known
 ROOT_ITERS = 200
-REACH = 9              # a root found within this many bracket widths of the mesh hit is the mesh's
+REACH = 9  # a root found within this many bracket widths of the mesh hit is the mesh's
 #                        surface (the two scans reach 9 widths); farther, f's first hit is elsewhere
 
 
@@ -104,8 +107,18 @@ def _scale(t):
     return np.maximum(1.0, np.abs(t))
 
 
-def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET, converged=CONVERGED_REL, omega=OMEGA, seg=None,
-          seg_reach=np.inf):
+def march(
+    fd,
+    o,
+    d,
+    t,
+    t_stop,
+    budget=MARCH_BUDGET,
+    converged=CONVERGED_REL,
+    omega=OMEGA,
+    seg=None,
+    seg_reach=np.inf,
+):
     """Sphere trace on the safe bound in float64 from `t` toward `t_stop` (rays (n, 3), t (n,)).
 
     With `seg` (a callable: points (n, 3), unit directions (n, 3), lengths s (n,) -> lambda (n,),
@@ -134,8 +147,8 @@ def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET, converged=CONVERGED_REL, ome
     evals : (n,) int64
     """
     n = len(t)
-    t = np.array(t, float)     # each ray's next point
-    t_ok = t.copy()            # its last kept point: the balls cover [start, t_ok + r_ok]
+    t = np.array(t, float)  # each ray's next point
+    t_ok = t.copy()  # its last kept point: the balls cover [start, t_ok + r_ok]
     r_ok = np.zeros(n)
     relaxed = np.zeros(n, bool)  # the next point is an over-relaxed step from t_ok
     w = np.full(n, float(omega))
@@ -156,7 +169,9 @@ def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET, converged=CONVERGED_REL, ome
             lam = seg(p, d[act], seg_len[act])
             evals[act] += 1
             with np.errstate(divide="ignore", invalid="ignore"):
-                ahead = np.where((lam >= 0) & (f > 0), np.minimum(seg_len[act], f / lam), 0.0)  # NaN: none
+                ahead = np.where(
+                    (lam >= 0) & (f > 0), np.minimum(seg_len[act], f / lam), 0.0
+                )  # NaN: none
             b = np.maximum(ball, ahead)
         back = relaxed[act] & ~((f > 0) & (r_ok[act] + ball >= ta - t_ok[act]))  # NaN fails too
         inside = ~back & ~(f > 0)  # NaN counts as inside: it certifies nothing
@@ -170,8 +185,10 @@ def march(fd, o, d, t, t_stop, budget=MARCH_BUDGET, converged=CONVERGED_REL, ome
         t[act] = np.where(reached, stop, np.where(inside | conv, ta, np.minimum(nxt, stop)))
         relaxed[act] = keep & ~conv & (w[act] > 1)
         if seg is not None:  # the next segment: KAPPA times this step, no farther than the stop
-            seg_len[act] = np.minimum(np.minimum(KAPPA * np.where(back, r_ok[act], b), np.maximum(stop - t[act], 0.0)),
-                                      seg_reach)
+            seg_len[act] = np.minimum(
+                np.minimum(KAPPA * np.where(back, r_ok[act], b), np.maximum(stop - t[act], 0.0)),
+                seg_reach,
+            )
         outcome[act[inside]] = 3
         outcome[act[conv]] = 1
         outcome[act[reached]] = 0
@@ -253,8 +270,14 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face, segment=None)
     bound = np.full(n, np.nan)
     truth = np.full(n, NO_HIT, np.uint8)
     evals = np.zeros(n, np.int64)
-    reasons = {"stalled": 0, "no_bracket": 0, "sliver_or_tangent": 0, "lost_feature": 0, "root_elsewhere": 0,
-               "recovered": 0}
+    reasons = {
+        "stalled": 0,
+        "no_bracket": 0,
+        "sliver_or_tangent": 0,
+        "lost_feature": 0,
+        "root_elsewhere": 0,
+        "recovered": 0,
+    }
     bound[~inbounds & ~np.isfinite(t_mesh)] = 0.0
     if scene.unsafe:  # the bound is wrong on purpose: the march would certify what is false
         truth[np.isfinite(t_mesh)] = MESH_ONLY
@@ -264,6 +287,7 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face, segment=None)
     seg, reach = None, scene.shape.segment_reach
     if scene.shape.segment_bounded if segment is None else segment:
         from ..scene.evaluate import NumpyMath
+
         seg = lambda p, v, s: scene.shape.segment_lipschitz(NumpyMath, *p.T, *v.T, s, False)  # noqa: E731
     # over-relaxing the segment's step saves nothing (blobs: 46.7 evaluations a ray with OMEGA,
     # 44.7 without; benchmarks/certify_cost.py): the segment bound is tight where balls are not
@@ -277,7 +301,9 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face, segment=None)
 
     # 1. the march from the entry: to the bracket's start (mesh hits) or to the exit (misses)
     rays = np.flatnonzero(inbounds)
-    tm, out, ev = march(fd, o[rays], d[rays], t0[rays], a[rays], omega=omega, seg=seg, seg_reach=reach)
+    tm, out, ev = march(
+        fd, o[rays], d[rays], t0[rays], a[rays], omega=omega, seg=seg, seg_reach=reach
+    )
     evals[rays] += ev
     reached = rays[out == 0]
     conv = rays[out == 1]
@@ -301,13 +327,17 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face, segment=None)
     # 2. the bracket, scanned for its first sign change (then once more behind it, 8x as wide)
     brk = reached[hit[reached]]
     k = np.linspace(0.0, 1.0, SCAN_SAMPLES + 1)
-    lo, hi, flo, fhi, found = first_sign_change(f, o[brk], d[brk], a[brk, None] + k * (b - a)[brk, None])
+    lo, hi, flo, fhi, found = first_sign_change(
+        f, o[brk], d[brk], a[brk, None] + k * (b - a)[brk, None]
+    )
     evals[brk] += SCAN_SAMPLES + 1
     again = np.flatnonzero(~found)
     if again.size:
         r = brk[again]
         b2 = np.minimum(b[r] + 8 * (b[r] - a[r]), t1[r])
-        l2, h2, fl2, fh2, found2 = first_sign_change(f, o[r], d[r], b[r, None] + k[1:] * (b2 - b[r])[:, None])
+        l2, h2, fl2, fh2, found2 = first_sign_change(
+            f, o[r], d[r], b[r, None] + k[1:] * (b2 - b[r])[:, None]
+        )
         evals[r] += SCAN_SAMPLES
         lo[again], hi[again], flo[again], fhi[again], found[again] = l2, h2, fl2, fh2, found2
         lo[again[~found2]] = b[r[~found2]]  # no f <= 0 up to b2: nothing to bracket
@@ -323,7 +353,9 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face, segment=None)
         tc = tm[out == 1]
         steps = CONVERGED_REL * np.exp2(np.arange(PROBES))
         ts = np.minimum(tc[:, None] + steps * _scale(tc)[:, None], t1[conv, None])
-        pl, ph, pfl, pfh, pf = first_sign_change(f, o[conv], d[conv], np.concatenate([tc[:, None], ts], 1))
+        pl, ph, pfl, pfh, pf = first_sign_change(
+            f, o[conv], d[conv], np.concatenate([tc[:, None], ts], 1)
+        )
         evals[conv] += PROBES + 1
         truth[conv[~pf]] = MESH_ONLY
         reasons["stalled"] += int(np.sum(~pf))
@@ -348,12 +380,22 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face, segment=None)
         if todo.any():
             # a ball shrinks to q x its distance to the root: stopping at CONVERGED_REL would end
             # short of GAP_REL wherever q < 0.1; only a stall far below it is a sliver
-            _, gout, gev = march(fd, o[brk[todo]], d[brk[todo]], free[todo], g[todo],
-                                   converged=GAP_STALL_REL, omega=omega, seg=seg,
-                                   seg_reach=reach)
+            _, gout, gev = march(
+                fd,
+                o[brk[todo]],
+                d[brk[todo]],
+                free[todo],
+                g[todo],
+                converged=GAP_STALL_REL,
+                omega=omega,
+                seg=seg,
+                seg_reach=reach,
+            )
             evals[brk[todo]] += gev
             covered[todo] = gout == 0
-        bound[brk] = np.nextafter(t - g + np.spacing(t), np.inf)  # the first root lies in [g, rh]: rounded up
+        bound[brk] = np.nextafter(
+            t - g + np.spacing(t), np.inf
+        )  # the first root lies in [g, rh]: rounded up
         near = np.abs(t - t_mesh[brk]) <= REACH * np.maximum(w[brk], b[brk] - a[brk])
         # covered: the balls rule out any root before the bracket, which holds a sign change: t is
         # f's first root, certified whether or not the mesh put its hit there (a thin feature the

@@ -14,8 +14,14 @@ import numpy as np
 from ..scene.nodes import Box, Node, Plane, Sphere, Union
 
 
-def first_hit(root: Node, o: np.ndarray, d: np.ndarray, *, surface_only: bool = False,
-              bounds: np.ndarray | None = None) -> np.ndarray | None:
+def first_hit(
+    root: Node,
+    o: np.ndarray,
+    d: np.ndarray,
+    *,
+    surface_only: bool = False,
+    bounds: np.ndarray | None = None,
+) -> np.ndarray | None:
     """t of the first hit of rays o + t d ((..., 3) float64), inf on a miss; None if no closed form.
 
     `bounds` (2, 3): only hits inside the box count (the scene's bounds clip every renderer); without
@@ -82,7 +88,9 @@ def _interval(n: Node, o, d, lo, hi):
         slope = d @ nn
         with np.errstate(divide="ignore", invalid="ignore"):
             tc = -f0 / slope
-        parallel_in = np.where(f0 <= 0, -np.inf, np.inf)  # along the plane: all inside or all outside
+        parallel_in = np.where(
+            f0 <= 0, -np.inf, np.inf
+        )  # along the plane: all inside or all outside
         t0 = np.where(slope < 0, tc, np.where(slope > 0, -np.inf, parallel_in))
         t1 = np.where(slope > 0, tc, np.where(slope < 0, np.inf, -parallel_in))
     return np.maximum(t0, lo), np.minimum(t1, hi)

@@ -4,17 +4,22 @@ package.  Written only by `sdfbench golden` (`build_golden`)."""
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 from pathlib import Path
 
-
 from .. import fileio, paths
 from ..errors import InputError
 from ..frame import Frame
-from .reference import REFERENCE_ALGORITHM, default_res, exact_mesh, mesh_measures, mesh_of, reference_frame
 from ..scene.model import Scene
+from .reference import (
+    REFERENCE_ALGORITHM,
+    default_res,
+    exact_mesh,
+    mesh_measures,
+    mesh_of,
+    reference_frame,
+)
 
 GOLDEN_MAX_RES = 256
 
@@ -59,9 +64,14 @@ def read_manifest(folder: Path) -> dict:
         if not isinstance(man, dict):
             raise ValueError("not a JSON object")
         for name, entry in man.items():
-            if not (isinstance(entry, dict) and isinstance(entry.get("file"), str)
-                    and isinstance(entry.get("scene_hash"), str)):
-                raise ValueError(f"the entry of {name!r} is not an object with a file and a scene_hash")
+            if not (
+                isinstance(entry, dict)
+                and isinstance(entry.get("file"), str)
+                and isinstance(entry.get("scene_hash"), str)
+            ):
+                raise ValueError(
+                    f"the entry of {name!r} is not an object with a file and a scene_hash"
+                )
         return man
     except InputError as e:
         raise DamagedReference(f"{p}: {e.message}; rebuild it with `sdfbench golden`") from None
@@ -70,10 +80,18 @@ def read_manifest(folder: Path) -> dict:
 
 
 def _manifest_entry(scene: Scene, fr: Frame, file: str, sha256: str) -> dict:
-    return {"file": file, "sha256": sha256, "scene_hash": scene.hash, "res": fr.meta["params"]["res"],
-            "size": fr.meta["size"], "voxel": fr.meta["voxel"], "versions": fr.meta["versions"],
-            "mesh": fr.meta["mesh"], "certificate": fr.meta["certificate"],
-            "mesh_measures": fr.meta.get("mesh_measures", {})}
+    return {
+        "file": file,
+        "sha256": sha256,
+        "scene_hash": scene.hash,
+        "res": fr.meta["params"]["res"],
+        "size": fr.meta["size"],
+        "voxel": fr.meta["voxel"],
+        "versions": fr.meta["versions"],
+        "mesh": fr.meta["mesh"],
+        "certificate": fr.meta["certificate"],
+        "mesh_measures": fr.meta.get("mesh_measures", {}),
+    }
 
 
 def _rebuilt_manifest(folder: Path) -> dict:
@@ -83,10 +101,14 @@ def _rebuilt_manifest(folder: Path) -> dict:
     for f in sorted(folder.glob("*.npz")):
         try:
             fr = Frame.load(f)
-            man[fr.meta["scene"]] = {"file": f.name, "sha256": _sha256(f), "scene_hash": fr.meta["scene_hash"],
-                                     **{k: fr.meta.get(k) for k in ("size", "voxel", "versions", "mesh", "certificate")},
-                                     "res": fr.meta.get("params", {}).get("res"),
-                                     "mesh_measures": fr.meta.get("mesh_measures", {})}
+            man[fr.meta["scene"]] = {
+                "file": f.name,
+                "sha256": _sha256(f),
+                "scene_hash": fr.meta["scene_hash"],
+                **{k: fr.meta.get(k) for k in ("size", "voxel", "versions", "mesh", "certificate")},
+                "res": fr.meta.get("params", {}).get("res"),
+                "mesh_measures": fr.meta.get("mesh_measures", {}),
+            }
         except (InputError, KeyError):
             continue
     return man
@@ -112,9 +134,13 @@ def record_golden(scene: Scene, fr: Frame, folder: Path) -> Frame:
     path = folder / f"{fileio.unique_name(scene.name)}.npz"
     mp = _manifest_path(folder)
     if os.path.lexists(mp) and not os.path.isfile(mp) or os.path.islink(mp):
-        raise InputError(str(mp), "", "is not a regular file; the golden manifest is a file that `sdfbench golden` "
-                         "writes: move it away and run `sdfbench golden` again (it rebuilds the manifest from the "
-                         "reference files)")
+        raise InputError(
+            str(mp),
+            "",
+            "is not a regular file; the golden manifest is a file that `sdfbench golden` "
+            "writes: move it away and run `sdfbench golden` again (it rebuilds the manifest from the "
+            "reference files)",
+        )
     fileio.write_npz(path, fr.arrays(), compressed=True)
     with fileio.locked(mp):
         try:
@@ -133,13 +159,17 @@ def best_reference(scene: Scene, size) -> tuple[Frame, str]:
     ("fresh").  The depth is certified from f itself, so the mesh only seeds the brackets (and
     tells lost features apart): a finer one would cost more and certify no better."""
     from .. import cache
+
     size = tuple(size)
     if size == golden_size(scene):
         try:
             return load_golden(scene), "golden"
         except DamagedReference as e:  # said, then a fresh one is built instead
             print(f"sdfbench: warning: {e}; building a fresh reference instead", file=sys.stderr)
-        except (FileNotFoundError, StaleReference):  # none for this scene, or for another version of it
+        except (
+            FileNotFoundError,
+            StaleReference,
+        ):  # none for this scene, or for another version of it
             pass
     k = cache.key("reference", [scene], size=list(size), algorithm=REFERENCE_ALGORITHM)
     return cache.frame(k, lambda: reference_frame(scene, golden_res(scene), size=size)), "fresh"
@@ -163,33 +193,48 @@ def load_golden(scene: Scene, folder: Path | None = None) -> Frame:
         if entry is not None:
             break
     if entry is None:
-        raise FileNotFoundError(f"no golden reference for {scene.name!r} in {', '.join(map(str, folders))}; {fix}")
+        raise FileNotFoundError(
+            f"no golden reference for {scene.name!r} in {', '.join(map(str, folders))}; {fix}"
+        )
     if entry.get("scene_hash") != scene.hash:
-        raise StaleReference(f"golden reference of {scene.name!r} is stale (scene hash {scene.hash}, "
-                             f"reference built for {entry.get('scene_hash')}); {fix}")
+        raise StaleReference(
+            f"golden reference of {scene.name!r} is stale (scene hash {scene.hash}, "
+            f"reference built for {entry.get('scene_hash')}); {fix}"
+        )
     path = folder / Path(entry["file"]).name  # a file of this folder, whatever the manifest says
     try:
         fr = Frame.load(path)
     except InputError as e:
-        raise DamagedReference(f"golden reference of {scene.name!r} is damaged ({e.line()}); {fix}") from None
+        raise DamagedReference(
+            f"golden reference of {scene.name!r} is damaged ({e.line()}); {fix}"
+        ) from None
     if entry.get("sha256") != _sha256(path):
-        raise DamagedReference(f"golden reference {path} is not the file its manifest recorded (its SHA-256 "
-                               f"differs{'' if entry.get('sha256') else ': the manifest records none'}): changed "
-                               f"or damaged since `sdfbench golden` wrote it; {fix}")
+        raise DamagedReference(
+            f"golden reference {path} is not the file its manifest recorded (its SHA-256 "
+            f"differs{'' if entry.get('sha256') else ': the manifest records none'}): changed "
+            f"or damaged since `sdfbench golden` wrote it; {fix}"
+        )
     if fr.meta.get("reference_algorithm") != REFERENCE_ALGORITHM:
-        raise StaleReference(f"golden reference of {scene.name!r} was built by reference algorithm "
-                             f"{fr.meta.get('reference_algorithm', 1)}, this sdfbench builds {REFERENCE_ALGORITHM} "
-                             f"(certified depth); {fix}")
+        raise StaleReference(
+            f"golden reference of {scene.name!r} was built by reference algorithm "
+            f"{fr.meta.get('reference_algorithm', 1)}, this sdfbench builds {REFERENCE_ALGORITHM} "
+            f"(certified depth); {fix}"
+        )
     if fr.meta.get("scene_hash") != scene.hash:
-        raise StaleReference(f"golden file {path} holds scene {fr.meta.get('scene')!r} ({fr.meta.get('scene_hash')}), "
-                             f"not {scene.name!r} ({scene.hash}); {fix}")
-    fr.meta["golden_sha256"] = entry["sha256"]  # which golden: what a report section cached from it names
+        raise StaleReference(
+            f"golden file {path} holds scene {fr.meta.get('scene')!r} ({fr.meta.get('scene_hash')}), "
+            f"not {scene.name!r} ({scene.hash}); {fix}"
+        )
+    fr.meta["golden_sha256"] = entry[
+        "sha256"
+    ]  # which golden: what a report section cached from it names
     return fr
 
 
 def _sha256(path: Path) -> str:
     """The SHA-256 of a reference file, read in blocks (an input already checked by Frame.load)."""
     import hashlib
+
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):

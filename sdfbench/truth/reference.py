@@ -14,18 +14,30 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import certify, closed_form
-from ..scene import lighting, sampling, textures
 from ..errors import DeviceError, InputError
-from ..frame import CERTIFIED, DISAGREE, EXACT, HIT, INSIDE, MESH_ONLY, MISS, NO_HIT, TRUTH_NAMES, Frame
+from ..frame import (
+    CERTIFIED,
+    DISAGREE,
+    EXACT,
+    HIT,
+    INSIDE,
+    MESH_ONLY,
+    MISS,
+    NO_HIT,
+    TRUTH_NAMES,
+    Frame,
+)
 from ..pinhole import clip_to_bounds  # the tracers clip the same way (trace/rays.py)
+from ..scene import lighting, sampling, textures
 from ..scene.model import Scene
 from ..stats import stats
 from ..versions import library_versions
+from . import certify, closed_form
 
 
 def _stats4(a: np.ndarray) -> dict:
     return stats(a, ("p50", "p99", "max", "mean"))
+
 
 MIN_RES, MAX_RES = 128, 512
 FEATURE_SAMPLES = 4  # default resolution puts this many samples across the smallest feature
@@ -73,7 +85,11 @@ def default_res(scene: Scene) -> int:
     """Samples along the longest axis so the smallest feature gets FEATURE_SAMPLES samples."""
     ext = float(np.max(scene.bounds[1] - scene.bounds[0]))
     feat = smallest_feature(scene)
-    want = math.ceil(FEATURE_SAMPLES * ext / feat) + 1 + 2 * sampling.PAD if math.isfinite(feat) else 256
+    want = (
+        math.ceil(FEATURE_SAMPLES * ext / feat) + 1 + 2 * sampling.PAD
+        if math.isfinite(feat)
+        else 256
+    )
     return int(np.clip(want, MIN_RES, MAX_RES))
 
 
@@ -81,25 +97,40 @@ def exact_mesh(scene: Scene) -> Mesh | None:
     """The scene's own triangle mesh when its root is a plain mesh node: then Embree on it is the
     exact reference (no marching-cubes error)."""
     from ..scene.nodes import MeshNode
+
     root = scene.shape
     if not isinstance(root, MeshNode) or root.transform is not None or root.unsafe_bound_scale != 1:
         return None
     v, f = root.mesh
     _, origin, h = root.sdf
     mesh = Mesh(v, f.astype(np.int32), sampling.Grid(origin, h, root.sdf[0].shape), {})
-    mesh.info = {"res": None, "exact": True, "h": h, "vertices": len(v), "faces": len(f),
-                 "smallest_feature_resolved": 0.0, **_topology(mesh),
-                 "timings": {"sampling_s": 0.0, "marching_cubes_s": 0.0}}
+    mesh.info = {
+        "res": None,
+        "exact": True,
+        "h": h,
+        "vertices": len(v),
+        "faces": len(f),
+        "smallest_feature_resolved": 0.0,
+        **_topology(mesh),
+        "timings": {"sampling_s": 0.0, "marching_cubes_s": 0.0},
+    }
     return mesh
 
 
 def build_mesh(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
     """Sample f, run marching cubes, orient the mesh outward, check it is closed."""
     from skimage.measure import marching_cubes
+
     if "numpy" not in scene.supports:
-        raise InputError(scene.path, "shape", "has no numpy evaluator (mesh nodes: use Embree on the mesh itself)")
+        raise InputError(
+            scene.path,
+            "shape",
+            "has no numpy evaluator (mesh nodes: use Embree on the mesh itself)",
+        )
     grid = sampling.sampling_grid(scene.bounds, res, cube=cube)
-    sampling.check_memory(grid.count * 8 * 3, f"a {'x'.join(map(str, grid.shape))} float64 sample grid")
+    sampling.check_memory(
+        grid.count * 8 * 3, f"a {'x'.join(map(str, grid.shape))} float64 sample grid"
+    )
     t0 = time.perf_counter()
     vals = sampling.sample(scene.f, grid)
     t1 = time.perf_counter()
@@ -120,14 +151,24 @@ def build_mesh(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
     agree = np.sum(np.sum(g * mesh.face_normals()[sample_idx], -1) > 0)
     if agree < len(sample_idx) / 2:
         mesh.faces = faces[:, ::-1].copy()
-    mesh.info = {"res": res, "grid_shape": list(grid.shape), "h": grid.h, "origin": grid.origin.tolist(),
-                 "vertices": len(verts), "faces": len(faces), "zeros_nudged": zeros,
-                 "smallest_feature_resolved": 2 * grid.h, **_topology(mesh),
-                 "timings": {"sampling_s": t1 - t0, "marching_cubes_s": t2 - t1}}
+    mesh.info = {
+        "res": res,
+        "grid_shape": list(grid.shape),
+        "h": grid.h,
+        "origin": grid.origin.tolist(),
+        "vertices": len(verts),
+        "faces": len(faces),
+        "zeros_nudged": zeros,
+        "smallest_feature_resolved": 2 * grid.h,
+        **_topology(mesh),
+        "timings": {"sampling_s": t1 - t0, "marching_cubes_s": t2 - t1},
+    }
     return mesh
 
 
-MESHES_KEPT_BYTES = 256 * 2**20  # the meshes a process keeps for reuse (mesh_of), the oldest dropped first
+MESHES_KEPT_BYTES = (
+    256 * 2**20
+)  # the meshes a process keeps for reuse (mesh_of), the oldest dropped first
 _MESHES: OrderedDict = OrderedDict()  # (scene hash, res, cube) -> Mesh, the newest last
 _MESHES_LOCK = threading.Lock()  # bench cells may run in threads (an executor)
 
@@ -145,7 +186,11 @@ def mesh_of(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
     with _MESHES_LOCK:
         _MESHES[key] = mesh
         _MESHES.move_to_end(key)
-        while len(_MESHES) > 1 and sum(m.vertices.nbytes + m.faces.nbytes for m in _MESHES.values()) > MESHES_KEPT_BYTES:
+        while (
+            len(_MESHES) > 1
+            and sum(m.vertices.nbytes + m.faces.nbytes for m in _MESHES.values())
+            > MESHES_KEPT_BYTES
+        ):
             _MESHES.popitem(last=False)
     return mesh
 
@@ -158,9 +203,13 @@ def _topology(mesh: Mesh) -> dict:
     boundary = int(np.sum(counts == 1))
     v = mesh.vertices[f]
     volume = float(np.sum(np.einsum("ij,ij->i", v[:, 0], np.cross(v[:, 1], v[:, 2]))) / 6)
-    return {"watertight": boundary == 0 and bool(np.all(counts == 2)), "open_boundary_edges": boundary,
-            "nonmanifold_edges": int(np.sum(counts > 2)), "signed_volume": volume,
-            "outward": volume > 0}
+    return {
+        "watertight": boundary == 0 and bool(np.all(counts == 2)),
+        "open_boundary_edges": boundary,
+        "nonmanifold_edges": int(np.sum(counts > 2)),
+        "signed_volume": volume,
+        "outward": volume > 0,
+    }
 
 
 def _gradient(scene: Scene, p: np.ndarray, h: float) -> np.ndarray:
@@ -180,12 +229,16 @@ class Caster:
         try:
             from embreex import mesh_construction, rtcore_scene
         except ImportError as e:
-            raise DeviceError(f"embreex is not importable ({e}); the mesh reference needs it") from None
+            raise DeviceError(
+                f"embreex is not importable ({e}); the mesh reference needs it"
+            ) from None
         t = time.perf_counter()
         self.scene = rtcore_scene.EmbreeScene()
         # embree operates on float32 values
         mesh_construction.TriangleMesh(self.scene, mesh.vertices.astype(np.float32), mesh.faces)
-        self.scene.run(np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32), output=1)  # builds the BVH
+        self.scene.run(
+            np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32), output=1
+        )  # builds the BVH
         self.build_s = time.perf_counter() - t
 
     def cast(self, o: np.ndarray, d: np.ndarray, tfar: np.ndarray, threads: int = 2):
@@ -201,7 +254,9 @@ class Caster:
             prim[s:e] = r["primID"]
 
         bounds = np.linspace(0, n, threads + 1).astype(int)
-        ths = [threading.Thread(target=run, args=(bounds[i], bounds[i + 1])) for i in range(threads)]
+        ths = [
+            threading.Thread(target=run, args=(bounds[i], bounds[i + 1])) for i in range(threads)
+        ]
         for th in ths:
             th.start()
         for th in ths:
@@ -228,7 +283,9 @@ def _surface_distance(scene: Scene, p: np.ndarray, h: float) -> np.ndarray:
 REFERENCE_BYTES_PER_PIXEL = 1100
 
 
-def cast_mesh(scene: Scene, mesh: Mesh, size=None, t_max: float | None = None, caster: "Caster | None" = None) -> dict:
+def cast_mesh(
+    scene: Scene, mesh: Mesh, size=None, t_max: float | None = None, caster: "Caster | None" = None
+) -> dict:
     """Embree on the mesh for the camera's rays at `size`, without the true f: what a mesh
     renderer sees.  Returns arrays (H*W,) / (H*W, 3): ``o``, ``d`` float64, ``t0``, ``t1``,
     ``inbounds``, ``t_mesh`` (inf on a miss or INSIDE), ``status``, ``prim``, ``normal_face``,
@@ -243,8 +300,11 @@ def cast_mesh(scene: Scene, mesh: Mesh, size=None, t_max: float | None = None, c
     caster = caster or Caster(mesh)  # one built for `mesh` already: its BVH is reused
     start = o + t0[:, None] * d  # Embree has no tnear: start the rays at the bounds
     tc = time.perf_counter()
-    t, prim = caster.cast(start.astype(np.float32), d.astype(np.float32),
-                          np.where(ok, np.maximum(t1 - t0, 0), 0).astype(np.float32))
+    t, prim = caster.cast(
+        start.astype(np.float32),
+        d.astype(np.float32),
+        np.where(ok, np.maximum(t1 - t0, 0), 0).astype(np.float32),
+    )
     cast_s = time.perf_counter() - tc
     hitmask = ok & (prim >= 0)
     depth = np.full(W * H, np.inf)
@@ -261,9 +321,22 @@ def cast_mesh(scene: Scene, mesh: Mesh, size=None, t_max: float | None = None, c
     depth[back & ~from_outside] = np.inf
     depth[from_outside] = t0[from_outside]
     nface[status != HIT] = 0
-    return {"o": o, "d": d, "t0": t0, "t1": t1, "inbounds": ok, "t_mesh": depth, "status": status,
-            "prim": prim, "normal_face": nface, "entry_hit": from_outside, "size": (W, H),
-            "cast_s": cast_s, "bvh_build_s": caster.build_s, "caster": caster}
+    return {
+        "o": o,
+        "d": d,
+        "t0": t0,
+        "t1": t1,
+        "inbounds": ok,
+        "t_mesh": depth,
+        "status": status,
+        "prim": prim,
+        "normal_face": nface,
+        "entry_hit": from_outside,
+        "size": (W, H),
+        "cast_s": cast_s,
+        "bvh_build_s": caster.build_s,
+        "caster": caster,
+    }
 
 
 def footprint(scene: Scene, t: np.ndarray, H: int) -> np.ndarray:
@@ -276,8 +349,9 @@ SHADOW_MESH_FLOOR = 0.1  # ... and at least this fraction of a voxel (the triang
 TERMINATOR_SINE = math.sin(math.radians(2.0))  # |n . l| below this: the terminator band, not judged
 
 
-def mesh_shadows(scene: Scene, r: dict, e_pix: np.ndarray, normal: np.ndarray, hit: np.ndarray,
-                 h: float) -> tuple[np.ndarray, np.ndarray]:
+def mesh_shadows(
+    scene: Scene, r: dict, e_pix: np.ndarray, normal: np.ndarray, hit: np.ndarray, h: float
+) -> tuple[np.ndarray, np.ndarray]:
     """The reference's shadow mask: Embree occlusion rays from each mesh hit (the depth_mesh
     point) along the face normal, offset by SHADOW_MESH_OFFSET x the local mesh error (the
     certified point may lie that far below the mesh, which would shadow it by its own triangles)
@@ -289,6 +363,7 @@ def mesh_shadows(scene: Scene, r: dict, e_pix: np.ndarray, normal: np.ndarray, h
     on a shadow boundary (a 4-neighbour of another value: a pixel straddles it).
     """
     from scipy.ndimage import binary_dilation, binary_erosion
+
     W, H = r["size"]
     o, d, t_mesh, nface = r["o"], r["d"], r["t_mesh"], r["normal_face"]
     k = np.flatnonzero(hit)
@@ -304,12 +379,16 @@ def mesh_shadows(scene: Scene, r: dict, e_pix: np.ndarray, normal: np.ndarray, h
         reach = np.where(ok, t1, 0.0)
         if light.type == "point":
             reach = np.minimum(reach, np.linalg.norm(np.asarray(light.position) - start, axis=-1))
-        _, prim = r["caster"].cast(start.astype(np.float32), l.astype(np.float32), np.maximum(reach, 0).astype(np.float32))
+        _, prim = r["caster"].cast(
+            start.astype(np.float32), l.astype(np.float32), np.maximum(reach, 0).astype(np.float32)
+        )
         ndl = np.sum(normal[k] * light.direction(xm), -1)
         shadow[k, i] = ((ndl <= 0) | (prim >= 0)).astype(np.uint8)
         img = shadow[:, i].reshape(H, W).astype(bool)
         hitimg = hit.reshape(H, W)
-        edge = (binary_dilation(img & hitimg) & binary_dilation(~img & hitimg)) | (hitimg & ~binary_erosion(hitimg, border_value=1))
+        edge = (binary_dilation(img & hitimg) & binary_dilation(~img & hitimg)) | (
+            hitimg & ~binary_erosion(hitimg, border_value=1)
+        )
         judged[k, i] = np.abs(ndl) >= TERMINATOR_SINE
         judged[:, i] &= ~edge.ravel()
     return shadow.reshape(H, W, -1), judged.reshape(H, W, -1)
@@ -321,19 +400,39 @@ def mesh_method_frame(scene: Scene, mesh: Mesh, size=None, caster: "Caster | Non
     own hits would make it judge itself)."""
     r = cast_mesh(scene, mesh, size, caster=caster)
     W, H = r["size"]
-    return Frame(depth=r["t_mesh"].reshape(H, W).astype(np.float32), status=r["status"].reshape(H, W),
-                 normal=r["normal_face"].reshape(H, W, 3).astype(np.float32), steps=np.zeros((H, W), np.int32),
-                 meta={"scene": scene.name, "scene_hash": scene.hash, "method": "mesh", "params": {"res": mesh.info["res"]},
-                       "size": [W, H], "voxel": mesh.grid.h})
+    return Frame(
+        depth=r["t_mesh"].reshape(H, W).astype(np.float32),
+        status=r["status"].reshape(H, W),
+        normal=r["normal_face"].reshape(H, W, 3).astype(np.float32),
+        steps=np.zeros((H, W), np.int32),
+        meta={
+            "scene": scene.name,
+            "scene_hash": scene.hash,
+            "method": "mesh",
+            "params": {"res": mesh.info["res"]},
+            "size": [W, H],
+            "voxel": mesh.grid.h,
+        },
+    )
 
 
-def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Mesh | None = None,
-                    t_max: float | None = None) -> Frame:
+def reference_frame(
+    scene: Scene,
+    res: int | None = None,
+    *,
+    size=None,
+    mesh: Mesh | None = None,
+    t_max: float | None = None,
+) -> Frame:
     """Render the mesh reference frame with certified depth (DESIGN.md: depth float64,
     depth_mesh, normal_face, truth, depth_error_bound; `certify`)."""
     W, H = size or scene.camera.size
-    sampling.check_memory(W * H * REFERENCE_BYTES_PER_PIXEL, f"a {W}x{H} certified reference", flag="--size",
-                          fix="give a smaller --size (the reference is certified per pixel)")
+    sampling.check_memory(
+        W * H * REFERENCE_BYTES_PER_PIXEL,
+        f"a {W}x{H} certified reference",
+        flag="--size",
+        fix="give a smaller --size (the reference is certified per pixel)",
+    )
     res = res or default_res(scene)
     mesh = mesh or exact_mesh(scene) or mesh_of(scene, res)
     exact = bool(mesh.info.get("exact"))
@@ -343,9 +442,13 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
     tc = time.perf_counter()
     if exact:  # the mesh is the surface: Embree's hit is the truth, up to its float32
         hit = status == HIT
-        cert = certify.Certified(np.where(hit, t_mesh, np.inf), np.zeros(W * H),
-                                 np.where(hit, EXACT, NO_HIT).astype(np.uint8),
-                                 np.zeros(W * H, np.int64), {})
+        cert = certify.Certified(
+            np.where(hit, t_mesh, np.inf),
+            np.zeros(W * H),
+            np.where(hit, EXACT, NO_HIT).astype(np.uint8),
+            np.zeros(W * H, np.int64),
+            {},
+        )
         first_order = {}
     else:
         meshhit = (status == HIT) & ~r["entry_hit"]
@@ -356,8 +459,17 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
         e_pix = _surface_distance(scene, x_mesh, mesh.grid.h)
         e_face[meshhit] = np.maximum(e_face[meshhit], e_pix)
         cand = np.where(status == INSIDE, np.inf, t_mesh)
-        cert = certify.certify(scene, o, d, r["t0"], r["t1"], r["inbounds"] & (status != INSIDE), cand,
-                               r["normal_face"], e_face)
+        cert = certify.certify(
+            scene,
+            o,
+            d,
+            r["t0"],
+            r["t1"],
+            r["inbounds"] & (status != INSIDE),
+            cand,
+            r["normal_face"],
+            e_face,
+        )
         first_order = _first_order_safety(scene, o, d, t_mesh, cert, mesh.grid.h)
     certify_s = time.perf_counter() - tc
     # the certified root's status: HIT where f's first hit is known or the mesh's is all there is
@@ -373,31 +485,58 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
         c1 = (cert.truth[hit] == CERTIFIED) & (cert.bound[hit] > 0)
         idx = np.flatnonzero(hit)[c1]
         cert.bound[idx] += certify.rounding_margin(x[c1], np.sum(g[c1] * d[idx], -1))
-    frame = Frame(depth=depth.reshape(H, W), status=status.reshape(H, W),
-                  normal=normal.reshape(H, W, 3).astype(np.float32), steps=np.zeros((H, W), np.int32),
-                  extra={"normal_face": r["normal_face"].reshape(H, W, 3).astype(np.float32),
-                         "depth_mesh": t_mesh.reshape(H, W).astype(np.float32),
-                         "truth": cert.truth.reshape(H, W),
-                         "depth_error_bound": cert.bound.reshape(H, W).astype(np.float32)})
-    if scene.lights:  # Embree's shadows, then the tracers' shading code from the certified depth and true normals
+    frame = Frame(
+        depth=depth.reshape(H, W),
+        status=status.reshape(H, W),
+        normal=normal.reshape(H, W, 3).astype(np.float32),
+        steps=np.zeros((H, W), np.int32),
+        extra={
+            "normal_face": r["normal_face"].reshape(H, W, 3).astype(np.float32),
+            "depth_mesh": t_mesh.reshape(H, W).astype(np.float32),
+            "truth": cert.truth.reshape(H, W),
+            "depth_error_bound": cert.bound.reshape(H, W).astype(np.float32),
+        },
+    )
+    if (
+        scene.lights
+    ):  # Embree's shadows, then the tracers' shading code from the certified depth and true normals
         e_hit = np.zeros(W * H) if exact else e_face
-        frame.extra["shadow"], frame.extra["shadow_judged"] = mesh_shadows(scene, r, e_hit, normal, hit, mesh.grid.h)
+        frame.extra["shadow"], frame.extra["shadow_judged"] = mesh_shadows(
+            scene, r, e_hit, normal, hit, mesh.grid.h
+        )
         albedo = None
         if scene.textured:  # the textures' numpy float64 form at the certified points, true normals
             from ..scene.evaluate import NumpyMath
+
             xh = np.where(hit[:, None], o + np.where(hit, cert.depth, 0.0)[:, None] * d, 0.0)
             albedo = np.zeros((W * H, 3))
-            if scene.texture is not None and scene.texture.type == "particle":  # the exact flow, not the channels
+            if (
+                scene.texture is not None and scene.texture.type == "particle"
+            ):  # the exact flow, not the channels
                 albedo[hit], uv, fb = textures.exact_albedo(scene.texture, scene.f, xh[hit])
                 frame.extra["uv_fallback"] = np.zeros((H, W), bool)
                 frame.extra["uv_fallback"].reshape(-1)[hit] = fb
             else:
-                with np.errstate(invalid="ignore", divide="ignore"):  # off the hits the normal is 0 (masked below)
-                    alb = scene.shape.albedo(NumpyMath, tuple(xh.T), tuple(xh.T), tuple(normal.T),
-                                             footprint(scene, cert.depth, H), tuple(scene.bounds), scene.texture)
+                with np.errstate(
+                    invalid="ignore", divide="ignore"
+                ):  # off the hits the normal is 0 (masked below)
+                    alb = scene.shape.albedo(
+                        NumpyMath,
+                        tuple(xh.T),
+                        tuple(xh.T),
+                        tuple(normal.T),
+                        footprint(scene, cert.depth, H),
+                        tuple(scene.bounds),
+                        scene.texture,
+                    )
                 albedo[hit] = np.stack(np.broadcast_arrays(*alb), -1)[hit]
-                if textures.uv_texture(scene.shape, scene.texture):  # planar: its (u, v) at the certified points
-                    uv = np.stack(np.broadcast_arrays(*scene.texture.uv(NumpyMath, *scene.bounds, *xh.T)[:2]), -1)[hit]
+                if textures.uv_texture(
+                    scene.shape, scene.texture
+                ):  # planar: its (u, v) at the certified points
+                    uv = np.stack(
+                        np.broadcast_arrays(*scene.texture.uv(NumpyMath, *scene.bounds, *xh.T)[:2]),
+                        -1,
+                    )[hit]
             if textures.uv_texture(scene.shape, scene.texture):
                 frame.extra["uv"] = np.zeros((H, W, 2), np.float32)
                 frame.extra["uv"].reshape(-1, 2)[hit] = uv
@@ -409,24 +548,48 @@ def reference_frame(scene: Scene, res: int | None = None, *, size=None, mesh: Me
     b32[low] = np.nextafter(b32[low], np.float32(np.inf))
     counts = np.bincount(cert.truth, minlength=len(TRUTH_NAMES))
     ev = cert.evaluations[r["inbounds"]]
-    timings = {**mesh.info["timings"], "bvh_build_s": r["bvh_build_s"], "ray_cast_s": r["cast_s"],
-               "rays_per_s": W * H / r["cast_s"] if r["cast_s"] > 0 else None, "certify_s": certify_s}
-    frame.meta = {"scene": scene.name, "scene_hash": scene.hash, "method": "mesh",
-                  "reference_algorithm": REFERENCE_ALGORITHM,
-                  "params": {"res": res}, "size": [W, H], "voxel": mesh.grid.h,
-                  "camera": {k: getattr(scene.camera, k) for k in ("eye", "target", "up", "fov_y")},
-                  "mesh": {k: v for k, v in mesh.info.items() if k != "timings"},
-                  "truth": {"counts": {n: int(c) for n, c in zip(TRUTH_NAMES, counts)},
-                            "reasons": cert.reasons,
-                            "evaluations_per_ray": {"mean": float(ev.mean()) if ev.size else 0.0,
-                                                    "p99": float(np.percentile(ev, 99)) if ev.size else 0.0,
-                                                    "max": int(ev.max()) if ev.size else 0},
-                            "first_order_estimate": first_order},
-                  "unsafe_bounds": scene.unsafe, "versions": library_versions(), "timings": timings}
-    frame.meta["certificate"] = ({"kind": "exact_mesh", "smallest_feature_resolved": 0.0,
-                                  "smallest_feature_in_scene": 0.0, "features_unresolved": False,
-                                  "note": "Embree on the scene's own mesh: exact up to float32"}
-                                 if exact else certificate(scene, frame, size=size))
+    timings = {
+        **mesh.info["timings"],
+        "bvh_build_s": r["bvh_build_s"],
+        "ray_cast_s": r["cast_s"],
+        "rays_per_s": W * H / r["cast_s"] if r["cast_s"] > 0 else None,
+        "certify_s": certify_s,
+    }
+    frame.meta = {
+        "scene": scene.name,
+        "scene_hash": scene.hash,
+        "method": "mesh",
+        "reference_algorithm": REFERENCE_ALGORITHM,
+        "params": {"res": res},
+        "size": [W, H],
+        "voxel": mesh.grid.h,
+        "camera": {k: getattr(scene.camera, k) for k in ("eye", "target", "up", "fov_y")},
+        "mesh": {k: v for k, v in mesh.info.items() if k != "timings"},
+        "truth": {
+            "counts": {n: int(c) for n, c in zip(TRUTH_NAMES, counts)},
+            "reasons": cert.reasons,
+            "evaluations_per_ray": {
+                "mean": float(ev.mean()) if ev.size else 0.0,
+                "p99": float(np.percentile(ev, 99)) if ev.size else 0.0,
+                "max": int(ev.max()) if ev.size else 0,
+            },
+            "first_order_estimate": first_order,
+        },
+        "unsafe_bounds": scene.unsafe,
+        "versions": library_versions(),
+        "timings": timings,
+    }
+    frame.meta["certificate"] = (
+        {
+            "kind": "exact_mesh",
+            "smallest_feature_resolved": 0.0,
+            "smallest_feature_in_scene": 0.0,
+            "features_unresolved": False,
+            "note": "Embree on the scene's own mesh: exact up to float32",
+        }
+        if exact
+        else certificate(scene, frame, size=size)
+    )
     if "uv" in frame.extra:
         frame.meta["uv_texels"] = scene.texture.texels
     return frame
@@ -444,7 +607,10 @@ def _first_order_safety(scene, o, d, t_mesh, cert, h) -> dict:
     mesh-only pixels, its statistics (the only error bar they have)."""
     out = {}
     meshed = np.isfinite(t_mesh)  # a lost feature's pixel is certified with no mesh hit to estimate
-    for name, sel in (("certified", (cert.truth == CERTIFIED) & meshed), ("mesh_only", (cert.truth == MESH_ONLY) & meshed)):
+    for name, sel in (
+        ("certified", (cert.truth == CERTIFIED) & meshed),
+        ("mesh_only", (cert.truth == MESH_ONLY) & meshed),
+    ):
         if not sel.any():
             continue
         x = o[sel] + t_mesh[sel, None] * d[sel]
@@ -453,8 +619,13 @@ def _first_order_safety(scene, o, d, t_mesh, cert, h) -> dict:
             est = np.abs(scene.f(x)) / np.abs(np.sum(g * d[sel], -1))
         if name == "certified":
             err = np.abs(t_mesh[sel] - cert.depth[sel])
-            out[name] = {"covers_fraction": float(np.mean(est >= err)), "pixels": int(sel.sum()),
-                         "estimate_over_error_median": float(np.median(est[err > 0] / err[err > 0])) if np.any(err > 0) else None}
+            out[name] = {
+                "covers_fraction": float(np.mean(est >= err)),
+                "pixels": int(sel.sum()),
+                "estimate_over_error_median": float(np.median(est[err > 0] / err[err > 0]))
+                if np.any(err > 0)
+                else None,
+            }
         else:
             out[name] = {**_stats4(est), "pixels": int(sel.sum())}
     return out
@@ -465,10 +636,17 @@ def certificate(scene: Scene, frame: Frame, *, size=None) -> dict:
     closed form, the certified depth against it (relative error, and whether the bound holds)."""
     h = frame.meta["voxel"]
     truth = frame.extra["truth"]
-    cert = {"kind": "certified", "smallest_feature_resolved": 2 * h,
-            "smallest_feature_in_scene": smallest_feature(scene),
-            "certified_fraction": float(np.mean(truth[frame.hit] == CERTIFIED)) if frame.hit.any() else None}
-    cert["features_unresolved"] = bool(cert["smallest_feature_in_scene"] < cert["smallest_feature_resolved"])
+    cert = {
+        "kind": "certified",
+        "smallest_feature_resolved": 2 * h,
+        "smallest_feature_in_scene": smallest_feature(scene),
+        "certified_fraction": float(np.mean(truth[frame.hit] == CERTIFIED))
+        if frame.hit.any()
+        else None,
+    }
+    cert["features_unresolved"] = bool(
+        cert["smallest_feature_in_scene"] < cert["smallest_feature_resolved"]
+    )
     cam = scene.camera.with_size(size)
     o, d = cam.rays()
     t_cf = closed_form.first_hit(scene.shape, o, d, bounds=scene.bounds)
@@ -478,11 +656,21 @@ def certificate(scene: Scene, frame: Frame, *, size=None) -> dict:
     both = ok & np.isfinite(t_cf)
     err = np.abs(frame.depth[both] - t_cf[both])
     b = frame.extra["depth_error_bound"][both].astype(float)
-    mesh_err = np.abs(frame.extra["depth_mesh"][frame.hit & np.isfinite(t_cf)] - t_cf[frame.hit & np.isfinite(t_cf)])
-    cert.update({"kind": "closed_form", "error": _stats4(err), "relative_error_max": float((err / t_cf[both]).max()) if err.size else None,
-                 "mask_mismatch": int(np.sum((frame.hit != np.isfinite(t_cf)) & (truth != DISAGREE))),
-                 "bound_covers_fraction": float(np.mean(b >= err)) if err.size else None,
-                 "mesh_error": _stats4(mesh_err), "mesh_error_voxels": _stats4(mesh_err / h)})
+    mesh_err = np.abs(
+        frame.extra["depth_mesh"][frame.hit & np.isfinite(t_cf)]
+        - t_cf[frame.hit & np.isfinite(t_cf)]
+    )
+    cert.update(
+        {
+            "kind": "closed_form",
+            "error": _stats4(err),
+            "relative_error_max": float((err / t_cf[both]).max()) if err.size else None,
+            "mask_mismatch": int(np.sum((frame.hit != np.isfinite(t_cf)) & (truth != DISAGREE))),
+            "bound_covers_fraction": float(np.mean(b >= err)) if err.size else None,
+            "mesh_error": _stats4(mesh_err),
+            "mesh_error_voxels": _stats4(mesh_err / h),
+        }
+    )
     return cert
 
 
@@ -496,17 +684,30 @@ def _hausdorff(mesh: Mesh, coarse: Mesh, samples: int) -> dict:
         ms = pymeshlab.MeshSet()
         ms.add_mesh(pymeshlab.Mesh(mesh.vertices, mesh.faces))
         ms.add_mesh(pymeshlab.Mesh(coarse.vertices, coarse.faces))
-        kw = dict(savesample=False, samplevert=True, sampleedge=True, samplefauxedge=False,
-                  sampleface=True, samplenum=samples, maxdist=pymeshlab.PercentageValue(100))
+        kw = dict(
+            savesample=False,
+            samplevert=True,
+            sampleedge=True,
+            samplefauxedge=False,
+            sampleface=True,
+            samplenum=samples,
+            maxdist=pymeshlab.PercentageValue(100),
+        )
         a = ms.get_hausdorff_distance(sampledmesh=0, targetmesh=1, **kw)
         b = ms.get_hausdorff_distance(sampledmesh=1, targetmesh=0, **kw)
     except Exception as e:  # noqa: BLE001 (a library failure: say which, go on)
         return {"unavailable": f"pymeshlab: {type(e).__name__}: {e}"}
-    return {"max": max(a["max"], b["max"]), "mean": (a["mean"] + b["mean"]) / 2,
-            "coarse_res": coarse.info["res"], "samples": samples}
+    return {
+        "max": max(a["max"], b["max"]),
+        "mean": (a["mean"] + b["mean"]) / 2,
+        "coarse_res": coarse.info["res"],
+        "samples": samples,
+    }
 
 
-def mesh_measures(scene: Scene, mesh: Mesh, coarse: Mesh, *, samples: int = 20000, seed: int = 0) -> dict:
+def mesh_measures(
+    scene: Scene, mesh: Mesh, coarse: Mesh, *, samples: int = 20000, seed: int = 0
+) -> dict:
     """Mesh-level error bars, each from a library that shares no code with the ray cast:
 
     - ``hausdorff``: two-sided Hausdorff distance between the meshes at res and res/2
@@ -522,16 +723,22 @@ def mesh_measures(scene: Scene, mesh: Mesh, coarse: Mesh, *, samples: int = 2000
     out: dict = {"hausdorff": _hausdorff(mesh, coarse, samples)}
     try:
         import igl
+
         rng = np.random.default_rng(seed)
         idx = rng.choice(len(mesh.vertices), size=min(samples, len(mesh.vertices)), replace=False)
         x = mesh.vertices[idx]
         for _ in range(2):  # Newton onto f = 0
             g = _gradient(scene, x, mesh.grid.h * GRADIENT_STEP_VOXELS)
             x = x - (scene.f(x) / np.maximum((g * g).sum(-1), TINY))[:, None] * g
-        s = igl.signed_distance(x, mesh.vertices, mesh.faces, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL)[0]
+        s = igl.signed_distance(
+            x, mesh.vertices, mesh.faces, sign_type=igl.SIGNED_DISTANCE_TYPE_PSEUDONORMAL
+        )[0]
         ok = np.abs(scene.f(x)) < ON_SURFACE_F * max(1.0, mesh.grid.h)
-        out["surface_to_mesh"] = {**_stats4(np.abs(s[ok])), "points": int(ok.sum()),
-                                  "voxels_max": float(np.abs(s[ok]).max() / mesh.grid.h) if ok.any() else None}
+        out["surface_to_mesh"] = {
+            **_stats4(np.abs(s[ok])),
+            "points": int(ok.sum()),
+            "voxels_max": float(np.abs(s[ok]).max() / mesh.grid.h) if ok.any() else None,
+        }
     except Exception as e:  # noqa: BLE001
         out["surface_to_mesh"] = {"unavailable": f"libigl: {type(e).__name__}: {e}"}
     return out
