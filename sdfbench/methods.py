@@ -45,6 +45,8 @@ class Method:
     peer : str or None
         What a peer is, read wherever peers appear (bench, verdict, tessellation, Table 1):
         ``"embree"`` (Embree on the marching-cubes mesh), ``"mitsuba"`` (Mitsuba 3's sdfgrid).
+    part : str or None
+        The optional system part it needs (`sdfbench.system.PARTS`), e.g. ``"mitsuba"``.
     records : tuple of str
         What it adds to ``meta["timings"]`` beyond kernel, build and host time.
     small : dict
@@ -74,6 +76,7 @@ class Method:
     peer: str | None = (
         None  # a method that is not ours: "embree" (the mesh path), "mitsuba" (trace/mitsuba.py)
     )
+    part: str | None = None  # the optional system part it needs (`sdfbench.system.PARTS`)
 
 
 METHODS: dict[str, Method] = {
@@ -167,6 +170,7 @@ METHODS: dict[str, Method] = {
             tracer=False,
             needs="numpy",
             peer="mitsuba",
+            part="mitsuba",
         ),
     )
 }
@@ -177,6 +181,17 @@ PEERS = tuple(name for name, m in METHODS.items() if m.peer)
 TRACER_FILES = tuple(dict.fromkeys(f for m in METHODS.values() if m.tracer for f in m.files))
 
 TRACERS = tuple(name for name, m in METHODS.items() if m.tracer)
+
+
+def available(name: str) -> bool:
+    """Whether method `name` can run on this machine: the optional system part it needs, if any,
+    is here (`sdfbench.system`; a command leaves the others out with one line)."""
+    part = get(name).part
+    if part is None:
+        return True
+    from .system import status
+
+    return status(part).present
 
 
 def get(name: str) -> Method:

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 import sdfbench
+from sdfbench import system
 from sdfbench import trace as tracers
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -20,6 +21,18 @@ os.environ.setdefault("SDFBENCH_CACHE", str(ROOT / ".sdfbench-cache"))
 os.environ.setdefault("SDFBENCH_JOBS", "1")
 SCENES = sorted((ROOT / "scenes").glob("*.toml"))
 SCENE_IDS = [p.stem for p in SCENES]
+
+
+def require(part: str, module: bool = False) -> None:
+    """Skip with the optional system part's one line where it is missing (`sdfbench.system`), or
+    fail with it under CI=true, where .ci/run installs every part; `module`: called while the
+    test module is collected (its session fixtures need the part)."""
+    st = system.status(part)
+    if st.present:
+        return
+    if system.in_ci():
+        pytest.fail(st.line(), pytrace=False)
+    pytest.skip(st.line(), allow_module_level=module)
 
 
 @pytest.fixture(scope="session")

@@ -10,6 +10,7 @@ from conftest import ROOT
 import sdfbench
 from sdfbench.bench import sweep as bench
 from sdfbench.cli.main import main
+from sdfbench.methods import METHODS, available
 from sdfbench.truth import golden
 
 
@@ -23,15 +24,8 @@ def _run(scene, capsys, tmp_path, *extra):
 def test_bench_json_contract(scenes, capsys, tmp_path):
     d, _ = _run(scenes["sphere"].path, capsys, tmp_path, "--out", str(tmp_path / "b"))
     assert {"environment", "results", "pareto"} <= set(d)
-    assert {r["method"] for r in d["results"]} == {
-        "sphere",
-        "relaxed",
-        "segment",
-        "linear",
-        "grid",
-        "mesh",
-        "mitsuba",
-    }
+    # every method that can run here (the Mitsuba peer needs an optional system part)
+    assert {r["method"] for r in d["results"]} == {m for m in METHODS if available(m)}
     for r in d["results"]:
         for k in (
             "scene",
@@ -45,8 +39,7 @@ def test_bench_json_contract(scenes, capsys, tmp_path):
             "mrays",
             "metrics",
             "vs_embree",
-            "vs_mitsuba",
-        ):
+        ) + (("vs_mitsuba",) if available("mitsuba") else ()):
             assert k in r
         assert r["repeats"] == 2 and r["kernel_ms"] > 0
     front = d["pareto"]["sphere"]
@@ -108,10 +101,8 @@ def test_report_command(scenes, tmp_path, capsys, monkeypatch):
     ]
     # the verdict: generated from the measurements, one sentence per method measured
     verdict = html[html.index('id="verdict"') : html.index('id="matrix"')]
-    from sdfbench.methods import METHODS
-
     assert '<td class="l">torus</td>' in verdict
-    for m in METHODS:
+    for m in filter(available, METHODS):
         assert f"<li>{m}: " in verdict, m
 
 
@@ -121,7 +112,9 @@ def test_quick_preset_runs_the_mesh_scene(scenes, capsys, tmp_path):
     cells = bench.configurations(scenes["icosahedron"], True)
     assert any(p.get("lanes") == 16 for m, p in cells if m == "grid")
     d, _ = _run(scenes["icosahedron"].path, capsys, tmp_path)
-    assert {r["method"] for r in d["results"]} == {"grid", "mesh", "mitsuba"}
+    assert {r["method"] for r in d["results"]} == {"grid", "mesh"} | (
+        {"mitsuba"} if available("mitsuba") else set()
+    )
 
 
 def test_a_dask_cluster_gives_the_serial_results(scenes, tmp_path, monkeypatch):

@@ -1,31 +1,27 @@
 """The report in a real browser (pytest-playwright driving the system Chromium through
 `executable_path`: no browser download), built from canned results with `report --from` so that
-it takes seconds.  Skips with a message where Chromium or Playwright is missing or will not launch."""
-
-import shutil
+it takes seconds.  Skips with the optional part's line where Chromium is missing or will not launch (fails under
+CI=true, where .ci/run installs it)."""
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, require
 
+from sdfbench import system
 from sdfbench.cli.main import main
 
 pytest.importorskip(
     "playwright", reason="pytest-playwright is not installed (the test extra has it)"
 )
-CHROMIUM = next(
-    (shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)),
-    None,
-)
-if CHROMIUM is None:
-    pytest.skip(
-        "Chromium is not installed (.ci/run installs Debian's chromium); browser tests not run",
-        allow_module_level=True,
-    )
+require("chromium", module=True)  # before pytest-playwright's session fixtures launch it
 
 
 @pytest.fixture(scope="session")
 def browser_type_launch_args(browser_type_launch_args):
-    return {**browser_type_launch_args, "executable_path": CHROMIUM, "args": ["--no-sandbox"]}
+    return {
+        **browser_type_launch_args,
+        "executable_path": system.chromium(),
+        "args": ["--no-sandbox"],
+    }
 
 
 @pytest.fixture(scope="module")
@@ -67,7 +63,7 @@ def opened(page, report_url):
     try:
         page.goto(report_url)
     except Exception as e:  # noqa: BLE001 (a browser that will not run here: say so)
-        pytest.skip(f"Chromium did not load the page: {e}")
+        (pytest.fail if system.in_ci() else pytest.skip)(f"Chromium did not load the page: {e}")
     page.wait_for_load_state("load")
     return page, errors, requests
 

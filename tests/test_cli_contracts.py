@@ -203,8 +203,8 @@ def test_progress_is_one_line_per_phase_off_a_terminal(scenes, capsys, tmp_path,
         main(["bench", scenes["torus"].path, "--quick", "--size", "16x12", "--repeats", "1"]) == 0
     )
     lines = [l for l in capsys.readouterr().err.splitlines() if l.startswith("sdfbench: bench:")]
-    from sdfbench.methods import METHODS
+    from sdfbench.methods import METHODS, available
 
-    assert [l.split(": ")[2].split(" (")[0] for l in lines] == [f"torus {m}" for m in METHODS] + [
-        "done"
-    ]
+    assert [l.split(": ")[2].split(" (")[0] for l in lines] == [
+        f"torus {m}" for m in METHODS if available(m)
+    ] + ["done"]

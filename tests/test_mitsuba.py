@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 from closed_form import ray_box, ray_sphere
-from conftest import ROOT
+from conftest import ROOT, require
 
 import sdfbench
 from sdfbench.compare.metrics import compare
@@ -23,11 +23,11 @@ from sdfbench.trace import mitsuba as peer
 
 @pytest.fixture(scope="module", autouse=True)
 def mitsuba_here():
-    ok, why = peer.available()
-    if not ok:
-        if os.environ.get("CI") == "true":
-            pytest.fail(why)
-        pytest.skip(why)
+    require("mitsuba")  # the system part: the package and a libLLVM >= 16
+    ok, why = (
+        peer.available()
+    )  # then Dr.Jit's variant in the worker: it must load where the part is here
+    assert ok, why
 
 
 BOX = {
@@ -105,7 +105,7 @@ def test_the_skip_path_is_one_line_with_what_to_install(tmp_path):
 
 def test_pocl_drjit_and_oclgrind_share_a_process(tmp_path):
     """PoCL's LLVM 14, Dr.Jit's libLLVM 19 and (where installed) Oclgrind's LLVM in one process."""
-    from test_oclgrind import oclgrind_icd
+    from sdfbench.system import oclgrind_icd
 
     icd = oclgrind_icd()
     vendors = tmp_path / "vendors"

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -37,7 +36,10 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+from conftest import require  # noqa: E402
 from oclgrind_cases import CASES, all_kernels  # noqa: E402
+
+from sdfbench.system import oclgrind_icd  # noqa: E402
 
 pytestmark = [
     pytest.mark.oclgrind,
@@ -62,26 +64,6 @@ UNINIT_CASES = [
 ]
 
 
-def oclgrind_icd() -> str | None:
-    """The path of Oclgrind's ICD library (``liboclgrind-rt-icd.so``), or None: beside the
-    ``oclgrind`` program's prefix (Debian puts it in /usr/lib/oclgrind/)."""
-    exe = shutil.which("oclgrind")
-    if exe is None:
-        return None
-    root = Path(exe).resolve().parent.parent
-    for lib in (
-        "lib/oclgrind",
-        "lib",
-        "lib64",
-        "lib/x86_64-linux-gnu",
-        "lib/x86_64-linux-gnu/oclgrind",
-    ):
-        p = root / lib / "liboclgrind-rt-icd.so"
-        if p.is_file():
-            return str(p)
-    return None
-
-
 def _run(out: Path, cases: list, env: dict, oclgrind_only: bool) -> subprocess.Popen:
     args = [sys.executable, str(Path(__file__).with_name("oclgrind_cases.py")), str(out)]
     return subprocess.Popen(
@@ -98,13 +80,8 @@ def runs(tmp_path_factory):
     """{"checked": {case: record}, "uninit": {case: record}}: the checked run (both devices,
     invalid accesses and races) in two processes, the uninitialised mode (Oclgrind only) in a
     third, side by side."""
+    require("oclgrind")
     icd = oclgrind_icd()
-    if icd is None:
-        if os.environ.get("CI") == "true":
-            pytest.fail("Oclgrind is not installed (CI installs Debian's oclgrind: .ci/run)")
-        pytest.skip(
-            "Oclgrind is not installed (apt-get install oclgrind): the second OpenCL implementation"
-        )
     tmp = tmp_path_factory.mktemp("oclgrind")
     (tmp / "vendors").mkdir()
     (tmp / "vendors" / "oclgrind.icd").write_text(icd + "\n")

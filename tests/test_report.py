@@ -8,8 +8,9 @@ import subprocess
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, require
 
+from sdfbench import system
 from sdfbench.report.html import build_report
 from sdfbench.scene import model as S
 
@@ -87,20 +88,10 @@ def test_the_matrix_as_a_picture(report):
     assert outcomes and all(MATRIX_COLOURS[o] in seen for o in outcomes), (outcomes, len(seen))
 
 
-def _chromium():
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        if shutil.which(name):
-            return shutil.which(name)
-    return None
-
-
 @ON_THE_REPORT
 def test_report_in_a_real_browser(report, tmp_path):
-    exe = _chromium()
-    if exe is None:
-        pytest.skip(
-            "Chromium is not installed (.ci/run installs Debian's chromium); browser test not run"
-        )
+    require("chromium")
+    exe = system.chromium()
     flags = [exe, "--headless", "--no-sandbox", "--disable-gpu", "--hide-scrollbars"]
     url = report.resolve().as_uri()
     dom = subprocess.run(

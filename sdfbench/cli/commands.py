@@ -641,6 +641,41 @@ def cmd_stress(args) -> int:
     return 1 if any(r["outcome"] == "surprise" for r in results) else 0
 
 
+def _doctor(sub):
+    p = sub.add_parser(
+        "doctor",
+        help="the optional system parts (libLLVM for Mitsuba, Oclgrind, Chromium, EGL and Mesa "
+        "for GLSL): which are here, their versions, how to install the others",
+    )
+    p.add_argument("--json", action="store_true", help="print JSON instead of the table")
+    p.set_defaults(func=cmd_doctor)
+
+
+def cmd_doctor(args) -> int:
+    """One line a part; exit 0 whatever is missing (a missing part only leaves rows out)."""
+    from .. import system
+
+    if args.json:
+        print(
+            fileio.dumps(
+                [
+                    {
+                        "part": s.key,
+                        "title": s.part.title,
+                        "present": s.present,
+                        "version": s.version,
+                        "detail": s.detail,
+                        "install": s.part.install,
+                    }
+                    for s in system.statuses()
+                ]
+            )
+        )
+    else:
+        print("\n".join(system.doctor_lines()))
+    return 0
+
+
 # The commands in the order of `sdfbench --help`: name -> the function that adds its parser.
 COMMANDS = {
     "render": _render,
@@ -653,4 +688,5 @@ COMMANDS = {
     "bench": _bench,
     "report": _report,
     "stress": _stress,
+    "doctor": _doctor,
 }

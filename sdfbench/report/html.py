@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import cache, fileio, plots
+from .. import cache, fileio, plots, system
 from ..bench import stress, tessellation
 from ..bench import sweep as bench
 from ..bench.table import (
@@ -675,6 +675,7 @@ def build_report(
         "source": source_revision(),
         "bench_measured": (bres or {}).get("environment", {}).get("date"),
         "table_measured": (table or {}).get("measured"),
+        "parts": system.statuses(),  # the optional system parts, as `sdfbench doctor` lists them
     }
     # the raw results beside the page: `report --from` this folder reads them back
     if bres:

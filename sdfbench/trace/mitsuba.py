@@ -11,7 +11,7 @@ the transform of the extended occupancy), never by a constant.  Its data is read
 order and spans its unit cube corner to corner, which ``to_world`` maps onto the samples' box;
 `tests/test_mitsuba.py` checks both on a box of three different half sizes against the closed form.
 
-Dr.Jit needs libLLVM 16 or later (14 and 15 abort: "Cannot select ... fminimum"): `find_libllvm`
+Dr.Jit needs libLLVM 16 or later (14 and 15 abort: "Cannot select ... fminimum"): `system.find_libllvm`
 takes ``DRJIT_LIBLLVM_PATH``, else the newest libLLVM >= 16 on the system (Debian: ``libllvm19``),
 set before the first ``set_variant``.  Where Mitsuba or such a libLLVM is missing, `available`
 says what to install in one line and the method is skipped, never a crash.
@@ -25,9 +25,7 @@ the same machine, side by side with the other methods, and its first call's JIT 
 
 from __future__ import annotations
 
-import glob
 import os
-import re
 import time
 
 import numpy as np
@@ -35,33 +33,11 @@ import numpy as np
 from ..errors import InputError
 from ..frame import HIT, MISS, Frame
 from ..scene import sampling
+from ..system import MIN_LLVM, PARTS, find_libllvm, status
 
 VARIANT = "llvm_ad_rgb"
-MIN_LLVM = 16
-INSTALL = 'pip install "sdfbench[peers]" and a libLLVM >= 16 (Debian: apt-get install libllvm19)'
 _STATE: dict = {}  # this process's: the worker pool, and the worker's answer to `available`
 _HERE: dict = {}  # the worker's own: whether the variant is set
-
-
-def find_libllvm() -> str | None:
-    """``$DRJIT_LIBLLVM_PATH``, else the newest ``libLLVM`` of version >= 16 in the system's
-    library folders, else None."""
-    env = os.environ.get("DRJIT_LIBLLVM_PATH")
-    if env:
-        return env if os.path.isfile(env) else None
-    found = []
-    for pattern in (
-        "/usr/lib/x86_64-linux-gnu/libLLVM*.so*",
-        "/usr/lib/aarch64-linux-gnu/libLLVM*.so*",
-        "/usr/lib/llvm-*/lib/libLLVM*.so*",
-        "/usr/lib64/libLLVM*.so*",
-        "/usr/local/lib/libLLVM*.so*",
-    ):
-        for p in glob.glob(pattern):
-            m = re.search(r"libLLVM[-.]?(\d+)", os.path.basename(p)) or re.search(r"llvm-(\d+)", p)
-            if m and int(m.group(1)) >= MIN_LLVM and os.path.isfile(p):
-                found.append((int(m.group(1)), p))
-    return max(found)[1] if found else None
 
 
 def _in_worker(fn, *args, **kw):
@@ -88,24 +64,17 @@ def _worker():
 
 def available() -> tuple[bool, str]:
     """(True, versions) where Mitsuba's LLVM variant runs here, else (False, one line: why, and
-    what to install); asked of the worker once per process."""
+    what to install).  The system part first (`sdfbench.system`: the package and a libLLVM >= 16),
+    then the worker, which sets the variant; once per process."""
     if "ok" not in _STATE:
+        st = status("mitsuba")
         ok, why = (
             _in_worker(_available_here)
-            if _mitsuba_installed()
-            else (
-                False,
-                f"the Mitsuba peer is skipped: the mitsuba package is not installed; install it with {INSTALL}",
-            )
+            if st.present
+            else (False, f"the Mitsuba peer is skipped: {st.line()}")
         )
         _STATE.update(ok=ok, why=why)
     return _STATE["ok"], _STATE["why"]
-
-
-def _mitsuba_installed() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("mitsuba") is not None
 
 
 def _available_here() -> tuple[bool, str]:
@@ -130,7 +99,10 @@ def _available_here() -> tuple[bool, str]:
             f"mitsuba {mi.__version__}, drjit {dr.__version__}, {VARIANT}, {os.path.basename(lib)}",
         )
     except Exception as e:  # noqa: BLE001 (any failure: the peer is skipped with the reason)
-        ok, why = False, f"the Mitsuba peer is skipped: {e}; install it with {INSTALL}"
+        ok, why = (
+            False,
+            f"the Mitsuba peer is skipped: {e}; install it with {PARTS['mitsuba'].install}",
+        )
     _HERE.update(ok=ok, why=why)
     return ok, why
 
