@@ -180,25 +180,48 @@ class Worker:
     """A worker process holding one GL context (module docstring)."""
 
     def __init__(self, spec: str | None = None):
-        import multiprocessing as mp
+        import socket
+        import subprocess
+        import sys
+        from multiprocessing.connection import Connection
 
         self.spec = device_spec(spec)
         self.vendor = vendor_file(self.spec)
-        ctx = mp.get_context("spawn")
-        self.conn, child = ctx.Pipe()
-        env = {"__EGL_VENDOR_LIBRARY_FILENAMES": self.vendor} if self.vendor else {}
-        self.proc = ctx.Process(target=_serve, args=(child, env), daemon=True, name="sdfbench-gl")
-        self.proc.start()
-        child.close()
+        env = dict(os.environ)
+        if self.vendor:
+            env["__EGL_VENDOR_LIBRARY_FILENAMES"] = self.vendor
+        # the worker imports what this process imports (this sdfbench, wherever it was found)
+        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+        mine, theirs = socket.socketpair()
+        # a plain process, not multiprocessing's spawn: that runs the caller's main module again
+        self.proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-c",
+                "import sys; from sdfbench.gl import _serve_fd; _serve_fd(int(sys.argv[1]))",
+                str(theirs.fileno()),
+            ],
+            pass_fds=(theirs.fileno(),),
+            env=env,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+        theirs.close()
+        self.conn = Connection(mine.detach())
         self._ids = 0
+        _register_exit()
         self.info = self._ask(("info",), START_TIMEOUT_S, "starting the GL worker")
         self.info["vendor_file"] = self.vendor
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
 
     def _ask(self, msg, timeout: float, what: str):
         """Send `msg`, wait for the answer at most `timeout` seconds per step (the worker answers
         ("step",) after each round of a run, which restarts the clock)."""
-        if not self.proc.is_alive():
-            raise GLError(f"the GL worker is not running (exit code {self.proc.exitcode})")
+        if not self.alive():
+            raise GLError(f"the GL worker is not running (exit code {self.proc.returncode})")
         try:
             self.conn.send(msg)
             while True:
@@ -212,8 +235,10 @@ class Worker:
                 if kind != "step":
                     break
         except (EOFError, OSError, BrokenPipeError):
-            self.proc.join(5)
-            code = self.proc.exitcode
+            try:
+                code = self.proc.wait(5)
+            except Exception:  # noqa: BLE001 (still running: stop() kills it)
+                code = None
             self.stop()
             raise GLError(f"{what}: the GL worker died (exit code {code})") from None
         if kind == "ok":
@@ -243,7 +268,7 @@ class Worker:
         return self._ask(("run", handle, warmup, repeats, read), timeout, name)
 
     def release(self, handle: int) -> None:
-        if self.proc.is_alive():
+        if self.alive():
             try:
                 self._ask(("release", handle), DEFAULT_TIMEOUT_S, "releasing a GL program")
             except GLError:
@@ -251,9 +276,10 @@ class Worker:
 
     def stop(self) -> None:
         """End the worker (kill where it does not answer) and forget it."""
-        if self.proc.is_alive():
+        if self.alive():
             self.proc.kill()
-        self.proc.join(10)
+        self.proc.wait()
+        self.conn.close()
         if _WORKERS.get(self.spec) is self:
             del _WORKERS[self.spec]
 
@@ -266,7 +292,7 @@ def worker(spec: str | None = None) -> Worker:
     """The GL worker of a device spec (one per process; started on first use)."""
     spec = device_spec(spec)
     w = _WORKERS.get(spec)
-    if w is not None and w.proc.is_alive():
+    if w is not None and w.alive():
         return w
     if spec in _FAILED:
         raise GLError(_FAILED[spec])
@@ -292,9 +318,27 @@ def info(spec: str | None = None) -> dict:
     return dict(worker(spec).info)
 
 
+def _register_exit() -> None:
+    """Stop every worker when this process ends (a worker in a hung dispatch would not see its
+    connection close)."""
+    if not _EXIT:
+        import atexit
+
+        atexit.register(lambda: [w.stop() for w in list(_WORKERS.values())])
+        _EXIT.append(True)
+
+
+_EXIT: list = []
+
+
 # -- the worker's side ----------------------------------------------------------------------------
-def _serve(conn, env: dict) -> None:  # pragma: no cover (runs in the worker process)
-    os.environ.update(env)
+def _serve_fd(fd: int) -> None:  # pragma: no cover (runs in the worker process)
+    from multiprocessing.connection import Connection
+
+    _serve(Connection(fd))
+
+
+def _serve(conn) -> None:  # pragma: no cover (runs in the worker process)
     import ctypes.util
 
     if (

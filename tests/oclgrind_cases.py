@@ -153,7 +153,7 @@ def _host_rays(scene: str, method: str, size, **params):
 
 def _made_rays(scene: str, size, lanes: int = 1):
     def run(device):
-        from sdfbench.trace.rays import kernel_rays
+        from sdfbench.trace.probes import kernel_rays
 
         return {"rays": kernel_rays(_scene(scene), size, 50.0, lanes=lanes, device=device)}
 

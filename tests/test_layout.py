@@ -137,14 +137,16 @@ def test_method_table_matches_the_kernels():
     sigs = _kernel_signatures()
     for m in methods.METHODS.values():
         assert set(m.params) <= set(P.PARAMS), m.name
-        for f in m.files:
-            assert (PKG / "trace" / "kernels" / f).is_file(), (m.name, f)
+        for b in m.backends.values():  # every backend's files are package data
+            for f in b.files + ((b.shader,) if b.shader else ()):
+                assert (PKG / "trace" / "kernels" / f).is_file(), (m.name, b.name, f)
         if not m.tracer:
             continue
-        assert sigs[m.kernel] == m.args, (m.name, sigs[m.kernel], m.args)
-        if m.packet_kernel:
-            assert sigs[m.packet_kernel] == m.args, (m.name, "packet")
-        for g in m.args[1:]:  # every parameter its own arguments carry is one the method takes
+        ocl = m.backend("opencl")
+        assert sigs[ocl.kernel] == ocl.args, (m.name, sigs[ocl.kernel], ocl.args)
+        if ocl.packet_kernel:
+            assert sigs[ocl.packet_kernel] == ocl.args, (m.name, "packet")
+        for g in ocl.args[1:]:  # every parameter its own arguments carry is one the method takes
             assert all(a.param is None or a.param in m.params for a in programs.ARGS[g]), (
                 m.name,
                 g,

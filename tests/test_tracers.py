@@ -358,7 +358,8 @@ def test_kernel_rays_match_the_host_rays(scenes, name, precision, lanes):
     bounds'): the entries, directions and t0 within RAY_ROUNDINGS of them, the length (a
     difference of two of them) within twice that; the same rays miss the bounds.  Also where the
     eye is inside the bounds (t0 = 0) and the image is not a whole number of tiles."""
-    from sdfbench.trace.rays import kernel_rays, ray_buffer
+    from sdfbench.trace.probes import kernel_rays
+    from sdfbench.trace.rays import ray_buffer
     from sdfbench.trace.tracer import RAY_ROUNDINGS
 
     sc = S.from_dict(INSIDE_EYE) if name == "eye-inside" else scenes[name]

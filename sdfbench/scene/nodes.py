@@ -45,6 +45,7 @@ its constant L, which emits no code.
 from __future__ import annotations
 
 import math
+from contextlib import nullcontext
 from dataclasses import dataclass, field, fields
 from functools import cached_property
 from pathlib import Path
@@ -153,6 +154,13 @@ def _transform_check(raw, key, src):
     return Transform(translate=t, axis=axis, degrees=deg, scale=s)
 
 
+def _emitting(m, node):
+    """A code writer's record of the node its lines come from (`GLSLWriter.origin`, for compile
+    errors that name the node), where the backend keeps one; else nothing."""
+    enter = getattr(m, "origin", None)
+    return enter(node) if enter is not None else nullcontext()
+
+
 COMMON_KEYS = ("type", "translate", "rotate", "scale", "unsafe_bound_scale", "texture")
 
 
@@ -200,6 +208,10 @@ class Node:
 
     def fd(self, m, x, y, z):
         """(f, d) at world points, with the transform and the bound scale applied."""
+        with _emitting(m, self):
+            return self._fd(m, x, y, z)
+
+    def _fd(self, m, x, y, z):
         tr = self.transform
         if tr is not None:
             x, y, z = tr.to_local(m, x, y, z)
@@ -229,6 +241,10 @@ class Node:
 
     def fgrad(self, m, x, y, z):
         """(f, grad f) at world points, f as `fd` gives it, the transform applied."""
+        with _emitting(m, self):
+            return self._fgrad(m, x, y, z)
+
+    def _fgrad(self, m, x, y, z):
         tr = self.transform
         if tr is not None:
             x, y, z = tr.to_local(m, x, y, z)

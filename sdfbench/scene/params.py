@@ -9,6 +9,7 @@ from typing import Any, Callable
 
 from ..errors import InputError
 from ..methods import get as get_method
+from ..methods import not_applicable
 from . import schema as S
 
 
@@ -140,6 +141,20 @@ PARAMS: dict[str, Param] = {
         "distance transform of the grid",
         "--transform",
     ),
+    "backend": Param(
+        S.choice("opencl", "glsl"),
+        "opencl",
+        "the API the tracer runs on: OpenCL (pyopencl) or GLSL compute shaders (GL through EGL; "
+        "sphere and grid)",
+        "--backend",
+    ),
+    "normals": Param(
+        S.choice("gradient", "central"),
+        "gradient",
+        "normals: the analytic gradient where every node has one (else central differences), "
+        "or central differences of f always (the Shadertoy habit)",
+        "--normals",
+    ),
     "mitsuba_field": Param(
         S.choice("sampled", "danielsson"),
         "sampled",
@@ -172,4 +187,15 @@ def check_params(raw: dict, method: str | None, key: str, src: str) -> dict:
                 src, f"{key}.{k}", f"not a parameter of {who} (known: {', '.join(allowed)})"
             )
         out[k] = PARAMS[k].check(v, f"{key}.{k}", src)
+    refused = not_applicable(method, out) if method else None
+    if refused:
+        raise InputError(src, f"{key}.{refused[0]}", refused[1])
     return out
+
+
+def check_applicable(method: str, p: dict) -> None:
+    """`InputError` naming the flag where the resolved parameters `p` do not apply to the
+    method's backend (``--lanes 16`` with ``--backend glsl``)."""
+    refused = not_applicable(method, p)
+    if refused:
+        raise InputError(PARAMS[refused[0]].flag, "", refused[1])

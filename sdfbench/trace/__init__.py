@@ -16,7 +16,13 @@ RENDER_BYTES_PER_PIXEL = 220
 
 
 def prepare(
-    scene, method: str = "sphere", *, size=None, device: str | None = None, **overrides
+    scene,
+    method: str = "sphere",
+    *,
+    size=None,
+    device: str | None = None,
+    gl_device: str | None = None,
+    **overrides,
 ) -> Trace:
     """Build the program and buffers for one method on one scene.
 
@@ -28,7 +34,9 @@ def prepare(
     size : (W, H), optional
         Overrides the camera's size.
     device : str, optional
-        See `sdfbench.trace.runtime.select_device`.
+        The OpenCL device: see `sdfbench.trace.runtime.select_device`.
+    gl_device : str, optional
+        The GL device of ``backend = "glsl"``: see `sdfbench.gl.vendor_file`.
     **overrides
         Method parameters (``eps``, ``max_steps``, ...), over the scene's ``[render]`` table.
     """
@@ -44,11 +52,24 @@ def prepare(
         flag="--size",
         fix="give a smaller --size",
     )
-    if m.preparation == "grid":
+    from ..scene.params import check_applicable, resolve
+
+    p = resolve(method, scene.render, overrides)
+    check_applicable(method, p)
+    if p.get("backend", "opencl") == "glsl":
+        from .glsl import prepare_glsl as prep
+    elif m.preparation == "grid":
         from .grid import prepare_grid as prep
     else:
         from .analytic import prepare_analytic as prep
-    return prep(scene, m, size=size, device=device, **overrides)
+    return prep(
+        scene,
+        m,
+        size=size,
+        device=device,
+        **({"gl_device": gl_device} if p.get("backend") == "glsl" else {}),
+        **overrides,
+    )
 
 
 def render(scene, method: str = "sphere", **kw) -> Frame:

@@ -21,7 +21,7 @@ from .tracer import Trace, check_precision, common_values, kernel_files, pixel_p
 def check_lanes(lanes: int, precision: str, method: Method) -> None:
     if lanes != 1 and precision != "float":
         raise InputError("--lanes", "", "the packet form runs in float only")
-    if lanes != 1 and method.packet_kernel is None:
+    if lanes != 1 and method.backend("opencl").packet_kernel is None:
         raise InputError("--lanes", "", f"method {method.name!r} has no packet form")
 
 
@@ -49,6 +49,7 @@ def prepare_analytic(
         *kernel_files(lanes, scene),
         packet=lanes if lanes != 1 else 0,
         need=method.needs,
+        normals=p.get("normals", "gradient"),
     )
     build_ms = (time.perf_counter() - t) * 1e3
     real = np.float64 if p["precision"] == "double" else np.float32
@@ -56,9 +57,10 @@ def prepare_analytic(
     values["P"] = pbuf
     import pyopencl as cl
 
+    ocl = method.backend("opencl")
     kernel = cl.Kernel(
-        prg, method.kernel if lanes == 1 else method.packet_kernel
+        prg, ocl.kernel if lanes == 1 else ocl.packet_kernel
     )  # fresh: its arguments are ours
-    args = kernel_args(method.args, values, p, real)
+    args = kernel_args(ocl.args, values, p, real)
     passes = pixel_passes(rt, prg, scene, method, p, values, out, size, real, lanes)
     return Trace(scene, method, p, rt, size, kernel, args, out, build_ms, lanes, passes=passes)

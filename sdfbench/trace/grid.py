@@ -89,6 +89,7 @@ def prepare_grid(
         *kernel_files(lanes, scene),
         need=method.needs,
         packet=lanes if lanes != 1 else 0,
+        normals=p["normals"],
     )
     build_ms = (time.perf_counter() - t) * 1e3
     t = time.perf_counter()
@@ -101,7 +102,7 @@ def prepare_grid(
         source = {"img": _image(rt, g.distance)}
     else:
         source = {"g": rt.buffer(np.ascontiguousarray(g.distance, np.float32))}
-        name = method.packet_kernel if lanes != 1 else name
+        name = method.backend("opencl").packet_kernel if lanes != 1 else name
     rt.queue.finish()
     upload_ms = (time.perf_counter() - t) * 1e3
     values, out = common_values(rt, scene, p, size, np.float32)

@@ -30,6 +30,7 @@ from ..errors import InputError
 from ..scene import textures
 from ..scene.camera import CL_LAYOUT
 from ..scene.model import Scene
+from .rays import RAY_STRIDE
 
 
 @dataclass(frozen=True)
@@ -261,11 +262,30 @@ ARGS["SHADE_ARGS"] = _PASS_IN + (
 )
 
 
+# Numbers of the march loops that the OpenCL and the GLSL kernels share, defined here once
+# (``#define NAME`` in OpenCL, ``#define SDFB_NAME`` in GLSL).
+KERNEL_CONSTANTS = {
+    "GRID_PROBES": 4,  # the grid tracer's overshoot probes after its fixed iterations
+    "LAND_REACH": 4,  # landing: Newton's step doubled, at most this many eps R / |n . d|
+    "LAND_TOL_DIV": 16,  # landing: regula falsi to eps / this
+    "LAND_ITERS": 24,  # landing: regula falsi evaluations at most
+    "RAY_STRIDE": RAY_STRIDE,  # reals a ray in the host's ray buffer (rays.ray_buffer)
+    "NORMAL_H_ULPS": tolerances.NORMAL_H_ULPS,  # the normals' difference step, in float spacings
+}
+
+
+def constant_defines(prefix: str = "") -> list[str]:
+    """``#define`` lines of the status codes, the camera layout and `KERNEL_CONSTANTS`, each
+    name after `prefix` (GLSL's ``SDFB_``)."""
+    lines = [f"#define {prefix}ST_{name} {code}" for code, name in enumerate(frame.STATUS_NAMES)]
+    lines += [f"#define {prefix}CAM_{name.upper()} {off}" for name, (off, _) in CL_LAYOUT.items()]
+    return lines + [f"#define {prefix}{k} {v}" for k, v in KERNEL_CONSTANTS.items()]
+
+
 def program_header() -> str:
-    """``#define`` lines for the status codes, the camera layout and the argument groups."""
-    lines = [f"#define ST_{name} {code}" for code, name in enumerate(frame.STATUS_NAMES)]
-    lines += [f"#define CAM_{name.upper()} {off}" for name, (off, _) in CL_LAYOUT.items()]
-    lines += [f"#define NORMAL_H_ULPS {tolerances.NORMAL_H_ULPS}"]
+    """``#define`` lines for the status codes, the camera layout, the shared constants, the
+    particle flow's and the argument groups."""
+    lines = constant_defines()
     lines += [f"#define PARTICLE_{k} {v!r}" for k, v in textures.PARTICLE_CL.items()]
     lines += [
         f"#define {group} {', '.join(a.declarator() for a in args)}" for group, args in ARGS.items()
@@ -273,12 +293,13 @@ def program_header() -> str:
     return "\n".join(lines) + "\n"
 
 
-def program_source(code: SceneCode, *files: str) -> str:
+def program_source(code: SceneCode, *files: str, normals: str = "gradient") -> str:
     """The header, common.cl, the generated scene code (its packet form after lanes.cl), then the
-    named kernel files."""
+    named kernel files.  The normals are the analytic gradient where the scene has one and
+    `normals` is ``"gradient"``, else central differences of f (SCENE_GRADIENT 0)."""
     parts = [
         program_header(),
-        f"#define SCENE_GRADIENT {int(code.gradient)}\n",
+        f"#define SCENE_GRADIENT {int(code.gradient and normals == 'gradient')}\n",
         paths.kernel_text("common.cl"),
         code.source,
     ]
@@ -311,8 +332,10 @@ def scene_program(
     packet: int = 0,
     need: str | None = "analytic",
     shading: bool = True,
+    normals: str = "gradient",
 ):
     """(program, params buffer) for a scene: the generated scene code plus the kernel files.
+    `normals`: the ``normals`` parameter (`program_source`).
     `need`: the path the scene must support (``analytic`` for the tracers, ``grid``).  A particle
     texture's channels must be built (`sdfbench.trace.particle.with_channels`).  `shading`: emit the
     lit scene's texture and shading code (not for programs of f alone, `sdfbench.trace.probes`)."""
@@ -333,7 +356,7 @@ def scene_program(
         shading=(scene.lights, scene.material) if shading and scene.lights else None,
     )
     opts = (("-D", "SDF_DOUBLE") if double else ()) + (("-D", f"LANES={packet}") if packet else ())
-    prg = rt.build(program_source(code, *files), opts)
+    prg = rt.build(program_source(code, *files, normals=normals), opts)
     return prg, rt.buffer(code.params.astype(np.float64 if double else np.float32))
 
 

@@ -30,37 +30,3 @@ def ray_buffer(scene: Scene, size, t_max: float, dtype) -> np.ndarray:
     out[length < 0, :3] = o[length < 0]  # a missing ray's fields other than length are not read
     out[length < 0, 6] = 0.0
     return np.ascontiguousarray(out, dtype=dtype).ravel()
-
-
-def kernel_rays(
-    scene: Scene, size, t_max: float, precision: str = "float", lanes: int = 1, device=None
-) -> np.ndarray:
-    """(H * W * RAY_STRIDE,) the camera rays as the kernels make them (ray_mode 1: common.cl's
-    make_ray, or with `lanes` 8 or 16 packet.cl's packet_make_rays), in `ray_buffer`'s layout:
-    what the tests hold against `ray_buffer`'s float64 rays."""
-    import pyopencl as cl
-
-    from ..methods import TRACER_FILES
-    from . import runtime as clrt
-    from .programs import scene_program
-
-    rt = clrt.runtime(device)
-    real = np.float64 if precision == "double" else np.float32
-    # packet.cl needs the tracers' files before it
-    files = (*TRACER_FILES, "packet.cl", "rays.cl") if lanes != 1 else ("rays.cl",)
-    prg, _ = scene_program(
-        rt, scene, precision, *files, packet=lanes if lanes != 1 else 0, need=None, shading=False
-    )
-    W, H = size
-    cam = rt.buffer(scene.camera.with_size(size).cl_args(scene.bounds, t_max).astype(real))
-    out = np.empty(W * H * RAY_STRIDE, real)
-    buf = rt.empty(out.nbytes)  # every pixel is written
-    if lanes == 1:
-        rt.launch(cl.Kernel(prg, "camera_rays"), (W, H), cam, buf)
-    else:
-        cl.Kernel(prg, "camera_rays_packet")(
-            rt.queue, (-(-W // 4), -(-H // (lanes // 4))), rt.packet_local_size, cam, buf
-        )
-    cl.enqueue_copy(rt.queue, out, buf)
-    rt.queue.finish()
-    return out

@@ -102,20 +102,9 @@ class Trace:
         for k, a in host.items():
             cl.enqueue_copy(self.rt.queue, a, self.outputs[k])
         self.rt.queue.finish()
-        meta = frame_meta(self.scene, self.method.name, self.params, self.size, self.rt)
-        meta["rays"] = (
-            "kernel" if ray_mode(self.scene, self.params) else "host"
-        )  # made in the kernel, or read
-        if self.grid is not None:
-            meta["grid"] = self.grid.describe()
-        t_end = host.pop("t_end")
-        if (
-            self.params.get("landing", "off") != "off"
-        ):  # a landed hit's t_end is its bracket's outside end
-            hit = host["status"] == HIT
-            fallback = int(np.sum(hit & (t_end == host["depth"])))
-            meta["landing"] = {"landed": int(hit.sum()) - fallback, "fallback": fallback}
-        frame = Frame(**host, meta=meta, extra={"t_end": t_end})
+        frame = primary_frame(
+            self.scene, self.method.name, self.params, self.size, host, self.rt.info(), self.grid
+        )
         got = {k: v for ps in self.passes.values() for k, v in ps.read(self.rt).items()}
         if "shadow" in got:
             shadow, steps = got["shadow"], got["shadow_steps"]
@@ -207,7 +196,7 @@ def _packet_shadow(
     real,
     outputs: dict,
 ) -> PixelPass:
-    """The shadow pass of a packet form: for each light, its shadow rays (``method.shadow_rays``),
+    """The shadow pass of a packet form: for each light, its shadow rays (the OpenCL backend's ``shadow_rays``),
     traced by the method's primary packet kernel into scratch outputs, then resolved into the mask
     (kernels/shadow.cl)."""
     W, H = size
@@ -222,7 +211,8 @@ def _packet_shadow(
         "t_hit": rt.empty(4 * n),
     }
     grid = packet_grid(size, lanes)
-    kernel, groups = method.shadow_rays
+    ocl = method.backend("opencl")
+    kernel, groups = ocl.shadow_rays
     launches = []
     for i in range(pool["n_lights"]):
         launches.append(
@@ -233,8 +223,8 @@ def _packet_shadow(
         launches.append(
             _kernel(
                 prg,
-                method.packet_kernel,
-                method.args,
+                ocl.packet_kernel,
+                ocl.args,
                 {**values, **scratch, "ray_mode": 0},
                 p,
                 real,
@@ -309,12 +299,13 @@ def pixel_passes(
         "shadow_fixed": p.get("shadow_rule", "doubling"),
     }
     read = {"shadow": (sh, (H, W, n), np.uint8), "shadow_steps": (st, (H, W), np.int32)}
-    packet = lanes != 1 and method.shadow_rays is not None
+    ocl = method.backend("opencl")
+    packet = lanes != 1 and ocl.shadow_rays is not None
     out = {
         "shadow": (
             _packet_shadow(rt, prg, method, pool, values, p, size, lanes, real, read)
             if packet
-            else _pass(prg, method.shadow_kernel, method.shadow_args, pool, p, real, read)
+            else _pass(prg, ocl.shadow_kernel, ocl.shadow_args, pool, p, real, read)
         )
     }
     alb = rt.empty(12 * W * H if scene.textured else 4)
@@ -346,6 +337,25 @@ def pixel_passes(
         {"color": (col, (H, W, 3), np.float32)},
     )
     return out
+
+
+def primary_frame(
+    scene: Scene, method: str, params: dict, size, host: dict, device: dict, grid=None
+) -> Frame:
+    """The `Frame` of a tracer's primary rays from its outputs `host` (depth, status, normal,
+    steps, t_end), whichever backend traced them; `device` describes the device."""
+    host = dict(host)
+    meta = frame_meta(scene, method, params, size, None)
+    meta["device"] = device
+    meta["rays"] = "kernel" if ray_mode(scene, params) else "host"  # made in the kernel, or read
+    if grid is not None:
+        meta["grid"] = grid.describe()
+    t_end = host.pop("t_end")
+    if params.get("landing", "off") != "off":  # a landed hit's t_end is its bracket's outside end
+        hit = host["status"] == HIT
+        fallback = int(np.sum(hit & (t_end == host["depth"])))
+        meta["landing"] = {"landed": int(hit.sum()) - fallback, "fallback": fallback}
+    return Frame(**host, meta=meta, extra={"t_end": t_end})
 
 
 def frame_meta(scene: Scene, method: str, params: dict, size, rt: clrt.Runtime | None) -> dict:

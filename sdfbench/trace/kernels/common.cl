@@ -106,7 +106,7 @@ SDF_INLINE void make_ray(__global const real* cam, const real x, const real y, r
 // The ray of pixel idx: made from the camera (ray_mode 1, make_ray), or read from the host's ray
 // buffer (ray_mode 0: trace/rays.py, computed in float64, or a pass's shadow rays): *o the entry
 // into the bounds, *len its length there (< 0: it misses them).
-#define RAY_STRIDE 8
+// RAY_STRIDE: reals a ray (rays.RAY_STRIDE, in the program header)
 SDF_INLINE void read_ray(__global const real* cam, __global const real* rays, const int ray_mode, const int x,
                          const int y, real3* o, real3* d, real* t0, real* len) {
     if (ray_mode) {  // pixel (x, y), not idx: its / and % made LLVM emit a `freeze`, which Oclgrind cannot check
@@ -183,9 +183,8 @@ SDF_INLINE real refine_root(const real3 o, const real3 d, real ta, real fa, real
 // to eps_t / LAND_TOL_DIV on that bracket, and *t_known becomes its outside end.  No sign change,
 // or f not falling: the plain hit is kept (a fallback; its t_end is its t).  A hit already inside
 // (f <= 0 at t) is bracketed from t_out, the last point the march knew outside.
-#define LAND_REACH 4
-#define LAND_TOL_DIV 16
-#define LAND_ITERS 24  // regula falsi evaluations of the landing at most
+// LAND_REACH, LAND_TOL_DIV, LAND_ITERS (regula falsi evaluations of the landing at most): in the
+// program header (programs.KERNEL_CONSTANTS), shared with the GLSL kernels
 SDF_INLINE real land_hit(const real3 o, const real3 d, const real t, const real t_out, const real eps_t,
                          const int refine_iters, __global const real* P, int* n, real* t_known) {
     real f0, d0;

@@ -25,7 +25,7 @@ SDF_INLINE float grid_buffer(__global const float* g, const int nx, const int ny
 
 // GRID_ARGS: the kernels' common arguments, declared once in trace/programs.py
 
-#define GRID_PROBES 4  // overshoot probes after the fixed iterations (bounded)
+// GRID_PROBES: the overshoot probes after the fixed iterations (programs.KERNEL_CONSTANTS)
 
 // READ(u) yields the grid distance at grid coordinates u (in samples); the image path adds the
 // texel-centre offset 0.5 itself.

@@ -1,5 +1,5 @@
 // The camera rays as the kernels make them (ray_mode 1), written out in rays.ray_buffer's layout:
-// for the test against the host's float64 rays (trace/rays.py's kernel_rays).
+// for the test against the host's float64 rays (trace/probes.py's kernel_rays).
 __kernel void camera_rays(__global const real* cam, __global real* out) {
     const int x = get_global_id(0), y = get_global_id(1), W = (int)cam[CAM_W];
     if (x >= W || y >= (int)cam[CAM_H]) return;

@@ -1,0 +1,327 @@
+"""The GLSL backend of the sphere and grid tracers (``--backend glsl``): the same algorithms and
+parameters as the OpenCL kernels, as compute shaders on the GL runtime (`sdfbench.gl`), behind the
+same interface as `sdfbench.trace.tracer.Trace`, returning the same `Frame`.
+
+A program is ``#version 450`` and a header (the shared constants of `programs.KERNEL_CONSTANTS`,
+the status codes and camera layout, prefixed ``SDFB_``), ``kernels/scene.glsl``, the scene's
+generated code (`sdfbench.codegen.glsl`), ``kernels/common.glsl`` and the method's shader
+(``sphere.glsl``, ``grid.glsl``).  Each part starts with ``#line 1 N`` so that a compiler message
+``N:LINE(COL)`` names the part and its line; in the generated part, the node it came from.
+
+GLSL renders geometry: a lit scene's shadows, textures and shading are OpenCL's (the method
+table's ``lit``), and the lit checks are not judged for this backend.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import gl, paths
+from ..codegen.glsl import GLSLCode, GLSLUnsupported, emit_glsl
+from ..errors import DeviceError, InputError
+from ..frame import Frame
+from ..methods import Method
+from ..scene import params as P
+from ..scene.model import Scene
+from .programs import constant_defines
+from .rays import RAY_STRIDE, ray_buffer
+from .tracer import check_precision, normal_step, primary_frame, ray_mode
+
+# Storage-buffer bindings of the programs (the header's SDFB_BIND_*).
+BIND = {
+    "P": 0,
+    "CAM": 1,
+    "RAYS": 2,
+    "GRID": 3,
+    "DEPTH": 4,
+    "STATUS": 5,
+    "NORMAL": 6,
+    "STEPS": 7,
+    "T_END": 8,
+}
+OUTPUTS = {
+    "depth": gl.Output(BIND["DEPTH"], "f4"),
+    "status": gl.Output(BIND["STATUS"], "i4"),
+    "normal": gl.Output(BIND["NORMAL"], "f4", 3),
+    "steps": gl.Output(BIND["STEPS"], "i4"),
+    "t_end": gl.Output(BIND["T_END"], "f4"),
+}
+EVAL_ROW = 1024  # points a row of an evaluation program's item grid
+
+
+@dataclass(frozen=True)
+class Source:
+    """A whole GLSL program and where its parts start, for messages: `parts` lists (source
+    string number, name) in order; the generated scene code is the part named ``scene``."""
+
+    text: str
+    parts: tuple
+    code: GLSLCode
+
+
+def program_source(
+    scene: Scene,
+    main: str,
+    *,
+    normals: str = "gradient",
+    common: bool = True,
+    defines: dict | None = None,
+) -> Source:
+    """The GLSL program of `scene` with the shader file `main` (``kernels/<main>``); `common`:
+    with ``common.glsl`` (the tracers' shared steps)."""
+    try:
+        code = emit_glsl(scene.shape)
+    except GLSLUnsupported as e:
+        raise InputError(scene.path, "shape", f"the GLSL backend cannot write it: {e}") from None
+    header = [
+        "#version 450",
+        f"layout(local_size_x = {gl.LOCAL[0]}, local_size_y = {gl.LOCAL[1]}) in;",
+    ]
+    header += constant_defines("SDFB_")
+    header += [f"#define SDFB_BIND_{k} {v}" for k, v in BIND.items()]
+    defs = {"SDFB_GRADIENT": int(code.gradient and normals == "gradient"), **(defines or {})}
+    header += [f"#define {k} {v}" for k, v in defs.items()]
+    header += ["uniform int sdfb_row0;  // the chunk's first row (gl.Program)"]
+    parts = [("scene.glsl", paths.kernel_text("scene.glsl")), ("scene", code.source)]
+    if common:
+        parts.append(("common.glsl", paths.kernel_text("common.glsl")))
+    parts.append((main, paths.kernel_text(main)))
+    text = "\n".join(header) + "\n"
+    for i, (_, body) in enumerate(parts, 1):
+        text += f"#line 1 {i}\n{body}\n"
+    return Source(text, tuple((i, name) for i, (name, _) in enumerate(parts, 1)), code)
+
+
+def compile_message(src: Source, log: str) -> str:
+    """The compiler's log with each ``N:LINE(COL)`` named by its part, and in the generated code
+    by the node that emitted the line."""
+    names = dict(src.parts)
+
+    def name(m):
+        part, line = int(m.group(1)), int(m.group(2))
+        where = f"{names.get(part, 'header')} line {line}"
+        if names.get(part) == "scene":
+            node = src.code.node_at(line)
+            where = f"generated line {line}" + (f" (from {node})" if node else "")
+        return where
+
+    return re.sub(r"\b(\d+):(\d+)\(\d+\)", name, log.strip())
+
+
+def _compile(w: gl.Worker, prog: gl.Program, src: Source) -> int:
+    try:
+        return w.prepare(prog)
+    except gl.GLCompileError as e:  # generated code that does not compile is our bug
+        raise DeviceError(
+            f"{prog.name}: the generated GLSL did not compile (an sdfbench bug):\n"
+            f"{compile_message(src, e.log)}"
+        ) from None
+
+
+@dataclass
+class GLTrace:
+    """A prepared GLSL render: the program in the GL worker, `Trace`'s interface.
+
+    `prep` holds what the preparation measured (a grid's ``preprocess_ms``, ``upload_ms``),
+    `grid` the distance grid it traces (or None).
+    """
+
+    scene: Scene
+    method: Method
+    params: dict
+    size: tuple
+    worker: gl.Worker
+    handle: int
+    build_ms: float
+    prep: dict = field(default_factory=dict)
+    grid: object = None
+    passes: dict = field(default_factory=dict)  # none: GLSL renders geometry only
+    lanes: int = 1
+    first_ms: float | None = None  # the first dispatch's kernel time (llvmpipe compiles there)
+
+    @property
+    def name(self) -> str:
+        return f"{self.method.name} tracer (GLSL) on {self.scene.name}"
+
+    def _run(self, warmup: int, repeats: int, read: bool) -> gl.Run:
+        r = self.worker.run(self.handle, warmup=warmup, repeats=repeats, read=read, name=self.name)
+        if self.first_ms is None:
+            self.first_ms = r.rounds_ms[0]
+        return r
+
+    def time(self, repeats: int = 5, warmup: int = 1) -> list[float]:
+        """Kernel milliseconds of `repeats` dispatches after `warmup` (GL timestamp queries)."""
+        return self._run(warmup, repeats, read=False).rounds_ms[warmup:]
+
+    def run(self) -> Frame:
+        t = time.perf_counter()
+        first = self.first_ms is None
+        r = self._run(1 if first else 0, 1, read=True)
+        frame = self.read(r)
+        frame.meta["timings"] = {
+            "kernel_ms": r.rounds_ms[-1],
+            "first_dispatch_ms": self.first_ms,
+            "build_ms": self.build_ms,
+            "read_ms": r.read_ms,
+            "host_ms": (time.perf_counter() - t) * 1e3,
+            **self.prep,
+        }
+        return frame
+
+    def read(self, r: gl.Run) -> Frame:
+        host = {
+            "depth": r.outputs["depth"],
+            "status": r.outputs["status"].astype(np.uint8),
+            "normal": r.outputs["normal"],
+            "steps": r.outputs["steps"],
+            "t_end": r.outputs["t_end"],
+        }
+        return primary_frame(
+            self.scene,
+            self.method.name,
+            self.params,
+            self.size,
+            host,
+            device_info(self.worker),
+            self.grid,
+        )
+
+
+def device_info(w: gl.Worker) -> dict:
+    """The GL device as a frame's and a result's ``device`` (the OpenCL runtime's keys where they
+    mean the same)."""
+    i = w.info
+    return {
+        "device": f"GL / {i['renderer']}",
+        "backend": "glsl",
+        "gl_renderer": i["renderer"],
+        "gl_version": i["version"],
+        "gl_vendor": i["vendor"],
+        "egl_vendor_file": i["vendor_file"],
+        "llvmpipe_threads": i["threads"],
+    }
+
+
+def _uniforms(scene: Scene, p: dict) -> dict:
+    return {
+        "sdfb_ray_mode": ray_mode(scene, p),
+        "sdfb_eps": float(p["eps"]),
+        "sdfb_eps_rel": int(p.get("eps_mode") == "relative"),
+        "sdfb_max_steps": int(p.get("max_steps", 0)),
+        "sdfb_h_normal": float(normal_step(scene, "float")),
+        "sdfb_landing": int(p.get("landing", "off") != "off"),
+    }
+
+
+def prepare_glsl(
+    scene: Scene, method: Method, *, size=None, device=None, gl_device=None, **overrides
+) -> GLTrace:
+    """A GLSL tracer of `method` on `scene` (`device`: the OpenCL device that builds a grid)."""
+    p = P.resolve(method.name, scene.render, overrides)
+    P.check_applicable(method.name, p)
+    size = tuple(size or scene.camera.size)
+    W, H = size
+    check_precision(scene, "float", method)
+    if "analytic" not in scene.supports and method.preparation is None:
+        raise InputError(
+            scene.path,
+            "shape",
+            "has a node that the analytic path cannot render (mesh: method grid only)",
+        )
+    w = gl.worker(gl_device)
+    shader = method.backend("glsl").shader
+    buffers = {
+        BIND["CAM"]: scene.camera.with_size(size)
+        .cl_args(scene.bounds, p["t_max"])
+        .astype(np.float32)
+    }
+    uniforms = _uniforms(scene, p)
+    row_buffers, textures, prep, grid, defines = {}, {}, {}, None, {}
+    if uniforms["sdfb_ray_mode"]:
+        buffers[BIND["RAYS"]] = np.zeros(1, np.float32)
+    else:
+        row_buffers[BIND["RAYS"]] = ray_buffer(scene, size, p["t_max"], np.float32).reshape(
+            H, W, RAY_STRIDE
+        )
+    if method.preparation == "grid":
+        from .grid import cached_grid
+
+        grid = cached_grid(scene, p["res"], p["transform"], device)
+        image = p["sampler"] == "image"
+        defines["SDFB_SAMPLER_IMAGE"] = int(image)
+        dist = np.ascontiguousarray(grid.distance, np.float32)
+        if image:
+            textures["sdfb_grid_tex"] = dist
+        else:
+            buffers[BIND["GRID"]] = dist
+        uniforms.update(
+            sdfb_grid_o=tuple(float(v) for v in grid.origin),
+            sdfb_grid_h=float(grid.spacing),
+            sdfb_grid_n=tuple(int(n) for n in dist.shape),
+            sdfb_iters=int(p["iters"]),
+            sdfb_corr=float(p["correction"]),
+            sdfb_delta=float(p["delta"]),
+            sdfb_grid_eps=float(p["grid_eps"]),
+            sdfb_refine_iters=int(p["refine_iters"]),
+            sdfb_resumes=int(p["resumes"]),
+        )
+        pre = grid.meta["timings"]
+        prep = {"preprocess_ms": (pre["sampling_s"] + pre["transform_s"]) * 1e3}
+    t = time.perf_counter()
+    src = program_source(scene, shader, normals=p["normals"], defines=defines)
+    buffers[BIND["P"]] = src.code.params.astype(np.float32)
+    prog = gl.Program(
+        f"{method.name} tracer (GLSL) on {scene.name}",
+        src.text,
+        size,
+        buffers=buffers,
+        row_buffers=row_buffers,
+        textures=textures,
+        uniforms=uniforms,
+        outputs=OUTPUTS,
+    )
+    handle = _compile(w, prog, src)
+    build_ms = (time.perf_counter() - t) * 1e3
+    if method.preparation == "grid":
+        prep["upload_ms"] = build_ms  # the grid travels with the program
+        prep["preprocess_ms"] += build_ms
+    return GLTrace(scene, method, p, size, w, handle, build_ms, prep=prep, grid=grid)
+
+
+def eval_glsl(scene: Scene, points: np.ndarray, *, gl_device=None) -> tuple:
+    """(f, d, grad f or None) of the scene at points (n, 3), float32, by the generated GLSL: for
+    the tests against numpy and OpenCL."""
+    pts = np.asarray(points, np.float32).reshape(-1, 3)
+    n = len(pts)
+    nx = min(max(n, 1), EVAL_ROW)
+    ny = max(1, -(-n // nx))
+    rows = np.zeros((ny * nx, 3), np.float32)
+    rows[:n] = pts
+    src = program_source(scene, "eval.glsl", common=False)
+    outs = {
+        "f": gl.Output(BIND["DEPTH"], "f4"),
+        "d": gl.Output(BIND["STATUS"], "f4"),
+        "g": gl.Output(BIND["NORMAL"], "f4", 3),
+    }
+    prog = gl.Program(
+        f"f and d of {scene.name} (GLSL)",
+        src.text,
+        (nx, ny),
+        buffers={BIND["P"]: src.code.params.astype(np.float32)},
+        row_buffers={BIND["RAYS"]: rows.reshape(ny, nx, 3)},
+        uniforms={"sdfb_nx": nx},
+        outputs=outs,
+    )
+    w = gl.worker(gl_device)
+    handle = _compile(w, prog, src)
+    try:
+        r = w.run(handle, name=prog.name)
+    finally:
+        w.release(handle)
+    f, d = r.outputs["f"].ravel()[:n], r.outputs["d"].ravel()[:n]
+    g = r.outputs["g"].reshape(-1, 3)[:n] if src.code.gradient else None
+    return f, d, g
