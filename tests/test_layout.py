@@ -227,6 +227,11 @@ def test_wheel_holds_the_data_and_every_subpackage(wheel):
     assert "sdfbench/report/templates/report.html" in names
     for init in PKG.rglob("__init__.py"):
         assert init.relative_to(ROOT).as_posix() in names, "a sub-package does not ship"
+    # the licence: its SPDX expression in the metadata and its text beside it
+    dist_info = next(n.split("/")[0] for n in names if n.endswith(".dist-info/METADATA"))
+    metadata = zipfile.ZipFile(wheel).read(f"{dist_info}/METADATA").decode()
+    assert "License-Expression: BSD-3-Clause" in metadata.splitlines()
+    assert f"{dist_info}/licenses/LICENSE" in names
 
 
 @ON_THE_WHEEL
