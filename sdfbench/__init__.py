@@ -6,8 +6,9 @@ The Python API (see README.md)::
     scene = sdfbench.load("scenes/sphere.toml")
     frame = sdfbench.render(scene, "sphere", eps=1e-4)       # -> Frame
 
-A tour, in the order of the data flow (DESIGN.md); each stage imports only the ones above it and
-the shared leaves, never the ones below (``tests/test_layout.py`` enforces it):
+A tour, in the order of the data flow (docs/design.md, Stages and data flow); each stage imports
+only the ones above it and the shared leaves, never the ones below (``tests/test_layout.py``
+enforces it):
 
 ``scene/``
     A TOML file becomes a validated `Scene`: the schema and its checkers, the node registry

@@ -49,7 +49,7 @@ _warned: set = set()
 
 def _store(p, write) -> None:
     """Write a cache entry; a cache that cannot be written is skipped with one warning line per
-    folder and the run goes on uncached (DESIGN.md)."""
+    folder and the run goes on uncached (docs/design.md, Files, places and user text)."""
     try:
         write(p)
     except (OSError, InputError) as e:

@@ -43,9 +43,10 @@ class SdfbenchWarning(UserWarning):
     once, as one ``sdfbench: warning:`` line after the command's output)."""
 
 
-# Characters that user text must not send raw to a terminal (DESIGN.md, user text): C0 and C1
-# controls (ESC starts the sequences that retitle or clear a terminal, BEL rings it) and the
-# bidirectional overrides, all but newline, tab and carriage return (progress bars use those).
+# Characters that user text must not send raw to a terminal (docs/design.md, Files, places and
+# user text): C0 and C1 controls (ESC starts the sequences that retitle or clear a terminal, BEL
+# rings it) and the bidirectional overrides, all but newline, tab and carriage return (progress
+# bars use those).
 _CONTROL = "".join(
     chr(c)
     for c in [

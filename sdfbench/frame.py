@@ -1,4 +1,4 @@
-"""`Frame`: the one currency between renderers and consumers (DESIGN.md, Frame file)."""
+"""`Frame`: the one currency between renderers and consumers (docs/design.md, Frame file)."""
 
 from __future__ import annotations
 
@@ -13,8 +13,9 @@ from .errors import InputError
 FORMAT_VERSION = 1
 MISS, HIT, BUDGET, INSIDE, INVALID = range(5)
 STATUS_NAMES = ("MISS", "HIT", "BUDGET", "INSIDE", "INVALID")
-# A mesh reference's `truth` per pixel (DESIGN.md, mesh reference): no hit; certified depth; the
-# mesh's depth only (not certified); f's first hit and the mesh's disagree; the mesh is the surface.
+# A mesh reference's `truth` per pixel (docs/design.md, Truth classes): no hit; certified depth;
+# the mesh's depth only (not certified); f's first hit and the mesh's disagree; the mesh is the
+# surface.
 NO_HIT, CERTIFIED, MESH_ONLY, DISAGREE, EXACT = range(5)
 TRUTH_NAMES = ("no_hit", "certified", "mesh_only", "disagree", "exact")
 
@@ -83,8 +84,8 @@ class Frame:
 
     def check(self, src: str = "frame") -> "Frame":
         """`InputError` (naming `src` and the key) unless every array has its dtype kind, shape and
-        range (DESIGN.md, Frame file): status 0..4; depth real, finite and >= 0 where HIT, >= 0 or
-        +inf elsewhere; normals finite where HIT; steps >= 0.  Returns the frame."""
+        range (docs/design.md, Frame file): status 0..4; depth real, finite and >= 0 where HIT,
+        >= 0 or +inf elsewhere; normals finite where HIT; steps >= 0.  Returns the frame."""
         H, W = self.shape
         if self.status.shape != (H, W):
             raise InputError(src, "status", f"expected shape {(H, W)}, got {self.status.shape}")
@@ -258,7 +259,7 @@ class Frame:
 
 
 # Optional arrays a Frame file may carry: name -> (shape after (H, W), accepted dtype kinds).
-# Optional arrays of a Frame file (DESIGN.md, Frame file), the one table `load`, `check` and
+# Optional arrays of a Frame file (docs/design.md, Frame file), the one table `load`, `check` and
 # `arrays` read: name -> (shape after (H, W): None for any one trailing axis, accepted dtype kinds,
 # the dtype it is kept in).
 OPTIONAL = {

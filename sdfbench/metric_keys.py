@@ -1,4 +1,5 @@
-"""The `compare --json` key paths (DESIGN.md), shared by the scene checker and the metrics."""
+"""The `compare --json` key paths (docs/design.md, Metrics), shared by the scene checker and the
+metrics."""
 
 STATS = ("p50", "p95", "p99", "max", "mean")
 DEPTH_GROUPS = ("depth", "depth_voxels", "depth_interior", "depth_silhouette")

@@ -1,4 +1,5 @@
-"""Every place sdfbench reads or writes, in one module (DESIGN.md "Files, places and user text").
+"""Every place sdfbench reads or writes, in one module (docs/design.md, "Files, places and user
+text").
 
 Package data is found through `importlib.resources`, never through the checkout's root, so an
 installed wheel and an editable checkout behave alike:

@@ -1,4 +1,4 @@
-"""The pinhole camera's formula (DESIGN.md, Camera) as a leaf: `sdfbench.scene.camera.Camera`
+"""The pinhole camera's formula (docs/design.md, Camera) as a leaf: `sdfbench.scene.camera.Camera`
 uses it for its rays, and the comparison for the reference's ray directions (from the camera a
 reference records in its ``meta``), so the two cannot differ."""
 

@@ -1,6 +1,7 @@
 """matplotlib without a display, one way for every plot: `pyplot()` gives pyplot on the Agg
-backend with plain-text titles (no mathtext, no TeX: DESIGN.md, user text), `log_axes` the look of
-the log-log plots, `png(fig)` the figure as PNG bytes (and closes it)."""
+backend with plain-text titles (no mathtext, no TeX: docs/design.md, Files, places and user
+text), `log_axes` the look of the log-log plots, `png(fig)` the figure as PNG bytes (and closes
+it)."""
 
 from __future__ import annotations
 

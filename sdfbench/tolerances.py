@@ -40,6 +40,6 @@ EVAL_F32_RTOL = 2e-5
 # this fraction of the image (a grazing ray may converge on either side of eps).
 RELAXED_MASK_FRACTION = 0.002
 
-# A frame's normals on its hits must be unit within this (DESIGN.md, Frame file): compare's angle
-# is arccos of a clipped dot product, so a normal of length 2 turned 10 degrees would score 0.
+# A frame's normals on its hits must be unit within this (docs/design.md, Frame file): compare's
+# angle is arccos of a clipped dot product, so a normal of length 2 turned 10 degrees would score 0.
 NORMAL_UNIT_TOL = 1e-3

@@ -1,5 +1,5 @@
-"""The file contracts of DESIGN.md through the command line: reference, grid, rays, report --from,
-and the README's accuracy-check snippet."""
+"""The file contracts of docs/design.md through the command line: reference, grid, rays, report
+--from, and the README's accuracy-check snippet."""
 
 import json
 import re

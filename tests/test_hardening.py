@@ -133,7 +133,8 @@ def test_compare_refuses_unreadable_files(frames, tmp_path, capsys, case):
 
 
 def test_compare_a_frame_with_only_a_hit_mask(frames, tmp_path, capsys):
-    """DESIGN.md: a foreign frame with `hit` and no `status` is read with status from hit."""
+    """docs/design.md, Frame file: a foreign frame with `hit` and no `status` is read with status
+    from hit."""
     ok = _ok_arrays(frames / "test.npz")
     p = _npz(tmp_path / "hit.npz", depth=ok["depth"], hit=ok["status"] == 1, normal=ok["normal"])
     rc, out, err = _run(capsys, "compare", p, frames / "ref.npz", "--json")
@@ -575,7 +576,8 @@ def test_far_objects_in_float32_are_refused_with_the_numbers(tmp_path, capsys):
 
 
 def test_every_optional_frame_key_survives_a_round_trip(tmp_path, frames):
-    """Frame reads and writes every optional key of DESIGN.md's table (and refuses others)."""
+    """Frame reads and writes every optional key of docs/design.md's Frame file table (and
+    refuses others)."""
     from sdfbench.frame import OPTIONAL, Frame
 
     fr = Frame.load(frames / "test.npz")

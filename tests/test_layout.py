@@ -1,4 +1,4 @@
-"""The package's shape (DESIGN.md "Package layout"): one sub-package per stage, imports only
+"""The package's shape (docs/design.md, "Package layout"): one sub-package per stage, imports only
 downward and never in a circle, the ground truth independent of the tracers; the method table and
 the kernels agree; the wheel carries its data and finds it without the checkout."""
 
@@ -20,7 +20,8 @@ from sdfbench.trace import programs
 
 PKG = ROOT / "sdfbench"
 # The stages in the order of the data flow; a module may import its own stage, the shared leaves
-# and the stages ALLOWED names (DESIGN.md: truth/ never trace/ or codegen/; compare/ only leaves).
+# and the stages ALLOWED names (docs/design.md, Package layout: truth/ never trace/ or codegen/;
+# compare/ only leaves).
 STAGES = ("scene", "codegen", "trace", "truth", "compare", "bench", "report", "cli")
 ALLOWED = {
     "leaf": set(),

@@ -1,6 +1,6 @@
-"""Nothing lost (DESIGN.md "Files, places and user text"): temps are recognised by a token and an
-owner record, never by a name a user or another output could also have; an output is never one
-of its command's inputs; a folder output keeps every file sdfbench did not write; and a folder
+"""Nothing lost (docs/design.md, "Files, places and user text"): temps are recognised by a token
+and an owner record, never by a name a user or another output could also have; an output is never
+one of its command's inputs; a folder output keeps every file sdfbench did not write; and a folder
 swap killed at any instant leaves the old set or the new one."""
 
 from __future__ import annotations

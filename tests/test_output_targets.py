@@ -1,6 +1,6 @@
-"""Output targets (DESIGN.md "Files, places and user text"): a file target that is a symlink, a
-device, a FIFO or a directory is refused with exit 2 before any work, and left as it was; written
-files get the user's umask."""
+"""Output targets (docs/design.md, "Files, places and user text"): a file target that is a symlink,
+a device, a FIFO or a directory is refused with exit 2 before any work, and left as it was;
+written files get the user's umask."""
 
 import os
 import stat

@@ -1,4 +1,4 @@
-"""t_end, the last ray parameter known outside (DESIGN.md, Frame file), in every tracer (scalar
+"""t_end, the last ray parameter known outside (docs/design.md, Frame file), in every tracer (scalar
 and packet, grid included), and the metrics it splits: "stepped through" against "stalled"."""
 
 import numpy as np

@@ -1,6 +1,6 @@
-"""User text (scene names, descriptions) never enters generated OpenCL source (DESIGN.md "Files,
-places and user text"): a hostile name builds the same program and renders the same frame, bit for
-bit, as the clean scene."""
+"""User text (scene names, descriptions) never enters generated OpenCL source (docs/design.md,
+"Files, places and user text"): a hostile name builds the same program and renders the same
+frame, bit for bit, as the clean scene."""
 
 import numpy as np
 import pytest

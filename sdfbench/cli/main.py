@@ -1,4 +1,4 @@
-"""The `sdfbench` command line (DESIGN.md, Command line).
+"""The `sdfbench` command line (docs/design.md, Command line).
 
 Exit status 0 on success, 2 on bad input (one line ``sdfbench: error: <file>: <key>: <what>``
 on stderr, no traceback unless --debug, no output written), 1 on anything else.

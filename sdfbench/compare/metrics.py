@@ -1,4 +1,5 @@
-"""Comparing a test frame with a reference frame: the `compare --json` metrics (DESIGN.md).
+"""Comparing a test frame with a reference frame: the `compare --json` metrics (docs/design.md,
+Metrics).
 
 Formulas (all over pixels of one image, H x W):
 
@@ -237,8 +238,8 @@ def _through_tolerance(
 
 
 def _through_and_stalled(test: Frame, ref: Frame, rh, th, ahead, tol):
-    """(stepped through, stalled) masks over the reference's hits (DESIGN.md, Metrics): a hit past
-    the reference's by more than `tol`, or a non-hit whose t_end is; a non-hit (MISS, BUDGET)
+    """(stepped through, stalled) masks over the reference's hits (docs/design.md, Metrics): a hit
+    past the reference's by more than `tol`, or a non-hit whose t_end is; a non-hit (MISS, BUDGET)
     that ended short of it.  Without the test's t_end its non-hits are unknown: (None, None)."""
     beyond_hit = rh & th & (np.where(rh & th, ahead, 0) > tol)
     if "t_end" not in test.extra:

@@ -1,5 +1,5 @@
 """Accuracy checks for pytest and for users' own tests: bounds on compare metrics, judged
-against the reference's own error (DESIGN.md: ground truth has error bars)."""
+against the reference's own error (docs/design.md, Principles: ground truth has error bars)."""
 
 from __future__ import annotations
 

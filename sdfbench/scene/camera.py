@@ -1,4 +1,4 @@
-"""The pinhole camera of DESIGN.md, in numpy (float64); `trace/kernels/common.cl` has the same
+"""The pinhole camera of docs/design.md, in numpy (float64); `trace/kernels/common.cl` has the same
 formula, reading the buffer `Camera.cl_args` writes through the offsets of `CL_LAYOUT` (generated
 into every program as ``CAM_*`` macros, so the two cannot disagree on the layout)."""
 

@@ -1,5 +1,6 @@
-"""The scene's lights and material (``[[light]]``, ``[material]``: DESIGN.md, Shading) and how they
-shade a hit: ambient plus Lambert diffuse plus optional Blinn-Phong specular, in linear RGB.
+"""The scene's lights and material (``[[light]]``, ``[material]``: docs/design.md, Shading and
+textures) and how they shade a hit: ambient plus Lambert diffuse plus optional Blinn-Phong
+specular, in linear RGB.
 
 Every frame is shaded by this one formula (`shade_point`, written against the math backend: the
 tracers' shading pass runs its OpenCL form on what they traced, the reference its numpy float64

@@ -1,5 +1,6 @@
-"""The sampling domain shared by the mesh reference and the distance grid (DESIGN.md): the scene
-bounds padded by 3 samples per side, N samples along the longest padded axis, isotropic h."""
+"""The sampling domain shared by the mesh reference and the distance grid (docs/design.md, Signs,
+bounds, sampling domain): the scene bounds padded by 3 samples per side, N samples along the
+longest padded axis, isotropic h."""
 
 from __future__ import annotations
 

@@ -1,5 +1,5 @@
-"""Textures of a surface that has no (u, v) (DESIGN.md, Shading; the method's section 4): the
-scene's ``[texture]``, an albedo that modulates the material's diffuse colour.
+"""Textures of a surface that has no (u, v) (docs/design.md, Shading and textures; the method's
+section 4): the scene's ``[texture]``, an albedo that modulates the material's diffuse colour.
 
 Each texture is written once against the math backend (``m.floor``, ``m.image``, ...), like the
 nodes: `sdfbench.scene.evaluate.NumpyMath` gives the float64 albedo of the reference,
@@ -488,8 +488,9 @@ def particle_grad_h(double: bool, radius: float) -> float:
 
 
 def helper_uv(m, c, r, qx, qy, qz):
-    """(u, v) of a point q seen from the sphere helper's centre (DESIGN.md): e = (q - c) / |q - c|,
-    u = 0.5 + atan2(e_z, e_x) / 2 pi, v = acos(clamp(e_y, -1, 1)) / pi (v = 0 at the +y pole)."""
+    """(u, v) of a point q seen from the sphere helper's centre (docs/design.md, Shading and
+    textures): e = (q - c) / |q - c|, u = 0.5 + atan2(e_z, e_x) / 2 pi,
+    v = acos(clamp(e_y, -1, 1)) / pi (v = 0 at the +y pole)."""
     ex, ey, ez = qx - c[0], qy - c[1], qz - c[2]
     inv = 1.0 / m.sqrt(ex * ex + ey * ey + ez * ez)
     u = m.atan2(ez * inv, ex * inv) * (0.5 / math.pi) + 0.5

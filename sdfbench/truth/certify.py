@@ -1,5 +1,5 @@
 """Certified depth: the true first root of f on each ray, found in float64 from the mesh hit, with
-a bound (DESIGN.md, "mesh reference", the ``truth`` classes).
+a bound (docs/design.md, Truth classes).
 
 Per ray, vectorised over all rays with numpy and the scene's float64 evaluator (never the OpenCL
 code), in three stages:
@@ -243,7 +243,7 @@ def illinois(f, o, d, lo, hi, flo, fhi):
 
 
 def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face, segment=None):
-    """Certified depth of rays (DESIGN.md truth classes 0-3; class 4 is the caller's).
+    """Certified depth of rays (docs/design.md, Truth classes 0-3; class 4 is the caller's).
 
     Parameters
     ----------

@@ -424,8 +424,8 @@ def reference_frame(
     mesh: Mesh | None = None,
     t_max: float | None = None,
 ) -> Frame:
-    """Render the mesh reference frame with certified depth (DESIGN.md: depth float64,
-    depth_mesh, normal_face, truth, depth_error_bound; `certify`)."""
+    """Render the mesh reference frame with certified depth (docs/design.md, Truth classes: depth
+    float64, depth_mesh, normal_face, truth, depth_error_bound; `certify`)."""
     W, H = size or scene.camera.size
     sampling.check_memory(
         W * H * REFERENCE_BYTES_PER_PIXEL,

@@ -226,8 +226,8 @@ SDF_INLINE real normal_step(const real3 p, const real h_normal) {
 }
 
 // t and t_known are from the entry o (t0 from the eye).  t_known: the last ray parameter known to
-// be outside the surface (DESIGN.md, Frame file `t_end`): a hit's t, the end of the interval for a
-// miss past it, the last certified point otherwise.
+// be outside the surface (docs/design.md, Frame file `t_end`): a hit's t, the end of the interval
+// for a miss past it, the last certified point otherwise.
 SDF_INLINE void write_result(const int idx, const uchar st, const real t, const real t_known, const real3 o,
                          const real3 d, const real t0, const int n, const real h_normal,
                          __global const real* P, __global real* depth,

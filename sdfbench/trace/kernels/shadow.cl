@@ -1,8 +1,9 @@
-// Shadow rays (DESIGN.md, `shadow`): a pass after the primary kernel, one work-item per pixel in
-// every form (the packet tracers' hits too), from each hit toward each light, marched by the
-// primary method's rule: 0 lit (it left the bounds, or reached a point light), 1 in shadow (it met
-// the surface; or the hit faces away, n . l <= 0: its ray enters the body at once), 2 undecided
-// (the step budget ran out, or f was NaN).  Its evaluations go to shadow_steps, apart from steps.
+// Shadow rays (docs/design.md, Frame file `shadow`): a pass after the primary kernel, one
+// work-item per pixel in every form (the packet tracers' hits too), from each hit toward each
+// light, marched by the primary method's rule: 0 lit (it left the bounds, or reached a point
+// light), 1 in shadow (it met the surface; or the hit faces away, n . l <= 0: its ray enters the
+// body at once), 2 undecided (the step budget ran out, or f was NaN).  Its evaluations go to
+// shadow_steps, apart from steps.
 //
 // The start: a hit of sphere tracing lies where the bound d < eps, so a ray from it would stop at
 // once (self-shadow acne).  It starts at q = p + off n instead, off = shadow_offset x eps (and at
