@@ -1,4 +1,4 @@
-"""Distance grids (DESIGN.md, distance grid file): the scene sampled over its sampling domain,
+"""Distance grids (docs/design.md, Distance grid file): the scene sampled over its sampling domain,
 occupancy f < 0, and a signed sample-to-sample distance by one of three methods.
 
 - ``danielsson``: vector propagation (Danielsson 1980) on the device: every voxel carries the
