@@ -401,7 +401,7 @@ def _table(sub):
     )
     p.add_argument(
         "--adequate",
-        help="KEY=V,... thresholds of the adequate flag (default in sdfbench/table.py)",
+        help="KEY=V,... thresholds of the adequate flag (default in sdfbench/bench/table.py)",
     )
     p.add_argument(
         "--plot", metavar="PNG", type=out_file("--plot"), help="write the error-vs-time plot here"
