@@ -1,8 +1,13 @@
 """docs/scenes.md documents what the code accepts: every node type with every one of its keys,
-every method parameter with its flag and default."""
+every method parameter with its flag and default; the docs' code runs as written; and every file
+that the tree's code and docs cite is in the tree."""
 
 import re
+import shutil
+import subprocess
+from pathlib import PurePosixPath
 
+import pytest
 from conftest import ROOT
 
 from sdfbench.scene import nodes
@@ -55,3 +60,123 @@ def test_the_foreign_frame_walkthrough_runs_as_written(tmp_path, monkeypatch):
     assert len(blocks) == 2
     for code in blocks:
         exec(compile(code, "foreign-frames.md", "exec"), {})
+
+
+# A cited Markdown or source file: a path of word characters, dots and dashes ending in one of
+# these suffixes, not inside a longer path or a URL (no word, dot, slash, colon or dash before it).
+CITATION = re.compile(r"(?<![\w./:-])((?:[\w.-]+/)*[\w-]+(?:\.[\w-]+)*\.(?:md|py|cl|sh))(?![\w/-])")
+CITING = (".py", ".md", ".cl", ".toml")
+
+
+def _tree() -> set[str]:
+    """The checkout's files, as git sees them: tracked and not deleted, or new and not ignored."""
+    if shutil.which("git") is None or not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout: the tree's files are not known")
+    out = subprocess.run(
+        ["git", "ls-files", "--cached", "--others", "--exclude-standard", "-z"],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    return {f for f in out.split("\0") if f and (ROOT / f).is_file()}
+
+
+# A Markdown link's target, relative to the page (a URL or an anchor alone is not a file).
+LINK = re.compile(r"\]\(([^)\s#]+)(?:#[^)\s]*)?\)")
+
+
+def _normal(path: PurePosixPath) -> str | None:
+    """`path` with its ``.`` and ``..`` resolved; None where it climbs out of the tree."""
+    parts: list[str] = []
+    for part in path.parts:
+        if part == "..":
+            if not parts:
+                return None
+            parts.pop()
+        elif part != ".":
+            parts.append(part)
+    return "/".join(parts)
+
+
+def _resolves(cited: str, citing: str, tree: set[str]) -> bool:
+    """A citation names a file of the tree: from the root, from the citing file's folder, or as
+    the tail of a path (``kernels/shadow.cl``, ``scenes.md``: a folder the context names)."""
+    here = PurePosixPath(citing).parent
+    if any(_normal(p) in tree for p in (PurePosixPath(cited), here / cited)):
+        return True
+    return any(f.endswith("/" + cited) for f in tree)
+
+
+def _links_to(target: str, page: str, tree: set[str]) -> bool:
+    """A Markdown link resolves from the page's folder, as a reader's browser resolves it: to a
+    file, or to a folder of the tree."""
+    if re.match(r"[a-z][a-z0-9+.-]*:", target):  # https:, mailto:
+        return True
+    path = _normal(PurePosixPath(page).parent / target)
+    return path is not None and (path in tree or any(f.startswith(path + "/") for f in tree))
+
+
+def test_every_cited_file_is_in_the_tree():
+    """A comment, docstring or page that cites a Markdown or source file the tree does not have
+    (a design note outside the repository, a removed script, a moved page) fails, with where."""
+    tree = _tree()
+    missing = []
+    for f in sorted(tree):
+        if not f.endswith(CITING) or f == "tests/test_docs.py":  # its examples cite missing files
+            continue
+        text = (ROOT / f).read_text(encoding="utf-8")
+        for m in CITATION.finditer(text):
+            if not _resolves(m.group(1), f, tree):
+                missing.append(f"{f}:{text.count(chr(10), 0, m.start()) + 1}: {m.group(1)}")
+        for m in LINK.finditer(text) if f.endswith(".md") else ():
+            if not _links_to(m.group(1), f, tree):
+                line = text.count(chr(10), 0, m.start()) + 1
+                missing.append(f"{f}:{line}: link ({m.group(1)}) from {PurePosixPath(f).parent}/")
+    assert not missing, "cited files the tree does not have:\n" + "\n".join(missing)
+
+
+@pytest.mark.parametrize(
+    "cited, found",
+    [
+        ("docs/design.md", True),
+        ("design.md", True),  # from docs/, or the tail of docs/design.md
+        ("kernels/shadow.cl", True),
+        ("../README.md", True),
+        ("DESIGN.md", False),
+        ("docs/nothing.md", False),
+        ("benchmarks/blob_code.py", False),
+        ("../../README.md", False),
+    ],
+)
+def test_citation_resolution(cited, found):
+    tree = {"README.md", "docs/design.md", "sdfbench/trace/kernels/shadow.cl"}
+    assert _resolves(cited, "docs/page.md", tree) is found
+
+
+@pytest.mark.parametrize(
+    "target, found",
+    [
+        ("design.md", True),
+        ("../README.md", True),
+        ("../docs", True),
+        ("https://example.org/x.md", True),
+        ("docs/design.md", False),  # from docs/: docs/docs/design.md
+        ("screens/top.png", False),
+    ],
+)
+def test_markdown_links_resolve_from_the_page(target, found):
+    tree = {"README.md", "docs/design.md"}
+    assert _links_to(target, "docs/page.md", tree) is found
+
+
+def test_citation_pattern():
+    """Paths are found in prose, code and links; URLs, globs, module names and data files are not
+    citations of the tree's files."""
+    text = (
+        "see DESIGN.md's table, (docs/design.md, Frame file), [x](../README.md), `common.cl`; "
+        "not https://github.com/a/b/blob/main/x.md, kernels/*.cl, test_*.py, sdfbench.report.html, "
+        "rays.npz or in.toml"
+    )
+    found = [m.group(1) for m in CITATION.finditer(text)]
+    assert found == ["DESIGN.md", "docs/design.md", "../README.md", "common.cl"]
