@@ -612,7 +612,7 @@ CASES = {
 }
 
 
-# The cases that take longest first (10, 8 and 5 s on 2 cores), so that worker processes end together
+# The cases that take longest first, so that worker processes end together
 LONGEST_FIRST = ("shadows", "thin", "bounds")
 ORDER = [
     *LONGEST_FIRST,

@@ -58,7 +58,7 @@ def run_table(
     """Each cell timed at `size` and judged at `accuracy_size` (default: `size` itself, the timed
     frame) with the same camera, grid and method, against a certified reference
     (`golden.best_reference`: the golden at the scene's camera size; any other size is certified
-    once and cached: about 45 evaluations of f a ray on blobs, 2 min 44 s at 1280x1024 on 2 cores)."""
+    once, which takes minutes at 1280x1024, and cached)."""
     adequate = {**ADEQUATE, **(adequate or {})}
     acc_size = tuple(accuracy_size) if accuracy_size else tuple(size)
     t = time.perf_counter()

@@ -38,7 +38,7 @@ from .verdict import matrix_png, verdict
 
 # Table 1 as the method measured it: its resolutions and iterations at 1280x1024, its accuracy
 # judged at the blobs' camera size, where the golden reference is shipped (`sdfbench table` judges
-# at 1280x1024: a reference of 1.3 million rays certified once, 2-3 minutes on 2 cores, then cached)
+# at 1280x1024: a reference of 1.3 million rays certified once, which takes minutes, then cached)
 QUICK_TABLE = {"res": (64, 128, 256), "iters": (5, 10, 15, 20), "size": (1280, 1024), "repeats": 5}
 # The speed/accuracy section of a report on the bundled scenes: three that span the methods' range
 # (an exact primitive, blobs, long grazing planes); a report on scenes the user names covers them all.

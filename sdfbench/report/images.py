@@ -74,9 +74,9 @@ def normal_rgb(frame: Frame) -> np.ndarray:
 def rgb_png(rgb: np.ndarray, *, lossy: bool = False) -> bytes:
     """PNG of (H, W, 3) uint8 `rgb`: an indexed (palette) PNG, exact, where it holds at most 256
     colours (the heatmaps, masks and status maps: half the bytes of RGB); else RGB, or with `lossy`
-    (the report's normal and shaded images) 256 colours by Pillow's fast octree, undithered (a
-    third of the bytes at 5 ms a frame, where median cut took 100; the report's numbers come from
-    the frames, never from its images)."""
+    (the report's normal and shaded images) 256 colours by Pillow's fast octree, undithered (as
+    small as median cut's and many times faster; the report's numbers come from the frames, never
+    from its images)."""
     from PIL import Image
 
     rgb = np.ascontiguousarray(rgb, np.uint8)

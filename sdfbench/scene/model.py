@@ -24,9 +24,8 @@ from .schema import Field
 
 MAX_DEPTH = 64  # nesting of shape tables
 # Nodes in one tree (blob centres are data, not nodes).  Every node is inlined into the kernels, and
-# the build time grows with them: measured on the 2-core PoCL machine, a union of 512 spheres (513
-# nodes) builds its scalar program in 2.1 s and its 16-lane one in 24 s (256: 0.9 s / 11.5 s);
-# 1024 children took 38 s and 9010 nodes over 300 s.  512 keeps a build under half a minute.
+# the build time grows with them, the 16-lane program's fastest: 512 keeps its build under half a
+# minute on two cores (`python benchmarks/limits.py nodes 64 128 256 512` measures it).
 MAX_NODES = 512
 from ..fileio import MAX_PIXELS, MAX_SIDE  # noqa: E402 (the limits live with the other input rules)
 

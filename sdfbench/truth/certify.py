@@ -10,7 +10,7 @@ code), in three stages:
    (grazing rays crawl) certifies nothing.  Rays the mesh missed are marched to their exit.
    Where the scene has a segment bound (blobs: lambda >= |df/du| on the segment ahead), each
    point covers min(s, f / lambda) ahead when that is longer than its ball (`march`'s `seg`):
-   about 2.5x fewer evaluations on the bundled blobs, the same depths (docs/truth.md).
+   fewer evaluations, the same depths (`python benchmarks/certify_cost.py blobs` counts both).
 2. **A bracket.** ``[a, b]`` around the mesh hit, as wide as the hit triangle's measured distance
    to the true surface (|f| / |grad f| at its vertices, centre and the hit point) divided by
    |n . d|, grown by `SAFETY`; it is scanned at `SCAN_SAMPLES` points for the first sign change

@@ -4,12 +4,12 @@
 // Why: the pocl-binary-distribution build (PoCL 3.0, LLVM 14) leaves select, fmin, fmax, sqrt,
 // isnan, any, vload16, ... as calls into its kernel library (objdump of the cached kernels shows
 // them), and every call in a loop spills all vector registers.  Written as clang builtins, plain
-// operators and ternaries they compile inline.  Measured at 1024x1024 (SDFBENCH_INLINE_BUILTINS=0
-// against 1, kernel medians): 16-lane grid tracer on the blobs 256 -> 90 ms, 16-lane sphere tracer
-// on the blobs 1750 -> 630 ms, on the sphere 28.6 -> 22 ms, scalar sphere 110 -> 89 ms.  Semantics follow the OpenCL spec for
-// the values the kernels pass: fmin/fmax return the other operand for a NaN (llvm.minnum), isnan
-// and comparisons give 1 for a true scalar and -1 in a true vector lane, select and ?: pick by
-// the lane's most significant bit.  Other devices get the OpenCL builtins unchanged.
+// operators and ternaries they compile inline, and the blob scenes' packet kernels run about three
+// times as fast (SDFBENCH_INLINE_BUILTINS=0 builds the library calls, to time the two side by
+// side).  Semantics follow the OpenCL spec for the values the kernels pass: fmin/fmax return the
+// other operand for a NaN (llvm.minnum), isnan and comparisons give 1 for a true scalar and -1 in
+// a true vector lane, select and ?: pick by the lane's most significant bit.  Other devices get
+// the OpenCL builtins unchanged.
 #ifndef SDF_INLINE_BUILTINS
 #define SDF_INLINE inline
 #else

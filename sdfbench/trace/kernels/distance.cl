@@ -72,10 +72,10 @@ __kernel void dt_signed(__global const uchar* inside, __global const short4* vou
 // and z passes run in layout (x, z, y) with lanes along y, the y pass in layout (x, y, z) with
 // lanes along z, one transpose away.  The order x, z, then y puts the other transposes where they
 // are cheap: the occupancy (one byte a voxel) is read transposed as it loads, and the result is
-// written in the grid's own layout (load and finish 2-3x faster at 256^3 than with the order x, y,
-// z, whose result went through a transpose of all seven bytes).  Loads and stores go through
-// typedefs of alignment 1 and 2: PoCL leaves vload16/select as calls, which halve the speed
-// (measured).
+// written in the grid's own layout (the order x, y, z put a transpose of all seven bytes on the
+// result; `python benchmarks/transform.py --breakdown` times each stage).  Loads and stores go
+// through typedefs of alignment 1 and 2: PoCL leaves vload16/select as calls, which halve the
+// speed (measured).
 
 #define W 16
 #define PADC 2
@@ -131,7 +131,8 @@ __kernel void dt_pass(__global short* vp, __global short* vr, __global short* vl
     const int prev = i - dir * sa;
 #ifdef SDF_INLINE_BUILTINS
     {   // the next launch's voxels: a CPU's next-line prefetch helps the passes that walk up in
-        // memory, not those that walk down (the -z and -y passes took 1.7x the +z and +y at 256^3)
+        // memory, not those that walk down (without it the -z and -y passes are the slow ones:
+        // `python benchmarks/transform.py --breakdown`)
         const int next = i + dir * sa;
         __builtin_prefetch(vp + next); __builtin_prefetch(vr + next); __builtin_prefetch(vl + next);
         __builtin_prefetch(cls + next);

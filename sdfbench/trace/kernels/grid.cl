@@ -99,10 +99,10 @@ __kernel void trace_grid_image(GRID_ARGS, GRID_IMAGE) {
 // passes that run out: undecided.  The start is the true surface's, not the grid's: the first pass
 // stalls on the grid's own surface and its probes carry the ray off it.  The offset (correction +
 // 1) h, which clears the grid's surface, crossed creases into neighbouring blobs at res 64 (f < 0
-// at the start) or under their overhangs: on textured-blobs, res 64, 10 iterations, it reported
-// 62 lit pixels in shadow and 29 shadowed ones lit of 7,209 judged (98.7% agreement), this start
-// 0 and 2 (99.97%).  A budget of the primary's `resumes` alone left 10-20 of ~5,000 judged rays
-// undecided on textured-spheres and textured-blobs at res 128.  The probes are spaced evenly from
+// at the start) or under their overhangs, and put lit pixels in shadow and shadowed ones lit on
+// textured-blobs.  A budget of the primary's `resumes` alone left rays undecided on
+// textured-spheres and textured-blobs at res 128 (`compare`'s shadow.agreement and
+// shadow.undecided measure both).  The probes are spaced evenly from
 // where the steps stalled, as the primary kernel's: probes from the previous probe (spacings 1.5,
 // 3, 4.5, 6 h) stepped over a sphere 9 voxels up a shadow ray and called the plane below it lit.
 #define MARCH_GRID                                                                               \

@@ -2,11 +2,12 @@
 // pixels (a tile crosses fewer silhouettes than a row of 16: fewer lanes idle while one grazes), in
 // floatN lanes, so PoCL runs the data-dependent marches as vector code.  Each work-item traces two
 // packets, one tile above the other, with their steps interleaved in one loop: a step is a chain
-// of dependent operations, and two independent chains keep the core busy while each waits (the
-// sphere scene at 1024x1024: 19.7 -> 15.6 ms, A/B).  Lanes that finish are masked and a packet goes
-// on while any lane is active; each lane follows the scalar kernel's formulas.  Float only.  Lane
-// masks are intN (-1 true), as OpenCL vector comparisons give them, so a step count adds one in
-// the masked lanes as `n -= mask` (one operation where select(n, n + 1, mask) is two).
+// of dependent operations, and two independent chains keep the core busy while each waits
+// (`python benchmarks/kernel_ab.py` times such a change against the code before).  Lanes that
+// finish are masked and a packet goes on while any lane is active; each lane follows the scalar
+// kernel's formulas.  Float only.  Lane masks are intN (-1 true), as OpenCL vector comparisons
+// give them, so a step count adds one in the masked lanes as `n -= mask` (one operation where
+// select(n, n + 1, mask) is two).
 
 // lanes.cl (pasted before the scene's packet code) defines floatL, intL and the lane helpers.
 #define TILE_X 4  // a packet is a TILE_X x TILE_ROWS tile of pixels
@@ -14,8 +15,8 @@
 
 // A tile wholly inside the image reads its rays as whole rows: a row's TILE_X rays are 32
 // consecutive floats (RAY_STRIDE 8), read as four 8-wide loads, and each field is a shuffle of
-// them (the 16-lane sphere tracer at 1024x1024 spent half its time gathering and scattering lanes
-// one float at a time through private arrays).  a<r>, b<r>: row r's first and second two rays;
+// them (gathering and scattering lanes one float at a time through private arrays was the larger
+// part of the 16-lane sphere tracer's frame).  a<r>, b<r>: row r's first and second two rays;
 // TILE_FIELD(s08) takes field 0 of each ray (.s0 and .s8 of both), s19 field 1, and so on.
 // 8-wide, not vload16: PoCL's library vload16 takes a 512-bit register, an ABI that AVX2 builds
 // break (the portable build read wrong rays).
@@ -43,10 +44,9 @@ SDF_INLINE floatL scene_dL(const floatL x, const floatL y, const floatL z, __glo
 // whose gradient the compiler drops: the same f (Node.fgrad adds the same terms in the same order),
 // but a blob loop there enters a blob only where its support holds one of the lanes' points, where
 // scene_fd_packet's enters every blob within the support grown by the largest radius, which its
-// distance bound needs.  The grid tracer's probes and regula falsi in lanes: 0.92x the time on the
-// blobs, 0.80x on the blob field (benchmarks/kernel_ab.py).  The scalar kernels' scene_f keeps
-// scene_fd: the same change there made the scalar grid tracer 1.14x slower on the blobs (0.81x on
-// the blob field).
+// distance bound needs, so the grid tracer's probes and regula falsi in lanes enter fewer blobs.
+// The scalar kernels' scene_f keeps scene_fd: there the same change made the scalar grid tracer
+// slower on the blobs (`python benchmarks/kernel_ab.py OLD NEW --set scalar` compares the two).
 SDF_INLINE floatL scene_fL(const floatL x, const floatL y, const floatL z, __global const real* P, const intL m) {
 #if SCENE_GRADIENT
     floatL f, gx, gy, gz;
