@@ -1,4 +1,4 @@
-"""The package's shape (DESIGN.md "Package layout"): one sub-package per stage, imports only
+"""The package's shape (docs/design.md, "Package layout"): one sub-package per stage, imports only
 downward and never in a circle, the ground truth independent of the tracers; the method table and
 the kernels agree; the wheel carries its data and finds it without the checkout."""
 
@@ -20,7 +20,8 @@ from sdfbench.trace import programs
 
 PKG = ROOT / "sdfbench"
 # The stages in the order of the data flow; a module may import its own stage, the shared leaves
-# and the stages ALLOWED names (DESIGN.md: truth/ never trace/ or codegen/; compare/ only leaves).
+# and the stages ALLOWED names (docs/design.md, Package layout: truth/ never trace/ or codegen/;
+# compare/ only leaves).
 STAGES = ("scene", "codegen", "trace", "truth", "compare", "bench", "report", "cli")
 ALLOWED = {
     "leaf": set(),
@@ -229,6 +230,11 @@ def test_wheel_holds_the_data_and_every_subpackage(wheel):
     assert "sdfbench/report/templates/report.html" in names
     for init in PKG.rglob("__init__.py"):
         assert init.relative_to(ROOT).as_posix() in names, "a sub-package does not ship"
+    # the licence: its SPDX expression in the metadata and its text beside it
+    dist_info = next(n.split("/")[0] for n in names if n.endswith(".dist-info/METADATA"))
+    metadata = zipfile.ZipFile(wheel).read(f"{dist_info}/METADATA").decode()
+    assert "License-Expression: BSD-3-Clause" in metadata.splitlines()
+    assert f"{dist_info}/licenses/LICENSE" in names
 
 
 @ON_THE_WHEEL

@@ -1,5 +1,5 @@
 """Certified depth: the true first root of f on each ray, found in float64 from the mesh hit, with
-a bound (DESIGN.md, "mesh reference", the ``truth`` classes).
+a bound (docs/design.md, Truth classes).
 
 Per ray, vectorised over all rays with numpy and the scene's float64 evaluator (never the OpenCL
 code), in three stages:
@@ -10,7 +10,7 @@ code), in three stages:
    (grazing rays crawl) certifies nothing.  Rays the mesh missed are marched to their exit.
    Where the scene has a segment bound (blobs: lambda >= |df/du| on the segment ahead), each
    point covers min(s, f / lambda) ahead when that is longer than its ball (`march`'s `seg`):
-   about 2.5x fewer evaluations on the bundled blobs, the same depths (docs/truth.md).
+   fewer evaluations, the same depths (`python benchmarks/certify_cost.py blobs` counts both).
 2. **A bracket.** ``[a, b]`` around the mesh hit, as wide as the hit triangle's measured distance
    to the true surface (|f| / |grad f| at its vertices, centre and the hit point) divided by
    |n . d|, grown by `SAFETY`; it is scanned at `SCAN_SAMPLES` points for the first sign change
@@ -243,7 +243,7 @@ def illinois(f, o, d, lo, hi, flo, fhi):
 
 
 def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face, segment=None):
-    """Certified depth of rays (DESIGN.md truth classes 0-3; class 4 is the caller's).
+    """Certified depth of rays (docs/design.md, Truth classes 0-3; class 4 is the caller's).
 
     Parameters
     ----------
