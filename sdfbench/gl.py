@@ -120,9 +120,11 @@ class Program:
     name : str
         What it is, for messages (``"sphere tracer, GLSL, scene torus"``).
     source : str
-        The whole shader, ``#version`` first.  It must declare ``uniform int sdfb_row0`` (the
-        chunk's first row: item (x, y) is ``gl_GlobalInvocationID.xy + (0, sdfb_row0)``) and write
-        output ``k`` of item (x, y) at ``(y - sdfb_row0) * nx + x`` of its chunk's buffer.
+        The whole shader, ``#version`` first.  It must declare ``uniform int sdfb_row0`` and
+        ``uniform int sdfb_rows`` (the chunk's first row and its rows: item (x, y) is
+        ``gl_GlobalInvocationID.xy + (0, sdfb_row0)``, and an invocation whose
+        ``gl_GlobalInvocationID.y`` is ``sdfb_rows`` or more does nothing), and write output ``k``
+        of item (x, y) at ``(y - sdfb_row0) * nx + x`` of its chunk's buffer.
     size : (nx, ny)
         Items along x and y (a frame's W and H).
     buffers : dict of int to ndarray
@@ -135,6 +137,8 @@ class Program:
     uniforms : dict
         Uniform values by name (uniforms the compiler removed are skipped).
     outputs : dict of str to Output
+    chunk_rows : int or None
+        At most this many rows a chunk (None: as many as the limits allow).
     """
 
     name: str
@@ -145,6 +149,7 @@ class Program:
     textures: dict = field(default_factory=dict)
     uniforms: dict = field(default_factory=dict)
     outputs: dict = field(default_factory=dict)
+    chunk_rows: int | None = None
 
     def bytes_per_row(self) -> int:
         nx = self.size[0]
@@ -453,7 +458,12 @@ class _Context:  # pragma: no cover (runs in the worker process)
         nx, ny = prog.size
         info = self.info()
         per_row = max(prog.bytes_per_row(), 1)
-        rows = min(ny, max(1, info["max_block_bytes"] // per_row), LOCAL[1] * info["max_groups"][1])
+        rows = min(
+            ny,
+            max(1, info["max_block_bytes"] // per_row),
+            LOCAL[1] * info["max_groups"][1],
+            prog.chunk_rows or ny,
+        )
         if nx > LOCAL[0] * info["max_groups"][0]:
             raise RuntimeError(
                 f"{nx} items a row exceed the dispatch's {LOCAL[0] * info['max_groups'][0]}"
@@ -519,6 +529,8 @@ class _Context:  # pragma: no cover (runs in the worker process)
                     buf.bind_to_storage_buffer(prog.outputs[k].binding)
                 if "sdfb_row0" in names:
                     cs["sdfb_row0"] = y0
+                if "sdfb_rows" in names:
+                    cs["sdfb_rows"] = n
                 self._counter(self._queries[0], 0x8E28)  # GL_TIMESTAMP
                 cs.run(gx, -(-n // LOCAL[1]), 1)
                 self._counter(self._queries[1], 0x8E28)

@@ -15,6 +15,15 @@ UPPER_BOUNDED = frozenset(
 ALL = UPPER_BOUNDED | {"mask.iou", "color.psnr", "color.ssim", "shadow.agreement", "shadow.acne"}
 
 
+# The metrics of a lit scene's shading (shadows, texture coordinates, colour): a backend that
+# renders geometry only (the method table's ``lit``) is not judged on them.
+LIT_GROUPS = ("color", "shadow", "uv")
+
+
+def is_lit(key: str) -> bool:
+    return key.split(".")[0] in LIT_GROUPS
+
+
 def bound_key_error(key: str) -> str | None:
     """Why `key` cannot take an upper bound (None where it can): an unknown key with the nearest
     valid one, a group rather than a value, or a higher-is-better metric."""

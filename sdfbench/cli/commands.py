@@ -41,6 +41,12 @@ DEVICE_HELP = (
 )
 
 
+GL_DEVICE_HELP = (
+    "GL device of --backend glsl: mesa (Mesa's llvmpipe, the default), an EGL vendor's name such "
+    "as nvidia, a vendor file (.json), or system (EGL's choice) (default: $SDFBENCH_GL_DEVICE)"
+)
+
+
 def _render(sub):
     r = sub.add_parser("render", help="trace one frame")
     r.add_argument("scene", help="scene file (.toml)")
@@ -59,6 +65,7 @@ def _render(sub):
     )
     r.add_argument("--size", help="WxH (default: the scene's camera size)")
     r.add_argument("--device", help=DEVICE_HELP)
+    r.add_argument("--gl-device", help=GL_DEVICE_HELP)
     add_param_flags(r)
     r.set_defaults(func=cmd_render)
 
@@ -407,6 +414,7 @@ def _table(sub):
         "--plot", metavar="PNG", type=out_file("--plot"), help="write the error-vs-time plot here"
     )
     p.add_argument("--device", help=DEVICE_HELP)
+    p.add_argument("--gl-device", help=GL_DEVICE_HELP)
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.set_defaults(func=cmd_table)
 
@@ -473,6 +481,7 @@ def _bench(sub):
         help="a sweep file ({method = {param = [values]}}) instead of the preset",
     )
     p.add_argument("--device", help=DEVICE_HELP)
+    p.add_argument("--gl-device", help=GL_DEVICE_HELP)
     p.set_defaults(func=cmd_bench)
 
 
@@ -544,6 +553,7 @@ def _report(sub):
         help="read results.json / table.json from DIR instead of running",
     )
     p.add_argument("--device", help=DEVICE_HELP)
+    p.add_argument("--gl-device", help=GL_DEVICE_HELP)
     p.add_argument(
         "--width",
         type=image_width("--width"),
@@ -641,6 +651,38 @@ def cmd_stress(args) -> int:
     return 1 if any(r["outcome"] == "surprise" for r in results) else 0
 
 
+def _glsl(sub):
+    p = sub.add_parser(
+        "glsl",
+        help="a scene's distance bound as one self-contained GLSL function, map(vec3 p), to paste "
+        "into a shader",
+    )
+    p.add_argument("scene", help="scene file (.toml) or a bundled scene's name")
+    p.add_argument("--name", default="map", help="the function's name (default: map)")
+    p.add_argument("--out", type=out_file("--out"), help="write it here (default: stdout)")
+    p.set_defaults(func=cmd_glsl)
+
+
+def cmd_glsl(args) -> int:
+    from ..codegen.glsl import GLSLUnsupported, standalone_map
+
+    if not args.name.isidentifier() or args.name.startswith(("gl_", "sdfb_")) or "__" in args.name:
+        raise InputError("--name", "", f"{args.name!r} is not a GLSL function name of its own")
+    scene = load_scene(args.scene)
+    try:
+        text = standalone_map(scene.shape, args.name)
+    except GLSLUnsupported as e:
+        raise InputError(
+            scene.path, "shape", f"cannot be written as a standalone GLSL map: {e}"
+        ) from None
+    if args.out:
+        fileio.write_text(args.out, text)
+        print(f"{scene.name}: {args.name}(vec3 p) in GLSL -> {args.out}")
+    else:
+        print(text, end="")
+    return 0
+
+
 def _doctor(sub):
     p = sub.add_parser(
         "doctor",
@@ -688,5 +730,6 @@ COMMANDS = {
     "bench": _bench,
     "report": _report,
     "stress": _stress,
+    "glsl": _glsl,
     "doctor": _doctor,
 }

@@ -112,6 +112,13 @@ def _run(argv, debug: bool) -> int:
             from ..trace.runtime import select_device
 
             select_device(args.device)
+        if hasattr(args, "gl_device"):  # the GL device too: named once, read by every GL worker
+            import os
+
+            from ..gl import device_spec, vendor_file
+
+            vendor_file(args.gl_device)
+            os.environ["SDFBENCH_GL_DEVICE"] = device_spec(args.gl_device)
         return int(args.func(args) or 0)
     except InputError as e:
         if debug:

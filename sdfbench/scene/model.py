@@ -337,37 +337,87 @@ def _method_tables(raw, section: str, src: str):
 def _expect(raw, src, scene: Scene) -> dict:
     out = {}
     for method, key, tab in _method_tables(raw, "expect", src):
-        entry = {
-            "params": params.check_params(tab.get("params", {}), method, f"{key}.params", src),
-            "bounds": {},
-            "known_limit": None,
-            "slack": {},
-        }
-        for k, v in tab.items():
-            if k == "params":
-                continue
-            if k == "slack":  # {metric: why its bound sits far above what is measured}
-                for mk, why in S.table(v, f"{key}.slack", src).items():
-                    if mk not in tab or mk in ("params", "slack", "known_limit"):
-                        raise InputError(src, f'{key}.slack."{mk}"', "names no bound of this table")
-                    entry["slack"][mk] = S.string(why, f'{key}.slack."{mk}"', src).strip()
-                    if not entry["slack"][mk]:
-                        raise InputError(
-                            src, f'{key}.slack."{mk}"', "give the reason the bound is slack"
-                        )
-                continue
-            if k == "known_limit":  # the method is known to miss these bounds here, and why
-                entry["known_limit"] = S.string(v, f"{key}.known_limit", src).strip() or None
-                if entry["known_limit"] is None:
+        out[method] = _expect_entry(tab, method, key, src, backends=tuple(METHODS[method].backends))
+    return out
+
+
+def _expect_entry(
+    tab: dict, method: str, key: str, src: str, backends: tuple = (), backend: str | None = None
+) -> dict:
+    """One [expect.M] table (or [expect.M.B], a backend's own, where `backend` names it): its
+    params, bounds, known_limit, slack, and the backends' own tables under "backends"."""
+    given = {**tab.get("params", {}), **({"backend": backend} if backend else {})}
+    entry = {
+        "params": params.check_params(
+            S.table(given, f"{key}.params", src), method, f"{key}.params", src
+        ),
+        "bounds": {},
+        "known_limit": None,
+        "slack": {},
+        "backends": {},
+    }
+    if backend and "backend" in tab.get("params", {}) and tab["params"]["backend"] != backend:
+        raise InputError(src, f"{key}.params.backend", f"the table is the {backend} backend's")
+    for k, v in tab.items():
+        if k == "params":
+            continue
+        if k in backends:  # [expect.M.B]: the backend's own bounds over M's
+            entry["backends"][k] = _expect_entry(
+                S.table(v, f"{key}.{k}", src), method, f"{key}.{k}", src, backend=k
+            )
+            continue
+        if k == "slack":  # {metric: why its bound sits far above what is measured}
+            for mk, why in S.table(v, f"{key}.slack", src).items():
+                if mk not in tab or mk in ("params", "slack", "known_limit"):
+                    raise InputError(src, f'{key}.slack."{mk}"', "names no bound of this table")
+                entry["slack"][mk] = S.string(why, f'{key}.slack."{mk}"', src).strip()
+                if not entry["slack"][mk]:
                     raise InputError(
-                        src, f"{key}.known_limit", "give the reason the method misses these bounds"
+                        src, f'{key}.slack."{mk}"', "give the reason the bound is slack"
                     )
-                continue
-            why = metrics_keys.bound_key_error(k)
-            if why:
-                raise InputError(src, f'{key}."{k}"', why)
-            entry["bounds"][k] = S.nonnegative(v, f'{key}."{k}"', src)
-        out[method] = entry
+            continue
+        if k == "known_limit":  # the method is known to miss these bounds here, and why
+            entry["known_limit"] = S.string(v, f"{key}.known_limit", src).strip() or None
+            if entry["known_limit"] is None:
+                raise InputError(
+                    src, f"{key}.known_limit", "give the reason the method misses these bounds"
+                )
+            continue
+        why = metrics_keys.bound_key_error(k)
+        if why:
+            raise InputError(src, f'{key}."{k}"', why)
+        entry["bounds"][k] = S.nonnegative(v, f'{key}."{k}"', src)
+    return entry
+
+
+def expectation(scene: Scene, method: str, backend: str | None = None) -> dict | None:
+    """What the scene expects of `method` on `backend` (None: the backend its [expect.M] params
+    name, else the default): [expect.M] with [expect.M.B]'s bounds, params, known_limit and slack
+    over it.  A backend that renders geometry only (`Backend.lit`) is not judged on the lit
+    metrics: their bounds move to ``not_judged`` with the reason.  None where the scene has no
+    [expect.M]."""
+    base = scene.expect.get(method)
+    if base is None:
+        return None
+    m = METHODS[method]
+    b = backend or base["params"].get("backend") or (next(iter(m.backends), None))
+    own = base["backends"].get(b, {})
+    out = {
+        "params": {
+            **base["params"],
+            **own.get("params", {}),
+            **({"backend": b} if b and len(m.backends) > 1 else {}),
+        },
+        "bounds": {**base["bounds"], **own.get("bounds", {})},
+        "known_limit": own.get("known_limit") or base["known_limit"],
+        "slack": {**base["slack"], **own.get("slack", {})},
+        "not_judged": {},
+        "backend": b,
+    }
+    if b and not m.backend(b).lit:
+        for k in [k for k in out["bounds"] if metrics_keys.is_lit(k)]:
+            del out["bounds"][k]
+            out["not_judged"][k] = f"the {b} backend renders geometry only (no shading)"
     return out
 
 

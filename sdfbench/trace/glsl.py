@@ -27,7 +27,7 @@ from ..frame import Frame
 from ..methods import Method
 from ..scene import params as P
 from ..scene.model import Scene
-from .programs import constant_defines
+from .programs import KERNEL_CONSTANTS, constant_defines
 from .rays import RAY_STRIDE, ray_buffer
 from .tracer import check_precision, normal_step, primary_frame, ray_mode
 
@@ -51,16 +51,37 @@ OUTPUTS = {
     "t_end": gl.Output(BIND["T_END"], "f4"),
 }
 EVAL_ROW = 1024  # points a row of an evaluation program's item grid
+CHUNK_ROWS = None  # rows a tracer's chunk at most (None: the GL limits'; tests make it small)
+# llvmpipe ends an invocation's loops after this many iterations of them all (Mesa's loop limiter,
+# LP_MAX_TGSI_LOOP_ITERATIONS, shared by every loop of a shader): past it a tracer's frame would
+# be silently wrong, so a trace that may loop longer is refused there.
+LLVMPIPE_LOOP_LIMIT = 65535
+
+
+PART_LINES = 100_000  # part i of a program starts at line i * PART_LINES + 1 (`#line`)
 
 
 @dataclass(frozen=True)
 class Source:
-    """A whole GLSL program and where its parts start, for messages: `parts` lists (source
-    string number, name) in order; the generated scene code is the part named ``scene``."""
+    """A whole GLSL program and its parts, for messages: `parts` lists the parts' names in
+    order, part i (from 1) numbered from line ``i * PART_LINES + 1`` (compilers report the
+    line; Mesa drops ``#line``'s source-string number); the generated scene code is the part
+    named ``scene``."""
 
     text: str
     parts: tuple
     code: GLSLCode
+
+    def where(self, line: int) -> str:
+        """The part and line a compiler's line number names; in the generated code, the node."""
+        i, local = divmod(line, PART_LINES)
+        if not 1 <= i <= len(self.parts):
+            return f"header line {line}"
+        name = self.parts[i - 1]
+        if name != "scene":
+            return f"{name} line {local}"
+        node = self.code.node_at(local)
+        return f"generated line {local}" + (f" (from {node})" if node else "")
 
 
 def program_source(
@@ -85,31 +106,80 @@ def program_source(
     header += [f"#define SDFB_BIND_{k} {v}" for k, v in BIND.items()]
     defs = {"SDFB_GRADIENT": int(code.gradient and normals == "gradient"), **(defines or {})}
     header += [f"#define {k} {v}" for k, v in defs.items()]
-    header += ["uniform int sdfb_row0;  // the chunk's first row (gl.Program)"]
+    header += [
+        "uniform int sdfb_row0, sdfb_rows;  // the chunk's first row and its rows (gl.Program)"
+    ]
     parts = [("scene.glsl", paths.kernel_text("scene.glsl")), ("scene", code.source)]
     if common:
         parts.append(("common.glsl", paths.kernel_text("common.glsl")))
     parts.append((main, paths.kernel_text(main)))
     text = "\n".join(header) + "\n"
     for i, (_, body) in enumerate(parts, 1):
-        text += f"#line 1 {i}\n{body}\n"
-    return Source(text, tuple((i, name) for i, (name, _) in enumerate(parts, 1)), code)
+        text += f"#line {i * PART_LINES + 1}\n{body}\n"
+    return Source(text, tuple(name for name, _ in parts), code)
+
+
+# a compiler's place in its log: Mesa's "0:LINE(COL)", NVIDIA's "0(LINE)"
+_PLACE = re.compile(r"\b\d+:(\d+)\(\d+\)|\b\d+\((\d+)\)")
 
 
 def compile_message(src: Source, log: str) -> str:
-    """The compiler's log with each ``N:LINE(COL)`` named by its part, and in the generated code
-    by the node that emitted the line."""
-    names = dict(src.parts)
+    """The compiler's log with each place named by its part and line, and in the generated
+    code by the node that emitted the line."""
+    return _PLACE.sub(lambda m: src.where(int(m.group(1) or m.group(2))), log.strip())
 
-    def name(m):
-        part, line = int(m.group(1)), int(m.group(2))
-        where = f"{names.get(part, 'header')} line {line}"
-        if names.get(part) == "scene":
-            node = src.code.node_at(line)
-            where = f"generated line {line}" + (f" (from {node})" if node else "")
-        return where
 
-    return re.sub(r"\b(\d+):(\d+)\(\d+\)", name, log.strip())
+def loop_iterations(scene: Scene, method: Method, p: dict) -> int:
+    """An upper bound on the loop iterations of one invocation of `method`'s shader with
+    parameters `p`: its own loops, and for each evaluation of f a blob cell list's (the longest
+    list; a blob set below the cell-list size is written out, no loop)."""
+    from ..scene.blobs import blob_cells
+    from ..scene.nodes import Blobs
+
+    lists = [
+        blob_cells(n.centers_array, n.radii_array)
+        for n in scene.shape.walk()
+        if isinstance(n, Blobs)
+    ]
+    per_eval = sum(int(c.count.max()) + 1 for c in lists if c is not None)
+    normals = 6  # central differences at most
+    K = KERNEL_CONSTANTS
+    if method.preparation == "grid":
+        passes = int(p["resumes"]) + 1
+        own = passes * (int(p["iters"]) + K["GRID_PROBES"] + 1) + int(p["refine_iters"])
+        evals = passes * (1 + K["GRID_PROBES"]) + int(p["refine_iters"]) + 1 + normals
+    else:
+        own = int(p["max_steps"]) + K["LAND_ITERS"]
+        evals = 1 + int(p["max_steps"]) + 3 + K["LAND_ITERS"] + normals
+    return own + evals * per_eval
+
+
+def check_loop_limit(scene: Scene, method: Method, p: dict, w: gl.Worker) -> None:
+    """`InputError` where llvmpipe's loop limiter could cut the trace short (`LLVMPIPE_LOOP_LIMIT`)."""
+    if "llvmpipe" not in w.info["renderer"]:
+        return
+    n = loop_iterations(scene, method, p)
+    if n > LLVMPIPE_LOOP_LIMIT:
+        flag = "--iters" if method.preparation == "grid" else "--max-steps"
+        raise InputError(
+            flag,
+            "",
+            f"on {scene.name} the {method.name} shader may loop {n} times a "
+            f"ray, and llvmpipe stops every shader's loops after {LLVMPIPE_LOOP_LIMIT} "
+            "in all (Mesa's loop limiter): give fewer steps, or a GPU's GL driver "
+            "(--gl-device)",
+        )
+
+
+def gl_worker(gl_device=None) -> gl.Worker:
+    """The GL worker, or `DeviceError` with the optional part's line (what to install) where GL
+    is missing here."""
+    from ..system import status
+
+    st = status("gl")
+    if not st.present:
+        raise DeviceError(st.line())
+    return gl.worker(gl_device)
 
 
 def _compile(w: gl.Worker, prog: gl.Program, src: Source) -> int:
@@ -232,7 +302,8 @@ def prepare_glsl(
             "shape",
             "has a node that the analytic path cannot render (mesh: method grid only)",
         )
-    w = gl.worker(gl_device)
+    w = gl_worker(gl_device)
+    check_loop_limit(scene, method, p, w)
     shader = method.backend("glsl").shader
     buffers = {
         BIND["CAM"]: scene.camera.with_size(size)
@@ -283,6 +354,7 @@ def prepare_glsl(
         textures=textures,
         uniforms=uniforms,
         outputs=OUTPUTS,
+        chunk_rows=CHUNK_ROWS,
     )
     handle = _compile(w, prog, src)
     build_ms = (time.perf_counter() - t) * 1e3
@@ -316,7 +388,7 @@ def eval_glsl(scene: Scene, points: np.ndarray, *, gl_device=None) -> tuple:
         uniforms={"sdfb_nx": nx},
         outputs=outs,
     )
-    w = gl.worker(gl_device)
+    w = gl_worker(gl_device)
     handle = _compile(w, prog, src)
     try:
         r = w.run(handle, name=prog.name)

@@ -8,7 +8,7 @@ uniform int sdfb_nx;
 
 void main() {
     const int x = int(gl_GlobalInvocationID.x), yl = int(gl_GlobalInvocationID.y);
-    if (x >= sdfb_nx) return;
+    if (x >= sdfb_nx || yl >= sdfb_rows) return;
     const int i = yl * sdfb_nx + x;
     const vec3 p = vec3(sdfb_pts[3 * i], sdfb_pts[3 * i + 1], sdfb_pts[3 * i + 2]);
     float f, d;

@@ -5,7 +5,7 @@ uniform int sdfb_landing;
 void main() {
     const int x = int(gl_GlobalInvocationID.x), yl = int(gl_GlobalInvocationID.y);
     const int y = yl + sdfb_row0, W = int(sdfb_cam[SDFB_CAM_W]);
-    if (x >= W || y >= int(sdfb_cam[SDFB_CAM_H])) return;
+    if (x >= W || yl >= sdfb_rows) return;  // the chunk's rows end inside the frame
     vec3 o, d;
     float t, tend, t0, e = sdfb_eps;
     int st, n = 0;
