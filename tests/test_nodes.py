@@ -3,7 +3,7 @@ each Lipschitz constant is safe and not far too loose; each distance bound is sa
 
 import numpy as np
 import pytest
-from conftest import SCENE_IDS
+from conftest import SCENE_IDS, require
 
 import sdfbench
 from sdfbench import tolerances
@@ -168,6 +168,31 @@ def test_opencl_matches_numpy(scenes, name, rng):
     )
 
 
+@pytest.mark.parametrize("name", SCENE_IDS + [f"sample-{t}" for t in [*SAMPLES, *VARIANTS]])
+def test_glsl_matches_numpy(scenes, name, rng):
+    """The third backend of the node math (`sdfbench.codegen.glsl`): f, d and, where the tree
+    has one, the analytic gradient at the same points, to float32's rounding."""
+    require("gl")
+    from sdfbench.trace.glsl import eval_glsl
+
+    sc = _all_scenes(scenes)[name]
+    p = _points(sc, rng, 2000 if "field" in name else 8000)
+    f_np, d_np = sc.fd(p)
+    scale = float(np.max(sc.bounds[1] - sc.bounds[0]))
+    f, d, g = eval_glsl(sc, p)
+    assert np.all(
+        np.abs(f - f_np) <= tolerances.EVAL_F32_RTOL * (1 + np.abs(f_np)) * max(1.0, scale)
+    )
+    assert np.all(
+        np.abs(d - d_np) <= tolerances.EVAL_F32_RTOL * (1 + np.abs(d_np)) * max(1.0, scale)
+    )
+    assert (g is not None) == sc.shape.has_gradient
+    if g is not None:  # against central differences of numpy's float64 f
+        h = 1e-6 * max(1.0, scale)
+        g_np = np.stack([(sc.f(p + h * e) - sc.f(p - h * e)) / (2 * h) for e in np.eye(3)], -1)
+        assert np.allclose(g, g_np, rtol=1e-3, atol=1e-3 * np.abs(g_np).max())
+
+
 @pytest.mark.parametrize("t", sorted(SAMPLES))
 def test_lipschitz_constant_safe_and_tight(t, rng):
     sc = sample_scene(t)
@@ -273,8 +298,13 @@ GRADIENT_TREE = {
 
 @pytest.mark.parametrize(
     "kw, tol",
-    [({"precision": "double"}, 1e-6), ({}, 2e-5), ({"lanes": 16}, 2e-5)],
-    ids=["double", "float", "lanes16"],
+    [
+        ({"precision": "double"}, 1e-6),
+        ({}, 2e-5),
+        ({"lanes": 16}, 2e-5),
+        ({"backend": "glsl"}, 2e-5),
+    ],
+    ids=["double", "float", "lanes16", "glsl"],
 )
 def test_analytic_normals_are_the_gradient(kw, tol):
     """Where every node of a tree has a closed-form gradient (`Node.has_gradient`: blobs, spheres,
@@ -284,6 +314,8 @@ def test_analytic_normals_are_the_gradient(kw, tol):
     would be off by far more."""
     from sdfbench.trace import render
 
+    if kw.get("backend") == "glsl":
+        require("gl")
     sc = S.from_dict(
         {
             "camera": {"eye": [0, 0.5, -3], "target": [0, 0, 0], "size": [40, 30]},
