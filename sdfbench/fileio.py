@@ -506,6 +506,7 @@ INPUT_LIMITS = {  # bytes, by kind of input
     "results file": 256 * MiB,  # results.json / table.json / stress.json of a large bench
     "texture image": 64 * MiB,  # the compressed file; its decoded size is checked apart
     "mesh file": 256 * MiB,
+    "GLSL file": 1 * MiB,  # a map or a raymarcher: source text
     "frame file": 4096 * MiB,  # an 8192x8192 float64 frame with its optional arrays, inflated
     "owner record": 4096,  # a temp's owner record is a few hundred bytes; a larger file is not one
     "output marker": 16 * MiB,  # a folder output's list of the files sdfbench wrote

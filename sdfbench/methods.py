@@ -54,6 +54,9 @@ class Backend:
         are "not judged").
     part : str or None
         The optional system part it needs (`sdfbench.system.PARTS`).
+    needs : str or None
+        What the scene must support on this backend, where it differs from the method's
+        (`Method.needs`): GLSL's analytic tracers need ``glsl``.
     """
 
     name: str
@@ -68,9 +71,10 @@ class Backend:
     values: dict = field(default_factory=dict)
     lit: bool = True
     part: str | None = None
+    needs: str | None = None
 
 
-def _glsl(shader: str) -> Backend:
+def _glsl(shader: str, needs: str | None = None) -> Backend:
     """A GLSL backend: the shader, one ray an invocation in float32, geometry only."""
     return Backend(
         "glsl",
@@ -79,6 +83,7 @@ def _glsl(shader: str) -> Backend:
         shader=shader,
         lit=False,
         part="gl",
+        needs=needs,
         values={"lanes": (1,), "precision": ("float",)},
     )
 
@@ -128,6 +133,11 @@ class Method:
     )
     part: str | None = None  # the optional system part it needs (`sdfbench.system.PARTS`)
 
+    def needs_on(self, backend: str | None) -> str:
+        """What the scene must support for this method on `backend`."""
+        b = self.backends.get(backend or "opencl")
+        return (b.needs if b is not None and b.needs else None) or self.needs
+
     def backend(self, name: str = "opencl") -> Backend:
         """The `Backend` of `name`; KeyError names the method's."""
         try:
@@ -158,7 +168,7 @@ METHODS: dict[str, Method] = {
                     args=("TRACE_ARGS", "LAND_ARGS"),
                     shadow_kernel="shadow_sphere",
                 ),
-                _glsl("sphere.glsl"),
+                _glsl("sphere.glsl", needs="glsl"),
             ),
         ),
         Method(
@@ -245,6 +255,23 @@ METHODS: dict[str, Method] = {
             small={"res": 32, "iters": 20},
         ),
         Method(
+            "shader",
+            "a user's own GLSL raymarcher (--shader FILE) over the scene's rays, the scene's map in scope",
+            ("shader", "t_max"),
+            backends=_backends(
+                Backend(
+                    "glsl",
+                    args=(),
+                    files=(),
+                    shader="shader.glsl",
+                    lit=False,
+                    part="gl",
+                    needs="glsl",
+                ),
+            ),
+            needs="glsl",
+        ),
+        Method(
             "mesh",
             "marching cubes + Embree (the reference, measured as a method)",
             ("res",),
@@ -268,7 +295,7 @@ PEERS = tuple(name for name, m in METHODS.items() if m.peer)
 # the kernel files of every tracer, in order: one program of a scene holds them all
 # (`sdfbench.trace.tracer.kernel_files`)
 TRACER_FILES = tuple(
-    dict.fromkeys(f for m in METHODS.values() if m.tracer for f in m.backend("opencl").files)
+    dict.fromkeys(f for m in METHODS.values() for b in m.backends.values() for f in b.files)
 )
 BACKENDS = tuple(dict.fromkeys(b for m in METHODS.values() for b in m.backends))
 
@@ -292,7 +319,7 @@ def not_applicable(name: str, params: dict) -> tuple[str, str] | None:
     """(parameter, why) where the parameters `params` do not apply to method `name` on their
     backend (a value the backend does not take), or None where they do."""
     m = get(name)
-    b = params.get("backend", "opencl")
+    b = params.get("backend") or next(iter(m.backends), None)
     if m.backends and b not in m.backends:
         return "backend", f"method {name!r} has no {b!r} backend (it has: {', '.join(m.backends)})"
     for k, allowed in (m.backends[b].values if m.backends else {}).items():

@@ -40,6 +40,11 @@ def bundled_scene(stem: str) -> Path:
     return scenes_dir() / f"{stem}.toml"
 
 
+def package_text(package: str, name: str) -> str:
+    """The text of a data file `name` of `package` (``sdfbench.scene``'s ``double.glsl``)."""
+    return resources.files(package).joinpath(name).read_text(encoding="utf-8")
+
+
 def kernel_text(name: str) -> str:
     """The text of ``trace/kernels/<name>`` (OpenCL source)."""
     return resources.files("sdfbench.trace").joinpath("kernels", name).read_text()

@@ -143,6 +143,8 @@ def test_method_table_matches_the_kernels():
                 assert (PKG / "trace" / "kernels" / f).is_file(), (m.name, b.name, f)
         if not m.tracer:
             continue
+        if "opencl" not in m.backends:  # a user's raymarcher: GLSL alone
+            continue
         ocl = m.backend("opencl")
         assert sigs[ocl.kernel] == ocl.args, (m.name, sigs[ocl.kernel], ocl.args)
         if ocl.packet_kernel:

@@ -77,6 +77,7 @@ SAMPLES = {
     },
 }
 GRID_ONLY = {"mesh"}
+USER_GLSL = {"glsl"}  # a user's GLSL map: tests/test_user_glsl.py
 # a second sample where a type's code has a path of its own: blobs of several radii (the emitted
 # distance bound takes one square root after the loop where they share one, `CLWriter.blobs`)
 VARIANTS = {
@@ -106,7 +107,7 @@ def sample_scene(t):
 
 
 def test_every_type_has_a_sample_and_declares_its_paths():
-    assert set(SAMPLES) | GRID_ONLY == set(nodes.NODE_TYPES)
+    assert set(SAMPLES) | GRID_ONLY | USER_GLSL == set(nodes.NODE_TYPES)
     for t, cls in nodes.NODE_TYPES.items():
         assert cls.TYPE == t and isinstance(cls.FIELDS, dict)
         # every type owns its knowledge: function, bounds, feature sizes, loading (no type -> lambda

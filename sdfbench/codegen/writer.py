@@ -222,6 +222,11 @@ class CLWriter:
     def sin(self, a):
         return self.call("sin", a)
 
+    def user_map(self, node, x, y, z):
+        """OpenCL cannot run a user's GLSL: its programs take the scene's samples instead
+        (`sdfbench.scene.model.Scene.opencl_shape`)."""
+        raise NotImplementedError(f"OpenCL cannot run the GLSL map {node.file}")
+
     def clamp(self, a, lo, hi):
         return self.call("clamp", a, lo, hi)
 

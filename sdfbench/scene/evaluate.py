@@ -26,6 +26,14 @@ class NumpyMath:
     acos = staticmethod(np.arccos)
 
     @staticmethod
+    def user_map(node, x, y, z):
+        """A user's GLSL map (`sdfbench.scene.nodes.GLSLMap`) in float64, evaluated on GL."""
+        from .glsl import evaluate_double
+
+        p = np.stack(np.broadcast_arrays(x, y, z), -1)
+        return evaluate_double(node.user, p)
+
+    @staticmethod
     def less(a, b):
         return np.less(a, b)
 

@@ -102,6 +102,24 @@ class Scene:
         return self.shape.smallest_feature()
 
     @property
+    def user_maps(self) -> tuple:
+        """The scene's users' GLSL maps (`nodes.GLSLMap`)."""
+        return tuple(n for n in self.shape.walk() if isinstance(n, nodes.GLSLMap))
+
+    @cached_property
+    def opencl_shape(self) -> nodes.Node:
+        """The tree OpenCL programs are made of: the scene's own, or where it holds a GLSL map
+        (which OpenCL cannot run) the scene's f sampled in float64 over its bounds at
+        `OPENCL_SAMPLES_RES` and read back trilinearly, as a mesh node's distance is."""
+        if not self.user_maps:
+            return self.shape
+        from .sampling import sample, sampling_grid
+
+        g = sampling_grid(self.bounds, OPENCL_SAMPLES_RES)
+        vals = sample(self.f, g, block_bytes=64 << 20)
+        return nodes.SampledField(vals, g.origin, g.h, self.shape.lipschitz)
+
+    @property
     def unsafe(self) -> bool:
         """True when a node carries unsafe_bound_scale != 1 (every report says so)."""
         return any(n.unsafe_bound_scale != 1 for n in self.shape.walk())
@@ -119,6 +137,10 @@ class Scene:
 
         p = np.asarray(p, float)
         return self.shape.fd(NumpyMath, p[..., 0], p[..., 1], p[..., 2])
+
+
+# samples along the longest axis of the f that OpenCL reads of a scene with a GLSL map
+OPENCL_SAMPLES_RES = 128
 
 
 # ----------------------------------------------------------------------------------- loading

@@ -10,7 +10,8 @@ Each node type declares, in one place:
 - ``feature_sizes()``: the lengths its solid is made of (a sphere's diameter, a box's thinnest
   side), from which the reference resolution is derived; () for a node with none of its own;
 - ``load_values()``: what loading does beyond checking ``FIELDS`` (defaults: nothing);
-- ``SUPPORTS``: which paths can render it (``analytic`` OpenCL, ``numpy``, ``grid``).
+- ``SUPPORTS``: which paths can render it (``analytic`` OpenCL, ``glsl`` (analytic GLSL), ``numpy``,
+  ``grid``).
 
 The registry test fails for a node type that lacks any of them.
 
@@ -175,7 +176,7 @@ class Node:
     TYPE: ClassVar[str] = ""
     FIELDS: ClassVar[dict[str, Field]] = {}
     ARITY: ClassVar[tuple[int, int]] = (0, 0)  # (min, max) children
-    SUPPORTS: ClassVar[frozenset] = frozenset({"analytic", "numpy", "grid"})
+    SUPPORTS: ClassVar[frozenset] = frozenset({"analytic", "numpy", "grid", "glsl"})
     children: ClassVar[tuple] = ()  # operators make this a field
 
     # -- what every type provides -------------------------------------------------------------
@@ -1071,8 +1072,143 @@ def _read_mesh(content: bytes, suffix: str):
     return trimesh.load(io.BytesIO(content), file_type=suffix.lstrip(".").lower(), force="mesh")
 
 
+def _uniform_pins(v, key, src):
+    """``uniforms = { iTime = 0.0, iResolution = [640, 480, 1] }``: name -> number or list."""
+    out = {}
+    for name, val in S.table(v, key, src).items():
+        if isinstance(val, list):
+            out[name] = tuple(S.number(x, f"{key}.{name}[{i}]", src) for i, x in enumerate(val))
+        else:
+            out[name] = S.number(val, f"{key}.{name}", src)
+    return tuple(sorted(out.items()))
+
+
+@register
+@dataclass(frozen=True)
+class GLSLMap(Node):
+    """A user's GLSL map: a file beside the scene defining ``float map(vec3 p)`` (or a vec2 or
+    vec4 map whose ``.x`` is the distance), read once at load and checked (`sdfbench.scene.glsl`).
+
+    The GLSL backend traces it as written, in float32; the numpy side (the truth) evaluates its
+    float64 rewrite on GL (`sdfbench.scene.glsl.evaluate_double`); OpenCL cannot run GLSL, so the
+    OpenCL grid method reads the scene's samples (`Scene.opencl_shape`).  ``lipschitz`` is the
+    declared constant L of map (1: a true distance), checked by sampling before certification;
+    the step is map / L.  ``feature_size`` (optional) is the smallest feature, from which the
+    grid and mesh resolutions derive."""
+
+    file: str
+    declared: float = 1.0
+    uniforms: tuple = ()
+    feature_size: float | None = None
+    content: bytes = field(default=b"", repr=False)
+    TYPE = "glsl"
+    SUPPORTS = frozenset({"numpy", "grid", "glsl"})
+    FIELDS = {
+        "file": Field(S.string),
+        "lipschitz": Field(S.positive, 1.0),
+        "uniforms": Field(_uniform_pins, ()),
+        "feature_size": Field(S.positive, None),
+    }
+
+    @classmethod
+    def load_values(cls, values: dict, key: str, src: str, base_dir) -> dict:
+        """`file` resolved against the scene file's folder, read, and checked as a map file."""
+        from ..fileio import read_input
+        from .glsl import UserGLSL
+
+        path = (Path(base_dir) / values["file"]).resolve()
+        try:
+            content = read_input(path, "GLSL file")
+        except InputError as e:
+            raise InputError(src, f"{key}.file", f"{path}: {e.message}") from None
+        try:
+            text = content.decode("utf-8")
+        except UnicodeDecodeError as e:
+            raise InputError(
+                str(path), f"byte {e.start}", "is not UTF-8 text (a GLSL file is text)"
+            ) from None
+        UserGLSL(text, str(path), "u", "map", dict(values["uniforms"]), f"{src}: {key}.uniforms")
+        return {
+            "file": str(path),
+            "declared": values["lipschitz"],
+            "uniforms": values["uniforms"],
+            "feature_size": values["feature_size"],
+            "content": content,
+        }
+
+    @cached_property
+    def user(self):
+        """The file checked and renamed (`sdfbench.scene.glsl.UserGLSL`), its prefix from its
+        content and pins: two nodes of one file and pins share one copy of its functions."""
+        import hashlib
+
+        from .glsl import UserGLSL
+
+        h = hashlib.sha256(self.content + repr(self.uniforms).encode()).hexdigest()[:8]
+        return UserGLSL(
+            self.content.decode("utf-8"), self.file, f"u{h}", "map", dict(self.uniforms)
+        )
+
+    def params(self) -> dict:
+        """The file's content hash, not its path (the scene hash must not depend on where)."""
+        import hashlib
+
+        out = super().params()
+        del out["content"]
+        out["file"] = "sha256:" + hashlib.sha256(self.content).hexdigest()
+        return out
+
+    def local_fd(self, m, x, y, z):
+        f = m.user_map(self, x, y, z)
+        return (f, f) if self.declared == 1 else (f, f / self.declared)
+
+    @property
+    def local_lipschitz(self) -> float:
+        return self.declared
+
+    def feature_sizes(self):
+        return (self.feature_size,) if self.feature_size else ()
+
+    def local_bounds(self):
+        return np.full(3, -INF), np.full(
+            3, INF
+        )  # a map has no bounds of its own: [bounds] give them
+
+
+class SampledField(Node):
+    """The scene's f sampled on a grid and read back trilinearly: what OpenCL runs of a scene it
+    cannot write (a GLSL map), as it does a mesh's signed distance.  Not a scene node type."""
+
+    TYPE = "sampled"
+    SUPPORTS = frozenset({"grid", "numpy"})
+
+    def __init__(self, values: np.ndarray, origin: np.ndarray, h: float, lipschitz: float):
+        object.__setattr__(self, "transform", None)
+        object.__setattr__(self, "unsafe_bound_scale", 1.0)
+        object.__setattr__(self, "texture", None)
+        self._field = (values, origin, h)
+        self._L = lipschitz
+
+    def local_fd(self, m, x, y, z):
+        vals, origin, h = self._field
+        f = m.grid_lookup(vals, origin, h, x, y, z)
+        return f, f / self.local_lipschitz
+
+    @property
+    def local_lipschitz(self) -> float:
+        """Trilinear samples of an L-Lipschitz f: each partial within L, so |grad| <= sqrt(3) L."""
+        return math.sqrt(3.0) * self._L
+
+    def feature_sizes(self):
+        return ()
+
+    def local_bounds(self):
+        vals, origin, h = self._field
+        return origin, origin + h * (np.array(vals.shape) - 1)
+
+
 def supports(root: Node) -> frozenset:
-    out = frozenset({"analytic", "numpy", "grid"})
+    out = frozenset({"analytic", "numpy", "grid", "glsl"})
     for n in root.walk():
         out &= n.SUPPORTS
     return out

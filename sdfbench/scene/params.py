@@ -155,6 +155,13 @@ PARAMS: dict[str, Param] = {
         "or central differences of f always (the Shadertoy habit)",
         "--normals",
     ),
+    "shader": Param(
+        S.string,
+        None,
+        "shader: the user's GLSL raymarcher, a file defining bool trace(vec3 ro, vec3 rd, float tmin, "
+        "float tmax, out float t, out vec3 n, out int steps) with the scene's map in scope",
+        "--shader",
+    ),
     "mitsuba_field": Param(
         S.choice("sampled", "danielsson"),
         "sampled",

@@ -56,7 +56,10 @@ def prepare(
 
     p = resolve(method, scene.render, overrides)
     check_applicable(method, p)
-    if p.get("backend", "opencl") == "glsl":
+    backend = p.get("backend") or next(iter(m.backends))  # a method of one backend: that one
+    if m.backend(backend).shader == "shader.glsl":  # a user's raymarcher
+        from .glsl import prepare_shader as prep
+    elif backend == "glsl":
         from .glsl import prepare_glsl as prep
     elif m.preparation == "grid":
         from .grid import prepare_grid as prep
@@ -67,7 +70,7 @@ def prepare(
         m,
         size=size,
         device=device,
-        **({"gl_device": gl_device} if p.get("backend") == "glsl" else {}),
+        **({"gl_device": gl_device} if backend == "glsl" else {}),
         **overrides,
     )
 

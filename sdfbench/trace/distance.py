@@ -79,7 +79,7 @@ def grid_bytes(shape, method: str) -> int:
 
 
 def _program(rt, scene: Scene):
-    code = emit_scene(scene.shape)
+    code = emit_scene(scene.opencl_shape)
     prg = rt.build(
         program_source(code, *kernel_files(1))
     )  # an unlit scene's grid tracer builds the same
@@ -87,8 +87,12 @@ def _program(rt, scene: Scene):
 
 
 def sample_on_device(scene: Scene, grid: sampling.Grid, rt) -> np.ndarray:
-    """f (float32, (nx, ny, nz)) at the grid samples, evaluated by the scene's OpenCL code."""
+    """f (float32, (nx, ny, nz)) at the grid samples, evaluated by the scene's OpenCL code (a
+    scene with a GLSL map: its own f, in float64 on GL, rounded once)."""
     import pyopencl as cl
+
+    if scene.user_maps:
+        return sampling.sample(scene.f, grid).astype(np.float32)
 
     prg, pbuf = _program(rt, scene)
     out = rt.empty(grid.count * 4)

@@ -63,21 +63,27 @@ PART_LINES = 100_000  # part i of a program starts at line i * PART_LINES + 1 (`
 
 @dataclass(frozen=True)
 class Source:
-    """A whole GLSL program and its parts, for messages: `parts` lists the parts' names in
-    order, part i (from 1) numbered from line ``i * PART_LINES + 1`` (compilers report the
-    line; Mesa drops ``#line``'s source-string number); the generated scene code is the part
+    """A whole GLSL program and its parts, for messages: `parts` lists (name, the user's file or
+    None) in order, part i (from 1) numbered from line ``i * PART_LINES + 1`` (compilers report
+    the line; Mesa drops ``#line``'s source-string number); the generated scene code is the part
     named ``scene``."""
 
     text: str
     parts: tuple
     code: GLSLCode
 
-    def where(self, line: int) -> str:
-        """The part and line a compiler's line number names; in the generated code, the node."""
+    def part(self, line: int):
+        """(name, user file or None, the line within the part) of a compiler's line number."""
         i, local = divmod(line, PART_LINES)
         if not 1 <= i <= len(self.parts):
-            return f"header line {line}"
-        name = self.parts[i - 1]
+            return "header", None, line
+        return (*self.parts[i - 1], local)
+
+    def where(self, line: int) -> str:
+        """The part and line a compiler's line number names; in the generated code, the node."""
+        name, user, local = self.part(line)
+        if user is not None:
+            return f"{user.path}:{local}"
         if name != "scene":
             return f"{name} line {local}"
         node = self.code.node_at(local)
@@ -91,9 +97,11 @@ def program_source(
     normals: str = "gradient",
     common: bool = True,
     defines: dict | None = None,
+    raymarcher=None,
 ) -> Source:
     """The GLSL program of `scene` with the shader file `main` (``kernels/<main>``); `common`:
-    with ``common.glsl`` (the tracers' shared steps)."""
+    with ``common.glsl`` (the tracers' shared steps); `raymarcher`: a user's trace file
+    (`sdfbench.scene.glsl.UserGLSL`), after the scene's map (``sdfb_map``, its d)."""
     try:
         code = emit_glsl(scene.shape)
     except GLSLUnsupported as e:
@@ -109,14 +117,26 @@ def program_source(
     header += [
         "uniform int sdfb_row0, sdfb_rows;  // the chunk's first row and its rows (gl.Program)"
     ]
-    parts = [("scene.glsl", paths.kernel_text("scene.glsl")), ("scene", code.source)]
+    parts = [("scene.glsl", None, paths.kernel_text("scene.glsl"))]
+    parts += [
+        (u.path, u, u.float_source) for u in code.users
+    ]  # the users' maps, before their calls
+    parts.append(("scene", None, code.source))
     if common:
-        parts.append(("common.glsl", paths.kernel_text("common.glsl")))
-    parts.append((main, paths.kernel_text(main)))
+        parts.append(("common.glsl", None, paths.kernel_text("common.glsl")))
+    if raymarcher is not None:
+        parts.append(("map", None, MAP_WRAPPER))
+        parts.append((raymarcher.path, raymarcher, raymarcher.float_source))
+    parts.append((main, None, paths.kernel_text(main)))
     text = "\n".join(header) + "\n"
-    for i, (_, body) in enumerate(parts, 1):
+    for i, (_, _, body) in enumerate(parts, 1):
         text += f"#line {i * PART_LINES + 1}\n{body}\n"
-    return Source(text, tuple(name for name, _ in parts), code)
+    return Source(text, tuple((name, user) for name, user, _ in parts), code)
+
+
+# The scene's map as a raymarcher sees it: its distance bound d (`float map(vec3 p)` in the
+# user's file is renamed to this).
+MAP_WRAPPER = "float sdfb_map(const vec3 p) { float f, d; sdfb_scene_fd(p, f, d); return d; }"
 
 
 # a compiler's place in its log: Mesa's "0:LINE(COL)", NVIDIA's "0(LINE)"
@@ -182,10 +202,27 @@ def gl_worker(gl_device=None) -> gl.Worker:
     return gl.worker(gl_device)
 
 
-def _compile(w: gl.Worker, prog: gl.Program, src: Source) -> int:
+def _compile(
+    w: gl.Worker, prog: gl.Program, src: Source, timeout: float = gl.DEFAULT_TIMEOUT_S
+) -> int:
+    """The program prepared in the worker.  A compile error in a user's file is bad input (exit 2:
+    one ``FILE:LINE: message`` an error); elsewhere it is our bug (exit 1, the generated line and
+    the node it came from)."""
     try:
-        return w.prepare(prog)
-    except gl.GLCompileError as e:  # generated code that does not compile is our bug
+        return w.prepare(prog, timeout=timeout)
+    except gl.GLCompileError as e:
+        users = []
+        for m in re.finditer(r"[^\n]*\berror\b[^\n]*", e.log):
+            place = _PLACE.search(m.group())
+            if place:
+                name, user, local = src.part(int(place.group(1) or place.group(2)))
+                if user is not None:
+                    msg = m.group()[m.group().index("error") :].strip()
+                    users.append((user, f"{user.path}:{local}: {msg}"))
+        if users:
+            raise InputError(
+                users[0][0].path, "", "does not compile: " + "; ".join(line for _, line in users)
+            ) from None
         raise DeviceError(
             f"{prog.name}: the generated GLSL did not compile (an sdfbench bug):\n"
             f"{compile_message(src, e.log)}"
@@ -296,11 +333,12 @@ def prepare_glsl(
     size = tuple(size or scene.camera.size)
     W, H = size
     check_precision(scene, "float", method)
-    if "analytic" not in scene.supports and method.preparation is None:
+    need = method.needs_on("glsl")
+    if need not in scene.supports:
         raise InputError(
             scene.path,
             "shape",
-            "has a node that the analytic path cannot render (mesh: method grid only)",
+            f"has a node that the {need} path cannot render (mesh: method grid only)",
         )
     w = gl_worker(gl_device)
     check_loop_limit(scene, method, p, w)
@@ -397,3 +435,152 @@ def eval_glsl(scene: Scene, points: np.ndarray, *, gl_device=None) -> tuple:
     f, d = r.outputs["f"].ravel()[:n], r.outputs["d"].ravel()[:n]
     g = r.outputs["g"].reshape(-1, 3)[:n] if src.code.gradient else None
     return f, d, g
+
+
+SHADER_TIMEOUT_S = 30.0  # a user's GLSL (compile, one dispatch) ends by then (--shader-timeout)
+
+
+def shader_timeout() -> float:
+    """The time limit of users' GLSL: ``$SDFBENCH_SHADER_TIMEOUT`` (set by --shader-timeout),
+    else `SHADER_TIMEOUT_S`."""
+    import os
+
+    v = os.environ.get("SDFBENCH_SHADER_TIMEOUT")
+    return float(v) if v else SHADER_TIMEOUT_S
+
+
+def raymarcher(path: str, key: str = "--shader"):
+    """A user's raymarcher file read and checked (`sdfbench.scene.glsl.UserGLSL`, entry trace,
+    the scene's map in scope as ``map``)."""
+    import hashlib
+    from pathlib import Path
+
+    from ..fileio import read_input
+    from ..scene.glsl import UserGLSL
+
+    if not path:
+        raise InputError(
+            key,
+            "",
+            "give the raymarcher's file (--shader march.glsl, or [expect.shader].params.shader)",
+        )
+    p = str(Path(path).resolve())
+    content = read_input(p, "GLSL file", key)
+    try:
+        text = content.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise InputError(p, f"byte {e.start}", "is not UTF-8 text (a GLSL file is text)") from None
+    prefix = "r" + hashlib.sha256(content).hexdigest()[:8]
+    return UserGLSL(text, p, prefix, "trace", outside={"map": "sdfb_map"})
+
+
+def prepare_shader(
+    scene: Scene, method: Method, *, size=None, device=None, gl_device=None, **overrides
+) -> GLTrace:
+    """A user's raymarcher (`raymarcher`) as a method, over the scene's rays."""
+    p = P.resolve(method.name, scene.render, overrides)
+    size = tuple(size or scene.camera.size)
+    W, H = size
+    user = raymarcher(p.get("shader"))
+    if "glsl" not in scene.supports:
+        raise InputError(
+            scene.path, "shape", "has a node that GLSL cannot run (mesh: method grid only)"
+        )
+    w = gl_worker(gl_device)
+    src = program_source(
+        scene,
+        method.backend("glsl").shader,
+        raymarcher=user,
+        defines={"SDFB_USER_TRACE": user.entry_name},
+    )
+    buffers = {
+        BIND["CAM"]: scene.camera.with_size(size)
+        .cl_args(scene.bounds, p["t_max"])
+        .astype(np.float32),
+        BIND["P"]: src.code.params.astype(np.float32),
+    }
+    row_buffers = {
+        BIND["RAYS"]: ray_buffer(scene, size, p["t_max"], np.float32).reshape(H, W, RAY_STRIDE)
+    }
+    uniforms = {
+        "sdfb_ray_mode": 0,
+        "sdfb_eps": 0.0,
+        "sdfb_eps_rel": 0,
+        "sdfb_max_steps": 0,
+        "sdfb_h_normal": 0.0,
+    }
+    prog = gl.Program(
+        f"{user.path} on {scene.name}",
+        src.text,
+        size,
+        buffers=buffers,
+        row_buffers=row_buffers,
+        uniforms=uniforms,
+        outputs=OUTPUTS,
+        chunk_rows=CHUNK_ROWS,
+    )
+    t = time.perf_counter()
+    handle = _compile(w, prog, src, timeout=shader_timeout())
+    return ShaderTrace(
+        scene,
+        method,
+        {**p, "shader": user.path},
+        size,
+        w,
+        handle,
+        (time.perf_counter() - t) * 1e3,
+        user=user,
+        interval=_intervals(scene, size, p["t_max"]),
+    )
+
+
+def _intervals(scene: Scene, size, t_max: float) -> tuple:
+    """(tmin, tmax) (H, W) float64 of every ray: its entry into the bounds and its exit, from the
+    eye (tmin > tmax where it misses them)."""
+    W, H = size
+    r = ray_buffer(scene, size, t_max, np.float64).reshape(H, W, RAY_STRIDE)
+    return r[..., 6], r[..., 6] + r[..., 7]
+
+
+@dataclass
+class ShaderTrace(GLTrace):
+    """A user's raymarcher prepared: its frame checked as a foreign one is (t within each ray's
+    [tmin, tmax], unit normals), naming the user's file."""
+
+    user: object = None
+    interval: tuple = ()
+
+    @property
+    def name(self) -> str:
+        return f"{self.user.path} on {self.scene.name}"
+
+    def _run(self, warmup: int, repeats: int, read: bool) -> gl.Run:
+        r = self.worker.run(
+            self.handle,
+            warmup=warmup,
+            repeats=repeats,
+            read=read,
+            name=self.name,
+            timeout=shader_timeout(),
+        )
+        if self.first_ms is None:
+            self.first_ms = r.rounds_ms[0]
+        return r
+
+    def read(self, r: gl.Run) -> Frame:
+        frame = super().read(r)
+        lo, hi = self.interval
+        hit = frame.hit
+        t = frame.depth.astype(np.float64)
+        tol = 1e-5 * np.maximum(1.0, np.abs(hi))  # float32's rounding of the ray's t
+        out = hit & ((t < lo - tol) | (t > hi + tol))
+        if out.any():
+            y, x = np.argwhere(out)[0]
+            raise InputError(
+                self.user.path,
+                "trace",
+                f"returned t outside [tmin, tmax] at "
+                f"{int(out.sum())} pixels (first at row {y}, column {x}: t = {t[y, x]:.6g}, "
+                f"[{lo[y, x]:.6g}, {hi[y, x]:.6g}]): t is the distance from ro along rd",
+            )
+        return frame.check(self.user.path)

@@ -349,7 +349,7 @@ def scene_program(
             f"has a node that the {need} path cannot render (mesh: method grid only)",
         )
     code = emit_scene(
-        scene.shape,
+        scene.opencl_shape,  # a GLSL map's scene: its samples (OpenCL cannot run GLSL)
         double=double,
         packet=packet,
         texture=(scene.texture, *scene.bounds) if shading and scene.textured else None,
