@@ -37,7 +37,7 @@ GRID_STEPS_MEAN_RTOL = 0.03  # the grid tracer: mean step counts within this par
 def test_every_scene_gives_both_backends_the_same_statuses(scenes, name, method):
     sc = scenes[name]
     if method == "sphere" and "analytic" not in sc.supports:
-        with pytest.raises(InputError, match="analytic"):
+        with pytest.raises(InputError, match="mesh: method grid only"):
             trace.render(sc, method, size=SIZE, backend="glsl")
         return
     kw = {"res": 48} if method == "grid" else {}
