@@ -47,6 +47,16 @@ MESA_VENDOR = "50_mesa.json"
 KEPT_PROGRAMS = 8  # prepared programs a worker keeps (their buffers and outputs) at most
 
 
+USER_TIMEOUT_S = 30  # users' GLSL: a compile or one dispatch ends by then (--shader-timeout)
+
+
+def user_timeout() -> float:
+    """The time limit of a user's GLSL (a map or a raymarcher) in a compile or one dispatch:
+    ``$SDFBENCH_SHADER_TIMEOUT`` (what ``--shader-timeout`` sets), else `USER_TIMEOUT_S`."""
+    v = os.environ.get("SDFBENCH_SHADER_TIMEOUT")
+    return float(v) if v else float(USER_TIMEOUT_S)
+
+
 class GLError(DeviceError):
     """GL could not do the work (no context, a driver failure, a worker that died): exit 1."""
 

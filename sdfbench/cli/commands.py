@@ -47,6 +47,22 @@ GL_DEVICE_HELP = (
 )
 
 
+SHADER_TIMEOUT_HELP = (
+    "seconds a user's GLSL (a glsl map, a --shader raymarcher) may take to compile or in one "
+    "dispatch before it is stopped (default: $SDFBENCH_SHADER_TIMEOUT, else 30)"
+)
+
+
+def _seconds(text):
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not v > 0 or v == float("inf"):
+        raise InputError("--shader-timeout", "", f"expected a number of seconds > 0, got {text!r}")
+    return v
+
+
 def _render(sub):
     r = sub.add_parser("render", help="trace one frame")
     r.add_argument("scene", help="scene file (.toml)")
@@ -66,6 +82,7 @@ def _render(sub):
     r.add_argument("--size", help="WxH (default: the scene's camera size)")
     r.add_argument("--device", help=DEVICE_HELP)
     r.add_argument("--gl-device", help=GL_DEVICE_HELP)
+    r.add_argument("--shader-timeout", type=_seconds, metavar="S", help=SHADER_TIMEOUT_HELP)
     add_param_flags(r)
     r.set_defaults(func=cmd_render)
 
@@ -415,6 +432,7 @@ def _table(sub):
     )
     p.add_argument("--device", help=DEVICE_HELP)
     p.add_argument("--gl-device", help=GL_DEVICE_HELP)
+    p.add_argument("--shader-timeout", type=_seconds, metavar="S", help=SHADER_TIMEOUT_HELP)
     p.add_argument("--json", action="store_true", help="print JSON instead of the table")
     p.set_defaults(func=cmd_table)
 
@@ -482,6 +500,7 @@ def _bench(sub):
     )
     p.add_argument("--device", help=DEVICE_HELP)
     p.add_argument("--gl-device", help=GL_DEVICE_HELP)
+    p.add_argument("--shader-timeout", type=_seconds, metavar="S", help=SHADER_TIMEOUT_HELP)
     p.set_defaults(func=cmd_bench)
 
 
@@ -554,6 +573,7 @@ def _report(sub):
     )
     p.add_argument("--device", help=DEVICE_HELP)
     p.add_argument("--gl-device", help=GL_DEVICE_HELP)
+    p.add_argument("--shader-timeout", type=_seconds, metavar="S", help=SHADER_TIMEOUT_HELP)
     p.add_argument(
         "--width",
         type=image_width("--width"),

@@ -119,6 +119,10 @@ def _run(argv, debug: bool) -> int:
 
             vendor_file(args.gl_device)
             os.environ["SDFBENCH_GL_DEVICE"] = device_spec(args.gl_device)
+        if getattr(args, "shader_timeout", None):  # users' GLSL: read by every GL wait of theirs
+            import os
+
+            os.environ["SDFBENCH_SHADER_TIMEOUT"] = repr(args.shader_timeout)
         return int(args.func(args) or 0)
     except InputError as e:
         if debug:

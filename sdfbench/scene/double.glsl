@@ -104,8 +104,19 @@ double sdfb_dlog2(const double x) {
     return double(e) + sdfb_log_core(sdfb_log_split(x, e)) * sdfb_INVLN2;
 }
 
-// x^y = 2^(y log2 x), the product y (e + l) carried in two parts (fma gives each product's
-// rounding error exactly), so that a large result keeps its last bits (error ~ |y| ulps of l)
+// a b = p + err exactly (Dekker's product by Veltkamp's split: llvmpipe's double fma is not
+// fused, so fma(a, b, -p) would not give err); precise: no contraction or reassociation
+void sdfb_two_prod(const double a, const double b, out double p, out double err) {
+    precise double pp = a * b;
+    precise double ca = 134217729.0lf * a, cb = 134217729.0lf * b;  // 2^27 + 1
+    precise double ah = ca - (ca - a), al = a - ah, bh = cb - (cb - b), bl = b - bh;
+    precise double e = ((ah * bh - pp) + ah * bl + al * bh) + al * bl;
+    p = pp;
+    err = e;
+}
+
+// x^y = 2^(y log2 x), the product y (e + l) carried in two parts (each product's rounding
+// error exact), so that a large result keeps its last bits (error ~ |y| ulps of l)
 double sdfb_dpow(const double x, const double y) {
     if (y == 0.0lf || x == 1.0lf) return 1.0lf;
     if (isnan(x) || isnan(y) || x < 0.0lf) return sdfb_DNAN;
@@ -113,8 +124,9 @@ double sdfb_dpow(const double x, const double y) {
     if (isinf(x)) return y > 0.0lf ? sdfb_DINF : 0.0lf;
     int e;
     const double l = sdfb_log_core(sdfb_log_split(x, e)) * sdfb_INVLN2;
-    const double p1 = y * double(e), e1 = fma(y, double(e), -p1);
-    const double p2 = y * l, e2 = fma(y, l, -p2);
+    double p1, e1, p2, e2;
+    sdfb_two_prod(y, double(e), p1, e1);
+    sdfb_two_prod(y, l, p2, e2);
     const double t = p1 + p2;
     if (t >= 1024.0lf) return sdfb_DINF;
     if (t < -1075.0lf) return 0.0lf;

@@ -536,7 +536,6 @@ class UserGLSL:
 # -- the float64 evaluation (the truth of a glsl node) ---------------------------------------------
 EVAL_ROW = 1024  # points a row of the evaluation's item grid
 USER_LINE = 100_001  # the user's text starts at this line of the program (`#line`)
-DEFAULT_TIMEOUT_S = 30  # a user's map evaluated in float64 ends by then (--shader-timeout)
 
 
 def _double_program(user: UserGLSL) -> str:
@@ -606,7 +605,7 @@ def evaluate_double(user: UserGLSL, points: np.ndarray, timeout: float | None = 
         outputs={"f": gl.Output(4, "f8")},
     )
     w = gl.worker()
-    limit = timeout or DEFAULT_TIMEOUT_S
+    limit = timeout or gl.user_timeout()
     try:
         h = w.prepare(prog, timeout=limit)
     except gl.GLCompileError as e:

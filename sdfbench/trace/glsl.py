@@ -249,13 +249,21 @@ class GLTrace:
     passes: dict = field(default_factory=dict)  # none: GLSL renders geometry only
     lanes: int = 1
     first_ms: float | None = None  # the first dispatch's kernel time (llvmpipe compiles there)
+    timeout: float = gl.DEFAULT_TIMEOUT_S  # seconds a dispatch may take (users' GLSL: theirs)
 
     @property
     def name(self) -> str:
         return f"{self.method.name} tracer (GLSL) on {self.scene.name}"
 
     def _run(self, warmup: int, repeats: int, read: bool) -> gl.Run:
-        r = self.worker.run(self.handle, warmup=warmup, repeats=repeats, read=read, name=self.name)
+        r = self.worker.run(
+            self.handle,
+            warmup=warmup,
+            repeats=repeats,
+            read=read,
+            name=self.name,
+            timeout=self.timeout,
+        )
         if self.first_ms is None:
             self.first_ms = r.rounds_ms[0]
         return r
@@ -394,12 +402,13 @@ def prepare_glsl(
         outputs=OUTPUTS,
         chunk_rows=CHUNK_ROWS,
     )
-    handle = _compile(w, prog, src)
+    limit = gl.user_timeout() if scene.user_maps else gl.DEFAULT_TIMEOUT_S  # users' code: theirs
+    handle = _compile(w, prog, src, timeout=limit)
     build_ms = (time.perf_counter() - t) * 1e3
     if method.preparation == "grid":
         prep["upload_ms"] = build_ms  # the grid travels with the program
         prep["preprocess_ms"] += build_ms
-    return GLTrace(scene, method, p, size, w, handle, build_ms, prep=prep, grid=grid)
+    return GLTrace(scene, method, p, size, w, handle, build_ms, prep=prep, grid=grid, timeout=limit)
 
 
 def eval_glsl(scene: Scene, points: np.ndarray, *, gl_device=None) -> tuple:
@@ -427,26 +436,15 @@ def eval_glsl(scene: Scene, points: np.ndarray, *, gl_device=None) -> tuple:
         outputs=outs,
     )
     w = gl_worker(gl_device)
-    handle = _compile(w, prog, src)
+    limit = gl.user_timeout() if scene.user_maps else gl.DEFAULT_TIMEOUT_S
+    handle = _compile(w, prog, src, timeout=limit)
     try:
-        r = w.run(handle, name=prog.name)
+        r = w.run(handle, name=prog.name, timeout=limit)
     finally:
         w.release(handle)
     f, d = r.outputs["f"].ravel()[:n], r.outputs["d"].ravel()[:n]
     g = r.outputs["g"].reshape(-1, 3)[:n] if src.code.gradient else None
     return f, d, g
-
-
-SHADER_TIMEOUT_S = 30.0  # a user's GLSL (compile, one dispatch) ends by then (--shader-timeout)
-
-
-def shader_timeout() -> float:
-    """The time limit of users' GLSL: ``$SDFBENCH_SHADER_TIMEOUT`` (set by --shader-timeout),
-    else `SHADER_TIMEOUT_S`."""
-    import os
-
-    v = os.environ.get("SDFBENCH_SHADER_TIMEOUT")
-    return float(v) if v else SHADER_TIMEOUT_S
 
 
 def raymarcher(path: str, key: str = "--shader"):
@@ -520,7 +518,7 @@ def prepare_shader(
         chunk_rows=CHUNK_ROWS,
     )
     t = time.perf_counter()
-    handle = _compile(w, prog, src, timeout=shader_timeout())
+    handle = _compile(w, prog, src, timeout=gl.user_timeout())
     return ShaderTrace(
         scene,
         method,
@@ -531,6 +529,7 @@ def prepare_shader(
         (time.perf_counter() - t) * 1e3,
         user=user,
         interval=_intervals(scene, size, p["t_max"]),
+        timeout=gl.user_timeout(),
     )
 
 
@@ -553,19 +552,6 @@ class ShaderTrace(GLTrace):
     @property
     def name(self) -> str:
         return f"{self.user.path} on {self.scene.name}"
-
-    def _run(self, warmup: int, repeats: int, read: bool) -> gl.Run:
-        r = self.worker.run(
-            self.handle,
-            warmup=warmup,
-            repeats=repeats,
-            read=read,
-            name=self.name,
-            timeout=shader_timeout(),
-        )
-        if self.first_ms is None:
-            self.first_ms = r.rounds_ms[0]
-        return r
 
     def read(self, r: gl.Run) -> Frame:
         frame = super().read(r)
