@@ -9,6 +9,10 @@ Fixtures
     else one built at the scene's default resolution and kept in the result cache.  With
     ``strict=True`` only a valid golden reference will do (a project's own accuracy checks: a
     stale one fails, naming the command that rebuilds it).
+``sdf_render_shader(scene, shader, size=None)``
+    A user's GLSL raymarcher (a file defining ``bool trace(vec3 ro, vec3 rd, float tmin, float
+    tmax, out float t, out vec3 n, out int steps)``) rendered over the scene's rays, the scene's
+    map in scope: the `Frame` to judge (docs/glsl.md).  Skips where GL is missing.
 ``sdf_assert_close(test, reference, bounds)``
     `sdfbench.compare.testing.assert_frame_close`; when it fails, the two frames' depth and
     normal images and the depth-error heatmap are written to a folder named after the test under
@@ -65,6 +69,24 @@ def sdf_reference():
         return built[key]
 
     return get
+
+
+@pytest.fixture(scope="session")
+def sdf_render_shader():
+    from .scene.model import Scene, load
+    from .system import status
+    from .truth import golden
+
+    def render(scene, shader, size=None):
+        st = status("gl")
+        if not st.present:
+            pytest.skip(st.line())
+        from .trace import render as trace_render
+
+        sc = scene if isinstance(scene, Scene) else load(scene)
+        return trace_render(sc, "shader", shader=str(shader), size=size or golden.golden_size(sc))
+
+    return render
 
 
 def _failure_folder(request) -> Path:

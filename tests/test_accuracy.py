@@ -29,6 +29,8 @@ def _cases():
         sc = sdfbench.load(p)
         for method in sc.expect:
             for backend in METHODS[method].backends or [None]:
+                if METHODS[method].needs_on(backend) not in sc.supports:
+                    continue  # not run: this backend cannot run the scene (a GLSL map in OpenCL)
                 why = expectation(sc, method, backend)["known_limit"]  # [expect.M(.B)] known_limit
                 marks = [pytest.mark.xfail(reason=why, strict=True)] if why else []
                 name = f"{p.stem}-{method}" + (

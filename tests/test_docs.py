@@ -180,3 +180,49 @@ def test_citation_pattern():
     )
     found = [m.group(1) for m in CITATION.finditer(text)]
     assert found == ["DESIGN.md", "docs/design.md", "../README.md", "common.cl"]
+
+
+def test_the_glsl_walkthrough_runs_as_written(tmp_path, monkeypatch, capsys):
+    """docs/glsl.md from an empty folder: its files from its blocks (each block's first comment
+    names its file), its shell steps, the verdict it reports for the relative eps (the depth
+    check fails), then the fix and the pytest test it shows, run by pytest with the plugin."""
+    import re
+    import subprocess
+    import sys
+
+    from conftest import require
+
+    from sdfbench.cli.main import main
+
+    require("gl")
+    text = (ROOT / "docs" / "glsl.md").read_text()
+    monkeypatch.chdir(tmp_path)
+    for body in re.findall(r"```(?:glsl|toml)\n(.*?)```", text, re.S):
+        name = re.match(r"(?://|#) (\S+)", body).group(1)
+        (tmp_path / name).write_text(body)
+    for line in re.search(r"```sh\n(.*?)```", text, re.S).group(1).strip().splitlines():
+        assert main(line.split()[1:]) == 0, line
+    compare = capsys.readouterr().out
+    p99 = float(re.search(r"depth_interior +p50 \S+ +p95 \S+ +p99 (\S+)", compare).group(1))
+    assert p99 > 7.1e-4  # the relative eps fails the bound, as the page says
+    march = tmp_path / "march.glsl"
+    march.write_text(march.read_text().replace("d < 0.001 * t", "d < 1e-4"))  # the fix
+    (tmp_path / "test_mine.py").write_text(re.search(r"```python\n(.*?)```", text, re.S).group(1))
+    r = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pytest",
+            "-q",
+            "-p",
+            "no:cacheprovider",
+            "-p",
+            "no:xdist",
+            "test_mine.py",
+        ],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    assert r.returncode == 0 and "1 passed" in r.stdout, r.stdout[-2000:] + r.stderr[-2000:]

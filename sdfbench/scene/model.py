@@ -369,6 +369,7 @@ def _expect_entry(
     """One [expect.M] table (or [expect.M.B], a backend's own, where `backend` names it): its
     params, bounds, known_limit, slack, and the backends' own tables under "backends"."""
     given = {**tab.get("params", {}), **({"backend": backend} if backend else {})}
+    given = _shader_path(given, src)
     entry = {
         "params": params.check_params(
             S.table(given, f"{key}.params", src), method, f"{key}.params", src
@@ -410,6 +411,13 @@ def _expect_entry(
             raise InputError(src, f'{key}."{k}"', why)
         entry["bounds"][k] = S.nonnegative(v, f'{key}."{k}"', src)
     return entry
+
+
+def _shader_path(given: dict, src: str) -> dict:
+    """A ``shader`` parameter (a user's raymarcher) resolved against the scene file's folder."""
+    if isinstance(given.get("shader"), str):
+        given = {**given, "shader": str((Path(src).parent / given["shader"]).resolve())}
+    return given
 
 
 def expectation(scene: Scene, method: str, backend: str | None = None) -> dict | None:

@@ -16,7 +16,7 @@ import numpy as np
 from ..errors import InputError
 from ..scene.model import Scene
 
-SEGMENTS = 2000  # random segments through the bounds
+SEGMENTS = 2000  # random segments across the bounds
 STEPS = 64  # samples along each (slopes between neighbours)
 NEAR = 4000  # short segments about the samples nearest the surface
 NEAR_STEP = 1e-3  # their length, in units of the bounds' diagonal
@@ -43,18 +43,20 @@ def sampled_lipschitz(scene: Scene, seed: int = 0) -> tuple[float, np.ndarray]:
     rng = np.random.default_rng(seed)
     lo, hi = scene.bounds
     diag = float(np.linalg.norm(hi - lo))
-    a = rng.uniform(lo, hi, size=(SEGMENTS, 3))
-    v = rng.normal(size=(SEGMENTS, 3))
-    v *= (diag / STEPS) / np.linalg.norm(v, axis=-1, keepdims=True)
+    # segments between two points of the bounds (a box: the segment stays inside)
+    a, b = rng.uniform(lo, hi, size=(2, SEGMENTS, 3))
+    v = (b - a) / (STEPS - 1)
+    step = np.linalg.norm(v, axis=-1)
     p = a[:, None, :] + np.arange(STEPS)[None, :, None] * v[:, None, :]  # (S, STEPS, 3)
     f = scene.f(p)
-    slope = np.abs(np.diff(f, axis=1)) / (diag / STEPS)
+    slope = np.abs(np.diff(f, axis=1)) / np.maximum(step, 1e-300)[:, None]
     # near the surface: the samples of smallest |f|, each with a short segment of its own
     flat, fl = p.reshape(-1, 3), np.abs(f).ravel()
     near = flat[np.argsort(fl)[:NEAR]]
     w = rng.normal(size=near.shape)
     w *= (NEAR_STEP * diag) / np.linalg.norm(w, axis=-1, keepdims=True)
-    g = np.abs(scene.f(near + w) - scene.f(near)) / (NEAR_STEP * diag)
+    w = np.clip(near + w, lo, hi) - near  # kept in the bounds
+    g = np.abs(scene.f(near + w) - scene.f(near)) / np.maximum(np.linalg.norm(w, axis=-1), 1e-300)
     slopes = np.concatenate([slope.ravel(), g])
     mids = np.concatenate([(p[:, :-1] + 0.5 * v[:, None, :]).reshape(-1, 3), near + 0.5 * w])
     ok = np.isfinite(slopes)
@@ -88,4 +90,4 @@ def describe(record: dict | None) -> str:
     """``certified given L = 1 (sampled max 0.97)``, or "" for a scene with no declared constant."""
     if not record:
         return ""
-    return f"certified given L = {record['declared']:g} (sampled max {record['sampled_max']:.3g})"
+    return f"certified given L = {record['declared']:g} (sampled max {record['sampled_max']:.4g})"

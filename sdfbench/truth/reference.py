@@ -32,7 +32,7 @@ from ..scene import lighting, sampling, textures
 from ..scene.model import Scene
 from ..stats import stats
 from ..versions import library_versions
-from . import certify, closed_form
+from . import certify, closed_form, lipschitz
 
 
 def _stats4(a: np.ndarray) -> dict:
@@ -433,6 +433,9 @@ def reference_frame(
         flag="--size",
         fix="give a smaller --size (the reference is certified per pixel)",
     )
+    declared = lipschitz.check_declared(
+        scene
+    )  # a user's map: its constant checked, before any trust
     res = res or default_res(scene)
     mesh = mesh or exact_mesh(scene) or mesh_of(scene, res)
     exact = bool(mesh.info.get("exact"))
@@ -590,6 +593,8 @@ def reference_frame(
         if exact
         else certificate(scene, frame, size=size)
     )
+    if declared:  # "certified given L = 1 (sampled max 0.97)"
+        frame.meta["certificate"].update(lipschitz=declared, given=lipschitz.describe(declared))
     if "uv" in frame.extra:
         frame.meta["uv_texels"] = scene.texture.texels
     return frame
