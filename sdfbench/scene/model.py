@@ -368,7 +368,10 @@ def _expect_entry(
 ) -> dict:
     """One [expect.M] table (or [expect.M.B], a backend's own, where `backend` names it): its
     params, bounds, known_limit, slack, and the backends' own tables under "backends"."""
-    given = {**tab.get("params", {}), **({"backend": backend} if backend else {})}
+    given = {
+        **S.table(tab.get("params", {}), f"{key}.params", src),
+        **({"backend": backend} if backend else {}),
+    }
     given = _shader_path(given, src)
     entry = {
         "params": params.check_params(
