@@ -2,7 +2,7 @@
 1400x900, the page with everything folded, and one scene opened from the matrix; and the page's
 measures (folded height in screens, where the matrix ends, the folder's size).
 
-    python benchmarks/report_screens.py reports/latest --scene blobs --out docs/screens
+    python tools/report_screens.py reports/latest --scene blobs --out docs/screens
 """
 
 from __future__ import annotations

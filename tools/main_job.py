@@ -3,8 +3,8 @@ HEAD, with a new venv and empty pip, sdfbench and PoCL caches; then the same rep
 re-run).  Prints the install's and the report's seconds, the report's own phases (its page's "time
 taken" line: the untimed work first, then scenes, Table 1, speed/accuracy), the re-run's seconds and the report folder's size.
 
-    python benchmarks/main_job.py                  # one run, in a temporary folder
-    python benchmarks/main_job.py --runs 3 --jobs 1
+    python tools/main_job.py                  # one run, in a temporary folder
+    python tools/main_job.py --runs 3 --jobs 1
 
 Run it with nothing else on the machine: it measures wall time (nothing here is a timed test).
 """
@@ -18,18 +18,19 @@ import shutil
 import subprocess
 import sys
 import tempfile
-import time
 from pathlib import Path
+
+from sdfbench.bench.timing import command_ms
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def _timed(cmd: str, cwd: Path, env: dict) -> float:
-    t = time.perf_counter()
-    done = subprocess.run(cmd, shell=True, cwd=cwd, env=env, capture_output=True, text=True)
-    if done.returncode:
-        sys.exit(f"`{cmd}` exited {done.returncode}:\n{done.stderr[-2000:]}")
-    return time.perf_counter() - t
+    """Seconds of the shell command `cmd`; its failure ends the run with its stderr."""
+    try:
+        return command_ms(cmd, cwd=cwd, env=env) / 1e3
+    except subprocess.CalledProcessError as e:
+        sys.exit(f"`{cmd}` exited {e.returncode}:\n{e.stderr}")
 
 
 def one_run(folder: Path, jobs: int | None) -> dict:

@@ -9,17 +9,17 @@ their samples fell back; and where the worst pixels (above each row's p99) lie: 
 stretches (the reference's uv moves by more than 2 texels to the next pixel: the blends between
 blobs), or elsewhere.
 
-    python benchmarks/particle_uv.py [--res 64 128 256] [--scene scenes/textured-particle.toml]
+    python tools/particle_uv.py [--res 64 128 256] [--scene scenes/textured-particle.toml]
 """
 
 import argparse
-import time
 import tomllib
 from pathlib import Path
 
 import numpy as np
 
 import sdfbench
+from sdfbench.bench.timing import timed
 from sdfbench.compare.metrics import uv_metrics
 from sdfbench.scene import model as S
 from sdfbench.trace import particle, runtime
@@ -83,9 +83,8 @@ def main():
         sc = S.from_dict(r, source=str(path), base_dir=str(path.parent))
         build, ch = "-", None
         if res:
-            t = time.perf_counter()
-            ch = particle.with_channels(sc, rt).texture.channels
-            build = f"{time.perf_counter() - t:.2f}"
+            ms, textured = timed(particle.with_channels, sc, rt)
+            ch, build = textured.texture.channels, f"{ms / 1e3:.2f}"
         fr = sdfbench.render(sc, "sphere", size=size)
         both = fr.hit & ref.hit
         m = uv_metrics(fr, ref, both)

@@ -1,7 +1,7 @@
 """Derive the [expect] depth bounds of the bundled scenes from their certified golden references
-and print them beside today's bounds and the measured values (README, "Accuracy checks").
+and print them beside today's bounds and the measured values (docs/truth.md).
 
-    python benchmarks/derive_expect.py [--write] [scenes/NAME.toml ...]
+    python tools/derive_expect.py [--write] [scenes/NAME.toml ...]
 
 ``--write`` puts the derived depth_interior.p99 into each scene file's [expect.M] tables.
 

@@ -3,7 +3,7 @@ set in turn to each of a few hostile values, read as `report --from` reads it (t
 then `check_given`).  Each must be refused as bad input (InputError) or accepted; anything else
 (a crash) is counted and printed.
 
-    python benchmarks/hostile_from.py          # about 5 minutes on 2 cores
+    python tools/hostile_from.py          # about 5 minutes on 2 cores
 """
 
 from __future__ import annotations
