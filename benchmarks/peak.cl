@@ -1,4 +1,4 @@
-// The sphere tracer's step with nothing else (benchmarks/speed_goals.py): per work-item CHAINS
+// The sphere tracer's step with nothing else (benchmarks/roofline.py): per work-item CHAINS
 // independent packets of 16 rays in float16 lanes (set with -D CHAINS=N), every lane active for all
 // `steps` steps, no memory traffic inside the loop.  One step: p = o + t d (3 multiply-adds),
 // |p|^2 (1 mul, 2 multiply-adds), sqrt, the sphere's - r, the hit compare and select, t += d: 13

@@ -1,4 +1,4 @@
-// The roofline's peaks (benchmarks/speed_goals.py --only roofline), appended to a scene's packet
+// The roofline's peaks (benchmarks/roofline.py), appended to a scene's packet
 // program (the header, common.cl, the scene's generated code, lanes.cl, grid.cl and packet.cl):
 // each kernel is one tracer's own step with every lane busy and no memory traffic in its loop.
 //

@@ -20,7 +20,6 @@ import io
 import itertools
 import platform
 import sys
-import time
 import warnings
 
 import numpy as np
@@ -37,6 +36,7 @@ from ..trace import runtime as clrt
 from ..truth import golden
 from ..truth.reference import Caster, mesh_method_frame, mesh_of
 from ..versions import __version__, cpu_name, library_versions
+from .timing import Timing, timed, wall_ms
 
 QUICK = {
     "sphere": {"eps": [1e-2, 1e-3, 1e-4], "lanes": [1, 16]},
@@ -165,18 +165,14 @@ def measure_cell(
     else:
         from ..trace import prepare
 
-        t = time.perf_counter()
-        tr = prepare(scene, method, size=size, device=device, **params)
+        prepare_ms, tr = timed(prepare, scene, method, size=size, device=device, **params)
         # a preparation (the grid) is timed by its own parts; otherwise the program build and upload
-        pre_ms = tr.prep.get("preprocess_ms", (time.perf_counter() - t) * 1e3)
-        times = tr.time(repeats=repeats, warmup=1)
-        t = time.perf_counter()
-        frame = tr.run()
-        host_ms = (time.perf_counter() - t) * 1e3
-        q1, med, q3 = np.percentile(times, [25, 50, 75])
+        pre_ms = tr.prep.get("preprocess_ms", prepare_ms)
+        kernel = Timing(tr.time(repeats=repeats, warmup=1))
+        host_ms, frame = timed(tr.run)
         cell = {
-            "kernel_ms": float(med),
-            "kernel_iqr_ms": float(q3 - q1),
+            "kernel_ms": kernel.median,
+            "kernel_iqr_ms": kernel.iqr,
             "repeats": repeats,
             "host_ms": host_ms,
             "preprocess_ms": pre_ms,
@@ -185,7 +181,7 @@ def measure_cell(
         for (
             name
         ) in tr.passes:  # a lit scene's shadow rays and texture, timed apart from the primary rays
-            cell[f"{name}_ms"] = float(np.median(tr.time_pass(name, repeats=repeats)))
+            cell[f"{name}_ms"] = Timing(tr.time_pass(name, repeats=repeats)).median
     m = compare(frame, ref).to_dict()
     cell.update(
         {
@@ -209,23 +205,23 @@ def measure_cell(
 def _measure_mesh(scene: Scene, res: int, size, repeats: int):
     mesh = mesh_of(scene, res)  # a cell's preprocessing time is that of the build it uses
     caster = Caster(mesh)
-    rays = _frame_rays(scene, size)
-    _cast_ms(caster, *rays)  # warm-up
-    times = [_cast_ms(caster, *rays) for _ in range(repeats)]
+    rays = frame_rays(scene, size)
+    cast_ms(caster, *rays)  # warm-up
+    cast = Timing([cast_ms(caster, *rays) for _ in range(repeats)])
     frame = mesh_method_frame(
         scene, mesh, size, caster
     )  # judged by its own hits, not certified ones
-    q1, med, q3 = np.percentile(times, [25, 50, 75])
+    med = cast.median
     tm = mesh.info["timings"]
     pre = (tm["sampling_s"] + tm["marching_cubes_s"] + caster.build_s) * 1e3
     return (
         {
-            "kernel_ms": float(med),
-            "kernel_iqr_ms": float(q3 - q1),
+            "kernel_ms": med,
+            "kernel_iqr_ms": cast.iqr,
             "repeats": repeats,
-            "host_ms": float(med),
+            "host_ms": med,
             "preprocess_ms": pre,
-            "total_ms": pre + float(med),
+            "total_ms": pre + med,
             "sampling_ms": tm["sampling_s"] * 1e3,
             "marching_cubes_ms": tm["marching_cubes_s"] * 1e3,
             "triangles": int(len(mesh.faces)),
@@ -316,26 +312,16 @@ def speed_size(scene: Scene, device=None, repeats: int = 7) -> tuple[tuple[int, 
 
     method = next(m for m in ("sphere", "grid") if METHODS[m].needs in scene.supports)
     kw = {"lanes": 16}
-    over = float(
-        np.median(
-            prepare(scene, method, size=(1, 1), device=device, **kw).time(repeats=repeats, warmup=2)
-        )
-    )
+    over = Timing(prepare(scene, method, size=(1, 1), device=device, **kw).time(repeats, 2)).median
     caster = Caster(mesh_of(scene, max(QUICK["mesh"]["res"])))
     one = np.zeros((1, 3), np.float32), np.array([[0, 0, 1]], np.float32), np.zeros(1, np.float32)
-    embree_over = float(np.median([_cast_ms(caster, *one) for _ in range(repeats)]))
+    embree_over = Timing([cast_ms(caster, *one) for _ in range(repeats)]).median
     tried = []
     for w in SPEED_WIDTHS:
         size = golden.scaled_size(scene, w)
-        k = float(
-            np.median(
-                prepare(scene, method, size=size, device=device, **kw).time(
-                    repeats=repeats, warmup=1
-                )
-            )
-        )
-        rays = _frame_rays(scene, size)
-        e = float(np.median([_cast_ms(caster, *rays) for _ in range(repeats)]))
+        k = Timing(prepare(scene, method, size=size, device=device, **kw).time(repeats)).median
+        rays = frame_rays(scene, size)
+        e = Timing([cast_ms(caster, *rays) for _ in range(repeats)]).median
         share = max(over / k if k > 0 else 1.0, embree_over / e if e > 0 else 1.0)
         tried.append({"size": list(size), "kernel_ms": k, "embree_ms": e, "share": share})
         if share <= OVERHEAD_SHARE or size == golden.scaled_size(scene, SPEED_WIDTHS[-1]):
@@ -351,8 +337,9 @@ def speed_size(scene: Scene, device=None, repeats: int = 7) -> tuple[tuple[int, 
     }
 
 
-def _frame_rays(scene: Scene, size):
-    """(start, dir, far) float32 of the camera's rays at `size`, started at the bounds (as Embree gets them)."""
+def frame_rays(scene: Scene, size):
+    """(start, dir, far) of the camera's rays at `size`, started at the bounds, as Embree gets
+    them: (W * H, 3), (W * H, 3) and (W * H,) float32."""
     o, d = scene.camera.with_size(size).rays()
     o, d = o.reshape(-1, 3), d.reshape(-1, 3)
     t0, t1, ok = clip_to_bounds(scene.bounds, o, d)
@@ -360,10 +347,9 @@ def _frame_rays(scene: Scene, size):
     return (o + t0[:, None] * d).astype(np.float32), d.astype(np.float32), far
 
 
-def _cast_ms(caster, start, d, far) -> float:
-    t = time.perf_counter()
-    caster.cast(start, d, far)
-    return (time.perf_counter() - t) * 1e3
+def cast_ms(caster, start, d, far) -> float:
+    """Wall milliseconds of Embree casting the rays `frame_rays` gives (`Caster.cast`)."""
+    return wall_ms(caster.cast, start, d, far)
 
 
 def run_bench(
