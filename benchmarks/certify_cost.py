@@ -1,7 +1,8 @@
 """What certifying a reference costs, with and without the scene's segment bound in the marches
-(`sdfbench.truth.certify.march`'s `seg`): evaluations of f per ray (a segment bound counts as
-one) and seconds of `certify`, medians of `--repeats` runs, and how the two references differ
-(depth, bound, truth class per pixel).
+(`sdfbench.truth.certify.march`'s `seg`): the segment bound takes fewer evaluations of f a ray and
+less time for the same references.  Prints evaluations of f per ray (a segment bound counts as
+one) and the seconds of `certify` (the median of `--repeats` references, as each reference's
+metadata times it), and how the two references differ (depth, bound, truth class per pixel).
 
     python benchmarks/certify_cost.py blobs blob-field            # at the scenes' camera sizes
     python benchmarks/certify_cost.py blobs --size 1280x1024 --repeats 1
@@ -11,10 +12,10 @@ from __future__ import annotations
 
 import argparse
 import functools
-import statistics
 
 import numpy as np
 
+from sdfbench.bench.timing import Timing
 from sdfbench.frame import TRUTH_NAMES
 from sdfbench.scene import model
 from sdfbench.truth import certify, reference
@@ -28,7 +29,7 @@ def run(scene, size, mesh, segment: bool, repeats: int):
         frames = [reference.reference_frame(scene, size=size, mesh=mesh) for _ in range(repeats)]
     finally:
         certify.certify = plain
-    return frames[-1], statistics.median(f.meta["timings"]["certify_s"] for f in frames)
+    return frames[-1], Timing([f.meta["timings"]["certify_s"] for f in frames]).median
 
 
 def main() -> None:

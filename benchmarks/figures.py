@@ -1,24 +1,24 @@
 """Frame rates of the method's textured figures at their size, 1280x1024, beside the published ones
-(G. Liktor 2008, a GeForce 8600GTS; ours: PoCL on this CPU): the primary kernel, the shadow, texture
-and shading passes (kernel medians of 7 launches after warm-up, OpenCL profiling events), and the
-cost of the shadows as a fraction of the frame without them, and of the texture as a fraction of the
-untextured frame (the paper's figure 7: 24 fps textured against 70 untextured, +190%).
+(G. Liktor 2008, on a GeForce 8600GTS; ours on the device sdfbench runs on): the primary kernel, the
+shadow, texture and shading passes, the frame rate of all of them, and what the shadows cost as a
+share of the frame without them, and the texture of the untextured frame (the paper's figure 7:
+24 fps textured against 70 untextured, +190%).
 
     python benchmarks/figures.py [--size 1280x1024] [--repeats 7]
+
+Kernel medians of `--repeats` launches after warm-up, from OpenCL profiling events.
 """
 
 from __future__ import annotations
 
 import argparse
 import warnings
-from pathlib import Path
-
-import numpy as np
 
 import sdfbench
+from sdfbench import paths
+from sdfbench.bench.timing import Timing
 from sdfbench.trace import prepare
 
-HERE = Path(__file__).resolve().parent
 # (figure, scene, what the paper measured, its fps, our configurations)
 FIGURES = [
     (
@@ -59,8 +59,15 @@ FIGURES = [
 ]
 
 
-def median_ms(times):
-    return float(np.median(times))
+PASSES = ("shadow", "texture", "shade")
+
+
+def frame_ms(trace, repeats: int) -> dict:
+    """Median kernel ms of `trace`'s primary launch and of each of its `PASSES`."""
+    ms = {"primary": Timing(trace.time(repeats=repeats, warmup=1)).median}
+    for p in PASSES:
+        ms[p] = Timing(trace.time_pass(p, repeats=repeats)).median
+    return ms
 
 
 def main():
@@ -76,18 +83,16 @@ def main():
     )
     print("|---|---|---|---|---|---|---|---|---|---|---|")
     for fig, name, what, paper, configs in FIGURES:
-        sc = sdfbench.load(HERE.parent / "scenes" / f"{name}.toml")
+        sc = sdfbench.load(paths.bundled_scene(name))
         for m, kw in configs:
-            tr = prepare(sc, m, size=size, **kw)
-            primary = median_ms(tr.time(repeats=a.repeats, warmup=1))
-            shadow = median_ms(tr.time_pass("shadow", repeats=a.repeats))
-            texture = median_ms(tr.time_pass("texture", repeats=a.repeats))
-            shade = median_ms(tr.time_pass("shade", repeats=a.repeats))
-            full = primary + shadow + texture + shade
+            ms = frame_ms(prepare(sc, m, size=size, **kw), a.repeats)
+            full = sum(ms.values())
+            primary, shadow, texture = ms["primary"], ms["shadow"], ms["texture"]
             print(
-                f"| {fig} | {name} | {m} {kw} | {primary:.1f} | {shadow:.1f} | {texture:.1f} | {shade:.1f} | "
-                f"{1e3 / full:.1f} ({1e3 / primary:.1f}) | +{shadow / (full - shadow):.0%} | "
-                f"+{texture / (full - texture):.0%} | {paper:g} ({what}) |",
+                f"| {fig} | {name} | {m} {kw} | {primary:.1f} | {shadow:.1f} | {texture:.1f} | "
+                f"{ms['shade']:.1f} | {1e3 / full:.1f} ({1e3 / primary:.1f}) | "
+                f"+{shadow / (full - shadow):.0%} | +{texture / (full - texture):.0%} | "
+                f"{paper:g} ({what}) |",
                 flush=True,
             )
 

@@ -1,32 +1,27 @@
-"""A/B kernel times of two checkouts, interleaved, for a change that must not change speed.
+"""A/B kernel times of two checkouts: the new code's kernel time over the old code's, paired, so
+that a change of a few percent shows on a machine whose speed drifts by more within a minute.
 
-    python benchmarks/kernel_ab.py OLD_CHECKOUT NEW_CHECKOUT [--rounds 4] [--set packet|scalar]
-    python benchmarks/kernel_ab.py OLD_CHECKOUT NEW_CHECKOUT --batches 40 [--set packet|scalar]
+    python benchmarks/kernel_ab.py OLD_CHECKOUT NEW_CHECKOUT [--pairs 30] [--launches 5]
+                                   [--set packet|scalar] [--only TEXT ...]
 
-Each round runs one process per checkout (``PYTHONPATH=CHECKOUT``, the same venv), alternating,
-and each process measures a few configurations: kernel medians of 20 launches after 3 warm-ups,
-from OpenCL profiling events.  Prints, per configuration, every round's median for both, their
-medians, the largest IQR and the ratio new / old.  Works with checkouts from before the layout by
-stage (``sdfbench.tracers``) and after it (``sdfbench.trace``).
-
-``--batches N`` pairs finer, for changes of a few percent on a machine whose speed drifts by more
-within a minute: per configuration, one process per checkout stays up, and the two take turns
-(alternating which goes first) at batches of 5 launches, N times; it prints the median of the N
-ratios new / old and their interquartile range (5% changes showed as ratios with an IQR of about
-0.02, where the rounds' medians moved by 10%).
+Per configuration, one resident process a checkout (`sdfbench.bench.timing.Resident`, run in the
+checkout with it on ``PYTHONPATH``, the same Python) prepares the trace and warms it up; then the
+two take turns, the one going first alternating, at batches of `--launches` launches, `--pairs`
+times (`sdfbench.bench.timing.paired_ratio`).  A batch's time is the median of its launches'
+kernel ms from OpenCL profiling events.  Prints both sides' medians and the median of the paired
+ratios new / old with their IQR.  Each side must import the sdfbench of its own checkout, or the
+run stops; checkouts from before the layout by stage (``sdfbench.tracers``) work too.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
-import statistics
-import subprocess
-import sys
 from pathlib import Path
 
-CONFIGS = {  # packet: the 16-lane kernels of the speed goals; scalar: one ray a work-item
+from sdfbench.bench.timing import Resident, checkout_env, paired_ratio
+
+CONFIGS = {  # packet: the 16-lane kernels of benchmarks/vs_embree.py; scalar: one ray a work-item
     "packet": (
         ("sphere", (1024, 1024), "sphere", {"lanes": 16}),
         ("blobs", (640, 512), "sphere", {"lanes": 16}),
@@ -40,134 +35,65 @@ CONFIGS = {  # packet: the 16-lane kernels of the speed goals; scalar: one ray a
         ("sphere", (640, 512), "sphere", {}),
     ),
 }
+SCENES = Path(__file__).resolve().parent.parent / "scenes"
 
-
-def prepared(scenes_dir: Path, scene: str, size, method: str, kw: dict):
-    """One configuration's `Trace`, from whichever layout the checkout on the path has."""
-    import sdfbench
-
-    try:
-        from sdfbench.trace import prepare
-    except ImportError:
-        from sdfbench.tracers import prepare
-    return prepare(
-        sdfbench.load(Path(scenes_dir) / f"{scene}.toml"), method, size=tuple(size), **kw
-    )
-
-
-def measure(scenes_dir: Path, which: str = "packet") -> dict:
-    import numpy as np
-
-    out = {}
-    for scene, size, method, kw in CONFIGS[which]:
-        tr = prepared(scenes_dir, scene, size, method, kw)
-        q1, med, q3 = np.percentile(tr.time(repeats=20, warmup=3), [25, 50, 75])
-        out[f"{scene} {size[0]}x{size[1]} {method} {kw}"] = (float(med), float(q3 - q1))
-    return out
-
-
-# the --batches mode's resident process: argv[1] this folder, argv[2] the configuration
-SERVER = """
+# The resident side: argv[1] is the configuration; it needs nothing of this checkout's sdfbench.
+RESIDENT = """
 import json, statistics, sys
-sys.path.insert(0, sys.argv[1])
+from pathlib import Path
 import sdfbench
-from kernel_ab import prepared
-tr = prepared(*json.loads(sys.argv[2]))
-tr.time(repeats=3, warmup=2)
-print(sdfbench.__file__, flush=True)
-for line in sys.stdin:
-    print(json.dumps(statistics.median(tr.time(repeats=int(line), warmup=1))), flush=True)
+try:
+    from sdfbench.trace import prepare
+except ImportError:  # a checkout from before the layout by stage
+    from sdfbench.tracers import prepare
+scene, size, method, kw = json.loads(sys.argv[1])
+trace = prepare(sdfbench.load(Path(scene)), method, size=tuple(size), **kw)
+trace.time(repeats=3, warmup=2)
+READY = sdfbench.__file__
+
+def measure(n):
+    return statistics.median(trace.time(repeats=n, warmup=1))
 """
 
 
-def paired(old: Path, new: Path, scenes: Path, which: str, batches: int) -> None:
-    """The --batches mode: per configuration, two resident processes taking turns."""
-    for scene, size, method, kw in CONFIGS[which]:
-        procs = []
-        for checkout in (old, new):
-            p = subprocess.Popen(
-                [
-                    sys.executable,
-                    "-c",
-                    SERVER,
-                    str(Path(__file__).parent),
-                    json.dumps([str(scenes), scene, size, method, kw]),
-                ],
-                env=dict(os.environ, PYTHONPATH=str(checkout)),
-                cwd=checkout,
-                text=True,
-                stdin=subprocess.PIPE,
-                stdout=subprocess.PIPE,
-            )
-            if not Path(p.stdout.readline().strip()).resolve().is_relative_to(checkout):
-                raise SystemExit(f"{checkout}: imported another checkout's sdfbench")
-            procs.append(p)
-        times = ([], [])
-        for b in range(batches):
-            for j in (0, 1) if b % 2 == 0 else (1, 0):
-                procs[j].stdin.write("5\n")
-                procs[j].stdin.flush()
-                times[j].append(json.loads(procs[j].stdout.readline()))
-        for p in procs:
-            p.stdin.close()
-            p.wait()
-        r = sorted(n / o for o, n in zip(*times))
-        q = len(r) // 4
-        print(
-            f"{scene} {size[0]}x{size[1]} {method} {kw}\n  old {statistics.median(times[0]):.2f} ms, new "
-            f"{statistics.median(times[1]):.2f} ms; new/old {statistics.median(r):.3f} (IQR {r[q]:.3f}-{r[-q - 1]:.3f}, "
-            f"{batches} batches)"
-        )
+def label(scene: str, size, method: str, kw: dict) -> str:
+    return f"{scene} {size[0]}x{size[1]} {method} {kw}"
+
+
+def resident(checkout: Path, config: tuple) -> Resident:
+    """A resident process of `checkout` serving one configuration's batches."""
+    scene, size, method, kw = config
+    r = Resident(
+        RESIDENT,
+        [json.dumps([str(SCENES / f"{scene}.toml"), size, method, kw])],
+        env=checkout_env(checkout),
+        cwd=checkout,  # python -c puts the working folder first on sys.path
+    )
+    if not Path(r.ready).resolve().is_relative_to(checkout):
+        r.close()
+        raise SystemExit(f"{checkout}: imported {r.ready}, another checkout's sdfbench")
+    return r
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("old")
-    ap.add_argument("new")
-    ap.add_argument("--rounds", type=int, default=4)
+    ap.add_argument("old", type=Path)
+    ap.add_argument("new", type=Path)
+    ap.add_argument("--pairs", type=int, default=30, help="batches each side runs")
+    ap.add_argument("--launches", type=int, default=5, help="launches a batch")
     ap.add_argument("--set", choices=sorted(CONFIGS), default="packet", help="which configurations")
     ap.add_argument(
-        "--batches", type=int, default=0, help="pair by batches of launches in resident processes"
+        "--only", action="append", help="configurations whose label holds TEXT (repeatable)"
     )
     args = ap.parse_args()
-    scenes = Path(__file__).resolve().parent.parent / "scenes"
-    if args.batches:
-        return paired(
-            Path(args.old).resolve(), Path(args.new).resolve(), scenes, args.set, args.batches
-        )
-    runs = {"old": [], "new": []}
-    for _ in range(args.rounds):
-        for which in ("old", "new"):
-            checkout = Path(getattr(args, which)).resolve()
-            env = dict(os.environ, PYTHONPATH=str(checkout))
-            code = (
-                f"import json, sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); import sdfbench; "
-                f"from kernel_ab import measure; from pathlib import Path; "
-                f"print(sdfbench.__file__); print(json.dumps(measure(Path({str(scenes)!r}), {args.set!r})))"
-            )
-            # run in the checkout: `python -c` puts the working directory first on sys.path, so from
-            # another checkout's root that one's package would be imported instead (it was)
-            r = subprocess.run(
-                [sys.executable, "-c", code],
-                env=env,
-                cwd=checkout,
-                capture_output=True,
-                text=True,
-                check=True,
-            )
-            lines = r.stdout.strip().splitlines()
-            if not Path(lines[-2]).resolve().is_relative_to(checkout):
-                raise SystemExit(f"{which}: imported {lines[-2]}, not the checkout {checkout}")
-            runs[which].append(json.loads(lines[-1]))
-    for key in runs["old"][0]:
-        o = [r[key][0] for r in runs["old"]]
-        n = [r[key][0] for r in runs["new"]]
-        iqr = max(r[key][1] for r in runs["old"] + runs["new"])
-        print(
-            f"{key}\n  old {' '.join(f'{v:.2f}' for v in o)}  new {' '.join(f'{v:.2f}' for v in n)} ms; "
-            f"medians {statistics.median(o):.2f} / {statistics.median(n):.2f}, largest IQR {iqr:.2f}, "
-            f"new/old {statistics.median(n) / statistics.median(o):.3f}"
-        )
+    old, new = args.old.resolve(), args.new.resolve()
+    for config in CONFIGS[args.set]:
+        name = label(*config)
+        if args.only and not any(t in name for t in args.only):
+            continue
+        with resident(old, config) as a, resident(new, config) as b:
+            r = paired_ratio(a.batch(args.launches), b.batch(args.launches), args.pairs)
+        print(f"{name}\n  old {r.a}, new {r.b}; new / old {r}", flush=True)
 
 
 if __name__ == "__main__":

@@ -1,51 +1,44 @@
-"""Where the 16-lane kernels' time goes, and the normals' error, for docs/performance.md's roofline
-section (issue 27).  Kernel medians from OpenCL profiling events after warm-up (`Trace.time`),
-the configurations of each part interleaved, `--rounds` rounds:
+"""Where the 16-lane kernels' time goes: the sphere tracer on the sphere at 1024^2 and the grid
+tracer on the blobs at 640x512 (res 64, 10 iterations, 4 resumes), each in full and with phases
+taken out, and both at several work-group sizes.
 
-1. phases: the sphere tracer on the sphere at 1024^2 in full, with one step a ray and with none
-   (no hits, no normals: the frame's fixed cost, its rays made in the kernel or read from the
-   host's buffer); the grid tracer on the blobs at 640x512 (res 64, 10
-   iterations, 4 resumes) with its default regula falsi, one evaluation of it, and none;
-2. work-groups: both kernels at work-group sizes 1, 2, 4, 8 and 4x2 (one is what the runtime uses);
-3. normals: on the bundled blob scenes, the angle (radians, the chord) between each hit's normal
-   and the unit gradient of numpy's float64 f by central differences there, with the analytic
-   gradient (`Node.fgrad`) and with the six-evaluation central differences it replaced.
+    python benchmarks/kernel_phases.py [--repeats 20] [--only phases|workgroups]
 
-    python benchmarks/kernel_phases.py [--rounds 3] [--only phases|workgroups|normals]
+1. phases: the sphere tracer in full, with one step a ray and with none (no hits, no normals: the
+   frame's fixed cost, its rays made in the kernel or read from the host's buffer); the grid
+   tracer with its default regula falsi, one evaluation of it, and none;
+2. work-groups: both kernels at work-group sizes of 1, 2, 4, 8 and 4x2 work-items (the first is
+   the runtime's).
+
+Kernel medians (IQR) from OpenCL profiling events, the configurations of each part interleaved
+(`sdfbench.bench.timing.interleaved`: a warm-up each, then `--repeats` rounds).
 """
 
 from __future__ import annotations
 
 import argparse
-import statistics
 import warnings
-from pathlib import Path
-
-import numpy as np
 
 import sdfbench
-from sdfbench.trace import prepare, render
+from sdfbench import paths
+from sdfbench.bench.timing import interleaved
+from sdfbench.trace import prepare, tracer
 from sdfbench.trace import runtime as clrt
 
-SCENES = Path(__file__).resolve().parent.parent / "scenes"
-GRID = {"lanes": 16, "res": 64, "iters": 10, "resumes": 4}
+SPHERE = {"size": (1024, 1024), "lanes": 16}
+GRID = {"size": (640, 512), "lanes": 16, "res": 64, "iters": 10, "resumes": 4}
 
 
-def _medians(traces: dict, rounds: int) -> None:
-    for _ in range(rounds):
-        print(
-            "  "
-            + ", ".join(
-                f"{k} {statistics.median(t.time(repeats=10, warmup=2)):.2f} ms"
-                for k, t in traces.items()
-            )
-        )
+def print_times(traces: dict, repeats: int) -> None:
+    times = interleaved(
+        {k: lambda t=t: t.time(repeats=1, warmup=0)[0] for k, t in traces.items()}, repeats
+    )
+    for k, t in times.items():
+        print(f"  {k:28} {t}")
 
 
-def _host_rays(make):
-    """make() with the rays read from the host's buffer (ray_mode 0) instead of made in the kernel."""
-    from sdfbench.trace import tracer
-
+def host_rays(make):
+    """make() with the rays read from the host's buffer (ray mode 0) instead of made in the kernel."""
     mode = tracer.ray_mode
     tracer.ray_mode = lambda scene, p: 0
     try:
@@ -54,97 +47,59 @@ def _host_rays(make):
         tracer.ray_mode = mode
 
 
-def phases(rounds: int) -> None:
-    sphere, blobs = (sdfbench.load(SCENES / f"{n}.toml") for n in ("sphere", "blobs"))
+def phases(sphere, blobs, repeats: int) -> None:
     traces = {
-        "sphere 1024^2": prepare(sphere, "sphere", size=(1024, 1024), lanes=16),
-        "sphere, one step a ray": prepare(
-            sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=1
+        "sphere 1024^2": prepare(sphere, "sphere", **SPHERE),
+        "sphere, one step a ray": prepare(sphere, "sphere", **SPHERE, max_steps=1),
+        "sphere, no step": prepare(sphere, "sphere", **SPHERE, max_steps=0),
+        "sphere, no step, host rays": host_rays(
+            lambda: prepare(sphere, "sphere", **SPHERE, max_steps=0)
         ),
-        "sphere, no step": prepare(sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=0),
-        "sphere, no step, host rays": _host_rays(
-            lambda: prepare(sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=0)
-        ),
-        "grid": prepare(blobs, "grid", size=(640, 512), **GRID),
-        "grid, refine_iters 1": prepare(blobs, "grid", size=(640, 512), **GRID, refine_iters=1),
-        "grid, refine_iters 0": prepare(blobs, "grid", size=(640, 512), **GRID, refine_iters=0),
+        "grid": prepare(blobs, "grid", **GRID),
+        "grid, refine_iters 1": prepare(blobs, "grid", **GRID, refine_iters=1),
+        "grid, refine_iters 0": prepare(blobs, "grid", **GRID, refine_iters=0),
     }
-    steps = {k: t.run() for k, t in traces.items()}
-    hits = int(steps["grid"].hit.sum())
-    refine = int(steps["grid"].steps.sum() - steps["grid, refine_iters 0"].steps.sum())
+    full, none = traces["grid"].run(), traces["grid, refine_iters 0"].run()
+    hits, refine = int(full.hit.sum()), int(full.steps.sum() - none.steps.sum())
     print(
-        f"phases: the grid's regula falsi {refine} evaluations of f over {hits} hits ({refine / hits:.1f} a hit)"
+        f"phases (the grid's regula falsi: {refine} evaluations of f over {hits} hits, "
+        f"{refine / hits:.1f} a hit)"
     )
-    _medians(traces, rounds)
+    print_times(traces, repeats)
 
 
-def workgroups(rounds: int) -> None:
-    rt = clrt.runtime(None)
-    sphere, blobs = (sdfbench.load(SCENES / f"{n}.toml") for n in ("sphere", "blobs"))
-    cls, used = type(rt), type(rt).packet_local_size
-    print(f"work-groups (the runtime's: {rt.packet_local_size})")
+def workgroups(sphere, blobs, repeats: int) -> None:
+    cls = type(clrt.runtime(None))
+    used = cls.packet_local_size
+    print(f"work-groups (the runtime's: {clrt.runtime(None).packet_local_size})")
     try:
         for wg in [(1, 1), (2, 1), (4, 1), (8, 1), (4, 2)]:
             cls.packet_local_size = property(lambda self, wg=wg: wg)
             print(f" {wg}")
-            _medians(
+            print_times(
                 {
-                    "sphere 1024^2": prepare(sphere, "sphere", size=(1024, 1024), lanes=16),
-                    "sphere, one step a ray": prepare(
-                        sphere, "sphere", size=(1024, 1024), lanes=16, max_steps=1
-                    ),
-                    "grid": prepare(blobs, "grid", size=(640, 512), **GRID),
+                    "sphere 1024^2": prepare(sphere, "sphere", **SPHERE),
+                    "sphere, one step a ray": prepare(sphere, "sphere", **SPHERE, max_steps=1),
+                    "grid": prepare(blobs, "grid", **GRID),
                 },
-                rounds,
+                repeats,
             )
     finally:
         cls.packet_local_size = used
 
 
-def _normal_error(scene, method, kw) -> np.ndarray:
-    fr = render(scene, method, size=(160, 120), **kw)
-    o, d = scene.camera.with_size((160, 120)).rays()
-    p = (o + fr.depth[..., None].astype(float) * d)[fr.hit]
-    h = 1e-6
-    g = np.stack([(scene.f(p + h * e) - scene.f(p - h * e)) / (2 * h) for e in np.eye(3)], -1)
-    g /= np.linalg.norm(g, axis=-1, keepdims=True)
-    return np.linalg.norm(fr.normal[fr.hit] - g, axis=-1)
-
-
-def normals() -> None:
-    from sdfbench.scene.nodes import Node
-
-    print("normals: angle to numpy's float64 gradient (rad), p99 / max")
-    analytic = Node.__dict__["has_gradient"]
-    for name in ("blobs", "blob-field"):
-        for method, kw in (("sphere", {}), ("sphere", {"lanes": 16}), ("grid", {"lanes": 16})):
-            row = []
-            for label in ("analytic", "central differences"):
-                if (
-                    label != "analytic"
-                ):  # every tree without a gradient: the kernels' six evaluations
-                    Node.has_gradient = property(lambda self: False)
-                try:
-                    err = _normal_error(sdfbench.load(SCENES / f"{name}.toml"), method, kw)
-                finally:
-                    Node.has_gradient = analytic
-                row.append(f"{label} {np.percentile(err, 99):.2g} / {err.max():.2g}")
-            print(f"  {name} {method} {kw}: " + ", ".join(row))
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--rounds", type=int, default=3)
-    ap.add_argument("--only", choices=("phases", "workgroups", "normals"))
+    ap.add_argument("--repeats", type=int, default=20)
+    ap.add_argument("--only", choices=("phases", "workgroups"))
     a = ap.parse_args()
     warnings.simplefilter("ignore")
     print(f"device: {clrt.runtime(None).name}")
+    sphere, blobs = (sdfbench.load(paths.bundled_scene(n)) for n in ("sphere", "blobs"))
     if a.only in (None, "phases"):
-        phases(a.rounds)
+        phases(sphere, blobs, a.repeats)
     if a.only in (None, "workgroups"):
-        workgroups(a.rounds)
-    if a.only in (None, "normals"):
-        normals()
+        workgroups(sphere, blobs, a.repeats)
 
 
 if __name__ == "__main__":

@@ -3,8 +3,8 @@ the packets run (each packet runs as long as its slowest lane), for packets of 1
 row) and of 4 x 4 (a tile, what packet.cl traces), and for the work-item's pair of tiles one
 above the other (packet.cl steps both until both are done).  Step counts are per ray, so this is
 a property of the scene and the tracer, not of the device.  Also the bound on refilling at the
-packet's grain (issue 27, lane refill): a work-item with a column of q tiles and two packet slots,
-each slot taking the next tile when its packet ends, against the pairs' loop iterations.
+packet's grain: a work-item with a column of q tiles and two packet slots, each slot taking the
+next tile when its packet ends, against the pairs' loop iterations.
 
     python benchmarks/lane_utilisation.py
 """
@@ -12,6 +12,7 @@ each slot taking the next tile when its packet ends, against the pairs' loop ite
 import numpy as np
 
 import sdfbench
+from sdfbench import paths
 
 
 def utilisation(steps: np.ndarray, tx: int, ty: int) -> float:
@@ -44,7 +45,7 @@ def refill_gain(steps: np.ndarray, q: int) -> float:
 
 def main():
     for name, size in (("sphere", (1024, 1024)), ("flat-faces", (640, 480)), ("csg", (640, 480))):
-        sc = sdfbench.load(f"scenes/{name}.toml")
+        sc = sdfbench.load(paths.bundled_scene(name))
         fr = sdfbench.render(sc, "sphere", size=size)
         print(
             f"{name} {size[0]}x{size[1]}: steps mean {fr.steps.mean():.2f}, p99 {np.percentile(fr.steps, 99):.0f}, "

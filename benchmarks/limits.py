@@ -1,4 +1,6 @@
-"""The measurements behind two input limits (sdfbench/scene/model.py MAX_NODES, blob cell lists):
+"""The measurements behind two input limits: the program build time grows with the node count
+(sdfbench/scene/model.py MAX_NODES), and blob cell lists keep time and memory in check for large
+blob counts.
 
     python benchmarks/limits.py nodes 64 128 256 512     # program build time against node count
     python benchmarks/limits.py blobs 10000 100000       # time and peak memory against blob count
@@ -11,10 +13,10 @@ process for a clean figure).
 
 import resource
 import sys
-import time
 
 import numpy as np
 
+from sdfbench.bench.timing import timed, wall_ms
 from sdfbench.scene.model import from_dict
 from sdfbench.trace import prepare
 
@@ -28,11 +30,8 @@ def nodes(n: int) -> str:
         for _ in range(n)
     ]
     sc = from_dict({"camera": CAMERA, "shape": {"type": "union", "children": kids}})
-    t = time.perf_counter()
-    prepare(sc, "sphere")
-    t1 = time.perf_counter()
-    prepare(sc, "sphere", lanes=16)
-    return f"{n + 1} nodes: scalar build {t1 - t:.1f} s, 16-lane build {time.perf_counter() - t1:.1f} s"
+    scalar, packet = wall_ms(prepare, sc, "sphere"), wall_ms(prepare, sc, "sphere", lanes=16)
+    return f"{n + 1} nodes: scalar build {scalar / 1e3:.1f} s, 16-lane build {packet / 1e3:.1f} s"
 
 
 def blobs(n: int) -> str:
@@ -45,10 +44,12 @@ def blobs(n: int) -> str:
             },
         }
     )
-    t = time.perf_counter()
-    fr = prepare(sc, "sphere").run()
+    ms, fr = timed(lambda: prepare(sc, "sphere").run())
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6
-    return f"{n} blobs: prepare + render {time.perf_counter() - t:.1f} s, peak RSS {peak:.2f} GB, {int(fr.hit.sum())} hits"
+    return (
+        f"{n} blobs: prepare + render {ms / 1e3:.1f} s, peak RSS {peak:.2f} GB, "
+        f"{int(fr.hit.sum())} hits"
+    )
 
 
 if __name__ == "__main__":

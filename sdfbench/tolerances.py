@@ -17,8 +17,9 @@ BOUNDS_PAD_FRACTION = 1e-3
 # away keeps its normals.  On a smooth surface the difference's truncation error grows as
 # h^2 / size^2 and its rounding as u |x| / h, which balance near h = u^(1/3) size (u the unit
 # roundoff: 2^-24, 2^-53); a crease (CSG) blurs the normals of a band h wide, so h is a quarter of
-# that: at golden size, sphere tracing's normal p99 on csg is 2.9 degrees at u^(1/3), 0.05 at a
-# quarter of it, while the sphere's stays 0.05 (`python benchmarks/normal_step.py 8 10 12`).
+# that: at golden size, sphere tracing's normal p99 on csg is 5.0 degrees at u^(1/3), 0.06 at a
+# quarter of it, while the sphere's stays 0.05 (so csg's normal_deg.p99 bound, which
+# tests/test_accuracy.py checks, would fail at u^(1/3)).
 NORMAL_H_ROOT = {"float": 2.0**-10, "double": 2.0**-20}
 # The floor keeps the difference's rounding (a few ulps of |x| over 2 h) within about 1% of it where
 # the feature is small against the coordinates: thin-plate (0.004 thick at |x| ~ 1) at 16 ulps had

@@ -1,14 +1,19 @@
 """The timing module every benchmark uses (`sdfbench.bench.timing`): its statistics, the order it
-runs workloads in, its paired ratios (in this process and through resident processes).  No
-assertion here depends on how fast the machine is."""
+runs workloads in, its paired ratios (in this process and through resident processes), and the
+benchmark and tool scripts' use of it.  No assertion here depends on how fast the machine is."""
 
+import ast
+import importlib
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 from sdfbench.bench import timing
+
+SCRIPTS = sorted([*(ROOT / "benchmarks").glob("*.py"), *(ROOT / "tools").glob("*.py")])
 
 
 def test_median_and_iqr_are_numpys():
@@ -104,3 +109,50 @@ def test_command_ms_times_a_command_and_reports_its_failure():
     with pytest.raises(subprocess.CalledProcessError) as e:
         timing.command_ms(f"{sys.executable} -c 'import sys; sys.exit(\"no\")'")
     assert e.value.returncode == 1 and "no" in e.value.stderr
+
+
+def _imports(tree):
+    """(module, names imported from it, the local names they are bound to) of each import of
+    sdfbench in `tree`."""
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("sdfbench"):
+            yield (
+                node.module,
+                [a.name for a in node.names],
+                [a.asname or a.name for a in node.names],
+            )
+        elif isinstance(node, ast.Import):
+            for a in node.names:
+                if a.name.startswith("sdfbench"):
+                    yield a.name, [], [a.asname or a.name.split(".")[0]]
+
+
+@pytest.mark.parametrize("path", SCRIPTS, ids=[f"{p.parent.name}/{p.name}" for p in SCRIPTS])
+def test_scripts_state_their_command_and_time_through_the_module(path):
+    """Every script in benchmarks/ and tools/ has a docstring that names the command running it,
+    reads no clock of its own (`timing` does), and imports only public names of sdfbench that
+    exist."""
+    text = path.read_text()
+    tree = ast.parse(text)
+    doc = ast.get_docstring(tree) or ""
+    assert f"{path.parent.name}/{path.name}" in doc, "the docstring names no command"
+    for clock in ("perf_counter", "process_time", "monotonic"):
+        assert clock not in text, f"reads the clock ({clock}): time through sdfbench.bench.timing"
+    bound = set()
+    for module, names, local in _imports(tree):
+        mod = importlib.import_module(module)
+        assert not any(part.startswith("_") for part in module.split(".")), module
+        for n in names:
+            assert not n.startswith("_"), f"imports the private {module}.{n}"
+            assert hasattr(mod, n) or importlib.util.find_spec(f"{module}.{n}"), f"{module}.{n}"
+        bound.update(local)
+    private = {
+        f"{node.value.id}.{node.attr}"
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Attribute)
+        and isinstance(node.value, ast.Name)
+        and node.value.id in bound
+        and node.attr.startswith("_")
+        and not node.attr.startswith("__")
+    }
+    assert not private, f"uses private names of sdfbench: {sorted(private)}"
