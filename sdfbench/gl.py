@@ -149,6 +149,8 @@ class Program:
     outputs : dict of str to Output
     chunk_rows : int or None
         At most this many rows a chunk (None: as many as the limits allow).
+    local : (int, int)
+        The work-group size the shader declares (its ``local_size_x``, ``local_size_y``).
     """
 
     name: str
@@ -160,6 +162,7 @@ class Program:
     uniforms: dict = field(default_factory=dict)
     outputs: dict = field(default_factory=dict)
     chunk_rows: int | None = None
+    local: tuple = LOCAL  # the shader's local_size_x, local_size_y
 
     def bytes_per_row(self) -> int:
         nx = self.size[0]
@@ -471,12 +474,12 @@ class _Context:  # pragma: no cover (runs in the worker process)
         rows = min(
             ny,
             max(1, info["max_block_bytes"] // per_row),
-            LOCAL[1] * info["max_groups"][1],
+            prog.local[1] * info["max_groups"][1],
             prog.chunk_rows or ny,
         )
-        if nx > LOCAL[0] * info["max_groups"][0]:
+        if nx > prog.local[0] * info["max_groups"][0]:
             raise RuntimeError(
-                f"{nx} items a row exceed the dispatch's {LOCAL[0] * info['max_groups'][0]}"
+                f"{nx} items a row exceed the dispatch's {prog.local[0] * info['max_groups'][0]}"
             )
         whole = {
             b: self.ctx.buffer(np.ascontiguousarray(a).tobytes() or b"\0\0\0\0")
@@ -520,7 +523,9 @@ class _Context:  # pragma: no cover (runs in the worker process)
         names = set(cs)
         for k, v in prog.uniforms.items():
             if k in names:
-                cs[k] = v
+                n = getattr(cs[k], "array_length", 1)
+                # an array whose last elements are unused is shortened by the compiler
+                cs[k] = tuple(v[:n]) if isinstance(v, tuple) and n > 1 and len(v) > n else v
         for name, (unit, tex) in textures.items():
             tex.use(unit)
             if name in names:
@@ -528,7 +533,7 @@ class _Context:  # pragma: no cover (runs in the worker process)
         for b, buf in whole.items():
             buf.bind_to_storage_buffer(b)
         nx = prog.size[0]
-        gx = -(-nx // LOCAL[0])
+        gx = -(-nx // prog.local[0])
         rounds = []
         for r in range(warmup + repeats):
             ns = 0
@@ -542,7 +547,7 @@ class _Context:  # pragma: no cover (runs in the worker process)
                 if "sdfb_rows" in names:
                     cs["sdfb_rows"] = n
                 self._counter(self._queries[0], 0x8E28)  # GL_TIMESTAMP
-                cs.run(gx, -(-n // LOCAL[1]), 1)
+                cs.run(gx, -(-n // prog.local[1]), 1)
                 self._counter(self._queries[1], 0x8E28)
                 ns += self._timestamp_ns(1) - self._timestamp_ns(0)
             rounds.append(ns * 1e-6)

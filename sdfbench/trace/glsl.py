@@ -51,6 +51,7 @@ OUTPUTS = {
     "t_end": gl.Output(BIND["T_END"], "f4"),
 }
 EVAL_ROW = 1024  # points a row of an evaluation program's item grid
+TRACER_LOCAL = gl.LOCAL  # a tracer's work-group: pixels along x and y
 CHUNK_ROWS = None  # rows a tracer's chunk at most (None: the GL limits'; tests make it small)
 # llvmpipe ends an invocation's loops after this many iterations of them all (Mesa's loop limiter,
 # LP_MAX_TGSI_LOOP_ITERATIONS, shared by every loop of a shader): past it a tracer's frame would
@@ -108,7 +109,7 @@ def program_source(
         raise InputError(scene.path, "shape", f"the GLSL backend cannot write it: {e}") from None
     header = [
         "#version 450",
-        f"layout(local_size_x = {gl.LOCAL[0]}, local_size_y = {gl.LOCAL[1]}) in;",
+        f"layout(local_size_x = {TRACER_LOCAL[0]}, local_size_y = {TRACER_LOCAL[1]}) in;",
     ]
     header += constant_defines("SDFB_")
     header += [f"#define SDFB_BIND_{k} {v}" for k, v in BIND.items()]
@@ -321,6 +322,13 @@ def device_info(w: gl.Worker) -> dict:
     }
 
 
+def camera_uniform(scene: Scene, size, t_max: float) -> tuple:
+    """The camera buffer (`Camera.cl_args`, CL_LAYOUT) as the uniform array ``sdfb_cam``: a
+    uniform is the same for every invocation (read once), where a storage buffer's element is
+    loaded per invocation (on llvmpipe the rays' set-up took 11 of a frame's 38 ms that way)."""
+    return tuple(float(v) for v in scene.camera.with_size(size).cl_args(scene.bounds, t_max))
+
+
 def _uniforms(scene: Scene, p: dict) -> dict:
     return {
         "sdfb_ray_mode": ray_mode(scene, p),
@@ -351,12 +359,8 @@ def prepare_glsl(
     w = gl_worker(gl_device)
     check_loop_limit(scene, method, p, w)
     shader = method.backend("glsl").shader
-    buffers = {
-        BIND["CAM"]: scene.camera.with_size(size)
-        .cl_args(scene.bounds, p["t_max"])
-        .astype(np.float32)
-    }
-    uniforms = _uniforms(scene, p)
+    buffers = {}
+    uniforms = {**_uniforms(scene, p), "sdfb_cam": camera_uniform(scene, size, p["t_max"])}
     row_buffers, textures, prep, grid, defines = {}, {}, {}, None, {}
     if uniforms["sdfb_ray_mode"]:
         buffers[BIND["RAYS"]] = np.zeros(1, np.float32)
@@ -401,6 +405,7 @@ def prepare_glsl(
         uniforms=uniforms,
         outputs=OUTPUTS,
         chunk_rows=CHUNK_ROWS,
+        local=TRACER_LOCAL,
     )
     limit = gl.user_timeout() if scene.user_maps else gl.DEFAULT_TIMEOUT_S  # users' code: theirs
     handle = _compile(w, prog, src, timeout=limit)
@@ -434,6 +439,7 @@ def eval_glsl(scene: Scene, points: np.ndarray, *, gl_device=None) -> tuple:
         row_buffers={BIND["RAYS"]: rows.reshape(ny, nx, 3)},
         uniforms={"sdfb_nx": nx},
         outputs=outs,
+        local=TRACER_LOCAL,
     )
     w = gl_worker(gl_device)
     limit = gl.user_timeout() if scene.user_maps else gl.DEFAULT_TIMEOUT_S
@@ -491,16 +497,12 @@ def prepare_shader(
         raymarcher=user,
         defines={"SDFB_USER_TRACE": user.entry_name},
     )
-    buffers = {
-        BIND["CAM"]: scene.camera.with_size(size)
-        .cl_args(scene.bounds, p["t_max"])
-        .astype(np.float32),
-        BIND["P"]: src.code.params.astype(np.float32),
-    }
+    buffers = {BIND["P"]: src.code.params.astype(np.float32)}
     row_buffers = {
         BIND["RAYS"]: ray_buffer(scene, size, p["t_max"], np.float32).reshape(H, W, RAY_STRIDE)
     }
     uniforms = {
+        "sdfb_cam": camera_uniform(scene, size, p["t_max"]),
         "sdfb_ray_mode": 0,
         "sdfb_eps": 0.0,
         "sdfb_eps_rel": 0,
@@ -516,6 +518,7 @@ def prepare_shader(
         uniforms=uniforms,
         outputs=OUTPUTS,
         chunk_rows=CHUNK_ROWS,
+        local=TRACER_LOCAL,
     )
     t = time.perf_counter()
     handle = _compile(w, prog, src, timeout=gl.user_timeout())

@@ -28,7 +28,7 @@ from .. import frame, paths, tolerances
 from ..codegen.emit import SceneCode, emit_scene
 from ..errors import InputError
 from ..scene import textures
-from ..scene.camera import CL_LAYOUT
+from ..scene.camera import CL_LAYOUT, CL_SIZE
 from ..scene.model import Scene
 from .rays import RAY_STRIDE
 
@@ -279,6 +279,7 @@ def constant_defines(prefix: str = "") -> list[str]:
     name after `prefix` (GLSL's ``SDFB_``)."""
     lines = [f"#define {prefix}ST_{name} {code}" for code, name in enumerate(frame.STATUS_NAMES)]
     lines += [f"#define {prefix}CAM_{name.upper()} {off}" for name, (off, _) in CL_LAYOUT.items()]
+    lines += [f"#define {prefix}CAM_SIZE {CL_SIZE}"]
     return lines + [f"#define {prefix}{k} {v}" for k, v in KERNEL_CONSTANTS.items()]
 
 

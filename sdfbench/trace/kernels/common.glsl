@@ -3,7 +3,7 @@
 // a chunk of rows: pixel (x, sdfb_row0 + y) of gl_GlobalInvocationID (x, y), written at
 // y * W + x of the chunk's output buffers.  Every loop is bounded and every evaluation counted.
 
-layout(std430, binding = SDFB_BIND_CAM) readonly buffer sdfb_CamBlock { float sdfb_cam[]; };
+uniform float sdfb_cam[SDFB_CAM_SIZE];  // Camera.cl_args, laid out by CL_LAYOUT (SDFB_CAM_*)
 layout(std430, binding = SDFB_BIND_RAYS) readonly buffer sdfb_RayBlock { float sdfb_rays[]; };
 layout(std430, binding = SDFB_BIND_DEPTH) writeonly buffer sdfb_DepthBlock { float sdfb_depth[]; };
 layout(std430, binding = SDFB_BIND_STATUS) writeonly buffer sdfb_StatusBlock { int sdfb_status[]; };
