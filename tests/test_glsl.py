@@ -36,16 +36,28 @@ GRID_STEPS_MEAN_RTOL = 0.03  # the grid tracer: mean step counts within this par
 @pytest.mark.parametrize("name", SCENE_IDS)
 def test_every_scene_gives_both_backends_the_same_statuses(scenes, name, method):
     sc = scenes[name]
-    if method == "sphere" and "analytic" not in sc.supports:
+    from sdfbench.methods import METHODS
+
+    m = METHODS[method]
+    if m.needs_on("glsl") not in sc.supports:  # a mesh: GLSL refuses what OpenCL does
         with pytest.raises(InputError, match="mesh: method grid only"):
             trace.render(sc, method, size=SIZE, backend="glsl")
+        return
+    if m.needs_on("opencl") not in sc.supports:  # a GLSL map: OpenCL's analytic tracers cannot
+        with pytest.raises(InputError, match="cannot render"):
+            trace.render(sc, method, size=SIZE)
+        assert trace.render(sc, method, size=SIZE, backend="glsl").hit.any()
         return
     kw = {"res": 48} if method == "grid" else {}
     a = trace.render(sc, method, size=SIZE, **kw)
     b = trace.render(sc, method, size=SIZE, backend="glsl", **kw)
     assert b.meta["params"]["backend"] == "glsl" and b.meta["device"]["backend"] == "glsl"
     same = float((a.status == b.status).mean())
-    assert same >= STATUS_AGREEMENT, (same, a.status_counts(), b.status_counts())
+    # a GLSL map's OpenCL grid refines on the map's samples, not on the map: other f, near alike
+    agreement = 0.99 if sc.user_maps else STATUS_AGREEMENT
+    assert same >= agreement, (same, a.status_counts(), b.status_counts())
+    if sc.user_maps:
+        return
     both = a.hit & b.hit
     eps = a.meta["params"]["eps"]
     if both.any():  # hits within a step's tolerance of each other, normals alike
