@@ -46,7 +46,7 @@ BIND = {
 OUTPUTS = {
     "depth": gl.Output(BIND["DEPTH"], "f4"),
     "status": gl.Output(BIND["STATUS"], "i4"),
-    "normal": gl.Output(BIND["NORMAL"], "f4", 3),
+    "normal": gl.Output(BIND["NORMAL"], "f4", 4),
     "steps": gl.Output(BIND["STEPS"], "i4"),
     "t_end": gl.Output(BIND["T_END"], "f4"),
 }
@@ -292,7 +292,7 @@ class GLTrace:
         host = {
             "depth": r.outputs["depth"],
             "status": r.outputs["status"].astype(np.uint8),
-            "normal": r.outputs["normal"],
+            "normal": np.ascontiguousarray(r.outputs["normal"][..., :3]),
             "steps": r.outputs["steps"],
             "t_end": r.outputs["t_end"],
         }

@@ -7,7 +7,7 @@ uniform float sdfb_cam[SDFB_CAM_SIZE];  // Camera.cl_args, laid out by CL_LAYOUT
 layout(std430, binding = SDFB_BIND_RAYS) readonly buffer sdfb_RayBlock { float sdfb_rays[]; };
 layout(std430, binding = SDFB_BIND_DEPTH) writeonly buffer sdfb_DepthBlock { float sdfb_depth[]; };
 layout(std430, binding = SDFB_BIND_STATUS) writeonly buffer sdfb_StatusBlock { int sdfb_status[]; };
-layout(std430, binding = SDFB_BIND_NORMAL) writeonly buffer sdfb_NormalBlock { float sdfb_normal[]; };
+layout(std430, binding = SDFB_BIND_NORMAL) writeonly buffer sdfb_NormalBlock { vec4 sdfb_normal[]; };
 layout(std430, binding = SDFB_BIND_STEPS) writeonly buffer sdfb_StepsBlock { int sdfb_steps[]; };
 layout(std430, binding = SDFB_BIND_T_END) writeonly buffer sdfb_TEndBlock { float sdfb_t_end[]; };
 
@@ -176,12 +176,10 @@ void sdfb_write_result(const int idx, const int st, const float t, const float t
         // a landed hit's bracket end stays below its depth (the float before it: nextafter)
         if (t_known < t && te >= dep && dep > 0.0) te = uintBitsToFloat(floatBitsToUint(dep) - 1u);
         sdfb_depth[idx] = dep;
-        sdfb_normal[3 * idx] = nr.x;
-        sdfb_normal[3 * idx + 1] = nr.y;
-        sdfb_normal[3 * idx + 2] = nr.z;
+        sdfb_normal[idx] = vec4(nr, 0.0);  // one store a pixel (std430 pads a vec3 to 16 bytes)
     } else {
         sdfb_depth[idx] = sdfb_INF;
-        sdfb_normal[3 * idx] = sdfb_normal[3 * idx + 1] = sdfb_normal[3 * idx + 2] = 0.0;
+        sdfb_normal[idx] = vec4(0.0);
     }
     sdfb_t_end[idx] = te;
 }

@@ -21,8 +21,6 @@ void main() {
     sdfb_status[idx] = st;
     sdfb_steps[idx] = max(steps, 0);
     sdfb_depth[idx] = st == SDFB_ST_HIT ? t : sdfb_INF;
-    sdfb_normal[3 * idx] = st == SDFB_ST_HIT ? n.x : 0.0;
-    sdfb_normal[3 * idx + 1] = st == SDFB_ST_HIT ? n.y : 0.0;
-    sdfb_normal[3 * idx + 2] = st == SDFB_ST_HIT ? n.z : 0.0;
+    sdfb_normal[idx] = st == SDFB_ST_HIT ? vec4(n, 0.0) : vec4(0.0);
     sdfb_t_end[idx] = st == SDFB_ST_HIT ? t : (len >= 0.0 ? t0 + len : sdfb_INF);
 }
