@@ -48,21 +48,32 @@ CASES = {
 }
 
 
-def compare(name: str, repeats: int) -> None:
+def compare(name: str, repeats: int) -> list[dict]:
+    """One case's configurations, interleaved: a row each (kernel ms, its IQR, the ratio to the
+    16-lane OpenCL kernel, steps a pixel, ns a step)."""
     scene_name, size, configs = CASES[name]
     scene = sdfbench.load(paths.bundled_scene(scene_name))
     traces = [prepare(scene, m, size=size, **kw) for m, kw in configs]
     times = interleaved([lambda t=t: t.time(repeats=1, warmup=0)[0] for t in traces], repeats)
     base = times[next(i for i, (_, kw) in enumerate(configs) if kw.get("lanes") == 16)].median
     W, H = size
+    rows = []
     for (m, kw), t, tr in zip(configs, times, traces):
-        fr = tr.run()
-        steps = fr.steps.sum()
-        label = ", ".join(f"{k} {v}" for k, v in kw.items() if k not in GRID)
-        print(
-            f"| {scene_name} {W}x{H} | {m} {label or 'scalar'} | {t.median:.2f} ({t.iqr:.2f}) | "
-            f"{t.median / base:.2f} | {steps / (W * H):.1f} | {t.median * 1e6 / steps:.2f} |"
+        steps = int(tr.run().steps.sum())
+        rows.append(
+            {
+                "scene": scene_name,
+                "size": [W, H],
+                "method": m,
+                "params": kw,
+                "kernel_ms": t.median,
+                "iqr_ms": t.iqr,
+                "vs_opencl_16": t.median / base,
+                "steps_per_pixel": steps / (W * H),
+                "ns_per_step": t.median * 1e6 / steps,
+            }
         )
+    return rows
 
 
 def main(argv=None) -> None:
@@ -80,7 +91,14 @@ def main(argv=None) -> None:
     )
     print("|---|---|---|---|---|---|")
     for name in args.only or CASES:
-        compare(name, args.repeats)
+        for r in compare(name, args.repeats):
+            W, H = r["size"]
+            label = ", ".join(f"{k} {v}" for k, v in r["params"].items() if k not in GRID)
+            print(
+                f"| {r['scene']} {W}x{H} | {r['method']} {label or 'scalar'} | {r['kernel_ms']:.2f} "
+                f"({r['iqr_ms']:.2f}) | {r['vs_opencl_16']:.2f} | {r['steps_per_pixel']:.1f} | "
+                f"{r['ns_per_step']:.2f} |"
+            )
 
 
 if __name__ == "__main__":

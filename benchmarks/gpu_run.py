@@ -1,5 +1,6 @@
-"""The GPU run, prepared: on a machine with an NVIDIA GPU and its OpenCL driver, the accuracy
-checks on that device, Table 1 at 1280x1024 and the method's figures' frame rates, in one JSON.
+"""The GPU run, prepared: on a machine with an NVIDIA GPU and its OpenCL and EGL drivers, the
+accuracy checks on that device (the GLSL backend's on its GL driver), the GLSL backend against
+the OpenCL one, Table 1 at 1280x1024 and the method's figures' frame rates, in one JSON.
 
     python benchmarks/gpu_run.py OUT.json [--device nvidia] [--budget-s 280]
 
@@ -60,35 +61,50 @@ def register_nvidia() -> str | None:
     return found[0]
 
 
-def accuracy_checks(device: str, deadline: float) -> list:
-    """Every bundled scene x every method its [expect] names, at the golden size, against the
-    shipped golden reference: each check's outcome."""
+def accuracy_checks(device: str, gl_device: str, deadline: float) -> list:
+    """Every bundled scene x every method its [expect] names x each backend of it that can run
+    the scene, at the golden size, against the shipped golden reference: each check's outcome
+    (the GLSL backend on `gl_device`)."""
     import sdfbench
     from sdfbench import paths
     from sdfbench.compare.metrics import compare
     from sdfbench.compare.testing import check_bounds
+    from sdfbench.methods import METHODS
+    from sdfbench.scene.model import expectation
     from sdfbench.trace import render
     from sdfbench.truth import golden
 
     rows = []
     for p in paths.bundled_scenes():
         sc = sdfbench.load(p)
-        for method, exp in sc.expect.items():
+        runs = [
+            (m, b)
+            for m in sc.expect
+            for b in METHODS[m].backends or [None]
+            if METHODS[m].needs_on(b) in sc.supports
+        ]
+        for method, backend in runs:
+            row = {"scene": sc.name, "method": method, "backend": backend}
             if time.time() > deadline:
-                rows.append(
-                    {"scene": sc.name, "method": method, "skipped": "the time budget ran out"}
-                )
+                rows.append({**row, "skipped": "the time budget ran out"})
                 continue
+            exp = expectation(sc, method, backend)
             try:
-                ref = golden.load_golden(sc)
-                fr = render(sc, method, size=golden.golden_size(sc), device=device, **exp["params"])
-                checks = check_bounds(compare(fr, ref), exp["bounds"])
+                fr = render(
+                    sc,
+                    method,
+                    size=golden.golden_size(sc),
+                    device=device,
+                    gl_device=gl_device,
+                    **exp["params"],
+                )
+                checks = check_bounds(compare(fr, golden.load_golden(sc)), exp["bounds"])
                 rows.append(
                     {
-                        "scene": sc.name,
-                        "method": method,
+                        **row,
                         "known_limit": exp["known_limit"],
                         "kernel_ms": fr.meta["timings"]["kernel_ms"],
+                        "gl_renderer": (fr.meta["device"] or {}).get("gl_renderer"),
                         "checks": [
                             {"key": c.key, "value": c.value, "bound": c.bound, "outcome": c.outcome}
                             for c in checks
@@ -96,9 +112,7 @@ def accuracy_checks(device: str, deadline: float) -> list:
                     }
                 )
             except Exception as e:  # recorded, the run goes on
-                rows.append(
-                    {"scene": sc.name, "method": method, "error": f"{type(e).__name__}: {e}"}
-                )
+                rows.append({**row, "error": f"{type(e).__name__}: {e}"})
     return rows
 
 
@@ -144,6 +158,11 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("out")
     ap.add_argument("--device", default="nvidia")
+    ap.add_argument(
+        "--gl-device",
+        default=None,
+        help="the GLSL backend's EGL vendor (default: nvidia with --device nvidia, else mesa)",
+    )
     ap.add_argument("--budget-s", type=float, default=280.0)
     a = ap.parse_args(argv)
     t0 = time.time()
@@ -168,7 +187,19 @@ def main(argv=None) -> int:
         print(out["error"], file=sys.stderr)
         return write(3)
     out["device"] = rt.info()
-    out["accuracy"] = accuracy_checks(a.device, deadline)
+    gl_device = a.gl_device or ("nvidia" if "nvidia" in a.device.lower() else "mesa")
+    from sdfbench import gl
+
+    ok, gl_info = gl.probe(gl_device)
+    out["gl"] = gl_info if ok else {"missing": gl_info}
+    out["accuracy"] = accuracy_checks(a.device, gl_device, deadline)
+    if ok and time.time() < deadline - 60:  # both backends on the same rays (glsl_backend.py)
+        os.environ["SDFBENCH_GL_DEVICE"] = gl_device
+        from glsl_backend import compare as glsl_vs_opencl
+
+        out["glsl_speed"] = [
+            r for case in ("sphere", "blobs", "grid") for r in glsl_vs_opencl(case, 5)
+        ]
     if time.time() < deadline - 60:
         import sdfbench
         from sdfbench import paths
