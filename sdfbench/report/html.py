@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import cache, fileio, plots, system
+from .. import cache, fileio, paths, plots, system
 from ..bench import stress, tessellation
 from ..bench import sweep as bench
 from ..bench.table import (
@@ -685,7 +685,9 @@ def build_report(
     fileio.write_json(out / "stress.json", stress_data)
     timings["total_s"] = time.perf_counter() - t_all
     envj = jinja2.Environment(
-        loader=jinja2.PackageLoader("sdfbench.report", "templates"),
+        loader=jinja2.FunctionLoader(
+            paths.template_text
+        ),  # importlib.resources, as all package data
         autoescape=jinja2.select_autoescape(["html"]),
         undefined=jinja2.StrictUndefined,
     )
