@@ -2,6 +2,7 @@
 trimesh's own ray caster, golden files reproducible and staleness detected."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -144,6 +145,38 @@ def test_a_mesh_is_built_once_per_scene_and_resolution(scenes, monkeypatch):
     monkeypatch.setattr(reference, "MESHES_KEPT_BYTES", 0)
     reference.mesh_of(scenes["sphere"], 24)
     assert list(reference._MESHES) == [(scenes["sphere"].hash, 24, False)] and len(built) == 3
+
+
+def test_two_threads_asking_at_once_share_one_build(scenes, monkeypatch):
+    """mesh_of: a second thread that asks for the mesh while the first builds it waits for that
+    build (one build, one mesh for both), as bench cells in an executor's threads do."""
+    import threading
+    from collections import OrderedDict
+
+    from sdfbench.truth import reference
+
+    monkeypatch.setattr(reference, "_MESHES", OrderedDict())
+    building, built = threading.Event(), []
+
+    def counting_build(sc, res, cube=False):
+        built.append(res)
+        building.set()
+        time.sleep(0.5)  # the second thread asks meanwhile
+        return build_mesh(sc, res, cube=cube)
+
+    monkeypatch.setattr(reference, "build_mesh", counting_build)
+    got = [None, None]
+
+    def ask(i):
+        got[i] = reference.mesh_of(scenes["sphere"], 20)
+
+    first = threading.Thread(target=ask, args=(0,))
+    first.start()
+    assert building.wait(30)
+    second = threading.Thread(target=ask, args=(1,))
+    second.start()
+    first.join(60), second.join(60)
+    assert built == [20] and got[0] is got[1] is not None
 
 
 def test_meshes_closed_and_outward(scenes):

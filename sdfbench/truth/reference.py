@@ -166,33 +166,47 @@ def build_mesh(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
     return mesh
 
 
-MESHES_KEPT_BYTES = (
-    256 * 2**20
-)  # the meshes a process keeps for reuse (mesh_of), the oldest dropped first
+MESHES_KEPT_BYTES = 256 * 2**20  # the meshes a process keeps for reuse (mesh_of), oldest dropped
 _MESHES: OrderedDict = OrderedDict()  # (scene hash, res, cube) -> Mesh, the newest last
 _MESHES_LOCK = threading.Lock()  # bench cells may run in threads (an executor)
+_BUILDING: dict = {}  # (scene hash, res, cube) -> the lock its one builder holds while it builds
 
 
 def mesh_of(scene: Scene, res: int, *, cube: bool = False) -> Mesh:
     """`build_mesh`, built once per scene and resolution in a process: a report's and a test
     session's references, goldens and bench cells of one scene share its build (the sphere's
-    res-128 mesh was built 13 times in the suite, 1.5 s each).  Its ``info["timings"]`` are that
-    build's.  Meshes are kept while they total under `MESHES_KEPT_BYTES`; callers only read them."""
+    res-128 mesh was built 13 times in the suite, 1.5 s each).  Threads that ask for the same mesh
+    at once wait for one build.  Its ``info["timings"]`` are that build's.  Meshes are kept while
+    they total under `MESHES_KEPT_BYTES`; callers only read them."""
     key = (scene.hash, int(res), bool(cube))
     with _MESHES_LOCK:
         mesh = _MESHES.get(key)
-    if mesh is None:
-        mesh = build_mesh(scene, res, cube=cube)
-    with _MESHES_LOCK:
-        _MESHES[key] = mesh
-        _MESHES.move_to_end(key)
-        while (
-            len(_MESHES) > 1
-            and sum(m.vertices.nbytes + m.faces.nbytes for m in _MESHES.values())
-            > MESHES_KEPT_BYTES
-        ):
-            _MESHES.popitem(last=False)
+        if mesh is not None:
+            _keep(key, mesh)
+            return mesh
+        building = _BUILDING.setdefault(key, threading.Lock())
+    with building:  # the first thread builds; the others wait here, then find its mesh
+        with _MESHES_LOCK:
+            mesh = _MESHES.get(key)
+        if mesh is None:  # the first thread (or the next, after a build that raised)
+            mesh = build_mesh(scene, res, cube=cube)
+        with _MESHES_LOCK:  # kept and the build lock dropped at once: no thread sees neither
+            _keep(key, mesh)
+            if _BUILDING.get(key) is building:
+                del _BUILDING[key]
     return mesh
+
+
+def _keep(key, mesh: Mesh) -> None:
+    """`mesh` as the newest of `_MESHES`, the oldest dropped past `MESHES_KEPT_BYTES` (the newest
+    always kept); the caller holds `_MESHES_LOCK`."""
+    _MESHES[key] = mesh
+    _MESHES.move_to_end(key)
+    while (
+        len(_MESHES) > 1
+        and sum(m.vertices.nbytes + m.faces.nbytes for m in _MESHES.values()) > MESHES_KEPT_BYTES
+    ):
+        _MESHES.popitem(last=False)
 
 
 def _topology(mesh: Mesh) -> dict:
