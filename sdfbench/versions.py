@@ -1,7 +1,8 @@
-"""Library versions recorded in every Frame's meta and every benchmark."""
+"""Library versions and the machine, recorded in every Frame's meta and every benchmark."""
 
 from __future__ import annotations
 
+import os
 import platform
 from functools import lru_cache
 from importlib import metadata
@@ -57,6 +58,14 @@ def cpu_name() -> str:
     except OSError:
         pass
     return platform.processor() or platform.machine()
+
+
+def usable_cores() -> int:
+    """The cores this process may run on: its CPU affinity where the system has one, else every
+    core (the default of Embree's threads and of the worker processes)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def source_revision() -> dict | None:

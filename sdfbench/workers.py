@@ -38,10 +38,9 @@ def default_jobs() -> int:
     raw = os.environ.get(JOBS_ENV)
     if raw is not None:
         return check_jobs(raw, JOBS_ENV)
-    cores = (
-        len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    )
-    return min(cores, MAX_JOBS)
+    from .versions import usable_cores
+
+    return min(usable_cores(), MAX_JOBS)
 
 
 def _quiet_interrupt():

@@ -12,6 +12,7 @@ from sdfbench.bench import sweep as bench
 from sdfbench.cli.main import main
 from sdfbench.methods import METHODS, available
 from sdfbench.truth import golden
+from sdfbench.versions import usable_cores
 
 
 def _run(scene, capsys, tmp_path, *extra):
@@ -39,9 +40,12 @@ def test_bench_json_contract(scenes, capsys, tmp_path):
             "mrays",
             "metrics",
             "vs_embree",
+            "embree_threads",
         ) + (("vs_mitsuba",) if available("mitsuba") else ()):
             assert k in r
         assert r["repeats"] == 2 and r["kernel_ms"] > 0
+        # Embree on the cores the tracers' CPU device gets, not a fixed two threads
+        assert r["embree_threads"] == d["environment"]["embree_threads"] == usable_cores()
     front = d["pareto"]["sphere"]
     assert front and all(0 <= i < len(d["results"]) for i in front)
     # no frontier point is dominated by another eligible point

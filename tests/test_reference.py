@@ -251,6 +251,24 @@ def test_embree_matches_trimesh_ray_caster(scenes):
     assert np.abs(fr.extra["depth_mesh"][both] - t_np[both]).max() < 1e-4
 
 
+def test_embree_casts_on_the_cores_the_process_may_use(scenes, monkeypatch):
+    """Caster's threads default to the process's cores (as PoCL's CPU device uses every core), so
+    that bench's "x Embree" compares like with like; split over any number of threads, the hits
+    are the same."""
+    from sdfbench.truth import reference
+
+    mesh = build_mesh(scenes["torus"], 32)
+    o, d = scenes["torus"].camera.with_size((40, 30)).rays()
+    rays = (o.reshape(-1, 3).astype(np.float32), d.reshape(-1, 3).astype(np.float32))
+    far = np.full(len(rays[0]), 10.0, np.float32)
+    monkeypatch.setattr(reference, "usable_cores", lambda: 7)
+    seven = reference.Caster(mesh)
+    assert seven.threads == 7 and reference.Caster(mesh, threads=1).threads == 1
+    t7, p7 = seven.cast(*rays, far)
+    t1, p1 = reference.Caster(mesh, threads=1).cast(*rays, far)
+    assert np.isfinite(t7).any() and np.array_equal(t7, t1) and np.array_equal(p7, p1)
+
+
 def test_perturbed_frame_fails_the_checks(scenes):
     sc = scenes["sphere"]
     ref = golden.load_golden(sc)

@@ -4,8 +4,10 @@ Each configuration (scene, method, params) is one *cell*: warm-up, then `repeats
 kernel time from OpenCL profiling events (median and interquartile range), host time separately;
 accuracy from the compare metrics against the scene's best reference (its golden reference at the
 golden size, else a fresh mesh reference at the scene's default resolution).  Embree is timed in
-the same process on the same rays (both cores) for the `mesh` method, so every speed is also a
-ratio against it (``vs_embree`` = Embree ray-cast ms / this kernel's ms).
+the same process on the same rays for the `mesh` method, on as many threads as the process may use
+cores (as the tracers' CPU device uses every core; ``embree_threads`` in every cell and in the
+environment), so every speed is also a ratio against it (``vs_embree`` = Embree ray-cast ms /
+this kernel's ms).
 
 Cells are independent: `run_bench` takes any `concurrent.futures`-style executor (an object with
 ``submit(fn, *args)`` returning futures with ``result()``), e.g. a ``dask.distributed.Client``.  The
@@ -36,7 +38,7 @@ from ..scene.model import Scene
 from ..trace import runtime as clrt
 from ..truth import golden
 from ..truth.reference import Caster, mesh_method_frame, mesh_of
-from ..versions import __version__, cpu_name, library_versions
+from ..versions import __version__, cpu_name, library_versions, usable_cores
 
 QUICK = {
     "sphere": {"eps": [1e-2, 1e-3, 1e-4], "lanes": [1, 16]},
@@ -131,6 +133,7 @@ def environment(device=None) -> dict:
     return {
         **rt.info(),
         "cpu": cpu_name(),
+        "embree_threads": usable_cores(),  # the threads of Embree's casts here (`Caster`)
         "platform": platform.platform(),
         "versions": library_versions(),
         "date": datetime.datetime.now().isoformat(timespec="seconds"),
@@ -232,13 +235,15 @@ def _measure_mesh(scene: Scene, res: int, size, repeats: int):
             "grid_mib": mesh.grid.count * 8 / 2**20,
             "mesh_mib": (len(mesh.vertices) * 3 * 4 + len(mesh.faces) * 3 * 4) / 2**20,
             "bvh_ms": caster.build_s * 1e3,
+            "embree_threads": caster.threads,
         },
         frame,
     )
 
 
-# What a cell measures of time (differs run to run); everything else in a cell is a result that a
-# run elsewhere (a cluster worker) must reproduce exactly.
+# What a cell measures of time, and the threads it was measured on (they differ run to run and
+# machine to machine); everything else in a cell is a result that a run elsewhere (a cluster
+# worker) must reproduce exactly.
 TIMING_KEYS = frozenset(
     {
         "kernel_ms",
@@ -255,6 +260,7 @@ TIMING_KEYS = frozenset(
         "mrays",
         "vs_embree",
         "embree_peer",
+        "embree_threads",
         "vs_mitsuba",
         "mitsuba_peer",
         "jit_first_ms",
@@ -310,8 +316,8 @@ def speed_size(scene: Scene, device=None, repeats: int = 7) -> tuple[tuple[int, 
     is at most `OVERHEAD_SHARE` of its time, so that speeds and the ratio to Embree measure the
     tracing, not the launch: ours, the median kernel time of a 1x1 launch against the fastest
     tracer's (the 16-lane sphere tracer, or the first tracer the scene supports); Embree's, the
-    median time to cast one ray against its cast of the frame (two threads, on the quick preset's
-    finest mesh).  At 160x120 Embree's fixed cost (threads, the Python call) is most of its time."""
+    median time to cast one ray against its cast of the frame (on the quick preset's finest mesh,
+    its threads `Caster`'s default).  At 160x120 Embree's fixed cost (threads, the Python call) is most of its time."""
     from ..trace import prepare
 
     method = next(m for m in ("sphere", "grid") if METHODS[m].needs in scene.supports)
@@ -416,9 +422,12 @@ def run_bench(
 
 
 def _add_ratios(results: list[dict]) -> None:
-    """vs_embree: Embree's ray-cast ms (its finest mesh in the sweep, same scene and rays) / ours;
-    vs_mitsuba: Mitsuba's ray-cast ms (its sampled grid at the cell's res where the cell has one, a
-    grid tracer; else its finest) / ours."""
+    """vs_embree: Embree's ray-cast ms (its finest mesh in the sweep, same scene and rays) / ours,
+    and ``embree_threads`` the threads that Embree cell cast on (a mesh cell keeps its own; None
+    where the scene has no mesh cell); vs_mitsuba: Mitsuba's ray-cast ms (its sampled grid at the
+    cell's res where the cell has one, a grid tracer; else its finest) / ours."""
+    for r in results:
+        r.setdefault("embree_threads", None)
     for name in {r["scene"] for r in results}:
         for kind in ("embree", "mitsuba"):
             rows = [
@@ -441,6 +450,8 @@ def _add_ratios(results: list[dict]) -> None:
                     )
                     r[f"vs_{kind}"] = peer["kernel_ms"] / r["kernel_ms"] if r["kernel_ms"] else None
                     r[f"{kind}_peer"] = {"res": peer["params"]["res"], "ms": peer["kernel_ms"]}
+                    if kind == "embree" and r["embree_threads"] is None:
+                        r["embree_threads"] = peer["embree_threads"]
 
 
 def error_of(r: dict) -> float:
@@ -505,8 +516,11 @@ def format_results(data: dict) -> str:
     lines = []
     res = data["results"]
     env = data["environment"]
+    threads = env.get("embree_threads")  # results written before it was recorded have none
     lines.append(
-        f"device: {env['device']} ({env['driver']}); cpu: {env['cpu']}; preset {data['preset']}"
+        f"device: {env['device']} ({env['driver']}); cpu: {env['cpu']}"
+        + (f"; Embree on {threads} threads" if threads else "")
+        + f"; preset {data['preset']}"
     )
     for scene, front in data["pareto"].items():
         lines.append("")

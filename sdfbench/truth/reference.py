@@ -31,7 +31,7 @@ from ..pinhole import clip_to_bounds  # the tracers clip the same way (trace/ray
 from ..scene import lighting, sampling, textures
 from ..scene.model import Scene
 from ..stats import stats
-from ..versions import library_versions
+from ..versions import library_versions, usable_cores
 from . import certify, closed_form
 
 
@@ -237,9 +237,22 @@ def _gradient(scene: Scene, p: np.ndarray, h: float) -> np.ndarray:
 
 
 class Caster:
-    """Embree (embreex) ray caster over a mesh, split over threads (embreex releases the GIL)."""
+    """Embree (embreex) ray caster over a mesh, split over threads (embreex releases the GIL).
 
-    def __init__(self, mesh: Mesh):
+    Attributes
+    ----------
+    threads : int
+        The threads each `cast` splits its rays over: by default the cores this process may use
+        (`versions.usable_cores`), as the tracers' CPU device uses every core, so that a speed
+        ratio against Embree compares the same cores.
+    build_s : float
+        Seconds the BVH build took.
+    """
+
+    def __init__(self, mesh: Mesh, *, threads: int | None = None):
+        self.threads = int(threads) if threads is not None else usable_cores()
+        if self.threads < 1:
+            raise ValueError(f"Caster: threads must be >= 1, got {threads!r}")
         try:
             from embreex import mesh_construction, rtcore_scene
         except ImportError as e:
@@ -255,9 +268,11 @@ class Caster:
         )  # builds the BVH
         self.build_s = time.perf_counter() - t
 
-    def cast(self, o: np.ndarray, d: np.ndarray, tfar: np.ndarray, threads: int = 2):
-        """(t, primID) for rays (n, 3) float32 up to tfar (n,); t = inf and -1 on a miss."""
+    def cast(self, o: np.ndarray, d: np.ndarray, tfar: np.ndarray):
+        """(t, primID) for rays (n, 3) float32 up to tfar (n,); t = inf and -1 on a miss; the rays
+        split over `threads` threads (no more threads than rays)."""
         n = len(o)
+        threads = max(1, min(self.threads, n))
         t = np.full(n, np.inf, np.float32)
         prim = np.full(n, -1, np.int32)
 
