@@ -11,6 +11,7 @@ import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -312,21 +313,85 @@ def _surface_distance(scene: Scene, p: np.ndarray, h: float) -> np.ndarray:
 REFERENCE_BYTES_PER_PIXEL = 1100
 
 
+@dataclass(frozen=True)
+class MeshHits:
+    """Embree's first hits on a mesh for a camera's n = W x H rays, row-major (`cast_mesh`):
+    what a mesh renderer sees, before the true f is consulted.
+
+    Attributes
+    ----------
+    o, d : (n, 3) float64
+        The rays' origins and unit directions.
+    t0, t1 : (n,) float64
+        Each ray's entry into and exit from the bounds (t_max applied).
+    inbounds : (n,) bool
+        The rays that meet the bounds.
+    t_mesh : (n,) float64
+        The mesh hit's ray parameter: +inf on a miss or INSIDE; the entry where `entry_hit`.
+    status : (n,) uint8
+        MISS, HIT or INSIDE (a back face first from inside the solid).
+    prim : (n,) int32
+        The hit triangle, -1 on a miss.
+    normal_face : (n, 3) float64
+        The hit triangle's unit normal; 0 where `status` is not HIT.
+    entry_hit : (n,) bool
+        A back face first after entering from outside: the bounds cut the solid, the hit is
+        at the entry.
+    size : (int, int)
+        (W, H) of the image the rays fill.
+    cast_s : float
+        Seconds Embree's cast took.
+    caster : Caster
+        The caster it came from (its BVH, reused by the shadow rays).
+    """
+
+    o: np.ndarray
+    d: np.ndarray
+    t0: np.ndarray
+    t1: np.ndarray
+    inbounds: np.ndarray
+    t_mesh: np.ndarray
+    status: np.ndarray
+    prim: np.ndarray
+    normal_face: np.ndarray
+    entry_hit: np.ndarray
+    size: tuple[int, int]
+    cast_s: float
+    caster: Caster
+
+    @property
+    def bvh_build_s(self) -> float:
+        """Seconds the caster's BVH build took."""
+        return self.caster.build_s
+
+    @cached_property
+    def on_mesh(self) -> np.ndarray:
+        """(n,) bool: the rays that hit a triangle (HIT, not at the bounds' entry)."""
+        return (self.status == HIT) & ~self.entry_hit
+
+    @cached_property
+    def points(self) -> np.ndarray:
+        """(n, 3) float64: the hit points o + t_mesh d; the origin where there is no hit."""
+        return self.o + np.where(np.isfinite(self.t_mesh), self.t_mesh, 0.0)[:, None] * self.d
+
+    def image(self, a: np.ndarray) -> np.ndarray:
+        """Per-ray values (n, ...) as an image (H, W, ...)."""
+        W, H = self.size
+        return a.reshape(H, W, *a.shape[1:])
+
+
 def cast_mesh(
-    scene: Scene, mesh: Mesh, size=None, t_max: float | None = None, caster: "Caster | None" = None
-) -> dict:
+    scene: Scene, mesh: Mesh, size=None, t_max: float | None = None, caster: Caster | None = None
+) -> MeshHits:
     """Embree on the mesh for the camera's rays at `size`, without the true f: what a mesh
-    renderer sees.  Returns arrays (H*W,) / (H*W, 3): ``o``, ``d`` float64, ``t0``, ``t1``,
-    ``inbounds``, ``t_mesh`` (inf on a miss or INSIDE), ``status``, ``prim``, ``normal_face``,
-    ``entry_hit`` (a back face after entering from outside: the bounds cut the solid, hit at the
-    entry), ``size``, ``cast_s``, ``bvh_build_s``."""
+    renderer sees.  `caster`: one built for `mesh` already (its BVH is reused)."""
     cam = scene.camera.with_size(size)
     W, H = cam.size
     o, d = cam.rays()
     o, d = o.reshape(-1, 3), d.reshape(-1, 3)
     t0, t1, ok = clip_to_bounds(scene.bounds, o, d)
     t1 = np.minimum(t1, t_max or scene.render.get("t_max", 100.0))
-    caster = caster or Caster(mesh)  # one built for `mesh` already: its BVH is reused
+    caster = caster or Caster(mesh)
     start = o + t0[:, None] * d  # Embree has no tnear: start the rays at the bounds
     tc = time.perf_counter()
     t, prim = caster.cast(
@@ -350,22 +415,9 @@ def cast_mesh(
     depth[back & ~from_outside] = np.inf
     depth[from_outside] = t0[from_outside]
     nface[status != HIT] = 0
-    return {
-        "o": o,
-        "d": d,
-        "t0": t0,
-        "t1": t1,
-        "inbounds": ok,
-        "t_mesh": depth,
-        "status": status,
-        "prim": prim,
-        "normal_face": nface,
-        "entry_hit": from_outside,
-        "size": (W, H),
-        "cast_s": cast_s,
-        "bvh_build_s": caster.build_s,
-        "caster": caster,
-    }
+    return MeshHits(
+        o, d, t0, t1, ok, depth, status, prim, nface, from_outside, (W, H), cast_s, caster
+    )
 
 
 def footprint(scene: Scene, t: np.ndarray, H: int) -> np.ndarray:
@@ -379,7 +431,7 @@ TERMINATOR_SINE = math.sin(math.radians(2.0))  # |n . l| below this: the termina
 
 
 def mesh_shadows(
-    scene: Scene, r: dict, e_pix: np.ndarray, normal: np.ndarray, hit: np.ndarray, h: float
+    scene: Scene, hits: MeshHits, e_pix: np.ndarray, normal: np.ndarray, hit: np.ndarray, h: float
 ) -> tuple[np.ndarray, np.ndarray]:
     """The reference's shadow mask: Embree occlusion rays from each mesh hit (the depth_mesh
     point) along the face normal, offset by SHADOW_MESH_OFFSET x the local mesh error (the
@@ -393,12 +445,12 @@ def mesh_shadows(
     """
     from scipy.ndimage import binary_dilation, binary_erosion
 
-    W, H = r["size"]
-    o, d, t_mesh, nface = r["o"], r["d"], r["t_mesh"], r["normal_face"]
+    W, H = hits.size
     k = np.flatnonzero(hit)
-    xm = o[k] + np.where(np.isfinite(t_mesh[k]), t_mesh[k], 0.0)[:, None] * d[k]
+    xm = hits.points[k]
     off = np.maximum(SHADOW_MESH_OFFSET * e_pix[k], SHADOW_MESH_FLOOR * h)
-    nf = np.where(np.any(nface[k] != 0, -1, keepdims=True), nface[k], normal[k])
+    nface = hits.normal_face[k]
+    nf = np.where(np.any(nface != 0, -1, keepdims=True), nface, normal[k])
     start = xm + off[:, None] * nf
     shadow = np.zeros((W * H, len(scene.lights)), np.uint8)
     judged = np.zeros((W * H, len(scene.lights)), bool)
@@ -408,7 +460,7 @@ def mesh_shadows(
         reach = np.where(ok, t1, 0.0)
         if light.type == "point":
             reach = np.minimum(reach, np.linalg.norm(np.asarray(light.position) - start, axis=-1))
-        _, prim = r["caster"].cast(
+        _, prim = hits.caster.cast(
             start.astype(np.float32), l.astype(np.float32), np.maximum(reach, 0).astype(np.float32)
         )
         ndl = np.sum(normal[k] * light.direction(xm), -1)
@@ -423,16 +475,16 @@ def mesh_shadows(
     return shadow.reshape(H, W, -1), judged.reshape(H, W, -1)
 
 
-def mesh_method_frame(scene: Scene, mesh: Mesh, size=None, caster: "Caster | None" = None) -> Frame:
+def mesh_method_frame(scene: Scene, mesh: Mesh, size=None, caster: Caster | None = None) -> Frame:
     """The mesh as a renderer (bench's ``mesh`` method): Embree's hit on the marching-cubes mesh
     and the triangle's normal, to be judged against a fixed certified reference (certifying its
     own hits would make it judge itself)."""
-    r = cast_mesh(scene, mesh, size, caster=caster)
-    W, H = r["size"]
+    hits = cast_mesh(scene, mesh, size, caster=caster)
+    W, H = hits.size
     return Frame(
-        depth=r["t_mesh"].reshape(H, W).astype(np.float32),
-        status=r["status"].reshape(H, W),
-        normal=r["normal_face"].reshape(H, W, 3).astype(np.float32),
+        depth=hits.image(hits.t_mesh).astype(np.float32),
+        status=hits.image(hits.status),
+        normal=hits.image(hits.normal_face).astype(np.float32),
         steps=np.zeros((H, W), np.int32),
         meta={
             "scene": scene.name,
@@ -454,7 +506,11 @@ def reference_frame(
     t_max: float | None = None,
 ) -> Frame:
     """Render the mesh reference frame with certified depth (docs/design.md, Truth classes: depth
-    float64, depth_mesh, normal_face, truth, depth_error_bound; `certify`)."""
+    float64, depth_mesh, normal_face, truth, depth_error_bound; `certify`).
+
+    In phases: Embree's hits on the mesh (`cast_mesh`); their certification against the float64
+    f (`_certify_hits`); the certified surface's status, normals and depth
+    (`_certified_surface`); the shading of a lit scene (`_shade`); what was done (`_meta`)."""
     W, H = size or scene.camera.size
     sampling.check_memory(
         W * H * REFERENCE_BYTES_PER_PIXEL,
@@ -465,126 +521,196 @@ def reference_frame(
     res = res or default_res(scene)
     mesh = mesh or exact_mesh(scene) or mesh_of(scene, res)
     exact = bool(mesh.info.get("exact"))
-    r = cast_mesh(scene, mesh, size, t_max)
-    W, H = r["size"]
-    o, d, status, t_mesh = r["o"], r["d"], r["status"], r["t_mesh"]
+    hits = cast_mesh(scene, mesh, size, t_max)
+    W, H = hits.size
     tc = time.perf_counter()
-    if exact:  # the mesh is the surface: Embree's hit is the truth, up to its float32
+    cert, e_face, first_order = _certify_hits(scene, mesh, hits, exact)
+    certify_s = time.perf_counter() - tc
+    hit, status, normal, depth = _certified_surface(scene, hits, cert, exact, mesh.grid.h)
+    frame = Frame(
+        depth=hits.image(depth),
+        status=hits.image(status),
+        normal=hits.image(normal).astype(np.float32),
+        steps=np.zeros((H, W), np.int32),
+        extra={
+            "normal_face": hits.image(hits.normal_face).astype(np.float32),
+            "depth_mesh": hits.image(hits.t_mesh).astype(np.float32),
+            "truth": hits.image(cert.truth),
+            "depth_error_bound": hits.image(cert.bound).astype(np.float32),
+        },
+    )
+    if scene.lights:  # Embree's shadows, then the tracers' shading from the certified surface
+        _shade(scene, frame, hits, cert, hit, normal, e_face, mesh.grid.h)
+    # float32 rounds: the stored bound must still hold for the stored float64 depth
+    b32 = frame.extra["depth_error_bound"]
+    low = b32 < hits.image(cert.bound)
+    b32[low] = np.nextafter(b32[low], np.float32(np.inf))
+    frame.meta = _meta(scene, mesh, hits, cert, res, first_order, certify_s)
+    frame.meta["certificate"] = (
+        {
+            "kind": "exact_mesh",
+            "smallest_feature_resolved": 0.0,
+            "smallest_feature_in_scene": 0.0,
+            "features_unresolved": False,
+            "note": "Embree on the scene's own mesh: exact up to float32",
+        }
+        if exact
+        else certificate(scene, frame, size=size)
+    )
+    if "uv" in frame.extra:
+        frame.meta["uv_texels"] = scene.texture.texels
+    return frame
+
+
+def _certify_hits(
+    scene: Scene, mesh: Mesh, hits: MeshHits, exact: bool
+) -> tuple[certify.Certified, np.ndarray, dict]:
+    """`reference_frame`'s certification: (the certified depths, each ray's measured mesh error
+    (n,) float64, the first-order estimate's record).  On an exact mesh Embree's hit is the truth
+    (up to its float32) and the mesh error 0."""
+    n = len(hits.t_mesh)
+    status, t_mesh = hits.status, hits.t_mesh
+    if exact:
         hit = status == HIT
         cert = certify.Certified(
             np.where(hit, t_mesh, np.inf),
-            np.zeros(W * H),
+            np.zeros(n),
             np.where(hit, EXACT, NO_HIT).astype(np.uint8),
-            np.zeros(W * H, np.int64),
+            np.zeros(n, np.int64),
             {},
         )
-        first_order = {}
-    else:
-        meshhit = (status == HIT) & ~r["entry_hit"]
-        e_face = np.zeros(W * H)
-        faces, inv = np.unique(r["prim"][meshhit], return_inverse=True)
-        e_face[meshhit] = face_distance(scene, mesh, faces)[inv]
-        x_mesh = o[meshhit] + t_mesh[meshhit, None] * d[meshhit]
-        e_pix = _surface_distance(scene, x_mesh, mesh.grid.h)
-        e_face[meshhit] = np.maximum(e_face[meshhit], e_pix)
-        cand = np.where(status == INSIDE, np.inf, t_mesh)
-        cert = certify.certify(
-            scene,
-            o,
-            d,
-            r["t0"],
-            r["t1"],
-            r["inbounds"] & (status != INSIDE),
-            cand,
-            r["normal_face"],
-            e_face,
-        )
-        first_order = _first_order_safety(scene, o, d, t_mesh, cert, mesh.grid.h)
-    certify_s = time.perf_counter() - tc
-    # the certified root's status: HIT where f's first hit is known or the mesh's is all there is
-    hit = (status == HIT) | (np.isin(cert.truth, (CERTIFIED, DISAGREE)) & np.isfinite(cert.depth))
-    status = np.where(hit, HIT, np.where(status == HIT, MISS, status)).astype(np.uint8)
+        return cert, np.zeros(n), {}
+    # the mesh's measured distance to the true surface: its triangle's, or at the hit if farther
+    on = hits.on_mesh
+    e_face = np.zeros(n)
+    faces, inv = np.unique(hits.prim[on], return_inverse=True)
+    e_face[on] = face_distance(scene, mesh, faces)[inv]
+    e_face[on] = np.maximum(e_face[on], _surface_distance(scene, hits.points[on], mesh.grid.h))
+    cert = certify.certify(
+        scene,
+        hits.o,
+        hits.d,
+        hits.t0,
+        hits.t1,
+        hits.inbounds & (status != INSIDE),
+        np.where(status == INSIDE, np.inf, t_mesh),
+        hits.normal_face,
+        e_face,
+    )
+    first_order = _first_order_safety(scene, hits.o, hits.d, t_mesh, cert, mesh.grid.h)
+    return cert, e_face, first_order
+
+
+def _certified_surface(
+    scene: Scene, hits: MeshHits, cert: certify.Certified, exact: bool, h: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The certified root's (hit (n,) bool, status (n,) uint8, unit normal (n, 3) float64, depth
+    (n,) float64): HIT where f's first hit is known or the mesh's is all there is; the normal
+    f's gradient there (the triangle's on an exact mesh).  Widens ``cert.bound`` by the reach of
+    f's rounding."""
+    o, d = hits.o, hits.d
+    hit = (hits.status == HIT) | (
+        np.isin(cert.truth, (CERTIFIED, DISAGREE)) & np.isfinite(cert.depth)
+    )
+    status = np.where(hit, HIT, np.where(hits.status == HIT, MISS, hits.status)).astype(np.uint8)
     x = o[hit] + cert.depth[hit, None] * d[hit]
-    g = r["normal_face"][hit] if exact else _gradient(scene, x, mesh.grid.h * GRADIENT_STEP_VOXELS)
+    g = hits.normal_face[hit] if exact else _gradient(scene, x, h * GRADIENT_STEP_VOXELS)
     gn = np.linalg.norm(g, axis=-1, keepdims=True)
-    normal = np.zeros((W * H, 3))
+    normal = np.zeros((len(o), 3))
     normal[hit] = np.where(gn > 0, g / np.maximum(gn, TINY), -d[hit])
     depth = np.where(hit, cert.depth, np.inf)
     if not exact:  # the bracket holds the root of the rounded f: widen it by the rounding's reach
         c1 = (cert.truth[hit] == CERTIFIED) & (cert.bound[hit] > 0)
         idx = np.flatnonzero(hit)[c1]
         cert.bound[idx] += certify.rounding_margin(x[c1], np.sum(g[c1] * d[idx], -1))
-    frame = Frame(
-        depth=depth.reshape(H, W),
-        status=status.reshape(H, W),
-        normal=normal.reshape(H, W, 3).astype(np.float32),
-        steps=np.zeros((H, W), np.int32),
-        extra={
-            "normal_face": r["normal_face"].reshape(H, W, 3).astype(np.float32),
-            "depth_mesh": t_mesh.reshape(H, W).astype(np.float32),
-            "truth": cert.truth.reshape(H, W),
-            "depth_error_bound": cert.bound.reshape(H, W).astype(np.float32),
-        },
-    )
-    if (
-        scene.lights
-    ):  # Embree's shadows, then the tracers' shading code from the certified depth and true normals
-        e_hit = np.zeros(W * H) if exact else e_face
-        frame.extra["shadow"], frame.extra["shadow_judged"] = mesh_shadows(
-            scene, r, e_hit, normal, hit, mesh.grid.h
-        )
-        albedo = None
-        if scene.textured:  # the textures' numpy float64 form at the certified points, true normals
-            from ..scene.evaluate import NumpyMath
+    return hit, status, normal, depth
 
-            xh = np.where(hit[:, None], o + np.where(hit, cert.depth, 0.0)[:, None] * d, 0.0)
-            albedo = np.zeros((W * H, 3))
-            if (
-                scene.texture is not None and scene.texture.type == "particle"
-            ):  # the exact flow, not the channels
-                albedo[hit], uv, fb = textures.exact_albedo(scene.texture, scene.f, xh[hit])
-                frame.extra["uv_fallback"] = np.zeros((H, W), bool)
-                frame.extra["uv_fallback"].reshape(-1)[hit] = fb
-            else:
-                with np.errstate(
-                    invalid="ignore", divide="ignore"
-                ):  # off the hits the normal is 0 (masked below)
-                    alb = scene.shape.albedo(
-                        NumpyMath,
-                        tuple(xh.T),
-                        tuple(xh.T),
-                        tuple(normal.T),
-                        footprint(scene, cert.depth, H),
-                        tuple(scene.bounds),
-                        scene.texture,
-                    )
-                albedo[hit] = np.stack(np.broadcast_arrays(*alb), -1)[hit]
-                if textures.uv_texture(
-                    scene.shape, scene.texture
-                ):  # planar: its (u, v) at the certified points
-                    uv = np.stack(
-                        np.broadcast_arrays(*scene.texture.uv(NumpyMath, *scene.bounds, *xh.T)[:2]),
-                        -1,
-                    )[hit]
-            if textures.uv_texture(scene.shape, scene.texture):
-                frame.extra["uv"] = np.zeros((H, W, 2), np.float32)
-                frame.extra["uv"].reshape(-1, 2)[hit] = uv
-            albedo = albedo.reshape(H, W, 3)
-        frame.extra["color"] = lighting.shade_frame(scene, frame, albedo)
-    # float32 rounds: the stored bound must still hold for the stored float64 depth
-    b32 = frame.extra["depth_error_bound"]
-    low = b32 < cert.bound.reshape(H, W)
-    b32[low] = np.nextafter(b32[low], np.float32(np.inf))
+
+def _shade(
+    scene: Scene,
+    frame: Frame,
+    hits: MeshHits,
+    cert: certify.Certified,
+    hit: np.ndarray,
+    normal: np.ndarray,
+    e_face: np.ndarray,
+    h: float,
+) -> None:
+    """A lit scene's ``shadow``, ``shadow_judged`` (Embree's occlusion rays), the textures'
+    ``uv`` and ``uv_fallback`` where they have them, and ``color`` (the tracers' shading code from
+    the certified depth and true normals) into ``frame.extra``."""
+    frame.extra["shadow"], frame.extra["shadow_judged"] = mesh_shadows(
+        scene, hits, e_face, normal, hit, h
+    )
+    albedo = _albedo(scene, frame, hits, cert, hit, normal) if scene.textured else None
+    frame.extra["color"] = lighting.shade_frame(scene, frame, albedo)
+
+
+def _albedo(
+    scene: Scene,
+    frame: Frame,
+    hits: MeshHits,
+    cert: certify.Certified,
+    hit: np.ndarray,
+    normal: np.ndarray,
+) -> np.ndarray:
+    """(H, W, 3) float64: the textures' numpy float64 albedo at the certified points with true
+    normals (the particle texture's exact flow, not its channels); ``uv`` (and ``uv_fallback``)
+    into ``frame.extra`` where the texture has them."""
+    from ..scene.evaluate import NumpyMath
+
+    W, H = hits.size
+    o, d = hits.o, hits.d
+    xh = np.where(hit[:, None], o + np.where(hit, cert.depth, 0.0)[:, None] * d, 0.0)
+    albedo = np.zeros((W * H, 3))
+    if scene.texture is not None and scene.texture.type == "particle":
+        albedo[hit], uv, fb = textures.exact_albedo(scene.texture, scene.f, xh[hit])
+        frame.extra["uv_fallback"] = np.zeros((H, W), bool)
+        frame.extra["uv_fallback"].reshape(-1)[hit] = fb
+    else:
+        with np.errstate(invalid="ignore", divide="ignore"):  # off the hits the normal is 0
+            alb = scene.shape.albedo(
+                NumpyMath,
+                tuple(xh.T),
+                tuple(xh.T),
+                tuple(normal.T),
+                footprint(scene, cert.depth, H),
+                tuple(scene.bounds),
+                scene.texture,
+            )
+        albedo[hit] = np.stack(np.broadcast_arrays(*alb), -1)[hit]
+        if textures.uv_texture(scene.shape, scene.texture):  # planar: (u, v) at the points
+            uv = np.stack(
+                np.broadcast_arrays(*scene.texture.uv(NumpyMath, *scene.bounds, *xh.T)[:2]), -1
+            )[hit]
+    if textures.uv_texture(scene.shape, scene.texture):
+        frame.extra["uv"] = np.zeros((H, W, 2), np.float32)
+        frame.extra["uv"].reshape(-1, 2)[hit] = uv
+    return albedo.reshape(H, W, 3)
+
+
+def _meta(
+    scene: Scene,
+    mesh: Mesh,
+    hits: MeshHits,
+    cert: certify.Certified,
+    res: int,
+    first_order: dict,
+    certify_s: float,
+) -> dict:
+    """A reference frame's ``meta`` but its certificate: the mesh, the counts per truth class and
+    why, the evaluations of f a ray took, the timings of each phase."""
+    W, H = hits.size
     counts = np.bincount(cert.truth, minlength=len(TRUTH_NAMES))
-    ev = cert.evaluations[r["inbounds"]]
+    ev = cert.evaluations[hits.inbounds]
     timings = {
         **mesh.info["timings"],
-        "bvh_build_s": r["bvh_build_s"],
-        "ray_cast_s": r["cast_s"],
-        "rays_per_s": W * H / r["cast_s"] if r["cast_s"] > 0 else None,
+        "bvh_build_s": hits.bvh_build_s,
+        "ray_cast_s": hits.cast_s,
+        "rays_per_s": W * H / hits.cast_s if hits.cast_s > 0 else None,
         "certify_s": certify_s,
     }
-    frame.meta = {
+    return {
         "scene": scene.name,
         "scene_hash": scene.hash,
         "method": "mesh",
@@ -608,20 +734,6 @@ def reference_frame(
         "versions": library_versions(),
         "timings": timings,
     }
-    frame.meta["certificate"] = (
-        {
-            "kind": "exact_mesh",
-            "smallest_feature_resolved": 0.0,
-            "smallest_feature_in_scene": 0.0,
-            "features_unresolved": False,
-            "note": "Embree on the scene's own mesh: exact up to float32",
-        }
-        if exact
-        else certificate(scene, frame, size=size)
-    )
-    if "uv" in frame.extra:
-        frame.meta["uv_texels"] = scene.texture.texels
-    return frame
 
 
 # Bumped whenever the reference's algorithm changes what it stores: golden references and cached
