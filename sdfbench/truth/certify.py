@@ -35,7 +35,7 @@ one.  The cost is counted per ray in evaluations of f (`Certified.evaluations`).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -264,155 +264,221 @@ def certify(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face, segment=None)
     segment : bool, optional
         March on the scene's segment bound as well as its ball (`march`'s `seg`); the default:
         where the scene has one (blobs: `Node.segment_bounded`).  False gives the ball-only march.
+
+    The stages of the module's docstring, each a function filling in the `Certified` record:
+    `_march_from_entry` (1), `_scan_brackets` (2), `_probe_converged` (a march that converged),
+    `_root_and_gap` (3 and 4).
     """
     n = len(t0)
-    depth = np.where(np.isfinite(t_mesh), t_mesh, np.inf)
-    bound = np.full(n, np.nan)
-    truth = np.full(n, NO_HIT, np.uint8)
-    evals = np.zeros(n, np.int64)
-    reasons = {
-        "stalled": 0,
-        "no_bracket": 0,
-        "sliver_or_tangent": 0,
-        "lost_feature": 0,
-        "root_elsewhere": 0,
-        "recovered": 0,
-    }
-    bound[~inbounds & ~np.isfinite(t_mesh)] = 0.0
-    if scene.unsafe:  # the bound is wrong on purpose: the march would certify what is false
-        truth[np.isfinite(t_mesh)] = MESH_ONLY
-        reasons["unsafe_bound"] = int(np.isfinite(t_mesh).sum())
-        return Certified(depth, bound, truth, evals, reasons)
-    f, fd = scene.f, scene.fd
-    seg, reach = None, scene.shape.segment_reach
-    if scene.shape.segment_bounded if segment is None else segment:
-        from ..scene.evaluate import NumpyMath
-
-        seg = lambda p, v, s: scene.shape.segment_lipschitz(NumpyMath, *p.T, *v.T, s, False)  # noqa: E731
-    # over-relaxing the segment's step saves nothing (blobs: 46.7 evaluations a ray with OMEGA,
-    # 44.7 without; benchmarks/certify_cost.py): the segment bound is tight where balls are not
-    omega = OMEGA if seg is None else 1.0
-    hit = np.isfinite(t_mesh) & inbounds
-    cos = np.abs(np.sum(n_face * d, -1))
-    tm_ = np.where(hit, t_mesh, 0.0)
-    w = SAFETY * np.where(hit, e_face, 0) / np.maximum(cos, MIN_COS) + WIDTH_FLOOR_REL * _scale(tm_)
-    a = np.where(hit, np.maximum(tm_ - w, t0), t1)
-    b = np.where(hit, np.minimum(tm_ + w, t1), t1)
-
-    # 1. the march from the entry: to the bracket's start (mesh hits) or to the exit (misses)
-    rays = np.flatnonzero(inbounds)
-    tm, out, ev = march(
-        fd, o[rays], d[rays], t0[rays], a[rays], omega=omega, seg=seg, seg_reach=reach
+    cert = Certified(
+        depth=np.where(np.isfinite(t_mesh), t_mesh, np.inf),
+        bound=np.full(n, np.nan),
+        truth=np.full(n, NO_HIT, np.uint8),
+        evaluations=np.zeros(n, np.int64),
+        reasons={
+            "stalled": 0,
+            "no_bracket": 0,
+            "sliver_or_tangent": 0,
+            "lost_feature": 0,
+            "root_elsewhere": 0,
+            "recovered": 0,
+        },
     )
-    evals[rays] += ev
-    reached = rays[out == 0]
-    conv = rays[out == 1]
-    stalled = rays[out == 2]
-    at_start = rays[out == 3]  # f <= 0 at the entry: a solid cut by the bounds, hit at the entry
+    cert.bound[~inbounds & ~np.isfinite(t_mesh)] = 0.0
+    if scene.unsafe:  # the bound is wrong on purpose: the march would certify what is false
+        cert.truth[np.isfinite(t_mesh)] = MESH_ONLY
+        cert.reasons["unsafe_bound"] = int(np.isfinite(t_mesh).sum())
+        return cert
+    rays = _Rays(scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face, segment, cert)
+    reached, conv, t_conv = _march_from_entry(rays)
+    brackets = _scan_brackets(rays, reached)
+    if conv.size:
+        brackets = brackets.joined(_probe_converged(rays, conv, t_conv))
+    if brackets.rays.size:
+        _root_and_gap(rays, brackets)
+    # the mesh's depth where nothing is certified, and where the mesh missed a root f has
+    keep = (cert.truth == MESH_ONLY) | ((cert.truth == DISAGREE) & ~rays.hit)
+    cert.depth[keep] = t_mesh[keep]
+    cert.bound[cert.truth == MESH_ONLY] = np.nan
+    return cert
+
+
+class _Rays:
+    """`certify`'s rays and what it works with from stage to stage: the scene's float64 f and its
+    safe bound, the brackets around the mesh hits, and the `Certified` record being filled in.
+
+    Attributes
+    ----------
+    hit : (n,) bool
+        The mesh hits inside the bounds.
+    w : (n,) float64
+        The half-width of each mesh hit's bracket.
+    a, b : (n,) float64
+        Each mesh hit's bracket [a, b]; the exit t1 where the mesh missed.
+    """
+
+    def __init__(self, scene, o, d, t0, t1, inbounds, t_mesh, n_face, e_face, segment, cert):
+        self.f, self.fd = scene.f, scene.fd
+        self.o, self.d, self.t0, self.t1, self.t_mesh = o, d, t0, t1, t_mesh
+        self.inbounds, self.cert = inbounds, cert
+        self.seg, self.reach = None, scene.shape.segment_reach
+        if scene.shape.segment_bounded if segment is None else segment:
+            from ..scene.evaluate import NumpyMath
+
+            self.seg = lambda p, v, s: scene.shape.segment_lipschitz(
+                NumpyMath, *p.T, *v.T, s, False
+            )
+        # over-relaxing the segment's step saves nothing (blobs: 46.7 evaluations a ray with OMEGA,
+        # 44.7 without; benchmarks/certify_cost.py): the segment bound is tight where balls are not
+        self.omega = OMEGA if self.seg is None else 1.0
+        self.hit = np.isfinite(t_mesh) & inbounds
+        cos = np.abs(np.sum(n_face * d, -1))
+        tm = np.where(self.hit, t_mesh, 0.0)
+        w = SAFETY * np.where(self.hit, e_face, 0) / np.maximum(cos, MIN_COS)
+        self.w = w + WIDTH_FLOOR_REL * _scale(tm)
+        self.a = np.where(self.hit, np.maximum(tm - self.w, t0), t1)
+        self.b = np.where(self.hit, np.minimum(tm + self.w, t1), t1)
+
+    def march(self, rays, start, stop, **kw):
+        """`march` of the rays of indices `rays` from `start` to `stop` on the scene's bounds,
+        its evaluations counted; (t, outcome)."""
+        t, outcome, ev = march(
+            self.fd,
+            self.o[rays],
+            self.d[rays],
+            start,
+            stop,
+            omega=self.omega,
+            seg=self.seg,
+            seg_reach=self.reach,
+            **kw,
+        )
+        self.cert.evaluations[rays] += ev
+        return t, outcome
+
+    def first_sign_change(self, rays, ts):
+        """`first_sign_change` of f along the rays of indices `rays` at samples `ts` (len(rays),
+        k), its k evaluations a ray counted."""
+        self.cert.evaluations[rays] += ts.shape[1]
+        return first_sign_change(self.f, self.o[rays], self.d[rays], ts)
+
+
+@dataclass
+class _Brackets:
+    """Rays (indices) with a sign change of f in [lo, hi] (f_lo > 0 >= f_hi); the balls have ruled
+    out any root in [entry, free], and `gap_march` says whether [free, lo] is still to march."""
+
+    rays: np.ndarray
+    lo: np.ndarray
+    hi: np.ndarray
+    flo: np.ndarray
+    fhi: np.ndarray
+    free: np.ndarray
+    gap_march: np.ndarray
+
+    def joined(self, other: _Brackets) -> _Brackets:
+        return _Brackets(
+            *(np.concatenate([getattr(self, k.name), getattr(other, k.name)]) for k in fields(self))
+        )
+
+
+def _march_from_entry(rays: _Rays):
+    """Stage 1: the march from the entry to the bracket's start (mesh hits) or to the exit
+    (misses).  Classifies the misses it reaches (no hit), the stalls (mesh only) and the rays
+    that start in the solid (hit at the entry); returns the mesh hits it reached (indices), the
+    rays whose march converged short of the bracket (indices) and where (t)."""
+    c, hit = rays.cert, rays.hit
+    idx = np.flatnonzero(rays.inbounds)
+    tm, out = rays.march(idx, rays.t0[idx], rays.a[idx])
+    reached = idx[out == 0]
+    stalled = idx[out == 2]
+    at_start = idx[out == 3]  # f <= 0 at the entry: a solid cut by the bounds, hit at the entry
     miss_ok = reached[~hit[reached]]
-    truth[miss_ok] = NO_HIT
-    bound[miss_ok] = 0.0
-    depth[miss_ok] = np.inf
-    truth[stalled] = MESH_ONLY
-    reasons["stalled"] += len(stalled)
-    bound[stalled] = np.nan
+    c.truth[miss_ok] = NO_HIT
+    c.bound[miss_ok] = 0.0
+    c.depth[miss_ok] = np.inf
+    c.truth[stalled] = MESH_ONLY
+    c.reasons["stalled"] += len(stalled)
+    c.bound[stalled] = np.nan
     # f <= 0 at the entry in float64: the ray hits there, whatever the mesh says (f defines the
     # surface; the mesh only seeds the search); `recovered` counts where the mesh disagreed
-    depth[at_start] = tm[out == 3]
-    bound[at_start] = 0.0
-    near = hit[at_start] & (np.abs(tm[out == 3] - t_mesh[at_start]) <= w[at_start])
-    truth[at_start] = CERTIFIED
-    reasons["recovered"] = int(np.sum(~near))
+    c.depth[at_start] = tm[out == 3]
+    c.bound[at_start] = 0.0
+    near = hit[at_start] & (np.abs(tm[out == 3] - rays.t_mesh[at_start]) <= rays.w[at_start])
+    c.truth[at_start] = CERTIFIED
+    c.reasons["recovered"] = int(np.sum(~near))
+    return reached[hit[reached]], idx[out == 1], tm[out == 1]
 
-    # 2. the bracket, scanned for its first sign change (then once more behind it, 8x as wide)
-    brk = reached[hit[reached]]
+
+def _scan_brackets(rays: _Rays, brk: np.ndarray) -> _Brackets:
+    """Stage 2: the brackets of the mesh hits `brk` (indices) scanned for their first sign change
+    (then once more behind it, 8x as wide); those without one are mesh only."""
+    a, b, t1 = rays.a, rays.b, rays.t1
     k = np.linspace(0.0, 1.0, SCAN_SAMPLES + 1)
-    lo, hi, flo, fhi, found = first_sign_change(
-        f, o[brk], d[brk], a[brk, None] + k * (b - a)[brk, None]
-    )
-    evals[brk] += SCAN_SAMPLES + 1
+    lo, hi, flo, fhi, found = rays.first_sign_change(brk, a[brk, None] + k * (b - a)[brk, None])
     again = np.flatnonzero(~found)
     if again.size:
         r = brk[again]
         b2 = np.minimum(b[r] + 8 * (b[r] - a[r]), t1[r])
-        l2, h2, fl2, fh2, found2 = first_sign_change(
-            f, o[r], d[r], b[r, None] + k[1:] * (b2 - b[r])[:, None]
+        l2, h2, fl2, fh2, found2 = rays.first_sign_change(
+            r, b[r, None] + k[1:] * (b2 - b[r])[:, None]
         )
-        evals[r] += SCAN_SAMPLES
         lo[again], hi[again], flo[again], fhi[again], found[again] = l2, h2, fl2, fh2, found2
         lo[again[~found2]] = b[r[~found2]]  # no f <= 0 up to b2: nothing to bracket
     nob = brk[~found]
-    truth[nob] = MESH_ONLY
-    reasons["no_bracket"] += len(nob)
-    brk, lo, hi, flo, fhi = brk[found], lo[found], hi[found], flo[found], fhi[found]
-    free = a[brk]  # [entry, free] is certified root-free; the gap to the root is marched below
-    gap_march = np.ones(len(brk), bool)
+    rays.cert.truth[nob] = MESH_ONLY
+    rays.cert.reasons["no_bracket"] += len(nob)
+    brk = brk[found]
+    # [entry, a] is certified root-free; the gap to the root is marched in `_root_and_gap`
+    return _Brackets(
+        brk, lo[found], hi[found], flo[found], fhi[found], a[brk], np.ones(len(brk), bool)
+    )
 
-    # a converged march: probe just ahead for the sign change of the root it converged to
-    if conv.size:
-        tc = tm[out == 1]
-        steps = CONVERGED_REL * np.exp2(np.arange(PROBES))
-        ts = np.minimum(tc[:, None] + steps * _scale(tc)[:, None], t1[conv, None])
-        pl, ph, pfl, pfh, pf = first_sign_change(
-            f, o[conv], d[conv], np.concatenate([tc[:, None], ts], 1)
-        )
-        evals[conv] += PROBES + 1
-        truth[conv[~pf]] = MESH_ONLY
-        reasons["stalled"] += int(np.sum(~pf))
-        c = conv[pf]
-        brk = np.concatenate([brk, c])
-        free = np.concatenate([free, tc[pf]])  # converged: the balls reach no further
-        gap_march = np.concatenate([gap_march, np.zeros(len(c), bool)])
-        lo, hi = np.concatenate([lo, pl[pf]]), np.concatenate([hi, ph[pf]])
-        flo, fhi = np.concatenate([flo, pfl[pf]]), np.concatenate([fhi, pfh[pf]])
 
-    # 3. the root in float64
-    if brk.size:
-        rl, rh, ev = illinois(f, o[brk], d[brk], lo, hi, flo, fhi)
-        evals[brk] += ev
-        t = 0.5 * (rl + rh)
-        depth[brk] = t
-        # 4. no root before it: the balls must reach within GAP_REL of the bracket (a sliver the
-        # scan stepped over, or a tangency, stops them short: then nothing is certified)
-        g = rl - GAP_REL * _scale(rl)
-        todo = gap_march & (free < g)
-        covered = ~gap_march & (free >= g) | gap_march & ~todo
-        if todo.any():
-            # a ball shrinks to q x its distance to the root: stopping at CONVERGED_REL would end
-            # short of GAP_REL wherever q < 0.1; only a stall far below it is a sliver
-            _, gout, gev = march(
-                fd,
-                o[brk[todo]],
-                d[brk[todo]],
-                free[todo],
-                g[todo],
-                converged=GAP_STALL_REL,
-                omega=omega,
-                seg=seg,
-                seg_reach=reach,
-            )
-            evals[brk[todo]] += gev
-            covered[todo] = gout == 0
-        bound[brk] = np.nextafter(
-            t - g + np.spacing(t), np.inf
-        )  # the first root lies in [g, rh]: rounded up
-        near = np.abs(t - t_mesh[brk]) <= REACH * np.maximum(w[brk], b[brk] - a[brk])
-        # covered: the balls rule out any root before the bracket, which holds a sign change: t is
-        # f's first root, certified whether or not the mesh put its hit there (a thin feature the
-        # marching cubes lost, a root the mesh placed elsewhere): f defines the surface
-        ok = covered
-        reasons["recovered"] += int(np.sum(covered & ~(hit[brk] & near)))
-        # not covered, the sign change still proves a root no later than t: where the mesh has
-        # none, or only after it, f's first hit is elsewhere all the same (class 3)
-        surely_elsewhere = ~hit[brk] | (~near & (t < t_mesh[brk]))
-        truth[brk] = np.where(ok, CERTIFIED, np.where(surely_elsewhere, DISAGREE, MESH_ONLY))
-        reasons["sliver_or_tangent"] += int(np.sum(~covered & ~surely_elsewhere))
-        lost = brk[~ok & surely_elsewhere]
-        bound[lost] = np.nan
-        reasons["lost_feature"] += int(np.sum(~hit[lost]))
-        reasons["root_elsewhere"] += int(np.sum(hit[lost]))
-    # the mesh's depth where nothing is certified, and where the mesh missed a root f has
-    keep = (truth == MESH_ONLY) | ((truth == DISAGREE) & ~hit)
-    depth[keep] = t_mesh[keep]
-    bound[truth == MESH_ONLY] = np.nan
-    return Certified(depth, bound, truth, evals, reasons)
+def _probe_converged(rays: _Rays, conv: np.ndarray, tc: np.ndarray) -> _Brackets:
+    """A march that converged at `tc` (rays `conv`, indices): probed just ahead for the sign change
+    of the root it converged to; none is a stall (mesh only)."""
+    steps = CONVERGED_REL * np.exp2(np.arange(PROBES))
+    ts = np.minimum(tc[:, None] + steps * _scale(tc)[:, None], rays.t1[conv, None])
+    pl, ph, pfl, pfh, pf = rays.first_sign_change(conv, np.concatenate([tc[:, None], ts], 1))
+    rays.cert.truth[conv[~pf]] = MESH_ONLY
+    rays.cert.reasons["stalled"] += int(np.sum(~pf))
+    # converged: the balls reach no further than tc, and there is no gap to march
+    return _Brackets(
+        conv[pf], pl[pf], ph[pf], pfl[pf], pfh[pf], tc[pf], np.zeros(int(pf.sum()), bool)
+    )
+
+
+def _root_and_gap(rays: _Rays, br: _Brackets) -> None:
+    """Stages 3 and 4: the root in float64 in each bracket, then the balls must reach within
+    GAP_REL of it (a sliver the scan stepped over, or a tangency, stops them short: then nothing
+    is certified); each ray's truth class from what was covered."""
+    c, brk, hit, t_mesh = rays.cert, br.rays, rays.hit, rays.t_mesh
+    rl, rh, ev = illinois(rays.f, rays.o[brk], rays.d[brk], br.lo, br.hi, br.flo, br.fhi)
+    c.evaluations[brk] += ev
+    t = 0.5 * (rl + rh)
+    c.depth[brk] = t
+    g = rl - GAP_REL * _scale(rl)
+    todo = br.gap_march & (br.free < g)
+    covered = ~br.gap_march & (br.free >= g) | br.gap_march & ~todo
+    if todo.any():
+        # a ball shrinks to q x its distance to the root: stopping at CONVERGED_REL would end
+        # short of GAP_REL wherever q < 0.1; only a stall far below it is a sliver
+        _, gout = rays.march(brk[todo], br.free[todo], g[todo], converged=GAP_STALL_REL)
+        covered[todo] = gout == 0
+    c.bound[brk] = np.nextafter(t - g + np.spacing(t), np.inf)  # the root in [g, rh]: rounded up
+    near = np.abs(t - t_mesh[brk]) <= REACH * np.maximum(rays.w[brk], rays.b[brk] - rays.a[brk])
+    # covered: the balls rule out any root before the bracket, which holds a sign change: t is
+    # f's first root, certified whether or not the mesh put its hit there (a thin feature the
+    # marching cubes lost, a root the mesh placed elsewhere): f defines the surface
+    ok = covered
+    c.reasons["recovered"] += int(np.sum(covered & ~(hit[brk] & near)))
+    # not covered, the sign change still proves a root no later than t: where the mesh has
+    # none, or only after it, f's first hit is elsewhere all the same (class 3)
+    surely_elsewhere = ~hit[brk] | (~near & (t < t_mesh[brk]))
+    c.truth[brk] = np.where(ok, CERTIFIED, np.where(surely_elsewhere, DISAGREE, MESH_ONLY))
+    c.reasons["sliver_or_tangent"] += int(np.sum(~covered & ~surely_elsewhere))
+    lost = brk[~ok & surely_elsewhere]
+    c.bound[lost] = np.nan
+    c.reasons["lost_feature"] += int(np.sum(~hit[lost]))
+    c.reasons["root_elsewhere"] += int(np.sum(hit[lost]))
