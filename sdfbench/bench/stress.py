@@ -14,17 +14,17 @@ import numpy as np
 from ..errors import InputError
 from ..frame import BUDGET, HIT, INSIDE, INVALID, MISS
 from ..methods import METHODS, TRACERS
-from ..scene import model as S
+from ..scene.model import from_dict
 from ..trace import render
 from ..truth.closed_form import first_hit
 
 ALL = TRACERS
-ANALYTIC = tuple(m for m in TRACERS if METHODS[m].preparation is None)
+ANALYTIC = tuple(method for method in TRACERS if METHODS[method].preparation is None)
 
 
-def _gridded(m: str) -> bool:
+def _gridded(method: str) -> bool:
     """Whether the method traces a precomputed distance grid (float32 only, a resolution to pick)."""
-    return METHODS[m].preparation == "grid"
+    return METHODS[method].preparation == "grid"
 
 
 def _scene(shape, eye, target, size=(48, 36), fov=30.0, bounds=None, render_=None, light=None):
@@ -38,7 +38,7 @@ def _scene(shape, eye, target, size=(48, 36), fov=30.0, bounds=None, render_=Non
         raw["bounds"] = {"min": list(bounds[0]), "max": list(bounds[1])}
     if render_:
         raw["render"] = render_
-    return S.from_dict(raw, source="stress")
+    return from_dict(raw, source="stress")
 
 
 def _truth(sc):
@@ -71,7 +71,7 @@ def case_far(methods=ANALYTIC, distances=(1, 10, 100, 1e3, 1e4, 1e5, 1e6)):
     bounds (float64 on the host), so the error is eps's while eps is above ulp(t) and a few ulps of t
     beyond, to 1e6, with either eps mode; double stays near 0."""
     rows = []
-    for m in methods:
+    for method in methods:
         for prec in ("float", "double"):
             for mode, eps in (("absolute", 1e-4), ("relative", 2e-7 if prec == "float" else 1e-9)):
                 within = None
@@ -90,7 +90,7 @@ def case_far(methods=ANALYTIC, distances=(1, 10, 100, 1e3, 1e4, 1e5, 1e6)):
                         "t_max": 10 * D + 10,
                         "max_steps": 4096,
                     }
-                    if "dt" in METHODS[m].params:  # a fixed-step method
+                    if "dt" in METHODS[method].params:  # a fixed-step method
                         # rays are clipped to the bounds first: dt is a length of the object's
                         # scale, whatever the distance
                         kw = {
@@ -100,7 +100,7 @@ def case_far(methods=ANALYTIC, distances=(1, 10, 100, 1e3, 1e4, 1e5, 1e6)):
                             "max_steps": 1000,
                             "eps": eps if mode == "absolute" else eps * D,
                         }
-                    fr = render(sc, m, **kw)
+                    fr = render(sc, method, **kw)
                     t = _truth(sc)
                     ok = fr.hit & np.isfinite(t)
                     u = float(np.median(_ulps(fr.depth[ok], t[ok]))) if ok.any() else math.inf
@@ -109,7 +109,7 @@ def case_far(methods=ANALYTIC, distances=(1, 10, 100, 1e3, 1e4, 1e5, 1e6)):
                     rows.append(
                         {
                             "case": "far",
-                            "method": m,
+                            "method": method,
                             "precision": prec,
                             "eps_mode": mode,
                             "distance": D,
@@ -123,7 +123,7 @@ def case_far(methods=ANALYTIC, distances=(1, 10, 100, 1e3, 1e4, 1e5, 1e6)):
                 rows.append(
                     {
                         "case": "far-threshold",
-                        "method": m,
+                        "method": method,
                         "precision": prec,
                         "eps_mode": mode,
                         "largest_distance_within_4_ulps": within,
@@ -137,7 +137,7 @@ def case_far_normals(methods=ALL, distances=(3, 1e2, 1e4, 1e5)):
     form's.  Expected: rays start at their entry (float64 on the host) and the difference step is
     the scene's (`tolerances.NORMAL_H_ROOT`), not a multiple of t, so the error does not grow with D."""
     rows = []
-    for m in methods:
+    for method in methods:
         for D in distances:
             sc = _scene(
                 {"type": "sphere", "radius": 1.0},
@@ -149,12 +149,12 @@ def case_far_normals(methods=ALL, distances=(3, 1e2, 1e4, 1e5)):
             )
             fr = render(
                 sc,
-                m,
+                method,
                 **(
                     {"res": 32, "iters": 20}
-                    if _gridded(m)
+                    if _gridded(method)
                     else {"dt": 0.01}
-                    if "dt" in METHODS[m].params
+                    if "dt" in METHODS[method].params
                     else {}
                 ),
             )
@@ -169,7 +169,7 @@ def case_far_normals(methods=ALL, distances=(3, 1e2, 1e4, 1e5)):
             rows.append(
                 {
                     "case": "far-normals",
-                    "method": m,
+                    "method": method,
                     "distance": D,
                     "hits": int(ok.sum()),
                     "truth_hits": int(np.isfinite(t).sum()),
@@ -186,9 +186,9 @@ def case_far_from_origin(methods=ALL):
     coarse hits, reported as such; double meets it."""
     c = (1.5e5, 1e3, -2.2e5)
     rows = []
-    for m in methods:
+    for method in methods:
         for prec in ("float", "double"):
-            if _gridded(m) and prec == "double":
+            if _gridded(method) and prec == "double":
                 continue
             sc = _scene(
                 {"type": "sphere", "radius": 1.0, "translate": list(c)},
@@ -197,15 +197,15 @@ def case_far_from_origin(methods=ALL):
                 size=(24, 18),
             )
             kw = {"precision": prec}
-            if _gridded(m):
+            if _gridded(method):
                 kw.update(res=64, iters=20)
-            fr = render(sc, m, **kw)
+            fr = render(sc, method, **kw)
             t = _truth(sc)
             ok = fr.hit & np.isfinite(t)
             rows.append(
                 {
                     "case": "far-from-origin",
-                    "method": m,
+                    "method": method,
                     "precision": prec,
                     "depth_err_max": float(np.abs(fr.depth[ok] - t[ok]).max())
                     if ok.any()
@@ -228,15 +228,15 @@ def case_eps(
     rows = []
     sc = _scene({"type": "sphere", "radius": 1.0}, (0, 0, -3), (0, 0, 0), size=(48, 36))
     t = _truth(sc)
-    for m in methods:
+    for method in methods:
         for eps in epsilons:
-            fr = render(sc, m, eps=eps, max_steps=512)
+            fr = render(sc, method, eps=eps, max_steps=512)
             ok = fr.hit & np.isfinite(t)
             bias = t[ok] - fr.depth[ok]
             rows.append(
                 {
                     "case": "eps",
-                    "method": m,
+                    "method": method,
                     "eps": eps,
                     "bias_mean": float(bias.mean()) if ok.any() else None,
                     "bias_max": float(bias.max()) if ok.any() else None,
@@ -256,12 +256,12 @@ def case_inside(methods=ALL):
         {"type": "box", "half_size": [1, 1, 1]}, (0.2, 0.1, 0.0), (1, 0.3, 0.2), size=(16, 12)
     )
     rows = []
-    for m in methods:
-        fr = render(sc, m, **({"res": 32} if _gridded(m) else {}))
+    for method in methods:
+        fr = render(sc, method, **({"res": 32} if _gridded(method) else {}))
         rows.append(
             {
                 "case": "inside",
-                "method": m,
+                "method": method,
                 "inside_fraction": float(np.mean(fr.status == INSIDE)),
                 "valid": _valid_outputs(fr),
             }
@@ -289,18 +289,18 @@ def case_thin(thicknesses=(0.1, 0.03, 0.01, 0.003, 0.001, 0.0003)):
         sc = _scene(shape, (0, 1.5, -2.6), (0, 0, 0), size=(48, 36))
         t = _truth(sc)
         truth = np.isfinite(t)
-        for m, kw in (
+        for method, kw in (
             ("sphere", {"eps": min(1e-4, th / 10)}),
             ("linear", {"dt": 0.01, "max_steps": 4096}),
             ("grid", {"res": 64, "iters": 20}),
         ):
             try:
-                fr = render(sc, m, **kw)
+                fr = render(sc, method, **kw)
             except InputError as e:  # e.g. no inside sample at all: the grid cannot hold the plate
                 rows.append(
                     {
                         "case": "thin",
-                        "method": m,
+                        "method": method,
                         "thickness": th,
                         "hit_fraction": 0.0,
                         "refused": e.message,
@@ -312,21 +312,21 @@ def case_thin(thicknesses=(0.1, 0.03, 0.01, 0.003, 0.001, 0.0003)):
             rows.append(
                 {
                     "case": "thin",
-                    "method": m,
+                    "method": method,
                     "thickness": th,
                     "hit_fraction": frac,
                     "valid": _valid_outputs(fr),
                 }
             )
-            found.setdefault(m, []).append((th, frac))
-    for m, fr_ in found.items():
+            found.setdefault(method, []).append((th, frac))
+    for method, fr_ in found.items():
         # the thinnest plate such that it and every thicker one are found on >= 99% of rays
         thinnest = None
         for th, frac in fr_:
             if frac < 0.99:
                 break
             thinnest = th
-        rows.append({"case": "thin-threshold", "method": m, "thinnest_found_99pct": thinnest})
+        rows.append({"case": "thin-threshold", "method": method, "thinnest_found_99pct": thinnest})
     return rows
 
 
@@ -465,16 +465,18 @@ def case_nan_inf():
                 {"case": "nan-inf", "method": "load", "variant": label, "refused": e.line()}
             )
             continue
-        for m in ALL:
+        for method in ALL:
             try:
-                fr = render(sc, m, **({"res": 16} if _gridded(m) else {}))
+                fr = render(sc, method, **({"res": 16} if _gridded(method) else {}))
             except InputError as e:
-                rows.append({"case": "nan-inf", "method": m, "variant": label, "refused": e.line()})
+                rows.append(
+                    {"case": "nan-inf", "method": method, "variant": label, "refused": e.line()}
+                )
                 continue
             rows.append(
                 {
                     "case": "nan-inf",
-                    "method": m,
+                    "method": method,
                     "variant": label,
                     "valid": _valid_outputs(fr),
                     "status": fr.status_counts(),
@@ -528,20 +530,20 @@ def case_shadows(offsets=(0.0, 1.0, 2.0, 8.0, 32.0)):
     for label, (shape, eye) in SHADOW_SCENES.items():
         sc = _scene(shape, eye, (0, 0.1, 0), size=(48, 36), fov=40.0, light=SHADOW_LIGHT)
         ref = reference_frame(sc, 96)
-        runs = [(m, {"res": 64, "iters": 20} if _gridded(m) else {}) for m in ALL]
+        runs = [(method, {"res": 64, "iters": 20} if _gridded(method) else {}) for method in ALL]
         runs += [
             ("sphere", {"shadow_offset": o, "shadow_rule": r})
             for r in ("fixed", "doubling")
             for o in offsets
         ]
-        for m, kw in runs:
-            fr = render(sc, m, **kw)
+        for method, kw in runs:
+            fr = render(sc, method, **kw)
             sh = compare(fr, ref).to_dict()["shadow"]
             rows.append(
                 {
                     "case": "shadows",
                     "variant": label,
-                    "method": m,
+                    "method": method,
                     **kw,
                     "agreement": sh["agreement"],
                     "acne": sh["acne"],
@@ -667,25 +669,25 @@ class Expect:
     breaks: bool = False
 
 
-def _pick(rows, **kw):
+def _rows_where(rows, **kw):
     return [r for r in rows if all(r.get(k) == v for k, v in kw.items())]
 
 
-def _one(rows, **kw):
-    found = _pick(rows, **kw)
+def _row_where(rows, **kw):
+    found = _rows_where(rows, **kw)
     return found[0] if found else {}
 
 
-def _far_float(m):
+def _far_float(method):
     def holds(rows):
         within = [
-            _one(rows, case="far-threshold", method=m, precision=p, eps_mode=e).get(
+            _row_where(rows, case="far-threshold", method=method, precision=p, eps_mode=e).get(
                 "largest_distance_within_4_ulps"
             )
             for p in ("float", "double")
             for e in ("absolute", "relative")
         ]
-        far = _pick(rows, case="far", method=m)
+        far = _rows_where(rows, case="far", method=method)
         return (
             within == [1e6] * 4
             and bool(far)
@@ -697,7 +699,7 @@ def _far_float(m):
 
 def _bounds(variant, through: bool):
     def holds(rows):
-        r = _one(rows, variant=variant)
+        r = _row_where(rows, variant=variant)
         if not r:
             return False
         return (
@@ -708,13 +710,13 @@ def _bounds(variant, through: bool):
 
 
 def _grid_extremes(rows):
-    if not all("empty" in r.get("refused", "") for r in _pick(rows, res=8)) or not _pick(
-        rows, res=8
-    ):
+    if not all(
+        "empty" in r.get("refused", "") for r in _rows_where(rows, res=8)
+    ) or not _rows_where(rows, res=8):
         return False
     for res in (12, 256):
         on, off, img = (
-            _one(rows, res=res, correction=c, sampler=smp)
+            _row_where(rows, res=res, correction=c, sampler=smp)
             for c, smp in ((1.0, "buffer"), (0.0, "buffer"), (1.0, "image"))
         )
         if not (
@@ -731,8 +733,8 @@ def _grid_extremes(rows):
 
 
 def _refused_far(rows):
-    load = _pick(rows, variant="eye at 1e30")
-    far = _pick(rows, variant="eye at 1e17 along x")
+    load = _rows_where(rows, variant="eye at 1e30")
+    far = _rows_where(rows, variant="eye at 1e17 along x")
     return (
         [r["method"] for r in load] == ["load"]
         and "camera.eye" in load[0]["refused"]
@@ -754,13 +756,13 @@ EXPECT = [
     *(
         Expect(
             "far",
-            m,
+            method,
             "rays start at their entry (float64 on the host): float32 depth within 4 ulps of t "
             "to 1e6 with relative eps and with absolute eps 1e-4 once it is below ulp(t) (double too), "
             "every hit found, no BUDGET",
-            _far_float(m),
+            _far_float(method),
         )
-        for m in ("sphere", "relaxed", "segment")
+        for method in ("sphere", "relaxed", "segment")
     ),
     Expect(
         "far-normals",
@@ -818,7 +820,8 @@ EXPECT = [
         "sphere",
         "finds every plate down to 3e-4 thick",
         lambda rows: (
-            _one(rows, case="thin-threshold", method="sphere").get("thinnest_found_99pct") == 0.0003
+            _row_where(rows, case="thin-threshold", method="sphere").get("thinnest_found_99pct")
+            == 0.0003
         ),
     ),
     Expect(
@@ -826,7 +829,7 @@ EXPECT = [
         "linear",
         "steps over plates thinner than dt (1e-3, 3e-4 at dt 0.01): hit fraction < 0.5",
         lambda rows: all(
-            _one(rows, method="linear", thickness=t).get("hit_fraction", 1) < 0.5
+            _row_where(rows, method="linear", thickness=t).get("hit_fraction", 1) < 0.5
             for t in (0.001, 0.0003)
         ),
         breaks=True,
@@ -836,7 +839,7 @@ EXPECT = [
         "grid",
         "a plate thinner than a voxel (1e-3 at h ~ 0.03) is refused or missed",
         lambda rows: (lambda r: bool(r) and ("refused" in r or r["hit_fraction"] < 0.5))(
-            _one(rows, method="grid", thickness=0.001)
+            _row_where(rows, method="grid", thickness=0.001)
         ),
         breaks=True,
     ),
@@ -871,7 +874,7 @@ EXPECT = [
         "sphere",
         "the same scale without the correction steps through",
         lambda rows: (
-            _one(rows, variant="scale [1, 0.1, 1] uncorrected").get("stepped_through", 0) > 0
+            _row_where(rows, variant="scale [1, 0.1, 1] uncorrected").get("stepped_through", 0) > 0
         ),
         breaks=True,
     ),
@@ -885,7 +888,9 @@ EXPECT = [
         "bounds",
         "sphere",
         "displacement without it steps through",
-        lambda rows: _one(rows, variant="displace without bound").get("stepped_through", 0) > 0,
+        lambda rows: (
+            _row_where(rows, variant="displace without bound").get("stepped_through", 0) > 0
+        ),
         breaks=True,
     ),
     Expect(
@@ -920,8 +925,8 @@ EXPECT = [
         "sphere",
         "a shadow ray from the hit itself (shadow_offset 0) is all acne: every lit pixel in shadow",
         lambda rows: (
-            bool(_pick(rows, shadow_offset=0.0))
-            and all(r["acne"] == 1.0 for r in _pick(rows, shadow_offset=0.0))
+            bool(_rows_where(rows, shadow_offset=0.0))
+            and all(r["acne"] == 1.0 for r in _rows_where(rows, shadow_offset=0.0))
         ),
         breaks=True,
     ),
@@ -931,22 +936,22 @@ EXPECT = [
         "from 1 eps up no acne, fixed or doubled; doubling leaves no more undecided "
         "rays than the fixed offset",
         lambda rows: (
-            bool(_pick(rows, shadow_rule="doubling"))
+            bool(_rows_where(rows, shadow_rule="doubling"))
             and all(
                 r["acne"] == 0.0
                 and r["undecided"]
-                <= _one(
+                <= _row_where(
                     rows,
                     variant=r["variant"],
                     shadow_rule="fixed",
                     shadow_offset=r["shadow_offset"],
                 )["undecided"]
-                for r in _pick(rows, shadow_rule="doubling")
+                for r in _rows_where(rows, shadow_rule="doubling")
                 if r["shadow_offset"] >= 1
             )
             and all(
                 r["acne"] == 0.0
-                for r in _pick(rows, shadow_rule="fixed")
+                for r in _rows_where(rows, shadow_rule="fixed")
                 if r["shadow_offset"] >= 1
             )
         ),
