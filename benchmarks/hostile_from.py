@@ -14,14 +14,18 @@ import tempfile
 from pathlib import Path
 
 from sdfbench.bench import sweep as bench
-from sdfbench.bench.stress import check_stress
+from sdfbench.bench.stress import StressResult
 from sdfbench.bench.table import format_table
 from sdfbench.cli.args import load_results
 from sdfbench.errors import InputError
 from sdfbench.report.html import check_given
 
 CANNED = Path(__file__).resolve().parent.parent / "tests" / "data" / "report"
-USE = {"results.json": bench.check_results, "table.json": format_table, "stress.json": check_stress}
+USE = {
+    "results.json": bench.check_results,
+    "table.json": format_table,
+    "stress.json": StressResult.from_json,
+}
 VALUES = [None, "x", [], {}, -1, 10**9, [1], 1e308]
 
 

@@ -1,8 +1,11 @@
 """The stability cases (sdfbench.bench.stress): every declared expectation holds (each guarantee
 and each known break), and `sdfbench stress` exits 1 on a surprise."""
 
+import json
+
 import pytest
 
+from sdfbench import fileio
 from sdfbench.bench import stress
 from sdfbench.cli.main import main
 
@@ -27,11 +30,7 @@ def _on_its_case(e):
 
 @pytest.mark.parametrize("e", [_on_its_case(e) for e in stress.EXPECT])
 def test_expectation(e):
-    judged = stress.judge({e.case: rows_of(e.case)})
-    r = next(
-        r for r in judged if (r["case"], r["method"], r["shows"]) == (e.case, e.method, e.shows)
-    )
-    assert r["outcome"] == "as expected", (e.case, e.method, e.shows)
+    assert e.judged(rows_of(e.case))["outcome"] == "as expected", (e.case, e.method, e.shows)
 
 
 def test_every_case_has_an_expectation_beyond_valid_outputs():
@@ -56,6 +55,39 @@ def test_a_surprise_fails_the_command(monkeypatch, capsys):
     monkeypatch.setattr(stress, "EXPECT", stress.EXPECT + broken)
     assert main(["stress"]) == 1
     assert "1 surprise" in capsys.readouterr().out
+
+
+@pytest.mark.xdist_group("stress-bounds")
+def test_a_predicate_that_raises_is_a_bug_not_a_surprise(monkeypatch, capsys):
+    """A predicate's KeyError (its rows lack what it reads: our bug) is exit 1 with the
+    expectation and the error named, its traceback under --debug; never a "surprise"."""
+    monkeypatch.setattr(
+        stress, "run_cases", lambda progress=True, jobs=1: {"bounds": rows_of("bounds")}
+    )
+    buggy = stress.Expect("bounds", "sphere", "reads a key no row has", lambda rs: rs[0]["nope"])
+    monkeypatch.setattr(stress, "EXPECT", [buggy])
+    assert main(["stress"]) == 1
+    cap = capsys.readouterr()
+    assert "surprise" not in cap.out + cap.err
+    assert "internal error: ExpectationError" in cap.err and "reads a key no row has" in cap.err
+    assert "KeyError: 'nope'" in cap.err
+    with pytest.raises(stress.ExpectationError) as raised:
+        main(["--debug", "stress"])
+    assert isinstance(raised.value.__cause__, KeyError)
+
+
+def test_the_json_reads_back_and_names_the_surprises():
+    """`StressResult`: the one record the command and the report print; its JSON reads back."""
+    cases = {"bounds": rows_of("bounds")}
+    result = stress.StressResult.judged(cases)
+    assert result.rows == rows_of("bounds") and len(result.expectations) == len(stress.EXPECT)
+    back = stress.StressResult.from_json(json.loads(fileio.dumps(result.to_json())))
+    assert back.to_json() == json.loads(fileio.dumps(result.to_json()))
+    # the other cases did not run here: their expectations are surprises, and only theirs
+    assert {e["case"] for e in result.surprises} == set(stress.CASES) - {"bounds"}
+    for bad in ({"rows": {}, "expectations": []}, {"rows": []}, {"rows": [], "expectations": [{}]}):
+        with pytest.raises((KeyError, TypeError)):
+            stress.StressResult.from_json(bad)
 
 
 def test_frozen_regressions():

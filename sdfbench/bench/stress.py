@@ -1,12 +1,15 @@
 """`sdfbench stress`: where each method breaks.  Every case states its expected behaviour and
 measures the outcome against independent truth (closed forms; the mesh reference where one is
-meaningful).  `run_stress()` returns rows; the tests in tests/test_stress.py assert the same
-expectations, and frozen regression floats live in tests/regressions.py."""
+meaningful).  `run_stress()` runs them and judges each expectation: a `StressResult` (the rows,
+the outcomes, their JSON), which `sdfbench stress` prints and the report shows; the tests in
+tests/test_stress.py assert the same expectations, and frozen regression floats live in
+tests/regressions.py."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
@@ -649,9 +652,9 @@ def run_cases(progress=True, jobs: int = 1) -> dict[str, list[dict]]:
     return rows
 
 
-def run_stress(progress=True) -> list[dict]:
-    """Every case's rows, one list."""
-    return [r for rows in run_cases(progress).values() for r in rows]
+def run_stress(progress=True, jobs: int = 1) -> StressResult:
+    """Every case of `CASES` (`run_cases`, in `jobs` processes), each expectation judged."""
+    return StressResult.judged(run_cases(progress, jobs))
 
 
 # -- what each case must show ------------------------------------------------------------------
@@ -667,6 +670,29 @@ class Expect:
     shows: str
     holds: Callable[[list[dict]], bool]
     breaks: bool = False
+
+    def judged(self, rows: list[dict]) -> dict:
+        """Its outcome on its case's rows: {case, method, shows, kind ("holds" or "known
+        break"), outcome ("as expected" or "surprise")}.  A predicate that raises is a bug of
+        ours, never an outcome: `ExpectationError`, from the predicate's exception."""
+        try:
+            ok = bool(self.holds(rows))
+        except Exception as e:
+            raise ExpectationError(
+                f"the stress expectation {self.case!r} / {self.method!r} ({self.shows!r}) "
+                f"raised {type(e).__name__}: {e}"
+            ) from e
+        return {
+            "case": self.case,
+            "method": self.method,
+            "shows": self.shows,
+            "kind": "known break" if self.breaks else "holds",
+            "outcome": "as expected" if ok else "surprise",
+        }
+
+
+class ExpectationError(RuntimeError):
+    """An expectation's predicate failed on the rows it judges: a bug, not a surprise."""
 
 
 def _rows_where(rows, **kw):
@@ -967,30 +993,55 @@ EXPECT = [
 
 
 def judge(cases: dict[str, list[dict]]) -> list[dict]:
-    """Each expectation against the case rows: its outcome ``as expected`` or ``surprise``."""
-    out = []
-    for e in EXPECT:
-        try:
-            ok = bool(e.holds(cases.get(e.case, [])))
-        except (KeyError, TypeError, ValueError):
-            ok = False
-        out.append(
-            {
-                "case": e.case,
-                "method": e.method,
-                "shows": e.shows,
-                "kind": "known break" if e.breaks else "holds",
-                "outcome": "as expected" if ok else "surprise",
-            }
-        )
-    return out
+    """Each of `EXPECT` judged on its case's rows (`cases`: name -> rows; a case not run has
+    none): `Expect.judged`."""
+    return [e.judged(cases.get(e.case, [])) for e in EXPECT]
 
 
-def check_stress(data: dict) -> None:
-    """Raise (KeyError, TypeError, ValueError) unless `data` is `sdfbench stress --json` output."""
-    if not isinstance(data["rows"], list):
-        raise TypeError("rows is not a list")
-    format_judgement(data["expectations"])
+@dataclass(frozen=True)
+class StressResult:
+    """The stability cases' rows and each expectation's outcome: what `sdfbench stress` prints
+    (``--json``: `to_json`) and the report's stability section shows (``stress.json``).
+
+    Attributes
+    ----------
+    rows : list of dict
+        Every case's rows in the order of `CASES`, each with ``case`` (the case, or its summary
+        such as ``far-threshold``), ``method`` and what the case measured.
+    expectations : list of dict
+        Each of `EXPECT` judged, in its order (`Expect.judged`).
+    """
+
+    rows: list[dict]
+    expectations: list[dict]
+
+    @classmethod
+    def judged(cls, cases: dict[str, list[dict]]) -> StressResult:
+        """The result of the cases' rows (name -> rows: `run_cases`), each expectation judged."""
+        return cls([r for rows in cases.values() for r in rows], judge(cases))
+
+    @classmethod
+    def from_json(cls, data: dict) -> StressResult:
+        """`to_json`'s output read back (``report --from``); KeyError, TypeError or ValueError
+        unless it is complete."""
+        if not isinstance(data["rows"], list):
+            raise TypeError("rows is not a list")
+        result = cls(data["rows"], data["expectations"])
+        format_judgement(result.expectations)  # what the table and the page read is there
+        return result
+
+    @cached_property
+    def surprises(self) -> list[dict]:
+        """The expectations whose outcome is a surprise (`sdfbench stress` then exits 1)."""
+        return [e for e in self.expectations if e["outcome"] == "surprise"]
+
+    def to_json(self) -> dict:
+        """{"rows", "expectations"}: ``sdfbench stress --json``, the report's ``stress.json``."""
+        return {"rows": self.rows, "expectations": self.expectations}
+
+    def table(self) -> str:
+        """The rows case by case, then each expectation's outcome and the summary."""
+        return f"{format_rows(self.rows)}\n\n== expectations\n{format_judgement(self.expectations)}"
 
 
 def format_judgement(results: list[dict]) -> str:

@@ -147,7 +147,6 @@ def cmd_render(args) -> int:
 def cmd_rays(args) -> int:
     import numpy as np
 
-    from .. import fileio
     from ..truth.golden import golden_size
 
     scene = load_scene(args.scene)
@@ -597,7 +596,7 @@ def cmd_report(args) -> int:
     from pathlib import Path
 
     from ..bench import sweep as bench
-    from ..bench.stress import check_stress
+    from ..bench.stress import StressResult
     from ..bench.table import format_table
     from ..paths import default_report_dir
     from ..report.html import build_report, check_given
@@ -612,7 +611,7 @@ def cmd_report(args) -> int:
         for name, use, what in (
             ("results.json", bench.check_results, "results.json of `sdfbench bench`"),
             ("table.json", format_table, "table.json of `sdfbench table --json`"),
-            ("stress.json", check_stress, "stress.json of `sdfbench stress --json`"),
+            ("stress.json", StressResult.from_json, "stress.json of `sdfbench stress --json`"),
         ):
             if (src / name).exists():
                 given[name] = load_results(src / name, use, what)
@@ -658,17 +657,11 @@ def _stress(sub):
 def cmd_stress(args) -> int:
     """The cases, their rows, then each declared expectation's outcome; exit 1 on a surprise (an
     expected break that did not happen, or an unexpected one), 0 otherwise."""
-    from ..bench.stress import format_judgement, format_rows, judge, run_cases
+    from ..bench.stress import run_stress
 
-    cases = run_cases(progress=not args.json, jobs=args.jobs or default_jobs())
-    results = judge(cases)
-    rows = [r for rs in cases.values() for r in rs]
-    if args.json:
-        print(fileio.dumps({"rows": rows, "expectations": results}))
-    else:
-        print(format_rows(rows))
-        print("\n== expectations\n" + format_judgement(results))
-    return 1 if any(r["outcome"] == "surprise" for r in results) else 0
+    result = run_stress(progress=not args.json, jobs=args.jobs or default_jobs())
+    print(fileio.dumps(result.to_json()) if args.json else result.table())
+    return 1 if result.surprises else 0
 
 
 def _glsl(sub):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import contextlib
 import datetime
 import hashlib
 import sys
@@ -454,12 +455,6 @@ def check_given(given: dict, sources: dict) -> None:
                 ) from None
 
 
-def _stress(cases: dict) -> dict:
-    """The stress cases' rows (`stress.run_cases`) as `sdfbench stress --json` gives them, each
-    expectation judged."""
-    return {"rows": [r for rs in cases.values() for r in rs], "expectations": stress.judge(cases)}
-
-
 def _warm(scene: Scene, methods: list[str], size, device) -> None:
     """Render the report's frames of `scene` by `methods` and drop them: PoCL compiles their
     kernels into its cache, so the frames rendered after, alone, find them there.  A failure is
@@ -508,154 +503,49 @@ def build_report(
     ({"results.json": bench result, "table.json": Table 1 result}, as `report --from` reads them);
     `speed_scenes`: the scenes of the speed section (default: those of `BENCH_SCENES` present);
     `compute`: False to run nothing that is not given (`check_given`); `jobs`: processes for the
-    untimed work (`_untimed_first`)."""
-    given = given or {}
-    import jinja2
+    untimed work (`_untimed_first`).
 
+    In parts, each timed: the untimed work, the scenes' sections (`scene_section`), Table 1
+    (`_table_part`), the speed sweep (`_bench_part`), the stability cases (`_stress_part`); then
+    the raw results and the page (`_write_page`)."""
+    given = given or {}
     t_all = time.perf_counter()
     out = Path(out)
     img = _Images(out)
     timings = {}
-    sections = []
     bar = progress_bar(len(scenes) + 4, "report", progress)
-    # untimed work first, on every core, alone: nothing timed shares the cores with it
-    bar.set_postfix_str(
-        f"compiling, stability cases ({jobs} processes)" if jobs > 1 else "stability cases"
-    )
-    t = time.perf_counter()
     stress_parts = {"kind": "stress", "expectations": [e.shows for e in stress.EXPECT]}
     stress_key = (
         _result_key(device=device, **stress_parts)
         if compute and "stress.json" not in given
         else None
     )
-    stress_cases = _untimed_first(scenes, stress_key, device, width, jobs) if compute else None
-    bar.update(1)
-    timings["untimed_s"] = time.perf_counter() - t
+    # untimed work first, on every core, alone: nothing timed shares the cores with it
+    doing = f"compiling, stability cases ({jobs} processes)" if jobs > 1 else "stability cases"
+    with _part(bar, timings, "untimed_s", doing):
+        stress_cases = _untimed_first(scenes, stress_key, device, width, jobs) if compute else None
     t = time.perf_counter()
+    sections = []
     for sc in scenes:
         bar.set_postfix_str(sc.name)
         sections.append(scene_section(sc, img, device, width))
         bar.update(1)
     timings["scenes_s"] = time.perf_counter() - t
-
-    # Table 1 (quick preset unless results are given with --from)
-    bar.set_postfix_str("Table 1")
-    t = time.perf_counter()
-    blobs = next((s for s in scenes if s.name == "blobs"), None)
-    table = None
-    if "table.json" in given or blobs is not None:
-        table = _given_or_cached(
-            given,
-            "table.json",
-            device,
-            lambda: run_table(
-                blobs,
-                QUICK_TABLE["res"],
-                QUICK_TABLE["iters"],
-                QUICK_TABLE["size"],
-                repeats=QUICK_TABLE["repeats"],
-                device=device,
-                progress=False,
-                accuracy_size=golden.golden_size(blobs),
-            ),
-            kind="table",
-            scenes=[blobs] if blobs else [],
-            mitsuba=_mitsuba_column(given),  # a table without the peer's column is not one with it
-            judged_at="golden",
-            **{k: list(v) if isinstance(v, tuple) else v for k, v in QUICK_TABLE.items()},
-        )
-    table_view = None
-    if table:
-        by = {(c["res"], c["iters"]): c for c in table["cells"]}
-        table_view = {
-            "data": table,
-            "res": sorted({c["res"] for c in table["cells"]}),
-            "iters": sorted({c["iters"] for c in table["cells"]}),
-            "by": by,
-            "published": PUBLISHED_FPS,
-            "paper": PAPER,
-            "published_device": PUBLISHED_DEVICE,
-            "text": format_table(table),
-            "plot": _plot(img, "table1.png", table, lambda: plot_table(table)),
-        }
-    bar.update(1)
-    timings["table_s"] = time.perf_counter() - t
-
-    # speed / accuracy (quick bench on a few scenes, or results.json from --from)
-    bar.set_postfix_str("speed / accuracy")
-    t = time.perf_counter()
-    bscenes = (
-        speed_scenes if speed_scenes is not None else [s for s in scenes if s.name in BENCH_SCENES]
-    )
-    bres = None
-    if "results.json" in given or bscenes:
-        bres = _given_or_cached(
-            given,
-            "results.json",
-            device,
-            lambda: bench.run_bench(
-                bscenes, quick=True, size="auto", repeats=3, progress=False, device=device
-            ),
-            kind="bench",
-            scenes=bscenes,
-            preset="quick",
-            size="auto",
-        )
-    bench_view = None
-    if bres:
-        bench_view = {"data": bres, "scenes": []}
-        for name, front in bres["pareto"].items():
-            rows = [
-                dict(r, index=i, frontier=i in front)
-                for i, r in enumerate(bres["results"])
-                if r["scene"] == name
-            ]
-            trade = tessellation.trade(bres["results"], name)
-            bench_view["scenes"].append(
-                {
-                    "name": name,
-                    "size": rows[0]["size"] if rows else None,
-                    "rows": rows,
-                    "sizing": bres.get("sizes", {}).get(name),
-                    "plot": _plot(
-                        img,
-                        f"pareto_{fileio.unique_name(name)}.png",
-                        [bres, name],
-                        lambda name=name: bench.pareto_png(bres, name),
-                    ),
-                    "trade": trade,
-                    "trade_plot": _plot(
-                        img,
-                        f"tessellation_{fileio.unique_name(name)}.png",
-                        [trade, name],
-                        lambda trade=trade, name=name: tessellation.trade_png(trade, name),
-                    )
-                    if trade["mesh"]
-                    else None,
-                }
-            )
-    bar.update(1)
-    timings["bench_s"] = time.perf_counter() - t
-
-    # stability: the stress cases, each expectation's outcome (or stress.json from --from)
-    bar.set_postfix_str("stability")
-    t = time.perf_counter()
-    stress_data = (
-        _given_or_cached(
-            given,
-            "stress.json",
-            device,
-            lambda: _stress(stress_cases or stress.run_cases(progress=False)),
-            **stress_parts,
-        )
-        if compute or "stress.json" in given
-        else {"rows": [], "expectations": []}
-    )
-    bar.update(1)
-    timings["stress_s"] = time.perf_counter() - t
+    with _part(bar, timings, "table_s", "Table 1"):
+        table, table_view = _table_part(scenes, given, device, img)
+    with _part(bar, timings, "bench_s", "speed / accuracy"):
+        if speed_scenes is None:
+            speed_scenes = [s for s in scenes if s.name in BENCH_SCENES]
+        bres, bench_view = _bench_part(speed_scenes, given, device, img)
+    with _part(bar, timings, "stress_s", "stability"):
+        stressed = _stress_part(given, device, compute, stress_cases, stress_parts)
     bar.close()
-
+    # the raw results beside the page: `report --from` this folder reads them back
+    if bres:
+        fileio.write_json(out / "results.json", bres)
+    if table:
+        fileio.write_json(out / "table.json", table)
+    fileio.write_json(out / "stress.json", stressed.to_json())
     cbars = {
         c: _plot(
             img,
@@ -665,9 +555,149 @@ def build_report(
         )
         for c in ("viridis_r", "inferno", "magma")
     }
-    rt = clrt.runtime(device)
-    env = {
-        **rt.info(),
+    env = _environment(device, bres, table)
+    timings["total_s"] = time.perf_counter() - t_all
+    _write_page(
+        out,
+        device,
+        sections=sections,
+        table=table_view,
+        bench=bench_view,
+        stress=stressed,
+        env=env,
+        timings=timings,
+        verdict=verdict(bres),
+        cbars=cbars,
+    )
+    return out / "index.html"
+
+
+@contextlib.contextmanager
+def _part(bar, timings: dict, key: str, doing: str):
+    """A part of the report: `doing` shown on the progress bar, its seconds in ``timings[key]``."""
+    bar.set_postfix_str(doing)
+    t = time.perf_counter()
+    yield
+    bar.update(1)
+    timings[key] = time.perf_counter() - t
+
+
+def _table_part(scenes: list[Scene], given: dict, device, img: _Images):
+    """(Table 1's result or None, the template's view of it): the quick preset on the blobs, or
+    table.json from ``--from``."""
+    blobs = next((s for s in scenes if s.name == "blobs"), None)
+    if "table.json" not in given and blobs is None:
+        return None, None
+    table = _given_or_cached(
+        given,
+        "table.json",
+        device,
+        lambda: run_table(
+            blobs,
+            QUICK_TABLE["res"],
+            QUICK_TABLE["iters"],
+            QUICK_TABLE["size"],
+            repeats=QUICK_TABLE["repeats"],
+            device=device,
+            progress=False,
+            accuracy_size=golden.golden_size(blobs),
+        ),
+        kind="table",
+        scenes=[blobs] if blobs else [],
+        mitsuba=_mitsuba_column(given),  # a table without the peer's column is not one with it
+        judged_at="golden",
+        **{k: list(v) if isinstance(v, tuple) else v for k, v in QUICK_TABLE.items()},
+    )
+    if not table:
+        return table, None
+    return table, {
+        "data": table,
+        "res": sorted({c["res"] for c in table["cells"]}),
+        "iters": sorted({c["iters"] for c in table["cells"]}),
+        "by": {(c["res"], c["iters"]): c for c in table["cells"]},
+        "published": PUBLISHED_FPS,
+        "paper": PAPER,
+        "published_device": PUBLISHED_DEVICE,
+        "text": format_table(table),
+        "plot": _plot(img, "table1.png", table, lambda: plot_table(table)),
+    }
+
+
+def _bench_part(scenes: list[Scene], given: dict, device, img: _Images):
+    """(The speed sweep's result or None, the template's view of it): the quick bench on
+    `scenes` at the size where launch overhead is small, or results.json from ``--from``."""
+    if "results.json" not in given and not scenes:
+        return None, None
+    bres = _given_or_cached(
+        given,
+        "results.json",
+        device,
+        lambda: bench.run_bench(
+            scenes, quick=True, size="auto", repeats=3, progress=False, device=device
+        ),
+        kind="bench",
+        scenes=scenes,
+        preset="quick",
+        size="auto",
+    )
+    if not bres:
+        return bres, None
+    view = {"data": bres, "scenes": []}
+    for name, front in bres["pareto"].items():
+        rows = [
+            dict(r, index=i, frontier=i in front)
+            for i, r in enumerate(bres["results"])
+            if r["scene"] == name
+        ]
+        trade = tessellation.trade(bres["results"], name)
+        view["scenes"].append(
+            {
+                "name": name,
+                "size": rows[0]["size"] if rows else None,
+                "rows": rows,
+                "sizing": bres.get("sizes", {}).get(name),
+                "plot": _plot(
+                    img,
+                    f"pareto_{fileio.unique_name(name)}.png",
+                    [bres, name],
+                    lambda name=name: bench.pareto_png(bres, name),
+                ),
+                "trade": trade,
+                "trade_plot": _plot(
+                    img,
+                    f"tessellation_{fileio.unique_name(name)}.png",
+                    [trade, name],
+                    lambda trade=trade, name=name: tessellation.trade_png(trade, name),
+                )
+                if trade["mesh"]
+                else None,
+            }
+        )
+    return bres, view
+
+
+def _stress_part(given: dict, device, compute: bool, cases, key: dict) -> stress.StressResult:
+    """The stability cases' result: stress.json from ``--from``, else the cases the untimed work
+    ran (`cases`, name -> rows) or run now, judged and cached under `key`; none without
+    `compute`."""
+    if not compute and "stress.json" not in given:
+        return stress.StressResult([], [])
+    data = _given_or_cached(
+        given,
+        "stress.json",
+        device,
+        lambda: (
+            stress.StressResult.judged(cases) if cases else stress.run_stress(progress=False)
+        ).to_json(),
+        **key,
+    )
+    return stress.StressResult.from_json(data)
+
+
+def _environment(device, bres: dict | None, table: dict | None) -> dict:
+    """What the page says of where and when it was made, and when its results were measured."""
+    return {
+        **clrt.runtime(device).info(),
         "cpu": cpu_name(),
         "versions": library_versions(),
         "date": datetime.datetime.now().isoformat(timespec="seconds"),
@@ -677,13 +707,13 @@ def build_report(
         "table_measured": (table or {}).get("measured"),
         "parts": system.statuses(),  # the optional system parts, as `sdfbench doctor` lists them
     }
-    # the raw results beside the page: `report --from` this folder reads them back
-    if bres:
-        fileio.write_json(out / "results.json", bres)
-    if table:
-        fileio.write_json(out / "table.json", table)
-    fileio.write_json(out / "stress.json", stress_data)
-    timings["total_s"] = time.perf_counter() - t_all
+
+
+def _write_page(out: Path, device, **parts) -> None:
+    """index.html from the template and `parts` (its sections, Table 1, bench, stress, env,
+    timings, verdict, colour bars), with the matrix of verdicts, also as verdict.png."""
+    import jinja2
+
     envj = jinja2.Environment(
         loader=jinja2.FunctionLoader(
             paths.template_text
@@ -693,27 +723,22 @@ def build_report(
     )
     envj.filters["g"] = lambda v, f="{:.3g}": "-" if v is None else f.format(v)
     envj.filters["pct"] = lambda v: "-" if v is None else f"{v:.2%}"
-    mat = matrix(sections)
+    mat = matrix(parts["sections"])
     if mat["rows"]:  # the matrix as a picture too (README's, kept in docs/)
-        title = f"sdfbench {__version__} on {rt.name}: worst check of each scene and method against its [expect] bounds"
+        title = (
+            f"sdfbench {__version__} on {clrt.runtime(device).name}: worst check of each scene "
+            "and method against its [expect] bounds"
+        )
         fileio.write_bytes(
             out / "verdict.png", _drawn("verdict.png", [mat, title], lambda: matrix_png(mat, title))
         )
     html = envj.get_template("report.html").render(
-        sections=sections,
         matrix=mat,
-        table=table_view,
-        bench=bench_view,
-        stress=stress_data,
-        env=env,
-        timings=timings,
-        verdict=verdict(bres),
         version=__version__,
         status_names=STATUS_NAMES,
         mask_colours=images.MASK_COLOURS,
         status_colours={STATUS_NAMES[k]: v for k, v in images.STATUS_COLOURS.items()},
         depth_err_vmax=DEPTH_ERR_VMAX_VOXELS,
-        cbars=cbars,
+        **parts,
     )
     fileio.write_text(out / "index.html", html)
-    return out / "index.html"
