@@ -254,6 +254,7 @@ TIMING_KEYS = frozenset(
         "total_ms",
         "shadow_ms",
         "texture_ms",
+        "shade_ms",
         "sampling_ms",
         "marching_cubes_ms",
         "bvh_ms",
