@@ -333,28 +333,28 @@ def case_thin(thicknesses=(0.1, 0.03, 0.01, 0.003, 0.001, 0.0003)):
     return rows
 
 
+# Where a case of wrong bounds is seen from, (eye, fov_y): the front, or along y, the axis a
+# non-uniform scale squashes, where a bound without its correction overestimates most
+FRONT = ((0.05, 0.02, -3), 30.0)
+ALONG_Y = ((0.02, 3.0, 0.05), 60.0)
+SQUASHED = {"type": "sphere", "radius": 1.0, "scale": [1.0, 0.1, 1.0]}
+# (variant, shape, view) of the wrong bounds that a closed form judges
+WRONG_BOUNDS = (
+    ("unsafe x1 (safe)", {"type": "sphere", "radius": 0.3}, FRONT),
+    ("unsafe x1.9", {"type": "sphere", "radius": 0.3, "unsafe_bound_scale": 1.9}, FRONT),
+    ("unsafe x3", {"type": "sphere", "radius": 0.3, "unsafe_bound_scale": 3.0}, FRONT),
+    ("scale [1, 0.1, 1] corrected", SQUASHED, ALONG_Y),
+    ("scale [1, 0.1, 1] uncorrected", {**SQUASHED, "unsafe_bound_scale": 10.0}, ALONG_Y),
+)
+
+
 def case_bounds():
     """Wrong bounds, counted as rays that step through against the closed form (sphere tracing):
     unsafe_bound_scale > 1, non-uniform scale without its correction (scale the bound back up by
     max/min scale), displacement without its bound; and a morph of two valid bounds (valid)."""
     rows = []
-    cases = [
-        ("unsafe x1 (safe)", {"type": "sphere", "radius": 0.3}),
-        ("unsafe x1.9", {"type": "sphere", "radius": 0.3, "unsafe_bound_scale": 1.9}),
-        ("unsafe x3", {"type": "sphere", "radius": 0.3, "unsafe_bound_scale": 3.0}),
-        (
-            "scale [1, 0.1, 1] corrected",
-            {"type": "sphere", "radius": 1.0, "scale": [1.0, 0.1, 1.0]},
-        ),
-        (
-            "scale [1, 0.1, 1] uncorrected",
-            {"type": "sphere", "radius": 1.0, "scale": [1.0, 0.1, 1.0], "unsafe_bound_scale": 10.0},
-        ),
-    ]
-    for label, shape in cases:
-        # seen along y, the squashed axis, where an uncorrected bound overestimates most
-        eye = (0.02, 3.0, 0.05) if "scale" in label else (0.05, 0.02, -3)
-        sc = _scene(shape, eye, (0, 0, 0), size=(48, 36), fov=60.0 if "scale" in label else 30.0)
+    for label, shape, (eye, fov) in WRONG_BOUNDS:
+        sc = _scene(shape, eye, (0, 0, 0), size=(48, 36), fov=fov)
         t = _truth(sc)
         fr = render(sc, "sphere", max_steps=1024)
         truth = np.isfinite(t)
@@ -371,28 +371,43 @@ def case_bounds():
                 "valid": _valid_outputs(fr),
             }
         )
-    # displacement: with its bound (1 + a f G) and without (unsafe x that factor); no closed form,
-    # so against the float64 f along the ray sampled densely (a sign change before the hit)
+    return rows + _bounds_without_closed_form()
+
+
+def _bounds_without_closed_form():
+    """`case_bounds`' rows of the bounds that no closed form judges, counted against the float64
+    f along each ray (`_dense_through`): a displacement with its bound (1 + a f G) and without
+    (unsafe x that factor); a morph of two valid bounds."""
     from ..scene.nodes import NOISE_SLOPE
 
     a, f = 0.08, 12.0
-    for label, extra in (
-        ("displace with bound", {}),
-        ("displace without bound", {"unsafe_bound_scale": 1 + a * f * NOISE_SLOPE}),
-    ):
-        sc = _scene(
-            {
-                "type": "displace",
-                "amplitude": a,
-                "frequency": f,
-                **extra,
-                "children": [{"type": "sphere", "radius": 0.8}],
-            },
+    displaced = {
+        "type": "displace",
+        "amplitude": a,
+        "frequency": f,
+        "children": [{"type": "sphere", "radius": 0.8}],
+    }
+    morph = {
+        "type": "morph",
+        "weight": 0.5,
+        "children": [
+            {"type": "sphere", "radius": 0.7},
+            {"type": "box", "half_size": [0.5, 0.5, 0.5]},
+        ],
+    }
+    rows = []
+    for label, shape, eye, kw in (
+        ("displace with bound", displaced, (0, 0, -3), {"max_steps": 2048}),
+        (
+            "displace without bound",
+            {**displaced, "unsafe_bound_scale": 1 + a * f * NOISE_SLOPE},
             (0, 0, -3),
-            (0, 0, 0),
-            size=(32, 24),
-        )
-        fr = render(sc, "sphere", max_steps=2048)
+            {"max_steps": 2048},
+        ),
+        ("morph of two valid bounds", morph, (0.3, 0.2, -3), {}),
+    ):
+        sc = _scene(shape, eye, (0, 0, 0), size=(32, 24))
+        fr = render(sc, "sphere", **kw)
         rows.append(
             {
                 "case": "bounds",
@@ -403,30 +418,6 @@ def case_bounds():
                 "valid": _valid_outputs(fr),
             }
         )
-    sc = _scene(
-        {
-            "type": "morph",
-            "weight": 0.5,
-            "children": [
-                {"type": "sphere", "radius": 0.7},
-                {"type": "box", "half_size": [0.5, 0.5, 0.5]},
-            ],
-        },
-        (0.3, 0.2, -3),
-        (0, 0, 0),
-        size=(32, 24),
-    )
-    fr = render(sc, "sphere")
-    rows.append(
-        {
-            "case": "bounds",
-            "method": "sphere",
-            "variant": "morph of two valid bounds",
-            "stepped_through": _dense_through(sc, fr),
-            "budget": int(np.sum(fr.status == BUDGET)),
-            "valid": _valid_outputs(fr),
-        }
-    )
     return rows
 
 
@@ -454,13 +445,12 @@ def case_nan_inf():
     eye beyond the schema's limit is refused at load, and a trace whose rays' entries float64 cannot
     place near the object is refused before tracing (``refused``)."""
     rows = []
-    for label, shape, eye in (
-        ("axis-aligned 1x1", {"type": "sphere", "radius": 1.0}, (0, 0, -3)),
-        ("axis-aligned -z", {"type": "sphere", "radius": 1.0}, (0, 0, 3)),
-        ("eye at 1e30", {"type": "sphere", "radius": 1.0}, (0, 0, -1e30)),
-        ("eye at 1e17 along x", {"type": "box", "half_size": [1, 1, 1]}, (1e17, 0, 0)),
+    for label, shape, eye, size in (  # a 1x1 image's one ray is the view axis: axis-aligned
+        ("axis-aligned 1x1", {"type": "sphere", "radius": 1.0}, (0, 0, -3), (1, 1)),
+        ("axis-aligned -z", {"type": "sphere", "radius": 1.0}, (0, 0, 3), (1, 1)),
+        ("eye at 1e30", {"type": "sphere", "radius": 1.0}, (0, 0, -1e30), (4, 4)),
+        ("eye at 1e17 along x", {"type": "box", "half_size": [1, 1, 1]}, (1e17, 0, 0), (4, 4)),
     ):
-        size = (1, 1) if "1x1" in label or "-z" in label else (4, 4)
         try:
             sc = _scene(shape, eye, (0, 0, 0), size=size)
         except InputError as e:
