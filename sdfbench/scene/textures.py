@@ -20,7 +20,7 @@ image's top row).
   its crossing of a sphere ``helper``; (u, v) from the helper point seen from its centre.  The
   reference follows the exact flow per pixel in float64 (`particle_flow`); the tracers, as the
   method does, read the helper point from channels precomputed on a grid of ``res`` samples
-  (`build_channels`: the exact flow from each sample of the cells that hold the surface) by
+  (`flow_channels`: the exact flow from each sample of the cells that hold the surface) by
   trilinear interpolation.  Where the gradient vanishes (outside every blob's support, or at a
   blob's centre) or the budget runs out, the nearest helper point is used and ``uv_fallback`` set.
 
@@ -433,7 +433,7 @@ class Channels:
     fallback: int
 
 
-def build_channels(texture: Texture, f, g, flow=None) -> Channels:
+def flow_channels(texture: Texture, f, g, flow=None) -> Channels:
     """The channels of a particle texture on the grid `g` (a `sampling.Grid` over the scene bounds:
     `sdfbench.trace.particle.build_channels` makes it and checks its memory), `f` the scene's
     float64 function.  flow: points (n, 3) -> (q (n, 3), fallback (n,) bool), by default the numpy

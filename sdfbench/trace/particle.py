@@ -20,7 +20,7 @@ from . import runtime as clrt
 from .programs import kernel_args, program_source
 
 _CHANNELS: dict = {}
-# host bytes a sample of the channels' grid takes while they are built (textures.build_channels:
+# host bytes a sample of the channels' grid takes while they are built (textures.flow_channels:
 # the samples, f, the helper points, the channels and the masks); measured: 1.1 GB peak RSS at res
 # 256 on textured-particle (8.5 million samples), some 0.3 GB of it the process itself
 CHANNEL_BUILD_BYTES_PER_SAMPLE = 128
@@ -65,7 +65,7 @@ def device_flow(scene: Scene, pts: np.ndarray, rt: clrt.Runtime) -> tuple[np.nda
 
 
 def build_channels(scene: Scene, rt: clrt.Runtime, grid=None) -> textures.Channels:
-    """`textures.build_channels` of the scene's particle texture with the device flow, on `grid`
+    """`textures.flow_channels` of the scene's particle texture with the device flow, on `grid`
     or one of the texture's ``res``; refused before anything is allocated where it will not fit."""
     grid = grid or sampling.sampling_grid(np.asarray(scene.bounds), scene.texture.res)
     sampling.check_memory(
@@ -74,7 +74,7 @@ def build_channels(scene: Scene, rt: clrt.Runtime, grid=None) -> textures.Channe
         flag=f"{scene.path}: texture.res",
         fix="give the particle texture a lower res",
     )
-    return textures.build_channels(
+    return textures.flow_channels(
         scene.texture, scene.f, grid, flow=lambda p: device_flow(scene, p, rt)
     )
 
