@@ -189,7 +189,7 @@ def measure_cell(
             name
         ) in tr.passes:  # a lit scene's shadow rays and texture, timed apart from the primary rays
             cell[f"{name}_ms"] = float(np.median(tr.time_pass(name, repeats=repeats)))
-    m = compare(frame, ref).to_dict()
+    metrics = compare(frame, ref).to_dict()
     cell.update(
         {
             "scene": scene.name,
@@ -197,7 +197,7 @@ def measure_cell(
             "params": params,
             "size": list(size),
             "mrays": W * H / cell["kernel_ms"] / 1e3 if cell["kernel_ms"] > 0 else None,
-            "metrics": m,
+            "metrics": metrics,
             "budget": int(np.sum(frame.status == BUDGET)),
             "landing": frame.meta.get("landing"),  # landed hits and fallbacks (landing = "secant")
             "scene_size": float(
@@ -321,7 +321,7 @@ def speed_size(scene: Scene, device=None, repeats: int = 7) -> tuple[tuple[int, 
     its threads `Caster`'s default).  At 160x120 Embree's fixed cost (threads, the Python call) is most of its time."""
     from ..trace import prepare
 
-    method = next(m for m in ("sphere", "grid") if METHODS[m].needs in scene.supports)
+    method = next(name for name in ("sphere", "grid") if METHODS[name].needs in scene.supports)
     kw = {"lanes": 16}
     over = float(
         np.median(
@@ -403,11 +403,11 @@ def run_bench(
     bar = progress_bar(len(jobs), "bench", progress)
     results = []
     futures = [
-        (executor.submit(measure_cell, sc, m, p, sz, repeats, device), sc.name, m)
-        for sc, m, p, sz in jobs
+        (executor.submit(measure_cell, sc, method, p, sz, repeats, device), sc.name, method)
+        for sc, method, p, sz in jobs
     ]
-    for fut, name, m in futures:
-        bar.set_postfix_str(f"{name} {m}")
+    for fut, name, method in futures:
+        bar.set_postfix_str(f"{name} {method}")
         results.append(fut.result())
         bar.update(1)
     bar.close()
@@ -533,12 +533,12 @@ def format_results(data: dict) -> str:
         for i, r in enumerate(res):
             if r["scene"] != scene:
                 continue
-            m = r["metrics"]
+            metrics = r["metrics"]
             lines.append(
                 f"{r['method']:8} {params_text(r['params'])[:40]:40} {r['kernel_ms']:10.2f} {r['kernel_iqr_ms']:7.2f} "
                 f"{r['preprocess_ms']:8.0f} {r['mrays'] or 0:8.2f} {_ratio(r.get('vs_embree')):>9} {_ratio(r.get('vs_mitsuba')):>10} "
-                f"{error_of(r):7.3f} {m['mask']['mismatch_fraction']:7.2%} {_pct(m['stepped_through']):>7} {_pct(m['stalled']):>7} "
-                f"{(m['steps']['mean'] or 0):6.1f} {(m['steps']['p99'] or 0):5.0f} {r['budget']:6d}"
+                f"{error_of(r):7.3f} {metrics['mask']['mismatch_fraction']:7.2%} {_pct(metrics['stepped_through']):>7} {_pct(metrics['stalled']):>7} "
+                f"{(metrics['steps']['mean'] or 0):6.1f} {(metrics['steps']['p99'] or 0):5.0f} {r['budget']:6d}"
                 + (" *" if i in front else "")
             )
         for target in (1.0, 0.1):
@@ -554,9 +554,9 @@ def format_results(data: dict) -> str:
         lines.append(
             "error where each method stops improving: "
             + ", ".join(
-                f"{m} {plateau(res, scene, m):.3g}"
-                for m in sorted({r["method"] for r in res if r["scene"] == scene})
-                if plateau(res, scene, m) is not None
+                f"{method} {plateau(res, scene, method):.3g}"
+                for method in sorted({r["method"] for r in res if r["scene"] == scene})
+                if plateau(res, scene, method) is not None
             )
         )
     return "\n".join(lines)
@@ -591,7 +591,7 @@ def to_csv(data: dict) -> str:
         ]
     )
     for r in data["results"]:
-        m = r["metrics"]
+        metrics = r["metrics"]
         w.writerow(
             [
                 r["scene"],
@@ -605,15 +605,15 @@ def to_csv(data: dict) -> str:
                 r["mrays"],
                 r.get("vs_embree"),
                 r.get("vs_mitsuba"),
-                m["depth_voxels"]["p99"],
-                m["depth"]["p99"],
-                m["normal_deg"]["p99"],
-                m["mask"]["mismatch_fraction"],
-                m["stepped_through"],
-                m["stalled"],
-                m["steps"]["mean"],
-                m["steps"]["p99"],
-                m["steps"]["max"],
+                metrics["depth_voxels"]["p99"],
+                metrics["depth"]["p99"],
+                metrics["normal_deg"]["p99"],
+                metrics["mask"]["mismatch_fraction"],
+                metrics["stepped_through"],
+                metrics["stalled"],
+                metrics["steps"]["mean"],
+                metrics["steps"]["p99"],
+                metrics["steps"]["max"],
                 r["budget"],
             ]
         )
