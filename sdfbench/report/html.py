@@ -202,98 +202,20 @@ def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH)
 
 
 def _make_section(scene: Scene, img, device, size, ref, ref_kind) -> dict:
+    """`scene_section`'s data, made: the reference's images, then a row per method."""
     h = ref.meta["voxel"]
     name = fileio.unique_name(scene.name)
-    dmin, dmax = _range(np.where(ref.hit, ref.depth, np.nan))
+    depth_range = _range(np.where(ref.hit, ref.depth, np.nan))
     smax = 1
     frames = {}
-    for m in scene_methods(scene):
-        frames[m] = _frame_for(scene, m, size, device)
-        smax = max(smax, int(frames[m][0].steps.max()))
-    rows = []
-    ref_imgs = {
-        "depth": img.put(
-            f"{name}.ref.depth.png",
-            images.colormap_png(np.where(ref.hit, ref.depth, np.nan), "viridis_r", dmin, dmax),
-        ),
-        "normal": img.put(
-            f"{name}.ref.normal.png", images.rgb_png(images.normal_rgb(ref), lossy=True)
-        ),
-    }
-    if "color" in ref.extra:  # a lit scene: its shaded reference (sRGB-encoded for the page)
-        ref_imgs["color"] = img.put(
-            f"{name}.ref.color.png", images.rgb_png(images.srgb8(ref.extra["color"]), lossy=True)
-        )
-    if "uv_fallback" in ref.extra:  # where the reference's exact particle flow fell back
-        ref_imgs["uv_fallback"] = img.put(
-            f"{name}.ref.uvfb.png", images.rgb_png(images.fallback_rgb(ref))
-        )
-    for m, (fr, p) in frames.items():
-        met = compare(fr, ref)
-        err, ang = pixel_errors(fr, ref)
-        err = err / h  # voxels
-        checks = check_bounds(met, scene.expect[m]["bounds"]) if m in scene.expect else []
-        known = scene.expect[m]["known_limit"] if m in scene.expect else None
-        traced = fr.steps[fr.steps > 0]
-        srange = (int(traced.min()), int(traced.max())) if traced.size else (1, 1)
-        rows.append(
-            {
-                "method": m,
-                "params": bench.params_text(
-                    {k: v for k, v in p.items() if v != P.PARAMS[k].default}
-                )
-                or "defaults",
-                "metrics": met.to_dict(),
-                "kernel_ms": fr.meta.get("timings", {}).get("kernel_ms"),
-                "checks": [
-                    {
-                        "line": c.line(),
-                        "short": _short(c),
-                        "slack": c.slack,
-                        # a failure the scene declares (its [expect.M] known_limit) is the method's
-                        # known limit, shown apart from a regression
-                        "outcome": "known limit" if c.outcome == "fail" and known else c.outcome,
-                    }
-                    for c in checks
-                ],
-                "known_limit": known,
-                "steps_range": list(srange),
-                "img": {
-                    "depth": img.put(
-                        f"{name}.{m}.depth.png",
-                        images.colormap_png(
-                            np.where(fr.hit, fr.depth, np.nan), "viridis_r", dmin, dmax
-                        ),
-                    ),
-                    "normal": img.put(
-                        f"{name}.{m}.normal.png", images.rgb_png(images.normal_rgb(fr), lossy=True)
-                    ),
-                    # each method's steps on its own scale (a shared one hid a 14-33 range under 512)
-                    "steps": img.put(
-                        f"{name}.{m}.steps.png",
-                        images.colormap_png(
-                            np.where(fr.steps > 0, fr.steps, np.nan),
-                            "magma",
-                            srange[0],
-                            max(srange[1], srange[0] + 1),
-                            log=True,
-                        ),
-                    ),
-                    "depth_err": img.put(
-                        f"{name}.{m}.derr.png",
-                        images.colormap_png(err, "inferno", 0, DEPTH_ERR_VMAX_VOXELS),
-                    ),
-                    "normal_err": img.put(
-                        f"{name}.{m}.nerr.png", images.colormap_png(ang, "inferno", 0, 10.0)
-                    ),
-                    "mask": img.put(
-                        f"{name}.{m}.mask.png", images.rgb_png(images.mask_overlay(fr, ref))
-                    ),
-                    **(_shading_images(img, name, m, fr, ref) if "color" in ref.extra else {}),
-                },
-                "timings": fr.meta.get("timings", {}),
-            }
-        )
+    for method in scene_methods(scene):
+        frames[method] = _frame_for(scene, method, size, device)
+        smax = max(smax, int(frames[method][0].steps.max()))
+    ref_imgs = _reference_images(img, name, ref, depth_range)
+    rows = [
+        _method_row(scene, img, name, method, fr, p, ref, depth_range)
+        for method, (fr, p) in frames.items()
+    ]
     return {
         "name": scene.name,
         "anchor": name,
@@ -305,7 +227,7 @@ def _make_section(scene: Scene, img, device, size, ref, ref_kind) -> dict:
         "voxel": h,
         "ref_kind": ref_kind,
         "ref_res": ref.meta.get("params", {}).get("res"),
-        "depth_range": [dmin, dmax],
+        "depth_range": list(depth_range),
         "steps_max": smax,
         "certificate": ref.meta.get("certificate", {}),
         "mesh": ref.meta.get("mesh", {}),
@@ -316,6 +238,92 @@ def _make_section(scene: Scene, img, device, size, ref, ref_kind) -> dict:
         "lit": "color" in ref.extra,
         "shading_err_vmax": SHADING_ERR_VMAX,
         "uv_err_vmax": UV_ERR_VMAX_TEXELS,
+    }
+
+
+def _reference_images(img, name: str, ref, depth_range) -> dict:
+    """The reference's depth and normal images, and its colour and particle-flow fallbacks
+    where it has them; their report paths."""
+    out = {
+        "depth": img.put(
+            f"{name}.ref.depth.png",
+            images.colormap_png(np.where(ref.hit, ref.depth, np.nan), "viridis_r", *depth_range),
+        ),
+        "normal": img.put(
+            f"{name}.ref.normal.png", images.rgb_png(images.normal_rgb(ref), lossy=True)
+        ),
+    }
+    if "color" in ref.extra:  # a lit scene: its shaded reference (sRGB-encoded for the page)
+        out["color"] = img.put(
+            f"{name}.ref.color.png", images.rgb_png(images.srgb8(ref.extra["color"]), lossy=True)
+        )
+    if "uv_fallback" in ref.extra:  # where the reference's exact particle flow fell back
+        out["uv_fallback"] = img.put(
+            f"{name}.ref.uvfb.png", images.rgb_png(images.fallback_rgb(ref))
+        )
+    return out
+
+
+def _method_row(scene: Scene, img, name: str, method: str, fr, p: dict, ref, depth_range) -> dict:
+    """A method's row of a scene's section: its frame `fr` (parameters `p`) against `ref`, its
+    checks against the scene's [expect] bounds, its images."""
+    met = compare(fr, ref)
+    checks = check_bounds(met, scene.expect[method]["bounds"]) if method in scene.expect else []
+    known = scene.expect[method]["known_limit"] if method in scene.expect else None
+    traced = fr.steps[fr.steps > 0]
+    srange = (int(traced.min()), int(traced.max())) if traced.size else (1, 1)
+    return {
+        "method": method,
+        "params": bench.params_text({k: v for k, v in p.items() if v != P.PARAMS[k].default})
+        or "defaults",
+        "metrics": met.to_dict(),
+        "kernel_ms": fr.meta.get("timings", {}).get("kernel_ms"),
+        "checks": [
+            {
+                "line": c.line(),
+                "short": _short(c),
+                "slack": c.slack,
+                # a failure the scene declares (its [expect.M] known_limit) is the method's
+                # known limit, shown apart from a regression
+                "outcome": "known limit" if c.outcome == "fail" and known else c.outcome,
+            }
+            for c in checks
+        ],
+        "known_limit": known,
+        "steps_range": list(srange),
+        "img": _frame_images(img, name, method, fr, ref, srange, depth_range),
+        "timings": fr.meta.get("timings", {}),
+    }
+
+
+def _frame_images(img, name: str, method: str, fr, ref, srange, depth_range) -> dict:
+    """A method's images: depth, normals, steps (on its own scale: a shared one hid a 14-33 range
+    under 512), depth and normal error against `ref`, the mask, and a lit frame's shading."""
+    err, ang = pixel_errors(fr, ref)
+    err = err / ref.meta["voxel"]  # voxels
+    stem = f"{name}.{method}"
+    return {
+        "depth": img.put(
+            f"{stem}.depth.png",
+            images.colormap_png(np.where(fr.hit, fr.depth, np.nan), "viridis_r", *depth_range),
+        ),
+        "normal": img.put(f"{stem}.normal.png", images.rgb_png(images.normal_rgb(fr), lossy=True)),
+        "steps": img.put(
+            f"{stem}.steps.png",
+            images.colormap_png(
+                np.where(fr.steps > 0, fr.steps, np.nan),
+                "magma",
+                srange[0],
+                max(srange[1], srange[0] + 1),
+                log=True,
+            ),
+        ),
+        "depth_err": img.put(
+            f"{stem}.derr.png", images.colormap_png(err, "inferno", 0, DEPTH_ERR_VMAX_VOXELS)
+        ),
+        "normal_err": img.put(f"{stem}.nerr.png", images.colormap_png(ang, "inferno", 0, 10.0)),
+        "mask": img.put(f"{stem}.mask.png", images.rgb_png(images.mask_overlay(fr, ref))),
+        **(_shading_images(img, name, method, fr, ref) if "color" in ref.extra else {}),
     }
 
 
