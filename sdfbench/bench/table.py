@@ -74,68 +74,8 @@ def run_table(
         bar.set_postfix_str(f"res {res}")
         g = distance_grid(scene, res, cube=cube, device=device)
         for iters in iters_list:
-            tr = prepare(
-                scene,
-                "grid",
-                size=size,
-                device=device,
-                grid=g,
-                res=res,
-                iters=iters,
-                lanes=lanes,
-                resumes=resumes,
-            )
-            times = tr.time(repeats=repeats, warmup=1)
-            q1, ms, q3 = (float(v) for v in np.percentile(times, [25, 50, 75]))
-            fr = (
-                tr.read()
-                if acc_size == tuple(size)
-                else prepare(
-                    scene,
-                    "grid",
-                    size=acc_size,
-                    device=device,
-                    grid=g,
-                    res=res,
-                    iters=iters,
-                    lanes=lanes,
-                    resumes=resumes,
-                ).run()
-            )
-            m = compare(fr, ref)
-            W, H = size
-            pre = g.meta["timings"]
-            cell = {
-                "res": res,
-                "iters": iters,
-                "grid_shape": list(g.distance.shape),
-                "preprocess_ms": tr.prep["preprocess_ms"],
-                "sampling_ms": pre["sampling_s"] * 1e3,
-                "transform_ms": pre["transform_s"] * 1e3,
-                "grid_build_ms": pre.get("build_s", 0.0) * 1e3,
-                "tracer_build_ms": tr.build_ms,
-                "upload_ms": tr.prep["upload_ms"],
-                "ms": ms,
-                "ms_iqr": q3 - q1,
-                "ms_min": float(min(times)),
-                "ms_max": float(max(times)),
-                "fps": 1e3 / ms,
-                "mrays": W * H / ms / 1e3,
-                "depth_p50": m.get("depth.p50"),
-                "depth_p99": m.get("depth.p99"),
-                "depth_p99_voxels": m.get("depth_voxels.p99"),
-                "normal_p99_deg": m.get("normal_deg.p99"),
-                "false_hit": m.get("mask.false_hit"),
-                "false_miss": m.get("mask.false_miss"),
-                "mismatch": m.get("mask.mismatch_fraction"),
-                "stepped_through": m.get("stepped_through"),
-                "status": fr.status_counts(),
-                "steps_mean": m.get("steps.mean"),
-                "published_fps": PUBLISHED_FPS.get((res, iters)),
-            }
-            cell["adequate"] = all(
-                m.get(k) is not None and m.get(k) <= v for k, v in adequate.items()
-            )
+            kw = dict(device=device, grid=g, res=res, iters=iters, lanes=lanes, resumes=resumes)
+            cell, tr = _cell(scene, size, acc_size, ref, adequate, repeats, **kw)
             cells.append(cell)
             bar.update(1)
     bar.close()
@@ -164,6 +104,52 @@ def run_table(
         "mitsuba": mitsuba,
         "mitsuba_note": mitsuba_note,
     }
+
+
+def _cell(scene: Scene, size, acc_size, ref, adequate: dict, repeats: int, **kw):
+    """One cell of Table 1: the grid tracer with `kw` (device, grid, res, iters, lanes,
+    resumes) timed at `size`, judged at `acc_size` against `ref`; (the cell, its tracer)."""
+    tr = prepare(scene, "grid", size=size, **kw)
+    times = tr.time(repeats=repeats, warmup=1)
+    q1, ms, q3 = (float(v) for v in np.percentile(times, [25, 50, 75]))
+    same = acc_size == tuple(size)
+    fr = tr.read() if same else prepare(scene, "grid", size=acc_size, **kw).run()
+    metrics = compare(fr, ref)
+    W, H = size
+    g, res, iters = kw["grid"], kw["res"], kw["iters"]
+    pre = g.meta["timings"]
+    cell = {
+        "res": res,
+        "iters": iters,
+        "grid_shape": list(g.distance.shape),
+        "preprocess_ms": tr.prep["preprocess_ms"],
+        "sampling_ms": pre["sampling_s"] * 1e3,
+        "transform_ms": pre["transform_s"] * 1e3,
+        "grid_build_ms": pre.get("build_s", 0.0) * 1e3,
+        "tracer_build_ms": tr.build_ms,
+        "upload_ms": tr.prep["upload_ms"],
+        "ms": ms,
+        "ms_iqr": q3 - q1,
+        "ms_min": float(min(times)),
+        "ms_max": float(max(times)),
+        "fps": 1e3 / ms,
+        "mrays": W * H / ms / 1e3,
+        "depth_p50": metrics.get("depth.p50"),
+        "depth_p99": metrics.get("depth.p99"),
+        "depth_p99_voxels": metrics.get("depth_voxels.p99"),
+        "normal_p99_deg": metrics.get("normal_deg.p99"),
+        "false_hit": metrics.get("mask.false_hit"),
+        "false_miss": metrics.get("mask.false_miss"),
+        "mismatch": metrics.get("mask.mismatch_fraction"),
+        "stepped_through": metrics.get("stepped_through"),
+        "status": fr.status_counts(),
+        "steps_mean": metrics.get("steps.mean"),
+        "published_fps": PUBLISHED_FPS.get((res, iters)),
+    }
+    cell["adequate"] = all(
+        metrics.get(k) is not None and metrics.get(k) <= v for k, v in adequate.items()
+    )
+    return cell, tr
 
 
 def table_mitsuba(
