@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -157,90 +158,15 @@ class Frame:
                 src, "", "a single array (.npy), not a .npz frame file with depth, status, normal"
             )
         with z:
-
-            def read(key, kinds, ndim=None):
-                try:
-                    a = z[key]
-                except Exception as e:  # noqa: BLE001 (a damaged member: CRC, truncation, pickled object)
-                    raise InputError(
-                        src, key, f"cannot be read ({type(e).__name__}: {e})"
-                    ) from None
-                if a.dtype.kind not in kinds:
-                    raise InputError(
-                        src, key, f"expected {_KIND_WORDS[kinds]}, got dtype {a.dtype}"
-                    )
-                if ndim is not None and a.ndim != ndim:
-                    raise InputError(src, key, f"expected {ndim} dimensions, got shape {a.shape}")
-                return a
-
+            read = functools.partial(_member, z, src)
             for k in ("depth", "normal"):
                 if k not in z:
                     raise InputError(src, k, "required array is missing")
-            depth = read("depth", "fiu", 2)
-            if depth.size == 0:
-                raise InputError(src, "depth", "empty frame")
-            if depth.dtype.itemsize < 4:
-                raise InputError(
-                    src,
-                    "depth",
-                    f"dtype {depth.dtype}: a {8 * depth.dtype.itemsize}-bit depth is "
-                    "quantised coarser than the errors being judged (float16: 1e-3 relative); store "
-                    "float32 or float64 t",
-                )
-            if (
-                "status" in headers and headers["status"][1] == np.bool_
-            ):  # from the header: nothing read twice
-                raise InputError(
-                    src,
-                    "status",
-                    "a bool array: status holds the codes 0..4 "
-                    f"({', '.join(f'{i} {n}' for i, n in enumerate(STATUS_NAMES))}); give a bool "
-                    "mask as `hit` instead",
-                )
-            if "status" in z:
-                status = read("status", "iu", 2)
-                if status.size and (status.min() < 0 or status.max() > INVALID):
-                    raise InputError(
-                        src,
-                        "status",
-                        f"values {status.min()}..{status.max()}; expected 0..4 "
-                        f"({', '.join(f'{i} {n}' for i, n in enumerate(STATUS_NAMES))})",
-                    )
-            elif "hit" in z:  # a foreign frame with a mask only (bool, or integers 0 and 1)
-                hit = read("hit", "biu", 2)
-                if hit.dtype.kind != "b" and hit.size and not np.isin(hit, (0, 1)).all():
-                    raise InputError(
-                        src,
-                        "hit",
-                        f"integer values {hit.min()}..{hit.max()}; a hit mask holds 0 and 1 "
-                        "(or booleans)",
-                    )
-                status = np.where(hit.astype(bool), HIT, MISS)
-            else:
-                raise InputError(
-                    src, "status", "required array is missing (or give a bool `hit` mask)"
-                )
-            normal = read("normal", "fiu", 3)
-            if normal.dtype.kind in "iu" or normal.dtype.itemsize < 4:
-                raise InputError(
-                    src,
-                    "normal",
-                    f"dtype {normal.dtype}: an {'8-bit' if normal.dtype.itemsize == 1 else 'integer or half-float'} "
-                    "dump of normals is not unit to 1e-3; decode it (8-bit: n / 127.5 - 1), renormalise "
-                    "(n / np.linalg.norm(n, axis=-1, keepdims=True)) and store float32: sdfbench never "
-                    "renormalises silently",
-                )
+            depth = _read_depth(read, src)
+            status = _read_status(z, read, headers, src)
+            normal = _read_normal(read, src)
             steps = read("steps", "iu", 2) if "steps" in z else np.zeros(depth.shape, np.int32)
-            meta = {}
-            if "meta" in z:
-                m = read("meta", "US")
-                meta = fileio.loads_json(
-                    str(m[()] if m.ndim == 0 else m), src, "meta"
-                )  # bounded nesting
-                if not isinstance(meta, dict):
-                    raise InputError(
-                        src, "meta", f"expected a JSON object, got {type(meta).__name__}"
-                    )
+            meta = _read_meta(read, src) if "meta" in z else {}
             extra = {
                 k: (a := read(k, kinds)).astype(_kept_dtype(k, a))
                 for k, (_, kinds, _) in OPTIONAL.items()
@@ -256,6 +182,93 @@ class Frame:
                 extra=extra,
             )
         return fr.check(src)
+
+
+def _member(z, src: str, key: str, kinds: str, ndim: int | None = None) -> np.ndarray:
+    """Member `key` of the open npz `z` (file `src`): of a dtype kind in `kinds`, with `ndim`
+    dimensions where given; else `InputError` naming the file and the key."""
+    try:
+        a = z[key]
+    except Exception as e:  # noqa: BLE001 (a damaged member: CRC, truncation, pickled object)
+        raise InputError(src, key, f"cannot be read ({type(e).__name__}: {e})") from None
+    if a.dtype.kind not in kinds:
+        raise InputError(src, key, f"expected {_KIND_WORDS[kinds]}, got dtype {a.dtype}")
+    if ndim is not None and a.ndim != ndim:
+        raise InputError(src, key, f"expected {ndim} dimensions, got shape {a.shape}")
+    return a
+
+
+def _read_depth(read, src: str) -> np.ndarray:
+    """A frame file's ``depth``: a non-empty 2-D array of at least 32 bits."""
+    depth = read("depth", "fiu", 2)
+    if depth.size == 0:
+        raise InputError(src, "depth", "empty frame")
+    if depth.dtype.itemsize < 4:
+        raise InputError(
+            src,
+            "depth",
+            f"dtype {depth.dtype}: a {8 * depth.dtype.itemsize}-bit depth is "
+            "quantised coarser than the errors being judged (float16: 1e-3 relative); store "
+            "float32 or float64 t",
+        )
+    return depth
+
+
+def _read_status(z, read, headers: dict, src: str) -> np.ndarray:
+    """A frame file's ``status`` codes, or a status made from its ``hit`` mask (a foreign frame
+    may have only that)."""
+    if "status" in headers and headers["status"][1] == np.bool_:  # from the header: read once
+        raise InputError(
+            src,
+            "status",
+            "a bool array: status holds the codes 0..4 "
+            f"({', '.join(f'{i} {n}' for i, n in enumerate(STATUS_NAMES))}); give a bool "
+            "mask as `hit` instead",
+        )
+    if "status" in z:
+        status = read("status", "iu", 2)
+        if status.size and (status.min() < 0 or status.max() > INVALID):
+            raise InputError(
+                src,
+                "status",
+                f"values {status.min()}..{status.max()}; expected 0..4 "
+                f"({', '.join(f'{i} {n}' for i, n in enumerate(STATUS_NAMES))})",
+            )
+        return status
+    if "hit" in z:  # a foreign frame with a mask only (bool, or integers 0 and 1)
+        hit = read("hit", "biu", 2)
+        if hit.dtype.kind != "b" and hit.size and not np.isin(hit, (0, 1)).all():
+            raise InputError(
+                src,
+                "hit",
+                f"integer values {hit.min()}..{hit.max()}; a hit mask holds 0 and 1 (or booleans)",
+            )
+        return np.where(hit.astype(bool), HIT, MISS)
+    raise InputError(src, "status", "required array is missing (or give a bool `hit` mask)")
+
+
+def _read_normal(read, src: str) -> np.ndarray:
+    """A frame file's ``normal``: floating point of at least 32 bits (never renormalised)."""
+    normal = read("normal", "fiu", 3)
+    if normal.dtype.kind in "iu" or normal.dtype.itemsize < 4:
+        raise InputError(
+            src,
+            "normal",
+            f"dtype {normal.dtype}: an {'8-bit' if normal.dtype.itemsize == 1 else 'integer or half-float'} "
+            "dump of normals is not unit to 1e-3; decode it (8-bit: n / 127.5 - 1), renormalise "
+            "(n / np.linalg.norm(n, axis=-1, keepdims=True)) and store float32: sdfbench never "
+            "renormalises silently",
+        )
+    return normal
+
+
+def _read_meta(read, src: str) -> dict:
+    """A frame file's ``meta``: a JSON object in a string array (bounded nesting)."""
+    m = read("meta", "US")
+    meta = fileio.loads_json(str(m[()] if m.ndim == 0 else m), src, "meta")
+    if not isinstance(meta, dict):
+        raise InputError(src, "meta", f"expected a JSON object, got {type(meta).__name__}")
+    return meta
 
 
 # Optional arrays a Frame file may carry: name -> (shape after (H, W), accepted dtype kinds).
