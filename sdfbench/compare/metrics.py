@@ -349,7 +349,6 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
     n_ref = max(int(rh.sum()), 1)
     fh, fm = int(np.sum(th & ~rh)), int(np.sum(~th & rh))
     either = int(np.sum(th | rh))
-    rb = bound[certified]
     mesh = ref.extra.get("depth_mesh")
     with np.errstate(invalid="ignore"):  # inf - inf off the hits, masked
         mesh_err = (
@@ -381,22 +380,15 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
             test.steps[test.steps > 0] if np.any(test.steps > 0) else np.zeros(0),
             ("mean", "p50", "p99", "max"),
         ),
-        "reference_error": (
-            {
-                "p99": stats(rb, ("p99",))["p99"],
-                "max": stats(rb, ("max",))["max"],
-                "certified_fraction": int(ref_certified.sum()) / max(int(ref_all.sum()), 1),
-                "uncertified": int(np.sum(ref_all & ~ref_certified)),
-            }
-            if known
-            else {
-                "p99": None,
-                "max": None,
-                "certified_fraction": None,
-                "uncertified": None,
-                "unknown": True,
-            }
-        ),
+        "reference_error": _reference_error(bound[certified], ref_all, ref_certified)
+        if known
+        else {
+            "p99": None,
+            "max": None,
+            "certified_fraction": None,
+            "uncertified": None,
+            "unknown": True,
+        },
         "mesh_error": stats(mesh_err) if mesh_err is not None else None,
         "color": color_metrics(test, ref, both),
         "shadow": shadow_metrics(test, ref, both),
@@ -410,3 +402,14 @@ def compare(test: Frame, ref: Frame, *, voxel: float | None = None) -> Metrics:
         },
     }
     return Metrics(data)
+
+
+def _reference_error(rb: np.ndarray, ref_all: np.ndarray, ref_certified: np.ndarray) -> dict:
+    """``reference_error`` of a reference with bounds: their p99 and max over the judged pixels
+    (`rb`), and the fraction of the reference's hits (`ref_all`) that are certified."""
+    return {
+        "p99": stats(rb, ("p99",))["p99"],
+        "max": stats(rb, ("max",))["max"],
+        "certified_fraction": int(ref_certified.sum()) / max(int(ref_all.sum()), 1),
+        "uncertified": int(np.sum(ref_all & ~ref_certified)),
+    }
