@@ -294,50 +294,11 @@ def _texture(raw, src: str, base_dir, key: str) -> Texture:
         raise InputError(
             src, f"{key}.type", f"must be planar, triplanar, perlin or particle, got {kind!r}"
         )
+    if kind == "perlin":
+        return _perlin(raw, src, key)
     helper, res, precompute = None, 64, True
     if kind == "particle":
-        raw = dict(raw)
-        hraw = S.check_table(
-            S.table(
-                raw.pop("helper", None) if "helper" in raw else _missing(src, f"{key}.helper"),
-                f"{key}.helper",
-                src,
-            ),
-            {
-                "type": Field(S.choice("sphere")),
-                "center": Field(S.vec3, (0.0, 0.0, 0.0)),
-                "radius": Field(S.positive),
-            },
-            f"{key}.helper",
-            src,
-        )
-        helper = (tuple(hraw["center"]), float(hraw["radius"]))
-        res = S.integer(8, 256)(raw.pop("res"), f"{key}.res", src) if "res" in raw else 64
-        precompute = (
-            S.boolean(raw.pop("precompute"), f"{key}.precompute", src)
-            if "precompute" in raw
-            else True
-        )
-    if kind == "perlin":
-        v = S.check_table(
-            raw,
-            {
-                "type": Field(S.string),
-                "base_frequency": Field(S.positive, 4.0),
-                "octaves": Field(S.integer(1, MAX_OCTAVES), 6),
-                "until_pixel": Field(S.boolean, False),
-                "seed": Field(S.integer(0, 2**31 - 1), 0),
-            },
-            key,
-            src,
-        )
-        return Texture(
-            type="perlin",
-            base_frequency=v["base_frequency"],
-            octaves=v["octaves"],
-            until_pixel=v["until_pixel"],
-            seed=v["seed"],
-        )
+        raw, helper, res, precompute = _particle_options(raw, src, key)
     v = S.check_table(
         raw,
         {
@@ -364,35 +325,7 @@ def _texture(raw, src: str, base_dir, key: str) -> Texture:
             precompute=precompute,
         )
     path = (Path(base_dir) / v["image"]).resolve()
-    from ..fileio import read_input
-
-    try:
-        content = read_input(path, "texture image")  # a regular file of bounded size
-    except InputError as e:
-        raise InputError(src, f"{key}.image", f"{path}: {e.message}") from None
-    try:
-        import io
-
-        from PIL import Image
-
-        img = Image.open(
-            io.BytesIO(content)
-        )  # reads the header only: the declared size comes first
-        if max(img.size) > IMAGE_MAX_SIDE:  # a decompression bomb is refused before it is decoded
-            raise InputError(
-                src,
-                f"{key}.image",
-                f"{path.name} declares {img.size[0]}x{img.size[1]}, larger than "
-                f"{IMAGE_MAX_SIDE} on a side",
-            )
-        img.load()
-    except InputError:
-        raise
-    except Exception as e:  # noqa: BLE001 (any decoder failure is bad input here)
-        raise InputError(
-            src, f"{key}.image", f"{path.name} is not an image PIL can read: {e}"
-        ) from None
-    rgb = _srgb_to_linear(np.asarray(img.convert("RGB"), np.float64) / 255.0)
+    content, rgb = _image(path, src, f"{key}.image")
     return Texture(
         type=kind,
         axis=v["axis"],
@@ -403,6 +336,85 @@ def _texture(raw, src: str, base_dir, key: str) -> Texture:
         res=res,
         precompute=precompute,
     )
+
+
+def _perlin(raw, src: str, key: str) -> Texture:
+    """A ``perlin`` texture table."""
+    v = S.check_table(
+        raw,
+        {
+            "type": Field(S.string),
+            "base_frequency": Field(S.positive, 4.0),
+            "octaves": Field(S.integer(1, MAX_OCTAVES), 6),
+            "until_pixel": Field(S.boolean, False),
+            "seed": Field(S.integer(0, 2**31 - 1), 0),
+        },
+        key,
+        src,
+    )
+    return Texture(
+        type="perlin",
+        base_frequency=v["base_frequency"],
+        octaves=v["octaves"],
+        until_pixel=v["until_pixel"],
+        seed=v["seed"],
+    )
+
+
+def _particle_options(raw, src: str, key: str):
+    """A ``particle`` texture's own keys: (the table without them, helper (center, radius), res,
+    precompute); the rest of the table is a planar texture's."""
+    raw = dict(raw)
+    hraw = S.check_table(
+        S.table(
+            raw.pop("helper", None) if "helper" in raw else _missing(src, f"{key}.helper"),
+            f"{key}.helper",
+            src,
+        ),
+        {
+            "type": Field(S.choice("sphere")),
+            "center": Field(S.vec3, (0.0, 0.0, 0.0)),
+            "radius": Field(S.positive),
+        },
+        f"{key}.helper",
+        src,
+    )
+    helper = (tuple(hraw["center"]), float(hraw["radius"]))
+    res = S.integer(8, 256)(raw.pop("res"), f"{key}.res", src) if "res" in raw else 64
+    precompute = (
+        S.boolean(raw.pop("precompute"), f"{key}.precompute", src) if "precompute" in raw else True
+    )
+    return raw, helper, res, precompute
+
+
+def _image(path: Path, src: str, key: str) -> tuple[bytes, np.ndarray]:
+    """A texture image's file content and its linear RGB (H, W, 3) float64; a file that is not
+    an image, or declares more than IMAGE_MAX_SIDE on a side, is refused before it is decoded."""
+    from ..fileio import read_input
+
+    try:
+        content = read_input(path, "texture image")  # a regular file of bounded size
+    except InputError as e:
+        raise InputError(src, key, f"{path}: {e.message}") from None
+    try:
+        import io
+
+        from PIL import Image
+
+        img = Image.open(io.BytesIO(content))  # reads the header only: the declared size first
+        if max(img.size) > IMAGE_MAX_SIDE:  # a decompression bomb is refused before it is decoded
+            raise InputError(
+                src,
+                key,
+                f"{path.name} declares {img.size[0]}x{img.size[1]}, larger than "
+                f"{IMAGE_MAX_SIDE} on a side",
+            )
+        img.load()
+    except InputError:
+        raise
+    except Exception as e:  # noqa: BLE001 (any decoder failure is bad input here)
+        raise InputError(src, key, f"{path.name} is not an image PIL can read: {e}") from None
+    return content, _srgb_to_linear(np.asarray(img.convert("RGB"), np.float64) / 255.0)
 
 
 def _missing(src, key):
