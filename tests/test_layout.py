@@ -264,3 +264,21 @@ def test_installed_wheel_finds_its_data_outside_the_checkout(wheel, tmp_path):
     assert scenes_dir.startswith(str(site)) and refs.startswith(str(site)), r.stdout
     assert checkout == "None"  # golden writes into the cache there, never into site-packages
     assert kernel == "//" and int(count) == len(paths.bundled_scenes())
+
+
+# A function a reader can hold at once: from `def` to its last line, docstring and comments in.
+MAX_FUNCTION_LINES = 90
+# Functions still over it, each to be split by phase; an entry that is no longer over it fails
+# the test, so the list only shrinks.
+OVER_MAX_TO_SPLIT = {"trace/distance.py:vector_transform", "codegen/emit.py:_function"}
+
+
+def test_no_function_is_over_90_lines():
+    long = {}
+    for path in sorted(PKG.rglob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                lines = node.end_lineno - node.lineno + 1
+                if lines > MAX_FUNCTION_LINES:
+                    long[f"{path.relative_to(PKG).as_posix()}:{node.name}"] = lines
+    assert set(long) == OVER_MAX_TO_SPLIT, long
