@@ -2,7 +2,7 @@
 with its IQR, peers in the same process on the same rays:
 
 1. sphere scene 1024x1024: the 16-lane sphere tracer (and segment) against Embree on the 256^3
-   marching-cubes mesh, two threads;
+   marching-cubes mesh, on the cores the process may use (`Caster`'s default);
 2. blobs 640x512: the grid tracer (16 lanes) against Embree on the 256^3 mesh, with its hit mask's
    mismatch against the analytic one (segment tracing with a budget no ray exhausts): issue 27's
    step is 3x within 0.5% (5x stays the goal);
