@@ -146,8 +146,10 @@ def test_a_map_is_its_closed_form_in_float64_and_traced_in_float32(rng):
     facing = np.abs((q / 0.8 * d[hit]).sum(-1)) > 0.5
     err = np.abs(fr.depth[hit] - t[hit])
     assert err[facing].max() < 2e-4 + 1e-6
-    print(f"max relative depth error {np.max(err / t[hit]):.3g}, where |n . d| > 1/2 "
-          f"{np.max(err[facing] / t[hit][facing]):.3g}")
+    print(
+        f"max relative depth error {np.max(err / t[hit]):.3g}, where |n . d| > 1/2 "
+        f"{np.max(err[facing] / t[hit][facing]):.3g}"
+    )
     with pytest.raises(InputError, match="mesh: method grid only|analytic"):
         trace.render(sc, "sphere")  # OpenCL cannot run GLSL: never a wrong frame
 
