@@ -132,6 +132,7 @@ class Method:
         None  # a method that is not ours: "embree" (the mesh path), "mitsuba" (trace/mitsuba.py)
     )
     part: str | None = None  # the optional system part it needs (`sdfbench.system.PARTS`)
+    requires: tuple = ()  # parameters without a default that a run must be given (a user's file)
 
     def needs_on(self, backend: str | None) -> str:
         """What the scene must support for this method on `backend`."""
@@ -258,6 +259,7 @@ METHODS: dict[str, Method] = {
             "shader",
             "a user's own GLSL raymarcher (--shader FILE) over the scene's rays, the scene's map in scope",
             ("shader", "t_max"),
+            requires=("shader",),
             backends=_backends(
                 Backend(
                     "glsl",
@@ -327,6 +329,15 @@ def not_applicable(name: str, params: dict) -> tuple[str, str] | None:
             takes = " or ".join(map(str, allowed))
             return k, f"the {b} backend of {name} takes {k} {takes} only, not {params[k]!r}"
     return None
+
+
+def label(name: str, backend: str | None) -> str:
+    """A (method, backend) column's name: the method on its default backend (``sphere``), else
+    the method and the backend (``sphere (glsl)``)."""
+    m = get(name)
+    if backend is None or not m.backends or backend == next(iter(m.backends)):
+        return name
+    return f"{name} ({backend})"
 
 
 def variants(name: str) -> list[tuple[str, str | None]]:

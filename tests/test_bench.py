@@ -12,6 +12,7 @@ from sdfbench.bench import sweep as bench
 from sdfbench.cli.main import main
 from sdfbench.methods import METHODS, available
 from sdfbench.truth import golden
+from sdfbench.versions import usable_cores
 
 
 def _run(scene, capsys, tmp_path, *extra):
@@ -25,7 +26,10 @@ def test_bench_json_contract(scenes, capsys, tmp_path):
     d, _ = _run(scenes["sphere"].path, capsys, tmp_path, "--out", str(tmp_path / "b"))
     assert {"environment", "results", "pareto"} <= set(d)
     # every method that can run here (the Mitsuba peer needs an optional system part)
-    assert {r["method"] for r in d["results"]} == {m for m in METHODS if available(m)}
+    # (a method that needs a user's file runs where a scene's [expect] names one)
+    assert {r["method"] for r in d["results"]} == {
+        m for m in METHODS if available(m) and not METHODS[m].requires
+    }
     for r in d["results"]:
         for k in (
             "scene",
@@ -39,9 +43,12 @@ def test_bench_json_contract(scenes, capsys, tmp_path):
             "mrays",
             "metrics",
             "vs_embree",
+            "embree_threads",
         ) + (("vs_mitsuba",) if available("mitsuba") else ()):
             assert k in r
         assert r["repeats"] == 2 and r["kernel_ms"] > 0
+        # Embree on the cores the tracers' CPU device gets, not a fixed two threads
+        assert r["embree_threads"] == d["environment"]["embree_threads"] == usable_cores()
     front = d["pareto"]["sphere"]
     assert front and all(0 <= i < len(d["results"]) for i in front)
     # no frontier point is dominated by another eligible point
@@ -102,8 +109,12 @@ def test_report_command(scenes, tmp_path, capsys, monkeypatch):
     # the verdict: generated from the measurements, one sentence per method measured
     verdict = html[html.index('id="verdict"') : html.index('id="matrix"')]
     assert '<td class="l">torus</td>' in verdict
-    for m in filter(available, METHODS):
-        assert f"<li>{m}: " in verdict, m
+    from sdfbench.methods import label
+
+    for m in METHODS:  # every method and backend that ran
+        for b in METHODS[m].backends or [None]:
+            if available(m, b) and not METHODS[m].requires:
+                assert f"<li>{label(m, b)}: " in verdict, (m, b)
 
 
 def test_quick_preset_runs_the_mesh_scene(scenes, capsys, tmp_path):

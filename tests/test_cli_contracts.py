@@ -206,5 +206,5 @@ def test_progress_is_one_line_per_phase_off_a_terminal(scenes, capsys, tmp_path,
     from sdfbench.methods import METHODS, available
 
     assert [l.split(": ")[2].split(" (")[0] for l in lines] == [
-        f"torus {m}" for m in METHODS if available(m)
+        f"torus {m}" for m in METHODS if available(m) and not METHODS[m].requires
     ] + ["done"]

@@ -2,6 +2,7 @@
 trimesh's own ray caster, golden files reproducible and staleness detected."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -146,6 +147,38 @@ def test_a_mesh_is_built_once_per_scene_and_resolution(scenes, monkeypatch):
     assert list(reference._MESHES) == [(scenes["sphere"].hash, 24, False)] and len(built) == 3
 
 
+def test_two_threads_asking_at_once_share_one_build(scenes, monkeypatch):
+    """mesh_of: a second thread that asks for the mesh while the first builds it waits for that
+    build (one build, one mesh for both), as bench cells in an executor's threads do."""
+    import threading
+    from collections import OrderedDict
+
+    from sdfbench.truth import reference
+
+    monkeypatch.setattr(reference, "_MESHES", OrderedDict())
+    building, built = threading.Event(), []
+
+    def counting_build(sc, res, cube=False):
+        built.append(res)
+        building.set()
+        time.sleep(0.5)  # the second thread asks meanwhile
+        return build_mesh(sc, res, cube=cube)
+
+    monkeypatch.setattr(reference, "build_mesh", counting_build)
+    got = [None, None]
+
+    def ask(i):
+        got[i] = reference.mesh_of(scenes["sphere"], 20)
+
+    first = threading.Thread(target=ask, args=(0,))
+    first.start()
+    assert building.wait(30)
+    second = threading.Thread(target=ask, args=(1,))
+    second.start()
+    first.join(60), second.join(60)
+    assert built == [20] and got[0] is got[1] is not None
+
+
 def test_meshes_closed_and_outward(scenes):
     for name, sc in scenes.items():
         if name in ("blob-field", "flat-faces"):
@@ -216,6 +249,24 @@ def test_embree_matches_trimesh_ray_caster(scenes):
     both = mesh_hit & np.isfinite(t_np)
     assert np.sum(mesh_hit != np.isfinite(t_np)) <= 2
     assert np.abs(fr.extra["depth_mesh"][both] - t_np[both]).max() < 1e-4
+
+
+def test_embree_casts_on_the_cores_the_process_may_use(scenes, monkeypatch):
+    """Caster's threads default to the process's cores (as PoCL's CPU device uses every core), so
+    that bench's "x Embree" compares like with like; split over any number of threads, the hits
+    are the same."""
+    from sdfbench.truth import reference
+
+    mesh = build_mesh(scenes["torus"], 32)
+    o, d = scenes["torus"].camera.with_size((40, 30)).rays()
+    rays = (o.reshape(-1, 3).astype(np.float32), d.reshape(-1, 3).astype(np.float32))
+    far = np.full(len(rays[0]), 10.0, np.float32)
+    monkeypatch.setattr(reference, "usable_cores", lambda: 7)
+    seven = reference.Caster(mesh)
+    assert seven.threads == 7 and reference.Caster(mesh, threads=1).threads == 1
+    t7, p7 = seven.cast(*rays, far)
+    t1, p1 = reference.Caster(mesh, threads=1).cast(*rays, far)
+    assert np.isfinite(t7).any() and np.array_equal(t7, t1) and np.array_equal(p7, p1)
 
 
 def test_perturbed_frame_fails_the_checks(scenes):

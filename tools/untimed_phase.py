@@ -23,18 +23,6 @@ from sdfbench.bench.timing import timed, wall_ms
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
-def render_section(scene, methods, size) -> None:
-    """Render a report section's frames of `scene` and drop them, as the report's phase does (a
-    failure is left for the timed render to report)."""
-    from sdfbench.trace import render
-
-    for m in methods:
-        try:
-            render(scene, m, size=size, **scene.expect.get(m, {}).get("params", {}))
-        except Exception:  # noqa: BLE001 - the report's timed render says what went wrong
-            pass
-
-
 def _calls():
     from sdfbench.bench import stress
     from sdfbench.paths import bundled_scenes
@@ -44,7 +32,7 @@ def _calls():
 
     scenes = [load(p) for p in bundled_scenes()]
     renders = [
-        (render_section, sc, html.scene_methods(sc), golden.scaled_size(sc, html.REPORT_WIDTH))
+        (html.warm, sc, html.scene_methods(sc), golden.scaled_size(sc, html.REPORT_WIDTH))
         for sc in scenes
     ]
     return [(f"stress {n}", c) for n, c in zip(stress.ORDER, stress.case_calls())] + [

@@ -1,30 +1,52 @@
 """`sdfbench stress`: where each method breaks.  Every case states its expected behaviour and
 measures the outcome against independent truth (closed forms; the mesh reference where one is
-meaningful).  `run_stress()` returns rows; the tests in tests/test_stress.py assert the same
-expectations, and frozen regression floats live in tests/regressions.py."""
+meaningful).  `run_stress()` runs them and judges each expectation: a `StressResult` (the rows,
+the outcomes, their JSON), which `sdfbench stress` prints and the report shows; the tests in
+tests/test_stress.py assert the same expectations, and frozen regression floats live in
+tests/regressions.py."""
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Callable
 
 import numpy as np
 
 from ..errors import InputError
 from ..frame import BUDGET, HIT, INSIDE, INVALID, MISS
-from ..methods import METHODS, TRACERS
-from ..scene import model as S
+from ..methods import METHODS, TRACERS, available, not_applicable
+from ..methods import label as column
+from ..scene.model import from_dict
 from ..trace import render
 from ..truth.closed_form import first_hit
 
-ALL = TRACERS
-ANALYTIC = tuple(m for m in TRACERS if METHODS[m].preparation is None)
+# the tracers a case runs (a user's raymarcher needs a file: it is judged by its scene's [expect])
+ALL = tuple(method for method in TRACERS if not METHODS[method].requires)
+ANALYTIC = tuple(method for method in ALL if METHODS[method].preparation is None)
 
 
-def _gridded(m: str) -> bool:
+def _variants(methods) -> list[tuple[str, str, dict]]:
+    """(the rows' name, method, its backend's keywords) of each method on each of its backends
+    whose optional part is here: ``sphere``, ``sphere (glsl)``, ...  A case runs every one."""
+    out = []
+    for method in methods:
+        for b in METHODS[method].backends:
+            if b != "opencl" and not available(method, b):
+                continue  # GL missing: the GLSL expectations are "not run" (Expect.part)
+            out.append((column(method, b), method, {} if b == "opencl" else {"backend": b}))
+    return out
+
+
+def _takes(method: str, bkw: dict, **params) -> bool:
+    """Whether the backend of `bkw` takes these parameter values (GLSL: float only)."""
+    return not_applicable(method, {**bkw, **params}) is None
+
+
+def _gridded(method: str) -> bool:
     """Whether the method traces a precomputed distance grid (float32 only, a resolution to pick)."""
-    return METHODS[m].preparation == "grid"
+    return METHODS[method].preparation == "grid"
 
 
 def _scene(shape, eye, target, size=(48, 36), fov=30.0, bounds=None, render_=None, light=None):
@@ -38,7 +60,7 @@ def _scene(shape, eye, target, size=(48, 36), fov=30.0, bounds=None, render_=Non
         raw["bounds"] = {"min": list(bounds[0]), "max": list(bounds[1])}
     if render_:
         raw["render"] = render_
-    return S.from_dict(raw, source="stress")
+    return from_dict(raw, source="stress")
 
 
 def _truth(sc):
@@ -71,8 +93,10 @@ def case_far(methods=ANALYTIC, distances=(1, 10, 100, 1e3, 1e4, 1e5, 1e6)):
     bounds (float64 on the host), so the error is eps's while eps is above ulp(t) and a few ulps of t
     beyond, to 1e6, with either eps mode; double stays near 0."""
     rows = []
-    for m in methods:
+    for name, method, bkw in _variants(methods):
         for prec in ("float", "double"):
+            if not _takes(method, bkw, precision=prec):
+                continue
             for mode, eps in (("absolute", 1e-4), ("relative", 2e-7 if prec == "float" else 1e-9)):
                 within = None
                 for D in distances:
@@ -90,7 +114,7 @@ def case_far(methods=ANALYTIC, distances=(1, 10, 100, 1e3, 1e4, 1e5, 1e6)):
                         "t_max": 10 * D + 10,
                         "max_steps": 4096,
                     }
-                    if "dt" in METHODS[m].params:  # a fixed-step method
+                    if "dt" in METHODS[method].params:  # a fixed-step method
                         # rays are clipped to the bounds first: dt is a length of the object's
                         # scale, whatever the distance
                         kw = {
@@ -100,7 +124,7 @@ def case_far(methods=ANALYTIC, distances=(1, 10, 100, 1e3, 1e4, 1e5, 1e6)):
                             "max_steps": 1000,
                             "eps": eps if mode == "absolute" else eps * D,
                         }
-                    fr = render(sc, m, **kw)
+                    fr = render(sc, method, **bkw, **kw)
                     t = _truth(sc)
                     ok = fr.hit & np.isfinite(t)
                     u = float(np.median(_ulps(fr.depth[ok], t[ok]))) if ok.any() else math.inf
@@ -109,7 +133,7 @@ def case_far(methods=ANALYTIC, distances=(1, 10, 100, 1e3, 1e4, 1e5, 1e6)):
                     rows.append(
                         {
                             "case": "far",
-                            "method": m,
+                            "method": name,
                             "precision": prec,
                             "eps_mode": mode,
                             "distance": D,
@@ -123,7 +147,7 @@ def case_far(methods=ANALYTIC, distances=(1, 10, 100, 1e3, 1e4, 1e5, 1e6)):
                 rows.append(
                     {
                         "case": "far-threshold",
-                        "method": m,
+                        "method": name,
                         "precision": prec,
                         "eps_mode": mode,
                         "largest_distance_within_4_ulps": within,
@@ -137,7 +161,7 @@ def case_far_normals(methods=ALL, distances=(3, 1e2, 1e4, 1e5)):
     form's.  Expected: rays start at their entry (float64 on the host) and the difference step is
     the scene's (`tolerances.NORMAL_H_ROOT`), not a multiple of t, so the error does not grow with D."""
     rows = []
-    for m in methods:
+    for name, method, bkw in _variants(methods):
         for D in distances:
             sc = _scene(
                 {"type": "sphere", "radius": 1.0},
@@ -149,12 +173,13 @@ def case_far_normals(methods=ALL, distances=(3, 1e2, 1e4, 1e5)):
             )
             fr = render(
                 sc,
-                m,
+                method,
+                **bkw,
                 **(
                     {"res": 32, "iters": 20}
-                    if _gridded(m)
+                    if _gridded(method)
                     else {"dt": 0.01}
-                    if "dt" in METHODS[m].params
+                    if "dt" in METHODS[method].params
                     else {}
                 ),
             )
@@ -169,7 +194,7 @@ def case_far_normals(methods=ALL, distances=(3, 1e2, 1e4, 1e5)):
             rows.append(
                 {
                     "case": "far-normals",
-                    "method": m,
+                    "method": name,
                     "distance": D,
                     "hits": int(ok.sum()),
                     "truth_hits": int(np.isfinite(t).sum()),
@@ -186,9 +211,9 @@ def case_far_from_origin(methods=ALL):
     coarse hits, reported as such; double meets it."""
     c = (1.5e5, 1e3, -2.2e5)
     rows = []
-    for m in methods:
+    for name, method, bkw in _variants(methods):
         for prec in ("float", "double"):
-            if _gridded(m) and prec == "double":
+            if (_gridded(method) and prec == "double") or not _takes(method, bkw, precision=prec):
                 continue
             sc = _scene(
                 {"type": "sphere", "radius": 1.0, "translate": list(c)},
@@ -197,15 +222,15 @@ def case_far_from_origin(methods=ALL):
                 size=(24, 18),
             )
             kw = {"precision": prec}
-            if _gridded(m):
+            if _gridded(method):
                 kw.update(res=64, iters=20)
-            fr = render(sc, m, **kw)
+            fr = render(sc, method, **bkw, **kw)
             t = _truth(sc)
             ok = fr.hit & np.isfinite(t)
             rows.append(
                 {
                     "case": "far-from-origin",
-                    "method": m,
+                    "method": name,
                     "precision": prec,
                     "depth_err_max": float(np.abs(fr.depth[ok] - t[ok]).max())
                     if ok.any()
@@ -228,15 +253,15 @@ def case_eps(
     rows = []
     sc = _scene({"type": "sphere", "radius": 1.0}, (0, 0, -3), (0, 0, 0), size=(48, 36))
     t = _truth(sc)
-    for m in methods:
+    for name, method, bkw in _variants(methods):
         for eps in epsilons:
-            fr = render(sc, m, eps=eps, max_steps=512)
+            fr = render(sc, method, eps=eps, max_steps=512, **bkw)
             ok = fr.hit & np.isfinite(t)
             bias = t[ok] - fr.depth[ok]
             rows.append(
                 {
                     "case": "eps",
-                    "method": m,
+                    "method": name,
                     "eps": eps,
                     "bias_mean": float(bias.mean()) if ok.any() else None,
                     "bias_max": float(bias.max()) if ok.any() else None,
@@ -256,12 +281,12 @@ def case_inside(methods=ALL):
         {"type": "box", "half_size": [1, 1, 1]}, (0.2, 0.1, 0.0), (1, 0.3, 0.2), size=(16, 12)
     )
     rows = []
-    for m in methods:
-        fr = render(sc, m, **({"res": 32} if _gridded(m) else {}))
+    for name, method, bkw in _variants(methods):
+        fr = render(sc, method, **bkw, **({"res": 32} if _gridded(method) else {}))
         rows.append(
             {
                 "case": "inside",
-                "method": m,
+                "method": name,
                 "inside_fraction": float(np.mean(fr.status == INSIDE)),
                 "valid": _valid_outputs(fr),
             }
@@ -289,18 +314,23 @@ def case_thin(thicknesses=(0.1, 0.03, 0.01, 0.003, 0.001, 0.0003)):
         sc = _scene(shape, (0, 1.5, -2.6), (0, 0, 0), size=(48, 36))
         t = _truth(sc)
         truth = np.isfinite(t)
-        for m, kw in (
-            ("sphere", {"eps": min(1e-4, th / 10)}),
-            ("linear", {"dt": 0.01, "max_steps": 4096}),
-            ("grid", {"res": 64, "iters": 20}),
+        for name, method, kw in (
+            ("sphere", "sphere", {"eps": min(1e-4, th / 10)}),
+            *(
+                (name, m, {"eps": min(1e-4, th / 10), **bkw})
+                for name, m, bkw in _variants(["sphere"])
+                if bkw
+            ),
+            ("linear", "linear", {"dt": 0.01, "max_steps": 4096}),
+            ("grid", "grid", {"res": 64, "iters": 20}),
         ):
             try:
-                fr = render(sc, m, **kw)
+                fr = render(sc, method, **kw)
             except InputError as e:  # e.g. no inside sample at all: the grid cannot hold the plate
                 rows.append(
                     {
                         "case": "thin",
-                        "method": m,
+                        "method": name,
                         "thickness": th,
                         "hit_fraction": 0.0,
                         "refused": e.message,
@@ -312,22 +342,37 @@ def case_thin(thicknesses=(0.1, 0.03, 0.01, 0.003, 0.001, 0.0003)):
             rows.append(
                 {
                     "case": "thin",
-                    "method": m,
+                    "method": name,
                     "thickness": th,
                     "hit_fraction": frac,
                     "valid": _valid_outputs(fr),
                 }
             )
-            found.setdefault(m, []).append((th, frac))
-    for m, fr_ in found.items():
+            found.setdefault(name, []).append((th, frac))
+    for method, fr_ in found.items():
         # the thinnest plate such that it and every thicker one are found on >= 99% of rays
         thinnest = None
         for th, frac in fr_:
             if frac < 0.99:
                 break
             thinnest = th
-        rows.append({"case": "thin-threshold", "method": m, "thinnest_found_99pct": thinnest})
+        rows.append({"case": "thin-threshold", "method": method, "thinnest_found_99pct": thinnest})
     return rows
+
+
+# Where a case of wrong bounds is seen from, (eye, fov_y): the front, or along y, the axis a
+# non-uniform scale squashes, where a bound without its correction overestimates most
+FRONT = ((0.05, 0.02, -3), 30.0)
+ALONG_Y = ((0.02, 3.0, 0.05), 60.0)
+SQUASHED = {"type": "sphere", "radius": 1.0, "scale": [1.0, 0.1, 1.0]}
+# (variant, shape, view) of the wrong bounds that a closed form judges
+WRONG_BOUNDS = (
+    ("unsafe x1 (safe)", {"type": "sphere", "radius": 0.3}, FRONT),
+    ("unsafe x1.9", {"type": "sphere", "radius": 0.3, "unsafe_bound_scale": 1.9}, FRONT),
+    ("unsafe x3", {"type": "sphere", "radius": 0.3, "unsafe_bound_scale": 3.0}, FRONT),
+    ("scale [1, 0.1, 1] corrected", SQUASHED, ALONG_Y),
+    ("scale [1, 0.1, 1] uncorrected", {**SQUASHED, "unsafe_bound_scale": 10.0}, ALONG_Y),
+)
 
 
 def case_bounds():
@@ -335,61 +380,62 @@ def case_bounds():
     unsafe_bound_scale > 1, non-uniform scale without its correction (scale the bound back up by
     max/min scale), displacement without its bound; and a morph of two valid bounds (valid)."""
     rows = []
-    cases = [
-        ("unsafe x1 (safe)", {"type": "sphere", "radius": 0.3}),
-        ("unsafe x1.9", {"type": "sphere", "radius": 0.3, "unsafe_bound_scale": 1.9}),
-        ("unsafe x3", {"type": "sphere", "radius": 0.3, "unsafe_bound_scale": 3.0}),
-        (
-            "scale [1, 0.1, 1] corrected",
-            {"type": "sphere", "radius": 1.0, "scale": [1.0, 0.1, 1.0]},
-        ),
-        (
-            "scale [1, 0.1, 1] uncorrected",
-            {"type": "sphere", "radius": 1.0, "scale": [1.0, 0.1, 1.0], "unsafe_bound_scale": 10.0},
-        ),
-    ]
-    for label, shape in cases:
-        # seen along y, the squashed axis, where an uncorrected bound overestimates most
-        eye = (0.02, 3.0, 0.05) if "scale" in label else (0.05, 0.02, -3)
-        sc = _scene(shape, eye, (0, 0, 0), size=(48, 36), fov=60.0 if "scale" in label else 30.0)
+    for variant, shape, (eye, fov) in WRONG_BOUNDS:
+        sc = _scene(shape, eye, (0, 0, 0), size=(48, 36), fov=fov)
         t = _truth(sc)
-        fr = render(sc, "sphere", max_steps=1024)
-        truth = np.isfinite(t)
-        with np.errstate(invalid="ignore"):
-            through = (truth & (fr.status == MISS)) | (truth & fr.hit & (fr.depth - t > 1e-3))
-        rows.append(
-            {
-                "case": "bounds",
-                "method": "sphere",
-                "variant": label,
-                "stepped_through": int(through.sum()),
-                "truth_hits": int(truth.sum()),
-                "budget": int(np.sum(fr.status == BUDGET)),
-                "valid": _valid_outputs(fr),
-            }
-        )
-    # displacement: with its bound (1 + a f G) and without (unsafe x that factor); no closed form,
-    # so against the float64 f along the ray sampled densely (a sign change before the hit)
+        for name, method, bkw in _variants(["sphere"]):
+            fr = render(sc, method, max_steps=1024, **bkw)
+            truth = np.isfinite(t)
+            with np.errstate(invalid="ignore"):
+                through = (truth & (fr.status == MISS)) | (truth & fr.hit & (fr.depth - t > 1e-3))
+            rows.append(
+                {
+                    "case": "bounds",
+                    "method": name,
+                    "variant": variant,
+                    "stepped_through": int(through.sum()),
+                    "truth_hits": int(truth.sum()),
+                    "budget": int(np.sum(fr.status == BUDGET)),
+                    "valid": _valid_outputs(fr),
+                }
+            )
+    return rows + _bounds_without_closed_form()
+
+
+def _bounds_without_closed_form():
+    """`case_bounds`' rows of the bounds that no closed form judges, counted against the float64
+    f along each ray (`_dense_through`): a displacement with its bound (1 + a f G) and without
+    (unsafe x that factor); a morph of two valid bounds."""
     from ..scene.nodes import NOISE_SLOPE
 
     a, f = 0.08, 12.0
-    for label, extra in (
-        ("displace with bound", {}),
-        ("displace without bound", {"unsafe_bound_scale": 1 + a * f * NOISE_SLOPE}),
-    ):
-        sc = _scene(
-            {
-                "type": "displace",
-                "amplitude": a,
-                "frequency": f,
-                **extra,
-                "children": [{"type": "sphere", "radius": 0.8}],
-            },
+    displaced = {
+        "type": "displace",
+        "amplitude": a,
+        "frequency": f,
+        "children": [{"type": "sphere", "radius": 0.8}],
+    }
+    morph = {
+        "type": "morph",
+        "weight": 0.5,
+        "children": [
+            {"type": "sphere", "radius": 0.7},
+            {"type": "box", "half_size": [0.5, 0.5, 0.5]},
+        ],
+    }
+    rows = []
+    for label, shape, eye, kw in (
+        ("displace with bound", displaced, (0, 0, -3), {"max_steps": 2048}),
+        (
+            "displace without bound",
+            {**displaced, "unsafe_bound_scale": 1 + a * f * NOISE_SLOPE},
             (0, 0, -3),
-            (0, 0, 0),
-            size=(32, 24),
-        )
-        fr = render(sc, "sphere", max_steps=2048)
+            {"max_steps": 2048},
+        ),
+        ("morph of two valid bounds", morph, (0.3, 0.2, -3), {}),
+    ):
+        sc = _scene(shape, eye, (0, 0, 0), size=(32, 24))
+        fr = render(sc, "sphere", **kw)
         rows.append(
             {
                 "case": "bounds",
@@ -400,30 +446,6 @@ def case_bounds():
                 "valid": _valid_outputs(fr),
             }
         )
-    sc = _scene(
-        {
-            "type": "morph",
-            "weight": 0.5,
-            "children": [
-                {"type": "sphere", "radius": 0.7},
-                {"type": "box", "half_size": [0.5, 0.5, 0.5]},
-            ],
-        },
-        (0.3, 0.2, -3),
-        (0, 0, 0),
-        size=(32, 24),
-    )
-    fr = render(sc, "sphere")
-    rows.append(
-        {
-            "case": "bounds",
-            "method": "sphere",
-            "variant": "morph of two valid bounds",
-            "stepped_through": _dense_through(sc, fr),
-            "budget": int(np.sum(fr.status == BUDGET)),
-            "valid": _valid_outputs(fr),
-        }
-    )
     return rows
 
 
@@ -451,13 +473,12 @@ def case_nan_inf():
     eye beyond the schema's limit is refused at load, and a trace whose rays' entries float64 cannot
     place near the object is refused before tracing (``refused``)."""
     rows = []
-    for label, shape, eye in (
-        ("axis-aligned 1x1", {"type": "sphere", "radius": 1.0}, (0, 0, -3)),
-        ("axis-aligned -z", {"type": "sphere", "radius": 1.0}, (0, 0, 3)),
-        ("eye at 1e30", {"type": "sphere", "radius": 1.0}, (0, 0, -1e30)),
-        ("eye at 1e17 along x", {"type": "box", "half_size": [1, 1, 1]}, (1e17, 0, 0)),
+    for label, shape, eye, size in (  # a 1x1 image's one ray is the view axis: axis-aligned
+        ("axis-aligned 1x1", {"type": "sphere", "radius": 1.0}, (0, 0, -3), (1, 1)),
+        ("axis-aligned -z", {"type": "sphere", "radius": 1.0}, (0, 0, 3), (1, 1)),
+        ("eye at 1e30", {"type": "sphere", "radius": 1.0}, (0, 0, -1e30), (4, 4)),
+        ("eye at 1e17 along x", {"type": "box", "half_size": [1, 1, 1]}, (1e17, 0, 0), (4, 4)),
     ):
-        size = (1, 1) if "1x1" in label or "-z" in label else (4, 4)
         try:
             sc = _scene(shape, eye, (0, 0, 0), size=size)
         except InputError as e:
@@ -465,16 +486,18 @@ def case_nan_inf():
                 {"case": "nan-inf", "method": "load", "variant": label, "refused": e.line()}
             )
             continue
-        for m in ALL:
+        for name, method, bkw in _variants(ALL):
             try:
-                fr = render(sc, m, **({"res": 16} if _gridded(m) else {}))
+                fr = render(sc, method, **bkw, **({"res": 16} if _gridded(method) else {}))
             except InputError as e:
-                rows.append({"case": "nan-inf", "method": m, "variant": label, "refused": e.line()})
+                rows.append(
+                    {"case": "nan-inf", "method": name, "variant": label, "refused": e.line()}
+                )
                 continue
             rows.append(
                 {
                     "case": "nan-inf",
-                    "method": m,
+                    "method": name,
                     "variant": label,
                     "valid": _valid_outputs(fr),
                     "status": fr.status_counts(),
@@ -528,20 +551,20 @@ def case_shadows(offsets=(0.0, 1.0, 2.0, 8.0, 32.0)):
     for label, (shape, eye) in SHADOW_SCENES.items():
         sc = _scene(shape, eye, (0, 0.1, 0), size=(48, 36), fov=40.0, light=SHADOW_LIGHT)
         ref = reference_frame(sc, 96)
-        runs = [(m, {"res": 64, "iters": 20} if _gridded(m) else {}) for m in ALL]
+        runs = [(method, {"res": 64, "iters": 20} if _gridded(method) else {}) for method in ALL]
         runs += [
             ("sphere", {"shadow_offset": o, "shadow_rule": r})
             for r in ("fixed", "doubling")
             for o in offsets
         ]
-        for m, kw in runs:
-            fr = render(sc, m, **kw)
+        for method, kw in runs:
+            fr = render(sc, method, **kw)
             sh = compare(fr, ref).to_dict()["shadow"]
             rows.append(
                 {
                     "case": "shadows",
                     "variant": label,
-                    "method": m,
+                    "method": method,
                     **kw,
                     "agreement": sh["agreement"],
                     "acne": sh["acne"],
@@ -647,9 +670,9 @@ def run_cases(progress=True, jobs: int = 1) -> dict[str, list[dict]]:
     return rows
 
 
-def run_stress(progress=True) -> list[dict]:
-    """Every case's rows, one list."""
-    return [r for rows in run_cases(progress).values() for r in rows]
+def run_stress(progress=True, jobs: int = 1) -> StressResult:
+    """Every case of `CASES` (`run_cases`, in `jobs` processes), each expectation judged."""
+    return StressResult.judged(run_cases(progress, jobs))
 
 
 # -- what each case must show ------------------------------------------------------------------
@@ -665,29 +688,65 @@ class Expect:
     shows: str
     holds: Callable[[list[dict]], bool]
     breaks: bool = False
+    part: str | None = None  # the optional system part its method needs (GL for GLSL's)
+
+    def judged(self, rows: list[dict]) -> dict:
+        """Its outcome on its case's rows: {case, method, shows, kind ("holds" or "known
+        break"), outcome ("as expected", "surprise", or "not run" where its optional part is
+        missing)}.  A predicate that raises is a bug of ours, never an outcome:
+        `ExpectationError`, from the predicate's exception."""
+        from ..system import status
+
+        if self.part and not status(self.part).present:
+            return {
+                "case": self.case,
+                "method": self.method,
+                "shows": self.shows,
+                "kind": "known break" if self.breaks else "holds",
+                "outcome": "not run",
+                "why": status(self.part).line(),
+            }
+        try:
+            ok = bool(self.holds(rows))
+        except Exception as e:
+            raise ExpectationError(
+                f"the stress expectation {self.case!r} / {self.method!r} ({self.shows!r}) "
+                f"raised {type(e).__name__}: {e}"
+            ) from e
+        return {
+            "case": self.case,
+            "method": self.method,
+            "shows": self.shows,
+            "kind": "known break" if self.breaks else "holds",
+            "outcome": "as expected" if ok else "surprise",
+        }
 
 
-def _pick(rows, **kw):
+class ExpectationError(RuntimeError):
+    """An expectation's predicate failed on the rows it judges: a bug, not a surprise."""
+
+
+def _rows_where(rows, **kw):
     return [r for r in rows if all(r.get(k) == v for k, v in kw.items())]
 
 
-def _one(rows, **kw):
-    found = _pick(rows, **kw)
+def _row_where(rows, **kw):
+    found = _rows_where(rows, **kw)
     return found[0] if found else {}
 
 
-def _far_float(m):
+def _far_float(method, precisions=("float", "double")):
     def holds(rows):
         within = [
-            _one(rows, case="far-threshold", method=m, precision=p, eps_mode=e).get(
+            _row_where(rows, case="far-threshold", method=method, precision=p, eps_mode=e).get(
                 "largest_distance_within_4_ulps"
             )
-            for p in ("float", "double")
+            for p in precisions
             for e in ("absolute", "relative")
         ]
-        far = _pick(rows, case="far", method=m)
+        far = _rows_where(rows, case="far", method=method)
         return (
-            within == [1e6] * 4
+            within == [1e6] * (2 * len(precisions))
             and bool(far)
             and all(r["hits"] == r["truth_hits"] and r["budget"] == 0 for r in far)
         )
@@ -695,9 +754,9 @@ def _far_float(m):
     return holds
 
 
-def _bounds(variant, through: bool):
+def _bounds(variant, through: bool, method: str = "sphere"):
     def holds(rows):
-        r = _one(rows, variant=variant)
+        r = _row_where(rows, variant=variant, method=method)
         if not r:
             return False
         return (
@@ -708,13 +767,13 @@ def _bounds(variant, through: bool):
 
 
 def _grid_extremes(rows):
-    if not all("empty" in r.get("refused", "") for r in _pick(rows, res=8)) or not _pick(
-        rows, res=8
-    ):
+    if not all(
+        "empty" in r.get("refused", "") for r in _rows_where(rows, res=8)
+    ) or not _rows_where(rows, res=8):
         return False
     for res in (12, 256):
         on, off, img = (
-            _one(rows, res=res, correction=c, sampler=smp)
+            _row_where(rows, res=res, correction=c, sampler=smp)
             for c, smp in ((1.0, "buffer"), (0.0, "buffer"), (1.0, "image"))
         )
         if not (
@@ -731,12 +790,12 @@ def _grid_extremes(rows):
 
 
 def _refused_far(rows):
-    load = _pick(rows, variant="eye at 1e30")
-    far = _pick(rows, variant="eye at 1e17 along x")
+    load = _rows_where(rows, variant="eye at 1e30")
+    far = _rows_where(rows, variant="eye at 1e17 along x")
     return (
         [r["method"] for r in load] == ["load"]
         and "camera.eye" in load[0]["refused"]
-        and {r["method"] for r in far} == set(ALL)
+        and {r["method"] for r in far} == {name for name, _, _ in _variants(ALL)}
         and all("float64 spacing at the eye" in r.get("refused", "") for r in far)
     )
 
@@ -754,13 +813,21 @@ EXPECT = [
     *(
         Expect(
             "far",
-            m,
+            method,
             "rays start at their entry (float64 on the host): float32 depth within 4 ulps of t "
             "to 1e6 with relative eps and with absolute eps 1e-4 once it is below ulp(t) (double too), "
             "every hit found, no BUDGET",
-            _far_float(m),
+            _far_float(method),
         )
-        for m in ("sphere", "relaxed", "segment")
+        for method in ("sphere", "relaxed", "segment")
+    ),
+    Expect(
+        "far",
+        "sphere (glsl)",
+        "the GLSL backend's rays start at their entry too: float32 depth within 4 ulps of t to 1e6 "
+        "with either eps mode (float32 alone: GLSL has no double path), every hit found, no BUDGET",
+        _far_float("sphere (glsl)", ("float",)),
+        part="gl",
     ),
     Expect(
         "far-normals",
@@ -788,7 +855,7 @@ EXPECT = [
     ),
     Expect(
         "eps",
-        "sphere, relaxed",
+        "sphere, relaxed, sphere (glsl)",
         "depth bias follows eps (0.5 to 2 eps) from 1e-2 down to 1e-6 with no "
         "BUDGET; below float32 resolution (1e-8) d rounds below eps within float32's spacing of the surface: "
         "bias < 4e-7 (a few ulps at the entry-relative point), no BUDGET, no false hit",
@@ -818,15 +885,28 @@ EXPECT = [
         "sphere",
         "finds every plate down to 3e-4 thick",
         lambda rows: (
-            _one(rows, case="thin-threshold", method="sphere").get("thinnest_found_99pct") == 0.0003
+            _row_where(rows, case="thin-threshold", method="sphere").get("thinnest_found_99pct")
+            == 0.0003
         ),
+    ),
+    Expect(
+        "thin",
+        "sphere (glsl)",
+        "finds every plate down to 3e-4 thick, as the OpenCL sphere tracer does",
+        lambda rows: (
+            _row_where(rows, case="thin-threshold", method="sphere (glsl)").get(
+                "thinnest_found_99pct"
+            )
+            == 0.0003
+        ),
+        part="gl",
     ),
     Expect(
         "thin",
         "linear",
         "steps over plates thinner than dt (1e-3, 3e-4 at dt 0.01): hit fraction < 0.5",
         lambda rows: all(
-            _one(rows, method="linear", thickness=t).get("hit_fraction", 1) < 0.5
+            _row_where(rows, method="linear", thickness=t).get("hit_fraction", 1) < 0.5
             for t in (0.001, 0.0003)
         ),
         breaks=True,
@@ -836,7 +916,7 @@ EXPECT = [
         "grid",
         "a plate thinner than a voxel (1e-3 at h ~ 0.03) is refused or missed",
         lambda rows: (lambda r: bool(r) and ("refused" in r or r["hit_fraction"] < 0.5))(
-            _one(rows, method="grid", thickness=0.001)
+            _row_where(rows, method="grid", thickness=0.001)
         ),
         breaks=True,
     ),
@@ -862,6 +942,17 @@ EXPECT = [
     ),
     Expect(
         "bounds",
+        "sphere (glsl)",
+        "a safe bound never steps through on the GLSL backend either; bounds scaled x3 step "
+        "through most hits there too",
+        lambda rows: (
+            _bounds("unsafe x1 (safe)", False, "sphere (glsl)")(rows)
+            and _bounds("unsafe x3", True, "sphere (glsl)")(rows)
+        ),
+        part="gl",
+    ),
+    Expect(
+        "bounds",
         "sphere",
         "a non-uniform scale with the corrected bound never steps through",
         _bounds("scale [1, 0.1, 1] corrected", False),
@@ -871,7 +962,7 @@ EXPECT = [
         "sphere",
         "the same scale without the correction steps through",
         lambda rows: (
-            _one(rows, variant="scale [1, 0.1, 1] uncorrected").get("stepped_through", 0) > 0
+            _row_where(rows, variant="scale [1, 0.1, 1] uncorrected").get("stepped_through", 0) > 0
         ),
         breaks=True,
     ),
@@ -885,7 +976,9 @@ EXPECT = [
         "bounds",
         "sphere",
         "displacement without it steps through",
-        lambda rows: _one(rows, variant="displace without bound").get("stepped_through", 0) > 0,
+        lambda rows: (
+            _row_where(rows, variant="displace without bound").get("stepped_through", 0) > 0
+        ),
         breaks=True,
     ),
     Expect(
@@ -920,8 +1013,8 @@ EXPECT = [
         "sphere",
         "a shadow ray from the hit itself (shadow_offset 0) is all acne: every lit pixel in shadow",
         lambda rows: (
-            bool(_pick(rows, shadow_offset=0.0))
-            and all(r["acne"] == 1.0 for r in _pick(rows, shadow_offset=0.0))
+            bool(_rows_where(rows, shadow_offset=0.0))
+            and all(r["acne"] == 1.0 for r in _rows_where(rows, shadow_offset=0.0))
         ),
         breaks=True,
     ),
@@ -931,22 +1024,22 @@ EXPECT = [
         "from 1 eps up no acne, fixed or doubled; doubling leaves no more undecided "
         "rays than the fixed offset",
         lambda rows: (
-            bool(_pick(rows, shadow_rule="doubling"))
+            bool(_rows_where(rows, shadow_rule="doubling"))
             and all(
                 r["acne"] == 0.0
                 and r["undecided"]
-                <= _one(
+                <= _row_where(
                     rows,
                     variant=r["variant"],
                     shadow_rule="fixed",
                     shadow_offset=r["shadow_offset"],
                 )["undecided"]
-                for r in _pick(rows, shadow_rule="doubling")
+                for r in _rows_where(rows, shadow_rule="doubling")
                 if r["shadow_offset"] >= 1
             )
             and all(
                 r["acne"] == 0.0
-                for r in _pick(rows, shadow_rule="fixed")
+                for r in _rows_where(rows, shadow_rule="fixed")
                 if r["shadow_offset"] >= 1
             )
         ),
@@ -962,30 +1055,55 @@ EXPECT = [
 
 
 def judge(cases: dict[str, list[dict]]) -> list[dict]:
-    """Each expectation against the case rows: its outcome ``as expected`` or ``surprise``."""
-    out = []
-    for e in EXPECT:
-        try:
-            ok = bool(e.holds(cases.get(e.case, [])))
-        except (KeyError, TypeError, ValueError):
-            ok = False
-        out.append(
-            {
-                "case": e.case,
-                "method": e.method,
-                "shows": e.shows,
-                "kind": "known break" if e.breaks else "holds",
-                "outcome": "as expected" if ok else "surprise",
-            }
-        )
-    return out
+    """Each of `EXPECT` judged on its case's rows (`cases`: name -> rows; a case not run has
+    none): `Expect.judged`."""
+    return [e.judged(cases.get(e.case, [])) for e in EXPECT]
 
 
-def check_stress(data: dict) -> None:
-    """Raise (KeyError, TypeError, ValueError) unless `data` is `sdfbench stress --json` output."""
-    if not isinstance(data["rows"], list):
-        raise TypeError("rows is not a list")
-    format_judgement(data["expectations"])
+@dataclass(frozen=True)
+class StressResult:
+    """The stability cases' rows and each expectation's outcome: what `sdfbench stress` prints
+    (``--json``: `to_json`) and the report's stability section shows (``stress.json``).
+
+    Attributes
+    ----------
+    rows : list of dict
+        Every case's rows in the order of `CASES`, each with ``case`` (the case, or its summary
+        such as ``far-threshold``), ``method`` and what the case measured.
+    expectations : list of dict
+        Each of `EXPECT` judged, in its order (`Expect.judged`).
+    """
+
+    rows: list[dict]
+    expectations: list[dict]
+
+    @classmethod
+    def judged(cls, cases: dict[str, list[dict]]) -> StressResult:
+        """The result of the cases' rows (name -> rows: `run_cases`), each expectation judged."""
+        return cls([r for rows in cases.values() for r in rows], judge(cases))
+
+    @classmethod
+    def from_json(cls, data: dict) -> StressResult:
+        """`to_json`'s output read back (``report --from``); KeyError, TypeError or ValueError
+        unless it is complete."""
+        if not isinstance(data["rows"], list):
+            raise TypeError("rows is not a list")
+        result = cls(data["rows"], data["expectations"])
+        format_judgement(result.expectations)  # what the table and the page read is there
+        return result
+
+    @cached_property
+    def surprises(self) -> list[dict]:
+        """The expectations whose outcome is a surprise (`sdfbench stress` then exits 1)."""
+        return [e for e in self.expectations if e["outcome"] == "surprise"]
+
+    def to_json(self) -> dict:
+        """{"rows", "expectations"}: ``sdfbench stress --json``, the report's ``stress.json``."""
+        return {"rows": self.rows, "expectations": self.expectations}
+
+    def table(self) -> str:
+        """The rows case by case, then each expectation's outcome and the summary."""
+        return f"{format_rows(self.rows)}\n\n== expectations\n{format_judgement(self.expectations)}"
 
 
 def format_judgement(results: list[dict]) -> str:

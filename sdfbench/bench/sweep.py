@@ -4,8 +4,10 @@ Each configuration (scene, method, params) is one *cell*: warm-up, then `repeats
 kernel time from OpenCL profiling events (median and interquartile range), host time separately;
 accuracy from the compare metrics against the scene's best reference (its golden reference at the
 golden size, else a fresh mesh reference at the scene's default resolution).  Embree is timed in
-the same process on the same rays (both cores) for the `mesh` method, so every speed is also a
-ratio against it (``vs_embree`` = Embree ray-cast ms / this kernel's ms).
+the same process on the same rays for the `mesh` method, on as many threads as the process may use
+cores (as the tracers' CPU device uses every core; ``embree_threads`` in every cell and in the
+environment), so every speed is also a ratio against it (``vs_embree`` = Embree ray-cast ms /
+this kernel's ms).
 
 Cells are independent: `run_bench` takes any `concurrent.futures`-style executor (an object with
 ``submit(fn, *args)`` returning futures with ``result()``), e.g. a ``dask.distributed.Client``.  The
@@ -35,11 +37,13 @@ from ..scene.model import Scene
 from ..trace import runtime as clrt
 from ..truth import golden
 from ..truth.reference import Caster, mesh_method_frame, mesh_of
-from ..versions import __version__, cpu_name, library_versions
+from ..versions import __version__, cpu_name, library_versions, usable_cores
 from .timing import Timing, timed, wall_ms
 
+# A method's cells: the product of each table's values (a list of tables: the union of their
+# products), less the combinations a backend does not take (`methods.not_applicable`).
 QUICK = {
-    "sphere": {"eps": [1e-2, 1e-3, 1e-4], "lanes": [1, 16]},
+    "sphere": {"eps": [1e-2, 1e-3, 1e-4], "lanes": [1, 16], "backend": ["opencl", "glsl"]},
     "relaxed": {
         "omega": [1.6, 1.9],
         "relax_rule": ["fixed", "planar"],
@@ -47,14 +51,23 @@ QUICK = {
     },
     "segment": {"seg_bound": ["segment", "ball"], "lanes": [16]},
     "linear": {"dt": [0.05, 0.02, 0.005], "max_steps": [4096]},
-    "grid": {"res": [64, 128], "iters": [20], "resumes": [0, 4], "lanes": [16]},
+    "grid": [
+        {"res": [64, 128], "iters": [20], "resumes": [0, 4], "lanes": [16]},
+        {"res": [64, 128], "iters": [20], "resumes": [4], "backend": ["glsl"]},
+    ],
     "mesh": {"res": [32, 64, 128]},
     "mitsuba": {
         "res": [64, 128]
     },  # the peer people pick for SDFs, on the grid tracer's resolutions
 }
 FULL = {
-    "sphere": {"eps": [1e-2, 1e-3, 1e-4, 1e-5], "max_steps": [64, 256, 1024], "lanes": [1, 8, 16]},
+    "sphere": {
+        "eps": [1e-2, 1e-3, 1e-4, 1e-5],
+        "max_steps": [64, 256, 1024],
+        "lanes": [1, 8, 16],
+        "backend": ["opencl", "glsl"],
+        "normals": ["gradient", "central"],
+    },
     "relaxed": {
         "omega": [1.2, 1.4, 1.6, 1.8, 1.95],
         "relax_rule": ["fixed", "planar"],
@@ -74,6 +87,7 @@ FULL = {
         "correction": [0.0, 1.0],
         "resumes": [0, 4],
         "lanes": [1],
+        "backend": ["opencl", "glsl"],
     },
     "mesh": {"res": [32, 64, 128, 256, 512]},  # memory permitting (bench.tessellation)
     "mitsuba": {"res": [64, 128, 256], "mitsuba_field": ["sampled", "danielsson"]},
@@ -84,30 +98,53 @@ MASK_TARGET = 0.01  # configurations with more mask mismatch than this are not o
 
 def configurations(scene: Scene, quick: bool, sweep: dict | None = None) -> list[tuple[str, dict]]:
     """(method, params) of every cell for a scene: the preset, overridden by its [sweep] table;
-    a sweep file (`sweep`, the same format) replaces the preset: only its methods run."""
+    a sweep file (`sweep`, the same format) replaces the preset: only its methods run.  A
+    backend that cannot run the scene, or whose optional part is missing (one line says so), has
+    no cells; a method that needs a user's file (a raymarcher) runs with its [expect] table's."""
+    from ..methods import available, not_applicable
+    from ..scene.model import tracer_runs
+
     preset = sweep if sweep is not None else (QUICK if quick else FULL)
     out = []
-    for method, grid in preset.items():
-        grid = {**grid, **(scene.sweep.get(method, {}) if sweep is None else {})}
-        if METHODS[method].needs not in scene.supports:
-            continue
-        if METHODS[method].peer == "mitsuba":
-            from ..trace.mitsuba import available
+    for method, grids in preset.items():
+        m = METHODS[method]
+        if m.peer == "mitsuba":
+            from ..trace.mitsuba import available as mitsuba_here
 
-            ok, why = available()
+            ok, why = mitsuba_here()
             if not ok:  # one line, the method left out: never a crash
                 warnings.warn(SdfbenchWarning(why), stacklevel=2)
                 continue
-        keys = list(grid)
-        for vals in itertools.product(*(grid[k] for k in keys)):
-            params = dict(zip(keys, vals))
-            if METHODS[method].peer == "embree":
-                refused = mesh_configuration_fits(scene, params["res"])
-                if refused:
-                    warnings.warn(SdfbenchWarning(refused), stacklevel=2)
+        for grid in grids if isinstance(grids, list) else [grids]:
+            grid = {**grid, **(scene.sweep.get(method, {}) if sweep is None else {})}
+            keys = list(grid)
+            for vals in itertools.product(*(grid[k] for k in keys)):
+                params = dict(zip(keys, vals))
+                backend = params.get("backend") or next(iter(m.backends), None)
+                if m.needs_on(backend) not in scene.supports or not_applicable(method, params):
+                    continue  # the backend cannot run the scene, or does not take the values
+                if m.backends and not available(method, backend):
+                    _gl_missing(method, backend)
                     continue
-            out.append((method, params))
+                if m.peer == "embree":
+                    refused = mesh_configuration_fits(scene, params["res"])
+                    if refused:
+                        warnings.warn(SdfbenchWarning(refused), stacklevel=2)
+                        continue
+                if params not in [p for mm, p in out if mm == method]:
+                    out.append((method, params))
+    if sweep is None:  # a user's raymarcher: as the scene's [expect] names it
+        needing = [name for name, m in METHODS.items() if m.requires]
+        out += [(m, given) for m, _, given in tracer_runs(scene, needing)]
     return out
+
+
+def _gl_missing(method: str, backend: str) -> None:
+    """One line: the backend's optional part is missing, its cells are left out."""
+    from ..system import status
+
+    st = status(METHODS[method].backend(backend).part)
+    warnings.warn(SdfbenchWarning(f"the {backend} cells are left out: {st.line()}"), stacklevel=3)
 
 
 MESH_BYTES_PER_SAMPLE = 8 * 3  # the float64 sample grid and marching cubes' working copies
@@ -127,10 +164,23 @@ def mesh_configuration_fits(scene, res: int) -> str | None:
 
 
 def environment(device=None) -> dict:
+    """The machine and the devices of a run: the OpenCL device's description, and the GL one's
+    (renderer, version, llvmpipe's threads) where the GLSL backend's part is here."""
+    from ..system import status
+
     rt = clrt.runtime(device)
+    st = status("gl")
+    if st.present:
+        from .. import gl
+
+        gl_env = gl.info()
+    else:
+        gl_env = {"missing": st.line()}
     return {
         **rt.info(),
+        "gl": gl_env,
         "cpu": cpu_name(),
+        "embree_threads": usable_cores(),  # the threads of Embree's casts here (`Caster`)
         "platform": platform.platform(),
         "versions": library_versions(),
         "date": datetime.datetime.now().isoformat(timespec="seconds"),
@@ -171,6 +221,7 @@ def measure_cell(
         kernel = Timing(tr.time(repeats=repeats, warmup=1))
         host_ms, frame = timed(tr.run)
         cell = {
+            "device": (frame.meta.get("device") or {}).get("device"),  # GL's renderer on GLSL
             "kernel_ms": kernel.median,
             "kernel_iqr_ms": kernel.iqr,
             "repeats": repeats,
@@ -182,7 +233,7 @@ def measure_cell(
             name
         ) in tr.passes:  # a lit scene's shadow rays and texture, timed apart from the primary rays
             cell[f"{name}_ms"] = Timing(tr.time_pass(name, repeats=repeats)).median
-    m = compare(frame, ref).to_dict()
+    metrics = compare(frame, ref).to_dict()
     cell.update(
         {
             "scene": scene.name,
@@ -190,7 +241,7 @@ def measure_cell(
             "params": params,
             "size": list(size),
             "mrays": W * H / cell["kernel_ms"] / 1e3 if cell["kernel_ms"] > 0 else None,
-            "metrics": m,
+            "metrics": metrics,
             "budget": int(np.sum(frame.status == BUDGET)),
             "landing": frame.meta.get("landing"),  # landed hits and fallbacks (landing = "secant")
             "scene_size": float(
@@ -228,13 +279,15 @@ def _measure_mesh(scene: Scene, res: int, size, repeats: int):
             "grid_mib": mesh.grid.count * 8 / 2**20,
             "mesh_mib": (len(mesh.vertices) * 3 * 4 + len(mesh.faces) * 3 * 4) / 2**20,
             "bvh_ms": caster.build_s * 1e3,
+            "embree_threads": caster.threads,
         },
         frame,
     )
 
 
-# What a cell measures of time (differs run to run); everything else in a cell is a result that a
-# run elsewhere (a cluster worker) must reproduce exactly.
+# What a cell measures of time, and the threads it was measured on (they differ run to run and
+# machine to machine); everything else in a cell is a result that a run elsewhere (a cluster
+# worker) must reproduce exactly.
 TIMING_KEYS = frozenset(
     {
         "kernel_ms",
@@ -245,12 +298,14 @@ TIMING_KEYS = frozenset(
         "total_ms",
         "shadow_ms",
         "texture_ms",
+        "shade_ms",
         "sampling_ms",
         "marching_cubes_ms",
         "bvh_ms",
         "mrays",
         "vs_embree",
         "embree_peer",
+        "embree_threads",
         "vs_mitsuba",
         "mitsuba_peer",
         "jit_first_ms",
@@ -306,11 +361,11 @@ def speed_size(scene: Scene, device=None, repeats: int = 7) -> tuple[tuple[int, 
     is at most `OVERHEAD_SHARE` of its time, so that speeds and the ratio to Embree measure the
     tracing, not the launch: ours, the median kernel time of a 1x1 launch against the fastest
     tracer's (the 16-lane sphere tracer, or the first tracer the scene supports); Embree's, the
-    median time to cast one ray against its cast of the frame (two threads, on the quick preset's
-    finest mesh).  At 160x120 Embree's fixed cost (threads, the Python call) is most of its time."""
+    median time to cast one ray against its cast of the frame (on the quick preset's finest mesh,
+    its threads `Caster`'s default).  At 160x120 Embree's fixed cost (threads, the Python call) is most of its time."""
     from ..trace import prepare
 
-    method = next(m for m in ("sphere", "grid") if METHODS[m].needs in scene.supports)
+    method = next(name for name in ("sphere", "grid") if METHODS[name].needs in scene.supports)
     kw = {"lanes": 16}
     over = Timing(prepare(scene, method, size=(1, 1), device=device, **kw).time(repeats, 2)).median
     caster = Caster(mesh_of(scene, max(QUICK["mesh"]["res"])))
@@ -382,11 +437,11 @@ def run_bench(
     bar = progress_bar(len(jobs), "bench", progress)
     results = []
     futures = [
-        (executor.submit(measure_cell, sc, m, p, sz, repeats, device), sc.name, m)
-        for sc, m, p, sz in jobs
+        (executor.submit(measure_cell, sc, method, p, sz, repeats, device), sc.name, method)
+        for sc, method, p, sz in jobs
     ]
-    for fut, name, m in futures:
-        bar.set_postfix_str(f"{name} {m}")
+    for fut, name, method in futures:
+        bar.set_postfix_str(f"{name} {method}")
         results.append(fut.result())
         bar.update(1)
     bar.close()
@@ -402,9 +457,12 @@ def run_bench(
 
 
 def _add_ratios(results: list[dict]) -> None:
-    """vs_embree: Embree's ray-cast ms (its finest mesh in the sweep, same scene and rays) / ours;
-    vs_mitsuba: Mitsuba's ray-cast ms (its sampled grid at the cell's res where the cell has one, a
-    grid tracer; else its finest) / ours."""
+    """vs_embree: Embree's ray-cast ms (its finest mesh in the sweep, same scene and rays) / ours,
+    and ``embree_threads`` the threads that Embree cell cast on (a mesh cell keeps its own; None
+    where the scene has no mesh cell); vs_mitsuba: Mitsuba's ray-cast ms (its sampled grid at the
+    cell's res where the cell has one, a grid tracer; else its finest) / ours."""
+    for r in results:
+        r.setdefault("embree_threads", None)
     for name in {r["scene"] for r in results}:
         for kind in ("embree", "mitsuba"):
             rows = [
@@ -427,6 +485,8 @@ def _add_ratios(results: list[dict]) -> None:
                     )
                     r[f"vs_{kind}"] = peer["kernel_ms"] / r["kernel_ms"] if r["kernel_ms"] else None
                     r[f"{kind}_peer"] = {"res": peer["params"]["res"], "ms": peer["kernel_ms"]}
+                    if kind == "embree" and r["embree_threads"] is None:
+                        r["embree_threads"] = peer["embree_threads"]
 
 
 def error_of(r: dict) -> float:
@@ -491,8 +551,11 @@ def format_results(data: dict) -> str:
     lines = []
     res = data["results"]
     env = data["environment"]
+    threads = env.get("embree_threads")  # results written before it was recorded have none
     lines.append(
-        f"device: {env['device']} ({env['driver']}); cpu: {env['cpu']}; preset {data['preset']}"
+        f"device: {env['device']} ({env['driver']}); cpu: {env['cpu']}"
+        + (f"; Embree on {threads} threads" if threads else "")
+        + f"; preset {data['preset']}"
     )
     for scene, front in data["pareto"].items():
         lines.append("")
@@ -504,12 +567,12 @@ def format_results(data: dict) -> str:
         for i, r in enumerate(res):
             if r["scene"] != scene:
                 continue
-            m = r["metrics"]
+            metrics = r["metrics"]
             lines.append(
                 f"{r['method']:8} {params_text(r['params'])[:40]:40} {r['kernel_ms']:10.2f} {r['kernel_iqr_ms']:7.2f} "
                 f"{r['preprocess_ms']:8.0f} {r['mrays'] or 0:8.2f} {_ratio(r.get('vs_embree')):>9} {_ratio(r.get('vs_mitsuba')):>10} "
-                f"{error_of(r):7.3f} {m['mask']['mismatch_fraction']:7.2%} {_pct(m['stepped_through']):>7} {_pct(m['stalled']):>7} "
-                f"{(m['steps']['mean'] or 0):6.1f} {(m['steps']['p99'] or 0):5.0f} {r['budget']:6d}"
+                f"{error_of(r):7.3f} {metrics['mask']['mismatch_fraction']:7.2%} {_pct(metrics['stepped_through']):>7} {_pct(metrics['stalled']):>7} "
+                f"{(metrics['steps']['mean'] or 0):6.1f} {(metrics['steps']['p99'] or 0):5.0f} {r['budget']:6d}"
                 + (" *" if i in front else "")
             )
         for target in (1.0, 0.1):
@@ -525,9 +588,9 @@ def format_results(data: dict) -> str:
         lines.append(
             "error where each method stops improving: "
             + ", ".join(
-                f"{m} {plateau(res, scene, m):.3g}"
-                for m in sorted({r["method"] for r in res if r["scene"] == scene})
-                if plateau(res, scene, m) is not None
+                f"{method} {plateau(res, scene, method):.3g}"
+                for method in sorted({r["method"] for r in res if r["scene"] == scene})
+                if plateau(res, scene, method) is not None
             )
         )
     return "\n".join(lines)
@@ -562,7 +625,7 @@ def to_csv(data: dict) -> str:
         ]
     )
     for r in data["results"]:
-        m = r["metrics"]
+        metrics = r["metrics"]
         w.writerow(
             [
                 r["scene"],
@@ -576,15 +639,15 @@ def to_csv(data: dict) -> str:
                 r["mrays"],
                 r.get("vs_embree"),
                 r.get("vs_mitsuba"),
-                m["depth_voxels"]["p99"],
-                m["depth"]["p99"],
-                m["normal_deg"]["p99"],
-                m["mask"]["mismatch_fraction"],
-                m["stepped_through"],
-                m["stalled"],
-                m["steps"]["mean"],
-                m["steps"]["p99"],
-                m["steps"]["max"],
+                metrics["depth_voxels"]["p99"],
+                metrics["depth"]["p99"],
+                metrics["normal_deg"]["p99"],
+                metrics["mask"]["mismatch_fraction"],
+                metrics["stepped_through"],
+                metrics["stalled"],
+                metrics["steps"]["mean"],
+                metrics["steps"]["p99"],
+                metrics["steps"]["max"],
                 r["budget"],
             ]
         )

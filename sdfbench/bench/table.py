@@ -66,78 +66,26 @@ def run_table(
         scene, acc_size
     )  # the golden at its size; else built once and cached
     ref_s = time.perf_counter() - t
-    cells = []
+    cells, glsl_cells = [], []
     from ..progress import bar as progress_bar
 
-    bar = progress_bar(len(res_list) * len(iters_list), f"table {scene.name}", progress)
+    glsl, glsl_note = _glsl_here()
+    bar = progress_bar(
+        len(res_list) * len(iters_list) * (2 if glsl else 1), f"table {scene.name}", progress
+    )
     for res in res_list:
         bar.set_postfix_str(f"res {res}")
         g = distance_grid(scene, res, cube=cube, device=device)
         for iters in iters_list:
-            tr = prepare(
-                scene,
-                "grid",
-                size=size,
-                device=device,
-                grid=g,
-                res=res,
-                iters=iters,
-                lanes=lanes,
-                resumes=resumes,
-            )
-            times = tr.time(repeats=repeats, warmup=1)
-            q1, ms, q3 = (float(v) for v in np.percentile(times, [25, 50, 75]))
-            fr = (
-                tr.read()
-                if acc_size == tuple(size)
-                else prepare(
-                    scene,
-                    "grid",
-                    size=acc_size,
-                    device=device,
-                    grid=g,
-                    res=res,
-                    iters=iters,
-                    lanes=lanes,
-                    resumes=resumes,
-                ).run()
-            )
-            m = compare(fr, ref)
-            W, H = size
-            pre = g.meta["timings"]
-            cell = {
-                "res": res,
-                "iters": iters,
-                "grid_shape": list(g.distance.shape),
-                "preprocess_ms": tr.prep["preprocess_ms"],
-                "sampling_ms": pre["sampling_s"] * 1e3,
-                "transform_ms": pre["transform_s"] * 1e3,
-                "grid_build_ms": pre.get("build_s", 0.0) * 1e3,
-                "tracer_build_ms": tr.build_ms,
-                "upload_ms": tr.prep["upload_ms"],
-                "ms": ms,
-                "ms_iqr": q3 - q1,
-                "ms_min": float(min(times)),
-                "ms_max": float(max(times)),
-                "fps": 1e3 / ms,
-                "mrays": W * H / ms / 1e3,
-                "depth_p50": m.get("depth.p50"),
-                "depth_p99": m.get("depth.p99"),
-                "depth_p99_voxels": m.get("depth_voxels.p99"),
-                "normal_p99_deg": m.get("normal_deg.p99"),
-                "false_hit": m.get("mask.false_hit"),
-                "false_miss": m.get("mask.false_miss"),
-                "mismatch": m.get("mask.mismatch_fraction"),
-                "stepped_through": m.get("stepped_through"),
-                "status": fr.status_counts(),
-                "steps_mean": m.get("steps.mean"),
-                "published_fps": PUBLISHED_FPS.get((res, iters)),
-            }
-            cell["adequate"] = all(
-                m.get(k) is not None and m.get(k) <= v for k, v in adequate.items()
-            )
+            kw = dict(device=device, grid=g, res=res, iters=iters, lanes=lanes, resumes=resumes)
+            cell, tr = _cell(scene, size, acc_size, ref, adequate, repeats, **kw)
             cells.append(cell)
             bar.update(1)
+            if glsl:  # the same grid on the GLSL backend, read through the texture unit
+                kw = dict(device=device, grid=g, res=res, iters=iters, resumes=resumes, **GLSL)
+                cell, glsl_tr = _cell(scene, size, acc_size, ref, adequate, repeats, **kw)
+                glsl_cells.append(cell)
+                bar.update(1)
     bar.close()
     mitsuba, mitsuba_note = table_mitsuba(scene, res_list, size, acc_size, ref, repeats, adequate)
     import datetime
@@ -161,9 +109,71 @@ def run_table(
         "adequate_when": adequate,
         "repeats": repeats,
         "cells": cells,
+        "glsl_cells": glsl_cells,
+        "glsl_device": glsl_tr.worker.info["renderer"] if glsl_cells else None,
+        "glsl_note": glsl_note,
         "mitsuba": mitsuba,
         "mitsuba_note": mitsuba_note,
     }
+
+
+# The GLSL rows: the grid in a 3D texture read by the texture unit's trilinear filter, as the
+# method ran it (one ray an invocation: no lanes)
+GLSL = {"backend": "glsl", "sampler": "image"}
+
+
+def _glsl_here() -> tuple[bool, str]:
+    """(whether the GLSL rows run here, the line that says why not)."""
+    from ..system import status
+
+    st = status("gl")
+    return st.present, "" if st.present else f"no GLSL rows: {st.line()}"
+
+
+def _cell(scene: Scene, size, acc_size, ref, adequate: dict, repeats: int, **kw):
+    """One cell of Table 1: the grid tracer with `kw` (device, grid, res, iters, lanes,
+    resumes) timed at `size`, judged at `acc_size` against `ref`; (the cell, its tracer)."""
+    tr = prepare(scene, "grid", size=size, **kw)
+    times = tr.time(repeats=repeats, warmup=1)
+    q1, ms, q3 = (float(v) for v in np.percentile(times, [25, 50, 75]))
+    same = acc_size == tuple(size)
+    fr = tr.read() if same else prepare(scene, "grid", size=acc_size, **kw).run()
+    metrics = compare(fr, ref)
+    W, H = size
+    g, res, iters = kw["grid"], kw["res"], kw["iters"]
+    pre = g.meta["timings"]
+    cell = {
+        "res": res,
+        "iters": iters,
+        "grid_shape": list(g.distance.shape),
+        "preprocess_ms": tr.prep["preprocess_ms"],
+        "sampling_ms": pre["sampling_s"] * 1e3,
+        "transform_ms": pre["transform_s"] * 1e3,
+        "grid_build_ms": pre.get("build_s", 0.0) * 1e3,
+        "tracer_build_ms": tr.build_ms,
+        "upload_ms": tr.prep["upload_ms"],
+        "ms": ms,
+        "ms_iqr": q3 - q1,
+        "ms_min": float(min(times)),
+        "ms_max": float(max(times)),
+        "fps": 1e3 / ms,
+        "mrays": W * H / ms / 1e3,
+        "depth_p50": metrics.get("depth.p50"),
+        "depth_p99": metrics.get("depth.p99"),
+        "depth_p99_voxels": metrics.get("depth_voxels.p99"),
+        "normal_p99_deg": metrics.get("normal_deg.p99"),
+        "false_hit": metrics.get("mask.false_hit"),
+        "false_miss": metrics.get("mask.false_miss"),
+        "mismatch": metrics.get("mask.mismatch_fraction"),
+        "stepped_through": metrics.get("stepped_through"),
+        "status": fr.status_counts(),
+        "steps_mean": metrics.get("steps.mean"),
+        "published_fps": PUBLISHED_FPS.get((res, iters)),
+    }
+    cell["adequate"] = all(
+        metrics.get(k) is not None and metrics.get(k) <= v for k, v in adequate.items()
+    )
+    return cell, tr
 
 
 def table_mitsuba(
@@ -256,6 +266,25 @@ def format_table(result: dict) -> str:
             )
     elif result.get("mitsuba_note"):
         lines += ["", result["mitsuba_note"]]
+    glsl = {(c["res"], c["iters"]): c for c in result.get("glsl_cells") or []}
+    if glsl:
+        lines += [
+            "",
+            f"the same on the GLSL backend ({result['glsl_device']}; the grid in a 3D "
+            "texture, GL_LINEAR):",
+        ]
+        for r in res:
+            cells = []
+            for k in iters:
+                c = glsl[(r, k)]
+                dv = "-" if c["depth_p99_voxels"] is None else f"{c['depth_p99_voxels']:.2f}"
+                cells.append(
+                    f"{c['fps']:6.1f}        {dv:>5}v {c['mismatch']:6.2%}"
+                    f"{'*' if c['adequate'] else ' '}"
+                )
+            lines.append(f"{r:>5} | " + " | ".join(f"{s:^30}" for s in cells))
+    elif result.get("glsl_note"):
+        lines += ["", result["glsl_note"]]
     lines.append("")
     lines.append(
         "cell: fps (published) depth-p99 mask-mismatch; preprocessing per resolution (sampling + "
@@ -279,26 +308,30 @@ def plot_table(result: dict) -> bytes:
         (axes[0], "depth_p99_voxels", "depth error p99 (reference voxels)", 1e-4),
         (axes[1], "mismatch", "mask mismatch (fraction of pixels)", 1e-5),
     ):
-        every = [max(c[key] if c[key] is not None else np.nan, floor) for c in result["cells"]]
-        for r in sorted({c["res"] for c in result["cells"]}):
-            cs = [c for c in result["cells"] if c["res"] == r]
-            ys = [max(c[key] if c[key] is not None else np.nan, floor) for c in cs]
-            ax.errorbar(
-                [c["ms"] for c in cs],
-                ys,
-                xerr=[c.get("ms_iqr", 0) / 2 for c in cs],
-                fmt="o-",
-                label=f"res {r}",
-                capsize=2,
-            )
-            for c, y in zip(cs, ys):
-                ax.annotate(
-                    str(c["iters"]),
-                    (c["ms"], y),
-                    fontsize=7,
-                    xytext=(3, 3),
-                    textcoords="offset points",
+        series = [(result["cells"], "", "o-"), (result.get("glsl_cells") or [], " GLSL", "s--")]
+        every = [
+            max(c[key] if c[key] is not None else np.nan, floor) for s, _, _ in series for c in s
+        ]
+        for cells, suffix, fmt in series:
+            for r in sorted({c["res"] for c in cells}):
+                cs = [c for c in cells if c["res"] == r]
+                ys = [max(c[key] if c[key] is not None else np.nan, floor) for c in cs]
+                ax.errorbar(
+                    [c["ms"] for c in cs],
+                    ys,
+                    xerr=[c.get("ms_iqr", 0) / 2 for c in cs],
+                    fmt=fmt,
+                    label=f"res {r}{suffix}",
+                    capsize=2,
                 )
+                for c, y in zip(cs, ys):
+                    ax.annotate(
+                        str(c["iters"]),
+                        (c["ms"], y),
+                        fontsize=7,
+                        xytext=(3, 3),
+                        textcoords="offset points",
+                    )
         ax.set_xlabel("kernel ms per frame")
         ax.set_ylabel(label)
         if np.nanmax(every) > 10 * np.nanmin(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import contextlib
 import datetime
 import hashlib
 import sys
@@ -11,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import cache, fileio, plots, system
+from .. import cache, fileio, paths, plots, system
 from ..bench import stress, tessellation
 from ..bench import sweep as bench
 from ..bench.table import (
@@ -26,10 +27,10 @@ from ..compare.metrics import compare, pixel_errors
 from ..compare.testing import check_bounds
 from ..errors import InputError
 from ..frame import STATUS_NAMES
-from ..methods import METHODS, TRACERS
+from ..methods import METHODS, TRACERS, label
 from ..progress import bar as progress_bar
 from ..scene import params as P
-from ..scene.model import Scene
+from ..scene.model import Scene, expectation, not_run, tracer_runs
 from ..trace import runtime as clrt
 from ..truth import golden
 from ..versions import __version__, code_hash, cpu_name, library_versions, source_revision
@@ -131,28 +132,51 @@ def _plot(img: _Images, name: str, data, draw) -> str:
     return img.put(name, _drawn(name, data, draw))
 
 
-def _frame_key(scene: Scene, method: str, size, device) -> tuple[str, dict]:
-    """(cache key, resolved parameters) of the report's frame of `scene` by `method`."""
-    p = P.resolve(method, scene.render, scene.expect.get(method, {}).get("params", {}))
+def _frame_key(scene: Scene, method: str, given: dict, size, device) -> tuple[str, dict]:
+    """(cache key, resolved parameters) of the report's frame of `scene` by `method` with the
+    parameters `given` (`tracer_runs`): keyed by the device that traces it (the GL renderer on the
+    GLSL backend) and by the content of a user's file it reads."""
+    p = P.resolve(method, scene.render, given)
     return cache.key(
-        "frame", [scene], method=method, params=p, size=list(size), device=clrt.runtime(device).name
+        "frame",
+        [scene],
+        method=method,
+        params=p,
+        size=list(size),
+        device=device_name(p, device),
+        files=user_files(p),
     ), p
 
 
-def _frame_for(scene: Scene, method: str, size, device):
-    k, p = _frame_key(scene, method, size, device)
+def device_name(p: dict, device) -> str:
+    """The device a frame of parameters `p` is traced on: the OpenCL one, or on the GLSL
+    backend (and a user's raymarcher) the GL renderer."""
+    if p.get("backend") == "glsl" or p.get("shader"):
+        from .. import gl
+
+        return "GL / " + gl.info()["renderer"]
+    return clrt.runtime(device).name
+
+
+def user_files(p: dict) -> dict:
+    """A user's raymarcher named by `p` (``shader``): its content's hash (a cache key changes
+    when the file does)."""
+    if not p.get("shader"):
+        return {}
+    import hashlib
+    from pathlib import Path
+
+    try:
+        return {"shader": hashlib.sha256(Path(p["shader"]).read_bytes()).hexdigest()}
+    except OSError:
+        return {"shader": None}  # the render refuses it, naming the file
+
+
+def _frame_for(scene: Scene, method: str, given: dict, size, device):
+    k, p = _frame_key(scene, method, given, size, device)
     from ..trace import render
 
-    return cache.frame(
-        k,
-        lambda: render(
-            scene,
-            method,
-            size=size,
-            device=device,
-            **scene.expect.get(method, {}).get("params", {}),
-        ),
-    ), p
+    return cache.frame(k, lambda: render(scene, method, size=size, device=device, **given)), p
 
 
 def _short(c) -> str:
@@ -171,9 +195,10 @@ def _range(a):
 REPORT_WIDTH = 320  # frames in the report are this wide (or the camera's width, if smaller)
 
 
-def scene_methods(scene: Scene) -> list[str]:
-    """The tracers a scene's section shows: those whose input the scene supports."""
-    return [m for m in TRACERS if METHODS[m].needs in scene.supports]
+def scene_methods(scene: Scene) -> list[tuple[str, str | None, dict]]:
+    """(method, backend, given parameters) of the tracers a scene's section shows: each backend
+    that runs the scene (`sdfbench.scene.model.tracer_runs`)."""
+    return tracer_runs(scene)
 
 
 def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH) -> dict:
@@ -193,7 +218,7 @@ def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH)
         code=code_hash(),
         shown=[scene.description, scene.path],  # shown in the section, not in the scene hash
         reference=ref.meta.get("golden_sha256") or ref.meta.get("cache_entry"),
-        frames=[_frame_key(scene, m, size, device)[0] for m in scene_methods(scene)],
+        frames=[_frame_key(scene, m, g, size, device)[0] for m, _, g in scene_methods(scene)],
     )
     return _cached_images(
         k, img, lambda rec: _make_section(scene, rec, device, size, ref, ref_kind)
@@ -201,110 +226,41 @@ def scene_section(scene: Scene, img: _Images, device, width: int = REPORT_WIDTH)
 
 
 def _make_section(scene: Scene, img, device, size, ref, ref_kind) -> dict:
+    """`scene_section`'s data, made: the reference's images, then a row per method."""
     h = ref.meta["voxel"]
     name = fileio.unique_name(scene.name)
-    dmin, dmax = _range(np.where(ref.hit, ref.depth, np.nan))
+    depth_range = _range(np.where(ref.hit, ref.depth, np.nan))
     smax = 1
     frames = {}
-    for m in scene_methods(scene):
-        frames[m] = _frame_for(scene, m, size, device)
-        smax = max(smax, int(frames[m][0].steps.max()))
-    rows = []
-    ref_imgs = {
-        "depth": img.put(
-            f"{name}.ref.depth.png",
-            images.colormap_png(np.where(ref.hit, ref.depth, np.nan), "viridis_r", dmin, dmax),
-        ),
-        "normal": img.put(
-            f"{name}.ref.normal.png", images.rgb_png(images.normal_rgb(ref), lossy=True)
-        ),
-    }
-    if "color" in ref.extra:  # a lit scene: its shaded reference (sRGB-encoded for the page)
-        ref_imgs["color"] = img.put(
-            f"{name}.ref.color.png", images.rgb_png(images.srgb8(ref.extra["color"]), lossy=True)
-        )
-    if "uv_fallback" in ref.extra:  # where the reference's exact particle flow fell back
-        ref_imgs["uv_fallback"] = img.put(
-            f"{name}.ref.uvfb.png", images.rgb_png(images.fallback_rgb(ref))
-        )
-    for m, (fr, p) in frames.items():
-        met = compare(fr, ref)
-        err, ang = pixel_errors(fr, ref)
-        err = err / h  # voxels
-        checks = check_bounds(met, scene.expect[m]["bounds"]) if m in scene.expect else []
-        known = scene.expect[m]["known_limit"] if m in scene.expect else None
-        traced = fr.steps[fr.steps > 0]
-        srange = (int(traced.min()), int(traced.max())) if traced.size else (1, 1)
-        rows.append(
-            {
-                "method": m,
-                "params": bench.params_text(
-                    {k: v for k, v in p.items() if v != P.PARAMS[k].default}
+    for method, backend, given in scene_methods(scene):
+        frames[method, backend] = _frame_for(scene, method, given, size, device)
+        smax = max(smax, int(frames[method, backend][0].steps.max()))
+    ref_imgs = _reference_images(img, name, ref, depth_range)
+    rows = [
+        _method_row(scene, img, name, method, backend, fr, p, ref, depth_range)
+        for (method, backend), (fr, p) in frames.items()
+    ]
+    judged = {r["method"]: judgement(r["checks"]) for r in rows}
+    for method in scene.expect:  # a backend that cannot run the scene says so in the matrix
+        for b in METHODS[method].backends:
+            why = not_run(scene, method, b)
+            if why:
+                judged.setdefault(
+                    label(method, b),
+                    {"outcome": "not run", "label": "not run", "worst": why, "line": why},
                 )
-                or "defaults",
-                "metrics": met.to_dict(),
-                "kernel_ms": fr.meta.get("timings", {}).get("kernel_ms"),
-                "checks": [
-                    {
-                        "line": c.line(),
-                        "short": _short(c),
-                        "slack": c.slack,
-                        # a failure the scene declares (its [expect.M] known_limit) is the method's
-                        # known limit, shown apart from a regression
-                        "outcome": "known limit" if c.outcome == "fail" and known else c.outcome,
-                    }
-                    for c in checks
-                ],
-                "known_limit": known,
-                "steps_range": list(srange),
-                "img": {
-                    "depth": img.put(
-                        f"{name}.{m}.depth.png",
-                        images.colormap_png(
-                            np.where(fr.hit, fr.depth, np.nan), "viridis_r", dmin, dmax
-                        ),
-                    ),
-                    "normal": img.put(
-                        f"{name}.{m}.normal.png", images.rgb_png(images.normal_rgb(fr), lossy=True)
-                    ),
-                    # each method's steps on its own scale (a shared one hid a 14-33 range under 512)
-                    "steps": img.put(
-                        f"{name}.{m}.steps.png",
-                        images.colormap_png(
-                            np.where(fr.steps > 0, fr.steps, np.nan),
-                            "magma",
-                            srange[0],
-                            max(srange[1], srange[0] + 1),
-                            log=True,
-                        ),
-                    ),
-                    "depth_err": img.put(
-                        f"{name}.{m}.derr.png",
-                        images.colormap_png(err, "inferno", 0, DEPTH_ERR_VMAX_VOXELS),
-                    ),
-                    "normal_err": img.put(
-                        f"{name}.{m}.nerr.png", images.colormap_png(ang, "inferno", 0, 10.0)
-                    ),
-                    "mask": img.put(
-                        f"{name}.{m}.mask.png", images.rgb_png(images.mask_overlay(fr, ref))
-                    ),
-                    **(_shading_images(img, name, m, fr, ref) if "color" in ref.extra else {}),
-                },
-                "timings": fr.meta.get("timings", {}),
-            }
-        )
     return {
         "name": scene.name,
         "anchor": name,
         "description": scene.description,
         "path": scene.path,
-        "judged": {r["method"]: judgement(r["checks"]) for r in rows},
+        "judged": judged,
         "unsafe": scene.unsafe,
         "size": list(size),
         "voxel": h,
         "ref_kind": ref_kind,
         "ref_res": ref.meta.get("params", {}).get("res"),
-        "depth_range": [dmin, dmax],
+        "depth_range": list(depth_range),
         "steps_max": smax,
         "certificate": ref.meta.get("certificate", {}),
         "mesh": ref.meta.get("mesh", {}),
@@ -315,6 +271,103 @@ def _make_section(scene: Scene, img, device, size, ref, ref_kind) -> dict:
         "lit": "color" in ref.extra,
         "shading_err_vmax": SHADING_ERR_VMAX,
         "uv_err_vmax": UV_ERR_VMAX_TEXELS,
+    }
+
+
+def _reference_images(img, name: str, ref, depth_range) -> dict:
+    """The reference's depth and normal images, and its colour and particle-flow fallbacks
+    where it has them; their report paths."""
+    out = {
+        "depth": img.put(
+            f"{name}.ref.depth.png",
+            images.colormap_png(np.where(ref.hit, ref.depth, np.nan), "viridis_r", *depth_range),
+        ),
+        "normal": img.put(
+            f"{name}.ref.normal.png", images.rgb_png(images.normal_rgb(ref), lossy=True)
+        ),
+    }
+    if "color" in ref.extra:  # a lit scene: its shaded reference (sRGB-encoded for the page)
+        out["color"] = img.put(
+            f"{name}.ref.color.png", images.rgb_png(images.srgb8(ref.extra["color"]), lossy=True)
+        )
+    if "uv_fallback" in ref.extra:  # where the reference's exact particle flow fell back
+        out["uv_fallback"] = img.put(
+            f"{name}.ref.uvfb.png", images.rgb_png(images.fallback_rgb(ref))
+        )
+    return out
+
+
+def _method_row(
+    scene: Scene, img, name: str, method: str, backend, fr, p: dict, ref, depth_range
+) -> dict:
+    """A method's row of a scene's section: its frame `fr` (parameters `p`, on `backend`) against
+    `ref`, its checks against the scene's [expect] bounds (`expectation`), its images."""
+    met = compare(fr, ref)
+    exp = expectation(scene, method, backend)
+    checks = check_bounds(met, exp["bounds"]) if exp else []
+    known = exp["known_limit"] if exp else None
+    column = label(method, backend)
+    traced = fr.steps[fr.steps > 0]
+    srange = (int(traced.min()), int(traced.max())) if traced.size else (1, 1)
+    return {
+        "method": column,
+        "backend": backend,
+        "device": fr.meta.get("device", {}).get("device"),
+        "not_judged": [
+            f"{k}: not judged: {why}" for k, why in (exp or {}).get("not_judged", {}).items()
+        ],
+        "params": bench.params_text(
+            {k: v for k, v in p.items() if k != "backend" and v != P.PARAMS[k].default}
+        )
+        or "defaults",
+        "metrics": met.to_dict(),
+        "kernel_ms": fr.meta.get("timings", {}).get("kernel_ms"),
+        "checks": [
+            {
+                "line": c.line(),
+                "short": _short(c),
+                "slack": c.slack,
+                # a failure the scene declares (its [expect.M] known_limit) is the method's
+                # known limit, shown apart from a regression
+                "outcome": "known limit" if c.outcome == "fail" and known else c.outcome,
+            }
+            for c in checks
+        ],
+        "known_limit": known,
+        "steps_range": list(srange),
+        "img": _frame_images(img, name, fileio.unique_name(column), fr, ref, srange, depth_range),
+        "timings": fr.meta.get("timings", {}),
+    }
+
+
+def _frame_images(img, name: str, method: str, fr, ref, srange, depth_range) -> dict:
+    """A method's images: depth, normals, steps (on its own scale: a shared one hid a 14-33 range
+    under 512), depth and normal error against `ref`, the mask, and a lit frame's shading."""
+    err, ang = pixel_errors(fr, ref)
+    err = err / ref.meta["voxel"]  # voxels
+    stem = f"{name}.{method}"
+    return {
+        "depth": img.put(
+            f"{stem}.depth.png",
+            images.colormap_png(np.where(fr.hit, fr.depth, np.nan), "viridis_r", *depth_range),
+        ),
+        "normal": img.put(f"{stem}.normal.png", images.rgb_png(images.normal_rgb(fr), lossy=True)),
+        "steps": img.put(
+            f"{stem}.steps.png",
+            images.colormap_png(
+                np.where(fr.steps > 0, fr.steps, np.nan),
+                "magma",
+                srange[0],
+                max(srange[1], srange[0] + 1),
+                log=True,
+            ),
+        ),
+        "depth_err": img.put(
+            f"{stem}.derr.png", images.colormap_png(err, "inferno", 0, DEPTH_ERR_VMAX_VOXELS)
+        ),
+        "normal_err": img.put(f"{stem}.nerr.png", images.colormap_png(ang, "inferno", 0, 10.0)),
+        "mask": img.put(f"{stem}.mask.png", images.rgb_png(images.mask_overlay(fr, ref))),
+        **(_shading_images(img, name, method, fr, ref) if "color" in ref.extra else {}),
     }
 
 
@@ -348,16 +401,20 @@ def judgement(checks: list[dict]) -> dict:
 
 
 def matrix(sections: list[dict]) -> dict:
-    """{"methods": the tracers any section has, "rows": [{name, anchor, cells: {method: judgement
-    or None (the method does not take the scene)}, "headline"}]}: the report's first table."""
-    methods = [m for m in TRACERS if any(m in s["judged"] for s in sections)]
+    """{"methods": the (method, backend) columns any section has, "rows": [{name, anchor, cells:
+    {column: judgement or None (the method does not take the scene)}, "headline"}]}: the
+    report's first table."""
+    order = [label(m, b) for m in TRACERS for b in METHODS[m].backends]
+    methods = [c for c in order if any(c in s["judged"] for s in sections)]
     rows = []
     for s in sections:
         counts = {}
         for j in s["judged"].values():
             counts[j["outcome"]] = counts.get(j["outcome"], 0) + 1
         headline = ", ".join(
-            f"{n} {o}" for o in (*WORST_FIRST[:3], "pass", "not judged") if (n := counts.get(o))
+            f"{n} {o}"
+            for o in (*WORST_FIRST[:3], "pass", "not judged", "not run")
+            if (n := counts.get(o))
         )
         rows.append(
             {
@@ -407,6 +464,17 @@ def _given_or_cached(given: dict, name: str, device, compute, kind: str, scenes=
     return cache.data(_result_key(kind, device, scenes, **key), compute)
 
 
+def _glsl_rows(given: dict) -> str | None:
+    """The GL renderer Table 1's GLSL rows run on here (part of its cache key), or None."""
+    from ..system import status
+
+    if "table.json" in given or not status("gl").present:
+        return None
+    from .. import gl
+
+    return gl.info()["renderer"]
+
+
 def _mitsuba_column(given: dict) -> bool:
     """Whether Table 1 gets the Mitsuba peer's column here (part of its cache key)."""
     if "table.json" in given:
@@ -454,41 +522,37 @@ def check_given(given: dict, sources: dict) -> None:
                 ) from None
 
 
-def _stress(cases: dict) -> dict:
-    """The stress cases' rows (`stress.run_cases`) as `sdfbench stress --json` gives them, each
-    expectation judged."""
-    return {"rows": [r for rs in cases.values() for r in rs], "expectations": stress.judge(cases)}
-
-
-def _warm(scene: Scene, methods: list[str], size, device) -> None:
-    """Render the report's frames of `scene` by `methods` and drop them: PoCL compiles their
-    kernels into its cache, so the frames rendered after, alone, find them there.  A failure is
-    left for that render to report."""
+def warm(scene: Scene, runs: list[tuple], size, device=None) -> None:
+    """Render the report's frames of `scene` by `runs` ((method, backend, given parameters)) and
+    drop them: PoCL compiles their kernels into its cache, so the frames rendered after, alone,
+    find them there.  A failure is left for that render to report."""
     from ..trace import render
 
-    for m in methods:
+    for m, _, given in runs:
         try:
-            render(scene, m, size=size, device=device, **scene.expect.get(m, {}).get("params", {}))
+            render(scene, m, size=size, device=device, **given)
         except Exception:  # noqa: BLE001 - the timed render says what went wrong
             pass
 
 
 def _untimed_first(scenes: list[Scene], stress_key: str | None, device, width: int, jobs: int):
     """The untimed work, in `jobs` processes, before anything is timed: with more than one, PoCL's
-    first compile of the kernels of every frame not yet cached (`_warm`); the stability cases when
+    first compile of the kernels of every frame not yet cached (`warm`); the stability cases when
     `stress_key` names an entry not cached yet.  Returns those cases' rows, or None."""
     from .. import workers
 
     cases = stress.case_calls() if stress_key and not cache.has(stress_key) else []
-    warm = []
+    warmups = []
     for sc in scenes if jobs > 1 else ():  # in one process a warm-up would only render twice
         size = golden.scaled_size(sc, width)
         missing = [
-            m for m in scene_methods(sc) if not cache.has(_frame_key(sc, m, size, device)[0])
+            r
+            for r in scene_methods(sc)
+            if not cache.has(_frame_key(sc, r[0], r[2], size, device)[0])
         ]
         if missing:
-            warm.append((_warm, sc, missing, size, device))
-    out = workers.run(cases + warm, jobs)  # the longest (the cases) first
+            warmups.append((warm, sc, missing, size, device))
+    out = workers.run(cases + warmups, jobs)  # the longest (the cases) first
     return stress.cases_from(out[: len(cases)]) if cases else None
 
 
@@ -508,154 +572,49 @@ def build_report(
     ({"results.json": bench result, "table.json": Table 1 result}, as `report --from` reads them);
     `speed_scenes`: the scenes of the speed section (default: those of `BENCH_SCENES` present);
     `compute`: False to run nothing that is not given (`check_given`); `jobs`: processes for the
-    untimed work (`_untimed_first`)."""
-    given = given or {}
-    import jinja2
+    untimed work (`_untimed_first`).
 
+    In parts, each timed: the untimed work, the scenes' sections (`scene_section`), Table 1
+    (`_table_part`), the speed sweep (`_bench_part`), the stability cases (`_stress_part`); then
+    the raw results and the page (`_write_page`)."""
+    given = given or {}
     t_all = time.perf_counter()
     out = Path(out)
     img = _Images(out)
     timings = {}
-    sections = []
     bar = progress_bar(len(scenes) + 4, "report", progress)
-    # untimed work first, on every core, alone: nothing timed shares the cores with it
-    bar.set_postfix_str(
-        f"compiling, stability cases ({jobs} processes)" if jobs > 1 else "stability cases"
-    )
-    t = time.perf_counter()
     stress_parts = {"kind": "stress", "expectations": [e.shows for e in stress.EXPECT]}
     stress_key = (
         _result_key(device=device, **stress_parts)
         if compute and "stress.json" not in given
         else None
     )
-    stress_cases = _untimed_first(scenes, stress_key, device, width, jobs) if compute else None
-    bar.update(1)
-    timings["untimed_s"] = time.perf_counter() - t
+    # untimed work first, on every core, alone: nothing timed shares the cores with it
+    doing = f"compiling, stability cases ({jobs} processes)" if jobs > 1 else "stability cases"
+    with _part(bar, timings, "untimed_s", doing):
+        stress_cases = _untimed_first(scenes, stress_key, device, width, jobs) if compute else None
     t = time.perf_counter()
+    sections = []
     for sc in scenes:
         bar.set_postfix_str(sc.name)
         sections.append(scene_section(sc, img, device, width))
         bar.update(1)
     timings["scenes_s"] = time.perf_counter() - t
-
-    # Table 1 (quick preset unless results are given with --from)
-    bar.set_postfix_str("Table 1")
-    t = time.perf_counter()
-    blobs = next((s for s in scenes if s.name == "blobs"), None)
-    table = None
-    if "table.json" in given or blobs is not None:
-        table = _given_or_cached(
-            given,
-            "table.json",
-            device,
-            lambda: run_table(
-                blobs,
-                QUICK_TABLE["res"],
-                QUICK_TABLE["iters"],
-                QUICK_TABLE["size"],
-                repeats=QUICK_TABLE["repeats"],
-                device=device,
-                progress=False,
-                accuracy_size=golden.golden_size(blobs),
-            ),
-            kind="table",
-            scenes=[blobs] if blobs else [],
-            mitsuba=_mitsuba_column(given),  # a table without the peer's column is not one with it
-            judged_at="golden",
-            **{k: list(v) if isinstance(v, tuple) else v for k, v in QUICK_TABLE.items()},
-        )
-    table_view = None
-    if table:
-        by = {(c["res"], c["iters"]): c for c in table["cells"]}
-        table_view = {
-            "data": table,
-            "res": sorted({c["res"] for c in table["cells"]}),
-            "iters": sorted({c["iters"] for c in table["cells"]}),
-            "by": by,
-            "published": PUBLISHED_FPS,
-            "paper": PAPER,
-            "published_device": PUBLISHED_DEVICE,
-            "text": format_table(table),
-            "plot": _plot(img, "table1.png", table, lambda: plot_table(table)),
-        }
-    bar.update(1)
-    timings["table_s"] = time.perf_counter() - t
-
-    # speed / accuracy (quick bench on a few scenes, or results.json from --from)
-    bar.set_postfix_str("speed / accuracy")
-    t = time.perf_counter()
-    bscenes = (
-        speed_scenes if speed_scenes is not None else [s for s in scenes if s.name in BENCH_SCENES]
-    )
-    bres = None
-    if "results.json" in given or bscenes:
-        bres = _given_or_cached(
-            given,
-            "results.json",
-            device,
-            lambda: bench.run_bench(
-                bscenes, quick=True, size="auto", repeats=3, progress=False, device=device
-            ),
-            kind="bench",
-            scenes=bscenes,
-            preset="quick",
-            size="auto",
-        )
-    bench_view = None
-    if bres:
-        bench_view = {"data": bres, "scenes": []}
-        for name, front in bres["pareto"].items():
-            rows = [
-                dict(r, index=i, frontier=i in front)
-                for i, r in enumerate(bres["results"])
-                if r["scene"] == name
-            ]
-            trade = tessellation.trade(bres["results"], name)
-            bench_view["scenes"].append(
-                {
-                    "name": name,
-                    "size": rows[0]["size"] if rows else None,
-                    "rows": rows,
-                    "sizing": bres.get("sizes", {}).get(name),
-                    "plot": _plot(
-                        img,
-                        f"pareto_{fileio.unique_name(name)}.png",
-                        [bres, name],
-                        lambda name=name: bench.pareto_png(bres, name),
-                    ),
-                    "trade": trade,
-                    "trade_plot": _plot(
-                        img,
-                        f"tessellation_{fileio.unique_name(name)}.png",
-                        [trade, name],
-                        lambda trade=trade, name=name: tessellation.trade_png(trade, name),
-                    )
-                    if trade["mesh"]
-                    else None,
-                }
-            )
-    bar.update(1)
-    timings["bench_s"] = time.perf_counter() - t
-
-    # stability: the stress cases, each expectation's outcome (or stress.json from --from)
-    bar.set_postfix_str("stability")
-    t = time.perf_counter()
-    stress_data = (
-        _given_or_cached(
-            given,
-            "stress.json",
-            device,
-            lambda: _stress(stress_cases or stress.run_cases(progress=False)),
-            **stress_parts,
-        )
-        if compute or "stress.json" in given
-        else {"rows": [], "expectations": []}
-    )
-    bar.update(1)
-    timings["stress_s"] = time.perf_counter() - t
+    with _part(bar, timings, "table_s", "Table 1"):
+        table, table_view = _table_part(scenes, given, device, img)
+    with _part(bar, timings, "bench_s", "speed / accuracy"):
+        if speed_scenes is None:
+            speed_scenes = [s for s in scenes if s.name in BENCH_SCENES]
+        bres, bench_view = _bench_part(speed_scenes, given, device, img)
+    with _part(bar, timings, "stress_s", "stability"):
+        stressed = _stress_part(given, device, compute, stress_cases, stress_parts)
     bar.close()
-
+    # the raw results beside the page: `report --from` this folder reads them back
+    if bres:
+        fileio.write_json(out / "results.json", bres)
+    if table:
+        fileio.write_json(out / "table.json", table)
+    fileio.write_json(out / "stress.json", stressed.to_json())
     cbars = {
         c: _plot(
             img,
@@ -665,9 +624,151 @@ def build_report(
         )
         for c in ("viridis_r", "inferno", "magma")
     }
-    rt = clrt.runtime(device)
-    env = {
-        **rt.info(),
+    env = _environment(device, bres, table)
+    timings["total_s"] = time.perf_counter() - t_all
+    _write_page(
+        out,
+        device,
+        sections=sections,
+        table=table_view,
+        bench=bench_view,
+        stress=stressed,
+        env=env,
+        timings=timings,
+        verdict=verdict(bres),
+        cbars=cbars,
+    )
+    return out / "index.html"
+
+
+@contextlib.contextmanager
+def _part(bar, timings: dict, key: str, doing: str):
+    """A part of the report: `doing` shown on the progress bar, its seconds in ``timings[key]``."""
+    bar.set_postfix_str(doing)
+    t = time.perf_counter()
+    yield
+    bar.update(1)
+    timings[key] = time.perf_counter() - t
+
+
+def _table_part(scenes: list[Scene], given: dict, device, img: _Images):
+    """(Table 1's result or None, the template's view of it): the quick preset on the blobs, or
+    table.json from ``--from``."""
+    blobs = next((s for s in scenes if s.name == "blobs"), None)
+    if "table.json" not in given and blobs is None:
+        return None, None
+    table = _given_or_cached(
+        given,
+        "table.json",
+        device,
+        lambda: run_table(
+            blobs,
+            QUICK_TABLE["res"],
+            QUICK_TABLE["iters"],
+            QUICK_TABLE["size"],
+            repeats=QUICK_TABLE["repeats"],
+            device=device,
+            progress=False,
+            accuracy_size=golden.golden_size(blobs),
+        ),
+        kind="table",
+        scenes=[blobs] if blobs else [],
+        mitsuba=_mitsuba_column(given),  # a table without the peer's column is not one with it
+        glsl=_glsl_rows(given),  # nor one without the GLSL rows, or with another GL device's
+        judged_at="golden",
+        **{k: list(v) if isinstance(v, tuple) else v for k, v in QUICK_TABLE.items()},
+    )
+    if not table:
+        return table, None
+    return table, {
+        "data": table,
+        "res": sorted({c["res"] for c in table["cells"]}),
+        "iters": sorted({c["iters"] for c in table["cells"]}),
+        "by": {(c["res"], c["iters"]): c for c in table["cells"]},
+        "glsl_by": {(c["res"], c["iters"]): c for c in table.get("glsl_cells") or []},
+        "published": PUBLISHED_FPS,
+        "paper": PAPER,
+        "published_device": PUBLISHED_DEVICE,
+        "text": format_table(table),
+        "plot": _plot(img, "table1.png", table, lambda: plot_table(table)),
+    }
+
+
+def _bench_part(scenes: list[Scene], given: dict, device, img: _Images):
+    """(The speed sweep's result or None, the template's view of it): the quick bench on
+    `scenes` at the size where launch overhead is small, or results.json from ``--from``."""
+    if "results.json" not in given and not scenes:
+        return None, None
+    bres = _given_or_cached(
+        given,
+        "results.json",
+        device,
+        lambda: bench.run_bench(
+            scenes, quick=True, size="auto", repeats=3, progress=False, device=device
+        ),
+        kind="bench",
+        scenes=scenes,
+        preset="quick",
+        size="auto",
+    )
+    if not bres:
+        return bres, None
+    view = {"data": bres, "scenes": []}
+    for name, front in bres["pareto"].items():
+        rows = [
+            dict(r, index=i, frontier=i in front)
+            for i, r in enumerate(bres["results"])
+            if r["scene"] == name
+        ]
+        trade = tessellation.trade(bres["results"], name)
+        view["scenes"].append(
+            {
+                "name": name,
+                "size": rows[0]["size"] if rows else None,
+                "rows": rows,
+                "sizing": bres.get("sizes", {}).get(name),
+                "plot": _plot(
+                    img,
+                    f"pareto_{fileio.unique_name(name)}.png",
+                    [bres, name],
+                    lambda name=name: bench.pareto_png(bres, name),
+                ),
+                "trade": trade,
+                "trade_plot": _plot(
+                    img,
+                    f"tessellation_{fileio.unique_name(name)}.png",
+                    [trade, name],
+                    lambda trade=trade, name=name: tessellation.trade_png(trade, name),
+                )
+                if trade["mesh"]
+                else None,
+            }
+        )
+    return bres, view
+
+
+def _stress_part(given: dict, device, compute: bool, cases, key: dict) -> stress.StressResult:
+    """The stability cases' result: stress.json from ``--from``, else the cases the untimed work
+    ran (`cases`, name -> rows) or run now, judged and cached under `key`; none without
+    `compute`."""
+    if not compute and "stress.json" not in given:
+        return stress.StressResult([], [])
+    data = _given_or_cached(
+        given,
+        "stress.json",
+        device,
+        lambda: (
+            stress.StressResult.judged(cases) if cases else stress.run_stress(progress=False)
+        ).to_json(),
+        **key,
+    )
+    return stress.StressResult.from_json(data)
+
+
+def _environment(device, bres: dict | None, table: dict | None) -> dict:
+    """What the page says of where and when it was made, and when its results were measured."""
+    return {
+        **clrt.runtime(device).info(),
         "cpu": cpu_name(),
         "versions": library_versions(),
         "date": datetime.datetime.now().isoformat(timespec="seconds"),
@@ -677,41 +778,38 @@ def build_report(
         "table_measured": (table or {}).get("measured"),
         "parts": system.statuses(),  # the optional system parts, as `sdfbench doctor` lists them
     }
-    # the raw results beside the page: `report --from` this folder reads them back
-    if bres:
-        fileio.write_json(out / "results.json", bres)
-    if table:
-        fileio.write_json(out / "table.json", table)
-    fileio.write_json(out / "stress.json", stress_data)
-    timings["total_s"] = time.perf_counter() - t_all
+
+
+def _write_page(out: Path, device, **parts) -> None:
+    """index.html from the template and `parts` (its sections, Table 1, bench, stress, env,
+    timings, verdict, colour bars), with the matrix of verdicts, also as verdict.png."""
+    import jinja2
+
     envj = jinja2.Environment(
-        loader=jinja2.PackageLoader("sdfbench.report", "templates"),
+        loader=jinja2.FunctionLoader(
+            paths.template_text
+        ),  # importlib.resources, as all package data
         autoescape=jinja2.select_autoescape(["html"]),
         undefined=jinja2.StrictUndefined,
     )
     envj.filters["g"] = lambda v, f="{:.3g}": "-" if v is None else f.format(v)
     envj.filters["pct"] = lambda v: "-" if v is None else f"{v:.2%}"
-    mat = matrix(sections)
+    mat = matrix(parts["sections"])
     if mat["rows"]:  # the matrix as a picture too (README's, kept in docs/)
-        title = f"sdfbench {__version__} on {rt.name}: worst check of each scene and method against its [expect] bounds"
+        title = (
+            f"sdfbench {__version__} on {clrt.runtime(device).name}: worst check of each scene "
+            "and method against its [expect] bounds"
+        )
         fileio.write_bytes(
             out / "verdict.png", _drawn("verdict.png", [mat, title], lambda: matrix_png(mat, title))
         )
     html = envj.get_template("report.html").render(
-        sections=sections,
         matrix=mat,
-        table=table_view,
-        bench=bench_view,
-        stress=stress_data,
-        env=env,
-        timings=timings,
-        verdict=verdict(bres),
         version=__version__,
         status_names=STATUS_NAMES,
         mask_colours=images.MASK_COLOURS,
         status_colours={STATUS_NAMES[k]: v for k, v in images.STATUS_COLOURS.items()},
         depth_err_vmax=DEPTH_ERR_VMAX_VOXELS,
-        cbars=cbars,
+        **parts,
     )
     fileio.write_text(out / "index.html", html)
-    return out / "index.html"

@@ -9,7 +9,7 @@ belong to whichever mesh seeded the reference.
 
 from __future__ import annotations
 
-from ..methods import METHODS
+from ..methods import METHODS, label
 
 TARGETS = (1e-3, 1e-4, 1e-5)  # depth error p99 / scene size
 MASK_TARGET = 0.001  # mask mismatch, fraction of the image
@@ -26,8 +26,15 @@ def _meets(r: dict, target: float) -> bool:
     )
 
 
-def cheapest(results: list[dict], scene: str, method: str, target: float) -> dict | None:
-    ok = [r for r in results if r["scene"] == scene and r["method"] == method and _meets(r, target)]
+def column(r: dict) -> str:
+    """A result's (method, backend) name: ``sphere``, ``sphere (glsl)`` (`methods.label`)."""
+    return label(r["method"], r["params"].get("backend"))
+
+
+def cheapest(results: list[dict], scene: str, name: str, target: float) -> dict | None:
+    """The fastest result of `scene` by the method and backend `name` (`column`) that meets
+    `target`, or None."""
+    ok = [r for r in results if r["scene"] == scene and column(r) == name and _meets(r, target)]
     return min(ok, key=lambda r: r["kernel_ms"]) if ok else None
 
 
@@ -52,7 +59,9 @@ def verdict(bench: dict | None) -> dict | None:
     if not any(r.get("scene_size") for r in results):
         return None
     scenes = list(dict.fromkeys(r["scene"] for r in results))
-    methods = [m for m in METHODS if any(r["method"] == m for r in results)]
+    present = {column(r): r["method"] for r in results}  # (method, backend) -> method
+    order = [label(m, b) for m in METHODS for b in METHODS[m].backends or [None]]
+    methods = [c for c in order if c in present]
     out = []
     for sc in scenes:
         per = {m: {t: _cell(cheapest(results, sc, m, t)) for t in TARGETS} for m in methods}
@@ -61,7 +70,7 @@ def verdict(bench: dict | None) -> dict | None:
             cands = [
                 (c["ms"], m, c)
                 for m in methods
-                if (c := per[m][t]) is not None and METHODS[m].tracer
+                if (c := per[m][t]) is not None and METHODS[present[m]].tracer
             ]
             best[t] = dict(min(cands)[2], method=min(cands)[1]) if cands else None
         out.append({"name": sc, "best": best, "methods": per})
@@ -69,29 +78,30 @@ def verdict(bench: dict | None) -> dict | None:
         "targets": TARGETS,
         "mask_target": MASK_TARGET,
         "scenes": out,
-        "sentences": {m: _sentence(m, out, results) for m in methods},
+        "sentences": {m: _sentence(m, present[m], out, results) for m in methods},
     }
 
 
-def _sentence(method: str, scenes: list[dict], results: list[dict]) -> str:
-    """Where the method wins (the targets and scenes where it is the cheapest tracer to meet them)
-    and where it breaks (scenes where no configuration of it meets even the loosest target)."""
+def _sentence(name: str, method: str, scenes: list[dict], results: list[dict]) -> str:
+    """Where the method (`name`: on its backend) wins (the targets and scenes where it is the
+    cheapest tracer to meet them) and where it breaks (scenes where no configuration of it meets
+    even the loosest target)."""
     t0 = TARGETS[0]
     wins = [
         (s["name"], t)
         for s in scenes
         for t in TARGETS
-        if (s["best"][t] or {}).get("method") == method
+        if (s["best"][t] or {}).get("method") == name
     ]
     broke = [
         s["name"]
         for s in scenes
-        if s["methods"][method][t0] is None
-        and any(r["scene"] == s["name"] and r["method"] == method for r in results)
+        if s["methods"][name][t0] is None
+        and any(r["scene"] == s["name"] and column(r) == name for r in results)
     ]
     finest = {}
     for s in scenes:
-        met = [t for t in TARGETS if s["methods"][method][t] is not None]
+        met = [t for t in TARGETS if s["methods"][name][t] is not None]
         if met:
             finest[s["name"]] = min(met)
     parts = []
@@ -111,7 +121,7 @@ def _sentence(method: str, scenes: list[dict], results: list[dict]) -> str:
         parts.append("reaches " + ", ".join(f"{t:g} on {n}" for n, t in finest.items()))
     if broke:
         parts.append(f"misses even {t0:g} (or the {MASK_TARGET:.1%} mask) on " + ", ".join(broke))
-    return f"{method}: " + ("; ".join(parts) if parts else "no configuration was measured") + "."
+    return f"{name}: " + ("; ".join(parts) if parts else "no configuration was measured") + "."
 
 
 # the matrix cells' colours, as the page's stylesheet has them (templates/report.html, .m-*)
@@ -121,6 +131,7 @@ MATRIX_COLOURS = {
     "known limit": "#d3def2",
     "cannot judge": "#e2e2e2",
     "not judged": "#ffffff",
+    "not run": "#eeeeee",
 }
 
 

@@ -416,6 +416,39 @@ def _expect_entry(
     return entry
 
 
+def not_run(scene: Scene, method: str, backend: str | None) -> str | None:
+    """Why `method` on `backend` does not run `scene` ("not run: GLSL map" where OpenCL would have
+    to run a user's GLSL), or None where it does; a node the method never takes (a mesh for the
+    analytic tracers) is "" (no column: the method does not take the scene)."""
+    need = METHODS[method].needs_on(backend)
+    if need in scene.supports:
+        return None
+    others = [n for n in scene.shape.walk() if not isinstance(n, nodes.GLSLMap)]
+    if scene.user_maps and all(need in n.SUPPORTS for n in others):
+        return "not run: GLSL map (OpenCL cannot run a user's GLSL)"
+    return ""
+
+
+def tracer_runs(scene: Scene, methods=None) -> list[tuple[str, str | None, dict]]:
+    """(method, backend, given parameters) of each tracer on each of its backends that runs the
+    scene: its input supported (`not_run`), its optional part here, the parameters it must be
+    given (`Method.requires`: a user's raymarcher) named by the scene's [expect.M]; the given
+    parameters are [expect.M(.B)]'s, with the backend."""
+    from ..methods import TRACERS, available
+
+    out = []
+    for method in methods or TRACERS:
+        m = METHODS[method]
+        for b in m.backends:
+            if not_run(scene, method, b) is not None or not available(method, b):
+                continue
+            exp = expectation(scene, method, b)
+            given = dict(exp["params"]) if exp else ({"backend": b} if len(m.backends) > 1 else {})
+            if all(k in given for k in m.requires):
+                out.append((method, b, given))
+    return out
+
+
 def _shader_path(given: dict, src: str) -> dict:
     """A ``shader`` parameter (a user's raymarcher) resolved against the scene file's folder."""
     if isinstance(given.get("shader"), str):
