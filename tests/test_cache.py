@@ -55,10 +55,10 @@ def test_a_cached_report_frame_names_its_own_scene(folder):
     name (the frame's meta, the verdict, the speed rows, the Pareto file)."""
     from sdfbench.report.html import _frame_for
 
-    a, _ = _frame_for(_scene("alpha"), "sphere", (8, 6), None)
-    b, _ = _frame_for(_scene("beta"), "sphere", (8, 6), None)
+    a, _ = _frame_for(_scene("alpha"), "sphere", {}, (8, 6), None)
+    b, _ = _frame_for(_scene("beta"), "sphere", {}, (8, 6), None)
     assert (a.meta["scene"], b.meta["scene"]) == ("alpha", "beta")
-    again, _ = _frame_for(_scene("alpha"), "sphere", (8, 6), None)
+    again, _ = _frame_for(_scene("alpha"), "sphere", {}, (8, 6), None)
     assert (
         again.meta["cache_entry"] == a.meta["cache_entry"] and len(list(folder.glob("*.npz"))) == 2
     )

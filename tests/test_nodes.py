@@ -154,6 +154,8 @@ def _all_scenes(scenes):
 @pytest.mark.parametrize("name", SCENE_IDS + [f"sample-{t}" for t in [*SAMPLES, *VARIANTS]])
 def test_opencl_matches_numpy(scenes, name, rng):
     sc = _all_scenes(scenes)[name]
+    if sc.user_maps:  # test_user_glsl.py: OpenCL reads its samples
+        pytest.skip("OpenCL runs a GLSL map's float64 samples (Scene.opencl_shape), not the map")
     p = _points(sc, rng, 2000 if "field" in name else 8000)
     f_np, d_np = sc.fd(p)
     scale = float(np.max(sc.bounds[1] - sc.bounds[0]))

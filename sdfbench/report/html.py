@@ -367,7 +367,8 @@ def _frame_images(img, name: str, method: str, fr, ref, srange, depth_range) -> 
         ),
         "normal_err": img.put(f"{stem}.nerr.png", images.colormap_png(ang, "inferno", 0, 10.0)),
         "mask": img.put(f"{stem}.mask.png", images.rgb_png(images.mask_overlay(fr, ref))),
-        **(_shading_images(img, name, method, fr, ref) if "color" in ref.extra else {}),
+        # a backend that renders geometry only has no colour (its lit checks are not judged)
+        **(_shading_images(img, name, method, fr, ref) if "color" in fr.extra else {}),
     }
 
 

@@ -288,7 +288,10 @@ class GLTrace:
         }
         return frame
 
-    def read(self, r: gl.Run) -> Frame:
+    def read(self, r: gl.Run | None = None) -> Frame:
+        """The frame of run `r` (None: one more dispatch, its outputs read)."""
+        if r is None:
+            r = self._run(0, 1, read=True)
         host = {
             "depth": r.outputs["depth"],
             "status": r.outputs["status"].astype(np.uint8),
@@ -556,7 +559,7 @@ class ShaderTrace(GLTrace):
     def name(self) -> str:
         return f"{self.user.path} on {self.scene.name}"
 
-    def read(self, r: gl.Run) -> Frame:
+    def read(self, r: gl.Run | None = None) -> Frame:
         frame = super().read(r)
         lo, hi = self.interval
         hit = frame.hit
