@@ -178,6 +178,7 @@ def _reference(sub):
         "without --res the shipped golden reference is used where it is of this size, and a built one is cached)",
     )
     p.add_argument("--size", help="WxH (default: the scene's camera size)")
+    p.add_argument("--shader-timeout", type=_seconds, metavar="S", help=SHADER_TIMEOUT_HELP)
     p.add_argument(
         "--out", required=True, type=out_file("--out"), help="reference Frame file (.npz)"
     )
@@ -220,6 +221,7 @@ def cmd_reference(args) -> int:
 def _golden(sub):
     p = sub.add_parser("golden", help="rebuild the golden references in reference/")
     p.add_argument("scenes", nargs="*", help="scene files (default: the bundled scenes)")
+    p.add_argument("--shader-timeout", type=_seconds, metavar="S", help=SHADER_TIMEOUT_HELP)
     p.set_defaults(func=cmd_golden)
 
 

@@ -465,11 +465,12 @@ def _given_or_cached(given: dict, name: str, device, compute, kind: str, scenes=
     return cache.data(_result_key(kind, device, scenes, **key), compute)
 
 
-def _glsl_rows(given: dict) -> str | None:
-    """The GL renderer Table 1's GLSL rows run on here (part of its cache key), or None."""
+def _glsl_rows(given: dict, name: str = "table.json") -> str | None:
+    """The GL renderer the GLSL rows of `name` (Table 1, the bench results) run on here (part of
+    their cache key), or None."""
     from ..system import status
 
-    if "table.json" in given or not status("gl").present:
+    if name in given or not status("gl").present:
         return None
     from .. import gl
 
@@ -711,6 +712,7 @@ def _bench_part(scenes: list[Scene], given: dict, device, img: _Images):
         scenes=scenes,
         preset="quick",
         size="auto",
+        glsl=_glsl_rows(given, "results.json"),  # its GLSL cells are the GL device's
     )
     if not bres:
         return bres, None
@@ -778,7 +780,17 @@ def _environment(device, bres: dict | None, table: dict | None) -> dict:
         "bench_measured": (bres or {}).get("environment", {}).get("date"),
         "table_measured": (table or {}).get("measured"),
         "parts": system.statuses(),  # the optional system parts, as `sdfbench doctor` lists them
+        "gl": _gl_environment(),
     }
+
+
+def _gl_environment() -> dict | None:
+    """The GLSL backend's device (renderer, GL version, llvmpipe's threads), or None without GL."""
+    if not system.status("gl").present:
+        return None
+    from .. import gl
+
+    return gl.info()
 
 
 def _write_page(out: Path, device, **parts) -> None:

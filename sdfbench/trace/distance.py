@@ -291,10 +291,14 @@ def exact_transform(inside: np.ndarray, h: float) -> np.ndarray:
     )
 
 
-def edt_signed(inside: np.ndarray, h: float, threads: int = 2) -> np.ndarray:
-    """The same signed quantity with the `edt` package (the speed peer), signed against signed."""
+def edt_signed(inside: np.ndarray, h: float, threads: int | None = None) -> np.ndarray:
+    """The same signed quantity with the `edt` package (the speed peer), signed against signed,
+    on `threads` (default: the cores this process may use, as the tracers' device does)."""
     import edt
 
+    from ..versions import usable_cores
+
+    threads = threads or usable_cores()
     a = inside.astype(np.uint8)
     return (
         edt.edt(1 - a, anisotropy=(h, h, h), parallel=threads)
