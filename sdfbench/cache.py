@@ -15,7 +15,7 @@ from .frame import Frame
 from .versions import __version__
 
 # Bump when what an entry holds changes for the same inputs (a reference or metric algorithm, a
-# file format): the package version alone stays 0.1.0 between such changes, and an old entry
+# file format): the package version alone stays the same between such changes, and an old entry
 # would be reused.  2: frames validated on load, the layout by stage; 3: certified references
 # (depth float64, truth classes) and the metrics judged on them; 4: scene names in the key, each
 # entry holding its key; 5: frames' normals from the analytic gradient where the scene has one.

@@ -7,7 +7,7 @@ import platform
 from functools import lru_cache
 from importlib import metadata
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 _LIBS = (
     "numpy",
@@ -38,7 +38,7 @@ def library_versions() -> dict[str, str]:
 def code_hash() -> str:
     """SHA-256 (24 hex digits) of the package's own source (Python, OpenCL, templates): part of
     the key of what the report caches from its inputs (sections, plots), so that editing how a
-    page is drawn redraws it, where the version stays 0.1.0 between such changes."""
+    page is drawn redraws it, where the version stays the same between such changes."""
     import hashlib
 
     from .paths import _package_dir
