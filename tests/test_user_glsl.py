@@ -319,11 +319,15 @@ def test_the_declared_constant_is_checked_by_sampling():
 
 
 # -- the shader method: the user's raymarcher --------------------------------------------------
-def test_a_users_raymarcher_is_judged_like_any_method(scenes):
+def test_a_users_raymarcher_is_judged_like_any_method(scenes, tmp_path):
+    """The bundled raymarcher with the habit docs/glsl.md warns of, a relative eps (0.001 t)."""
     sc = scenes["sphere"]
-    fr = trace.render(sc, "shader", shader=str(DATA / "march.glsl"))
+    march = tmp_path / "march.glsl"
+    text = (ROOT / "scenes" / "glsl" / "march.glsl").read_text()
+    march.write_text(text.replace("d < 1e-4", "d < 0.001 * t"))
+    fr = trace.render(sc, "shader", shader=str(march))
     ref = trace.render(sc, "sphere")
-    assert fr.meta["method"] == "shader" and fr.meta["params"]["shader"] == str(DATA / "march.glsl")
+    assert fr.meta["method"] == "shader" and fr.meta["params"]["shader"] == str(march)
     assert (fr.hit == ref.hit).mean() > 0.99
     both = fr.hit & ref.hit
     # its relative eps (0.001 t) stops short of the surface: seen, not hidden

@@ -86,23 +86,7 @@ class GLSLWriter(CLWriter):
             s += ".0"
         return f"({s})" if v < 0 or s.startswith("-") else s
 
-    def abs(self, a):
-        return self.call("abs", a)
-
-    def atan2(self, a, b):
-        return self.call("atan", a, b)
-
-    def min(self, *args):
-        out = args[0]
-        for a in args[1:]:
-            out = self.call("min", out, a)
-        return out
-
-    def max(self, *args):
-        out = args[0]
-        for a in args[1:]:
-            out = self.call("max", out, a)
-        return out
+    NAMES = {"abs": "abs", "atan2": "atan", "min": "min", "max": "max"}
 
     def less(self, a, b):
         return self.let(f"({self.operand(a)} < {self.operand(b)}) ? 1.0 : 0.0")

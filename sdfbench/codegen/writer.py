@@ -145,8 +145,11 @@ class CLWriter:
     def sqrt(self, a):
         return self.call("sqrt", a)
 
+    # the language's names of the functions whose names differ between dialects
+    NAMES = {"abs": "fabs", "atan2": "atan2", "min": "fmin", "max": "fmax"}
+
     def abs(self, a):
-        return self.call("fabs", a)
+        return self.call(self.NAMES["abs"], a)
 
     def floor(self, a):
         return self.call("floor", a)
@@ -155,7 +158,7 @@ class CLWriter:
         return self.call("log2", a)
 
     def atan2(self, a, b):
-        return self.call("atan2", a, b)
+        return self.call(self.NAMES["atan2"], a, b)
 
     def acos(self, a):
         return self.call("acos", a)
@@ -233,13 +236,13 @@ class CLWriter:
     def min(self, *args):
         out = args[0]
         for a in args[1:]:
-            out = self.call("fmin", out, a)
+            out = self.call(self.NAMES["min"], out, a)
         return out
 
     def max(self, *args):
         out = args[0]
         for a in args[1:]:
-            out = self.call("fmax", out, a)
+            out = self.call(self.NAMES["max"], out, a)
         return out
 
     def _blob_loop(self, centers, radii, cf, xo, yo, zo, terms, i, cull=False):
