@@ -1,16 +1,24 @@
-"""User text (scene names, descriptions) never enters generated OpenCL source (docs/design.md,
-"Files, places and user text"): a hostile name builds the same program and renders the same
-frame, bit for bit, as the clean scene."""
+"""User text (docs/design.md, "Files, places and user text"): scene names and descriptions never
+enter generated OpenCL source (a hostile name builds the same program and renders the same frame,
+bit for bit, as the clean scene); printed, control characters are escaped; in plot titles it is
+plain text; made into file names it cannot escape a folder and stays within the system's limits."""
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 import tomli_w
+from cmdline import SPHERE
 
 import sdfbench
+from sdfbench import fileio
 from sdfbench import trace as tracers
 from sdfbench.cli.main import main
+from sdfbench.cli.main import main as cli_main
 from sdfbench.frame import Frame
 from sdfbench.trace import runtime as clrt
+
+# -- names in generated source ---------------------------------------------------------------------
 
 CLEAN = {
     "name": "clean",
@@ -37,7 +45,6 @@ HOSTILE = [
     "x\u2028y\u2029z\x0b\x0c",
     "sph\u00e8re \u7403 \U0001f600",
 ]
-
 
 METHODS = [
     ("sphere", {}),
@@ -100,6 +107,9 @@ def test_hostile_name_through_the_cli(tmp_path):
     a, b = Frame.load(out_clean), Frame.load(out_bad)
     np.testing.assert_array_equal(a.status, b.status)
     np.testing.assert_array_equal(a.depth, b.depth)
+
+
+# -- names in plots and on the terminal ------------------------------------------------------------
 
 
 @pytest.mark.parametrize(
@@ -174,3 +184,46 @@ def test_control_characters_never_reach_the_terminal(tmp_path, capsys):
     for text in (cap.out, cap.err):
         assert not any(c in text for c in "\u001b\u0007\u202e"), repr(text[:300])
     assert "evil\\x1b]0;owned\\x07" in cap.out and "evil\\x1b" in cap.err  # escaped, still readable
+
+
+# -- names made into file names --------------------------------------------------------------------
+
+
+def test_scene_names_cannot_escape(tmp_path):
+    for name in ("../../etc/passwd", "/abs/path", "..", "a/../../b", "con\0x", "näme with spaces"):
+        s = fileio.safe_name(name)
+        assert "/" not in s and ".." not in s and s not in ("", ".") and "\0" not in s
+        p = (tmp_path / f"{s}.npz").resolve()
+        assert p.parent == tmp_path.resolve()
+
+
+def test_a_long_scene_name_gets_file_names_the_system_takes(tmp_path, capsys):
+    """A scene name is user text of any length: the files named after it (the --png images, the
+    report's images, the golden file) keep a stem of at most NAME_STEM_MAX characters and a hash."""
+    from sdfbench import fileio
+
+    name = "a" * 300
+    stems = {
+        fileio.unique_name(name),
+        fileio.unique_name(name + "b"),
+        fileio.unique_name("a" * 120),
+    }
+    assert len(stems) == 3 and all(len(s) <= fileio.NAME_STEM_MAX + 9 for s in stems)
+    scene = tmp_path / "long.toml"
+    scene.write_text(Path(SPHERE).read_text().replace('name = "sphere"', f'name = "{name}"'))
+    assert (
+        cli_main(
+            [
+                "render",
+                str(scene),
+                "--size",
+                "8x6",
+                "--out",
+                str(tmp_path / "o.npz"),
+                "--png",
+                str(tmp_path / "png"),
+            ]
+        )
+        == 0
+    ), capsys.readouterr().err
+    assert len(list((tmp_path / "png").glob("*.png"))) == 3
