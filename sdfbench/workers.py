@@ -47,11 +47,29 @@ def _quiet_interrupt():
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's: it ends the workers
 
 
+def _call(fn, *args):
+    """``fn(*args)`` in a worker, its exception sent as one that the parent can rebuild: an
+    exception that does not survive pickling (a library's with a constructor of its own) is sent
+    as a RuntimeError with its type and words, never lost in the pool's result thread."""
+    import pickle
+
+    try:
+        return fn(*args)
+    except Exception as e:
+        try:
+            pickle.loads(pickle.dumps(e))
+        except Exception:
+            raise RuntimeError(f"{type(e).__name__}: {e}") from None
+        raise
+
+
 def run(calls: list[tuple], jobs: int, done=None) -> list:
     """``[fn(*args) for fn, *args in calls]``, in `jobs` spawned processes when `jobs` > 1 and
     there is more than one call (each `fn` a module-level function, its arguments picklable),
-    else here.  Results in the order of `calls`; `done()` is called as each call ends.  An
-    exception in a call is raised here; an interrupt ends every worker."""
+    else here.  Results in the order of `calls`; `done()` is called as each call ends.  The first
+    exception of a call is raised here; a worker that dies (killed, out of memory) raises
+    `BrokenProcessPool` rather than leaving its call waiting for ever; an interrupt (Ctrl-C,
+    SIGTERM) or an error ends every worker before it propagates."""
     if jobs <= 1 or len(calls) <= 1:
         out = []
         for fn, *args in calls:
@@ -59,11 +77,35 @@ def run(calls: list[tuple], jobs: int, done=None) -> list:
             if done:
                 done()
         return out
-    ctx = multiprocessing.get_context("spawn")
-    with ctx.Pool(
-        min(jobs, len(calls)), initializer=_quiet_interrupt
-    ) as pool:  # its exit terminates them
-        pending = [
-            pool.apply_async(fn, args, callback=done and (lambda _: done())) for fn, *args in calls
-        ]
-        return [p.get() for p in pending]
+    from concurrent.futures import ProcessPoolExecutor
+
+    pool = ProcessPoolExecutor(
+        min(jobs, len(calls)),
+        mp_context=multiprocessing.get_context("spawn"),
+        initializer=_quiet_interrupt,
+    )
+    try:
+        pending = [pool.submit(_call, *call) for call in calls]
+        if done:
+            for f in pending:
+                f.add_done_callback(lambda f: f.cancelled() or f.exception() or done())
+        out = [f.result() for f in pending]
+    except BaseException:
+        _end_workers(pool)
+        raise
+    pool.shutdown()
+    return out
+
+
+def _end_workers(pool) -> None:
+    """Stop `pool`'s workers now, mid-call, and wait for them: shutdown alone would let each
+    finish the call it is in (a stability case can take a minute)."""
+    # the executor's own processes, taken before shutdown forgets them (Python 3.14's
+    # terminate_workers does the same)
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    pool.shutdown(wait=False, cancel_futures=True)
+    for p in procs:
+        p.terminate()
+    for p in procs:
+        p.join(10)
+    pool.shutdown(wait=True)

@@ -62,3 +62,19 @@ def write_scene(tmp_path: Path, text: str, name="s.toml") -> Path:
 @pytest.fixture
 def rng():
     return np.random.default_rng(12345)
+
+
+@pytest.fixture
+def time_limit():
+    """A hang fails the test, as an exception where the test waits, instead of hanging the suite
+    (60 s: what runs under it takes seconds)."""
+    import signal
+
+    def expired(signum, frame):
+        raise TimeoutError("ran past the test's time limit")
+
+    old = signal.signal(signal.SIGALRM, expired)
+    signal.alarm(60)
+    yield
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, old)

@@ -653,7 +653,8 @@ def _stress(sub):
         help="processes the cases run in (none is timed; default: $SDFBENCH_JOBS, else the cores "
         "this process may use)",
     )
-    p.set_defaults(func=cmd_stress)
+    # no --device flag, but the cases run kernels: the environment's device is checked first
+    p.set_defaults(func=cmd_stress, device=None)
 
 
 def cmd_stress(args) -> int:

@@ -1,16 +1,20 @@
 """The `sdfbench` command line (docs/design.md, Command line).
 
 Exit status 0 on success, 2 on bad input (one line ``sdfbench: error: <file>: <key>: <what>``
-on stderr, no traceback unless --debug, no output written), 1 on anything else.
+on stderr, no traceback unless --debug, no output written), 1 on anything else (a system error,
+``sdfbench: system error: <path>: <the system's words>``, one line too), 130 on Ctrl-C and 143
+on SIGTERM (workers ended, temps removed, as for Ctrl-C).
 """
 
 from __future__ import annotations
 
 import errno
+import signal
 import sys
+import threading
 import warnings
 
-from ..errors import DeviceError, InputError, SdfbenchWarning, printable
+from ..errors import DeviceError, InputError, SdfbenchWarning, Terminated, one_line, printable
 from ..versions import __version__
 from .args import Parser
 from .commands import COMMANDS
@@ -36,20 +40,34 @@ class _Printable:
         self._raw = raw
 
     def write(self, text: str) -> int:
-        return self._raw.write(printable(text))
+        text = printable(text)
+        try:
+            return self._raw.write(text)
+        except UnicodeEncodeError:  # a terminal that takes less than the text (LC_ALL=C, ASCII)
+            enc = self._raw.encoding or "ascii"
+            return self._raw.write(text.encode(enc, "backslashreplace").decode(enc))
 
     def __getattr__(self, name):  # flush, isatty, fileno, encoding: the stream's own
         return getattr(self._raw, name)
+
+
+def _terminate(signum, frame):
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)  # one is enough: the clean-up runs undisturbed
+    raise Terminated()
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     out, err = sys.stdout, sys.stderr
     sys.stdout, sys.stderr = _Printable(out), _Printable(err)
+    here = threading.current_thread() is threading.main_thread()  # only there can it be handled
+    term = signal.signal(signal.SIGTERM, _terminate) if here else None
     try:
         return _main(argv)
     finally:
         sys.stdout, sys.stderr = out, err
+        if here:
+            signal.signal(signal.SIGTERM, term)
 
 
 def _main(argv) -> int:
@@ -61,7 +79,7 @@ def _main(argv) -> int:
         warnings.simplefilter("always", SdfbenchWarning)
         rc = _run(argv, debug)
     if rc != 2:
-        for text in dict.fromkeys(str(w.message).replace("\n", " ") for w in caught):
+        for text in dict.fromkeys(one_line(str(w.message)) for w in caught):
             print(f"sdfbench: warning: {text}", file=sys.stderr)
     return rc
 
@@ -102,27 +120,43 @@ def check_outputs_are_not_inputs(args) -> None:
                 )
 
 
+def check_environment(args) -> None:
+    """What a command takes from the environment, checked before any work, as its flags are: the
+    device of every command that runs kernels (``--device``, else ``$SDFBENCH_DEVICE`` or
+    ``$PYOPENCL_CTX``), the GL device of every command that runs GL, and the worker count of every
+    command that has workers (``--jobs``, else ``$SDFBENCH_JOBS``).  The GL device and a user
+    shader's time limit are passed on to GL workers through the environment."""
+    import os
+
+    if hasattr(args, "device"):
+        from ..trace.runtime import select_device
+
+        select_device(args.device)
+    if hasattr(args, "gl_device"):  # the GL device too: named once, read by every GL worker
+        from ..gl import device_spec, vendor_file
+
+        vendor_file(args.gl_device)
+        os.environ["SDFBENCH_GL_DEVICE"] = device_spec(args.gl_device)
+    if getattr(args, "shader_timeout", None):  # users' GLSL: read by every GL wait of theirs
+        os.environ["SDFBENCH_SHADER_TIMEOUT"] = repr(args.shader_timeout)
+    if getattr(args, "jobs", 0) is None:
+        from ..workers import default_jobs
+
+        args.jobs = default_jobs()
+
+
+def os_error_line(e: OSError) -> str:
+    """An OSError as one line: the path it names (the output's, where sdfbench's writers met it)
+    and the system's words."""
+    path = e.filename if e.filename is not None else ""
+    return ": ".join(str(p) for p in (path, e.strerror or e) if str(p))
+
+
 def _run(argv, debug: bool) -> int:
     try:
         args = build_parser().parse_args(argv)
         check_outputs_are_not_inputs(args)
-        if hasattr(
-            args, "device"
-        ):  # every command that runs kernels: the device is found before any work
-            from ..trace.runtime import select_device
-
-            select_device(args.device)
-        if hasattr(args, "gl_device"):  # the GL device too: named once, read by every GL worker
-            import os
-
-            from ..gl import device_spec, vendor_file
-
-            vendor_file(args.gl_device)
-            os.environ["SDFBENCH_GL_DEVICE"] = device_spec(args.gl_device)
-        if getattr(args, "shader_timeout", None):  # users' GLSL: read by every GL wait of theirs
-            import os
-
-            os.environ["SDFBENCH_SHADER_TIMEOUT"] = repr(args.shader_timeout)
+        check_environment(args)
         return int(args.func(args) or 0)
     except InputError as e:
         if debug:
@@ -132,20 +166,29 @@ def _run(argv, debug: bool) -> int:
     except DeviceError as e:
         if debug:
             raise
-        print(f"sdfbench: device error: {e}", file=sys.stderr)
+        print(f"sdfbench: device error: {one_line(str(e))}", file=sys.stderr)
         return 1
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
+        if isinstance(e, Terminated):
+            print("sdfbench: terminated", file=sys.stderr)
+            return 128 + signal.SIGTERM
         print("sdfbench: interrupted", file=sys.stderr)
-        return 130
+        return 128 + signal.SIGINT
+    except OSError as e:
+        if debug:
+            raise
+        if e.errno in BAD_PATH_ERRNOS:
+            # a path the user gave that the system refuses (too long, a loop of links): bad input
+            print(f"sdfbench: error: {one_line(os_error_line(e))}", file=sys.stderr)
+            return 2
+        print(f"sdfbench: system error: {one_line(os_error_line(e))}", file=sys.stderr)
+        return 1
     except Exception as e:  # noqa: BLE001
         if debug:
             raise
-        if isinstance(e, OSError) and e.errno in BAD_PATH_ERRNOS:
-            # a path the user gave that the system refuses (too long, a loop of links): bad input
-            print(f"sdfbench: error: {e.filename or ''}: {e.strerror}", file=sys.stderr)
-            return 2
         print(
-            f"sdfbench: internal error: {type(e).__name__}: {e} (run with --debug for the traceback)",
+            f"sdfbench: internal error: {type(e).__name__}: {one_line(str(e))} "
+            "(run with --debug for the traceback)",
             file=sys.stderr,
         )
         return 1
