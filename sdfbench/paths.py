@@ -15,6 +15,7 @@ beside ``pyproject.toml``); elsewhere it builds the references into the cache, w
 
 from __future__ import annotations
 
+import functools
 import os
 from importlib import resources
 from pathlib import Path
@@ -47,12 +48,14 @@ def package_text(package: str, name: str) -> str:
 
 def kernel_text(name: str) -> str:
     """The text of ``trace/kernels/<name>`` (OpenCL source)."""
-    return resources.files("sdfbench.trace").joinpath("kernels", name).read_text()
+    return resources.files("sdfbench.trace").joinpath("kernels", name).read_text(encoding="utf-8")
 
 
 def template_text(name: str) -> str:
     """The text of ``report/templates/<name>``."""
-    return resources.files("sdfbench.report").joinpath("templates", name).read_text()
+    return (
+        resources.files("sdfbench.report").joinpath("templates", name).read_text(encoding="utf-8")
+    )
 
 
 def cache_dir() -> Path:
@@ -63,6 +66,50 @@ def cache_dir() -> Path:
     import platformdirs
 
     return Path(platformdirs.user_cache_dir("sdfbench", appauthor=False))
+
+
+def writable(folder: Path) -> bool:
+    """Whether `folder` is, or can be made as, a folder this process writes in (its nearest
+    existing ancestor is a folder it may write in), without making anything."""
+    for p in [folder, *folder.parents]:
+        if p.exists():
+            return p.is_dir() and os.access(p, os.W_OK | os.X_OK)
+        if p.is_symlink():  # a dangling link or a loop on the way
+            return False
+    return False
+
+
+@functools.cache  # once: pyopencl is imported once
+def place_opencl_caches() -> None:
+    """Run before pyopencl is first imported.  PoCL finds no device at all where it cannot make
+    its kernel cache (``$POCL_CACHE_DIR``, else ``$XDG_CACHE_HOME/pocl`` or ``~/.cache/pocl``:
+    a HOME that is a file or read-only, as containers often have): there it is moved to
+    sdfbench's cache folder, or a temporary one removed at exit.  pyopencl's own caches (through
+    pytools, in the user cache folder) are turned off where that folder cannot be made, rather
+    than failing at the first kernel; PoCL's cache does their work."""
+    import platformdirs
+
+    if "POCL_CACHE_DIR" not in os.environ:
+        xdg = os.environ.get("XDG_CACHE_HOME")
+        default = Path(xdg) if xdg else Path(os.path.expanduser("~")) / ".cache"
+        if not writable(default / "pocl"):
+            os.environ["POCL_CACHE_DIR"] = str(_usable_cache_dir("pocl"))
+    if not writable(Path(platformdirs.user_cache_dir("pytools", "pytools"))):
+        os.environ.setdefault("PYOPENCL_NO_CACHE", "1")
+
+
+def _usable_cache_dir(name: str) -> Path:
+    """``<cache_dir()>/<name>`` where that can be made, else a temporary folder (removed at exit)."""
+    folder = cache_dir() / name
+    if writable(folder):
+        return folder
+    import atexit
+    import shutil
+    import tempfile
+
+    tmp = tempfile.mkdtemp(prefix=f"sdfbench-{name}-")
+    atexit.register(shutil.rmtree, tmp, True)
+    return Path(tmp)
 
 
 def packaged_references() -> Path:

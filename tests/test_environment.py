@@ -4,6 +4,8 @@ one line (exit 2) with nothing made; a cache that cannot be written is skipped w
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 from cmdline import SPHERE, refused, run
 from conftest import ROOT
@@ -83,3 +85,154 @@ def test_an_unwritable_cache_is_skipped_with_one_warning(tmp_path, capsys, monke
     assert rc == 0, err
     warnings = [l for l in err.splitlines() if "cache" in l and "warning" in l]
     assert len(warnings) == 1, err
+
+
+# -- every command through every refusal of its environment ---------------------------------------
+# the commands that run kernels (the device) or have workers (the job count), each output below
+# folders that do not exist yet: a refusal makes none of them
+WITH_DEVICE = {
+    "render": ["render", SPHERE, "--size", "8x6", "--out", "{t}/new/deeper/f.npz"],
+    "render --png": ["render", SPHERE, "--size", "8x6", "--out", "{t}/f.npz", "--png", "{t}/new/p"],
+    "grid": ["grid", SPHERE, "--res", "16", "--out", "{t}/new/deeper/g.npz"],
+    "table": ["table", SPHERE, "--res", "16", "--iters", "5", "--plot", "{t}/new/deeper/t.png"],
+    "bench": ["bench", SPHERE, "--quick", "--size", "8x6", "--out", "{t}/new/deeper/b"],
+    "report": ["report", SPHERE, "--out", "{t}/new/deeper/rep"],
+    "stress": ["stress", "--json"],
+}
+WITH_JOBS = ("report", "stress")
+ENVIRONMENTS = [
+    *(
+        (cmd, env)
+        for cmd in WITH_DEVICE
+        for env in (
+            {"SDFBENCH_DEVICE": "garbage"},
+            {"PYOPENCL_CTX": "garbage"},
+            {"SDFBENCH_DEVICE": "9:9"},
+        )
+    ),
+    *(
+        (cmd, env)
+        for cmd in WITH_JOBS
+        for env in (
+            {"SDFBENCH_JOBS": "0"},
+            {"SDFBENCH_JOBS": "abc"},
+            {"SDFBENCH_JOBS": ""},
+            {"SDFBENCH_JOBS": "100000"},
+            # the reported hang: a bad device met in the worker pool's result thread
+            {"SDFBENCH_JOBS": "2", "SDFBENCH_DEVICE": "garbage"},
+        )
+    ),
+]
+
+
+@pytest.mark.parametrize(
+    "cmd,env",
+    ENVIRONMENTS,
+    ids=[f"{c}-{' '.join(f'{k}={v}' for k, v in e.items())}" for c, e in ENVIRONMENTS],
+)
+def test_every_command_refuses_a_bad_environment_before_any_work(
+    tmp_path, monkeypatch, capsys, time_limit, cmd, env
+):
+    """Before: `stress` with SDFBENCH_JOBS 2 and a bad device raised TypeError in the worker
+    pool's result thread and hung; `report --out new/deeper/rep` with a bad SDFBENCH_JOBS made
+    `new/deeper` before it refused.  Now each is one line, exit 2, and nothing is made: no
+    folder, no cache, no temp."""
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
+    monkeypatch.delenv("SDFBENCH_DEVICE", raising=False)
+    monkeypatch.delenv("PYOPENCL_CTX", raising=False)
+    for k, v in env.items():
+        monkeypatch.setenv(k, v)
+    (tmp_path / "t").mkdir()
+    bad_jobs = env.get("SDFBENCH_JOBS", "2") != "2"
+    words = "SDFBENCH_JOBS" if bad_jobs else "no OpenCL device matches"
+    refused(capsys, *[a.format(t=tmp_path / "t") for a in WITH_DEVICE[cmd]], words=words)
+    assert not list((tmp_path / "t").iterdir()) and not (tmp_path / "cache").exists()
+
+
+MAIN = "import sys; from sdfbench.cli import main; sys.exit(main(sys.argv[1:]))"
+
+
+# -- HOME: containers often run with one that cannot be written ------------------------------------
+def _home_env(home) -> dict:
+    """This process's environment with HOME `home` and no cache folder named anywhere else: every
+    cache (sdfbench's, PoCL's, pyopencl's through pytools) would go below HOME."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("XDG_", "POCL_", "PYOPENCL"))}
+    env.pop("SDFBENCH_CACHE", None)
+    env["HOME"] = str(home)
+    return env
+
+
+def test_a_home_that_holds_no_cache_still_finds_the_device(tmp_path):
+    """Before: HOME naming a file ended `render` in "device error: no OpenCL device found" (PoCL
+    cannot make its kernel cache) and, past that, "internal error: NotADirectoryError" (pyopencl's
+    cache through pytools).  Now the frame is made, and nothing is said.  In a process of its own:
+    PoCL reads its cache folder once, when it starts."""
+    import subprocess
+    import sys
+
+    home = tmp_path / "home"
+    home.write_text("a file, not a folder")
+    out = tmp_path / "f.npz"
+    p = subprocess.run(
+        [sys.executable, "-c", MAIN, "render", SPHERE, "--size", "8x6", "--out", str(out)],
+        env=_home_env(home),
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert p.returncode == 0 and not p.stderr, p.stderr
+    assert out.is_file()
+
+
+@pytest.mark.parametrize("home_is", ["a file", "immutable", "a folder"])
+def test_opencl_caches_go_where_they_can_be_written(tmp_path, monkeypatch, home_is):
+    """PoCL's kernel cache is moved (to sdfbench's cache folder, else a temporary one) only where
+    HOME's cannot be made, and pyopencl's own caches are turned off there; a usable HOME keeps
+    both where they were."""
+    import os
+
+    from sdfbench import paths
+
+    home = tmp_path / "home"
+    if home_is == "a file":
+        home.write_text("x")
+    else:
+        home.mkdir()
+    if home_is == "immutable":
+        _immutable_or_skip(home)
+    for k in ("XDG_CACHE_HOME", "POCL_CACHE_DIR", "PYOPENCL_NO_CACHE", "SDFBENCH_CACHE"):
+        monkeypatch.setenv(k, "")  # recorded, so that each is restored after the test
+        monkeypatch.delenv(k)
+    monkeypatch.setenv("HOME", str(home))
+    try:
+        paths.place_opencl_caches.__wrapped__()
+        usable = home_is == "a folder"
+        pocl = os.environ.get("POCL_CACHE_DIR")
+        if usable:
+            assert pocl is None and "PYOPENCL_NO_CACHE" not in os.environ
+        else:
+            assert pocl and paths.writable(Path(pocl)) and not Path(pocl).is_relative_to(home)
+            assert os.environ["PYOPENCL_NO_CACHE"] == "1"
+    finally:
+        if home_is == "immutable":
+            _chattr("-i", home)
+
+
+def _chattr(flag: str, path) -> bool:
+    import subprocess
+
+    try:
+        return subprocess.run(["chattr", flag, str(path)], capture_output=True).returncode == 0
+    except FileNotFoundError:
+        return False
+
+
+def _immutable_or_skip(path) -> None:
+    import os
+
+    if os.geteuid() != 0:
+        pytest.skip("making a folder immutable (chattr +i) needs root")
+    if not _chattr("+i", path):
+        pytest.skip(f"chattr +i is not supported on the file system of {path}")

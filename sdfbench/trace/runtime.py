@@ -20,6 +20,9 @@ WORK_GROUP_FIRST = (
 
 
 def _cl():
+    from ..paths import place_opencl_caches
+
+    place_opencl_caches()  # before pyopencl and PoCL first look for their caches
     try:
         import pyopencl as cl
     except ImportError as e:  # surfaces when used, not at import of sdfbench
