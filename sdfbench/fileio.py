@@ -12,17 +12,21 @@ import contextlib
 import io
 import json
 import os
+import shutil
+import sys
 from pathlib import Path
 from typing import Iterator
 
 import numpy as np
 
-from .errors import InputError
+from .errors import InputError, undecodable_escaped
 
 
 def check_file_target(path: str | os.PathLike, what: str = "--out") -> Path:
     """`path` as an output file, or `InputError` naming `what` (the flag) if writing there would
-    replace something that is not a regular file or go through a symlink.
+    replace something that is not a regular file, go through a symlink, or fail for a reason the
+    system can tell now: a folder that cannot be written in (permission, a read-only file system,
+    an immutable folder), an immutable or append-only target, a loop of links on the way.
 
     Checked before any work (so a bad target costs nothing) and again by `atomic_path` just before
     the rename (so no caller can bypass it).  Existing regular files are replaced.
@@ -39,21 +43,78 @@ def check_file_target(path: str | os.PathLike, what: str = "--out") -> Path:
     if path.exists() and not path.is_file():
         kind = "a directory" if path.is_dir() else "not a regular file (a device, FIFO or socket)"
         raise InputError(what, "", f"{text} is {kind}; refusing to replace it")
-    for parent in path.parents:  # the nearest existing ancestor must be a folder we can write in
-        if parent.exists() or parent.is_symlink():
-            if not parent.is_dir():
-                raise InputError(what, "", f"{parent} is not a folder")
-            if not os.access(parent, os.W_OK | os.X_OK):
-                raise InputError(what, "", f"cannot write in {parent} (permission denied)")
-            break
+    if path.is_file() and _immutable(path):
+        raise InputError(what, "", f"{text} is {_IMMUTABLE}; it cannot be replaced")
+    check_parent(path, what)
     return path
+
+
+_IMMUTABLE = "immutable or append-only (chattr +i or +a)"
+
+
+def check_parent(path: Path, what: str) -> None:
+    """`InputError` naming `what` unless the nearest existing ancestor of `path` is a folder that
+    this process can make files in; the system's words say why not."""
+    for parent in path.parents:
+        if not (parent.exists() or parent.is_symlink()):
+            continue
+        try:
+            os.stat(parent)
+        except OSError as e:  # a loop of links, a dangling link
+            raise InputError(what, "", f"{parent}: {e.strerror}") from None
+        if not parent.is_dir():
+            raise InputError(what, "", f"{parent} is not a folder")
+        if not os.access(parent, os.W_OK | os.X_OK):
+            raise InputError(what, "", f"cannot write in {parent} ({_why_not_writable(parent)})")
+        return
+
+
+def _why_not_writable(folder: Path) -> str:
+    """The system's words for a folder that `os.access` says cannot be written in."""
+    import errno
+
+    try:
+        if os.statvfs(folder).f_flag & os.ST_RDONLY:
+            return os.strerror(errno.EROFS)
+    except OSError:
+        pass
+    if _immutable(folder):
+        return f"{os.strerror(errno.EPERM)}: it is {_IMMUTABLE}"
+    return os.strerror(errno.EACCES)
+
+
+def _immutable(path: Path) -> bool:
+    """Whether `path` carries the immutable or append-only attribute (Linux ``chattr``), which
+    refuses its replacement, its removal and new entries in it even to root; False where the
+    file system keeps no such attributes."""
+    import fcntl
+    import struct
+
+    fs_ioc_getflags, immutable, append = 0x80086601, 0x10, 0x20  # linux/fs.h
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_NOFOLLOW", 0))
+    except OSError:
+        return False
+    try:
+        flags = struct.unpack("l", fcntl.ioctl(fd, fs_ioc_getflags, struct.pack("l", 0)))[0]
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+    return bool(flags & (immutable | append))
+
+
+def real_path(path: str | os.PathLike) -> Path:
+    """`path` with its links resolved as far as they go: a loop of links is left for the open to
+    report (ELOOP), never the RuntimeError of `Path.resolve` (Python before 3.13)."""
+    return Path(os.path.realpath(path))
 
 
 def _umask() -> int:
     """The process's umask, read without changing it where Linux tells it (setting and restoring
     it, the only portable way, would race with files other threads create meanwhile)."""
     try:
-        with open("/proc/self/status") as fh:
+        with open("/proc/self/status", encoding="utf-8") as fh:
             for line in fh:
                 if line.startswith("Umask:"):
                     return int(line.split()[1], 8)
@@ -69,18 +130,57 @@ def atomic_path(path: str | os.PathLike, what: str = "output") -> Iterator[Path]
     """Yield a temporary path beside `path`; rename it onto `path` if the block succeeds.
 
     The temp file is created with mode 0666 less the umask (as ``open`` would), not mkstemp's 0600.
+    An OSError on the way (a full disk) names `path`, not the temp; the folders made for it are
+    removed again when the block fails.
     """
     path = check_file_target(path, what)
+    with _parents_made(path), _naming(path):
+        remove_stale_temps(path)
+        with _owned_temp(path, ".tmp") as tmp:
+            tmp.touch()
+            os.chmod(tmp, 0o666 & ~_umask())
+            yield tmp
+            with open(tmp, "rb+") as fh:
+                os.fsync(fh.fileno())
+            check_file_target(path, what)  # nothing has put a link or a device there meanwhile
+            os.replace(tmp, path)
+
+
+@contextlib.contextmanager
+def _parents_made(path: Path) -> Iterator[None]:
+    """Make the missing folders above `path`; remove them again if the block fails, so that a
+    refused or failed write leaves no empty folders behind."""
+    made = [p for p in path.parents if not (p.exists() or p.is_symlink())]
     path.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_temps(path)
-    with _owned_temp(path, ".tmp") as tmp:
-        tmp.touch()
-        os.chmod(tmp, 0o666 & ~_umask())
-        yield tmp
-        with open(tmp, "rb+") as fh:
-            os.fsync(fh.fileno())
-        check_file_target(path, what)  # nothing has put a link or a device there meanwhile
-        os.replace(tmp, path)
+    try:
+        yield
+    except BaseException:
+        for p in made:  # deepest first
+            try:
+                p.rmdir()
+            except OSError:  # something else was put there meanwhile: kept
+                break
+        raise
+
+
+@contextlib.contextmanager
+def _naming(path: Path) -> Iterator[None]:
+    """An OSError in the block (a full disk) that names no file, or a temp of `path` (or a file
+    in one), is raised again naming `path` (and the file in it): the user gave that path, and
+    the temp is gone when the error is shown."""
+    prefix = str(path.parent / f".{path.name}.sdfbench-")
+    try:
+        yield
+    except OSError as e:
+        name = e.filename
+        if name is None:
+            name = str(path)
+        elif str(name).startswith(prefix):
+            _, sep, inside = str(name)[len(prefix) :].partition(os.sep)
+            name = str(path / inside) if sep else str(path)
+        else:
+            raise
+        raise OSError(e.errno, e.strerror, name) from None
 
 
 # ---- temp files and folders: recognised by a token and an owner record, never by a name alone --
@@ -121,7 +221,9 @@ def _alive(owner: dict) -> bool:
 @contextlib.contextmanager
 def _owned_temp(path: Path, kind: str) -> Iterator[Path]:
     """A temp path beside `path` (``.<name>.sdfbench-<token><kind>``, not yet created) whose owner
-    record is written first; the record and anything left at the temp path go afterwards."""
+    record is written first; the temps of the token and their record go afterwards.  A temp that
+    cannot be removed (a user's immutable file in an old set) keeps its record, so that a later
+    run removes it once it can, and says so in a warning."""
     import secrets
 
     token = secrets.token_hex(8)
@@ -135,27 +237,81 @@ def _owned_temp(path: Path, kind: str) -> Iterator[Path]:
         "pid": os.getpid(),
         "start": _process_start(os.getpid()),
     }
-    owner.write_text(json.dumps(record))
-    tmp = Path(f"{stem}{kind}")
+    _write_record(owner, record)
     try:
-        yield tmp
+        yield Path(f"{stem}{kind}")
     finally:
-        _remove_path(tmp)
+        failed = _remove_temps(stem)
+        if failed is None:
+            owner.unlink(missing_ok=True)
+        else:
+            import warnings
+
+            from .errors import SdfbenchWarning
+
+            warnings.warn(
+                SdfbenchWarning(
+                    f"could not remove sdfbench's temp {failed.filename} ({failed.strerror}); "
+                    "it is kept with its owner record, and the next run removes it once it can"
+                ),
+                stacklevel=1,
+            )
+
+
+def _write_record(owner: Path, record: dict) -> None:
+    """Write an owner record, new (never over another file); on any failure (no byte free) it is
+    removed again, so that no empty record is left."""
+    data = json.dumps(record).encode("utf-8")
+    fd = os.open(owner, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+    except BaseException:
         owner.unlink(missing_ok=True)
+        raise
 
 
-def _remove_path(p: Path) -> None:
-    import shutil
-
-    if p.is_dir() and not p.is_symlink():
-        shutil.rmtree(p, ignore_errors=True)
-    elif p.exists() or p.is_symlink():
-        p.unlink(missing_ok=True)
+_TEMP_KINDS = (".tmp", ".tmpdir", ".old")
 
 
-def _stale_owners(path: Path) -> list[tuple[Path, dict]]:
-    """Owner records of temps of `path` whose owner no longer runs: (record's path, record)."""
+def _remove_temps(stem: str | Path) -> OSError | None:
+    """Remove the temps of one token (``<stem>.tmp``, ``.tmpdir``, ``.old``): None when all are
+    gone, else the first OSError met (the rest is still removed as far as it can be)."""
+    failed = [_remove_path(Path(f"{stem}{kind}")) for kind in _TEMP_KINDS]
+    return next((e for e in failed if e is not None), None)
+
+
+def _remove_path(p: Path) -> OSError | None:
+    """Remove `p`, a file or a folder tree (links not followed): None when it is gone, else the
+    first OSError met."""
+    errors = []
+
+    def failed(path: str, e: OSError) -> None:  # rmtree names the entry alone: named in full
+        errors.append(OSError(e.errno, e.strerror, path))
+
+    try:
+        if p.is_dir() and not p.is_symlink():
+            if sys.version_info >= (3, 12):
+                shutil.rmtree(p, onexc=lambda fn, path, e: failed(path, e))
+            else:
+                shutil.rmtree(p, onerror=lambda fn, path, info: failed(path, info[1]))
+        elif p.exists() or p.is_symlink():
+            p.unlink()
+    except OSError as e:
+        errors.append(e)
+    return errors[0] if errors else None
+
+
+# An empty owner record is one whose writer met a full disk (or a kill) between making it and
+# filling it; a writer fills its own within microseconds, so one empty for this long is left over.
+EMPTY_RECORD_AGE_S = 10.0
+
+
+def _stale_owners(path: Path) -> list[tuple[Path, dict | None]]:
+    """Owner records of temps of `path` whose owner no longer runs: (record's path, record), the
+    record None for an empty one left over (it names no process, and no temp was made after it)."""
     import re
+    import time
 
     pattern = re.compile(rf"^\.{re.escape(path.name)}\.sdfbench-([0-9a-f]{{16}})\.owner$")
     out = []
@@ -168,8 +324,13 @@ def _stale_owners(path: Path) -> list[tuple[Path, dict]]:
         if not m or not e.is_file(follow_symlinks=False):
             continue
         try:
+            st = e.stat(follow_symlinks=False)
+            if st.st_size == 0:
+                if time.time() - st.st_mtime > EMPTY_RECORD_AGE_S:
+                    out.append((Path(e.path), None))
+                continue
             rec = loads_json(read_input(e.path, "owner record"), e.path)
-        except InputError:  # not one of ours: too large, not JSON, not a regular file
+        except (InputError, OSError):  # not one of ours: too large, not JSON, gone meanwhile
             continue
         if (
             isinstance(rec, dict)
@@ -185,14 +346,16 @@ def _stale_owners(path: Path) -> list[tuple[Path, dict]]:
 def remove_stale_temps(path: Path) -> None:
     """Remove the temps of `path` left by a writer that was killed (its owner record says so).  A
     folder swap interrupted between its two renames (no ``RENAME_EXCHANGE``) left the old set
-    aside and nothing at `path`: it is put back first."""
-    for owner, _rec in _stale_owners(path):
+    aside and nothing at `path`: it is put back first.  A temp that still cannot be removed keeps
+    its record for the next run."""
+    for owner, rec in _stale_owners(path):
         stem = str(owner)[: -len(".owner")]
-        old = Path(stem + ".old")
-        if old.is_dir() and not old.is_symlink() and not (path.exists() or path.is_symlink()):
-            os.rename(old, path)  # the old set back where it was
-        for kind in (".tmp", ".tmpdir", ".old"):
-            _remove_path(Path(stem + kind))
+        if rec is not None:
+            old = Path(stem + ".old")
+            if old.is_dir() and not old.is_symlink() and not (path.exists() or path.is_symlink()):
+                os.rename(old, path)  # the old set back where it was
+            if _remove_temps(stem) is not None:
+                continue
         owner.unlink(missing_ok=True)
 
 
@@ -211,15 +374,16 @@ def check_folder_target(path: str | os.PathLike, what: str = "--out") -> Path:
     check_path_length(text, what)
     path = Path(text)
     if path.name in ("", ".", ".."):
-        path = Path(os.path.realpath(path))
+        path = real_path(path)
     if path.is_symlink():
         raise InputError(what, "", f"{text} is a symbolic link; refusing to write through it")
     if path.exists():
         if not path.is_dir():
             raise InputError(what, "", f"{text} exists and is not a folder; refusing to replace it")
-        if path == Path(os.getcwd()).resolve() or Path(os.getcwd()).resolve().is_relative_to(
-            path.resolve()
-        ):
+        if _immutable(path):
+            raise InputError(what, "", f"{text} is {_IMMUTABLE}; it cannot be replaced")
+        cwd = real_path(os.getcwd())
+        if cwd.is_relative_to(real_path(path)):
             raise InputError(
                 what,
                 "",
@@ -233,8 +397,7 @@ def check_folder_target(path: str | os.PathLike, what: str = "--out") -> Path:
                 f"{text} holds files that sdfbench did not write (no {MARKER}); "
                 "give a new or empty folder",
             )
-    parent = path.resolve().parent
-    check_file_target(parent / f".{path.name}.probe", what)  # the parent: a folder we can write in
+    check_parent(real_path(path), what)  # the parent: a folder we can write in
     return path
 
 
@@ -251,10 +414,35 @@ def _written(folder: Path) -> set[str] | None:
     return None
 
 
-def _files(folder: Path) -> list[str]:
-    return sorted(
-        str(p.relative_to(folder)) for p in folder.rglob("*") if p.is_file() or p.is_symlink()
-    )
+def _entries(folder: Path) -> tuple[list[str], list[str]]:
+    """(every entry of `folder` at any depth that is not a folder: files, links, FIFOs; every
+    folder in it that holds nothing), as sorted relative paths; links are never followed."""
+    entries, empty = [], []
+
+    def walk(d: str, rel: str) -> None:
+        with os.scandir(d) as it:
+            inside = list(it)
+        if not inside and rel:
+            empty.append(rel)
+        for e in inside:
+            r = os.path.join(rel, e.name)
+            if e.is_dir(follow_symlinks=False):
+                walk(e.path, r)
+            else:
+                entries.append(r)
+
+    walk(os.fspath(folder), "")
+    return sorted(entries), sorted(empty)
+
+
+def _carry(src: Path, dst: Path) -> None:
+    """Put the old set's entry `src` into the new set at `dst`: a hard link (the same file, of
+    any kind, however large), else a copy (an immutable file cannot be linked)."""
+    dst.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        os.link(src, dst, follow_symlinks=False)
+    except OSError:
+        shutil.copy2(src, dst, follow_symlinks=False)
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -293,60 +481,69 @@ def atomic_folder(
     where the filesystem lacks it, two renames, and the next run puts back an old set that a kill
     between them left aside).
 
-    Files in the old folder that sdfbench did not write there (its marker lists what it wrote) are
-    carried into the new set, the command's own inputs among them: a user's notes or scene file in
-    a report folder are never lost.  ``keep``: carry every old file the new set does not replace
-    (outputs that add files to a folder, as ``--png``)."""
-    import shutil
-
+    Entries of the old folder that sdfbench did not write there (its marker lists what it wrote)
+    are carried into the new set, the command's own inputs among them: a user's notes, scene file
+    or empty folders in a report folder are never lost.  ``keep``: carry every old file the new set
+    does not replace (outputs that add files to a folder, as ``--png``).  An OSError on the way (a
+    full disk) names the output (the file in it), not the temp."""
     path = check_folder_target(path, what)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_temps(path)
-    with _owned_temp(path, ".tmpdir") as tmp:
-        tmp.mkdir()
-        os.chmod(tmp, 0o777 & ~_umask())
-        yield tmp
-        written = set(_files(tmp))
-        if path.is_dir():
-            ours = _written(path)
-            for rel in _files(path):
-                if rel == MARKER or rel in written:
-                    continue
-                # a folder whose marker lists nothing (written before markers did): nothing counts as
-                # sdfbench's, so nothing is dropped
-                mine = ours is not None and rel in ours
-                if mine and not keep:
-                    continue
-                dst = tmp / rel
-                dst.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copy2(path / rel, dst, follow_symlinks=False)
-                if mine:
-                    written.add(rel)  # kept (--png), still sdfbench's
-        (tmp / MARKER).write_text(
-            json.dumps(
-                {
-                    "tool": "sdfbench",
-                    "note": "written by sdfbench: the next run "
-                    "replaces the files listed here and keeps every other",
-                    "written": sorted(written),
-                },
-                indent=0,
+    with _parents_made(path), _naming(path):
+        remove_stale_temps(path)
+        with _owned_temp(path, ".tmpdir") as tmp:
+            tmp.mkdir()
+            os.chmod(tmp, 0o777 & ~_umask())
+            yield tmp
+            written = set(_entries(tmp)[0])
+            if path.is_dir():
+                written |= _carry_old_set(path, tmp, written, keep)
+            (tmp / MARKER).write_text(
+                json.dumps(
+                    {
+                        "tool": "sdfbench",
+                        "note": "written by sdfbench: the next run "
+                        "replaces the files listed here and keeps every other",
+                        "written": sorted(written),
+                    },
+                    indent=0,
+                )
+                + "\n",
+                encoding="utf-8",
             )
-            + "\n"
-        )
-        check_folder_target(
-            path, what
-        )  # still ours (nothing put a link or a user's folder there meanwhile)
-        if not path.exists():
-            os.rename(tmp, path)
-        elif not _exchange(tmp, path):
-            old = Path(str(tmp)[: -len(".tmpdir")] + ".old")
-            os.rename(
-                path, old
-            )  # a kill here leaves the old set at `old`: remove_stale_temps restores it
-            os.rename(tmp, path)
-            _remove_path(old)
-        # after the exchange the old set sits at `tmp`, removed with the owner record
+            check_folder_target(path, what)  # still ours (no link or user's folder put there)
+            if not path.exists():
+                os.rename(tmp, path)
+            elif not _exchange(tmp, path):
+                old = Path(str(tmp)[: -len(".tmpdir")] + ".old")
+                os.rename(
+                    path, old
+                )  # a kill here leaves the old set aside: the next run puts it back
+                os.rename(tmp, path)
+            # the old set, at `tmp` after the exchange or at `old`, goes with the owner record
+
+
+def _carry_old_set(path: Path, tmp: Path, written: set[str], keep: bool) -> set[str]:
+    """Carry into the new set `tmp` what the old set `path` holds that sdfbench did not write
+    (every entry, with ``keep``, that the new set does not replace), and the old set's empty
+    folders (sdfbench writes none: they are the user's); the carried files that are sdfbench's."""
+    ours = _written(path)
+    files, empty = _entries(path)
+    kept = set()
+    for rel in files:
+        if rel == MARKER or rel in written:
+            continue
+        # a folder whose marker lists nothing (written before markers did): nothing counts as
+        # sdfbench's, so nothing is dropped
+        mine = ours is not None and rel in ours
+        if mine and not keep:
+            continue
+        _carry(path / rel, tmp / rel)
+        if mine:
+            kept.add(rel)  # kept (--png), still sdfbench's
+    for rel in empty:
+        if not (tmp / rel).exists():
+            (tmp / rel).mkdir(parents=True)
+            shutil.copystat(path / rel, tmp / rel, follow_symlinks=False)
+    return kept
 
 
 def write_bytes(path: str | os.PathLike, data: bytes) -> None:
@@ -355,18 +552,71 @@ def write_bytes(path: str | os.PathLike, data: bytes) -> None:
 
 
 def write_text(path: str | os.PathLike, text: str) -> None:
-    write_bytes(path, text.encode("utf-8"))
+    """Write `text` as UTF-8, whatever the locale; the bytes of a file name that were not UTF-8
+    (lone surrogates, which no encoding writes) as their escapes."""
+    write_bytes(path, undecodable_escaped(text).encode("utf-8"))
+
+
+def json_text(obj) -> str:
+    """`obj` as the indented JSON of sdfbench's files (numpy scalars and arrays converted)."""
+    return json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n"
 
 
 def write_json(path: str | os.PathLike, obj) -> None:
-    write_text(path, json.dumps(obj, indent=2, sort_keys=False, default=_json_default) + "\n")
+    write_text(path, json_text(obj))
+
+
+def npz_bytes(arrays: dict, *, compressed: bool = False) -> bytes:
+    """The bytes of an ``.npz`` of `arrays` (loadable with ``allow_pickle=False``)."""
+    buf = io.BytesIO()
+    (np.savez_compressed if compressed else np.savez)(buf, **arrays)
+    return buf.getvalue()
 
 
 def write_npz(path: str | os.PathLike, arrays: dict, *, compressed: bool = False) -> None:
     """Write a ``.npz`` atomically (loadable with ``allow_pickle=False``)."""
-    buf = io.BytesIO()
-    (np.savez_compressed if compressed else np.savez)(buf, **arrays)
-    write_bytes(path, buf.getvalue())
+    write_bytes(path, npz_bytes(arrays, compressed=compressed))
+
+
+@contextlib.contextmanager
+def atomic_files(*paths: str | os.PathLike, what: str = "output") -> Iterator[list[Path]]:
+    """Temp paths beside each of `paths`; when the block succeeds each is renamed onto its path,
+    all or none, for an update of several files that belong together (a golden reference and its
+    manifest).  Every target is checked, and every old file kept aside (a hard link, which an
+    immutable file refuses), before the first rename; a rename that fails puts back the ones
+    before it.  (A kill between two renames leaves the new first beside the old second: readers
+    of such a pair check one against the other, as the golden manifest's hashes do.)"""
+    targets = [check_file_target(p, what) for p in paths]
+    with contextlib.ExitStack() as stack:
+        for p in targets:
+            stack.enter_context(_parents_made(p))
+            stack.enter_context(_naming(p))
+            remove_stale_temps(p)
+        temps = [stack.enter_context(_owned_temp(p, ".tmp")) for p in targets]
+        olds = [stack.enter_context(_owned_temp(p, ".old")) for p in targets]
+        for t in temps:
+            t.touch()
+            os.chmod(t, 0o666 & ~_umask())
+        yield temps
+        for t, p in zip(temps, targets):
+            with open(t, "rb+") as fh:
+                os.fsync(fh.fileno())
+            check_file_target(p, what)
+        for p, old in zip(targets, olds):
+            if p.exists():
+                os.link(p, old)
+        done = 0
+        try:
+            for t, p in zip(temps, targets):
+                os.replace(t, p)
+                done += 1
+        except BaseException:
+            for p, old in zip(targets[:done], olds):
+                if old.exists():
+                    os.replace(old, p)
+                else:
+                    p.unlink(missing_ok=True)
+            raise
 
 
 def _json_default(o):
@@ -394,7 +644,7 @@ def locked(path: str | os.PathLike) -> Iterator[None]:
     path.parent.mkdir(parents=True, exist_ok=True)
     lock = path.with_name(path.name + ".lock")
     try:
-        fh = open(lock, "a")
+        fh = open(lock, "a", encoding="utf-8")
     except OSError as e:  # a folder or an unwritable file where the lock should be
         raise InputError(
             str(lock),
@@ -541,6 +791,22 @@ def check_input_file(path: str | os.PathLike, what: str, key: str = "") -> Path:
             f"is {st.st_size / MiB:.1f} MiB; a {what} may be at most {limit / MiB:.0f} MiB",
         )
     return Path(src)
+
+
+def check_input_folder(path: str | os.PathLike, what: str) -> Path:
+    """`path` as a folder to read from, or `InputError` naming `what` (the flag): missing, not a
+    folder, or one that the system will not open (a loop of links, no permission), in its words."""
+    import stat
+
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise InputError(what, "", f"no such folder: {os.fspath(path)}") from None
+    except OSError as e:
+        raise InputError(what, "", f"{os.fspath(path)}: {e.strerror}") from None
+    if not stat.S_ISDIR(st.st_mode):
+        raise InputError(what, "", f"{os.fspath(path)} is not a folder")
+    return Path(path)
 
 
 def read_input(path: str | os.PathLike, what: str, key: str = "") -> bytes:

@@ -638,3 +638,88 @@ def test_swap_killed_at_every_instant_loses_nothing(tmp_path, exchange):
     assert (gaps > 0) == (not exchange)
     assert _set(target) == "new" and (target / "NOTES.txt").read_text() == "mine"
     assert [p.name for p in tmp_path.iterdir()] == ["r"], "a temp or an owner record was left"
+
+
+# -- a user's entries in a marked folder, and what a refusal may have made --------------------------
+FOLDER_OUTPUTS = {
+    "report": [
+        "report",
+        SPHERE,
+        "--from",
+        ROOT / "tests" / "data" / "report",
+        "--width",
+        "16",
+        "--out",
+    ],
+    "bench": [
+        "bench",
+        SPHERE,
+        "--sweep",
+        ROOT / "tests" / "data" / "small-sweep.toml",
+        "--size",
+        "8x6",
+        "--repeats",
+        "1",
+        "--out",
+    ],
+    "render --png": ["render", SPHERE, "--size", "8x6", "--out", "{t}/f.npz", "--png"],
+}
+
+
+@pytest.mark.parametrize("cmd", list(FOLDER_OUTPUTS))
+def test_a_users_empty_folders_links_and_fifos_in_a_marked_folder_are_kept(
+    tmp_path, monkeypatch, capsys, cmd
+):
+    """Before: an empty folder of the user's inside a report or bench folder was deleted by the
+    next run (files and non-empty folders were kept), and so was a FIFO.  Now every entry that
+    sdfbench did not write is in the new set as it was: empty folders at any depth (one inside
+    sdfbench's own image folder too), a link to a folder, a FIFO, a file the user may not read."""
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
+    out = tmp_path / "out"
+    argv = [str(a).replace("{t}", str(tmp_path)) for a in FOLDER_OUTPUTS[cmd]] + [str(out)]
+    assert cli(*argv) == 0
+    inner = next(p for p in out.iterdir() if p.is_dir()) if cmd == "report" else out
+    mine = ["empty", "a/b/c", str((inner / "mine").relative_to(out))]
+    for rel in mine:
+        (out / rel).mkdir(parents=True, exist_ok=True)
+    (out / "linked").symlink_to(tmp_path)
+    os.mkfifo(out / "fifo")
+    (out / "secret.txt").write_text("mine")
+    os.chmod(out / "secret.txt", 0)
+    assert cli(*argv) == 0, capsys.readouterr().err
+    for rel in mine:
+        assert (out / rel).is_dir() and not any((out / rel).iterdir()), rel
+    assert (out / "linked").is_symlink() and os.readlink(out / "linked") == str(tmp_path)
+    assert stat.S_ISFIFO(os.lstat(out / "fifo").st_mode)
+    assert stat.S_IMODE(os.lstat(out / "secret.txt").st_mode) == 0
+    listed = set(json.loads((out / fileio.MARKER).read_text())["written"])
+    assert not listed & {"linked", "fifo", "secret.txt", *mine}
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("kind", ["file", "folder"])
+def test_a_write_that_fails_removes_the_folders_it_made(tmp_path, kind):
+    """Before: a refusal met once the work had begun left the output's new parent folders behind
+    (`report --out new/deeper/rep` made `new/deeper`).  The folders a write made are removed when
+    it fails; one that was there before is kept."""
+    (tmp_path / "new").mkdir()
+    (tmp_path / "new" / "theirs.txt").write_text("x")
+    target = tmp_path / "new" / "deeper" / "deepest" / ("f.npz" if kind == "file" else "rep")
+    writer = fileio.atomic_path if kind == "file" else fileio.atomic_folder
+    with pytest.raises(InputError):
+        with writer(target):
+            assert target.parent.is_dir()
+            raise InputError("--thing", "", "refused once the work had begun")
+    assert sorted(p.name for p in (tmp_path / "new").iterdir()) == ["theirs.txt"]
+
+
+def test_a_refusal_inside_a_report_makes_no_folders(tmp_path, monkeypatch, capsys):
+    import sdfbench.report.html as html
+
+    def refuse(*a, **k):
+        raise InputError("--width", "", "refused once the report had begun")
+
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(html, "build_report", refuse)
+    refused(capsys, "report", SPHERE, "--out", tmp_path / "new" / "deeper" / "rep", words="--width")
+    assert [p.name for p in tmp_path.iterdir()] == []

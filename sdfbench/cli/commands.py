@@ -228,11 +228,12 @@ def _golden(sub):
 def cmd_golden(args) -> int:
     from ..paths import golden_dir
     from ..progress import bar as progress_bar
-    from ..truth.golden import build_golden
+    from ..truth.golden import build_golden, check_targets
 
     paths = args.scenes or bundled_scenes()
     scenes = [load_scene(p) for p in paths]  # validate all before writing any
     unique_scene_names(scenes)
+    check_targets(scenes)  # and every file it replaces, before building any
     bar = progress_bar(len(scenes), "golden references")
     for sc in scenes:
         bar.set_postfix_str(sc.name)
@@ -607,9 +608,7 @@ def cmd_report(args) -> int:
     given = {}
     if args.from_dir:
         fileio.check_path_length(args.from_dir, "--from")
-        src = Path(args.from_dir)
-        if not src.is_dir():
-            raise InputError("--from", "", f"no such folder: {args.from_dir}")
+        src = fileio.check_input_folder(args.from_dir, "--from")
         for name, use, what in (
             ("results.json", bench.check_results, "results.json of `sdfbench bench`"),
             ("table.json", format_table, "table.json of `sdfbench table --json`"),

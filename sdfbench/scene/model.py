@@ -452,7 +452,9 @@ def tracer_runs(scene: Scene, methods=None) -> list[tuple[str, str | None, dict]
 def _shader_path(given: dict, src: str) -> dict:
     """A ``shader`` parameter (a user's raymarcher) resolved against the scene file's folder."""
     if isinstance(given.get("shader"), str):
-        given = {**given, "shader": str((Path(src).parent / given["shader"]).resolve())}
+        from ..fileio import real_path
+
+        given = {**given, "shader": str(real_path(Path(src).parent / given["shader"]))}
     return given
 
 

@@ -946,9 +946,9 @@ class MeshNode(Node):
     @classmethod
     def load_values(cls, values: dict, key: str, src: str, base_dir) -> dict:
         """`file` resolved against the scene file's folder, and read: it must hold triangles."""
-        from ..fileio import read_input
+        from ..fileio import read_input, real_path
 
-        path = (Path(base_dir) / values["file"]).resolve()
+        path = real_path(Path(base_dir) / values["file"])
         try:
             content = read_input(
                 path, "mesh file"
@@ -1113,10 +1113,10 @@ class GLSLMap(Node):
     @classmethod
     def load_values(cls, values: dict, key: str, src: str, base_dir) -> dict:
         """`file` resolved against the scene file's folder, read, and checked as a map file."""
-        from ..fileio import read_input
+        from ..fileio import read_input, real_path
         from .glsl import UserGLSL
 
-        path = (Path(base_dir) / values["file"]).resolve()
+        path = real_path(Path(base_dir) / values["file"])
         try:
             content = read_input(path, "GLSL file")
         except InputError as e:

@@ -324,7 +324,9 @@ def _texture(raw, src: str, base_dir, key: str) -> Texture:
             res=res,
             precompute=precompute,
         )
-    path = (Path(base_dir) / v["image"]).resolve()
+    from ..fileio import real_path
+
+    path = real_path(Path(base_dir) / v["image"])
     content, rgb = _image(path, src, f"{key}.image")
     return Texture(
         type=kind,

@@ -120,6 +120,7 @@ def build_golden(scene: Scene, folder: Path | None = None) -> Frame:
     read, changed and written under a lock (concurrent runs lose no entry), and made anew from
     the reference files when it is damaged."""
     folder = Path(folder) if folder is not None else paths.golden_dir()
+    check_targets([scene], folder)
     res = golden_res(scene)
     mesh = exact_mesh(scene) or mesh_of(scene, res)
     fr = reference_frame(scene, res, size=golden_size(scene), mesh=mesh)
@@ -128,10 +129,15 @@ def build_golden(scene: Scene, folder: Path | None = None) -> Frame:
     return record_golden(scene, fr, folder)
 
 
-def record_golden(scene: Scene, fr: Frame, folder: Path) -> Frame:
-    """Write `fr` as the golden reference of `scene` in `folder` (its file named by
-    `fileio.unique_name`) and enter it in the manifest under the manifest's lock."""
-    path = folder / f"{fileio.unique_name(scene.name)}.npz"
+def _golden_file(scene: Scene, folder: Path) -> Path:
+    return folder / f"{fileio.unique_name(scene.name)}.npz"
+
+
+def check_targets(scenes: list[Scene], folder: Path | None = None) -> None:
+    """`InputError` before any reference is built where `build_golden` could not replace a file
+    it writes for `scenes` (each reference file and the manifest): a folder that cannot be
+    written in, an immutable file, something that is not a regular file."""
+    folder = Path(folder) if folder is not None else paths.golden_dir()
     mp = _manifest_path(folder)
     if os.path.lexists(mp) and not os.path.isfile(mp) or os.path.islink(mp):
         raise InputError(
@@ -141,14 +147,27 @@ def record_golden(scene: Scene, fr: Frame, folder: Path) -> Frame:
             "writes: move it away and run `sdfbench golden` again (it rebuilds the manifest from the "
             "reference files)",
         )
-    fileio.write_npz(path, fr.arrays(), compressed=True)
+    for p in [mp, *(_golden_file(sc, folder) for sc in scenes)]:
+        fileio.check_file_target(p, "golden")
+
+
+def record_golden(scene: Scene, fr: Frame, folder: Path) -> Frame:
+    """Write `fr` as the golden reference of `scene` in `folder` (its file named by
+    `fileio.unique_name`) and enter it in the manifest under the manifest's lock: the two are
+    replaced together or not at all (`fileio.atomic_files`), so that the manifest's hash always
+    names the reference file beside it."""
+    check_targets([scene], folder)
+    path = _golden_file(scene, folder)
+    mp = _manifest_path(folder)
     with fileio.locked(mp):
         try:
             man = read_manifest(folder)
         except DamagedReference:
             man = _rebuilt_manifest(folder)
-        man[scene.name] = _manifest_entry(scene, fr, path.name, _sha256(path))
-        fileio.write_json(_manifest_path(folder), dict(sorted(man.items())))
+        with fileio.atomic_files(path, mp) as (npz_tmp, manifest_tmp):
+            npz_tmp.write_bytes(fileio.npz_bytes(fr.arrays(), compressed=True))
+            man[scene.name] = _manifest_entry(scene, fr, path.name, _sha256(npz_tmp))
+            manifest_tmp.write_text(fileio.json_text(dict(sorted(man.items()))), encoding="utf-8")
     fr.meta["golden_file"] = str(path)
     return fr
 
