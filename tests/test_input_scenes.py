@@ -4,6 +4,7 @@ hypothesis; the positive keys that float32 cannot hold.  The command line runs i
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -627,3 +628,113 @@ def test_cli_bad_input_one_line_exit_2_nothing_written(tmp_path_factory, raw):
         assert not out.exists()
     else:
         assert out.exists()
+
+
+# -- positive keys: every one, found by walking the schema -------------------------------------------
+def _leaves(obj, path=""):
+    """(key path as the loader names it, value) of every number in a scene's raw tables."""
+    if isinstance(obj, dict):
+        for k, v in obj.items():
+            key = json.dumps(k) if "." in k else k
+            yield from _leaves(v, f"{path}.{key}" if path else key)
+    elif isinstance(obj, list):
+        for i, v in enumerate(obj):
+            yield from _leaves(v, f"{path}[{i}]")
+    elif isinstance(obj, (int, float)) and not isinstance(obj, bool):
+        yield path, obj
+
+
+def _set_leaf(raw, path: str, value):
+    import re
+
+    parts = re.findall(r'"[^"]+"|[^.\[\]]+|\[\d+\]', path)
+    node = raw
+    for p in parts[:-1]:
+        node = (
+            node[int(p[1:-1])]
+            if p.startswith("[")
+            else node[json.loads(p) if p.startswith('"') else p]
+        )
+    last = parts[-1]
+    if last.startswith("["):
+        node[int(last[1:-1])] = value
+    else:
+        node[json.loads(last) if last.startswith('"') else last] = value
+
+
+def _schema_scenes():
+    """Every bundled scene's tables, plus what none of them holds: a point light, a node's
+    `unsafe_bound_scale`, and a [render] table with every method parameter that takes a number
+    (each node type is in some bundled scene: checked below)."""
+    import tomllib
+
+    from sdfbench.paths import bundled_scenes
+    from sdfbench.scene.params import PARAMS
+
+    out = []
+    for p in bundled_scenes():
+        raw = tomllib.loads(p.read_text(encoding="utf-8"))
+        out.append((p, raw))
+    p, raw = out[0]
+    extra = json.loads(json.dumps(raw))
+    extra["light"] = [{"type": "point", "position": [0.0, 2.0, -2.0], "intensity": 0.5}]
+    extra["shape"]["unsafe_bound_scale"] = 1.0
+    extra["render"] = {
+        k: par.default
+        for k, par in PARAMS.items()
+        if isinstance(par.default, float) and not isinstance(par.default, bool)
+    }
+    out.append((p, extra))
+    return out
+
+
+def _refused_at(raw, path_, value, p):
+    """The InputError that loading `raw` with `value` at `path_` raises, or None."""
+    import copy
+
+    changed = copy.deepcopy(raw)
+    _set_leaf(changed, path_, value)
+    try:
+        S.from_dict(changed, source=str(p), stem=p.stem, base_dir=str(p.parent))
+    except InputError as e:
+        return e
+    return None
+
+
+def test_every_positive_key_refuses_what_float32_cannot_hold():
+    """Walks every number of every table a scene can hold: a key that refuses 0 as not positive
+    ("must be > 0", or a range open at 0) must refuse 1e-40, 1e-308 and 5e-324 too, naming itself.
+    Before: a blob `threshold` of 1e-308 or 5e-324 rendered a wrong frame (720 hits where 332 are
+    right) and `reference` on it ended in an internal error; `fov_y` took 1e-308 as well."""
+    from sdfbench.scene.nodes import NODE_TYPES
+
+    positive, types = set(), set()
+    for p, raw in _schema_scenes():
+        types |= set(re.findall(r"'type': '(\w+)'", repr(raw)))
+        for path_, _ in _leaves(raw):
+            e = _refused_at(raw, path_, 0.0, p)
+            if e is None or e.key != path_ or not ("> 0" in e.message or "in (0," in e.message):
+                continue
+            positive.add(re.sub(r"\[\d+\]", "[]", path_).rsplit(".", 1)[-1])
+            for tiny in (1e-40, 1e-308, 5e-324):
+                e = _refused_at(raw, path_, tiny, p)
+                assert e is not None and e.key == path_, (p.name, path_, tiny)
+                assert "smallest normal" in e.message, (path_, e.message)
+    assert set(NODE_TYPES) <= types, set(NODE_TYPES) - types
+    # the walk found the keys it must (so it cannot pass by finding none)
+    for key in (
+        "radius",
+        "threshold",
+        "k",
+        "fov_y",
+        "eps",
+        "t_max",
+        "dt",
+        "intensity",
+        "scale",
+        "unsafe_bound_scale",
+        "half_size",
+        "base_frequency",
+        "amplitude",
+    ):
+        assert any(k.startswith(key) for k in positive), (key, sorted(positive))

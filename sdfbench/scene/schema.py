@@ -116,12 +116,16 @@ def nonnegative(v, key, src):
 
 
 def in_range(lo, hi, *, lo_open=False, hi_open=False):
+    """A number in the interval; one open at 0 is a positive number, under `positive`'s floor."""
+
     def check(v, key, src):
         v = number(v, key, src)
         bad = (v <= lo if lo_open else v < lo) or (v >= hi if hi_open else v > hi)
         if bad:
             lb, rb = ("(" if lo_open else "["), (")" if hi_open else "]")
             raise InputError(src, key, f"must be in {lb}{lo:g}, {hi:g}{rb}, got {v:g}")
+        if lo == 0 and lo_open and v < POSITIVE_MIN:
+            raise InputError(src, key, _TINY.format(v=v))
         return v
 
     return check
