@@ -137,7 +137,35 @@ class Frame:
             ):
                 want = f"({H}, {W}, n)" if tail is None else str((H, W) + tail)
                 raise InputError(src, k, f"expected shape {want}, got {a.shape}")
+        self._check_truth(src)
         return self
+
+    def _check_truth(self, src: str) -> None:
+        """A mesh reference's classes are 0..4, and where it says certified or exact its error
+        bound is a finite number >= 0: a NaN or infinite bound there is a damaged file (judged as
+        it is, every depth metric would be left out), refused naming the key."""
+        truth, bound = self.extra.get("truth"), self.extra.get("depth_error_bound")
+        if truth is None:
+            return
+        if (truth > EXACT).any():
+            raise InputError(
+                src,
+                "truth",
+                f"classes are 0..{EXACT} ({', '.join(TRUTH_NAMES)}); got {truth.max()}",
+            )
+        if bound is None:
+            return
+        with np.errstate(invalid="ignore"):
+            bad = np.isin(truth, (CERTIFIED, EXACT)) & ~(np.isfinite(bound) & (bound >= 0))
+        if bad.any():
+            y, x = np.argwhere(bad)[0]
+            raise InputError(
+                src,
+                "depth_error_bound",
+                f"{int(bad.sum())} pixels that `truth` says are {TRUTH_NAMES[truth[y, x]]} have no "
+                f"finite bound >= 0 (first at row {y}, column {x}: {bound[y, x]!r}): the reference "
+                "is damaged; rebuild it (`sdfbench reference`)",
+            )
 
     @classmethod
     def load(cls, path: str | Path) -> "Frame":

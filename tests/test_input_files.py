@@ -542,3 +542,93 @@ def test_meshes_inside_out_open_and_binary(tmp_path, capsys):
     assert rc == 0 and "warning" in err and "open" in err, err
     (tmp_path / "m.obj").write_bytes(bytes(range(256)) * 8)
     refused(capsys, "render", opened, "--out", tmp_path / "o.npz", words="m.obj")
+
+
+# -- a loop of links where a file is read ----------------------------------------------------------
+def test_a_loop_of_links_is_bad_input_wherever_a_file_is_read(tmp_path, capsys):
+    """Before: a loop as a mesh or texture file ended in `internal error: RuntimeError: Symlink
+    loop from ...` (pathlib's resolve), and so did a loop above a folder output.  Each is one line
+    with the system's words, exit 2."""
+    loop = {}
+    for name in ("m.obj", "t.png", "s.toml", "b.json", "f.npz", "dir"):
+        loop[name] = tmp_path / f"loop-{name}"
+        loop[name].symlink_to(loop[name])
+    light = '[[light]]\ntype = "directional"\nto_light = [0, 1, 0]\n'
+    mesh = _scene_with(tmp_path, extra_shape=f'type = "mesh"\nfile = "{loop["m.obj"]}"')
+    mesh = mesh.rename(tmp_path / "mesh.toml")
+    texture = _scene_with(
+        tmp_path,
+        texture=f'{light}[texture]\ntype = "planar"\naxis = "y"\nimage = "{loop["t.png"]}"\n',
+    )
+    o = tmp_path / "o.npz"
+    for argv in (
+        ["render", mesh, "--method", "grid", "--out", o],
+        ["render", texture, "--out", o],
+        ["render", loop["s.toml"], "--out", o],
+        ["bench", SPHERE, "--sweep", loop["s.toml"], "--size", "8x6"],
+        ["bench", SPHERE, "--baseline", loop["b.json"], "--size", "8x6"],
+        ["compare", loop["f.npz"], loop["f.npz"]],
+        ["report", SPHERE, "--from", loop["dir"], "--out", tmp_path / "r"],
+        ["bench", SPHERE, "--size", "8x6", "--out", loop["dir"] / "b"],
+        ["render", SPHERE, "--size", "8x6", "--out", o, "--png", loop["dir"] / "png"],
+        ["report", SPHERE, "--out", loop["dir"] / "r"],
+    ):
+        line = refused(capsys, *argv)
+        assert "symbolic links" in line or "a symbolic link" in line or "not a folder" in line, line
+    assert not o.exists()
+
+
+# -- a reference whose error bounds are damaged -----------------------------------------------------
+def _damaged(ref: dict, value: float, truth_class: int, where: str) -> dict:
+    from sdfbench.frame import CERTIFIED
+
+    truth, bound = ref["truth"].copy(), ref["depth_error_bound"].copy()
+    certified = truth == CERTIFIED
+    truth[certified] = truth_class
+    pick = certified if where == "every" else np.zeros_like(certified)
+    if where == "one":
+        pick[tuple(np.argwhere(certified)[0])] = True
+    bound[pick] = value
+    return dict(ref, truth=truth, depth_error_bound=bound)
+
+
+@pytest.mark.parametrize("where", ["every", "one"])
+@pytest.mark.parametrize("truth_class", [1, 4], ids=["certified", "exact"])
+@pytest.mark.parametrize(
+    "value", [np.nan, np.inf, -np.inf, -1e-3], ids=["nan", "inf", "-inf", "negative"]
+)
+def test_compare_refuses_a_reference_whose_bounds_are_damaged(
+    frames, tmp_path, capsys, value, truth_class, where
+):
+    """Before: NaN bounds on every certified pixel gave exit 0 and "-" for every depth metric (the
+    pixels left out as uncertified), and the test helper said "no pixel is HIT in both frames"
+    though both had hundreds.  Where `truth` says certified or exact the bound must be a finite
+    number >= 0: anything else is a damaged reference, refused naming the key."""
+    with np.load(frames / "ref.npz", allow_pickle=False) as z:
+        ref = dict(z)
+    bad = _npz(tmp_path / "bad.npz", **_damaged(ref, value, truth_class, where))
+    line = refused(capsys, "compare", frames / "test.npz", bad, words=f"{bad}: depth_error_bound")
+    assert "damaged" in line
+
+
+def test_compare_refuses_a_truth_class_that_does_not_exist(frames, tmp_path, capsys):
+    with np.load(frames / "ref.npz", allow_pickle=False) as z:
+        ref = dict(z)
+    bad = _npz(
+        tmp_path / "bad.npz",
+        **dict(ref, truth=np.where(ref["truth"] == 1, 7, ref["truth"]).astype(np.uint8)),
+    )
+    refused(capsys, "compare", frames / "test.npz", bad, words=f"{bad}: truth")
+
+
+def test_the_test_helper_names_a_damaged_bound(frames):
+    from sdfbench.compare.testing import assert_frame_close
+    from sdfbench.frame import CERTIFIED, Frame
+
+    test, ref = Frame.load(frames / "test.npz"), Frame.load(frames / "ref.npz")
+    ref.extra["depth_error_bound"] = np.where(ref.extra["truth"] == CERTIFIED, np.nan, 0).astype(
+        np.float32
+    )
+    with pytest.raises(AssertionError, match="depth_error_bound.*damaged") as e:
+        assert_frame_close(test, ref, {"depth.p99": 0.1})
+    assert "no pixel is HIT" not in str(e.value)

@@ -11,7 +11,7 @@ from closed_form import ray_sphere
 import sdfbench
 from sdfbench import paths
 from sdfbench.compare.testing import assert_frame_close
-from sdfbench.frame import CERTIFIED, INSIDE
+from sdfbench.frame import CERTIFIED, INSIDE, MESH_ONLY
 from sdfbench.scene import model as S
 from sdfbench.truth import golden
 from sdfbench.truth.reference import build_mesh, reference_frame
@@ -300,9 +300,11 @@ def test_uncertified_reference_cannot_judge_depth(scenes):
     worse = sdfbench.Frame(
         ref.depth, ref.status, ref.normal, ref.steps, dict(ref.meta), dict(ref.extra)
     )
-    b = ref.extra["depth_error_bound"].copy()
-    b[::5] = np.nan  # a fifth of the pixels: mesh only
-    worse.extra["depth_error_bound"] = b
+    b, t = ref.extra["depth_error_bound"].copy(), ref.extra["truth"].copy()
+    fifth = t[::5]  # a fifth of the pixels: mesh only (a NaN bound where truth still says
+    fifth[fifth == CERTIFIED] = MESH_ONLY  # certified would be a damaged reference, refused)
+    b[::5] = np.nan
+    worse.extra["depth_error_bound"], worse.extra["truth"] = b, t
     with pytest.raises(AssertionError, match="of the reference's hits .* are certified"):
         assert_frame_close(ref, worse, {"depth.p99": 1.0})
     for key in (
