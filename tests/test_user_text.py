@@ -3,6 +3,8 @@ enter generated OpenCL source (a hostile name builds the same program and render
 bit for bit, as the clean scene); printed, control characters are escaped; in plot titles it is
 plain text; made into file names it cannot escape a folder and stays within the system's limits."""
 
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -227,3 +229,129 @@ def test_a_long_scene_name_gets_file_names_the_system_takes(tmp_path, capsys):
         == 0
     ), capsys.readouterr().err
     assert len(list((tmp_path / "png").glob("*.png"))) == 3
+
+
+# -- file names that are not UTF-8, terminals that are not either, newlines in paths -------------------
+BYTES_NAME = os.fsdecode(b"caf\xe9")  # a Latin-1 name: not valid UTF-8
+FROM = Path(__file__).parent / "data" / "report"
+
+
+def test_file_names_that_are_not_utf8_work_end_to_end(tmp_path, monkeypatch, capsys):
+    """Before: `report` with such a scene or output path ended in `internal error:
+    UnicodeEncodeError` (the page shows the command that made it), and error lines showed the
+    byte as `\\udce9`.  The files are written as the system gave their names; the page and the
+    terminal show the byte as `\\xe9`."""
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
+    scene = tmp_path / f"{BYTES_NAME}.toml"
+    scene.write_bytes(Path(SPHERE).read_bytes())
+    out = tmp_path / f"f-{BYTES_NAME}.npz"
+    assert (
+        main(
+            [
+                "render",
+                str(scene),
+                "--size",
+                "8x6",
+                "--out",
+                str(out),
+                "--png",
+                str(tmp_path / f"png-{BYTES_NAME}"),
+            ]
+        )
+        == 0
+    )
+    assert out.exists() and os.fsencode(out).endswith(b"f-caf\xe9.npz")
+    assert "caf\\xe9" in capsys.readouterr().out
+    monkeypatch.setattr(sys, "argv", ["sdfbench", "report", str(scene)])  # the page's command
+    rep = tmp_path / f"rep-{BYTES_NAME}"
+    rc = main(["report", str(scene), "--from", str(FROM), "--width", "16", "--out", str(rep)])
+    assert rc == 0, capsys.readouterr().err
+    assert "caf\\xe9.toml" in (rep / "index.html").read_text(encoding="utf-8")
+    capsys.readouterr()
+    assert main(["render", str(tmp_path / f"missing-{BYTES_NAME}.toml"), "--out", str(out)]) == 2
+    assert "missing-caf\\xe9.toml: no such scene file" in capsys.readouterr().err
+
+
+def test_a_terminal_that_takes_only_ascii_gets_escapes(tmp_path, monkeypatch):
+    """Before: under LC_ALL=POSIX with PYTHONUTF8=0 (an ASCII terminal), a scene named
+    "sph\\u00e8re" ended `render`, `bench` and `table` in `internal error: UnicodeEncodeError`."""
+    import io
+
+    scene = tmp_path / "s.toml"
+    scene.write_text(
+        Path(SPHERE)
+        .read_text(encoding="utf-8")
+        .replace('name = "sphere"', 'name = "sph\u00e8re \u7403"'),
+        encoding="utf-8",
+    )
+    streams = {n: io.TextIOWrapper(io.BytesIO(), encoding="ascii") for n in ("stdout", "stderr")}
+    for name, stream in streams.items():
+        monkeypatch.setattr(sys, name, stream)
+    assert main(["render", str(scene), "--size", "8x6", "--out", str(tmp_path / "f.npz")]) == 0
+    streams["stdout"].flush()
+    assert "sph\\xe8re \\u7403" in streams["stdout"].buffer.getvalue().decode("ascii")
+
+
+NEWLINES = {
+    "a missing scene": ["render", "{d}/no\nsuch.toml", "--out", "{d}/x.npz"],
+    "a carriage return": ["render", "{d}/no\rsuch.toml", "--out", "{d}/x.npz"],
+    "an output under a file": ["render", SPHERE, "--out", "{d}/a\nfile/x.npz"],
+    "--from": ["report", SPHERE, "--from", "{d}/no\nfrom", "--out", "{d}/r"],
+    "compare": ["compare", "{d}/t\n.npz", "{d}/r\n.npz"],
+    "a sweep": ["bench", SPHERE, "--sweep", "{d}/s\nw.toml"],
+    "a mesh file": ["render", "{d}/mesh.toml", "--method", "grid", "--out", "{d}/x.npz"],
+}
+
+
+@pytest.mark.parametrize("case", list(NEWLINES))
+def test_a_newline_in_a_path_is_escaped_in_the_one_line_error(tmp_path, capsys, case):
+    """Before: `sdfbench: error: no` then the rest of the path on the next line."""
+    (tmp_path / "a\nfile").write_text("x")
+    (tmp_path / "mesh.toml").write_text(
+        "[camera]\neye = [0, 0, -3]\ntarget = [0, 0, 0]\nsize = [8, 6]\n"
+        '[bounds]\nmin = [-1, -1, -1]\nmax = [1, 1, 1]\n[shape]\ntype = "mesh"\nfile = "no\\nmesh.obj"\n'
+    )
+    argv = [a.replace("{d}", str(tmp_path)) for a in NEWLINES[case]]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert (
+        err.count("\n") == 1
+        and err.startswith("sdfbench: error: ")
+        and ("\\n" in err or "\\r" in err)
+    ), repr(err)
+
+
+def test_every_text_file_is_read_and_written_with_an_explicit_encoding():
+    """The locale never decides how a file is read or written: every `open` in text mode and every
+    `read_text` / `write_text` in the package names its encoding (`fileio.write_text` writes
+    UTF-8 always)."""
+    import ast
+
+    bare = []
+    for f in sorted((Path(sdfbench.__file__).parent).rglob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text(encoding="utf-8"))):
+            if not isinstance(node, ast.Call):
+                continue
+            fn = node.func
+            name = (
+                fn.id
+                if isinstance(fn, ast.Name)
+                else fn.attr
+                if isinstance(fn, ast.Attribute)
+                else ""
+            )
+            kw = {k.arg for k in node.keywords}
+            ours = isinstance(fn, ast.Attribute) and getattr(fn.value, "id", "") == "fileio"
+            if name in ("read_text", "write_text") and isinstance(fn, ast.Attribute) and not ours:
+                if "encoding" not in kw:
+                    bare.append(f"{f.name}:{node.lineno} {name}")
+            elif name == "open" and isinstance(fn, ast.Name):
+                mode = (
+                    node.args[1]
+                    if len(node.args) > 1
+                    else next((k.value for k in node.keywords if k.arg == "mode"), None)
+                )
+                binary = isinstance(mode, ast.Constant) and "b" in str(mode.value)
+                if not binary and "encoding" not in kw:
+                    bare.append(f"{f.name}:{node.lineno} open")
+    assert not bare, bare

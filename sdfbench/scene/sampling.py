@@ -51,7 +51,7 @@ def sampling_grid(bounds: np.ndarray, res: int, *, cube: bool = False) -> Grid:
 def available_bytes() -> int:
     """Memory available to this process (MemAvailable), or a conservative 4 GiB if unknown."""
     try:
-        with open("/proc/meminfo") as f:
+        with open("/proc/meminfo", encoding="utf-8") as f:
             for line in f:
                 if line.startswith("MemAvailable:"):
                     return int(line.split()[1]) * 1024
