@@ -44,20 +44,32 @@ def test_a_workers_failure_reaches_the_caller(time_limit, fn, raised, words):
     assert workers.run([(calls.double, 1), (calls.double, 2)], 2) == [2, 4]
 
 
-def test_an_interrupt_ends_every_worker(time_limit):
-    """SIGTERM (raised as `Terminated` by the command line's handler) while workers are mid-call:
-    it propagates at once and no worker is left running."""
+@pytest.mark.parametrize("when", ["mid-call", "as a worker starts"])
+def test_an_interrupt_ends_every_worker(time_limit, monkeypatch, when):
+    """SIGTERM (raised as `Terminated` by the command line's handler) while the workers run their
+    calls, or just as one has started (before the pool has recorded it): it propagates at once and
+    no worker is left running."""
     import threading
+    from multiprocessing.context import SpawnProcess
 
     from sdfbench.errors import Terminated
 
     def terminate(signum, frame):
         raise Terminated()
 
+    if when == "as a worker starts":
+        real = SpawnProcess.start
+
+        def start(self):
+            real(self)
+            os.kill(os.getpid(), signal.SIGTERM)
+
+        monkeypatch.setattr(SpawnProcess, "start", start)
     old = signal.signal(signal.SIGTERM, terminate)
     before = set(multiprocessing.active_children())
     timer = threading.Timer(1.5, os.kill, (os.getpid(), signal.SIGTERM))
-    timer.start()
+    if when == "mid-call":
+        timer.start()
     t = time.monotonic()
     try:
         with pytest.raises(Terminated):
@@ -66,7 +78,19 @@ def test_an_interrupt_ends_every_worker(time_limit):
         timer.cancel()
         signal.signal(signal.SIGTERM, old)
     assert time.monotonic() - t < 20
-    assert not set(multiprocessing.active_children()) - before, "a worker is still running"
+    started = [p.pid for p in set(multiprocessing.active_children()) - before]
+    deadline = time.monotonic() + 10  # an ended worker may wait a moment to be reaped
+    while [p for p in started if _running(p)] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not [p for p in started if _running(p)], "a worker is still running"
+
+
+def _running(pid: int) -> bool:
+    """Whether process `pid` runs (the operating system's word: the pool's may lag behind)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
 
 
 # -- SIGTERM and SIGINT of a command, inside its atomic write ---------------------------------------
@@ -178,11 +202,7 @@ def test_sigterm_of_a_report_in_its_worker_phase_is_clean(tmp_path):
         assert words not in err, err
     assert err.strip().splitlines()[-1] == "sdfbench: terminated", err
     deadline = time.monotonic() + 10  # an ended child may wait a moment to be reaped
-    while any(Path(f"/proc/{c}").exists() for c in workers_then) and time.monotonic() < deadline:
+    while [c for c in workers_then if _running(c)] and time.monotonic() < deadline:
         time.sleep(0.1)
-    assert not [
-        c
-        for c in workers_then
-        if Path(f"/proc/{c}/stat").exists() and " Z " not in Path(f"/proc/{c}/stat").read_text()
-    ], "a worker still runs"
+    assert not [c for c in workers_then if _running(c)], "a worker still runs"
     assert [x.name for x in tmp_path.iterdir() if x.name.startswith(".")] == []
