@@ -35,6 +35,7 @@ def test_a_bad_device_is_refused_before_any_work(tmp_path, monkeypatch, capsys, 
     rc = cli_main(args)
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2 and len(err) == 1 and "no OpenCL device matches 'garbage'" in err[0], err
+    assert "SDFBENCH_DEVICE:" in err[0], err  # the error names where the name came from
     assert not list((tmp_path / "t").iterdir()) and not (tmp_path / "cache").exists()
 
 

@@ -460,9 +460,8 @@ def raymarcher(path: str, key: str = "--shader"):
     """A user's raymarcher file read and checked (`sdfbench.scene.glsl.UserGLSL`, entry trace,
     the scene's map in scope as ``map``)."""
     import hashlib
-    from pathlib import Path
 
-    from ..fileio import read_input
+    from ..fileio import read_input, real_path
     from ..scene.glsl import UserGLSL
 
     if not path:
@@ -471,7 +470,7 @@ def raymarcher(path: str, key: str = "--shader"):
             "",
             "give the raymarcher's file (--shader march.glsl, or [expect.shader].params.shader)",
         )
-    p = str(Path(path).resolve())
+    p = str(real_path(path))
     content = read_input(p, "GLSL file", key)
     try:
         text = content.decode("utf-8")

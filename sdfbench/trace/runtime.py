@@ -59,9 +59,13 @@ def select_device(spec: str | None = None):
         raise InputError(
             "--device", "", "a blank device name matches every device; give an index or a name"
         )
-    spec = (
-        spec or os.environ.get("SDFBENCH_DEVICE") or os.environ.get("PYOPENCL_CTX") or ""
-    ).strip()
+    source = "--device"  # an error names where the spec came from
+    if not spec:
+        for var in ("SDFBENCH_DEVICE", "PYOPENCL_CTX"):
+            if os.environ.get(var):
+                spec, source = os.environ[var], var
+                break
+    spec = (spec or "").strip()
     devs = list_devices()
     if not devs:
         raise DeviceError("no OpenCL device found; pocl-binary-distribution provides a CPU one")
@@ -81,7 +85,7 @@ def select_device(spec: str | None = None):
         if spec.lower() in words:
             return d
     known = "; ".join(f"{k} {describe(d)}" for k, d in devs)
-    raise InputError("--device", "", f"no OpenCL device matches {spec!r} (available: {known})")
+    raise InputError(source, "", f"no OpenCL device matches {spec!r} (available: {known})")
 
 
 @dataclass
