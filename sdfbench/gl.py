@@ -50,11 +50,22 @@ KEPT_PROGRAMS = 8  # prepared programs a worker keeps (their buffers and outputs
 USER_TIMEOUT_S = 30  # users' GLSL: a compile or one dispatch ends by then (--shader-timeout)
 
 
+def seconds(text: str, key: str) -> float:
+    """`text` as a time limit in seconds, finite and > 0; else an `InputError` naming `key`."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not v > 0 or v == float("inf"):
+        raise InputError(key, "", f"expected a number of seconds > 0, got {text!r}")
+    return v
+
+
 def user_timeout() -> float:
     """The time limit of a user's GLSL (a map or a raymarcher) in a compile or one dispatch:
     ``$SDFBENCH_SHADER_TIMEOUT`` (what ``--shader-timeout`` sets), else `USER_TIMEOUT_S`."""
     v = os.environ.get("SDFBENCH_SHADER_TIMEOUT")
-    return float(v) if v else float(USER_TIMEOUT_S)
+    return seconds(v, "SDFBENCH_SHADER_TIMEOUT") if v else float(USER_TIMEOUT_S)
 
 
 class GLError(DeviceError):

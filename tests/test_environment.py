@@ -101,6 +101,7 @@ WITH_DEVICE = {
     "stress": ["stress", "--json"],
 }
 WITH_JOBS = ("report", "stress")
+WITH_SHADER_TIMEOUT = ("render", "table", "bench", "report")
 ENVIRONMENTS = [
     *(
         (cmd, env)
@@ -122,6 +123,11 @@ ENVIRONMENTS = [
             # the reported hang: a bad device met in the worker pool's result thread
             {"SDFBENCH_JOBS": "2", "SDFBENCH_DEVICE": "garbage"},
         )
+    ),
+    *(
+        (cmd, {"SDFBENCH_SHADER_TIMEOUT": v})
+        for cmd in WITH_SHADER_TIMEOUT
+        for v in ("abc", "-1", "0", "inf", "nan")
     ),
 ]
 
@@ -145,7 +151,10 @@ def test_every_command_refuses_a_bad_environment_before_any_work(
         monkeypatch.setenv(k, v)
     (tmp_path / "t").mkdir()
     bad_jobs = env.get("SDFBENCH_JOBS", "2") != "2"
-    words = "SDFBENCH_JOBS" if bad_jobs else "no OpenCL device matches"
+    if "SDFBENCH_SHADER_TIMEOUT" in env:
+        words = "SDFBENCH_SHADER_TIMEOUT: expected a number of seconds > 0"
+    else:
+        words = "SDFBENCH_JOBS" if bad_jobs else "no OpenCL device matches"
     refused(capsys, *[a.format(t=tmp_path / "t") for a in WITH_DEVICE[cmd]], words=words)
     assert not list((tmp_path / "t").iterdir()) and not (tmp_path / "cache").exists()
 

@@ -54,13 +54,9 @@ SHADER_TIMEOUT_HELP = (
 
 
 def _seconds(text):
-    try:
-        v = float(text)
-    except ValueError:
-        v = float("nan")
-    if not v > 0 or v == float("inf"):
-        raise InputError("--shader-timeout", "", f"expected a number of seconds > 0, got {text!r}")
-    return v
+    from ..gl import seconds
+
+    return seconds(text, "--shader-timeout")
 
 
 def _render(sub):

@@ -139,6 +139,10 @@ def check_environment(args) -> None:
         os.environ["SDFBENCH_GL_DEVICE"] = device_spec(args.gl_device)
     if getattr(args, "shader_timeout", None):  # users' GLSL: read by every GL wait of theirs
         os.environ["SDFBENCH_SHADER_TIMEOUT"] = repr(args.shader_timeout)
+    elif hasattr(args, "shader_timeout"):
+        from ..gl import user_timeout
+
+        user_timeout()
     if getattr(args, "jobs", 0) is None:
         from ..workers import default_jobs
 
