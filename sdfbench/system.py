@@ -194,6 +194,28 @@ def _probe_gl():
     return True, f"{info['renderer']}, OpenGL {info['version']}", info["vendor_file"] or "EGL"
 
 
+def _probe_meshlab():
+    if importlib.util.find_spec("pymeshlab") is None:
+        return False, None, "the pymeshlab package is not installed"
+    # imported apart: its wheel loads Qt and the system's libGL.so.1, and a failure (or a crash)
+    # there must not take this process with it
+    try:
+        r = subprocess.run(
+            [sys.executable, "-c", "import pymeshlab"],
+            capture_output=True,
+            text=True,
+            timeout=PROBE_TIMEOUT_S,
+        )
+    except (OSError, subprocess.TimeoutExpired) as e:
+        return False, None, f"importing pymeshlab: {e}"
+    if r.returncode != 0:
+        lines = r.stderr.strip().splitlines() or [f"exit status {r.returncode}"]
+        return False, None, f"importing pymeshlab: {lines[-1].strip()}"
+    from importlib.metadata import version
+
+    return True, f"pymeshlab {version('pymeshlab')}", "libGL.so.1"
+
+
 PARTS: dict[str, Part] = {
     p.key: p
     for p in (
@@ -224,6 +246,13 @@ PARTS: dict[str, Part] = {
             'apt-get install libegl1 libgl1-mesa-dri libgl1 and pip install "sdfbench[glsl]"',
             "the GLSL backend's rows are left out",
             _probe_gl,
+        ),
+        Part(
+            "meshlab",
+            "libGL for pymeshlab's mesh measures",
+            'apt-get install libgl1 and pip install "sdfbench[measures]"',
+            "references built here leave out the meshes' Hausdorff distance",
+            _probe_meshlab,
         ),
     )
 }

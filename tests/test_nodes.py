@@ -231,6 +231,8 @@ def _bound_violations(sc, rng, n=3000, k=24):
 @pytest.mark.parametrize("name", SCENE_IDS + [f"sample-{t}" for t in [*SAMPLES, *VARIANTS]])
 def test_distance_bound_is_safe(scenes, name, rng):
     sc = _all_scenes(scenes)[name]
+    if sc.user_maps:  # its f runs on GL
+        require("gl")
     assert _bound_violations(sc, rng, n=800 if "field" in name else 3000) == 0
 
 

@@ -65,7 +65,17 @@ CONTRACTS = [
     "tests/test_bench.py::test_bench_json_contract",
     "tests/test_cli_contracts.py::test_progress_is_one_line_per_phase_off_a_terminal",
 ]
-PART_MODULES = ["tests/test_mitsuba.py", "tests/test_oclgrind.py", "tests/test_browser.py"]
+PART_MODULES = [
+    "tests/test_mitsuba.py",
+    "tests/test_oclgrind.py",
+    "tests/test_browser.py",
+    "tests/test_glsl.py",
+    "tests/test_user_glsl.py",
+    # the tests of every bundled scene or case take the GLSL ones only where GL is here
+    "tests/test_nodes.py::test_distance_bound_is_safe[glsl-boxes]",
+    "tests/test_reference.py::test_meshes_closed_and_outward[glsl-boxes]",
+    "tests/test_reference.py::test_mesh_measures_with_and_without_pymeshlab",
+]
 
 
 def test_without_any_part_the_contracts_pass_and_the_parts_tests_skip(tmp_path):
@@ -100,5 +110,5 @@ def test_without_any_part_the_contracts_pass_and_the_parts_tests_skip(tmp_path):
     summary = out.strip().splitlines()[-1]
     assert f"{len(CONTRACTS)} passed" in summary and "failed" not in summary, summary
     skipped = [l for l in out.splitlines() if l.startswith("SKIPPED")]
-    for key in ("mitsuba", "oclgrind", "chromium"):  # each module's skip names its part
+    for key in system.PARTS:  # each module's skip names its part
         assert any(system.PARTS[key].install in l for l in skipped), (key, skipped)

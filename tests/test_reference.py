@@ -7,9 +7,10 @@ import time
 import numpy as np
 import pytest
 from closed_form import ray_sphere
+from conftest import SCENE_IDS, require
 
 import sdfbench
-from sdfbench import paths
+from sdfbench import paths, system
 from sdfbench.compare.testing import assert_frame_close
 from sdfbench.frame import CERTIFIED, INSIDE, MESH_ONLY
 from sdfbench.scene import model as S
@@ -179,37 +180,32 @@ def test_two_threads_asking_at_once_share_one_build(scenes, monkeypatch):
     assert built == [20] and got[0] is got[1] is not None
 
 
-def test_meshes_closed_and_outward(scenes):
-    for name, sc in scenes.items():
-        if name in ("blob-field", "flat-faces"):
-            continue  # slow to sample / open at the bounds: covered below
-        m = build_mesh(sc, 48)
-        assert m.info["outward"], name
-        assert m.info["watertight"], (name, m.info)
+@pytest.mark.parametrize(
+    "name", [n for n in SCENE_IDS if n not in ("blob-field", "flat-faces")]
+)  # those two: slow to sample / open at the bounds, covered below
+def test_meshes_closed_and_outward(scenes, name):
+    sc = scenes[name]
+    if sc.user_maps:  # its f runs on GL
+        require("gl")
+    m = build_mesh(sc, 48)
+    assert m.info["outward"], name
+    assert m.info["watertight"], (name, m.info)
 
 
 def test_mesh_measures_with_and_without_pymeshlab(scenes, monkeypatch):
     """The Hausdorff distance of the sphere's meshes at res and res/2 is within the coarse mesh's
     voxel (marching cubes puts vertices on the grid's edges, within one voxel of the surface);
     without pymeshlab (the `measures` extra) the measure says how to install it and the rest stays."""
-    import builtins
-
     from sdfbench.truth.reference import mesh_measures
 
+    require("meshlab")
     sc = scenes["sphere"]
     fine, coarse = build_mesh(sc, 32), build_mesh(sc, 16)
     got = mesh_measures(sc, fine, coarse, samples=2000)
     assert 0 < got["hausdorff"]["max"] < coarse.grid.h, got["hausdorff"]
-    real_import = builtins.__import__
-
-    def no_pymeshlab(name, *a, **kw):
-        if name == "pymeshlab":
-            raise ImportError("no pymeshlab")
-        return real_import(name, *a, **kw)
-
-    monkeypatch.setattr(builtins, "__import__", no_pymeshlab)
+    monkeypatch.setenv("SDFBENCH_WITHOUT", "meshlab")
     got = mesh_measures(sc, fine, coarse, samples=2000)
-    assert "sdfbench[measures]" in got["hausdorff"]["unavailable"]
+    assert system.PARTS["meshlab"].install in got["hausdorff"]["unavailable"]
     assert got["surface_to_mesh"]["max"] < fine.grid.h
 
 

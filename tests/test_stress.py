@@ -4,6 +4,7 @@ and each known break), and `sdfbench stress` exits 1 on a surprise."""
 import json
 
 import pytest
+from conftest import require
 
 from sdfbench import fileio
 from sdfbench.bench import stress
@@ -30,6 +31,8 @@ def _on_its_case(e):
 
 @pytest.mark.parametrize("e", [_on_its_case(e) for e in stress.EXPECT])
 def test_expectation(e):
+    if e.part:  # a GLSL expectation: its rows need GL
+        require(e.part)
     assert e.judged(rows_of(e.case))["outcome"] == "as expected", (e.case, e.method, e.shows)
 
 

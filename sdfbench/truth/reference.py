@@ -820,11 +820,14 @@ def certificate(scene: Scene, frame: Frame, *, size=None) -> dict:
 
 def _hausdorff(mesh: Mesh, coarse: Mesh, samples: int) -> dict:
     """`mesh_measures`' two-sided Hausdorff distance, or {"unavailable": why}."""
+    from ..system import status
+
+    part = status("meshlab")  # pymeshlab, and the system's libGL.so.1 that it loads
+    if not part.present:
+        return {"unavailable": part.line()}
     try:
         import pymeshlab
-    except ImportError:
-        return {"unavailable": 'pymeshlab is not installed (pip install "sdfbench[measures]")'}
-    try:
+
         ms = pymeshlab.MeshSet()
         ms.add_mesh(pymeshlab.Mesh(mesh.vertices, mesh.faces))
         ms.add_mesh(pymeshlab.Mesh(coarse.vertices, coarse.faces))
