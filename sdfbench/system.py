@@ -283,6 +283,11 @@ def statuses() -> list[Status]:
     return [status(k) for k in PARTS]
 
 
+def first_missing(keys) -> Status | None:
+    """The `Status` of the first of the parts `keys` that is missing here, or None."""
+    return next((s for s in map(status, keys) if not s.present), None)
+
+
 def in_ci() -> bool:
     """Under ``CI=true`` every part must be here (`.ci/run` installs them)."""
     return os.environ.get("CI") == "true"

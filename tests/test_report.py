@@ -356,3 +356,42 @@ def test_a_damaged_section_entry_is_recomputed(tmp_path, monkeypatch):
         r"\d{4}-\d\d-\d\dT[\d:]+|<tr><th class=\"l\">time taken</th>.*?</tr>", "", h
     )
     assert strip(build("two")) == strip(first)
+
+
+def test_a_scene_whose_part_is_missing_is_left_out_with_its_line(tmp_path, monkeypatch, scenes):
+    """A GLSL map's scene without GL: before, the main job's report ended in a device error at
+    that scene; now the report goes on without it and says why, on the page and as a warning
+    (bench leaves it out the same way)."""
+    from sdfbench.bench.sweep import run_bench
+    from sdfbench.errors import SdfbenchWarning
+
+    monkeypatch.setenv("SDFBENCH_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setenv("SDFBENCH_WITHOUT", "gl")
+    line = system.status("gl").line()
+    small = S.from_dict(
+        {
+            "camera": {"eye": [0, 0, -3], "target": [0, 0, 0], "size": [32, 24]},
+            "shape": {"type": "sphere", "radius": 0.5},
+        },
+        source="small.toml",
+        stem="small",
+    )
+    canned = json.loads((ROOT / "tests" / "data" / "report" / "stress.json").read_text())
+    with pytest.warns(SdfbenchWarning, match="glsl-boxes is left out: EGL and Mesa") as got:
+        index = build_report(
+            [scenes["glsl-boxes"], small],
+            tmp_path / "out",
+            progress=False,
+            given={"stress.json": canned},
+            speed_scenes=[],
+            width=48,
+        )
+    assert [str(w.message) for w in got if "left out" in str(w.message)] == [
+        f"glsl-boxes is left out: {line}"
+    ]
+    html = index.read_text()
+    assert 'data-left-out="glsl-boxes"' in html and 'id="small"' in html
+    assert 'id="glsl-boxes"' not in html
+    with pytest.warns(SdfbenchWarning, match="glsl-boxes is left out"):
+        res = run_bench([scenes["glsl-boxes"], small], size=(16, 12), repeats=1, progress=False)
+    assert {r["scene"] for r in res["results"]} == {"small"}

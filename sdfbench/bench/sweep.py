@@ -422,10 +422,15 @@ def run_bench(
     another here), the tracers on `device` (default PoCL's CPU device); `size` (W, H), None (each
     scene's golden size) or "auto" (`speed_size`: launch overhead under 10%, recorded in
     ``sizes``)."""
+    from ..system import first_missing
+
     executor = executor or _Serial()
     jobs = []
     sizes = {}
     for sc in scenes:
+        if st := first_missing(sc.parts):  # its f needs a part missing here (GL for a GLSL map)
+            warnings.warn(SdfbenchWarning(f"{sc.name} is left out: {st.line()}"), stacklevel=2)
+            continue
         if size == "auto":
             sz, sizes[sc.name] = speed_size(sc, device)
         else:

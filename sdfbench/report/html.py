@@ -8,6 +8,7 @@ import datetime
 import hashlib
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -25,7 +26,7 @@ from ..bench.table import (
 )
 from ..compare.metrics import compare, pixel_errors
 from ..compare.testing import check_bounds
-from ..errors import InputError
+from ..errors import InputError, SdfbenchWarning
 from ..frame import STATUS_NAMES
 from ..methods import METHODS, TRACERS, label
 from ..progress import bar as progress_bar
@@ -581,6 +582,12 @@ def build_report(
     the raw results and the page (`_write_page`)."""
     given = given or {}
     t_all = time.perf_counter()
+    left_out = {  # scenes whose f needs a part missing here (Scene.parts: GLSL maps, GL)
+        sc.name: st.line() for sc in scenes if (st := system.first_missing(sc.parts))
+    }
+    for name, line in left_out.items():  # said after the run, and on the page
+        warnings.warn(SdfbenchWarning(f"{name} is left out: {line}"), stacklevel=2)
+    scenes_run = [s for s in scenes if s.name not in left_out]
     out = Path(out)
     img = _Images(out)
     timings = {}
@@ -594,19 +601,22 @@ def build_report(
     # untimed work first, on every core, alone: nothing timed shares the cores with it
     doing = f"compiling, stability cases ({jobs} processes)" if jobs > 1 else "stability cases"
     with _part(bar, timings, "untimed_s", doing):
-        stress_cases = _untimed_first(scenes, stress_key, device, width, jobs) if compute else None
+        stress_cases = (
+            _untimed_first(scenes_run, stress_key, device, width, jobs) if compute else None
+        )
     t = time.perf_counter()
     sections = []
     for sc in scenes:
         bar.set_postfix_str(sc.name)
-        sections.append(scene_section(sc, img, device, width))
+        if sc.name not in left_out:
+            sections.append(scene_section(sc, img, device, width))
         bar.update(1)
     timings["scenes_s"] = time.perf_counter() - t
     with _part(bar, timings, "table_s", "Table 1"):
-        table, table_view = _table_part(scenes, given, device, img)
+        table, table_view = _table_part(scenes_run, given, device, img)
     with _part(bar, timings, "bench_s", "speed / accuracy"):
         if speed_scenes is None:
-            speed_scenes = [s for s in scenes if s.name in BENCH_SCENES]
+            speed_scenes = [s for s in scenes_run if s.name in BENCH_SCENES]
         bres, bench_view = _bench_part(speed_scenes, given, device, img)
     with _part(bar, timings, "stress_s", "stability"):
         stressed = _stress_part(given, device, compute, stress_cases, stress_parts)
@@ -632,6 +642,7 @@ def build_report(
         out,
         device,
         sections=sections,
+        left_out=left_out,
         table=table_view,
         bench=bench_view,
         stress=stressed,

@@ -106,6 +106,12 @@ class Scene:
         """The scene's users' GLSL maps (`nodes.GLSLMap`)."""
         return tuple(n for n in self.shape.walk() if isinstance(n, nodes.GLSLMap))
 
+    @property
+    def parts(self) -> tuple[str, ...]:
+        """The optional system parts (`sdfbench.system.PARTS` keys) the scene's f needs: GL for a
+        GLSL map (every method, the truth too, samples f on GL)."""
+        return ("gl",) if self.user_maps else ()
+
     @cached_property
     def opencl_shape(self) -> nodes.Node:
         """The tree OpenCL programs are made of: the scene's own, or where it holds a GLSL map
