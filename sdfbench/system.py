@@ -147,7 +147,8 @@ def _probe_mitsuba():
     missing = [m for m in ("mitsuba", "drjit") if importlib.util.find_spec(m) is None]
     lib = find_libllvm()
     if missing:
-        return False, None, f"the {' and '.join(missing)} package is not installed"
+        packages = " and ".join(missing) + (" packages are" if len(missing) > 1 else " package is")
+        return False, None, f"the {packages} not installed"
     if lib is None:
         where = os.environ.get("DRJIT_LIBLLVM_PATH")
         return (
