@@ -525,6 +525,15 @@ def check_given(given: dict, sources: dict) -> None:
                 ) from None
 
 
+def _runnable(scenes: list[Scene]) -> tuple[dict[str, str], list[Scene]]:
+    """({name: why} of the scenes whose f needs a part missing here (`Scene.parts`: a GLSL map
+    without GL), each said in a warning too; the others)."""
+    left_out = {sc.name: st.line() for sc in scenes if (st := system.first_missing(sc.parts))}
+    for name, line in left_out.items():  # said after the run, and on the page
+        warnings.warn(SdfbenchWarning(f"{name} is left out: {line}"), stacklevel=3)
+    return left_out, [s for s in scenes if s.name not in left_out]
+
+
 def warm(scene: Scene, runs: list[tuple], size, device=None) -> None:
     """Render the report's frames of `scene` by `runs` ((method, backend, given parameters)) and
     drop them: PoCL compiles their kernels into its cache, so the frames rendered after, alone,
@@ -582,12 +591,7 @@ def build_report(
     the raw results and the page (`_write_page`)."""
     given = given or {}
     t_all = time.perf_counter()
-    left_out = {  # scenes whose f needs a part missing here (Scene.parts: GLSL maps, GL)
-        sc.name: st.line() for sc in scenes if (st := system.first_missing(sc.parts))
-    }
-    for name, line in left_out.items():  # said after the run, and on the page
-        warnings.warn(SdfbenchWarning(f"{name} is left out: {line}"), stacklevel=2)
-    scenes_run = [s for s in scenes if s.name not in left_out]
+    left_out, scenes_run = _runnable(scenes)
     out = Path(out)
     img = _Images(out)
     timings = {}
