@@ -16,6 +16,14 @@ require("chromium", module=True)  # before pytest-playwright's session fixtures 
 
 
 @pytest.fixture(scope="session")
+def base_url():
+    """No base URL: the pages are files.  Defined here, it replaces pytest-playwright 0.10's
+    fallback fixture, a method of a plugin object, which pytest 9.2 deprecates
+    (PytestRemovedIn10Warning, an error by pyproject's filterwarnings)."""
+    return None
+
+
+@pytest.fixture(scope="session")
 def browser_type_launch_args(browser_type_launch_args):
     return {
         **browser_type_launch_args,
